@@ -1,8 +1,10 @@
 """Forecast cost for 5, 20 and 50 agents, and whether the trajectories node keeps 30 Hz around it.
 
 Times one forecast (K = 20 joint samples of 12 steps) of the AgentFormer ONNX model of a fold, and
-of the constant-velocity baselines, with onnxruntime on 1 and 2 threads; then runs the node on wall
-time for a few seconds with 50 walking agents fed at 30 Hz and reports its output rate and gaps.
+of the constant-velocity baselines, with onnxruntime on 1 and 2 threads, as one group of all agents
+(the baseline) and as groups of at most 16 nearby agents (the default); then runs the node on wall
+time for a few seconds with 5, 20 and 50 walking agents fed at 30 Hz and reports its output rate,
+gaps and recomputations per second.
 
     python benchmarks/trajectories.py [--fold zara1] [--repeats 20] [--node-seconds 5]
 """
@@ -97,7 +99,11 @@ def main() -> None:
     path = model_path(a.fold)
     if path.is_file():
         for threads in (1, 2):
-            forecasters[f"AgentFormer {a.fold}, {threads} thread(s)"] = AgentFormerForecaster(path, threads)
+            for group in (0, 16):
+                label = "one group" if group == 0 else f"groups of <= {group}"
+                forecasters[f"AgentFormer {a.fold}, {threads} thread(s), {label}"] = AgentFormerForecaster(
+                    path, threads, group
+                )
     print("| forecaster (K=20, 12 steps) | 5 agents | 20 agents | 50 agents |")
     print("|---|---|---|---|")
     for name, f in forecasters.items():

@@ -1,31 +1,47 @@
-# Trajectory forecasting on a replayed scene: player (a bag of agent positions) → trajectories → planner,
-# composed into one process. Make the bag from an ETH/UCY scene first:
+# Trajectory forecasting on a replayed scene: player → tracker → trajectories → planner, composed into
+# one process. Make a bag of what a virtual camera's person detector sees of an ETH/UCY scene first
+# (it writes the camera's camera_info and ground YAML beside the bag, as BAG.camera.yaml, BAG.ground.yaml):
 #
-#   python -m physpose.trajectories.bags ../shared/data/eth_ucy/zara1/test/crowds_zara01.txt /tmp/zara01.mcap
+#   python -m physpose.trajectories.bags ../shared/data/eth_ucy/zara1/test/crowds_zara01.txt /tmp/zara01.mcap --detections
 #   physpose launch trajectories.launch.yaml bag:=/tmp/zara01.mcap fold:=zara1
 #
-# Everything runs on the bag's time (the player publishes /clock). With a live camera, run the tracker
-# instead of the player (exec: tracker, with camera_info_url and ground) feeding `agents`.
+# The tracker projects the detections' feet onto the ground plane (metres, frame `ground`) and the
+# planner's path is in that frame. A bag of positions (the same command without --detections) skips
+# the tracker: tracker:=false, and give a path in the scene's own frame. Everything runs on the
+# bag's time (the player publishes /clock). With a live camera, run the camera and keypoints nodes
+# instead of the player.
 launch:
   - arg:
       name: bag
-      description: MCAP bag of physpose_msgs/AgentTrajectories positions on /agents
+      description: "MCAP bag of physpose_msgs/Keypoints2D on /keypoints (or AgentTrajectories positions on /agents with tracker:=false)"
+  - arg:
+      name: tracker
+      default: "true"
+      description: "track the detections on /keypoints (false: the bag holds positions on /agents)"
+  - arg:
+      name: camera_info
+      default: $(var bag).camera.yaml
+      description: "camera_info YAML of the detections' camera"
+  - arg:
+      name: ground
+      default: $(var bag).ground.yaml
+      description: "ground-plane YAML of the detections' camera (physpose calibrate ground)"
   - arg:
       name: fold
       default: zara1
-      description: which fold's AgentFormer model forecasts (the one that held the scene out)
+      description: "which fold's AgentFormer model forecasts (the one that held the scene out)"
   - arg:
       name: forecaster
       default: agentformer
-      description: agentformer, cv or cv_noise
+      description: "agentformer, cv or cv_noise"
   - arg:
       name: path
-      default: "[0.0, 6.0, 15.0, 6.0]"
-      description: the robot's planned path, x0, y0, x1, y1, ... in the bag's frame (metres)
+      default: "[12.0, -6.0, 12.0, 6.0]"
+      description: "the robot's planned path, x0, y0, x1, y1, ... in metres (the tracker's ground frame)"
   - arg:
       name: rate
       default: "1.0"
-      description: playback speed factor
+      description: "playback speed factor"
 
   - container:
       name: forecasting
@@ -38,6 +54,17 @@ launch:
             - {name: bag, value: ["$(var bag)"]}
             - {name: rate, value: $(var rate)}
             - {name: clock, value: 30.0}
+        - pkg: physpose
+          exec: tracker
+          name: tracker
+          if: $(var tracker)
+          param:
+            - {name: use_sim_time, value: true}
+            - {name: camera_info_url, value: $(var camera_info)}
+            - {name: ground, value: $(var ground)}
+          remap:
+            - {from: keypoints, to: /keypoints}
+            - {from: agents, to: /agents}
         - pkg: physpose
           exec: trajectories
           name: trajectories

@@ -1,8 +1,10 @@
 """An example downstream planner: go / slow / stop for a planned robot path against forecast people.
 
-It reads AgentTrajectories (K weighted joint samples), drives the robot along its planned path from
-the forecast's stamp, and takes each person's collision probability as the summed weight of the
-samples in which they come within the safety radius. A forecast older than `max_age_s` is a stop.
+It reads AgentTrajectories (K weighted joint samples of people on the floor) and, when present,
+PoseForecast (K weighted samples of one person's body), drives the robot along its planned path, and
+takes each person's collision probability as the summed weight of the samples in which they come
+within the safety radius (for a body: any body point, on the floor plane). A people forecast older
+than `max_age_s` is a stop; a stale or foreign-frame body forecast is left out, with a log line.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 from physpose.interfaces import ns_from_time, time_from_ns
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import DEFAULT
-from physpose.trajectories.risk import STOP, collision_probabilities, decide, path_positions
+from physpose.trajectories.risk import STOP, closest_body_points, collision_probabilities, decide, path_positions
 
 
 @dataclass
@@ -30,10 +32,15 @@ class PlannerParams:
     stop_within_s: float = param(2.4, "a likely conflict sooner than this is a stop")
     max_age_s: float = param(1.0, "a forecast older than this (by forecast_stamp) is a stop")
     check_hz: float = param(10.0, "staleness checks per second when no forecast arrives")
+    pose_agent_id: int = param(1_000_000, "id under which the PoseForecast's person is reported")
 
 
 class Planner(Node):
-    """Publishes physpose_msgs/SafetyDecision on `decision` for each AgentTrajectories on `trajectories`."""
+    """Publishes physpose_msgs/SafetyDecision on `decision` for each AgentTrajectories on `trajectories`.
+
+    A PoseForecast on `pose_forecast` joins the next decision as one more person; with no people
+    forecast at all, each PoseForecast gets a decision of its own.
+    """
 
     Params = PlannerParams
     params: PlannerParams
@@ -45,34 +52,88 @@ class Planner(Node):
             raise ValueError(f"path must be x, y pairs, got {len(p.path)} numbers")
         self._pub = self.create_publisher("physpose_msgs/msg/SafetyDecision", "decision", DEFAULT)
         self.create_subscription("physpose_msgs/msg/AgentTrajectories", "trajectories", self._on_forecast, DEFAULT)
+        self.create_subscription("physpose_msgs/msg/PoseForecast", "pose_forecast", self._on_pose, DEFAULT)
         self.create_timer(1.0 / p.check_hz, self._check_stale)
         self._last_forecast_ns: int | None = None
+        self._pose: Any = None
+        self._warned: set[str] = set()
         self.decisions: list[tuple[int, str]] = []
+
+    def _robot(self, ref_ns: int, stamp_ns: int, times: np.ndarray) -> np.ndarray:
+        """Robot positions at `times` s after `stamp_ns`; at the path's start at path_start_s, else at ref_ns."""
+        p = self.params
+        origin = p.path_start_s if p.path_start_s > 0 else ref_ns * 1e-9
+        return path_positions(p.path, p.speed, stamp_ns * 1e-9 - origin + times)
+
+    def _agent_risk(self, msg: Any) -> tuple[list[int], np.ndarray, np.ndarray]:
+        """Ids, collision probabilities and seconds to the first conflict (-1: none) of the people forecast."""
+        n, k, t = int(msg.num_agents), int(msg.num_samples), int(msg.num_steps)
+        ids = np.asarray(msg.agent_ids).tolist()
+        if n == 0 or k == 0:
+            return [], np.zeros(0), np.zeros(0)
+        fstamp = ns_from_time(msg.forecast_stamp)
+        samples = np.asarray(msg.samples, dtype=np.float64).reshape(k, n, t, 2)
+        times = np.arange(1, t + 1) * msg.dt  # after forecast_stamp
+        robot = self._robot(fstamp, fstamp, times)
+        steps = int(np.floor(self.params.horizon_s / msg.dt + 1e-9))
+        prob, first = collision_probabilities(samples, np.asarray(msg.weights), robot, self.params.safety_radius, steps)
+        return ids, prob, np.where(first >= 0, (first + 1) * msg.dt, -1.0)
+
+    def _pose_risk(self, now: int, ref_ns: int, frame_id: str) -> tuple[list[int], np.ndarray, np.ndarray]:
+        """The latest PoseForecast's person as (ids, probabilities, seconds), or nothing when stale or elsewhere."""
+        msg, p = self._pose, self.params
+        if msg is None:
+            return [], np.zeros(0), np.zeros(0)
+        stamp = ns_from_time(msg.header.stamp)
+        k, t, b = int(msg.num_samples), int(msg.num_steps), len(msg.body_names)
+        if (now - stamp) * 1e-9 > p.max_age_s or k == 0 or t == 0 or b == 0:
+            self._warn_once("stale", f"ignoring a PoseForecast {(now - stamp) * 1e-9:.2f} s old or empty")
+            return [], np.zeros(0), np.zeros(0)
+        if frame_id and msg.header.frame_id and msg.header.frame_id != frame_id:
+            self._warn_once(
+                "frame", f"ignoring PoseForecast in frame {msg.header.frame_id!r}: people are in {frame_id!r}"
+            )
+            return [], np.zeros(0), np.zeros(0)
+        times = np.arange(1, t + 1) * msg.dt
+        robot = self._robot(ref_ns, stamp, times)
+        bodies = closest_body_points(np.asarray(msg.positions, dtype=np.float64).reshape(k, t, b, 3), robot)
+        steps = int(np.floor(p.horizon_s / msg.dt + 1e-9))
+        prob, first = collision_probabilities(bodies, np.asarray(msg.weights), robot, p.safety_radius, steps)
+        return [p.pose_agent_id], prob, np.where(first >= 0, (first + 1) * msg.dt, -1.0)
 
     def _on_forecast(self, msg: Any) -> None:
         p = self.params
         now = self.now_ns()
         fstamp = ns_from_time(msg.forecast_stamp)
         self._last_forecast_ns = fstamp
-        n, k, t = int(msg.num_agents), int(msg.num_samples), int(msg.num_steps)
-        ids = np.asarray(msg.agent_ids).tolist()
         age = (now - fstamp) * 1e-9
         if age > p.max_age_s:
+            n = int(msg.num_agents)
+            ids = np.asarray(msg.agent_ids).tolist()
             self._publish(
                 now, fstamp, STOP, f"forecast is {age:.2f} s old (max {p.max_age_s} s)", ids, np.ones(n), -np.ones(n)
             )  # unknown risk: every person counts as a conflict
             return
-        if n == 0 or k == 0:
-            self._publish(now, fstamp, 0, "no people forecast", [], np.zeros(0), np.zeros(0))
-            return
-        samples = np.asarray(msg.samples, dtype=np.float64).reshape(k, n, t, 2)
-        times = np.arange(1, t + 1) * msg.dt  # after forecast_stamp
-        start = fstamp * 1e-9 - p.path_start_s if p.path_start_s > 0 else 0.0
-        robot = path_positions(p.path, p.speed, start + times)
-        steps = int(np.floor(p.horizon_s / msg.dt + 1e-9))
-        prob, first = collision_probabilities(samples, np.asarray(msg.weights), robot, p.safety_radius, steps)
-        d = decide(ids, prob, first, float(msg.dt), p.p_stop, p.p_slow, p.stop_within_s)
-        self._publish(now, fstamp, d.level, d.reason, ids, prob, np.where(first >= 0, (first + 1) * msg.dt, -1.0))
+        self._decide(now, fstamp, [self._agent_risk(msg), self._pose_risk(now, fstamp, msg.header.frame_id)])
+
+    def _on_pose(self, msg: Any) -> None:
+        self._pose = msg
+        if self._last_forecast_ns is None:  # no people forecast: the body forecast decides alone
+            now, stamp = self.now_ns(), ns_from_time(msg.header.stamp)
+            self._decide(now, stamp, [self._pose_risk(now, stamp, "")])
+
+    def _decide(self, now: int, fstamp: int, risks: list[tuple[list[int], np.ndarray, np.ndarray]]) -> None:
+        p = self.params
+        ids = [i for r in risks for i in r[0]]
+        prob = np.concatenate([r[1] for r in risks])
+        first_s = np.concatenate([r[2] for r in risks])
+        d = decide(ids, prob, first_s, p.p_stop, p.p_slow, p.stop_within_s)
+        self._publish(now, fstamp, d.level, d.reason, ids, prob, first_s)
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.get_logger().warning("%s", text)
 
     def _check_stale(self) -> None:
         now = self.now_ns()

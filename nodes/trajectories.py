@@ -36,6 +36,7 @@ class TrajectoriesParams:
     stale_s: float = param(0.5, "agents not seen for this long are not forecast")
     reset_gap_s: float = param(1.0, "an agent unseen for longer starts a new history")
     threads: int = param(1, "onnxruntime intra-op threads")
+    max_group: int = param(16, "more agents than this are forecast as groups of nearby agents (0: one group)")
     frame_id: str = param("", "frame of the output (empty: the input's)")
     background: bool = param(
         True, "forecast on a worker thread so the output keeps its rate (false: inside the tick, deterministic)"
@@ -53,7 +54,7 @@ class TrajectoriesNode(Node):
         p = self.params
         if p.rate_hz <= 0 or p.recompute_hz <= 0:
             raise ValueError(f"rate_hz and recompute_hz must be positive (got {p.rate_hz}, {p.recompute_hz})")
-        self.forecaster: Forecaster = make_forecaster(p.forecaster, p.fold, p.models or None, p.threads)
+        self.forecaster: Forecaster = make_forecaster(p.forecaster, p.fold, p.models or None, p.threads, p.max_group)
         self.history = AgentHistory(p.reset_gap_s, p.min_history_steps)
         self._pub = self.create_publisher("physpose_msgs/msg/AgentTrajectories", "trajectories", DEFAULT)
         self.create_subscription("physpose_msgs/msg/AgentTrajectories", "agents", self._on_agents, DEFAULT)

@@ -18,8 +18,8 @@ as one sequence whose agents are unconnected across scenes (the thesis' agent co
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
-import itertools
 import json
 import math
 import sys
@@ -119,11 +119,13 @@ class DecoderLayer(nn.Module):
         self.n1, self.n2, self.n3 = nn.LayerNorm(d), nn.LayerNorm(d), nn.LayerNorm(d)
         self.drop = nn.Dropout(dropout)
 
-    def forward(self, x: Tensor, mem: Tensor, masks: tuple[Tensor, Tensor, Tensor, Tensor], rows: int = 0) -> Tensor:
-        """rows > 0: only the last `rows` queries (all keys); exact for the last layer, and cheaper."""
+    def forward(
+        self, x: Tensor, mem: Tensor, masks: tuple[Tensor, Tensor, Tensor, Tensor], rows: int | None = None
+    ) -> Tensor:
+        """rows: only the last `rows` queries (all keys); exact for the last layer, and cheaper."""
         s_same, s_allowed, c_same, c_allowed = masks
         kv = x
-        if rows:
+        if rows is not None:
             x = x[:, -rows:]
             s_same, s_allowed, c_same, c_allowed = (m[-rows:] for m in masks)
         x = self.n1(x + self.drop(self.self_attn(x, kv, s_same, s_allowed)))
@@ -172,6 +174,10 @@ class AgentFormer(nn.Module):
         self.dec_in = TimeEncoder(4 + a.dz, d)
         self.dec = nn.ModuleList([DecoderLayer(d, a.heads, a.ff, a.dropout) for _ in range(a.dec_layers)])
         self.out = mlp(d, a.mlp, 2)
+        head = self.out[-1]
+        assert isinstance(head, nn.Linear)
+        nn.init.zeros_(head.weight)  # start as constant velocity (see decode)
+        nn.init.zeros_(head.bias)
         self.sampler = mlp(d, a.mlp, 2 * a.k * a.dz)
 
     @staticmethod
@@ -218,11 +224,11 @@ class AgentFormer(nn.Module):
         mu, logvar = self.post(self.pool(y, n)[0]).chunk(2, dim=-1)
         return mu, logvar
 
-    def _decode_seq(self, ctx: Tensor, inputs: Tensor, z: Tensor, scene: Tensor, last: bool = False) -> Tensor:
-        """Offsets (B, T'·N, 2) predicted from decoder inputs (B, N, T', 4) and codes z (B, N, dz).
+    def _decode_seq(self, ctx: Tensor, inputs: Tensor, z: Tensor, scene: Tensor) -> Tensor:
+        """The newest step's offsets (B, N, 2) from decoder inputs (B, N, T', 4) and codes z (B, N, dz).
 
-        last: only the newest step's N outputs (B, N, 2), computed without the earlier steps' queries
-        in the last layer (the autoregressive loop needs no more; its cost drops from O((N·T')²) to O(N²·T')).
+        The last layer computes only the newest step's N queries (over all keys): the autoregressive
+        loop needs no more, and its cost drops from O((N·T')²) to O(N²·T').
         """
         steps = inputs.shape[2]
         _, t, _ = seq_index(scene, steps)
@@ -231,30 +237,25 @@ class AgentFormer(nn.Module):
         masks = self._dec_masks(scene, steps)
         mem = ctx.expand(z.shape[0], -1, -1)
         for i, layer in enumerate(self.dec):
-            x = layer(x, mem, masks, rows=z.shape[1] if last and i == len(self.dec) - 1 else 0)
+            x = layer(x, mem, masks, rows=z.shape[1] if i == len(self.dec) - 1 else None)
         result: Tensor = self.out(x)
         return result
 
-    def decode_teacher(self, ctx: Tensor, past: Tensor, future: Tensor, z: Tensor, scene: Tensor) -> Tensor:
-        """(B, N, 12, 2) in one causal pass with ground-truth inputs (training only)."""
-        n = past.shape[0]
-        seq = torch.cat([past[:, -1:], future[:, :-1]], dim=1)
-        inp = features(seq, past[:, -1] - past[:, -2])[None].expand(z.shape[0], -1, -1, -1)
-        off = self._decode_seq(ctx, inp, z, scene).reshape(z.shape[0], FUTURE_STEPS, n, 2).transpose(1, 2)
-        return seq[None] + off
-
     def decode(self, ctx: Tensor, past: Tensor, z: Tensor, scene: Tensor) -> Tensor:
-        """(B, N, 12, 2), autoregressively: each step's output is fed back as the next input."""
+        """(B, N, 12, 2), autoregressively: each step's output is fed back as the next input.
+
+        Each step is the constant-velocity step (the last observed displacement) plus the decoder's
+        offset, so a decoder that outputs zero is the constant-velocity model; it starts there.
+        """
         b = z.shape[0]
-        x0 = past[None, :, -1, :].expand(b, -1, -1)
-        ys = [x0]
+        v_obs = (past[:, -1] - past[:, -2])[None].expand(b, -1, -1)
+        pos, vel = [past[None, :, -1].expand(b, -1, -1)], [v_obs]
         for _ in range(FUTURE_STEPS):
-            seq = torch.stack(ys, dim=2)  # (B, N, t'+1, 2)
-            prev = torch.cat([(past[:, -2])[None].expand(b, -1, -1)[:, :, None], seq[:, :, :-1]], dim=2)
-            inp = torch.cat([seq, seq - prev], dim=-1)
-            off = self._decode_seq(ctx, inp, z, scene, last=True)
-            ys.append(ys[-1] + off)
-        return torch.stack(ys[1:], dim=2)
+            inp = torch.cat([torch.stack(pos, dim=2), torch.stack(vel, dim=2)], dim=-1)  # (B, N, t'+1, 4)
+            step = v_obs + self._decode_seq(ctx, inp, z, scene)
+            pos.append(pos[-1] + step)
+            vel.append(step)
+        return torch.stack(pos[1:], dim=2)
 
     def sample_codes(
         self, ctx: Tensor, eps: Tensor, n: int, mu_p: Tensor, logvar_p: Tensor
@@ -326,6 +327,22 @@ def scene_sum(x: Tensor, scene: Tensor, groups: int) -> Tensor:
     return out.index_add(-1, scene, x)
 
 
+class Budget:
+    """A stage's wall-clock budget: whether it is spent, and a cosine learning-rate factor over it."""
+
+    def __init__(self, seconds: float) -> None:
+        self.start, self.seconds = time.monotonic(), seconds
+
+    def fraction(self) -> float:
+        return min((time.monotonic() - self.start) / self.seconds, 1.0)
+
+    def over(self) -> bool:
+        return self.fraction() >= 1.0
+
+    def cosine(self, floor: float = 0.02) -> float:
+        return floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * self.fraction()))
+
+
 class Progress:
     """A one-line progress bar on stderr (no dependency)."""
 
@@ -343,36 +360,60 @@ class Progress:
         sys.stderr.flush()
 
 
-def loss_curve_png(path: Path, curves: dict[str, list[float]]) -> None:
-    """Loss per epoch as a PNG, drawn with OpenCV (already a dependency)."""
-    import cv2
+class Curves:
+    """Loss terms averaged over every `every` steps, per stage, and val ADE per sampler epoch (for the card and PNG)."""
 
-    w, h, m = 640, 360, 40
-    img = np.full((h, w, 3), 255, np.uint8)
-    colours = [(200, 60, 20), (20, 140, 20), (20, 20, 200), (120, 0, 120)]
-    for i, (name, ys) in enumerate(curves.items()):
-        if len(ys) < 1:
-            continue
-        y = np.asarray(ys, float)
-        lo, hi = float(y.min()), float(y.max())
-        span = hi - lo if hi > lo else 1.0
-        pts = [
-            (int(m + (w - 2 * m) * j / max(len(y) - 1, 1)), int(h - m - (h - 2 * m) * (v - lo) / span))
-            for j, v in enumerate(y)
-        ]
-        for p, q in itertools.pairwise(pts):
-            cv2.line(img, p, q, colours[i % 4], 2)
-        cv2.putText(
-            img,
-            f"{name}: {lo:.3f}..{hi:.3f} ({len(y)} epochs)",
-            (m, 20 + 16 * i),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.45,
-            colours[i % 4],
-            1,
-        )
-    cv2.rectangle(img, (m, m), (w - m, h - m), (0, 0, 0), 1)
-    cv2.imwrite(str(path), img)
+    def __init__(self, every: int = 25) -> None:
+        self.every = every
+        self.series: dict[str, dict[str, list[float]]] = {}
+        self._acc: dict[str, dict[str, list[float]]] = {}
+
+    def add(self, stage: str, **terms: float) -> None:
+        acc = self._acc.setdefault(stage, {})
+        for k, v in terms.items():
+            acc.setdefault(k, []).append(v)
+        if len(next(iter(acc.values()))) == self.every:
+            self.flush(stage)
+
+    def flush(self, stage: str) -> None:
+        acc = self._acc.pop(stage, {})
+        out = self.series.setdefault(stage, {})
+        for k, v in acc.items():
+            out.setdefault(k, []).append(round(float(np.mean(v)), 5))
+
+    def point(self, stage: str, name: str, value: float) -> None:
+        self.series.setdefault(stage, {}).setdefault(name, []).append(round(value, 5))
+
+
+def loss_curve_png(path: Path, curves: dict[str, dict[str, list[float]]], every: int, title: str) -> None:
+    """One panel per stage: each loss term against the training step (log scale), val ADE on a twin axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stages = [s for s in ("cvae", "sampler") if s in curves]
+    fig, axes = plt.subplots(1, len(stages), figsize=(6 * len(stages), 4), squeeze=False)
+    for ax, stage in zip(axes[0], stages, strict=True):
+        val = curves[stage].get("val_ade", [])
+        for name, ys in curves[stage].items():
+            if name != "val_ade":
+                ax.plot(np.arange(1, len(ys) + 1) * every, ys, label=name)
+        ax.set_yscale("log")
+        ax.set_xlabel("training step (batch)")
+        ax.set_ylabel("loss (m², per agent)")
+        ax.set_title(f"{stage} ({title})")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper left", fontsize=8)
+        if val:
+            twin = ax.twinx()
+            steps = len(next(ys for n, ys in curves[stage].items() if n != "val_ade")) * every
+            twin.plot(np.linspace(steps / len(val), steps, len(val)), val, "ko--", label="val ADE best-of-20")
+            twin.set_ylabel("val ADE (m)")
+            twin.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -475,65 +516,70 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     model = AgentFormer(a)
     params = sum(p.numel() for p in model.parameters())
     print(f"model: {params} parameters", flush=True)
-    curves: dict[str, list[float]] = {"cvae": [], "sampler": [], "val_ade": []}
+    curves = Curves()
     started = time.monotonic()
 
-    # 5a. CVAE: ELBO (MSE + KL clipped from below at kl_min) and the variety loss, teacher-forced.
+    # 5a. CVAE: ELBO (MSE + KL clipped from below at kl_min) and the variety loss, on autoregressive
+    # rollouts (the posterior's code and `variety_samples` prior codes decoded together). The learning
+    # rate follows a cosine over the wall-clock budget, so a loaded machine still ends at a low rate.
     cvae = [p for n_, p in model.named_parameters() if not n_.startswith("sampler")]
     opt = torch.optim.Adam(cvae, lr=a.lr)
-    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(a.cvae_epochs // 3, 1), gamma=0.5)
-    deadline = time.monotonic() + 60 * a.cvae_minutes
+    stage = Budget(60 * a.cvae_minutes)
     for epoch in range(a.cvae_epochs):
         model.train()
         bs = batches(train, a.batch_scenes, rng, augment=True, max_agents=a.max_agents)
         bar, total = Progress(f"cvae {epoch + 1:3d}", len(bs)), 0.0
         for i, (past, fut, scene) in enumerate(bs):
             n = past.shape[0]
+            for group in opt.param_groups:
+                group["lr"] = a.lr * stage.cosine()
             ctx, mu_p, lv_p = model.encode(past, scene)
             mu_q, lv_q = model.posterior(ctx, past, fut, scene)
             z = mu_q + torch.randn_like(mu_q) * torch.exp(0.5 * lv_q)
-            pred = model.decode_teacher(ctx, past, fut, z[None], scene)[0]
-            mse = ((pred - fut) ** 2).sum() / n
-            kl = gauss_kl(mu_q, lv_q, mu_p, lv_p).sum() / n
             zp = mu_p[None] + torch.randn(a.variety_samples, n, a.dz) * torch.exp(0.5 * lv_p)[None]
-            var_pred = model.decode_teacher(ctx, past, fut, zp, scene)
-            per = ((var_pred - fut[None]) ** 2).sum(dim=(2, 3))  # (S, N)
-            variety = per.min(dim=0).values.sum() / n
+            pred = model.decode(ctx, past, torch.cat([z[None], zp]), scene)  # (1 + S, N, 12, 2)
+            per = ((pred - fut[None]) ** 2).sum(dim=(2, 3))  # (1 + S, N)
+            mse = per[0].sum() / n
+            kl = gauss_kl(mu_q, lv_q, mu_p, lv_p).sum() / n
+            variety = per[1:].min(dim=0).values.sum() / n
             loss = mse + kl.clamp_min(a.kl_min) + variety
             opt.zero_grad()
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
             total += float(loss.detach())
+            curves.add("cvae", total=loss.item(), mse=mse.item(), kl=kl.item(), variety=variety.item())
             bar.update(i, total / (i + 1))
-            if time.monotonic() > deadline:
+            if stage.over():
                 break
-        sched.step()
-        curves["cvae"].append(total / (i + 1))
-        if time.monotonic() > deadline:
+        if stage.over():
             print(f"cvae: time budget reached after {epoch + 1} epochs", flush=True)
             break
 
+    curves.flush("cvae")
     ade, fde = evaluate(model, val, prior=True)
-    curves["cvae_val_ade_prior"] = [ade]
+    curves.point("cvae", "val_ade", ade)
     print(f"cvae: val ADE/FDE with {a.k} prior samples {ade:.3f}/{fde:.3f}", flush=True)
 
-    # 5b. Trajectory sampler (Eq. 10.9) with the CVAE frozen, on autoregressive rollouts.
+    # 5b. Trajectory sampler (Eq. 10.9) with the CVAE frozen, on autoregressive rollouts. The coverage
+    # term takes the best sample per agent, as the metric does; the sampler of the best val epoch is kept.
     for p in cvae:
         p.requires_grad_(False)
     opt = torch.optim.Adam(model.sampler.parameters(), lr=a.lr)
-    deadline = time.monotonic() + 60 * a.sampler_minutes
+    stage = Budget(60 * a.sampler_minutes)
+    best = (math.inf, copy.deepcopy(model.sampler.state_dict()))
     for epoch in range(a.sampler_epochs):
         model.eval()  # dropout off in the frozen CVAE
         bs = batches(train, a.sampler_batch_scenes, rng, augment=True, max_agents=a.sampler_max_agents)
         bar, total = Progress(f"samp {epoch + 1:3d}", len(bs)), 0.0
         for i, (past, fut, scene) in enumerate(bs):
             n, groups = past.shape[0], int(scene.max()) + 1
+            for group in opt.param_groups:
+                group["lr"] = a.lr * stage.cosine()
             with torch.no_grad():
                 ctx, mu_p, lv_p = model.encode(past, scene)
             z, log_a, b = model.sample_codes(ctx, torch.randn(n, a.dz), n, mu_p, lv_p)
             pred = model.decode(ctx, past, z, scene)  # (K, N, 12, 2)
-            err = scene_sum(((pred - fut[None]) ** 2).sum(dim=(2, 3)), scene, groups)  # (K, G)
-            cover = err.min(dim=0).values.sum() / n
+            cover = ((pred - fut[None]) ** 2).sum(dim=(2, 3)).min(dim=0).values.sum() / n
             kl = gauss_kl(b, 2 * log_a, mu_p[None], lv_p[None]).sum() / (n * a.k)
             flatp = pred.reshape(a.k, n, -1)
             d2 = scene_sum(((flatp[:, None] - flatp[None]) ** 2).sum(-1), scene, groups)  # (K, K, G)
@@ -544,16 +590,20 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
             total += float(loss.detach())
+            curves.add("sampler", total=loss.item(), cover=cover.item(), kl=kl.item(), diversity=div.item())
             bar.update(i, total / (i + 1))
-            if time.monotonic() > deadline:
+            if stage.over():
                 break
-        curves["sampler"].append(total / (i + 1))
+        curves.flush("sampler")
         ade, fde = evaluate(model, val, prior=False)
-        curves["val_ade"].append(ade)
+        curves.point("sampler", "val_ade", ade)
         print(f"sampler epoch {epoch + 1}: val ADE/FDE {ade:.3f}/{fde:.3f}", flush=True)
-        if time.monotonic() > deadline:
+        if ade < best[0]:
+            best = (ade, copy.deepcopy(model.sampler.state_dict()))
+        if stage.over():
             print(f"sampler: time budget reached after {epoch + 1} epochs", flush=True)
             break
+    model.sampler.load_state_dict(best[1])
     train_s = time.monotonic() - started
 
     # 6. Export, check, card.
@@ -562,7 +612,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     torch.save(model.state_dict(), out / f"{a.fold}.pt")  # not committed (models/agentformer/.gitignore)
     export_onnx(model, onnx_path)
     ade, fde = evaluate(model, val_final)
-    loss_curve_png(out / f"{a.fold}_loss.png", curves)
+    loss_curve_png(out / f"{a.fold}_loss.png", curves.series, curves.every, a.fold)
     from physpose.trajectories.card import write_card
 
     card = write_card(
@@ -577,7 +627,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             "val_fde": round(fde, 4),
             **choice,
             "arguments": dataclasses.asdict(a),
-            "curves": curves,
+            "curves": {"every_steps": curves.every, **curves.series},
         },
     )
     print(f"val ADE/FDE {ade:.3f}/{fde:.3f}; wrote {onnx_path} and {card} in {train_s:.0f} s", flush=True)

@@ -24,10 +24,10 @@ class Args:
     k: int = 20
     batch_scenes: int = 4
     lr: float = 1e-3
-    cvae_epochs: int = 12
-    cvae_minutes: float = 4.5
-    sampler_epochs: int = 3
-    sampler_minutes: float = 2.5
+    cvae_epochs: int = 200  # the wall-clock budgets below end training first on two cores
+    cvae_minutes: float = 18.0
+    sampler_epochs: int = 50
+    sampler_minutes: float = 7.0
     sampler_batch_scenes: int = 2  # the sampler decodes K rollouts autoregressively: smaller batches
     sampler_max_agents: int = 8
     variety_samples: int = 2

@@ -1,19 +1,22 @@
 """ETH/UCY scenes as bags of agent positions (what a tracker would publish), for replay and tests.
 
 Each annotation frame becomes one AgentTrajectories message on `/agents` with one history step per
-agent and no samples, stamped at the frame's time (0.4 s per 10 annotation frames).
+agent and no samples, stamped at the frame's time (0.4 s per 10 annotation frames). With
+`--detections`, the scene is instead seen by a virtual camera (physpose.trajectories.virtual_camera):
+Keypoints2D detections on `/keypoints` for the tracker, with the camera_info and ground YAML beside.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from physpose.bag import BagWriter
+from physpose.bag import BagError, BagWriter
 from physpose.interfaces import msg_class, serialize, time_from_ns
 from physpose.trajectories.data import DT, FRAME_STEP, PAST_STEPS, Sample, read_table
 
@@ -78,9 +81,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="Convert an ETH/UCY scene file into an MCAP bag of agent positions")
     p.add_argument("scene", help="tab-separated frame, id, x, y file")
     p.add_argument("output", help="MCAP file to write")
-    p.add_argument("--topic", default="/agents")
+    p.add_argument("--topic", default=None, help="(default /agents, or /keypoints with --detections)")
+    p.add_argument(
+        "--detections",
+        action="store_true",
+        help="write what a virtual camera's person detector sees (Keypoints2D at 10 Hz) for the tracker, "
+        "and OUTPUT.camera.yaml, OUTPUT.ground.yaml beside it",
+    )
+    p.add_argument("--seconds", type=float, default=60.0, help="with --detections: the scene's first seconds")
     a = p.parse_args(argv)
-    frames_to_bag(scene_frames(read_table(a.scene)), a.output, a.topic)
+    try:
+        return _convert(a)
+    except (BagError, OSError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+def _convert(a: argparse.Namespace) -> int:
+    if a.detections:
+        from physpose.trajectories.virtual_camera import write_scene
+
+        _, info, ground = write_scene(a.scene, a.output, a.seconds, topic=a.topic or "/keypoints")
+        print(f"wrote {a.output}, {info} and {ground}")
+        return 0
+    frames_to_bag(scene_frames(read_table(a.scene)), a.output, a.topic or "/agents")
     print(f"wrote {a.output}")
     return 0
 

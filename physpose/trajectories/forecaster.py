@@ -18,7 +18,7 @@ from physpose.trajectories.baselines import constant_velocity, constant_velocity
 from physpose.trajectories.card import read_card
 from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS
 
-__all__ = ["AgentFormerForecaster", "ConstantVelocity", "Forecaster", "make_forecaster", "model_path"]
+__all__ = ["AgentFormerForecaster", "ConstantVelocity", "Forecaster", "make_forecaster", "model_path", "spatial_groups"]
 
 Array = npt.NDArray[np.float64]
 
@@ -59,10 +59,34 @@ def model_path(fold: str, models: str | Path | None = None) -> Path:
     return root / f"{fold}.onnx"
 
 
-class AgentFormerForecaster:
-    """The exported AgentFormer: encoder, DLow sampler and unrolled autoregressive decoder in one graph."""
+def spatial_groups(last: Array, max_group: int) -> list[npt.NDArray[np.intp]]:
+    """Agent indices split into groups of at most `max_group` nearby agents (by their last positions).
 
-    def __init__(self, path: str | Path, threads: int = 1) -> None:
+    Recursive median cuts across the wider axis: attention costs O(N²), so 50 agents as four groups of
+    13 cost about a quarter of one group of 50, and the model was trained on at most 16 agents a scene.
+    """
+    out: list[npt.NDArray[np.intp]] = []
+    todo = [np.arange(last.shape[0])]
+    while todo:
+        idx = todo.pop()
+        if len(idx) <= max_group:
+            out.append(idx)
+            continue
+        pts = last[idx]
+        axis = int(np.argmax(pts.max(axis=0) - pts.min(axis=0)))
+        order = idx[np.argsort(pts[:, axis], kind="stable")]
+        half = len(order) // 2
+        todo += [order[half:], order[:half]]
+    return sorted(out, key=lambda g: int(g.min()))
+
+
+class AgentFormerForecaster:
+    """The exported AgentFormer: encoder, DLow sampler and unrolled autoregressive decoder in one graph.
+
+    Scenes with more than `max_group` agents are forecast as groups of nearby agents (0: never split).
+    """
+
+    def __init__(self, path: str | Path, threads: int = 1, max_group: int = 16) -> None:
         import onnxruntime as ort
 
         self.path = Path(path)
@@ -74,21 +98,28 @@ class AgentFormerForecaster:
         self.num_samples = int(self.card["samples"])
         self.dz = int(self.card["dz"])
         self.name = f"AgentFormer ({self.card['fold']})"
+        self.max_group = max_group
 
     def forecast(self, past: npt.ArrayLike, seed: int = 0) -> tuple[Array, Array]:
         p = _check(past)
         if p.shape[0] == 0:
             return np.zeros((self.num_samples, 0, FUTURE_STEPS, 2)), np.full(self.num_samples, 1 / self.num_samples)
-        centre = p.reshape(-1, 2).mean(axis=0)
         eps = np.random.default_rng(seed).standard_normal((self.num_samples, p.shape[0], self.dz)).astype(np.float32)
-        out = self.session.run(["samples"], {"past": (p - centre).astype(np.float32), "eps": eps})[0]
-        return np.asarray(out, dtype=np.float64) + centre, np.full(self.num_samples, 1.0 / self.num_samples)
+        groups = spatial_groups(p[:, -1], self.max_group) if self.max_group > 0 else [np.arange(p.shape[0])]
+        out = np.empty((self.num_samples, p.shape[0], FUTURE_STEPS, 2))
+        for g in groups:
+            centre = p[g].reshape(-1, 2).mean(axis=0)
+            feed = {"past": (p[g] - centre).astype(np.float32), "eps": eps[:, g]}
+            out[:, g] = np.asarray(self.session.run(["samples"], feed)[0], dtype=np.float64) + centre
+        return out, np.full(self.num_samples, 1.0 / self.num_samples)
 
 
-def make_forecaster(kind: str, fold: str = "eth", models: str | Path | None = None, threads: int = 1) -> Forecaster:
+def make_forecaster(
+    kind: str, fold: str = "eth", models: str | Path | None = None, threads: int = 1, max_group: int = 16
+) -> Forecaster:
     """`agentformer` (the fold's ONNX model), `cv` (K = 1) or `cv_noise` (K = 20)."""
     if kind == "agentformer":
-        return AgentFormerForecaster(model_path(fold, models), threads)
+        return AgentFormerForecaster(model_path(fold, models), threads, max_group)
     if kind == "cv":
         return ConstantVelocity(1)
     if kind == "cv_noise":

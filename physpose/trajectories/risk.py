@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Decision", "collision_probabilities", "decide", "path_positions"]
+__all__ = ["Decision", "closest_body_points", "collision_probabilities", "decide", "path_positions"]
 
 Array = npt.NDArray[np.float64]
 GO, SLOW, STOP = 0, 1, 2
@@ -45,6 +45,19 @@ def collision_probabilities(
     return prob, np.where(earliest < steps, earliest, -1).astype(np.float64)
 
 
+def closest_body_points(positions: npt.ArrayLike, robot: npt.ArrayLike) -> Array:
+    """A body forecast (K, T, B, 3) as one agent's samples (K, 1, T, 2): per step, the body point nearest the robot.
+
+    The person is within the radius when any body point is (a reaching arm counts), so the nearest
+    point on the floor plane stands for the body in `collision_probabilities`.
+    """
+    pos = np.asarray(positions, dtype=np.float64)[..., :2]  # (K, T, B, 2): the floor plane
+    r = np.asarray(robot, dtype=np.float64)  # (T, 2)
+    d = np.linalg.norm(pos - r[None, :, None], axis=-1)  # (K, T, B)
+    nearest = np.take_along_axis(pos, d.argmin(axis=2)[..., None, None], axis=2)[:, :, 0]  # (K, T, 2)
+    return nearest[:, None]
+
+
 @dataclass(frozen=True)
 class Decision:
     level: int
@@ -55,14 +68,15 @@ class Decision:
         return NAMES[self.level]
 
 
-def decide(
-    ids: list[int], prob: Array, first_step: Array, dt: float, p_stop: float, p_slow: float, stop_within_s: float
-) -> Decision:
-    """Stop if someone is likely close soon, slow if someone may be close within the horizon, else go."""
+def decide(ids: list[int], prob: Array, first_s: Array, p_stop: float, p_slow: float, stop_within_s: float) -> Decision:
+    """Stop if someone is likely close soon, slow if someone may be close within the horizon, else go.
+
+    first_s: per person, seconds until the first conflict in any sample (-1: none within the horizon).
+    """
     if len(ids) == 0:
         return Decision(GO, "no people forecast")
     i = int(np.argmax(prob))
-    when = (first_step[i] + 1) * dt if first_step[i] >= 0 else float("inf")
+    when = float(first_s[i]) if first_s[i] >= 0 else float("inf")
     who = f"person {ids[i]}: p={prob[i]:.2f} within the safety radius"
     if prob[i] >= p_stop and when <= stop_within_s:
         return Decision(STOP, f"{who} in {when:.1f} s")

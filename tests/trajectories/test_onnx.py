@@ -48,11 +48,12 @@ def check_export(torch: Any, model: Any, args: Any, path: Path) -> None:
         assert np.abs(ours - ref).max() < 1e-4
 
 
-def test_teacher_forced_training_pass_equals_the_autoregressive_loop() -> None:
-    """Training runs the decoder in one causal pass; fed its own outputs it must equal the rollout."""
+def test_untrained_decoder_is_constant_velocity_and_batched_scenes_are_apart() -> None:
+    """Each decoded step is the last observed step plus the decoder's offset, zero before training."""
     torch = pytest.importorskip("torch", reason="torch is only in the [train] extra")
     from physpose.training.agentformer import AgentFormer
     from physpose.training.config import Args
+    from physpose.trajectories.baselines import constant_velocity
 
     torch.manual_seed(2)
     model = AgentFormer(Args(d_model=16, heads=2, ff=32, dz=4, mlp=16, k=3)).eval()
@@ -62,9 +63,12 @@ def test_teacher_forced_training_pass_equals_the_autoregressive_loop() -> None:
         ctx, _, _ = model.encode(past, scene)
         z = torch.randn(2, 5, 4)
         rollout = model.decode(ctx, past, z, scene)
-        for b in range(2):
-            forced = model.decode_teacher(ctx, past, rollout[b], z[b : b + 1], scene)
-            assert torch.allclose(forced[0], rollout[b], atol=1e-5)
+        cv = torch.tensor(constant_velocity(past.numpy().astype(np.float64))[0], dtype=torch.float32)
+        assert torch.allclose(rollout[0], cv, atol=1e-5) and torch.allclose(rollout[1], cv, atol=1e-5)
+        for p in model.out.parameters():  # a trained decoder's offsets
+            p.normal_(0.0, 0.5)
+        rollout = model.decode(ctx, past, z, scene)
+        assert not torch.allclose(rollout[0], cv, atol=1e-2)
         # scenes batched together do not see each other: scene 0 alone gives the same result
         ctx0, _, _ = model.encode(past[:2], scene[:2])
         alone = model.decode(ctx0, past[:2], z[:, :2], scene[:2])

@@ -10,90 +10,30 @@ from __future__ import annotations
 
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from physpose.nodes.tracker import Tracker
 from physpose.nodes.trajectories import TrajectoriesNode, seed_of
 
-from physpose.bag import BagReader, BagWriter, Lockstep
-from physpose.calibration import CameraCalibration, write_camera_info
-from physpose.calibration.ground import ground_from_height_pitch, ground_to_pixel, write_ground
-from physpose.interfaces import deserialize, msg_class, ns_from_time, serialize, time_from_ns
-from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS, fold_dir, read_table
+from physpose.bag import BagReader, Lockstep
+from physpose.calibration import write_camera_info
+from physpose.calibration.ground import write_ground
+from physpose.interfaces import deserialize, ns_from_time
+from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS, fold_dir
 from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, Forecaster, model_path
+from physpose.trajectories.virtual_camera import VirtualCamera, detections_bag, walkers
 
 FOLD = "zara1"
-OFFSET = np.array([9.0, -7.0])  # scene (world) → ground frame of the camera: a translation only
-RATE_NS = 100_000_000  # detections at 10 Hz
-
-
-def walkers(seconds: float = 40.0) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """Per id: stamps (ns) and ground positions, interpolated to 10 Hz inside each annotated stretch."""
-    table = read_table(fold_dir(FOLD) / "test" / "crowds_zara01.txt")
-    t0 = table[:, 0].min()
-    table = table[table[:, 0] < t0 + seconds * 25]  # 10 frames per 0.4 s
-    out = {}
-    for pid in np.unique(table[:, 1]).astype(int):
-        rows = table[table[:, 1] == pid]
-        if len(rows) < 2 or np.any(np.diff(rows[:, 0]) != 10):
-            continue
-        stamps = 1_000_000_000 + ((rows[:, 0] - t0) / 10 * 400_000_000).astype(np.int64)
-        fine = np.arange(stamps[0], stamps[-1] + 1, RATE_NS)
-        xy = np.column_stack([np.interp(fine, stamps, rows[:, 2]), np.interp(fine, stamps, rows[:, 3])]) + OFFSET
-        out[pid] = (fine, xy)
-    return out
-
-
-def detections_bag(
-    path: Path, truth: dict[int, tuple[np.ndarray, np.ndarray]], calib: CameraCalibration, ground: Any, hidden: int
-) -> None:
-    rng = np.random.default_rng(0)
-    stamps = sorted({int(s) for st, _ in truth.values() for s in st})
-    hide_from = truth[hidden][0][len(truth[hidden][0]) // 2]
-    with BagWriter(path) as writer:
-        writer.add_channel("/keypoints", "physpose_msgs/msg/Keypoints2D")
-        for stamp in stamps:
-            boxes, scores = [], []
-            for pid, (st, xy) in truth.items():
-                i = np.searchsorted(st, stamp)
-                if i >= len(st) or st[i] != stamp:
-                    continue
-                if pid == hidden and hide_from <= stamp < hide_from + 5 * RATE_NS:
-                    continue  # occluded for 0.5 s
-                if rng.random() < 0.05:
-                    continue  # a missed detection
-                u, v = ground_to_pixel(ground, calib, xy[i]) + rng.normal(0, 1.5, 2)
-                if not (0 <= u < calib.width and 0 <= v < calib.height):
-                    continue
-                h = 60.0
-                boxes.append([u - h / 4, v - h, u + h / 4, v])
-                scores.append(0.9 if rng.random() > 0.2 else 0.3)  # some weak detections (second stage)
-            header = msg_class("std_msgs/msg/Header")(stamp=time_from_ns(stamp), frame_id="camera_optical")
-            msg = msg_class("physpose_msgs/msg/Keypoints2D")(
-                header=header,
-                keypoint_names=[],
-                num_people=len(boxes),
-                keypoints=np.zeros(0, np.float32),
-                boxes=np.asarray(boxes, np.float32).reshape(-1),
-                scores=np.asarray(scores, np.float32),
-                track_ids=np.zeros(0, np.int32),
-                image_width=calib.width,
-                image_height=calib.height,
-            )
-            writer.write("/keypoints", stamp, serialize(msg))
 
 
 def test_pixels_to_tracks_to_forecasts(tmp_path: Path) -> None:
-    calib = CameraCalibration(1280, 720, np.array([[900.0, 0, 640], [0, 900.0, 360], [0, 0, 1]]), np.zeros(5))
-    ground = ground_from_height_pitch(6.0, 30.0)
-    info = write_camera_info(calib, tmp_path / "camera.yaml")
-    ground_file = write_ground(ground, tmp_path / "ground.yaml")
-    truth = walkers()
+    camera = VirtualCamera()
+    info = write_camera_info(camera.calibration, tmp_path / "camera.yaml")
+    ground_file = write_ground(camera.ground, tmp_path / "ground.yaml")
+    truth = walkers(fold_dir(FOLD) / "test" / "crowds_zara01.txt", 40.0, camera)
     long_lived = [p for p, (st, _) in truth.items() if len(st) > 60]
     hidden = long_lived[0]
-    bag = tmp_path / "detections.mcap"
-    detections_bag(bag, truth, calib, ground, hidden)
+    bag = detections_bag(tmp_path / "detections.mcap", truth, camera, hidden, hidden_s=0.5)
     model = model_path(FOLD)
     kind = "agentformer" if model.is_file() else "cv"
     with Lockstep(bag, output=tmp_path / "out.mcap", record=["/agents", "/trajectories"]) as replay:

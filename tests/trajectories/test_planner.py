@@ -80,3 +80,59 @@ def test_planner_goes_slows_stops_and_stops_on_a_stale_forecast(tmp_path: Path) 
     assert got[3] == "stop" and "old" in decisions[3].reason
     assert np.isclose(decisions[2].probabilities[0], 0.25) and decisions[0].probabilities[0] == 1.0
     assert "person 1" in decisions[0].reason
+
+
+def pose_forecast(stamp_ns: int, positions: np.ndarray, frame_id: str = "world") -> Any:
+    k, t, b, _ = positions.shape
+    header = msg_class("std_msgs/msg/Header")(stamp=time_from_ns(stamp_ns), frame_id=frame_id)
+    return msg_class("physpose_msgs/msg/PoseForecast")(
+        header=header,
+        body_names=[f"b{i}" for i in range(b)],
+        num_samples=k,
+        num_steps=t,
+        dt=0.4,
+        positions=positions.astype(np.float32).reshape(-1),
+        weights=np.full(k, 1.0 / k, np.float32),
+    )
+
+
+def body(x: float, y: float, reach: float = 0.0, k: int = 4) -> np.ndarray:
+    """(K, 12, 3 bodies, 3): a pelvis and head at (x, y), a hand `reach` metres towards -y."""
+    pts = np.array([[x, y, 1.0], [x, y, 1.7], [x, y - reach, 1.2]])
+    return np.tile(pts, (k, 12, 1, 1))
+
+
+def test_planner_counts_a_body_forecast_as_one_more_person(tmp_path: Path) -> None:
+    t0, step = 10_000_000_000, 1_000_000_000
+    reaching = body(2.0, 0.9, reach=0.6)  # the pelvis 0.9 m off the path, a hand 0.3 m off it
+    bag = tmp_path / "forecasts.mcap"
+    with BagWriter(bag) as writer:
+        writer.add_channel("/trajectories", "physpose_msgs/msg/AgentTrajectories")
+        writer.add_channel("/pose_forecast", "physpose_msgs/msg/PoseForecast")
+        # 1. a body forecast alone decides: its hand reaches into the 0.5 m radius → stop
+        writer.write("/pose_forecast", t0, serialize(pose_forecast(t0, reaching)))
+        # 2. people far away, and the same body forecast (fresh): the body makes it a stop, reported by id
+        s2 = t0 + step // 2
+        writer.write("/pose_forecast", s2, serialize(pose_forecast(s2, reaching)))
+        writer.write("/trajectories", s2, serialize(forecast(s2, s2, standing(3.0, 6.0), np.full(4, 0.25))))
+        # 3. a body forecast in another frame is left out → go
+        s3 = t0 + step
+        writer.write("/pose_forecast", s3, serialize(pose_forecast(s3, reaching, frame_id="camera")))
+        writer.write("/trajectories", s3, serialize(forecast(s3, s3, standing(3.0, 6.0), np.full(4, 0.25))))
+    with Lockstep(bag, output=tmp_path / "out.mcap", record=["/decision"]) as replay:
+        replay.add_node(
+            Planner(
+                replay.options(
+                    name="planner", path=[0.0, 0.0, 10.0, 0.0], speed=1.0, safety_radius=0.5, pose_agent_id=77
+                )
+            )
+        )
+        result = replay.run()
+    assert result.callback_errors == 0
+    with BagReader(tmp_path / "out.mcap") as reader:
+        decisions = [deserialize(m.data, m.type_name) for m in reader.messages(["/decision"])]
+    got = [(["go", "slow", "stop"][d.decision], list(d.agent_ids)) for d in decisions]
+    # the second body forecast still decides alone: no people forecast has come yet
+    assert got == [("stop", [77]), ("stop", [77]), ("stop", [1, 77]), ("go", [1])], [d.reason for d in decisions]
+    assert decisions[2].probabilities[1] == 1.0 and "person 77" in decisions[2].reason
+    assert np.isclose(decisions[2].min_time_s[1], 2.0)  # the robot reaches x ≈ 2 m at 2.0 s
