@@ -5,11 +5,12 @@ export to ONNX, evaluation on val. Reimplemented from the thesis text. Sizes are
 trains in minutes on two cores; training stops on a wall-clock budget per stage.
 
 Choices made for two shared CPU cores (see models/agentformer/README.md): d_model 64, 4 heads, one
-encoder and one decoder layer, d_z 16; the CVAE is trained teacher-forced (one causal pass, the same
-function as the autoregressive loop when fed ground truth; checked in tests), the sampler on
-autoregressive rollouts; the decoder predicts each step as an offset from the previous position
-(the thesis: from the current position x_0), which trains in minutes instead of hours; the sampler's
-A_k, b_k are parametrised relative to the prior so that it starts there.
+encoder and one decoder layer, d_z 16. Both the CVAE and the sampler train on autoregressive
+rollouts: teacher forcing (tried first) reduces training to one-step prediction, which the past
+explains almost alone, so the latent code learned nothing and the samples lacked diversity. Each
+decoded step is the constant-velocity step plus the decoder's offset (the thesis: an offset from the
+current position x_0), starting at zero, so training starts from constant velocity and learns the
+deviations. The sampler's A_k, b_k are parametrised relative to the prior so that it starts there.
 
 Sequences are time-major: element i is agent i mod N at timestep i // N. Several scenes are batched
 as one sequence whose agents are unconnected across scenes (the thesis' agent connectivity mask).

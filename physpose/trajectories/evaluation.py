@@ -43,7 +43,11 @@ def evaluate(forecaster: Forecaster, samples: Sequence[Sample]) -> Errors:
 
 
 def table(
-    folds: Sequence[str], split: str = "test", data: str | Path | None = None, models: str | Path | None = None
+    folds: Sequence[str],
+    split: str = "test",
+    data: str | Path | None = None,
+    models: str | Path | None = None,
+    max_group: int = 16,
 ) -> str:
     """A markdown table: rows are methods, columns the folds and the mean of the fold means."""
     methods: dict[str, dict[str, Errors]] = {
@@ -61,7 +65,9 @@ def table(
         counts[fold] = len(samples)
         path = model_path(fold, models)
         if path.is_file():
-            methods["AgentFormer, this model"][fold] = evaluate(AgentFormerForecaster(path, threads=2), samples)
+            methods["AgentFormer, this model"][fold] = evaluate(
+                AgentFormerForecaster(path, threads=2, max_group=max_group), samples
+            )
         for name, f in base.items():
             methods[name][fold] = evaluate(f, samples)
     cols = [*folds, "mean"]
@@ -89,6 +95,8 @@ def table(
     lines.append(
         "samples (agents) per fold: "
         + ", ".join(f"{f} {counts[f]} ({methods['constant velocity (K=1)'][f].agents})" for f in folds)
+        + "; AgentFormer forecasts scenes "
+        + (f"in groups of at most {max_group} nearby agents" if max_group > 0 else "as one group")
     )
     return "\n".join(lines)
 

@@ -76,7 +76,7 @@ def spatial_groups(last: Array, max_group: int) -> list[npt.NDArray[np.intp]]:
         axis = int(np.argmax(pts.max(axis=0) - pts.min(axis=0)))
         order = idx[np.argsort(pts[:, axis], kind="stable")]
         half = len(order) // 2
-        todo += [order[half:], order[:half]]
+        todo += [np.sort(order[half:]), np.sort(order[:half])]
     return sorted(out, key=lambda g: int(g.min()))
 
 

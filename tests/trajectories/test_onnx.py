@@ -93,3 +93,32 @@ def test_committed_models_match_their_cards(tmp_path: Path) -> None:
     copy.with_suffix(".json").write_text(json.dumps(card))
     with pytest.raises(ValueError, match="sha256 does not match"):
         read_card(copy)
+
+
+def test_large_scenes_are_forecast_in_groups_of_nearby_agents() -> None:
+    from physpose.trajectories.forecaster import spatial_groups
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(0, 1, (12, 2))  # two crowds of 12, 30 m apart
+    b = rng.normal(0, 1, (12, 2)) + np.array([30.0, 0.0])
+    groups = spatial_groups(np.concatenate([a, b]), 16)
+    assert [g.tolist() for g in groups] == [list(range(12)), list(range(12, 24))]
+    many = spatial_groups(rng.uniform(-10, 10, (50, 2)), 16)
+    assert all(len(g) <= 16 for g in many) and sorted(np.concatenate(many).tolist()) == list(range(50))
+    assert [g.tolist() for g in spatial_groups(a, 16)] == [list(range(12))]
+
+    models = sorted(MODELS.glob("*.onnx"))
+    if not models:
+        pytest.skip("no trained model committed yet")
+    walk = np.arange(8)[None, :, None] * np.array([0.4, 0.1])
+    past = np.concatenate([a, b])[:, None] + walk
+    grouped = AgentFormerForecaster(models[0], max_group=16)
+    out, _ = grouped.forecast(past, seed=1)
+    moved = past.copy()
+    moved[12:] += np.array([5.0, 3.0])  # the far crowd elsewhere: the near crowd's forecast does not change
+    out_moved, _ = grouped.forecast(moved, seed=1)
+    assert np.allclose(out[:, :12], out_moved[:, :12], atol=1e-5)
+    assert np.allclose(out[:, 12:] + np.array([5.0, 3.0]), out_moved[:, 12:], atol=1e-4)  # translation invariant
+    small, _ = grouped.forecast(past[:12], seed=1)
+    whole, _ = AgentFormerForecaster(models[0], max_group=0).forecast(past[:12], seed=1)
+    assert np.array_equal(small, whole)  # at most max_group agents: one group, as before
