@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from physpose.nodes.trajectories import TrajectoriesNode
 
+from physpose.interfaces import ns_from_time
 from physpose.node import Context, MultiThreadedExecutor, Node, NodeOptions
 from physpose.qos import DEFAULT
 from physpose.trajectories.bags import agents_msg
@@ -49,6 +50,8 @@ class Feeder(Node):
         rng = np.random.default_rng(0)
         self.pos, self.vel = rng.uniform(-8, 8, (n, 2)), rng.normal(0, 1.0, (n, 2))
         self.arrivals: list[float] = []
+        self.new_forecasts: list[float] = []  # arrival times of messages with a new forecast_stamp
+        self._last_stamp: int | None = None
         self.create_timer(1 / 30, self._tick)
 
     def _tick(self) -> None:
@@ -56,7 +59,12 @@ class Feeder(Node):
         self.pub.publish(agents_msg(self.now_ns(), list(range(len(self.pos))), self.pos))
 
     def _on_out(self, msg: Any) -> None:
-        self.arrivals.append(time.perf_counter())
+        now = time.perf_counter()
+        self.arrivals.append(now)
+        stamp = ns_from_time(msg.forecast_stamp)
+        if stamp != self._last_stamp:
+            self._last_stamp = stamp
+            self.new_forecasts.append(now)
 
 
 def node_rate(kind: str, fold: str, n: int, seconds: float, threads: int) -> str:
@@ -83,9 +91,11 @@ def node_rate(kind: str, fold: str, n: int, seconds: float, threads: int) -> str
     gaps = np.diff(a) * 1e3 if len(a) > 1 else np.array([np.nan])
     rate = (len(a) - 1) / (a[-1] - a[0]) if len(a) > 1 else 0.0
     comp = np.array(node.compute_s) * 1e3
+    f = np.array(feeder.new_forecasts[1:])  # steady state: from the first forecast on
+    recompute = (len(f) - 1) / (f[-1] - f[0]) if len(f) > 1 else 0.0
     return (
         f"{kind}, {n} agents: output {rate:.1f} Hz, gap p50 {np.median(gaps):.1f} ms, max {gaps.max():.1f} ms; "
-        f"{node.forecasts} forecasts ({node.forecasts / seconds:.1f}/s), compute p50 {np.median(comp):.1f} ms"
+        f"{node.forecasts} forecasts, {recompute:.2f}/s after the first, compute p50 {np.median(comp):.1f} ms"
     )
 
 

@@ -31,7 +31,9 @@ class TrajectoriesParams:
     fold: str = param("eth", "which fold's AgentFormer model to load")
     models: str = param("", "folder of <fold>.onnx (empty: the package's models/agentformer)")
     rate_hz: float = param(30.0, "AgentTrajectories published per second")
-    recompute_hz: float = param(2.5, "forecasts recomputed per second (at least), when new positions came in")
+    recompute_hz: float = param(
+        3.0, "forecasts recomputed per second while new positions come in (if compute keeps up)"
+    )
     min_history_steps: int = param(2, "0.4 s steps an agent needs to be forecast (8: only full histories)")
     stale_s: float = param(0.5, "agents not seen for this long are not forecast")
     reset_gap_s: float = param(1.0, "an agent unseen for longer starts a new history")
