@@ -13,7 +13,8 @@ from physpose.nodes.optical_flow import OpticalFlowNode
 from physpose.flow import FlowError, pool_flow
 from physpose.flow.synthetic import affine_motion, texture, true_flow, warp
 from physpose.interfaces import array_from_image, image_from_array, msg_class, ns_from_time
-from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
+from physpose.node import Context, NodeOptions
+from physpose.testing import NodeRig
 
 H, W = 240, 320
 MS = 1_000_000
@@ -25,27 +26,24 @@ def context() -> Iterator[Context]:
         yield ctx
 
 
-class Rig:
+class Rig(NodeRig):
     """A flow node, a publisher feeding it and lists of what it publishes."""
 
     def __init__(self, context: Context, **params: Any) -> None:
-        self.node = OpticalFlowNode(NodeOptions(context=context, parameter_overrides={"report_s": 0.0, **params}))
-        self.node.check_overrides()
-        self.peer = Node("peer", NodeOptions(context=context))
-        self.pub = self.peer.create_publisher("sensor_msgs/msg/Image", "/image")
-        self.flows: list[Any] = []
-        self.images: list[Any] = []
-        self.statuses: list[Any] = []
-        self.peer.create_subscription("physpose_msgs/msg/OpticalFlow", "/optical_flow", self.flows.append)
-        self.peer.create_subscription("sensor_msgs/msg/Image", "/optical_flow/image", self.images.append)
-        self.peer.create_subscription("physpose_msgs/msg/NodeStatus", "/node_status", self.statuses.append)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-
-    def send(self, msg: Any) -> None:
-        self.pub.publish(msg)
-        self.executor.spin_until_idle()
+        node = OpticalFlowNode(NodeOptions(context=context, parameter_overrides={"report_s": 0.0, **params}))
+        node.check_overrides()
+        super().__init__(
+            node,
+            inputs={"/image": "sensor_msgs/msg/Image"},
+            outputs={
+                "/optical_flow": "physpose_msgs/msg/OpticalFlow",
+                "/optical_flow/image": "sensor_msgs/msg/Image",
+                "/node_status": "physpose_msgs/msg/NodeStatus",
+            },
+        )
+        self.flows = self.received["/optical_flow"]
+        self.images = self.received["/optical_flow/image"]
+        self.statuses = self.received["/node_status"]
 
 
 def test_translation_arrives_as_a_grid_in_full_resolution_pixels(context: Context) -> None:

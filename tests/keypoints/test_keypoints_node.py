@@ -15,7 +15,8 @@ from tiny_models import draw_people, heatmap_model, person_at, pose_card, save
 
 from physpose.interfaces import image_from_array, msg_class, ns_from_time
 from physpose.keypoints import COCO_17, HUMANOID_BODIES, KeypointsError
-from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor, params_of
+from physpose.node import Context, NodeOptions, params_of
+from physpose.testing import NodeRig
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -32,26 +33,23 @@ def context() -> Iterator[Context]:
         yield ctx
 
 
-class Rig:
+class Rig(NodeRig):
     def __init__(self, context: Context, model: Path, **params: Any) -> None:
         overrides = {"model": str(model), "report_s": 0.0, **params}
-        self.node = KeypointsNode(NodeOptions(context=context, parameter_overrides=overrides))
-        self.node.check_overrides()
-        self.peer = Node("peer", NodeOptions(context=context))
-        self.pub = self.peer.create_publisher("sensor_msgs/msg/Image", "/image")
-        self.people: list[Any] = []
-        self.bodies: list[Any] = []
-        self.statuses: list[Any] = []
-        self.peer.create_subscription("physpose_msgs/msg/Keypoints2D", "/keypoints", self.people.append)
-        self.peer.create_subscription("physpose_msgs/msg/Keypoints2D", "/keypoints/bodies", self.bodies.append)
-        self.peer.create_subscription("physpose_msgs/msg/NodeStatus", "/node_status", self.statuses.append)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-
-    def send(self, msg: Any) -> None:
-        self.pub.publish(msg)
-        self.executor.spin_until_idle()
+        node = KeypointsNode(NodeOptions(context=context, parameter_overrides=overrides))
+        node.check_overrides()
+        super().__init__(
+            node,
+            inputs={"/image": "sensor_msgs/msg/Image"},
+            outputs={
+                "/keypoints": "physpose_msgs/msg/Keypoints2D",
+                "/keypoints/bodies": "physpose_msgs/msg/Keypoints2D",
+                "/node_status": "physpose_msgs/msg/NodeStatus",
+            },
+        )
+        self.people = self.received["/keypoints"]
+        self.bodies = self.received["/keypoints/bodies"]
+        self.statuses = self.received["/node_status"]
 
 
 @pytest.mark.parametrize("encoding", ["rgb8", "bgr8", "mono8", "rgba8"])

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +14,7 @@ import pytest
 from physpose.nodes.serial_bridge import SerialBridge
 
 from physpose.interfaces import header, msg_class, ns_from_time
-from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
+from physpose.node import Context, NodeOptions
 from physpose.serial_bridge import (
     FrameDecoder,
     FrameType,
@@ -28,6 +28,7 @@ from physpose.serial_bridge import (
     unpack_pose_forecast,
 )
 from physpose.serial_bridge.protocol import HUMANOID_BODIES
+from physpose.testing import NodeRig
 
 
 class FakeDevice:
@@ -72,28 +73,24 @@ def context() -> Iterator[Context]:
         yield ctx
 
 
-class Rig:
+class Rig(NodeRig):
     def __init__(self, context: Context, port: str, **params: Any) -> None:
         overrides = {"port": port, "reopen_s": 0.05, "poll_hz": 500.0, **params}
-        self.node = SerialBridge(NodeOptions(context=context, parameter_overrides=overrides))
-        self.node.check_overrides()
-        self.peer = Node("peer", NodeOptions(context=context))
-        self.forecasts = self.peer.create_publisher("physpose_msgs/msg/PoseForecast", "/forecast")
-        self.imu: list[Any] = []
-        self.logs: list[Any] = []
-        self.statuses: list[Any] = []
-        self.peer.create_subscription("sensor_msgs/msg/Imu", "/imu", self.imu.append)
-        self.peer.create_subscription("std_msgs/msg/String", "/serial/log", self.logs.append)
-        self.peer.create_subscription("physpose_msgs/msg/NodeStatus", "/node_status", self.statuses.append)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-
-    def spin_until(self, condition: Callable[[], bool], timeout: float = 3.0) -> None:
-        deadline = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < deadline, "timed out"
-            self.executor.spin_once(0.005)
+        node = SerialBridge(NodeOptions(context=context, parameter_overrides=overrides))
+        node.check_overrides()
+        super().__init__(
+            node,
+            inputs={"/forecast": "physpose_msgs/msg/PoseForecast"},
+            outputs={
+                "/imu": "sensor_msgs/msg/Imu",
+                "/serial/log": "std_msgs/msg/String",
+                "/node_status": "physpose_msgs/msg/NodeStatus",
+            },
+        )
+        self.forecasts = self.publishers["/forecast"]
+        self.imu = self.received["/imu"]
+        self.logs = self.received["/serial/log"]
+        self.statuses = self.received["/node_status"]
 
     def close(self) -> None:
         self.node.destroy_node()
@@ -274,8 +271,6 @@ def test_bad_parameters_are_one_clear_error(context: Context) -> None:
         SerialBridge(NodeOptions(context=context, parameter_overrides={"forward_bodies": ["left_elbow"]}))
     with pytest.raises(ValueError, match="stamp_source must be device or host"):
         SerialBridge(NodeOptions(context=context, parameter_overrides={"stamp_source": "gps"}))
-
-
 
 
 def test_a_port_held_by_another_bridge_is_retried_not_shared(tmp_path: Path) -> None:
