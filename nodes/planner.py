@@ -9,6 +9,7 @@ than `max_age_s` is a stop; a stale or foreign-frame body forecast is left out, 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,6 +19,9 @@ from physpose.interfaces import ns_from_time, time_from_ns
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import DEFAULT
 from physpose.trajectories.risk import STOP, closest_body_points, collision_probabilities, decide, path_positions
+
+Risk = tuple[Sequence[int], np.ndarray, np.ndarray]  # person ids, collision probabilities, seconds to first conflict
+NO_RISK: Risk = ((), np.zeros(0), np.zeros(0))
 
 
 @dataclass
@@ -59,47 +63,51 @@ class Planner(Node):
         self._warned: set[str] = set()
         self.decisions: list[tuple[int, str]] = []
 
-    def _robot(self, ref_ns: int, stamp_ns: int, times: np.ndarray) -> np.ndarray:
-        """Robot positions at `times` s after `stamp_ns`; at the path's start at path_start_s, else at ref_ns."""
+    def _robot(self, ref_ns: int, stamp_ns: int, steps: int, dt: float) -> np.ndarray:
+        """Robot positions at steps 1..`steps` of `dt` after `stamp_ns`.
+
+        The robot is at the path's start at path_start_s, or else at `ref_ns` (the people forecast's stamp).
+        """
         p = self.params
         origin = p.path_start_s if p.path_start_s > 0 else ref_ns * 1e-9
-        return path_positions(p.path, p.speed, stamp_ns * 1e-9 - origin + times)
+        return path_positions(p.path, p.speed, stamp_ns * 1e-9 - origin + np.arange(1, steps + 1) * dt)
 
-    def _agent_risk(self, msg: Any) -> tuple[list[int], np.ndarray, np.ndarray]:
-        """Ids, collision probabilities and seconds to the first conflict (-1: none) of the people forecast."""
+    def _risk(self, ids: Sequence[int], samples: np.ndarray, weights: Any, robot: np.ndarray, dt: float) -> Risk:
+        """Collision probabilities and seconds to the first conflict (-1: none) within the horizon."""
+        p = self.params
+        horizon = int(np.floor(p.horizon_s / dt + 1e-9))
+        prob, first = collision_probabilities(samples, np.asarray(weights), robot, p.safety_radius, horizon)
+        return ids, prob, np.where(first >= 0, (first + 1) * dt, -1.0)
+
+    def _agent_risk(self, msg: Any) -> Risk:
+        """The people forecast's risk; samples are steps of dt after forecast_stamp."""
         n, k, t = int(msg.num_agents), int(msg.num_samples), int(msg.num_steps)
-        ids = np.asarray(msg.agent_ids).tolist()
         if n == 0 or k == 0:
-            return [], np.zeros(0), np.zeros(0)
+            return NO_RISK
         fstamp = ns_from_time(msg.forecast_stamp)
         samples = np.asarray(msg.samples, dtype=np.float64).reshape(k, n, t, 2)
-        times = np.arange(1, t + 1) * msg.dt  # after forecast_stamp
-        robot = self._robot(fstamp, fstamp, times)
-        steps = int(np.floor(self.params.horizon_s / msg.dt + 1e-9))
-        prob, first = collision_probabilities(samples, np.asarray(msg.weights), robot, self.params.safety_radius, steps)
-        return ids, prob, np.where(first >= 0, (first + 1) * msg.dt, -1.0)
+        return self._risk(
+            np.asarray(msg.agent_ids).tolist(), samples, msg.weights, self._robot(fstamp, fstamp, t, msg.dt), msg.dt
+        )
 
-    def _pose_risk(self, now: int, ref_ns: int, frame_id: str) -> tuple[list[int], np.ndarray, np.ndarray]:
-        """The latest PoseForecast's person as (ids, probabilities, seconds), or nothing when stale or elsewhere."""
+    def _pose_risk(self, now: int, ref_ns: int, frame_id: str) -> Risk:
+        """The latest PoseForecast's person, or nothing when stale, empty or in another frame."""
         msg, p = self._pose, self.params
         if msg is None:
-            return [], np.zeros(0), np.zeros(0)
+            return NO_RISK
         stamp = ns_from_time(msg.header.stamp)
         k, t, b = int(msg.num_samples), int(msg.num_steps), len(msg.body_names)
         if (now - stamp) * 1e-9 > p.max_age_s or k == 0 or t == 0 or b == 0:
             self._warn_once("stale", f"ignoring a PoseForecast {(now - stamp) * 1e-9:.2f} s old or empty")
-            return [], np.zeros(0), np.zeros(0)
+            return NO_RISK
         if frame_id and msg.header.frame_id and msg.header.frame_id != frame_id:
             self._warn_once(
                 "frame", f"ignoring PoseForecast in frame {msg.header.frame_id!r}: people are in {frame_id!r}"
             )
-            return [], np.zeros(0), np.zeros(0)
-        times = np.arange(1, t + 1) * msg.dt
-        robot = self._robot(ref_ns, stamp, times)
+            return NO_RISK
+        robot = self._robot(ref_ns, stamp, t, msg.dt)
         bodies = closest_body_points(np.asarray(msg.positions, dtype=np.float64).reshape(k, t, b, 3), robot)
-        steps = int(np.floor(p.horizon_s / msg.dt + 1e-9))
-        prob, first = collision_probabilities(bodies, np.asarray(msg.weights), robot, p.safety_radius, steps)
-        return [p.pose_agent_id], prob, np.where(first >= 0, (first + 1) * msg.dt, -1.0)
+        return self._risk([p.pose_agent_id], bodies, msg.weights, robot, msg.dt)
 
     def _on_forecast(self, msg: Any) -> None:
         p = self.params
@@ -122,7 +130,7 @@ class Planner(Node):
             now, stamp = self.now_ns(), ns_from_time(msg.header.stamp)
             self._decide(now, stamp, [self._pose_risk(now, stamp, "")])
 
-    def _decide(self, now: int, fstamp: int, risks: list[tuple[list[int], np.ndarray, np.ndarray]]) -> None:
+    def _decide(self, now: int, fstamp: int, risks: list[Risk]) -> None:
         p = self.params
         ids = [i for r in risks for i in r[0]]
         prob = np.concatenate([r[1] for r in risks])

@@ -343,6 +343,11 @@ class Budget:
     def cosine(self, floor: float = 0.02) -> float:
         return floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * self.fraction()))
 
+    def schedule(self, opt: torch.optim.Optimizer, lr: float) -> None:
+        """Sets the optimizer's rate to `lr` times the cosine factor of the time spent."""
+        for group in opt.param_groups:
+            group["lr"] = lr * self.cosine()
+
 
 class Progress:
     """A one-line progress bar on stderr (no dependency)."""
@@ -532,8 +537,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
         bar, total = Progress(f"cvae {epoch + 1:3d}", len(bs)), 0.0
         for i, (past, fut, scene) in enumerate(bs):
             n = past.shape[0]
-            for group in opt.param_groups:
-                group["lr"] = a.lr * stage.cosine()
+            stage.schedule(opt, a.lr)
             ctx, mu_p, lv_p = model.encode(past, scene)
             mu_q, lv_q = model.posterior(ctx, past, fut, scene)
             z = mu_q + torch.randn_like(mu_q) * torch.exp(0.5 * lv_q)
@@ -574,8 +578,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
         bar, total = Progress(f"samp {epoch + 1:3d}", len(bs)), 0.0
         for i, (past, fut, scene) in enumerate(bs):
             n, groups = past.shape[0], int(scene.max()) + 1
-            for group in opt.param_groups:
-                group["lr"] = a.lr * stage.cosine()
+            stage.schedule(opt, a.lr)
             with torch.no_grad():
                 ctx, mu_p, lv_p = model.encode(past, scene)
             z, log_a, b = model.sample_codes(ctx, torch.randn(n, a.dz), n, mu_p, lv_p)

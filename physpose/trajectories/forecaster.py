@@ -60,7 +60,7 @@ def model_path(fold: str, models: str | Path | None = None) -> Path:
 
 
 def spatial_groups(last: Array, max_group: int) -> list[npt.NDArray[np.intp]]:
-    """Agent indices split into groups of at most `max_group` nearby agents (by their last positions).
+    """Agent indices split into groups of at most `max_group` nearby agents (by their last positions; 0: one group).
 
     Recursive median cuts across the wider axis: attention costs O(N²), so 50 agents as four groups of
     13 cost about a quarter of one group of 50, and the model was trained on at most 16 agents a scene.
@@ -69,7 +69,7 @@ def spatial_groups(last: Array, max_group: int) -> list[npt.NDArray[np.intp]]:
     todo = [np.arange(last.shape[0])]
     while todo:
         idx = todo.pop()
-        if len(idx) <= max_group:
+        if len(idx) <= max_group or max_group <= 0:
             out.append(idx)
             continue
         pts = last[idx]
@@ -105,9 +105,8 @@ class AgentFormerForecaster:
         if p.shape[0] == 0:
             return np.zeros((self.num_samples, 0, FUTURE_STEPS, 2)), np.full(self.num_samples, 1 / self.num_samples)
         eps = np.random.default_rng(seed).standard_normal((self.num_samples, p.shape[0], self.dz)).astype(np.float32)
-        groups = spatial_groups(p[:, -1], self.max_group) if self.max_group > 0 else [np.arange(p.shape[0])]
         out = np.empty((self.num_samples, p.shape[0], FUTURE_STEPS, 2))
-        for g in groups:
+        for g in spatial_groups(p[:, -1], self.max_group):
             centre = p[g].reshape(-1, 2).mean(axis=0)
             feed = {"past": (p[g] - centre).astype(np.float32), "eps": eps[:, g]}
             out[:, g] = np.asarray(self.session.run(["samples"], feed)[0], dtype=np.float64) + centre
