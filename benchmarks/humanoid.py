@@ -15,6 +15,7 @@ import numpy as np
 
 from physpose.humanoid.control import Action, Controller, PDMode
 from physpose.humanoid.dataset import MotionDataset
+from physpose.humanoid.env import Physics
 from physpose.humanoid.expert import track
 from physpose.humanoid.metrics import mean_joint_error_deg
 from physpose.humanoid.model import Humanoid
@@ -52,13 +53,14 @@ def main() -> None:
     ms, err = _hold(PDMode.POSITION, meta=True)
     print(f"| {'hold pose, position + meta-PD':30s} | {ms:8.3f} | {ms:7.3f} | {err:13.2f} | {'-':>5s} |")
     for mode in PDMode:
-        h = Humanoid()
+        physics = Physics(mode=mode)
+        h = physics.humanoid
         mo = ds.motion(args.clip, h)
         if mo.loop:
             mo = loop(mo, h, int(np.ceil(args.seconds / mo.duration)))
         mo = mo.window(0, round(args.seconds * mo.fps) + 1)
-        r = track(h, mo, mode=mode)
-        err = mean_joint_error_deg(h.joint_qpos(r.qpos), h.joint_qpos(mo.qpos))
+        r = track(physics, mo)
+        err = mean_joint_error_deg(h.joint_qpos(r.qpos), h.joint_qpos(r.ref_qpos))
         name = "expert, " + mode.value
         print(f"| {name:30s} | {r.ms_per_step:8.3f} | {r.ms_per_step_sim:7.3f} | {err:13.2f} | {r.falls:5d} |")
 

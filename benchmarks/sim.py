@@ -24,23 +24,17 @@ def main() -> int:
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
 
-    from physpose.humanoid.control import Controller
-    from physpose.humanoid.expert import Expert
-    from physpose.humanoid.model import Humanoid
+    from physpose.humanoid.env import Physics
+    from physpose.humanoid.expert import track
     from physpose.sim.generate import load_motion
     from physpose.sim.render import SceneRenderer
     from physpose.sim.scene import EGO_CAMERA, SceneOptions, build_scene
 
-    h = Humanoid()
+    sim = Physics()
+    h = sim.humanoid
     mo = load_motion(args.motion, h, 1.0 / h.control_dt).window(0, args.frames + 1)
-    controller = Controller(h)
-    expert = Expert(controller, mo)
-    h.reset(mo.qpos[0], mo.qvel[0])
-    qpos = [h.data.qpos.copy()]
     t0 = time.perf_counter()
-    for k in range(args.frames):
-        controller.step(expert.act(k))
-        qpos.append(h.data.qpos.copy())
+    qpos = list(track(sim, mo).qpos)
     physics = args.frames / (time.perf_counter() - t0)
 
     scene = build_scene(np.random.default_rng(args.seed), mo.qpos[:, :2], SceneOptions(width=width, height=height))

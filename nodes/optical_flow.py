@@ -15,10 +15,9 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from physpose.flow import METHODS, FlowError, FlowEstimator, flow_to_rgb, pool_flow
+from physpose.flow import DEFAULT_FLOW, METHODS, FlowError, FlowSettings, GridFlow, flow_to_rgb
 from physpose.interfaces import (
     InterfaceError,
-    array_from_image,
     header,
     image_from_array,
     ns_from_time,
@@ -27,60 +26,24 @@ from physpose.interfaces import (
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import SENSOR_DATA
 
-__all__ = ["OpticalFlowNode", "OpticalFlowParams", "frame_for_flow"]
+__all__ = ["OpticalFlowNode", "OpticalFlowParams"]
 
 WARN = 1
-_GREY = {"mono8", "mono16", "16UC1", "32FC1"}
-# encoding -> (conversion to BGR, conversion to grey); None: already BGR
-_COLOUR = {
-    "rgb8": (cv2.COLOR_RGB2BGR, cv2.COLOR_RGB2GRAY),
-    "bgr8": (None, cv2.COLOR_BGR2GRAY),
-    "rgba8": (cv2.COLOR_RGBA2BGR, cv2.COLOR_RGBA2GRAY),
-    "bgra8": (cv2.COLOR_BGRA2BGR, cv2.COLOR_BGRA2GRAY),
-}
-ENCODINGS = tuple(sorted(_GREY | set(_COLOUR)))
 
 
 @dataclass
 class OpticalFlowParams:
-    method: str = param("dis_fast", f"flow method: {', '.join(METHODS)}")
-    grid_width: int = param(32, "columns of the published flow grid")
-    grid_height: int = param(24, "rows of the published flow grid")
-    scale: float = param(1.0, "resize factor applied to frames before the flow (0.5: half resolution, ~4x cheaper)")
+    method: str = param(DEFAULT_FLOW.method, f"flow method: {', '.join(METHODS)}")
+    grid_width: int = param(DEFAULT_FLOW.grid_width, "columns of the published flow grid")
+    grid_height: int = param(DEFAULT_FLOW.grid_height, "rows of the published flow grid")
+    scale: float = param(
+        DEFAULT_FLOW.scale, "resize factor applied to frames before the flow (0.5: half resolution, ~4x cheaper)"
+    )
     publish_image: bool = param(False, "also publish a colour-coded flow image (rgb8) on optical_flow/image")
     image_max_flow: float = param(0.0, "flow (pixels) drawn at full brightness in the image; 0 scales each frame")
     max_gap_s: float = param(0.5, "start over instead of comparing frames further apart than this (0: never)")
     opencv_threads: int = param(0, "cv2.setNumThreads for the whole process (0 leaves OpenCV's default)")
     report_s: float = param(10.0, "seconds between log lines with rate and ms per frame (0: none)")
-
-
-def frame_for_flow(msg: Any, colour: bool) -> npt.NDArray[np.uint8]:
-    """An 8-bit grey (or BGR when `colour`) frame from a sensor_msgs/Image, or FlowError/InterfaceError.
-
-    mono16/16UC1 keep their high byte; 32FC1 is read as intensity in [0, 1] and must be finite.
-    """
-    array = array_from_image(msg)  # InterfaceError for unknown encodings, empty or truncated images
-    encoding = msg.encoding
-    out: Any
-    if encoding in _COLOUR:
-        to_bgr, to_grey = _COLOUR[encoding]
-        code = to_bgr if colour else to_grey
-        out = array if code is None else cv2.cvtColor(array, code)
-    elif encoding in _GREY:
-        if encoding == "32FC1":
-            if not np.isfinite(array).all():
-                bad = int(np.count_nonzero(~np.isfinite(array)))
-                raise FlowError(f"32FC1 frame has {bad} non-finite pixels")
-            out = np.clip(array * 255.0 + 0.5, 0, 255).astype(np.uint8)
-        elif encoding in ("mono16", "16UC1"):
-            out = (array >> 8).astype(np.uint8)
-        else:
-            out = array
-        if colour:
-            out = cv2.cvtColor(np.ascontiguousarray(out), cv2.COLOR_GRAY2BGR)
-    else:
-        raise FlowError(f"encoding {encoding!r} is not an image the flow node reads (it reads {', '.join(ENCODINGS)})")
-    return np.ascontiguousarray(out, dtype=np.uint8)
 
 
 class OpticalFlowNode(Node):
@@ -97,7 +60,8 @@ class OpticalFlowNode(Node):
             raise ValueError(f"grid_width and grid_height must be at least 1 (got {p.grid_width}x{p.grid_height})")
         if p.opencv_threads > 0:
             cv2.setNumThreads(p.opencv_threads)
-        self.estimator = FlowEstimator(p.method, p.scale)  # FlowError names the methods on a typo
+        # FlowError names the methods on a typo
+        self.flow = GridFlow(FlowSettings(p.method, p.grid_width, p.grid_height, p.scale))
         self._flow_cls = self.msg("physpose_msgs/msg/OpticalFlow")
         self._pub = self.create_publisher(self._flow_cls, "optical_flow", SENSOR_DATA)
         self._image_pub = (
@@ -129,15 +93,14 @@ class OpticalFlowNode(Node):
 
     def _on_image(self, msg: Any) -> None:
         self.frames += 1
+        start = time.perf_counter()
         try:
-            frame = frame_for_flow(msg, self.estimator.method.colour)
+            current = self.flow.prepare(msg)
         except (InterfaceError, FlowError) as err:
             self._skip("bad_image", err)
             return
         stamp = ns_from_time(msg.header.stamp)
         size = (int(msg.width), int(msg.height))
-        start = time.perf_counter()
-        current = self.estimator.prepare(frame)
         prev, self._prev = self._prev, (current, stamp, size)
         if prev is None:
             return
@@ -154,8 +117,7 @@ class OpticalFlowNode(Node):
             return
         p = self.params
         try:
-            dense = self.estimator.compute(prev_frame, current)
-            grid = pool_flow(dense, min(p.grid_width, dense.shape[1]), min(p.grid_height, dense.shape[0]))
+            grid, dense = self.flow.compute(prev_frame, current)
         except FlowError as err:
             self._skip("bad_flow", err)
             return

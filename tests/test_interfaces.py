@@ -56,9 +56,11 @@ def test_custom_types_equal_an_independently_built_store() -> None:
         "value": 0.5,
         "fail_safe": True,
         "resets": 2,
+        "failing": True,
     }
     pose = I.message_from_dict("geometry_msgs/msg/Pose", {"position": {"z": 0.9}, "orientation": {"w": 1.0}})
-    a = ours(header=I.header(1, "world"), root_pose=pose, **fields)
+    wrench = I.message_from_dict("geometry_msgs/msg/Wrench", {"force": {"z": 50.0}, "torque": {"x": -3.0}})
+    a = ours(header=I.header(1, "world"), root_pose=pose, residual=wrench, **fields)
     theirs_pose = store.types["geometry_msgs/msg/Pose"](
         position=store.types["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.9),
         orientation=store.types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
@@ -66,7 +68,11 @@ def test_custom_types_equal_an_independently_built_store() -> None:
     theirs_header = store.types["std_msgs/msg/Header"](
         stamp=store.types["builtin_interfaces/msg/Time"](sec=0, nanosec=1), frame_id="world"
     )
-    b = theirs(header=theirs_header, root_pose=theirs_pose, **fields)
+    vec = store.types["geometry_msgs/msg/Vector3"]
+    theirs_wrench = store.types["geometry_msgs/msg/Wrench"](
+        force=vec(x=0.0, y=0.0, z=50.0), torque=vec(x=-3.0, y=0.0, z=0.0)
+    )
+    b = theirs(header=theirs_header, root_pose=theirs_pose, residual=theirs_wrench, **fields)
     assert bytes(I.serialize(a)) == bytes(store.serialize_cdr(b, "physpose_msgs/msg/HumanPose"))
     assert I.type_hash("physpose_msgs/msg/HumanPose") == store.hash_rihs01("physpose_msgs/msg/HumanPose")
 

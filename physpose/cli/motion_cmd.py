@@ -18,12 +18,17 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     ls.add_argument("--data", help="data folder (default $PHYSPOSE_DATA or ../shared/data)")
     ls.add_argument("--split", choices=("train", "val", "test"), help="only this split")
     ls.set_defaults(func=_list)
-    tr = sub.add_parser("track", help="run the expert on a clip: tracking error, residual, falls, ms per step")
+    tr = sub.add_parser(
+        "track", help="run the expert on a clip: tracking error, residual force and torque, resets and their causes"
+    )
     tr.add_argument("clip", help="clip key, file stem or short name (walk, run, amp/walk), or 'all'")
     tr.add_argument("--data", help="data folder (default $PHYSPOSE_DATA or ../shared/data)")
     tr.add_argument("--seconds", type=float, default=10.0, help="seconds to track (looping clips are repeated)")
     tr.add_argument("--pd", default="position", choices=("position", "stable", "explicit"), help="PD variant")
     tr.add_argument("--markdown", action="store_true", help="print a markdown table row per clip")
+    tr.add_argument("--force-bound", type=float, default=0.3, help="residual force bound, body weights")
+    tr.add_argument("--torque-bound", type=float, default=100.0, help="residual torque bound, N m")
+    tr.add_argument("--no-bound", action="store_true", help="unbounded residual: what the motion would need")
     tr.set_defaults(func=_track)
     def usage(args: argparse.Namespace) -> int:
         parser.print_help()
@@ -55,11 +60,15 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _track(args: argparse.Namespace) -> int:
+    from physpose.humanoid.control import ResidualBound
+    from physpose.humanoid.env import Physics
     from physpose.humanoid.expert import track
     from physpose.humanoid.metrics import mean_joint_error_deg
-    from physpose.humanoid.model import Humanoid
     from physpose.humanoid.retarget import loop
 
+    if args.force_bound <= 0 or args.torque_bound <= 0:
+        raise CliError(f"the residual bounds must be positive (got {args.force_bound} BW, {args.torque_bound} N m)")
+    bound = ResidualBound.none() if args.no_bound else ResidualBound(args.force_bound, args.torque_bound)
     ds = _dataset(args)
     try:
         infos = ds.clips if args.clip == "all" else [ds.find(args.clip)]
@@ -67,33 +76,38 @@ def _track(args: argparse.Namespace) -> int:
         raise CliError(str(err.args[0])) from err
     if args.markdown:
         print(
-            "| clip | type | s | mean joint error (deg) | root pos error (cm) | residual mean / p95 (BW) "
-            "| falls | ms/step |"
+            "| clip | type | s | joint error (deg) | residual force mean / p95 / max (BW) "
+            "| residual torque mean / p95 / max (N m) | bound cut (% steps) | resets (causes) | ms/step |"
         )
-        print("|---|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|")
     for info in infos:
-        h = Humanoid()
+        physics = Physics(bound=bound, mode=args.pd)
+        h = physics.humanoid
         mo = ds.motion(info.key, h)
         if mo.loop and mo.duration < args.seconds:
             mo = loop(mo, h, int(np.ceil(args.seconds / max(mo.duration, 1e-3))))
         n = min(mo.num_frames, round(args.seconds * mo.fps) + 1)
-        mo = mo.window(0, n)
-        r = track(h, mo, mode=args.pd)
-        joint_err = mean_joint_error_deg(h.joint_qpos(r.qpos), h.joint_qpos(mo.qpos))
-        root = 100 * float(np.linalg.norm(r.qpos[:, :3] - mo.qpos[:, :3], axis=1).mean())
-        res = np.linalg.norm(r.residuals[:-1, :3], axis=1) / h.weight
+        r = track(physics, mo.window(0, n))
+        joint_err = mean_joint_error_deg(h.joint_qpos(r.qpos), h.joint_qpos(r.ref_qpos))
+        force = np.linalg.norm(r.residuals[:, :3], axis=1) / h.weight
+        torque = np.linalg.norm(r.residuals[:, 3:], axis=1)
+        f = f"{force.mean():.3f} / {np.percentile(force, 95):.3f} / {force.max():.3f}"
+        t = f"{torque.mean():.1f} / {np.percentile(torque, 95):.1f} / {torque.max():.1f}"
+        cut = 100.0 * float(r.saturated.mean()) if r.saturated.size else 0.0
+        causes = ", ".join(f"{c} {r.reset_causes.count(c)}" for c in sorted(set(r.reset_causes)))
         seconds = (n - 1) / mo.fps
         if args.markdown:
             print(
-                f"| {info.key} | {info.type} | {seconds:.1f} | {joint_err:.2f} | {root:.1f} | "
-                f"{res.mean():.3f} / {np.percentile(res, 95):.2f} | {r.falls} | {r.ms_per_step:.2f} |",
+                f"| {info.key} | {info.type} | {seconds:.1f} | {joint_err:.2f} | {f} | {t} | {cut:.1f} | "
+                f"{r.falls}{f' ({causes})' if causes else ''} | {r.ms_per_step:.2f} |",
                 flush=True,
             )
         else:
             print(
-                f"{info.key}: {seconds:.1f} s, joint error {joint_err:.2f} deg, root {root:.1f} cm, residual "
-                f"{res.mean():.3f} BW (p95 {np.percentile(res, 95):.2f}), falls {r.falls}, "
-                f"{r.ms_per_step:.2f} ms per control step ({r.ms_per_step_sim:.2f} of it simulation)",
+                f"{info.key}: {seconds:.1f} s, joint error {joint_err:.2f} deg; residual force {f} BW, torque {t} "
+                f"N m (mean / p95 / max), bound cut {cut:.1f} % of steps; resets {r.falls}"
+                f"{f' ({causes})' if causes else ''}; {r.ms_per_step:.2f} ms per control step "
+                f"({r.ms_per_step_sim:.2f} of it simulation)",
                 flush=True,
             )
     return 0

@@ -31,6 +31,11 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     gen.add_argument("--format", default="jpeg", choices=("jpeg", "png", "raw"), help="image encoding")
     gen.add_argument("--quality", type=int, default=80, help="JPEG quality 1-100")
     gen.add_argument("--no-arrays", action="store_true", help="do not write the training arrays (.npz beside)")
+    gen.add_argument(
+        "--flow",
+        action="store_true",
+        help="also compute the ego camera's optical flow into the arrays, as the optical_flow node would",
+    )
     gen.add_argument("--data", help="data folder for clip names (default $PHYSPOSE_DATA or ../shared/data)")
     gen.add_argument("--overwrite", action="store_true", help="replace an existing output bag")
     gen.add_argument("-o", "--output", required=True, help="output bag (.mcap)")
@@ -70,6 +75,7 @@ def _generate(args: argparse.Namespace) -> int:
         image_format=args.format,
         jpeg_quality=args.quality,
         arrays=not args.no_arrays,
+        flow=args.flow,
         data=args.data,
         overwrite=args.overwrite,
     )
@@ -84,4 +90,6 @@ def _generate(args: argparse.Namespace) -> int:
     )
     if r.arrays is not None:
         print(f"{r.arrays}: training arrays")
+    elif args.flow:
+        print("--flow without arrays computes nothing (drop --no-arrays)")
     return 0

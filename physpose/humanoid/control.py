@@ -11,6 +11,12 @@ Three PD variants share one interface (`Controller.step(action)` runs the 15 sub
 The action of a policy (SimPoE: a = (u, eta, lambda_p, lambda_d)) is `Action`: PD targets per hinge, a
 6-D residual root force and torque in the heading frame (applied through qfrc_applied, RFC-implicit),
 and optional per-substep scales of kp and kd (meta-PD, thesis 5.3.4).
+
+The residual is bounded (`ResidualBound`): the controller scales a force longer than the force limit
+(in body weights) and a torque longer than the torque limit (N m) back onto the limit before applying
+them, so nothing that steps the humanoid, expert or policy, can push it harder. Every step reports the
+wrench it applied, whether the bound cut it, and whether MuJoCo's own instability check fired (it
+resets the data to the model's qpos0, teleporting the root to the origin).
 """
 
 from __future__ import annotations
@@ -23,8 +29,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.humanoid.model import Humanoid
+from physpose.humanoid.quat import heading_rotation, mat
 
-__all__ = ["Action", "Controller", "PDMode", "heading_rotation", "qfrc_to_residual", "residual_to_qfrc"]
+__all__ = [
+    "DEFAULT_BOUND",
+    "Action",
+    "Controller",
+    "PDMode",
+    "ResidualBound",
+    "StepReport",
+    "qfrc_to_residual",
+    "residual_to_qfrc",
+]
 
 
 class PDMode(enum.Enum):
@@ -43,18 +59,51 @@ class Action:
     kd_scale: NDArray[np.float64] | None = None
 
 
-def heading_rotation(quat_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation matrix of the root's heading (yaw about world z)."""
-    w, x, y, z = quat_wxyz
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+@dataclass(frozen=True)
+class ResidualBound:
+    """Limits of the residual root wrench: force in body weights, torque in N m (norms, heading frame).
+
+    The default (0.3 BW, 100 N m) is the smallest force bound at which the expert of
+    `physpose.humanoid.expert` follows every shared walk and turn for 10 s without a reset (the sweep in
+    models/humanoid/README.md); `ResidualBound.none()` is unbounded, for measuring what a motion needs.
+    """
+
+    force_bw: float = 0.3
+    torque_nm: float = 100.0
+
+    @staticmethod
+    def none() -> ResidualBound:
+        return ResidualBound(float("inf"), float("inf"))
+
+    def clip(self, wrench: NDArray[np.float64], weight: float) -> tuple[NDArray[np.float64], bool]:
+        """The wrench scaled onto the bound (force and torque apart), and whether it had to be."""
+        out = np.array(wrench, dtype=np.float64)
+        cut = False
+        for part, limit in ((slice(0, 3), self.force_bw * weight), (slice(3, 6), self.torque_nm)):
+            n = float(np.linalg.norm(out[part]))
+            if n > limit:
+                out[part] *= limit / n
+                cut = cut or n > limit * 1.001  # rounding in a caller's own clip is not a cut
+        return out, cut
+
+    def normalized(self, wrench: NDArray[np.float64], weight: float) -> NDArray[np.float64]:
+        """The wrench in units of the bound (force / limit, torque / limit): what the reward penalises."""
+        w = np.asarray(wrench, dtype=np.float64)
+        f = self.force_bw * weight
+        scale = np.array([f, f, f, self.torque_nm, self.torque_nm, self.torque_nm])
+        return np.asarray(np.where(np.isfinite(scale), w / np.where(np.isfinite(scale), scale, 1.0), 0.0))
 
 
-def _root_matrix(quat_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
-    mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(quat_wxyz, dtype=np.float64))
-    return mat.reshape(3, 3)
+DEFAULT_BOUND = ResidualBound()
+
+
+@dataclass(frozen=True)
+class StepReport:
+    """What one control step did: the wrench applied (heading frame, N and N m) after the bound."""
+
+    residual: NDArray[np.float64]
+    saturated: bool  # the bound cut the requested residual
+    unstable: bool  # MuJoCo's instability check reset the data, or the state is no longer finite
 
 
 def residual_to_qfrc(quat_wxyz: NDArray[np.float64], wrench_heading: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -62,7 +111,7 @@ def residual_to_qfrc(quat_wxyz: NDArray[np.float64], wrench_heading: NDArray[np.
     rh = heading_rotation(quat_wxyz)
     out = np.empty(6)
     out[:3] = rh @ wrench_heading[:3]
-    out[3:] = _root_matrix(quat_wxyz).T @ (rh @ wrench_heading[3:])
+    out[3:] = mat(quat_wxyz).T @ (rh @ wrench_heading[3:])
     return out
 
 
@@ -71,16 +120,19 @@ def qfrc_to_residual(quat_wxyz: NDArray[np.float64], qfrc: NDArray[np.float64]) 
     rh = heading_rotation(quat_wxyz)
     out = np.empty(6)
     out[:3] = rh.T @ qfrc[:3]
-    out[3:] = rh.T @ (_root_matrix(quat_wxyz) @ qfrc[3:])
+    out[3:] = rh.T @ (mat(quat_wxyz) @ qfrc[3:])
     return out
 
 
 class Controller:
     """Steps a Humanoid's physics by one control step under an Action, with the chosen PD variant."""
 
-    def __init__(self, humanoid: Humanoid, mode: PDMode | str = PDMode.POSITION) -> None:
+    def __init__(
+        self, humanoid: Humanoid, mode: PDMode | str = PDMode.POSITION, bound: ResidualBound = DEFAULT_BOUND
+    ) -> None:
         self.humanoid = humanoid
         self.mode = PDMode(mode)
+        self.bound = bound
         m = humanoid.model
         self.kp = humanoid.kp.copy()
         self.kd = humanoid.kd.copy()
@@ -104,11 +156,22 @@ class Controller:
         kd = self.kd + (self.kp * self.humanoid.model.opt.timestep if self.mode is PDMode.STABLE else 0.0)
         return np.asarray(q + (torque + kd * v) / self.kp)
 
-    def step(self, action: Action) -> None:
+    def step(self, action: Action) -> StepReport:
+        """Runs the substeps under `action`, then brings positions and contacts up to date (mj_forward)."""
+        h = self.humanoid
+        m, d = h.model, h.data
+        wrench, cut = (np.zeros(6), False) if action.residual is None else self.bound.clip(action.residual, h.weight)
+        warnings = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number
+        self._substeps(action, residual_to_qfrc(d.qpos[3:7], wrench))
+        mujoco.mj_forward(m, d)
+        bad = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number != warnings
+        bad = bad or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
+        return StepReport(wrench, cut, bool(bad))
+
+    def _substeps(self, action: Action, root: NDArray[np.float64]) -> None:
         h = self.humanoid
         m, d = h.model, h.data
         d.qfrc_applied[:] = 0.0
-        root = np.zeros(6) if action.residual is None else residual_to_qfrc(d.qpos[3:7], action.residual)
         d.qfrc_applied[:6] = root
         meta = action.kp_scale is not None or action.kd_scale is not None
         n = h.substeps

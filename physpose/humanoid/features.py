@@ -7,32 +7,15 @@ the same input for the same motion anywhere on the floor.
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from physpose.humanoid.control import heading_rotation
 from physpose.humanoid.model import Humanoid
+from physpose.humanoid.quat import de_heading, heading_rotation, mat
 
 __all__ = ["RunningNormalizer", "de_heading", "state_features", "to_heading_frame"]
 
 Array = NDArray[np.float64]
-
-
-def _quat_mul(a: Array, b: Array) -> Array:
-    out = np.empty(4)
-    mujoco.mju_mulQuat(out, np.asarray(a, dtype=float), np.asarray(b, dtype=float))
-    return out
-
-
-def de_heading(quat_wxyz: Array) -> Array:
-    """The root orientation with its heading (yaw) removed: roll and pitch only, w-x-y-z."""
-    q = np.asarray(quat_wxyz, dtype=float)
-    w, x, y, z = q
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    inv_yaw = np.array([np.cos(-yaw / 2), 0.0, 0.0, np.sin(-yaw / 2)])
-    out = _quat_mul(inv_yaw, q)
-    return out if out[0] >= 0 else -out
 
 
 def to_heading_frame(quat_wxyz: Array, vectors: Array) -> Array:
@@ -46,9 +29,7 @@ def state_features(humanoid: Humanoid, qpos: Array, qvel: Array) -> Array:
     q = np.asarray(qpos, dtype=float)
     v = np.asarray(qvel, dtype=float)
     quat = q[3:7]
-    rot = np.empty(9)
-    mujoco.mju_quat2Mat(rot, quat)
-    ang_world = rot.reshape(3, 3) @ v[3:6]  # free-joint angular velocity is in the body frame
+    ang_world = mat(quat) @ v[3:6]  # free-joint angular velocity is in the body frame
     return np.concatenate(
         [
             q[2:3],

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation, Slerp
 
+from physpose.humanoid import quat
 from physpose.humanoid.kinematics import lowest_points
 from physpose.humanoid.loaders import RawClip
 from physpose.humanoid.model import BODY_NAMES, Humanoid
@@ -49,10 +50,8 @@ def _wxyz(r: Rotation) -> NDArray[np.float64]:
 
 
 def heading(quat_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Yaw (rad) of root quaternions: the direction the body's x axis points in the floor plane."""
-    q = np.atleast_2d(quat_wxyz)
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.asarray(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    """Yaw (rad) of rows of root quaternions (`physpose.humanoid.quat.yaw`), always 1-D."""
+    return np.atleast_1d(quat.yaw(np.atleast_2d(quat_wxyz)))
 
 
 def _resample_raw(clip: RawClip, fps: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -145,7 +144,7 @@ def loop(motion: Motion, humanoid: Humanoid, cycles: int) -> Motion:
     q[:, hinge] -= ramp * (q[-1, hinge] - q[0, hinge])
     q[:, 2] -= ramp[:, 0] * (q[-1, 2] - q[0, 2])
     yaw = heading(q[[0, -1], 3:7])
-    turn = float(np.angle(np.exp(1j * (yaw[1] - yaw[0]))))
+    turn = float(quat.wrap_angle(yaw[1] - yaw[0]))
     if abs(np.degrees(turn)) <= TURN_THRESHOLD_DEG:
         corr = Rotation.from_euler("z", -ramp * turn)
         q[:, 3:7] = _wxyz(corr * _rot(q[:, 3:7]))
@@ -156,7 +155,7 @@ def loop(motion: Motion, humanoid: Humanoid, cycles: int) -> Motion:
         nxt = _rotate_about_z(q, turn, q[0, :3]) if turn else q.copy()
         nxt[:, :2] += prev[-1, :2] - nxt[0, :2]
         if turn:  # the new cycle starts where and how the last one ended
-            yaw_gap = float(np.angle(np.exp(1j * (heading(prev[-1:, 3:7])[0] - heading(nxt[:1, 3:7])[0]))))
+            yaw_gap = float(quat.wrap_angle(heading(prev[-1:, 3:7])[0] - heading(nxt[:1, 3:7])[0]))
             nxt = _rotate_about_z(nxt, yaw_gap, nxt[0, :3])
         pieces.append(nxt[1:])
     qpos = np.concatenate(pieces)

@@ -1,7 +1,9 @@
-"""EgoPose's imitation reward (thesis Eq. 7.2-7.6): pose, end-effector, root pose and root velocity terms.
+"""EgoPose's imitation reward (thesis Eq. 7.2-7.6) and RFC's residual penalty (Eq. 2.5).
 
 r = w_q r_q + w_e r_e + w_p r_p + w_v r_v with (0.5, 0.3, 0.1, 0.1) for estimation and (0.3, 0.5, 0.1,
-0.1) for forecasting; every feature is in the heading frame, so drift does not zero the reward.
+0.1) for forecasting; every feature is in the heading frame, so drift does not zero the reward. RFC
+regularizes the residual: r_reg = exp(-k_r ||eta||^2), added with weight w_reg; here eta is the residual
+in units of its bound (force / force limit, torque / torque limit), so k_r reads the same for any body.
 """
 
 from __future__ import annotations
@@ -12,20 +14,28 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from physpose.humanoid.features import de_heading, to_heading_frame
 from physpose.humanoid.model import Humanoid
+from physpose.humanoid.quat import angle_between, de_heading, heading_rotation, mat
 
-__all__ = ["ESTIMATION_WEIGHTS", "FORECASTING_WEIGHTS", "RewardTerms", "egopose_reward", "quat_angle"]
+__all__ = [
+    "ESTIMATION_WEIGHTS",
+    "FORECASTING_WEIGHTS",
+    "HeadingTerms",
+    "RewardTerms",
+    "egopose_reward",
+    "heading_frame_terms",
+    "quat_angle",
+    "residual_reward",
+    "reward_from_terms",
+]
 
 Array = NDArray[np.float64]
 ESTIMATION_WEIGHTS = (0.5, 0.3, 0.1, 0.1)
 FORECASTING_WEIGHTS = (0.3, 0.5, 0.1, 0.1)
+quat_angle = angle_between  # the thesis's ||a (-) b||
 
-
-def quat_angle(a: Array, b: Array) -> float:
-    """Rotation angle (rad) of the relative rotation between two w-x-y-z quaternions: ||a (-) b||."""
-    dot = abs(float(np.dot(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)))
-    return float(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
+# local quaternions (14, 4), end effectors (5, 3), root height, de-headed root quaternion (4), root velocity (6)
+HeadingTerms = tuple[Array, Array, float, Array, Array]
 
 
 @dataclass(frozen=True)
@@ -37,21 +47,44 @@ class RewardTerms:
     total: float
 
 
-def _kinematics(h: Humanoid, d: mujoco.MjData, qpos: Array) -> tuple[Array, Array]:
-    d.qpos[:] = qpos
-    mujoco.mj_kinematics(h.model, d)
-    return d.xquat.copy(), d.xpos.copy()
-
-
-def _local_quats(h: Humanoid, xquat: Array) -> Array:
-    """Each skeleton body's rotation relative to its parent (the joint's local orientation)."""
-    m = h.model
-    out = np.empty((len(h.body_ids) - 1, 4))
+def heading_frame_terms(humanoid: Humanoid, data: mujoco.MjData, qpos: Array, qvel: Array) -> HeadingTerms:
+    """What the reward compares, from a state whose kinematics `data` holds (xquat, xpos)."""
+    m = humanoid.model
+    ids = humanoid.body_ids
+    local = np.empty((len(ids) - 1, 4))
     neg = np.empty(4)
-    for i, b in enumerate(h.body_ids[1:]):
-        mujoco.mju_negQuat(neg, xquat[m.body_parentid[b]])
-        mujoco.mju_mulQuat(out[i], neg, xquat[b])
-    return out
+    for i, b in enumerate(ids[1:]):
+        mujoco.mju_negQuat(neg, data.xquat[m.body_parentid[b]])
+        mujoco.mju_mulQuat(local[i], neg, data.xquat[b])
+    rh = heading_rotation(qpos[3:7])
+    ee = (data.xpos[humanoid.end_effector_ids] - data.xpos[ids[0]]) @ rh
+    vel = np.concatenate([qvel[:3] @ rh, (mat(qpos[3:7]) @ qvel[3:6]) @ rh])
+    return local, ee, float(qpos[2]), de_heading(qpos[3:7]), vel
+
+
+def _sq_angles(a: Array, b: Array) -> Array:
+    """Squared rotation angles between rows of quaternions (N, 4)."""
+    dot = np.abs(np.einsum("ij,ij->i", a, b)) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+    return np.asarray((2.0 * np.arccos(np.clip(dot, 0.0, 1.0))) ** 2)
+
+
+def reward_from_terms(
+    sim: HeadingTerms, ref: HeadingTerms, weights: tuple[float, float, float, float] = ESTIMATION_WEIGHTS
+) -> RewardTerms:
+    """Eq. 7.2-7.6 from the heading-frame terms of the simulated and the reference state."""
+    lq, e, h, tilt, vel = sim
+    rlq, re, rh, rtilt, rvel = ref
+    r_q = float(np.exp(-2.0 * _sq_angles(lq, rlq).sum()))
+    r_e = float(np.exp(-20.0 * float(((e - re) ** 2).sum())))
+    r_p = float(np.exp(-300.0 * ((h - rh) ** 2 + angle_between(tilt, rtilt) ** 2)))
+    r_v = float(np.exp(-float(((vel[:3] - rvel[:3]) ** 2).sum()) - 0.1 * float(((vel[3:] - rvel[3:]) ** 2).sum())))
+    wq, we, wp, wv = weights
+    return RewardTerms(r_q, r_e, r_p, r_v, wq * r_q + we * r_e + wp * r_p + wv * r_v)
+
+
+def residual_reward(normalized_wrench: Array, k_r: float = 1.0) -> float:
+    """RFC-implicit's r_reg = exp(-k_r ||eta||^2), eta in units of the residual bound."""
+    return float(np.exp(-k_r * float(np.square(normalized_wrench).sum())))
 
 
 def egopose_reward(
@@ -64,24 +97,9 @@ def egopose_reward(
 ) -> RewardTerms:
     """The four sub-rewards and their weighted sum for one frame (simulated vs reference state)."""
     d = mujoco.MjData(humanoid.model)
-    xq, xp = _kinematics(humanoid, d, qpos)
-    rxq, rxp = _kinematics(humanoid, d, ref_qpos)
-    lq, rlq = _local_quats(humanoid, xq), _local_quats(humanoid, rxq)
-    r_q = float(np.exp(-2.0 * sum(quat_angle(a, b) ** 2 for a, b in zip(lq, rlq, strict=True))))
-    ee = humanoid.end_effector_ids
-    e = to_heading_frame(qpos[3:7], xp[ee] - xp[humanoid.body_ids[0]])
-    re = to_heading_frame(ref_qpos[3:7], rxp[ee] - rxp[humanoid.body_ids[0]])
-    r_e = float(np.exp(-20.0 * float(((e - re) ** 2).sum())))
-    dh = float(qpos[2] - ref_qpos[2])
-    r_p = float(np.exp(-300.0 * (dh**2 + quat_angle(de_heading(qpos[3:7]), de_heading(ref_qpos[3:7])) ** 2)))
-
-    def root_vel(q: Array, v: Array) -> tuple[Array, Array]:
-        rot = np.empty(9)
-        mujoco.mju_quat2Mat(rot, q[3:7])
-        return to_heading_frame(q[3:7], v[:3]), to_heading_frame(q[3:7], rot.reshape(3, 3) @ v[3:6])
-
-    lv, av = root_vel(qpos, qvel)
-    rlv, rav = root_vel(ref_qpos, ref_qvel)
-    r_v = float(np.exp(-float(((lv - rlv) ** 2).sum()) - 0.1 * float(((av - rav) ** 2).sum())))
-    wq, we, wp, wv = weights
-    return RewardTerms(r_q, r_e, r_p, r_v, wq * r_q + we * r_e + wp * r_p + wv * r_v)
+    terms = []
+    for q, v in ((qpos, qvel), (ref_qpos, ref_qvel)):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(humanoid.model, d)
+        terms.append(heading_frame_terms(humanoid, d, np.asarray(q), np.asarray(v)))
+    return reward_from_terms(terms[0], terms[1], weights)

@@ -7,6 +7,7 @@ encapsulation header. Large primitive arrays decode as numpy views onto the rece
 from physpose.interfaces.convert import (
     array_from_image,
     header,
+    human_pose,
     image_from_array,
     ns_from_time,
     time_from_ns,
@@ -33,6 +34,7 @@ __all__ = [
     "dds_type_name",
     "deserialize",
     "header",
+    "human_pose",
     "image_from_array",
     "message_from_dict",
     "message_to_dict",

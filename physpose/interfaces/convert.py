@@ -9,7 +9,7 @@ import numpy.typing as npt
 
 from physpose.interfaces.typestore import InterfaceError, msg_class
 
-__all__ = ["array_from_image", "header", "image_from_array", "ns_from_time", "time_from_ns"]
+__all__ = ["array_from_image", "header", "human_pose", "image_from_array", "ns_from_time", "time_from_ns"]
 
 # encoding -> (dtype, channels)
 _ENCODINGS: dict[str, tuple[str, int]] = {
@@ -80,3 +80,49 @@ def array_from_image(image: Any) -> npt.NDArray[Any]:
     out = rows.view(np.dtype(dtype).newbyteorder(">" if image.is_bigendian else "<"))
     shape = (image.height, image.width) if channels == 1 else (image.height, image.width, channels)
     return out.reshape(shape)
+
+
+def human_pose(
+    stamp_ns: int,
+    frame_id: str,
+    joint_names: list[str],
+    qpos: npt.NDArray[np.float64],
+    qvel: npt.NDArray[np.float64],
+    body_names: list[str],
+    body_positions: npt.NDArray[np.float64],
+    *,
+    value: float = 0.0,
+    fail_safe: bool = False,
+    resets: int = 0,
+    residual: npt.NDArray[np.float64] | None = None,
+    failing: bool = False,
+) -> Any:
+    """physpose_msgs/HumanPose of a humanoid state (qpos in MuJoCo's layout: root xyz, root w-x-y-z, hinges).
+
+    root_pose is read from qpos; residual is the heading-frame force (N) and torque (N m) of the step.
+    """
+    q = np.asarray(qpos, dtype=np.float64)
+    w = np.zeros(6) if residual is None else np.asarray(residual, dtype=np.float64)
+    vec = msg_class("geometry_msgs/msg/Vector3")
+    return msg_class("physpose_msgs/msg/HumanPose")(
+        header=header(stamp_ns, frame_id),
+        joint_names=list(joint_names),
+        qpos=np.array(q, dtype=np.float64),
+        qvel=np.array(qvel, dtype=np.float64),
+        body_names=list(body_names),
+        body_positions=np.array(body_positions, dtype=np.float64).reshape(-1),
+        root_pose=msg_class("geometry_msgs/msg/Pose")(
+            position=msg_class("geometry_msgs/msg/Point")(x=float(q[0]), y=float(q[1]), z=float(q[2])),
+            orientation=msg_class("geometry_msgs/msg/Quaternion")(
+                x=float(q[4]), y=float(q[5]), z=float(q[6]), w=float(q[3])
+            ),
+        ),
+        value=float(value),
+        fail_safe=bool(fail_safe),
+        resets=int(resets),
+        residual=msg_class("geometry_msgs/msg/Wrench")(
+            force=vec(x=float(w[0]), y=float(w[1]), z=float(w[2])),
+            torque=vec(x=float(w[3]), y=float(w[4]), z=float(w[5])),
+        ),
+        failing=bool(failing),
+    )

@@ -1,9 +1,16 @@
-"""Synthetic data: the humanoid follows a motion physically (the inverse-dynamics expert) while the
-scene's cameras render it; everything goes into an MCAP bag on sim time, plus an `.npz` of arrays.
+"""Synthetic data: the humanoid follows a motion physically (the inverse-dynamics expert, through the
+environment of physpose.humanoid.env), then the scene's cameras render what it did; everything goes into
+an MCAP bag on sim time, plus an `.npz` of arrays.
+
+Two passes: physics first (`physpose.humanoid.expert.track`: bounded residual, resets in place on a
+failure), then the scene is built around the path the simulated body actually took and each step is
+rendered. Ground truth (bodies, keypoints) is the forward kinematics of the recorded state, i.e. after
+the last substep of the step into it.
 
 Per 30 Hz control step k (log time = sim time = k / 30 s, starting at 0):
   /clock                              rosgraph_msgs/Clock
-  /human_pose                         physpose_msgs/HumanPose (ground truth of the simulated humanoid)
+  /human_pose                         physpose_msgs/HumanPose (ground truth of the simulated humanoid:
+                                      residual of the step into it, fail_safe on a reset, failing before one)
   /<cam>/image_raw/compressed         sensor_msgs/CompressedImage (JPEG or PNG; `raw` writes
                                       sensor_msgs/Image on /<cam>/image_raw instead)
   /<cam>/camera_info                  sensor_msgs/CameraInfo (K from MuJoCo's fovy and the size)
@@ -24,19 +31,20 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from physpose.bag import BagWriter, Compression, WriterOptions
 from physpose.calibration import camera_info_message
-from physpose.camera.encoding import compress
-from physpose.humanoid.control import Controller
-from physpose.humanoid.expert import Expert
+from physpose.camera.encoding import compress, decompress
+from physpose.flow import DEFAULT_FLOW, GridFlow
+from physpose.humanoid.env import Physics
+from physpose.humanoid.expert import track
 from physpose.humanoid.features import state_features
+from physpose.humanoid.kinematics import forward_kinematics
 from physpose.humanoid.model import BODY_NAMES, Humanoid
 from physpose.humanoid.motion import Motion
-from physpose.interfaces import header, image_from_array, msg_class, serialize, time_from_ns
+from physpose.interfaces import header, human_pose, image_from_array, msg_class, ns_from_time, serialize, time_from_ns
 from physpose.sim.cameras import PinholeCamera, camera_extrinsics, project
 from physpose.sim.render import SceneRenderer
 from physpose.sim.scene import EGO_CAMERA, Scene, SceneOptions, build_scene
@@ -59,12 +67,20 @@ ARRAYS_DOC = {
     "stamps_ns": "(T,) int64 sim time of each step = the bag's log times",
     "qpos": "(T, nq) simulated humanoid qpos (root xyz, root quat wxyz, 28 hinges)",
     "qvel": "(T, nv) simulated qvel",
-    "ref_qpos": "(T, nq) the reference motion the expert tracked",
-    "ref_qvel": "(T, nv)",
+    "ref_qpos": "(T, nq) the reference the expert tracked, anchored where the body was (reference.py)",
+    "ref_qvel": "(T, nv) the clip's qvel",
     "targets": "(T-1, nu) expert servo targets applied over step k -> k+1",
-    "residuals": "(T-1, 6) expert residual root force and torque (heading frame) over k -> k+1",
+    "residuals": "(T-1, 6) residual root force and torque (heading frame) applied over k -> k+1 (bounded)",
+    "needed": "(T-1, 6) the residual the expert asked for over k -> k+1, before the bound",
+    "saturated": "(T-1,) bool: the bound cut the residual over k -> k+1",
+    "residual_bound": "(2,) the bound: force (BW), torque (N m)",
     "features": "(T, 67) physpose.humanoid.features.state_features of (qpos, qvel)",
-    "resets": "(T,) bool: the humanoid fell before step k and was reset to the reference",
+    "resets": "(T,) bool: the humanoid failed before step k and was reset onto the reference there",
+    "reset_causes": "(R,) str, one per reset: head (a fall) or unstable (MuJoCo's check)",
+    "failing": "(T,) bool: frames of a failing stretch before a reset (not physical ground truth)",
+    "ego_flow": "(T, gh, gw, 2) float32 pooled flow into frame k as the optical_flow node computes it from the "
+    "bag's images (with --flow; frame 0 and frames after a reset are zero)",
+    "ego_flow_valid": "(T,) bool: ego_flow[k] is a flow (False at frame 0 and right after a reset)",
     "body_names": "(15,) str",
     "body_positions": "(T, 15, 3) world positions of the bodies",
     "keypoint_names": "(S,) str, the kp_* sites without the prefix",
@@ -93,6 +109,7 @@ class GenerateOptions:
     image_format: str = "jpeg"
     jpeg_quality: int = 80
     arrays: bool = True
+    flow: bool = False  # also compute the ego camera's flow as the optical_flow node would (arrays only)
     data: str | None = None  # data folder for clip names (default: physpose.resources.data_dir)
     overwrite: bool = False
 
@@ -164,14 +181,6 @@ def _fit_length(motion: Motion, humanoid: Humanoid, seconds: float) -> Motion:
     return motion.window(0, min(n, motion.num_frames))
 
 
-def _fell(h: Humanoid, ref_qpos: NDArray[np.float64], scratch: mujoco.MjData, head: int) -> bool:
-    """The expert's own fall rule (physpose.humanoid.expert): head 0.4 m below the reference's, root 0.5 m off."""
-    scratch.qpos[:] = ref_qpos
-    mujoco.mj_kinematics(h.model, scratch)
-    d = h.data
-    return bool(d.xpos[head, 2] < scratch.xpos[head, 2] - 0.4 or np.linalg.norm(d.qpos[:3] - ref_qpos[:3]) > 0.5)
-
-
 @dataclass
 class _Camera:
     topic: str  # namespace: ego, cam0, ...
@@ -192,11 +201,7 @@ class _Messages:
         self.fmt = fmt
         self.quality = quality
         self.Clock = msg_class("rosgraph_msgs/msg/Clock")
-        self.HumanPose = msg_class("physpose_msgs/msg/HumanPose")
         self.Keypoints2D = msg_class("physpose_msgs/msg/Keypoints2D")
-        self.Pose = msg_class("geometry_msgs/msg/Pose")
-        self.Point = msg_class("geometry_msgs/msg/Point")
-        self.Quaternion = msg_class("geometry_msgs/msg/Quaternion")
         writer.add_channel("/clock", "rosgraph_msgs/msg/Clock")
         writer.add_channel("/human_pose", "physpose_msgs/msg/HumanPose")
 
@@ -214,34 +219,25 @@ class _Messages:
     def clock(self, t: int) -> None:
         self._write("/clock", t, self.Clock(clock=time_from_ns(t)), "rosgraph_msgs/msg/Clock")
 
-    def pose(self, t: int, resets: int, fail_safe: bool) -> None:
-        h, d = self.h, self.h.data
-        q = d.qpos
-        root = self.Pose(
-            position=self.Point(x=float(q[0]), y=float(q[1]), z=float(q[2])),
-            orientation=self.Quaternion(x=float(q[4]), y=float(q[5]), z=float(q[6]), w=float(q[3])),
-        )
-        msg = self.HumanPose(
-            header=header(t, "world"),
-            joint_names=list(h.hinge_names),
-            qpos=np.array(q, dtype=np.float64),
-            qvel=np.array(d.qvel, dtype=np.float64),
-            body_names=list(BODY_NAMES),
-            body_positions=np.array(d.xpos[h.body_ids], dtype=np.float64).reshape(-1),
-            root_pose=root,
-            value=0.0,
-            fail_safe=fail_safe,
-            resets=resets,
-        )
+    def pose(self, t: int, qpos: NDArray[np.float64], qvel: NDArray[np.float64], bodies: NDArray[np.float64],
+             residual: NDArray[np.float64], resets: int, fail_safe: bool, failing: bool) -> None:  # fmt: skip
+        msg = human_pose(
+            t, "world", list(self.h.hinge_names), qpos, qvel, list(BODY_NAMES), bodies,
+            fail_safe=fail_safe, resets=resets, residual=residual, failing=failing,
+        )  # fmt: skip
         self._write("/human_pose", t, msg, "physpose_msgs/msg/HumanPose")
 
-    def camera(self, t: int, cam: _Camera, rgb: NDArray[np.uint8], kps: NDArray[np.float32]) -> None:
+    def camera_image(self, t: int, cam: _Camera, rgb: NDArray[np.uint8]) -> Any:
+        """The image message of a frame, as written to the bag (what a node downstream will decode)."""
+        if self.fmt == "raw":
+            return image_from_array(rgb, "rgb8", t, cam.frame_id)
+        return compress(rgb, "rgb8", t, cam.frame_id, fmt=self.fmt, quality=self.quality)
+
+    def camera(self, t: int, cam: _Camera, img: Any, kps: NDArray[np.float32]) -> None:
         pm = cam.model
         if self.fmt == "raw":
-            img = image_from_array(rgb, "rgb8", t, cam.frame_id)
             self._write(f"/{cam.topic}/image_raw", t, img, "sensor_msgs/msg/Image")
         else:
-            img = compress(rgb, "rgb8", t, cam.frame_id, fmt=self.fmt, quality=self.quality)
             self._write(f"/{cam.topic}/image_raw/compressed", t, img, "sensor_msgs/msg/CompressedImage")
         info = camera_info_message(pm.calibration(), pm.width, pm.height, t, cam.frame_id)
         self._write(f"/{cam.topic}/camera_info", t, info, "sensor_msgs/msg/CameraInfo")
@@ -304,13 +300,24 @@ def generate(
     if out.exists() and not opts.overwrite:
         raise SimError(f"{out} exists (pass --overwrite to replace it)")
 
-    h = Humanoid()
+    physics = Physics()
+    h = physics.humanoid
     fps = 1.0 / h.control_dt
     motion = _fit_length(load_motion(opts.motion, h, fps, opts.data), h, opts.seconds)
+    t_start = time.perf_counter()
+    tracked = track(physics, motion)  # the physics pass
+    physics_s = time.perf_counter() - t_start
+    n = motion.num_frames
+    qpos, qvel = tracked.qpos, tracked.qvel
+    resets = np.zeros(n, dtype=bool)
+    resets[tracked.reset_frames] = True
+    bodies, _, sites = forward_kinematics(h, qpos)  # ground truth after the last substep of each step
+    features = np.array([state_features(h, q, v) for q, v in zip(qpos, qvel, strict=True)])
+
     rng = np.random.default_rng(opts.seed)
     third = opts.third_cameras if "third" in opts.cameras else 0
     scene: Scene = build_scene(
-        rng, motion.qpos[:, :2], SceneOptions(width=opts.width, height=opts.height, third_cameras=max(third, 1))
+        rng, qpos[:, :2], SceneOptions(width=opts.width, height=opts.height, third_cameras=max(third, 1))
     )
     renderer = SceneRenderer(scene)
     cams: list[_Camera] = []
@@ -319,26 +326,16 @@ def generate(
         pin = PinholeCamera.from_model(scene.model, mj_name, opts.width, opts.height)
         cams.append(_Camera(topic, mj_name, pin, f"{topic}_optical_frame"))
     cam_ids = [renderer.camera_id(c.mj_name) for c in cams]
-    site_ids = [int(i) for i in h.site_ids]
-    kp_names = [h.model.site(i).name.removeprefix("kp_") for i in site_ids]
+    kp_names = [h.model.site(i).name.removeprefix("kp_") for i in h.site_ids]
     render_sites = [renderer.model.site(f"kp_{n}").id for n in kp_names]
+    flow = GridFlow(DEFAULT_FLOW) if opts.flow and "ego" in opts.cameras else None
+    ego_flow = np.zeros((n, DEFAULT_FLOW.grid_height, DEFAULT_FLOW.grid_width, 2), np.float32) if flow else None
+    flow_valid = np.zeros(n, dtype=bool)
+    prev_frame: NDArray[np.uint8] | None = None
 
-    controller = Controller(h)
-    expert = Expert(controller, motion)
-    h.reset(motion.qpos[0], motion.qvel[0])
-    scratch = mujoco.MjData(h.model)
-    head = h.model.body("head").id
-    n = motion.num_frames
-    T = {
-        "qpos": np.empty((n, h.nq)), "qvel": np.empty((n, h.nv)), "features": np.empty((n, 67)),
-        "body_positions": np.empty((n, len(BODY_NAMES), 3)), "keypoints_3d": np.empty((n, len(site_ids), 3)),
-        "targets": np.empty((max(n - 1, 0), h.model.nu)), "residuals": np.empty((max(n - 1, 0), 6)),
-    }  # fmt: skip
     stamps = np.array([round(k * 1e9 / fps) for k in range(n)], dtype=np.int64)
-    resets = np.zeros(n, dtype=bool)
-    render_s = physics_s = 0.0
+    render_s = 0.0
     rendered = 0
-    t_start = time.perf_counter()
     # Chunks close by size only (not wall time): the same command gives the same file, byte for byte.
     wopts = WriterOptions(compression=Compression.ZSTD, chunk_interval_ns=None, overwrite=opts.overwrite)
     try:
@@ -351,14 +348,9 @@ def generate(
             writer.add_metadata("physpose_sim", {"options": json.dumps(made_by), "motion": motion.name})
             for k in range(n):
                 t = int(stamps[k])
-                d = h.data
-                T["qpos"][k], T["qvel"][k] = d.qpos, d.qvel
-                T["features"][k] = state_features(h, d.qpos, d.qvel)
-                T["body_positions"][k] = d.xpos[h.body_ids]
-                T["keypoints_3d"][k] = d.site_xpos[site_ids]
                 msgs.clock(t)
                 t0 = time.perf_counter()
-                renderer.set_state(d.qpos)
+                renderer.set_state(qpos[k])
                 frames = []
                 for cam, cid in zip(cams, cam_ids, strict=True):
                     frames.append(renderer.render(cid))
@@ -368,18 +360,18 @@ def generate(
                 render_s += time.perf_counter() - t0
                 rendered += len(cams)
                 for cam, rgb in zip(cams, frames, strict=True):
-                    msgs.camera(t, cam, rgb, cam.keypoints[-1])
-                msgs.pose(t, int(resets[: k + 1].sum()), bool(resets[k]))
-                if k < n - 1:
-                    t0 = time.perf_counter()
-                    action = expert.act(k)
-                    controller.step(action)
-                    T["targets"][k] = action.targets
-                    T["residuals"][k] = action.residual if action.residual is not None else 0.0
-                    if _fell(h, motion.qpos[k + 1], scratch, head):
-                        resets[k + 1] = True
-                        h.reset(motion.qpos[k + 1], motion.qvel[k + 1])
-                    physics_s += time.perf_counter() - t0
+                    img = msgs.camera_image(t, cam, rgb)
+                    msgs.camera(t, cam, img, cam.keypoints[-1])
+                    if flow is not None and ego_flow is not None and cam.topic == "ego":
+                        decoded = img if opts.image_format == "raw" else _decoded(img)
+                        frame = flow.prepare(decoded)
+                        if prev_frame is not None and not resets[k]:
+                            ego_flow[k] = flow.compute(prev_frame, frame)[0]
+                            flow_valid[k] = True
+                        prev_frame = frame
+                residual = tracked.residuals[k - 1] if k > 0 else np.zeros(6)
+                msgs.pose(t, qpos[k], qvel[k], bodies[k], residual, int(resets[: k + 1].sum()), bool(resets[k]),
+                          bool(tracked.failing[k]))  # fmt: skip
                 if progress is not None and ((k + 1) % 15 == 0 or k == n - 1):
                     progress(k + 1, n, rendered / render_s if render_s > 0 else 0.0)
             topics = dict(writer.topics)
@@ -389,18 +381,32 @@ def generate(
     result = GenerateResult(out, None, n, rendered, wall, render_s, physics_s, int(resets.sum()), topics, fps)
     if opts.arrays:
         result.arrays = arrays_path(out)
+        bound = physics.bound
         meta = {"options": asdict(opts), "motion": motion.name, "fps": fps, "frames": n, "resets": result.resets,
+                "reset_causes": tracked.reset_causes, "residual_bound": [bound.force_bw, bound.torque_nm],
+                "flow": asdict(DEFAULT_FLOW) if flow is not None else None,
                 "scene": {"room": scene.room, "boxes": scene.boxes, "cameras": [asdict(c) for c in scene.cameras]},
                 "arrays": ARRAYS_DOC}  # fmt: skip
         arrays: dict[str, NDArray[Any]] = {
-            "stamps_ns": stamps, "ref_qpos": motion.qpos, "ref_qvel": motion.qvel, "resets": resets,
-            "body_names": np.array(BODY_NAMES), "keypoint_names": np.array(kp_names),
+            "stamps_ns": stamps, "qpos": qpos, "qvel": qvel, "ref_qpos": tracked.ref_qpos, "ref_qvel": motion.qvel,
+            "targets": tracked.targets, "residuals": tracked.residuals, "needed": tracked.needed,
+            "saturated": tracked.saturated, "residual_bound": np.array([bound.force_bw, bound.torque_nm]),
+            "features": features, "resets": resets, "reset_causes": np.array(tracked.reset_causes, dtype=str),
+            "failing": tracked.failing, "body_names": np.array(BODY_NAMES), "body_positions": bodies,
+            "keypoint_names": np.array(kp_names), "keypoints_3d": sites,
             "cameras": np.array([c.topic for c in cams]), "meta_json": np.array(json.dumps(meta)),
-            **T,
         }  # fmt: skip
+        if ego_flow is not None:
+            arrays["ego_flow"], arrays["ego_flow_valid"] = ego_flow, flow_valid
         for cam in cams:
             arrays[f"{cam.topic}_keypoints"] = np.array(cam.keypoints)
             arrays[f"{cam.topic}_K"] = cam.model.k
             arrays[f"{cam.topic}_extrinsics"] = np.array(cam.extrinsics)
         np.savez_compressed(result.arrays, **arrays)  # type: ignore[arg-type]
     return result
+
+
+def _decoded(msg: Any) -> Any:
+    """A CompressedImage as the image_decoder node turns it into a sensor_msgs/Image."""
+    image, encoding = decompress(msg)
+    return image_from_array(image, encoding, ns_from_time(msg.header.stamp), msg.header.frame_id)

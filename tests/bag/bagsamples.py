@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from physpose.bag import BagWriter, WriterOptions
-from physpose.interfaces import header, image_from_array, msg_class, serialize
+from physpose.interfaces import human_pose, image_from_array, msg_class, serialize
 from physpose.qos import DEFAULT, SENSOR_DATA, TRANSIENT_LOCAL, QoS
 
 TOPICS: dict[str, tuple[str, QoS]] = {
@@ -37,17 +37,14 @@ def image_msg(i: int, stamp_ns: int, size: tuple[int, int] = (24, 32)) -> bytes:
 
 
 def pose_msg(i: int, stamp_ns: int) -> bytes:
-    pose_cls = msg_class("geometry_msgs/msg/Pose")
-    point = msg_class("geometry_msgs/msg/Point")(x=float(i), y=-1.5, z=0.25)
-    quat = msg_class("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=0.0, w=1.0)
-    msg = msg_class("physpose_msgs/msg/HumanPose")(
-        header=header(stamp_ns, "world"),
-        joint_names=["hip", "knee"],
-        qpos=np.array([0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.1 * i, -0.2], dtype=np.float64),
-        qvel=np.zeros(8, dtype=np.float64),
-        body_names=["pelvis"],
-        body_positions=np.array([0.0, 0.0, 1.0], dtype=np.float64),
-        root_pose=pose_cls(position=point, orientation=quat),
+    msg = human_pose(
+        stamp_ns,
+        "world",
+        ["hip", "knee"],
+        np.array([float(i), -1.5, 0.25, 1.0, 0.0, 0.0, 0.0, 0.1 * i, -0.2], dtype=np.float64),
+        np.zeros(8, dtype=np.float64),
+        ["pelvis"],
+        np.array([0.0, 0.0, 1.0], dtype=np.float64),
         value=0.5 * i,
         fail_safe=i % 2 == 1,
         resets=i,

@@ -150,7 +150,7 @@ class NanFlow:
 
 def test_a_non_finite_flow_is_skipped_not_published(context: Context) -> None:
     rig = Rig(context)
-    rig.node.estimator = NanFlow(rig.node.estimator)  # type: ignore[assignment]
+    rig.node.flow.estimator = NanFlow(rig.node.flow.estimator)  # type: ignore[assignment]
     frame = texture(H, W)
     rig.send(image_from_array(frame, "mono8", 1 * MS))
     rig.send(image_from_array(frame, "mono8", 34 * MS))

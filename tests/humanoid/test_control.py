@@ -6,8 +6,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from physpose.humanoid.control import Action, Controller, PDMode, qfrc_to_residual, residual_to_qfrc
+from physpose.humanoid.control import (
+    Action,
+    Controller,
+    PDMode,
+    ResidualBound,
+    qfrc_to_residual,
+    residual_to_qfrc,
+)
 from physpose.humanoid.dataset import MotionDataset
+from physpose.humanoid.env import Physics
 from physpose.humanoid.expert import track
 from physpose.humanoid.metrics import mean_joint_error_deg
 from physpose.humanoid.model import Humanoid
@@ -27,10 +35,12 @@ def test_residual_heading_frame_round_trip() -> None:
 
 
 def test_residual_force_holds_the_weight() -> None:
-    """A humanoid with no floor falls; one body weight up through the root residual keeps it in the air."""
-    for lift, expect in ((0.0, -0.5 * 9.81 * 0.5**2), (1.0, 0.0)):
+    """A humanoid with no floor falls; one body weight up through an unbounded residual keeps it in the air,
+    and the default bound lets through only its share (0.3 BW: the fall is 0.7 g)."""
+    g = 0.5 * 9.81 * 0.5**2
+    for lift, bound, expect in ((0.0, None, -g), (1.0, ResidualBound.none(), 0.0), (1.0, None, -0.7 * g)):
         h = Humanoid(scene=False)
-        c = Controller(h)
+        c = Controller(h) if bound is None else Controller(h, bound=bound)
         q0 = h.model.qpos0.copy()
         h.reset(q0)
         mujoco.mj_comPos(h.model, h.data)
@@ -78,16 +88,45 @@ def test_explicit_pd_at_these_gains_is_unstable() -> None:
 def test_expert_tracks_walking_without_falling(dataset: MotionDataset) -> None:
     h = Humanoid()
     walk = loop(dataset.motion("deepmimic/humanoid3d_walk", h), h, 3).window(0, 90)
-    r = track(h, walk)
-    assert r.falls == 0
-    assert mean_joint_error_deg(h.joint_qpos(r.qpos), h.joint_qpos(walk.qpos)) < 1.5
-    assert np.linalg.norm(r.qpos[-1, :3] - walk.qpos[-1, :3]) < 0.05
-    residual = np.linalg.norm(r.residuals[:-1, :3], axis=1) / h.weight
-    assert residual.mean() < 0.5  # the ground carries most of the weight
+    r = track(Physics(h), walk)
+    assert r.falls == 0 and not r.failing.any()
+    assert mean_joint_error_deg(h.joint_qpos(r.qpos), h.joint_qpos(r.ref_qpos)) < 1.5
+    # the anchor follows the body: the reference stays within its leash of the root
+    assert np.linalg.norm(r.qpos[:, :2] - r.ref_qpos[:, :2], axis=1).max() < 0.16
+    force = np.linalg.norm(r.residuals[:, :3], axis=1) / h.weight
+    assert force.mean() < 0.2  # the ground carries the weight
     # without the residual the same targets do not track as well
     h2 = Humanoid()
-    c = Controller(h2)
+    c = Controller(h2, bound=ResidualBound.none())
     h2.reset(walk.qpos[0], walk.qvel[0])
     for k in range(89):
         c.step(Action(targets=r.targets[k]))
-    assert np.linalg.norm(h2.data.qpos[:3] - walk.qpos[-1, :3]) > np.linalg.norm(r.qpos[-1, :3] - walk.qpos[-1, :3])
+    assert np.linalg.norm(h2.data.qpos[:3] - r.ref_qpos[-1, :3]) > np.linalg.norm(r.qpos[-1, :3] - r.ref_qpos[-1, :3])
+
+
+def test_the_residual_never_exceeds_its_bound(dataset: MotionDataset) -> None:
+    """Even where a clip needs far more (a jog, with flight phases), the applied wrench stays on the bound."""
+    bound = ResidualBound(0.2, 40.0)
+    physics = Physics(bound=bound)
+    h = physics.humanoid
+    jog = loop(dataset.motion("deepmimic/humanoid3d_jog", h), h, 4).window(0, 60)
+    r = track(physics, jog)
+    force = np.linalg.norm(r.residuals[:, :3], axis=1)
+    torque = np.linalg.norm(r.residuals[:, 3:], axis=1)
+    assert force.max() <= 0.2 * h.weight + 1e-6 and torque.max() <= 40.0 + 1e-6
+    needed = np.linalg.norm(r.needed[:, :3], axis=1) / h.weight
+    assert needed.max() > 0.2 and r.saturated.any()  # it asked for more, and was cut
+    assert np.array_equal(r.saturated, (needed > 0.2 * 1.001) | (np.linalg.norm(r.needed[:, 3:], axis=1) > 40.04))
+
+
+def test_controller_clips_and_reports() -> None:
+    h = Humanoid()
+    c = Controller(h, bound=ResidualBound(0.1, 10.0))
+    h.reset(h.model.qpos0)
+    report = c.step(Action(targets=h.joint_qpos(h.model.qpos0), residual=np.array([0, 0, 5 * h.weight, 0, 0, 300.0])))
+    assert report.saturated and not report.unstable
+    np.testing.assert_allclose(report.residual, [0, 0, 0.1 * h.weight, 0, 0, 10.0])
+    bound = ResidualBound(0.1, 10.0)
+    clipped, cut = bound.clip(np.array([0.05 * h.weight, 0, 0, 3.0, 4.0, 0]), h.weight)
+    assert not cut and np.allclose(clipped, [0.05 * h.weight, 0, 0, 3.0, 4.0, 0])
+    np.testing.assert_allclose(bound.normalized(clipped, h.weight), [0.5, 0, 0, 0.3, 0.4, 0])

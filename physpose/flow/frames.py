@@ -1,0 +1,95 @@
+"""Images as the flow code reads them, and the pooled flow of consecutive frames as the optical_flow
+node computes it: one definition for the node and for training data (physpose.sim), so a model trained
+on generated flow sees what the node will publish.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from physpose.flow.errors import FlowError
+from physpose.flow.grid import pool_flow
+from physpose.flow.methods import FlowEstimator
+from physpose.interfaces import array_from_image
+
+__all__ = ["DEFAULT_FLOW", "ENCODINGS", "FlowSettings", "GridFlow", "frame_for_flow"]
+
+_GREY = {"mono8", "mono16", "16UC1", "32FC1"}
+# encoding -> (conversion to BGR, conversion to grey); None: already BGR
+_COLOUR = {
+    "rgb8": (cv2.COLOR_RGB2BGR, cv2.COLOR_RGB2GRAY),
+    "bgr8": (None, cv2.COLOR_BGR2GRAY),
+    "rgba8": (cv2.COLOR_RGBA2BGR, cv2.COLOR_RGBA2GRAY),
+    "bgra8": (cv2.COLOR_BGRA2BGR, cv2.COLOR_BGRA2GRAY),
+}
+ENCODINGS = tuple(sorted(_GREY | set(_COLOUR)))
+
+
+@dataclass(frozen=True)
+class FlowSettings:
+    """The flow a model is trained on and a node publishes: method, grid and pre-resize factor."""
+
+    method: str = "dis_fast"
+    grid_width: int = 32
+    grid_height: int = 24
+    scale: float = 1.0
+
+
+DEFAULT_FLOW = FlowSettings()
+
+
+def frame_for_flow(msg: Any, colour: bool) -> npt.NDArray[np.uint8]:
+    """An 8-bit grey (or BGR when `colour`) frame from a sensor_msgs/Image, or FlowError/InterfaceError.
+
+    mono16/16UC1 keep their high byte; 32FC1 is read as intensity in [0, 1] and must be finite.
+    """
+    array = array_from_image(msg)  # InterfaceError for unknown encodings, empty or truncated images
+    encoding = msg.encoding
+    out: Any
+    if encoding in _COLOUR:
+        to_bgr, to_grey = _COLOUR[encoding]
+        code = to_bgr if colour else to_grey
+        out = array if code is None else cv2.cvtColor(array, code)
+    elif encoding in _GREY:
+        if encoding == "32FC1":
+            if not np.isfinite(array).all():
+                bad = int(np.count_nonzero(~np.isfinite(array)))
+                raise FlowError(f"32FC1 frame has {bad} non-finite pixels")
+            out = np.clip(array * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        elif encoding in ("mono16", "16UC1"):
+            out = (array >> 8).astype(np.uint8)
+        else:
+            out = array
+        if colour:
+            out = cv2.cvtColor(np.ascontiguousarray(out), cv2.COLOR_GRAY2BGR)
+    else:
+        raise FlowError(f"encoding {encoding!r} is not an image the flow node reads (it reads {', '.join(ENCODINGS)})")
+    return np.ascontiguousarray(out, dtype=np.uint8)
+
+
+class GridFlow:
+    """Dense flow between prepared frames, pooled onto the settings' grid (capped at the flow's size)."""
+
+    def __init__(self, settings: FlowSettings = DEFAULT_FLOW) -> None:
+        if settings.grid_width < 1 or settings.grid_height < 1:
+            raise FlowError(f"grid must be at least 1x1 (got {settings.grid_width}x{settings.grid_height})")
+        self.settings = settings
+        self.estimator = FlowEstimator(settings.method, settings.scale)
+
+    def prepare(self, msg: Any) -> npt.NDArray[np.uint8]:
+        """A sensor_msgs/Image as the estimator's input frame."""
+        return self.estimator.prepare(frame_for_flow(msg, self.estimator.method.colour))
+
+    def compute(
+        self, prev: npt.NDArray[np.uint8], curr: npt.NDArray[np.uint8]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        """(grid (gh, gw, 2), dense flow) from `prev` to `curr`; FlowError for non-finite flow."""
+        dense = self.estimator.compute(prev, curr)
+        s = self.settings
+        grid = pool_flow(dense, min(s.grid_width, dense.shape[1]), min(s.grid_height, dense.shape[0]))
+        return grid, dense
