@@ -54,8 +54,9 @@ def main() -> None:
             fp95.append(float(np.percentile(np.linalg.norm(r.residuals[:, :3], axis=1) / h.weight, 95)))
             tp95.append(float(np.percentile(np.linalg.norm(r.residuals[:, 3:], axis=1), 95)))
         label = "none" if not np.isfinite(f_bw) else f"{f_bw:g} / {t_nm:g}"
-        print(f"| {label} | {resets} ({clips_reset}) | {np.mean(cut):.1f} ({max(cut):.1f}) | "
-              f"{np.median(fp95):.3f} / {max(fp95):.3f} | {np.median(tp95):.1f} / {max(tp95):.1f} |", flush=True)  # fmt: skip
+        force, torque = f"{np.median(fp95):.3f} / {max(fp95):.3f}", f"{np.median(tp95):.1f} / {max(tp95):.1f}"
+        print(f"| {label} | {resets} ({clips_reset}) | {np.mean(cut):.1f} ({max(cut):.1f}) | {force} | {torque} |",
+              flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ the node never raises out of its callback for bad input.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,6 +77,7 @@ class OpticalFlowNode(Node):
         self.restarts = 0
         self.skipped: dict[str, int] = {}
         self.compute_s = 0.0  # time in flow + pooling, summed over published frames
+        self.frame_s: deque[float] = deque(maxlen=10_000)  # the same per frame, the last ones
         self._window = (0, 0.0)
         if p.report_s > 0:
             self.create_timer(p.report_s, self._report)
@@ -123,6 +125,7 @@ class OpticalFlowNode(Node):
             return
         elapsed = time.perf_counter() - start
         self.compute_s += elapsed
+        self.frame_s.append(elapsed)
         self._window = (self._window[0] + 1, self._window[1] + elapsed)
         self._pub.publish(
             self._flow_cls(

@@ -23,7 +23,49 @@ def add_parser(subparsers: Any) -> None:
         help="scenes of more agents are forecast in groups of nearby agents, as the node does (0: one group)",
     )
     t.set_defaults(func=_run)
+    e = sub.add_parser(
+        "ego",
+        help="EgoPose on rendered egocentric sequences: thesis Table 7.1 rows and forecasting horizons",
+        description="Renders each motion (seeded), runs image_decoder -> optical_flow -> ego_pose in lockstep for "
+        "each variant (value fail-safe, none, naive, PoseReg) and prints a markdown table (mean ± std over seeds).",
+    )
+    e.add_argument("--motions", nargs="+", default=[], help="motion files or clip names (default: the test sequences)")
+    e.add_argument(
+        "--split", default="test", choices=["val", "test"], help="sequences when no --motions: choose on val"
+    )
+    e.add_argument("--bag", default=None, help="evaluate this bag (ego images + /human_pose) instead of rendering")
+    e.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="render seeds (rooms, lights)")
+    e.add_argument("--seconds", type=float, default=20.0, help="seconds of each sequence made from a motion file")
+    e.add_argument("--models", default=None, help="EgoPose model folder (default models/egopose)")
+    e.add_argument("--work", default=None, help="keep the rendered bags here (reused when present)")
+    e.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
+    e.add_argument("--json", default=None, help="also write every number as JSON to this file")
+    e.set_defaults(func=_run_ego)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _run_ego(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from physpose.bag import BagError
+    from physpose.evaluation.ego import EvalOptions, evaluate, markdown, write_json
+    from physpose.policies import PolicyError
+    from physpose.sim.generate import SimError
+
+    if args.json and not Path(args.json).resolve().parent.is_dir():
+        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    if args.bag and not Path(args.bag).is_file():
+        raise CliError(f"--bag {args.bag}: no such file")
+    opts = EvalOptions(motions=args.motions, split=args.split, bag=args.bag, seeds=args.seeds, seconds=args.seconds,
+                       models=args.models, work=args.work, data=args.data)  # fmt: skip
+    try:
+        results = evaluate(opts)
+    except (PolicyError, SimError, BagError, ValueError, FileNotFoundError) as err:
+        raise CliError(str(err)) from err
+    print(markdown(results))
+    if args.json:
+        write_json(results, args.json)
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -21,7 +21,31 @@ def add_parser(subparsers: Any) -> None:
     )
     add_arguments(t)
     t.set_defaults(func=_run)
+    e = sub.add_parser(
+        "ego",
+        help="EgoPose: flow encoder, state regressor, policy (DAgger, PPO), value, forecasting policy",
+        description="Train EgoPose on the CPU: renders the egocentric training sequences (reused from --work), "
+        "trains each stage on its wall-clock budget, exports the ONNX networks and their card to --out.",
+    )
+    from physpose.training.ego_config import add_arguments as add_ego_arguments
+
+    add_ego_arguments(e)
+    e.set_defaults(func=_run_ego)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _run_ego(args: argparse.Namespace) -> int:
+    from physpose.training.ego_config import from_namespace
+
+    try:
+        from physpose.training import egopose
+    except ModuleNotFoundError as err:
+        raise CliError(f"training needs torch ({err}); install it with: pip install torch==2.13.0") from err
+    try:
+        egopose.main(args=from_namespace(args))
+    except FileNotFoundError as err:
+        raise CliError(str(err)) from err
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -11,9 +11,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.humanoid.model import Humanoid
-from physpose.humanoid.quat import de_heading, heading_rotation, mat
+from physpose.humanoid.quat import de_heading, heading_rotation, mat, mul, rotate_z, yaw_quat
 
-__all__ = ["RunningNormalizer", "de_heading", "state_features", "to_heading_frame"]
+__all__ = [
+    "FEATURE_LAYOUT",
+    "POSE_DIMS",
+    "RunningNormalizer",
+    "de_heading",
+    "mirror_features",
+    "state_features",
+    "state_from_features",
+    "to_heading_frame",
+]
 
 Array = NDArray[np.float64]
 
@@ -21,6 +30,15 @@ Array = NDArray[np.float64]
 def to_heading_frame(quat_wxyz: Array, vectors: Array) -> Array:
     """World vectors (..., 3) expressed in the heading frame of a root orientation."""
     return np.asarray(vectors) @ heading_rotation(quat_wxyz)
+
+
+# (name, size) of each block of state_features, in order; the first POSE_DIMS values are the pose p_t
+# of the thesis's E_pose (root height, de-headed root orientation, joint angles), the rest its velocity.
+FEATURE_LAYOUT = (
+    ("root_height", 1), ("root_tilt_wxyz", 4), ("joint_angles", 28),
+    ("root_linear_velocity_heading", 3), ("root_angular_velocity_heading", 3), ("joint_velocities", 28),
+)  # fmt: skip
+POSE_DIMS = 33
 
 
 def state_features(humanoid: Humanoid, qpos: Array, qvel: Array) -> Array:
@@ -40,6 +58,42 @@ def state_features(humanoid: Humanoid, qpos: Array, qvel: Array) -> Array:
             v[humanoid.actuator_dof],
         ]
     )
+
+
+def state_from_features(
+    humanoid: Humanoid, features: Array, xy: Array | tuple[float, float] = (0.0, 0.0), yaw: float = 0.0
+) -> tuple[Array, Array]:
+    """qpos and qvel of heading-frame state features, placed at root position `xy` with heading `yaw`
+    (what the features leave out); the tilt quaternion is renormalized."""
+    z = np.asarray(features, dtype=float)
+    tilt = z[1:5] / max(float(np.linalg.norm(z[1:5])), 1e-9)
+    quat_wxyz = mul(yaw_quat(yaw), tilt)
+    rz = rotate_z(yaw)
+    qpos = np.zeros(humanoid.nq)
+    qpos[:2] = xy
+    qpos[2] = z[0]
+    qpos[3:7] = quat_wxyz
+    qpos[humanoid.actuator_qpos] = z[5:33]
+    qvel = np.zeros(humanoid.nv)
+    qvel[:3] = rz @ z[33:36]
+    qvel[3:6] = mat(quat_wxyz).T @ (rz @ z[36:39])  # the free joint's angular velocity is in the body frame
+    qvel[humanoid.actuator_dof] = z[39:67]
+    return qpos, qvel
+
+
+def mirror_features(humanoid: Humanoid) -> tuple[NDArray[np.int64], Array]:
+    """(permutation, signs) with z_mirror = signs * z[permutation]: the features of the left-right mirror
+    image (y -> -y) of a state, as physpose.humanoid.retarget.mirror mirrors a motion."""
+    m = humanoid.model
+    names = [m.joint(int(m.actuator_trnid[i, 0])).name for i in range(m.nu)]
+    index = {n: i for i, n in enumerate(names)}
+    jperm = np.array([index[n.replace("right_", "@").replace("left_", "right_").replace("@", "left_")] for n in names])
+    jsign = np.array([-1.0 if n.endswith(("_x", "_z")) else 1.0 for n in names])
+    nu = len(names)
+    perm = np.concatenate([[0], [1, 2, 3, 4], 5 + jperm, [33, 34, 35], [36, 37, 38], 33 + 6 + jperm])
+    sign = np.concatenate([[1.0], [1.0, -1.0, 1.0, -1.0], jsign, [1.0, -1.0, 1.0], [-1.0, 1.0, -1.0], jsign])
+    assert perm.shape == (6 + 2 * nu + 5,)
+    return perm.astype(np.int64), sign
 
 
 class RunningNormalizer:

@@ -59,9 +59,7 @@ class ReferenceKinematics:
 class Reference:
     """`motion` (on `humanoid`) under an anchor; frame k's qpos, qvel and interval acceleration."""
 
-    def __init__(
-        self, motion: Motion, humanoid: Humanoid, *, leash_m: float = 0.15, leash_deg: float = 8.0
-    ) -> None:
+    def __init__(self, motion: Motion, humanoid: Humanoid, *, leash_m: float = 0.15, leash_deg: float = 8.0) -> None:
         self.motion = motion
         self.humanoid = humanoid
         self.leash_m = leash_m

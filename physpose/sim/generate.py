@@ -285,9 +285,17 @@ def _stderr_progress(done: int, total: int, fps: float) -> None:
 
 
 def generate(
-    options: GenerateOptions, output: str | Path, *, progress: ProgressFn | None = _stderr_progress
+    options: GenerateOptions,
+    output: str | Path,
+    *,
+    progress: ProgressFn | None = _stderr_progress,
+    motion: Motion | None = None,
 ) -> GenerateResult:
-    """Runs the expert along the motion for `options.seconds`, rendering and recording every step."""
+    """Runs the expert along the motion for `options.seconds`, rendering and recording every step.
+
+    `motion` (already on the nominal humanoid at 30 Hz: mirrored, concatenated, ...) replaces loading
+    `options.motion`, which then only names it.
+    """
     opts = options
     unknown = [c for c in opts.cameras if c not in CAMERA_KINDS]
     if unknown or not opts.cameras:
@@ -303,7 +311,11 @@ def generate(
     physics = Physics()
     h = physics.humanoid
     fps = 1.0 / h.control_dt
-    motion = _fit_length(load_motion(opts.motion, h, fps, opts.data), h, opts.seconds)
+    if motion is None:
+        motion = load_motion(opts.motion, h, fps, opts.data)
+    elif abs(motion.fps - fps) > 1e-6 or motion.qpos.shape[1] != h.nq:
+        raise SimError(f"motion {motion.name} is at {motion.fps} fps for nq {motion.qpos.shape[1]}, not {fps} / {h.nq}")
+    motion = _fit_length(motion, h, opts.seconds)
     t_start = time.perf_counter()
     tracked = track(physics, motion)  # the physics pass
     physics_s = time.perf_counter() - t_start

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from physpose.training.common import Budget, Curves, Progress, loss_curve_png
 from physpose.training.config import Args, add_arguments
 from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS, Sample, load_fold, random_rotation
 from physpose.trajectories.metrics import agent_errors, summarize
@@ -328,100 +329,6 @@ def scene_sum(x: Tensor, scene: Tensor, groups: int) -> Tensor:
     return out.index_add(-1, scene, x)
 
 
-class Budget:
-    """A stage's wall-clock budget: whether it is spent, and a cosine learning-rate factor over it."""
-
-    def __init__(self, seconds: float) -> None:
-        self.start, self.seconds = time.monotonic(), seconds
-
-    def fraction(self) -> float:
-        return min((time.monotonic() - self.start) / self.seconds, 1.0)
-
-    def over(self) -> bool:
-        return self.fraction() >= 1.0
-
-    def cosine(self, floor: float = 0.02) -> float:
-        return floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * self.fraction()))
-
-    def schedule(self, opt: torch.optim.Optimizer, lr: float) -> None:
-        """Sets the optimizer's rate to `lr` times the cosine factor of the time spent."""
-        for group in opt.param_groups:
-            group["lr"] = lr * self.cosine()
-
-
-class Progress:
-    """A one-line progress bar on stderr (no dependency)."""
-
-    def __init__(self, label: str, total: int) -> None:
-        self.label, self.total, self.start = label, total, time.monotonic()
-
-    def update(self, i: int, loss: float) -> None:
-        frac = (i + 1) / self.total
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(
-            f"\r{self.label} [{bar:<30}] {i + 1}/{self.total} loss {loss:8.4f} {time.monotonic() - self.start:6.1f}s"
-        )
-        if i + 1 == self.total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-
-class Curves:
-    """Loss terms averaged over every `every` steps, per stage, and val ADE per sampler epoch (for the card and PNG)."""
-
-    def __init__(self, every: int = 25) -> None:
-        self.every = every
-        self.series: dict[str, dict[str, list[float]]] = {}
-        self._acc: dict[str, dict[str, list[float]]] = {}
-
-    def add(self, stage: str, **terms: float) -> None:
-        acc = self._acc.setdefault(stage, {})
-        for k, v in terms.items():
-            acc.setdefault(k, []).append(v)
-        if len(next(iter(acc.values()))) == self.every:
-            self.flush(stage)
-
-    def flush(self, stage: str) -> None:
-        acc = self._acc.pop(stage, {})
-        out = self.series.setdefault(stage, {})
-        for k, v in acc.items():
-            out.setdefault(k, []).append(round(float(np.mean(v)), 5))
-
-    def point(self, stage: str, name: str, value: float) -> None:
-        self.series.setdefault(stage, {}).setdefault(name, []).append(round(value, 5))
-
-
-def loss_curve_png(path: Path, curves: dict[str, dict[str, list[float]]], every: int, title: str) -> None:
-    """One panel per stage: each loss term against the training step (log scale), val ADE on a twin axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    stages = [s for s in ("cvae", "sampler") if s in curves]
-    fig, axes = plt.subplots(1, len(stages), figsize=(6 * len(stages), 4), squeeze=False)
-    for ax, stage in zip(axes[0], stages, strict=True):
-        val = curves[stage].get("val_ade", [])
-        for name, ys in curves[stage].items():
-            if name != "val_ade":
-                ax.plot(np.arange(1, len(ys) + 1) * every, ys, label=name)
-        ax.set_yscale("log")
-        ax.set_xlabel("training step (batch)")
-        ax.set_ylabel("loss (m², per agent)")
-        ax.set_title(f"{stage} ({title})")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper left", fontsize=8)
-        if val:
-            twin = ax.twinx()
-            steps = len(next(ys for n, ys in curves[stage].items() if n != "val_ade")) * every
-            twin.plot(np.linspace(steps / len(val), steps, len(val)), val, "ko--", label="val ADE best-of-20")
-            twin.set_ylabel("val ADE (m)")
-            twin.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
 # ----------------------------------------------------------------------------------------------
 # 4. Export and evaluation
 
@@ -616,7 +523,10 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     torch.save(model.state_dict(), out / f"{a.fold}.pt")  # not committed (models/agentformer/.gitignore)
     export_onnx(model, onnx_path)
     ade, fde = evaluate(model, val_final)
-    loss_curve_png(out / f"{a.fold}_loss.png", curves.series, curves.every, a.fold)
+    loss_curve_png(
+        out / f"{a.fold}_loss.png", curves.series, curves.every, a.fold,
+        stages=("cvae", "sampler"), twin="val_ade", twin_label="val ADE (m)", ylabel="loss (m², per agent)",
+    )  # fmt: skip
     from physpose.trajectories.card import write_card
 
     card = write_card(

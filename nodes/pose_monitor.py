@@ -1,0 +1,122 @@
+"""A summary of an estimator's output, for people to read: rate, frame-to-pose latency, fail-safe resets,
+the residual it took, forecasts, and the error against ground truth when a bag carries it.
+
+Latency is wall time from the arrival of a camera frame (on `frame`, any message with a header: the
+image the pipeline starts from) to the arrival of the pose with the same stamp; run it in the same
+process as the pipeline (a container) so that both arrivals are timed on one clock. Errors are against
+`ground_truth` (physpose_msgs/HumanPose, e.g. /human_pose of a `physpose sim generate` bag) at the same
+stamp: MPJPE (root-centred, mm) and E_pose (thesis §7.4.3, the pose vector of physpose.humanoid.features).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from physpose.humanoid.features import POSE_DIMS, state_features
+from physpose.humanoid.metrics import mpjpe
+from physpose.humanoid.model import Humanoid
+from physpose.interfaces import ns_from_time
+from physpose.node import Node, NodeOptions, param
+from physpose.qos import DEFAULT, SENSOR_DATA
+
+__all__ = ["PoseMonitor", "PoseMonitorParams"]
+
+
+@dataclass
+class PoseMonitorParams:
+    frame_type: str = param("sensor_msgs/msg/CompressedImage", "message type on `frame` (any with a header)")
+    report_s: float = param(1.0, "seconds between summary lines")
+    label: str = param("ego_pose", "name printed at the start of each line")
+
+
+class PoseMonitor(Node):
+    Params = PoseMonitorParams
+    params: PoseMonitorParams
+
+    def __init__(self, options: NodeOptions | None = None) -> None:
+        super().__init__("pose_monitor", options)
+        p = self.params
+        if p.report_s <= 0:
+            raise ValueError(f"report_s must be positive, not {p.report_s}")
+        self._h = Humanoid()
+        self._frames: dict[int, float] = {}
+        self._truth: dict[int, Any] = {}
+        self._order: deque[int] = deque()
+        self.create_subscription(p.frame_type, "frame", self._on_frame, SENSOR_DATA)
+        self.create_subscription("physpose_msgs/msg/HumanPose", "pose", self._on_pose, DEFAULT)
+        self.create_subscription("physpose_msgs/msg/HumanPose", "ground_truth", self._on_truth, DEFAULT)
+        self.create_subscription("physpose_msgs/msg/PoseForecast", "forecast", self._on_forecast, DEFAULT)
+        self._reset_window()
+        self.lines: list[str] = []
+        self._start = time.monotonic()
+        self._last = self._start
+        self.create_timer(p.report_s, self._report)  # on wall time unless use_sim_time is set
+
+    def _reset_window(self) -> None:
+        self.poses = 0
+        self.forecasts = 0
+        self.latency_ms: list[float] = []
+        self.mpjpe_mm: list[float] = []
+        self.pose_error: list[float] = []
+        self.force_bw: list[float] = []
+        self.resets = getattr(self, "resets", 0)
+
+    def _remember(self, table: dict[int, Any], stamp: int, value: Any) -> None:
+        table[stamp] = value
+        self._order.append(stamp)
+        while len(self._order) > 600:
+            old = self._order.popleft()
+            self._frames.pop(old, None)
+            self._truth.pop(old, None)
+
+    def _on_frame(self, msg: Any) -> None:
+        self._remember(self._frames, ns_from_time(msg.header.stamp), time.perf_counter())
+
+    def _on_truth(self, msg: Any) -> None:
+        self._remember(self._truth, ns_from_time(msg.header.stamp), msg)
+
+    def _on_forecast(self, msg: Any) -> None:
+        self.forecasts += 1
+
+    def _on_pose(self, msg: Any) -> None:
+        now = time.perf_counter()
+        stamp = ns_from_time(msg.header.stamp)
+        self.poses += 1
+        self.resets = int(msg.resets)
+        self.force_bw.append(float(np.linalg.norm([msg.residual.force.x, msg.residual.force.y,
+                                                   msg.residual.force.z])) / self._h.weight)  # fmt: skip
+        if stamp in self._frames:
+            self.latency_ms.append(1e3 * (now - self._frames[stamp]))
+        truth = self._truth.get(stamp)
+        if truth is not None and not truth.failing:
+            est = np.asarray(msg.body_positions).reshape(1, -1, 3)
+            ref = np.asarray(truth.body_positions).reshape(1, -1, 3)
+            if est.shape == ref.shape:
+                self.mpjpe_mm.append(mpjpe(est, ref))
+                p = state_features(self._h, np.asarray(msg.qpos), np.asarray(msg.qvel))[:POSE_DIMS]
+                g = state_features(self._h, np.asarray(truth.qpos), np.asarray(truth.qvel))[:POSE_DIMS]
+                self.pose_error.append(float(np.linalg.norm(p - g)))
+
+    def _report(self) -> None:
+        now = time.monotonic()
+        span = max(now - self._last, 1e-6)
+        self._last = now
+        lat = np.asarray(self.latency_ms)
+        parts = [f"[{self.params.label}] {self.poses / span:.1f} Hz"]
+        if lat.size:
+            parts.append(f"latency p50 {np.percentile(lat, 50):.1f} ms p99 {np.percentile(lat, 99):.1f} ms")
+        parts.append(f"fail-safe resets {self.resets}")
+        if self.force_bw:
+            parts.append(f"residual {np.mean(self.force_bw):.3f} BW")
+        parts.append(f"forecasts {self.forecasts / span:.1f} Hz")
+        if self.mpjpe_mm:
+            parts.append(f"MPJPE {np.mean(self.mpjpe_mm):.0f} mm, E_pose {np.mean(self.pose_error):.3f}")
+        line = ", ".join(parts)
+        self.lines.append(line)
+        print(line, flush=True)
+        self._reset_window()

@@ -1,0 +1,63 @@
+"""EgoPose's ONNX networks, loaded from a model folder through its card (onnxruntime; no torch)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from physpose.egopose.card import NETWORKS, EgoCard, default_model_dir, read_card
+from physpose.policies.onnx import OnnxNet
+
+__all__ = ["EgoModels"]
+
+F32 = NDArray[np.float32]
+
+
+class EgoModels:
+    """The eight networks of a card, with typed calls. `threads`: onnxruntime intra-op threads each."""
+
+    def __init__(self, folder: str | Path | None = None, threads: int = 1) -> None:
+        self.folder = Path(folder) if folder else default_model_dir()
+        self.card: EgoCard = read_card(self.folder)
+        self.nets = {
+            name: OnnxNet(self.folder / self.card.files[name], self.card.sha256.get(name), threads) for name in NETWORKS
+        }
+        self.hidden = self.card.hidden
+
+    def zero_state(self) -> tuple[F32, F32]:
+        z = np.zeros((1, 1, self.hidden), np.float32)
+        return z, z.copy()
+
+    def encode(self, flow: F32, h: F32, c: F32) -> tuple[F32, F32, F32, F32]:
+        """One flow grid (gh, gw, 2) in pixels -> psi (hidden,), phi (hidden,), and the new LSTM state."""
+        o = self.nets["encoder"].run(flow=flow[None], h=h, c=c)
+        return o["psi"][0], o["phi"][0], o["h_out"], o["c_out"]
+
+    def regress(self, phi: F32) -> F32:
+        return self.nets["regressor"].run(phi=phi[None])["state"][0]
+
+    def policy(self, state: NDArray[np.floating], phi: F32) -> F32:
+        return self.nets["policy"].run(state=np.asarray(state)[None], phi=phi[None])["action"][0]
+
+    def value(self, state: NDArray[np.floating], phi: F32) -> float:
+        return float(self.nets["value"].run(state=np.asarray(state)[None], phi=phi[None])["value"][0, 0])
+
+    def forecast_context(self, psi_seq: F32) -> F32:
+        return self.nets["forecast_context"].run(psi_seq=psi_seq[None])["context"][0]
+
+    def forecast_policy(self, state: NDArray[np.floating], context: F32, h: F32, c: F32) -> tuple[F32, F32, F32]:
+        o = self.nets["forecast_policy"].run(state=np.asarray(state)[None], context=context[None], h=h, c=c)
+        return o["action"][0], o["h_out"], o["c_out"]
+
+    def kinematic_forecast(self, past_states: NDArray[np.floating], steps: int) -> F32:
+        """The kinematic baseline's future state features (steps, state) after past ones (P, state)."""
+        h = self.nets["kinematic_encoder"].run(states=np.asarray(past_states)[None])["h"]
+        z = np.asarray(past_states[-1], np.float32)
+        out = np.empty((steps, z.shape[0]), np.float32)
+        for t in range(steps):
+            o = self.nets["kinematic_step"].run(state=z[None], h=h)
+            z, h = o["next_state"][0], o["h_out"]
+            out[t] = z
+        return out

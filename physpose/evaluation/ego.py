@@ -1,0 +1,378 @@
+"""`physpose eval ego`: EgoPose on synthetic egocentric sequences, through the nodes' own code in lockstep.
+
+For each motion (a test sequence of physpose.egopose.data, or any motion file) and each seed: the
+sequence is rendered (`physpose sim generate`, the seed picks the room and its lights), its images go
+through the image_decoder and optical_flow nodes in a lockstep replay, and the flow through the ego_pose
+node once per variant (thesis Table 7.1's rows): this method (value fail-safe), without fail-safe, the
+naive fail-safe, and PoseReg (the state regressor with integrated root velocities, no physics). Each
+estimate is compared with the ground truth at the same stamp; frames of failing ground truth are left
+out. Forecasts (thesis Table 7.2) are those the node published in the main variant, against holding the
+current pose and against the kinematic recurrent baseline from the same estimated past.
+
+Metrics (units in the table): E_pose, E_vel and A_accl as in thesis §7.4.3 on the pose vector p = (root
+height, root orientation without heading, 28 joint angles) (physpose.humanoid.features.POSE_DIMS), with
+velocities and accelerations per second; N_reset the fail-safe's resets; MPJPE root-centred (mm); foot
+sliding and ground penetration of the foot boxes' corners (mm); the residual force (BW) and torque (N m)
+the estimate's simulation applied.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["HORIZONS_S", "VARIANTS", "EvalOptions", "evaluate", "markdown"]
+
+Array = NDArray[np.float64]
+
+# row -> ego_pose node parameters
+VARIANTS: dict[str, dict[str, Any]] = {
+    "EgoPose (value fail-safe)": {"fail_safe": "value"},
+    "EgoPose, no fail-safe": {"fail_safe": "off"},
+    "EgoPose, naive fail-safe": {"fail_safe": "naive"},
+    "PoseReg": {"mode": "posereg"},
+}
+HORIZONS_S = (1 / 3, 2 / 3, 1.0, 2.0, 3.0)
+EGO_TOPICS = ("/ego/image_raw/compressed", "/human_pose", "/clock")
+
+
+@dataclass
+class EvalOptions:
+    motions: Sequence[str] = ()  # motion files or clip names; empty: the test sequences
+    split: str = "test"  # the sequences of physpose.egopose.data when motions is empty
+    bag: str | None = None  # evaluate this bag (ego images + /human_pose) instead of rendering
+    seeds: Sequence[int] = (0, 1, 2)
+    seconds: float = 20.0  # length of a sequence made from a motion file
+    models: str | None = None
+    work: str | None = None  # where the rendered bags go (default: a temporary folder)
+    data: str | None = None
+    forecast_every: int = 3  # evaluate every n-th published forecast
+    progress: Callable[[str], None] | None = field(default=None, repr=False)
+
+
+@dataclass
+class _Run:
+    """Poses by stamp: an estimate's (with its fail-safe resets) or the ground truth's (with its failing frames)."""
+
+    stamps: NDArray[np.int64]
+    qpos: Array
+    qvel: Array
+    bodies: Array
+    residual: Array
+    fail_safe: NDArray[np.bool_]
+    failing: NDArray[np.bool_]
+    forecasts: list[tuple[int, Any, Array]] = field(default_factory=list)
+
+
+def _say(o: EvalOptions, text: str) -> None:
+    (o.progress or (lambda t: print(t, file=sys.stderr, flush=True)))(text)
+
+
+def _sequences(o: EvalOptions, work: Path) -> list[tuple[str, Path]]:
+    """(label, bag) of every sequence x seed, rendering what is not there yet."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from physpose.egopose.data import EGO_SEQUENCES, build_motion, motion_from_file
+    from physpose.sim.generate import GenerateOptions, generate
+
+    if o.bag:
+        return [(Path(o.bag).stem, Path(o.bag))]
+    specs = [motion_from_file(m, o.seconds) for m in o.motions] if o.motions else list(EGO_SEQUENCES[o.split])
+    out = []
+    for spec in specs:
+        for seed in o.seeds:
+            bag = work / f"{spec.name}-seed{seed}.mcap"
+            if not bag.is_file():
+                _say(o, f"rendering {spec.name} (seed {seed})")
+                opts = GenerateOptions(motion=spec.name, cameras=("ego",), seconds=spec.seconds, seed=1000 + seed,
+                                       jpeg_quality=spec.quality if not o.motions else 80, data=o.data,
+                                       overwrite=True)  # fmt: skip
+                generate(opts, bag, progress=None, motion=build_motion(spec, o.data))
+            out.append((f"{spec.name}|{seed}", bag))
+    return out
+
+
+def _ground_truth(bag: Path) -> _Run:
+    from physpose.bag import BagReader
+    from physpose.interfaces import deserialize, ns_from_time
+
+    rows = []
+    with BagReader(bag) as r:
+        for m in r.messages(["/human_pose"]):
+            msg = deserialize(m.data, "physpose_msgs/msg/HumanPose")
+            rows.append((ns_from_time(msg.header.stamp), np.array(msg.qpos), np.array(msg.qvel),
+                         np.array(msg.body_positions).reshape(-1, 3), bool(msg.failing)))  # fmt: skip
+    if not rows:
+        raise ValueError(f"{bag}: no ground truth on /human_pose")
+    return _Run(np.array([r[0] for r in rows]), np.stack([r[1] for r in rows]), np.stack([r[2] for r in rows]),
+                np.stack([r[3] for r in rows]), np.zeros((len(rows), 6)), np.zeros(len(rows), bool),
+                np.array([r[4] for r in rows]))  # fmt: skip
+
+
+def _flow_bag(bag: Path, out: Path) -> Path:
+    """The bag's ego images through image_decoder and optical_flow, recorded (lockstep)."""
+    from physpose.bag import Lockstep
+    from physpose.nodes.camera import ImageDecoder
+    from physpose.nodes.optical_flow import OpticalFlowNode
+
+    if out.is_file():
+        return out
+    with Lockstep(bag, output=out, record=["/ego/optical_flow"], topics=EGO_TOPICS, overwrite=True) as replay:
+        replay.add_node(
+            ImageDecoder(
+                replay.options(
+                    name="image_decoder",
+                    remappings=["image_raw/compressed:=/ego/image_raw/compressed", "image:=/ego/image"],
+                )
+            )
+        )
+        replay.add_node(
+            OpticalFlowNode(
+                replay.options(
+                    name="optical_flow",
+                    remappings=["image:=/ego/image", "optical_flow:=/ego/optical_flow"],
+                    report_s=0.0,
+                )
+            )
+        )
+        replay.run()  # fmt: skip
+    return out
+
+
+def _estimate(flow_bag: Path, models: str | None, params: dict[str, Any], forecasts: bool) -> _Run:
+    """The flow through one ego_pose node in lockstep; its poses (and forecasts) collected in memory."""
+    from physpose.bag import Lockstep
+    from physpose.interfaces import ns_from_time
+    from physpose.nodes.ego_pose import EgoPoseNode
+
+    poses: list[Any] = []
+    with Lockstep(flow_bag, record=[]) as replay:
+        node = EgoPoseNode(replay.options(
+            name="ego_pose", remappings=["optical_flow:=/ego/optical_flow"], models=models or "",
+            background=False, forecast=forecasts, report_s=0.0, **params))  # fmt: skip
+        node.forecast_log = [] if forecasts else None
+        replay.add_node(node)
+        peer = replay.options(name="collector")
+        from physpose.node import Node
+
+        sink = Node("collector", peer)
+        sink.create_subscription("physpose_msgs/msg/HumanPose", "/ego_pose", poses.append)
+        replay.executor.add_node(sink)
+        replay.run()
+        log = node.forecast_log or []
+    run = _Run(
+        np.array([ns_from_time(p.header.stamp) for p in poses]), np.stack([np.array(p.qpos) for p in poses]),
+        np.stack([np.array(p.qvel) for p in poses]),
+        np.stack([np.array(p.body_positions).reshape(-1, 3) for p in poses]),
+        np.stack([[p.residual.force.x, p.residual.force.y, p.residual.force.z, p.residual.torque.x,
+                   p.residual.torque.y, p.residual.torque.z] for p in poses]),
+        np.array([bool(p.fail_safe) for p in poses]), np.array([bool(p.failing) for p in poses]),
+    )  # fmt: skip
+    run.forecasts = list(log)
+    return run
+
+
+def _pose_vectors(qpos: Array, qvel: Array) -> Array:
+    from physpose.humanoid.features import POSE_DIMS, state_features
+
+    h = _humanoid()
+    return np.array([state_features(h, q, v)[:POSE_DIMS] for q, v in zip(qpos, qvel, strict=True)])
+
+
+_H: list[Any] = []
+
+
+def _humanoid() -> Any:
+    from physpose.humanoid.model import Humanoid
+
+    if not _H:
+        _H.append(Humanoid())
+    return _H[0]
+
+
+def _corners(qpos: Array) -> Array:
+    import mujoco
+
+    h = _humanoid()
+    d = mujoco.MjData(h.model)
+    out = np.empty((len(qpos), 2, 8, 3))
+    for k, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(h.model, d)
+        out[k] = h.foot_corners(d)
+    return out
+
+
+def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
+    from physpose.humanoid import metrics as M
+
+    index = {int(s): i for i, s in enumerate(gt.stamps)}
+    pairs = [(i, index[int(s)]) for i, s in enumerate(est.stamps) if int(s) in index]
+    keep = [(i, j) for i, j in pairs if not gt.failing[j]]
+    ei = np.array([i for i, _ in keep])
+    gj = np.array([j for _, j in keep])
+    fps = 30.0
+    p = _pose_vectors(est.qpos[ei], est.qvel[ei])
+    g = _pose_vectors(gt.qpos[gj], gt.qvel[gj])
+    h = _humanoid()
+    joints = est.qpos[ei][:, h.actuator_qpos]
+    corners = _corners(est.qpos[ei])
+    out = {
+        "frames": float(len(ei)),
+        "E_pose": M.pose_error(p, g),
+        "E_vel": M.velocity_error(p, g, 1 / fps),
+        "A_accl": M.average_acceleration(joints, 1 / fps),
+        "N_reset": float(est.fail_safe.sum()),
+        "MPJPE": M.mpjpe(est.bodies[ei], gt.bodies[gj]),
+        "foot_sliding": M.foot_sliding(corners.reshape(len(ei), -1, 3)),
+        "ground_penetration": M.ground_penetration(corners),
+    }
+    if physics:
+        force = np.linalg.norm(est.residual[ei, :3], axis=1) / h.weight
+        torque = np.linalg.norm(est.residual[ei, 3:], axis=1)
+        out.update(force_mean=float(force.mean()), force_p95=float(np.percentile(force, 95)),
+                   force_max=float(force.max()), torque_mean=float(torque.mean()),
+                   torque_p95=float(np.percentile(torque, 95)), torque_max=float(torque.max()))  # fmt: skip
+    return out
+
+
+def _forecast_metrics(est: _Run, gt: _Run, models: Any, every: int) -> dict[str, dict[str, float]]:
+    """E_pose within each horizon for the node's forecasts, constant pose and the kinematic baseline."""
+    from physpose.humanoid.features import POSE_DIMS
+
+    index = {int(s): i for i, s in enumerate(gt.stamps)}
+    g_all = _pose_vectors(gt.qpos, gt.qvel)
+    sums: dict[str, Array] = {k: np.zeros(len(HORIZONS_S)) for k in ("EgoPose forecast", "constant pose",
+                                                                      "kinematic recurrent")}  # fmt: skip
+    count = np.zeros(len(HORIZONS_S))
+    steps = [round(hz * 30) for hz in HORIZONS_S]
+    for n, (stamp, forecast, past) in enumerate(est.forecasts):
+        if n % every or int(stamp) not in index:
+            continue
+        j = index[int(stamp)]
+        t = forecast.states.shape[0]
+        if j + t >= len(g_all) or gt.failing[j : j + t + 1].any():
+            continue
+        truth = g_all[j + 1 : j + 1 + t]
+        preds = {
+            "EgoPose forecast": forecast.states[:, :POSE_DIMS],
+            "constant pose": np.repeat(past[-1:, :POSE_DIMS], t, axis=0),
+            "kinematic recurrent": models.kinematic_forecast(past, t)[:, :POSE_DIMS],
+        }
+        for name, pred in preds.items():
+            err = np.linalg.norm(pred - truth, axis=1)
+            sums[name] += [err[: min(s, t)].mean() for s in steps]
+        count += 1
+    return {name: {f"{hz:.2f}s": float(v / max(c, 1)) for hz, v, c in zip(HORIZONS_S, s, count, strict=True)}
+            | {"forecasts": float(count[0])} for name, s in sums.items()}  # fmt: skip
+
+
+def evaluate(o: EvalOptions) -> dict[str, Any]:
+    """Per sequence and seed: every variant's metrics and the forecasts'; plus means over sequences."""
+    from physpose.egopose.models import EgoModels
+
+    models = EgoModels(o.models)  # PolicyError for a missing model, before anything is rendered
+    tmp = None
+    if o.work:
+        work = Path(o.work)
+        work.mkdir(parents=True, exist_ok=True)
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix="physpose-eval-ego-")
+        work = Path(tmp.name)
+    try:
+        results: dict[str, Any] = {"sequences": {}}
+        for label, bag in _sequences(o, work):
+            _say(o, f"evaluating {label}")
+            gt = _ground_truth(bag)
+            flow = _flow_bag(bag, work / f"{bag.stem}.flow.mcap")
+            row: dict[str, Any] = {}
+            for name, params in VARIANTS.items():
+                main = name == next(iter(VARIANTS))
+                est = _estimate(flow, o.models, params, forecasts=main)
+                row[name] = _metrics(est, gt, physics=params.get("mode") != "posereg")
+                if main:
+                    row["forecast"] = _forecast_metrics(est, gt, models, o.forecast_every)
+            row["ground truth"] = _metrics(gt, gt, physics=False)
+            results["sequences"][label] = row
+        results["summary"] = _summary(results["sequences"])
+        results["card"] = {"folder": str(models.folder), "sha256": models.card.sha256.get("policy", "")}
+        return results
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
+    """Per seed: frame-weighted means over sequences; then mean and std over seeds."""
+    by_seed: dict[str, list[dict[str, Any]]] = {}
+    for label, row in seqs.items():
+        by_seed.setdefault(label.split("|")[-1], []).append(row)
+    per_seed: dict[str, dict[str, dict[str, float]]] = {}
+    for seed, rows in by_seed.items():
+        agg: dict[str, dict[str, float]] = {}
+        for name in [*VARIANTS, "ground truth"]:
+            w = np.array([r[name]["frames"] for r in rows])
+            keys = [k for k in rows[0][name] if k != "frames"]
+            agg[name] = {k: float(np.average([r[name][k] for r in rows], weights=w)) for k in keys}
+            if "N_reset" in agg[name]:
+                agg[name]["N_reset"] = float(sum(r[name]["N_reset"] for r in rows))
+        for name in rows[0]["forecast"]:
+            w = np.array([r["forecast"][name]["forecasts"] for r in rows])
+            keys = [k for k in rows[0]["forecast"][name] if k != "forecasts"]
+            agg[f"forecast: {name}"] = {k: float(np.average([r["forecast"][name][k] for r in rows],
+                                                            weights=np.maximum(w, 1e-9))) for k in keys}  # fmt: skip
+        per_seed[seed] = agg
+    out: dict[str, Any] = {"seeds": sorted(per_seed), "per_seed": per_seed, "mean": {}, "std": {}}
+    first = next(iter(per_seed.values()))
+    for name, metrics in first.items():
+        out["mean"][name] = {k: float(np.mean([per_seed[s][name][k] for s in per_seed])) for k in metrics}
+        out["std"][name] = {k: float(np.std([per_seed[s][name][k] for s in per_seed])) for k in metrics}
+    return out
+
+
+def markdown(results: dict[str, Any]) -> str:
+    s = results["summary"]
+    mean, std = s["mean"], s["std"]
+    n = len(s["seeds"])
+
+    def cell(name: str, key: str, fmt: str) -> str:
+        if key not in mean[name]:
+            return "-"
+        m = format(mean[name][key], fmt)
+        return m if n < 2 else f"{m} ± {format(std[name][key], fmt)}"
+
+    lines = [
+        f"Estimation ({len(results['sequences'])} sequence renders, {n} seed(s); mean ± std over seeds):",
+        "",
+        "| method | E_pose | E_vel (/s) | A_accl (rad/s²) | N_reset | MPJPE (mm) | foot sliding (mm) "
+        "| ground penetration (mm) | residual force mean / p95 / max (BW) | residual torque mean / p95 / max (N m) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in [*VARIANTS, "ground truth"]:
+        forces = " / ".join(cell(name, k, ".3f") for k in ("force_mean", "force_p95", "force_max"))
+        torques = " / ".join(cell(name, k, ".1f") for k in ("torque_mean", "torque_p95", "torque_max"))
+        lines.append(
+            f"| {name} | {cell(name, 'E_pose', '.3f')} | {cell(name, 'E_vel', '.3f')} | {cell(name, 'A_accl', '.2f')} "
+            f"| {cell(name, 'N_reset', '.1f')} | {cell(name, 'MPJPE', '.1f')} | {cell(name, 'foot_sliding', '.2f')} "
+            f"| {cell(name, 'ground_penetration', '.2f')} | {forces if 'force_mean' in mean[name] else '-'} "
+            f"| {torques if 'torque_mean' in mean[name] else '-'} |"
+        )
+    lines += ["", "Forecasting, E_pose within each horizon:", "",
+              "| method | " + " | ".join(f"{h:.2f} s" for h in HORIZONS_S) + " |",
+              "|---|" + "---|" * len(HORIZONS_S)]  # fmt: skip
+    for name in ("EgoPose forecast", "constant pose", "kinematic recurrent"):
+        key = f"forecast: {name}"
+        lines.append(f"| {name} | " + " | ".join(cell(key, f"{h:.2f}s", ".3f") for h in HORIZONS_S) + " |")
+    return "\n".join(lines)
+
+
+def write_json(results: dict[str, Any], path: str | Path) -> None:
+    Path(path).write_text(json.dumps(results, indent=1) + "\n")

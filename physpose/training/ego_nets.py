@@ -1,0 +1,255 @@
+"""EgoPose's networks in PyTorch, and their export to the ONNX graphs the run time steps.
+
+Sizes follow the thesis where a measurement did not say otherwise: a small CNN on the pooled flow grid
+(the thesis's three stride-4 convolutions need a full-resolution flow image; the grid is 24 x 32), a
+forward LSTM of 128 (causal: the thesis's Bi-LSTM needs the future), MLPs of (300, 200) for the state
+regressor, the policy and the value function. Normalization lives inside the graphs: the encoder takes
+the flow in pixels, the policy and value take raw state features, the regressor returns raw features,
+so a caller cannot feed them differently from how they were trained.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor, nn
+
+from physpose.egopose.card import NETWORKS
+
+__all__ = [
+    "FlowEncoder",
+    "ForecastPolicy",
+    "KinematicBaseline",
+    "Normalizer",
+    "PolicyNet",
+    "StateRegressor",
+    "ValueNet",
+    "export_all",
+    "mlp",
+]
+
+
+def mlp(d_in: int, d_out: int, hidden: tuple[int, ...] = (300, 200)) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(d_in, h), nn.ReLU()]
+        d_in = h
+    layers.append(nn.Linear(d_in, d_out))
+    return nn.Sequential(*layers)
+
+
+class Normalizer(nn.Module):
+    """z-scores inputs with fixed statistics (the online z-filter frozen after the demonstrations)."""
+
+    def __init__(self, mean: NDArray[np.floating], std: NDArray[np.floating], clip: float = 5.0) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.tensor(np.asarray(mean), dtype=torch.float32))
+        self.register_buffer("std", torch.tensor(np.maximum(np.asarray(std), 1e-3), dtype=torch.float32))
+        self.clip = clip
+
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.clamp((x - self.mean) / self.std, -self.clip, self.clip)
+
+    def inverse(self, z: Tensor) -> Tensor:
+        return z * self.std + self.mean
+
+
+class FlowEncoder(nn.Module):
+    """psi_t = CNN(flow_t); phi_t = LSTM(psi_1..t). Flow grids (..., gh, gw, 2) in pixels."""
+
+    def __init__(self, flow_std: NDArray[np.floating], hidden: int = 128, grid: tuple[int, int] = (24, 32)) -> None:
+        super().__init__()
+        self.register_buffer("flow_scale", torch.tensor(1.0 / np.maximum(flow_std, 1e-3), dtype=torch.float32))
+        gh, gw = grid
+        self.cnn = nn.Sequential(
+            nn.Conv2d(2, 16, 3, 1, 1), nn.ReLU(),
+            nn.Conv2d(16, 32, 4, 2, 1), nn.ReLU(),
+            nn.Conv2d(32, 32, 4, 2, 1), nn.ReLU(),
+            nn.Conv2d(32, 16, 3, 2, 1), nn.ReLU(),
+            nn.Flatten(),
+        )  # fmt: skip
+        with torch.no_grad():
+            n = self.cnn(torch.zeros(1, 2, gh, gw)).shape[1]
+        self.fc = nn.Sequential(nn.Linear(n, hidden), nn.ReLU())
+        self.lstm = nn.LSTM(hidden, hidden, batch_first=True)
+        self.hidden = hidden
+
+    def features(self, flow: Tensor) -> Tensor:
+        """psi of flow grids (B, T, gh, gw, 2) -> (B, T, hidden)."""
+        b, t = flow.shape[:2]
+        x = torch.clamp(flow * self.flow_scale, -5.0, 5.0).reshape(b * t, *flow.shape[2:]).permute(0, 3, 1, 2)
+        return self.fc(self.cnn(x)).reshape(b, t, -1)
+
+    def forward(self, flow: Tensor, state: tuple[Tensor, Tensor] | None = None) -> tuple[Tensor, Tensor]:
+        """(psi, phi), each (B, T, hidden)."""
+        psi = self.features(flow)
+        phi, _ = self.lstm(psi, state)
+        return psi, phi
+
+    def step(self, flow: Tensor, h: Tensor, c: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """One frame (1, gh, gw, 2) and the LSTM state (1, 1, hidden) each -> psi, phi, h, c."""
+        psi = self.features(flow[:, None])
+        phi, (h2, c2) = self.lstm(psi, (h, c))
+        return psi[:, 0], phi[:, 0], h2, c2
+
+
+class StateRegressor(nn.Module):
+    """phi -> state features (raw units); trained on the normalized features."""
+
+    def __init__(self, norm: Normalizer, hidden: int = 128, state: int = 67) -> None:
+        super().__init__()
+        self.norm = norm
+        self.net = mlp(hidden, state)
+
+    def normalized(self, phi: Tensor) -> Tensor:
+        return self.net(phi)
+
+    def forward(self, phi: Tensor) -> Tensor:
+        return self.norm.inverse(self.net(phi))
+
+
+class PolicyNet(nn.Module):
+    """(state features, phi) -> the mean action (normalized, physpose.policies.action layout)."""
+
+    def __init__(self, norm: Normalizer, action: int, hidden: int = 128, state: int = 67) -> None:
+        super().__init__()
+        self.norm = norm
+        self.net = mlp(state + hidden, action)
+        nn.init.zeros_(self.net[-1].bias)
+        with torch.no_grad():
+            self.net[-1].weight.mul_(0.1)
+
+    def forward(self, state: Tensor, phi: Tensor) -> Tensor:
+        return self.net(torch.cat([self.norm(state), phi], dim=-1))
+
+
+class ValueNet(nn.Module):
+    def __init__(self, norm: Normalizer, hidden: int = 128, state: int = 67) -> None:
+        super().__init__()
+        self.norm = norm
+        self.net = mlp(state + hidden, 1)
+
+    def forward(self, state: Tensor, phi: Tensor) -> Tensor:
+        return self.net(torch.cat([self.norm(state), phi], dim=-1))
+
+
+class ForecastPolicy(nn.Module):
+    """pi(a | nu_t, phi): phi = LSTM over the past frames' psi, held fixed; nu_t = LSTM over the forecast
+    states so far (thesis §7.3.2); the current state is an input too."""
+
+    def __init__(self, norm: Normalizer, action: int, hidden: int = 128, state: int = 67) -> None:
+        super().__init__()
+        self.norm = norm
+        self.context_lstm = nn.LSTM(hidden, hidden, batch_first=True)
+        self.state_lstm = nn.LSTM(state, hidden, batch_first=True)
+        self.net = mlp(state + 2 * hidden, action)
+        self.hidden = hidden
+
+    def context(self, psi_seq: Tensor) -> Tensor:
+        out, _ = self.context_lstm(psi_seq)
+        return out[:, -1]
+
+    def forward(self, states: Tensor, context: Tensor) -> Tensor:
+        """Actions for whole forecast sequences: states (B, T, state), context (B, hidden)."""
+        z = self.norm(states)
+        nu, _ = self.state_lstm(z)
+        ctx = context[:, None].expand(-1, states.shape[1], -1)
+        return self.net(torch.cat([z, nu, ctx], dim=-1))
+
+    def step(self, state: Tensor, context: Tensor, h: Tensor, c: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        z = self.norm(state)
+        nu, (h2, c2) = self.state_lstm(z[:, None], (h, c))
+        return self.net(torch.cat([z, nu[:, 0], context], dim=-1)), h2, c2
+
+
+class KinematicBaseline(nn.Module):
+    """ERD-like kinematic forecaster: a GRU encodes the past states, a GRU cell rolls the future out,
+    each step a residual on the last (normalized) state. No physics."""
+
+    def __init__(self, norm: Normalizer, hidden: int = 128, state: int = 67) -> None:
+        super().__init__()
+        self.norm = norm
+        self.encoder = nn.GRU(state, hidden, batch_first=True)
+        self.cell = nn.GRUCell(state, hidden)
+        self.out = nn.Linear(hidden, state)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def encode(self, states: Tensor) -> Tensor:
+        _, h = self.encoder(self.norm(states))
+        return h[0]
+
+    def step_normalized(self, z: Tensor, h: Tensor) -> tuple[Tensor, Tensor]:
+        h2 = self.cell(z, h)
+        return z + self.out(h2), h2
+
+    def rollout(self, past: Tensor, steps: int) -> Tensor:
+        """Normalized future states (B, steps, state) after raw past states (B, P, state)."""
+        h = self.encode(past)
+        z = self.norm(past[:, -1])
+        out = []
+        for _ in range(steps):
+            z, h = self.step_normalized(z, h)
+            out.append(z)
+        return torch.stack(out, dim=1)
+
+
+class _Graph(nn.Module):
+    """Wraps one method of a module as the forward of an exportable graph."""
+
+    def __init__(self, owner: nn.Module, method: str) -> None:
+        super().__init__()
+        self.owner = owner
+        self.method = method
+
+    def forward(self, *args: Tensor) -> object:
+        if self.method == "kinematic_encoder":
+            return self.owner.encode(args[0])[None]  # type: ignore[operator]
+        if self.method == "kinematic_step":
+            norm = self.owner.norm  # type: ignore[union-attr]
+            z, h = self.owner.step_normalized(norm(args[0]), args[1][0])  # type: ignore[operator]
+            return norm.inverse(z), h[None]  # type: ignore[operator]
+        return getattr(self.owner, self.method)(*args)
+
+
+def export_all(
+    folder: Path,
+    encoder: FlowEncoder,
+    regressor: StateRegressor,
+    policy: PolicyNet,
+    value: ValueNet,
+    forecast: ForecastPolicy,
+    kinematic: KinematicBaseline,
+    grid: tuple[int, int],
+    context_frames: int,
+) -> dict[str, str]:
+    """Writes the eight ONNX graphs of `NETWORKS` into `folder`; returns network -> file name."""
+    folder.mkdir(parents=True, exist_ok=True)
+    hd = encoder.hidden
+    st = regressor.net[-1].out_features
+    gh, gw = grid
+    z = torch.zeros(1, 1, hd)
+    examples: dict[str, tuple[nn.Module, tuple[Tensor, ...]]] = {
+        "encoder": (_Graph(encoder, "step"), (torch.randn(1, gh, gw, 2), z, z)),
+        "regressor": (regressor, (torch.randn(1, hd),)),
+        "policy": (policy, (torch.randn(1, st), torch.randn(1, hd))),
+        "value": (value, (torch.randn(1, st), torch.randn(1, hd))),
+        "forecast_context": (_Graph(forecast, "context"), (torch.randn(1, context_frames, hd),)),
+        "forecast_policy": (_Graph(forecast, "step"), (torch.randn(1, st), torch.randn(1, hd), z, z)),
+        "kinematic_encoder": (_Graph(kinematic, "kinematic_encoder"), (torch.randn(1, context_frames, st),)),
+        "kinematic_step": (_Graph(kinematic, "kinematic_step"), (torch.randn(1, st), torch.randn(1, 1, hd))),
+    }
+    files = {}
+    for name, (module, args) in examples.items():
+        module.eval()
+        inputs, outputs = NETWORKS[name]
+        path = folder / f"{name}.onnx"
+        torch.onnx.export(
+            module, args, str(path), input_names=list(inputs), output_names=list(outputs), opset_version=17,
+            dynamo=False,
+        )  # fmt: skip
+        files[name] = path.name
+    return files

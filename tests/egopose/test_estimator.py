@@ -1,0 +1,100 @@
+"""The EgoPose run time: models load and step, the estimate follows the walk, the fail-safe catches a fall."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from physpose.egopose.data import EgoSequence
+from physpose.egopose.estimator import EgoEstimator
+from physpose.egopose.forecast import EgoForecaster
+from physpose.egopose.models import EgoModels
+from physpose.humanoid.features import POSE_DIMS, state_features
+from physpose.humanoid.metrics import mpjpe
+from physpose.policies import FailSafe, PolicyError
+
+from .conftest import flows
+
+
+def test_models_load_and_step(models: EgoModels) -> None:
+    card = models.card
+    h, c = models.zero_state()
+    flow = np.zeros((card.flow.grid_height, card.flow.grid_width, 2), np.float32)
+    psi, phi, h2, c2 = models.encode(flow, h, c)
+    assert psi.shape == phi.shape == (card.hidden,) and h2.shape == (1, 1, card.hidden)
+    state = models.regress(phi)
+    assert state.shape == (card.state_size,) and 0.5 < state[0] < 1.2  # a root height
+    assert models.policy(state, phi).shape == (card.action.size,)
+    assert np.isfinite(models.value(state, phi))
+    assert card.action.bound.force_bw > 0 and set(card.sha256) == set(card.files)
+
+
+def test_a_missing_or_changed_model_is_one_clear_error(tmp_path, models: EgoModels) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(PolicyError, match="no EgoPose model card"):
+        EgoModels(tmp_path)
+    import shutil
+
+    for f in models.folder.iterdir():
+        if f.suffix in (".onnx", ".json"):
+            shutil.copy(f, tmp_path / f.name)
+    (tmp_path / "policy.onnx").write_bytes(b"not a model")
+    with pytest.raises(PolicyError, match="sha256"):
+        EgoModels(tmp_path)
+
+
+def run(models: EgoModels, seq: EgoSequence, fail_safe: FailSafe, push_at: int | None = None) -> list:  # type: ignore[type-arg]
+    est = EgoEstimator(models, fail_safe)
+    out = []
+    for i, (flow, stamp) in enumerate(flows(seq)):
+        if i == push_at:
+            qvel = est.physics.qvel.copy()
+            qvel[:2] += [0.0, 3.5]  # a shove sideways
+            est.physics.reset(est.physics.qpos.copy(), qvel)
+        e = est.step(flow, stamp)
+        assert e is not None
+        out.append((e, est.physics.head_height()))
+    return out
+
+
+def test_the_estimate_walks_with_the_video(models: EgoModels, walk: EgoSequence) -> None:
+    est = run(models, walk, FailSafe("value"))
+    h = EgoEstimator(models).h
+    frames = [k for k in range(walk.num_frames) if walk.flow_valid[k]]
+    p = np.array([state_features(h, e.qpos, e.qvel)[:POSE_DIMS] for e, _ in est])
+    g = walk.features[frames, :POSE_DIMS]
+    assert np.linalg.norm(p - g, axis=1).mean() < 1.0
+    bodies = []
+    import mujoco
+
+    d = mujoco.MjData(h.model)
+    for e, _ in est:
+        d.qpos[:] = e.qpos
+        mujoco.mj_kinematics(h.model, d)
+        bodies.append(d.xpos[h.body_ids].copy())
+    assert mpjpe(np.array(bodies), walk.body_positions[frames]) < 150.0
+    assert min(hh for _, hh in est) > 1.2  # it stays upright
+    speed = np.linalg.norm(est[-1][0].qpos[:2] - est[10][0].qpos[:2]) / ((len(est) - 11) / 30)
+    assert speed > 0.4  # and walks (the clip walks about 1 m/s)
+
+
+def test_the_value_fail_safe_catches_a_push_before_the_fall(models: EgoModels, walk: EgoSequence) -> None:
+    off = run(models, walk, FailSafe("off"), push_at=40)
+    assert min(hh for _, hh in off[40:]) < 0.9  # without it the shove ends on the floor
+    on = run(models, walk, FailSafe("value"), push_at=40)
+    fired = [i for i, (e, _) in enumerate(on) if e.fail_safe]
+    assert fired and 40 <= fired[0] < 40 + 30
+    assert on[fired[0]][0].resets == 1
+    assert min(hh for _, hh in on[40 : fired[0] + 1]) > 0.9  # reset before the head came down
+    assert min(hh for _, hh in on[fired[0] :]) > 1.0  # and it walks on
+
+
+def test_forecast_holds_three_seconds_of_plausible_motion(models: EgoModels, walk: EgoSequence) -> None:
+    est = EgoEstimator(models)
+    for flow, stamp in flows(walk)[:60]:
+        est.step(flow, stamp)
+    snap = est.snapshot()
+    assert snap is not None
+    f = EgoForecaster(models).forecast(*snap)
+    assert f.qpos.shape == (models.card.forecast_steps, 35) and f.bodies.shape == (90, 15, 3)
+    assert not f.failed and f.bodies[:, 2, 2].min() > 0.8  # the head stays up
+    assert f.residual_force / EgoEstimator(models).h.weight <= models.card.action.bound.force_bw + 1e-6

@@ -1,0 +1,27 @@
+"""A few-iteration EgoPose training run, end to end through the CLI: data, every stage, ONNX checked."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch", reason="training needs the [train] extra (make test installs it)")
+
+
+def test_a_quick_training_run_exports_networks_that_match_pytorch(tmp_path: Path) -> None:
+    from physpose.cli.main import main
+    from physpose.egopose.models import EgoModels
+
+    out = tmp_path / "models"
+    rc = main(["train", "ego", "--quick", "--work", str(tmp_path / "work"), "--out", str(out), "--jobs", "2"])
+    assert rc == 0
+    card = json.loads((out / "egopose.json").read_text())
+    errors = card["training"]["onnx_max_abs_error"]
+    assert set(errors) == set(card["files"]) and max(errors.values()) <= 1e-4
+    assert len(card["training"]["dagger"]["iterations"]) == 2 and card["training"]["ppo"]["iterations"]
+    assert card["training"]["sequences"]["train"][0]["sha256"]
+    assert (out / "egopose_curves.png").stat().st_size > 10_000
+    models = EgoModels(out)  # the run time loads what training wrote, hashes checked
+    assert models.card.action.size == 28 + 6 + 30
