@@ -104,7 +104,7 @@ def main() -> None:
     parser.add_argument("--bag", default=str(share_dir() / "recordings" / "demo_walk.mcap"), help="head-camera bag")
     parser.add_argument("--seconds", type=float, default=20.0, help="wall seconds per row")
     args = parser.parse_args()
-    rows = {
+    rows: dict[str, dict[str, Any]] = {
         "forecasting off (baseline)": {"forecast": False},
         "forecasting on (default)": {"forecast": True},
         "PoseReg (no physics)": {"mode": "posereg", "forecast": False},

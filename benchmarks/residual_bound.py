@@ -2,8 +2,9 @@
 
 For each bound (force in body weights, torque in N m) and each clip (10 s, loops repeated): resets,
 the share of steps whose residual the bound cut, and the applied force and torque at the 95th
-percentile. The project's default bound (physpose.humanoid.control.DEFAULT_BOUND) is the smallest force
-bound in this sweep at which no walk or turn resets. Prints a markdown table.
+percentile; then "restarts": 5 s episodes started from states in the middle of the tracked motion (what
+training episodes and the estimators do), the expert following the tracked motion itself, and how many
+of them fell. Prints a markdown table.
 
     python benchmarks/residual_bound.py [--seconds 10] [--data DIR]
 """
@@ -16,9 +17,12 @@ import numpy as np
 
 from physpose.humanoid.control import ResidualBound
 from physpose.humanoid.dataset import MotionDataset
-from physpose.humanoid.env import Physics
-from physpose.humanoid.expert import track
+from physpose.humanoid.env import Environment, Physics
+from physpose.humanoid.expert import Expert, TrackResult, track
+from physpose.humanoid.motion import Motion
+from physpose.humanoid.reference import Reference
 from physpose.humanoid.retarget import loop
+from physpose.humanoid.tasks import TrackingTask
 from physpose.resources import data_dir
 
 CLIPS = (
@@ -26,7 +30,27 @@ CLIPS = (
     "deepmimic/long/humanoid3d_long_walk2", "deepmimic/long/humanoid3d_stealthy_walk0", "walker/0walk_forward",
     "walker/turn_left0", "walker/turn_left1", "walker/turn_right0",
 )  # fmt: skip
-BOUNDS = ((0.15, 50.0), (0.25, 100.0), (0.3, 100.0), (0.35, 100.0), (0.5, 100.0), (np.inf, np.inf))
+BOUNDS = ((0.15, 50.0), (0.25, 100.0), (0.3, 100.0), (0.4, 100.0), (0.5, 100.0), (np.inf, np.inf))
+
+
+def restarts(physics: Physics, tracked: TrackResult, count: int, seed: int) -> int:
+    """Falls of `count` 5 s episodes from random mid-motion states of `tracked`, the expert following it."""
+    rng = np.random.default_rng(seed)
+    n = tracked.qpos.shape[0]
+    ends = [*tracked.reset_frames, n]
+    stretches = [(a, b) for a, b in zip([0, *tracked.reset_frames], ends, strict=True) if b - a > 170]
+    falls = 0
+    for _ in range(count if stretches else 0):
+        a, b = stretches[int(rng.integers(len(stretches)))]
+        ref = Reference(Motion("tracked", 30.0, tracked.qpos[a:b], tracked.qvel[a:b]), physics.humanoid)
+        task = TrackingTask(ref, start=int(rng.integers(0, b - a - 151)), horizon=150)
+        env = Environment(physics, task, rng)
+        ts = env.reset()
+        expert = Expert(physics, ref)
+        while not ts.last:
+            ts = env.step(expert.act(task.frame).action)
+        falls += ts.failure is not None
+    return falls
 
 
 def main() -> None:
@@ -37,10 +61,11 @@ def main() -> None:
     ds = MotionDataset(data_dir(args.data))
     print(f"{len(CLIPS)} walking and turning clips, {args.seconds:.0f} s each")
     print("| bound (BW / N m) | resets (clips with any) | bound cut, % of steps (worst clip) "
-          "| force p95 (BW), median / worst clip | torque p95 (N m), median / worst clip |")  # fmt: skip
-    print("|---|---|---|---|---|")
+          "| force p95 (BW), median / worst clip | torque p95 (N m), median / worst clip "
+          f"| restarts that fell (of {4 * len(CLIPS)}) |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
     for f_bw, t_nm in BOUNDS:
-        resets, clips_reset, cut, fp95, tp95 = 0, 0, [], [], []
+        resets, clips_reset, cut, fp95, tp95, fell = 0, 0, [], [], [], 0
         for key in CLIPS:
             physics = Physics(bound=ResidualBound(f_bw, t_nm))
             h = physics.humanoid
@@ -53,10 +78,11 @@ def main() -> None:
             cut.append(100 * float(r.saturated.mean()))
             fp95.append(float(np.percentile(np.linalg.norm(r.residuals[:, :3], axis=1) / h.weight, 95)))
             tp95.append(float(np.percentile(np.linalg.norm(r.residuals[:, 3:], axis=1), 95)))
+            fell += restarts(physics, r, 4, seed=len(cut))
         label = "none" if not np.isfinite(f_bw) else f"{f_bw:g} / {t_nm:g}"
         force, torque = f"{np.median(fp95):.3f} / {max(fp95):.3f}", f"{np.median(tp95):.1f} / {max(tp95):.1f}"
-        print(f"| {label} | {resets} ({clips_reset}) | {np.mean(cut):.1f} ({max(cut):.1f}) | {force} | {torque} |",
-              flush=True)  # fmt: skip
+        print(f"| {label} | {resets} ({clips_reset}) | {np.mean(cut):.1f} ({max(cut):.1f}) | {force} | {torque} "
+              f"| {fell} |", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -24,15 +24,6 @@ launch:
       required: true
       composable_node:
         - pkg: physpose
-          exec: player
-          name: player
-          unless: $(var camera)
-          param:
-            - {name: bag, value: ["$(var bag)"]}
-            - {name: rate, value: $(var rate)}
-            - {name: clock, value: 30.0}
-            - {name: topics, value: [/ego/image_raw/compressed, /human_pose]}
-        - pkg: physpose
           exec: image_decoder
           name: image_decoder
           unless: $(var camera)
@@ -81,3 +72,14 @@ launch:
             - {from: pose, to: /ego_pose}
             - {from: ground_truth, to: /human_pose}
             - {from: forecast, to: /ego_pose_forecast}
+        # last: the player starts playing when it is built, so everything downstream exists by then
+        - pkg: physpose
+          exec: player
+          name: player
+          unless: $(var camera)
+          param:
+            - {name: bag, value: ["$(var bag)"]}
+            - {name: rate, value: $(var rate)}
+            - {name: clock, value: 30.0}
+            - {name: topics, value: [/ego/image_raw/compressed, /human_pose]}
+            - {name: wait_matching, value: 5.0}

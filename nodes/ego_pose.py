@@ -3,12 +3,12 @@
 Inputs: physpose_msgs/OpticalFlow on `optical_flow` (the optical_flow node's output; its method and grid
 must be the ones the model was trained on, from its card), or with `input: image` sensor_msgs/Image on
 `image`, whose flow this node computes itself with the same code. Per flow frame the estimator
-(physpose.egopose.estimator) steps its encoder once, the policy drives the humanoid one 30 Hz control step
-in MuJoCo (450 Hz) in this process, and a physpose_msgs/HumanPose goes out on `ego_pose`, stamped with the
-frame's stamp, with the value estimate, the fail-safe flag, the reset count and the residual the step took.
-Every `forecast_period_s` the forecasting policy rolls a copy of the simulation `forecast_horizon_s` ahead
-on a worker thread and a physpose_msgs/PoseForecast goes out on `ego_pose_forecast`; the estimator never
-waits for it.
+(physpose.egopose.estimator: encoder step, motion matching, inverse dynamics, the policy's correction)
+drives the humanoid one 30 Hz control step in MuJoCo (450 Hz) in this process, and a
+physpose_msgs/HumanPose goes out on `ego_pose`, stamped with the frame's stamp, with the value estimate,
+the fail-safe flag, the reset count and the residual the step took. Every `forecast_period_s` a copy of
+the simulation runs `forecast_horizon_s` ahead (physpose.egopose.forecast) on a worker thread and a
+physpose_msgs/PoseForecast goes out on `ego_pose_forecast`; the estimator never waits for it.
 
 Poses are in `frame_id` (default `odom`): where the estimate started, x forward and z up at its start.
 A gap longer than `max_gap_s`, or a stamp going backwards, starts the estimate over from the state
@@ -48,7 +48,10 @@ class EgoPoseParams:
     input: str = param("flow", "flow: OpticalFlow on optical_flow; image: compute the flow here from image")
     mode: str = param("policy", f"estimator: {', '.join(ESTIMATOR_MODES)} (posereg: the kinematic baseline)")
     fail_safe: str = param("value", f"fail-safe: {', '.join(FAIL_SAFE_MODES)}")
-    kappa: float = param(0.6, "value fail-safe: reset when the value drops below kappa times its running mean")
+    kappa: float = param(
+        0.0, "value fail-safe: reset when the value drops below kappa times its running mean (0: the card's)"
+    )
+    consecutive: int = param(0, "value fail-safe: low frames in a row that fire it (0: the card's)")
     naive_height: float = param(0.9, "naive fail-safe: reset when the head is below this height (m)")
     forecast: bool = param(True, "publish forecasts on ego_pose_forecast")
     forecast_period_s: float = param(0.3, "seconds of stream between forecasts")
@@ -203,11 +206,11 @@ class EgoPoseNode(Node):
             self._pending = self._worker.submit(self._forecast, stamp, *snap, past)
 
     def _forecast(
-        self, stamp: int, state: Any, psi: npt.NDArray[np.float32], past: npt.NDArray[np.float64]
+        self, stamp: int, state: Any, row: int, video: npt.NDArray[np.float64], past: npt.NDArray[np.float64]
     ) -> tuple[int, EgoForecast, npt.NDArray[np.float64]]:
         assert self.forecaster is not None
         start = time.perf_counter()
-        out = self.forecaster.forecast(state, psi)
+        out = self.forecaster.forecast(state, row, video)
         self.seconds["forecast"] += time.perf_counter() - start
         return stamp, out, past
 

@@ -36,7 +36,8 @@ def add_parser(subparsers: Any) -> None:
     e.add_argument("--bag", default=None, help="evaluate this bag (ego images + /human_pose) instead of rendering")
     e.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="render seeds (rooms, lights)")
     e.add_argument("--seconds", type=float, default=20.0, help="seconds of each sequence made from a motion file")
-    e.add_argument("--models", default=None, help="EgoPose model folder (default models/egopose)")
+    e.add_argument("--models", nargs="+", default=[], help="EgoPose model folders, e.g. one per training seed "
+                   "(default models/egopose)")  # fmt: skip
     e.add_argument("--work", default=None, help="keep the rendered bags here (reused when present)")
     e.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
     e.add_argument("--json", default=None, help="also write every number as JSON to this file")

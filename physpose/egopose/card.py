@@ -1,10 +1,15 @@
 """The EgoPose model card: one JSON beside the ONNX networks that says how to feed them.
 
 Training writes it and the run time reads it, so a node can never feed a network differently from how
-it was trained: the flow settings (method, grid), the state features' layout, the action space (offsets,
-scales, the residual bound, meta-PD), the look-ahead, the forecast's context and horizon, and each
-network's file and sha256; plus what it was trained on (clips, data hashes, steps, wall time) and its
-val metrics.
+it was trained: the flow settings (method, grid), the state features' layout, the action space of the
+policy's corrections and its residual bound, the motion matching settings and database, the look-ahead,
+and each file's sha256; plus what it was trained on (clips, data hashes, steps, wall time) and its val
+metrics.
+
+Control (physpose.egopose.matching): the reference is matched from the training motions by the
+humanoid's state and the state regressor's reading of the video, the inverse-dynamics controller tracks
+it within the bound, and the policy network corrects that action (PD target offsets, residual wrench,
+meta-PD gains: physpose.policies.action), fine-tuned by PPO.
 """
 
 from __future__ import annotations
@@ -14,7 +19,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from physpose.egopose.matching import MatchSettings
 from physpose.flow import FlowSettings
+from physpose.humanoid.control import ResidualBound
 from physpose.policies.action import ActionSpace
 from physpose.policies.onnx import PolicyError, sha256
 from physpose.resources import share_dir
@@ -28,8 +35,6 @@ NETWORKS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "regressor": (("phi",), ("state",)),
     "policy": (("state", "phi"), ("action",)),
     "value": (("state", "phi"), ("value",)),
-    "forecast_context": (("psi_seq",), ("context",)),
-    "forecast_policy": (("state", "context", "h", "c"), ("action", "h_out", "c_out")),
     "kinematic_encoder": (("states",), ("h",)),
     "kinematic_step": (("state", "h"), ("next_state", "h_out")),
 }
@@ -43,13 +48,22 @@ def default_model_dir() -> Path:
 class EgoCard:
     flow: FlowSettings
     action: ActionSpace
+    match: MatchSettings = field(default_factory=MatchSettings)
+    database: str = "database.npz"
     state_size: int = 67
     hidden: int = 128  # LSTM sizes of the encoder, the forecast context and the forecast state encoder
     look_ahead: int = 0  # frames of flow after a step that its action sees (latency look_ahead / fps)
     fps: float = 30.0
-    forecast_context_frames: int = 30
+    forecast_context_frames: int = 30  # past states the kinematic baseline reads
     forecast_steps: int = 90
+    fail_safe_kappa: float = 0.6  # the value fail-safe's threshold and the low frames in a row that fire it,
+    fail_safe_consecutive: int = 1  # calibrated on val by training
     files: dict[str, str] = field(default_factory=dict)  # network -> file name
+
+    @property
+    def bound(self) -> ResidualBound:
+        return self.action.bound
+
     sha256: dict[str, str] = field(default_factory=dict)
     training: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
@@ -60,6 +74,10 @@ class EgoCard:
             "forecasting policy; reimplemented from the thesis text",
             "flow": asdict(self.flow),
             "action": self.action.to_dict(),
+            "match": asdict(self.match),
+            "database": self.database,
+            "control": "motion matching over `database` (physpose.egopose.matching) tracked by the inverse-dynamics "
+            "controller within the residual bound; the policy network's output corrects that action",
             "state_size": self.state_size,
             "state_layout": "physpose.humanoid.features.FEATURE_LAYOUT (heading frame)",
             "hidden": self.hidden,
@@ -67,6 +85,7 @@ class EgoCard:
             "fps": self.fps,
             "forecast_context_frames": self.forecast_context_frames,
             "forecast_steps": self.forecast_steps,
+            "fail_safe": {"kappa": self.fail_safe_kappa, "consecutive": self.fail_safe_consecutive},
             "networks": {k: {"inputs": list(v[0]), "outputs": list(v[1])} for k, v in NETWORKS.items()},
             "files": self.files,
             "sha256": self.sha256,
@@ -80,6 +99,7 @@ class EgoCard:
 def write_card(card: EgoCard, folder: str | Path) -> Path:
     folder = Path(folder)
     card.sha256 = {k: sha256(folder / f) for k, f in card.files.items()}
+    card.sha256["database"] = sha256(folder / card.database)
     path = folder / CARD_NAME
     path.write_text(json.dumps(card.to_json(), indent=1) + "\n")
     return path
@@ -96,12 +116,16 @@ def read_card(folder: str | Path) -> EgoCard:
         card = EgoCard(
             flow=FlowSettings(**d["flow"]),
             action=ActionSpace.from_dict(d["action"]),
+            match=MatchSettings(**d["match"]),
+            database=str(d["database"]),
             state_size=int(d["state_size"]),
             hidden=int(d["hidden"]),
             look_ahead=int(d["look_ahead"]),
             fps=float(d["fps"]),
             forecast_context_frames=int(d["forecast_context_frames"]),
             forecast_steps=int(d["forecast_steps"]),
+            fail_safe_kappa=float(d.get("fail_safe", {}).get("kappa", 0.6)),
+            fail_safe_consecutive=int(d.get("fail_safe", {}).get("consecutive", 1)),
             files=dict(d["files"]),
             sha256=dict(d["sha256"]),
             training=dict(d.get("training", {})),

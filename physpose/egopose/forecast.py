@@ -1,15 +1,18 @@
-"""Ego-pose forecasting (thesis §7.3.2): from the current simulated state, the forecasting policy drives
-a copy of the humanoid for `steps` control steps, with the visual context of the past frames held
-fixed and a recurrent encoding of the forecast states so far. Deterministic (mean actions), so one
-forecast is one sample."""
+"""Ego-pose forecasting (thesis §7.3.2): from the current simulated state, the controller drives a copy of
+the humanoid for `steps` control steps: the motion the estimator follows goes on (the matched database
+motion continues, searched again only where its segment ends, with what the video said at the start held
+fixed), and the inverse-dynamics controller tracks it within the residual bound, so the forecast obeys
+contacts. Continuing beat searching every 0.2 s (by the forecast's states, with or without the video
+estimate) on val at every horizon. Deterministic, so one forecast is one sample."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from physpose.egopose.matching import MatchingController
 from physpose.egopose.models import EgoModels
 from physpose.humanoid.env import Environment, Physics, PhysicsState
 from physpose.humanoid.kinematics import forward_kinematics
@@ -27,24 +30,27 @@ class EgoForecast:
     states: Array  # (steps, 67) heading-frame features
     residual_force: float  # mean |force| (N) the forecast took
     residual_torque: float  # mean |torque| (N m)
-    failed: bool  # the simulation became unstable; the forecast stops holding the last state
+    failed: bool  # the simulation became unstable; the forecast holds the last good state from there
 
 
 class EgoForecaster:
-    """Owns its own world (a Physics with its own model), so it can run on a worker thread."""
+    """Owns its own world (a Physics with its own model) and matcher, so it can run on a worker thread."""
 
     def __init__(self, models: EgoModels, steps: int | None = None) -> None:
         self.models = models
-        self.space = models.card.action
         self.steps = steps or models.card.forecast_steps
-        self.physics = Physics(bound=self.space.bound)
+        self.physics = Physics(bound=models.card.bound)
         self.env = Environment(self.physics, FreeTask())
+        continuing = replace(models.card.match, search_every=1_000_000)  # search only where a segment ends
+        self.controller = MatchingController(self.physics, models.database, continuing)
 
-    def forecast(self, start: PhysicsState, psi_seq: NDArray[np.float32]) -> EgoForecast:
+    def forecast(self, start: PhysicsState, row: int, video: Array) -> EgoForecast:
         ph, h = self.physics, self.physics.humanoid
         ph.set_state(start)
-        context = self.models.forecast_context(np.asarray(psi_seq, np.float32))
-        hc = self.models.zero_state()
+        matcher = self.controller.matcher
+        # the estimator followed database frame `row` into the body's present state, frame row + 1
+        matcher.row, matcher.since = row, 0
+        matcher.reference().place(matcher.frame + 1, ph.qpos)
         qpos = np.empty((self.steps, h.nq))
         states = np.empty((self.steps, self.models.card.state_size))
         obs = self.env.task.observation(ph)
@@ -52,9 +58,8 @@ class EgoForecaster:
         failed = False
         for t in range(self.steps):
             if not failed:
-                a, hh, cc = self.models.forecast_policy(obs, context, *hc)
-                hc = (hh, cc)
-                ts = self.env.step(self.space.decode(a, ph.qpos[h.actuator_qpos]))
+                ts = self.env.step(self.controller.act(obs, video).action)
+                self.controller.followed()
                 if ts.failure == "unstable":
                     failed = True
                     ph.set_state(PhysicsState(qpos[t - 1] if t else start.qpos, np.zeros(h.nv)))

@@ -1,4 +1,4 @@
-"""EgoPose's ONNX networks, loaded from a model folder through its card (onnxruntime; no torch)."""
+"""EgoPose's ONNX networks and motion database, loaded from a model folder through its card (no torch)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.egopose.card import NETWORKS, EgoCard, default_model_dir, read_card
-from physpose.policies.onnx import OnnxNet
+from physpose.egopose.matching import MotionDatabase
+from physpose.policies.onnx import OnnxNet, PolicyError, sha256
 
 __all__ = ["EgoModels"]
 
@@ -24,6 +25,10 @@ class EgoModels:
         self.nets = {
             name: OnnxNet(self.folder / self.card.files[name], self.card.sha256.get(name), threads) for name in NETWORKS
         }
+        db = self.folder / self.card.database
+        if not db.is_file() or sha256(db) != self.card.sha256.get("database"):
+            raise PolicyError(f"{db}: missing, or its sha256 is not the card's")
+        self.database = MotionDatabase.load(db)
         self.hidden = self.card.hidden
 
     def zero_state(self) -> tuple[F32, F32]:
@@ -36,20 +41,16 @@ class EgoModels:
         return o["psi"][0], o["phi"][0], o["h_out"], o["c_out"]
 
     def regress(self, phi: F32) -> F32:
-        return self.nets["regressor"].run(phi=phi[None])["state"][0]
+        out: F32 = self.nets["regressor"].run(phi=phi[None])["state"][0]
+        return out
 
     def policy(self, state: NDArray[np.floating], phi: F32) -> F32:
-        return self.nets["policy"].run(state=np.asarray(state)[None], phi=phi[None])["action"][0]
+        """The correction of the controller's action (physpose.policies.action layout) at this state."""
+        out: F32 = self.nets["policy"].run(state=np.asarray(state)[None], phi=phi[None])["action"][0]
+        return out
 
     def value(self, state: NDArray[np.floating], phi: F32) -> float:
         return float(self.nets["value"].run(state=np.asarray(state)[None], phi=phi[None])["value"][0, 0])
-
-    def forecast_context(self, psi_seq: F32) -> F32:
-        return self.nets["forecast_context"].run(psi_seq=psi_seq[None])["context"][0]
-
-    def forecast_policy(self, state: NDArray[np.floating], context: F32, h: F32, c: F32) -> tuple[F32, F32, F32]:
-        o = self.nets["forecast_policy"].run(state=np.asarray(state)[None], context=context[None], h=h, c=c)
-        return o["action"][0], o["h_out"], o["c_out"]
 
     def kinematic_forecast(self, past_states: NDArray[np.floating], steps: int) -> F32:
         """The kinematic baseline's future state features (steps, state) after past ones (P, state)."""

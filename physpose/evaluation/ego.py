@@ -11,9 +11,11 @@ current pose and against the kinematic recurrent baseline from the same estimate
 
 Metrics (units in the table): E_pose, E_vel and A_accl as in thesis §7.4.3 on the pose vector p = (root
 height, root orientation without heading, 28 joint angles) (physpose.humanoid.features.POSE_DIMS), with
-velocities and accelerations per second; N_reset the fail-safe's resets; MPJPE root-centred (mm); foot
-sliding and ground penetration of the foot boxes' corners (mm); the residual force (BW) and torque (N m)
-the estimate's simulation applied.
+velocities and accelerations per second; N_reset the fail-safe's resets; falls, how often the head went
+below 0.9 m (the humanoid on the floor); MPJPE (mm) root-centred in each root's heading frame (an egocentric
+estimate starts in its own odometry frame, so its heading is not comparable); foot sliding and ground
+penetration of the foot boxes' corners (mm); the residual force (BW) and torque (N m) the estimate's
+simulation applied.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ class EvalOptions:
     bag: str | None = None  # evaluate this bag (ego images + /human_pose) instead of rendering
     seeds: Sequence[int] = (0, 1, 2)
     seconds: float = 20.0  # length of a sequence made from a motion file
-    models: str | None = None
+    models: Sequence[str] = ()  # model folders (e.g. one per training seed); empty: models/egopose
     work: str | None = None  # where the rendered bags go (default: a temporary folder)
     data: str | None = None
     forecast_every: int = 3  # evaluate every n-th published forecast
@@ -211,6 +213,16 @@ def _corners(qpos: Array) -> Array:
     return out
 
 
+def _heading_frame(bodies: Array, qpos: Array) -> Array:
+    """Body positions (T, 15, 3) root-centred and turned into each frame's root heading frame."""
+    from physpose.humanoid import quat
+
+    out = np.empty_like(bodies)
+    for k, (b, q) in enumerate(zip(bodies, qpos, strict=True)):
+        out[k] = (b - b[0]) @ quat.heading_rotation(q[3:7])
+    return out
+
+
 def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
     from physpose.humanoid import metrics as M
 
@@ -225,13 +237,15 @@ def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
     h = _humanoid()
     joints = est.qpos[ei][:, h.actuator_qpos]
     corners = _corners(est.qpos[ei])
+    down = est.bodies[ei, 2, 2] < 0.9  # the head (body 2) below the naive fail-safe's height
     out = {
         "frames": float(len(ei)),
         "E_pose": M.pose_error(p, g),
         "E_vel": M.velocity_error(p, g, 1 / fps),
         "A_accl": M.average_acceleration(joints, 1 / fps),
         "N_reset": float(est.fail_safe.sum()),
-        "MPJPE": M.mpjpe(est.bodies[ei], gt.bodies[gj]),
+        "falls": float(M.number_of_resets(down)),
+        "MPJPE": M.mpjpe(_heading_frame(est.bodies[ei], est.qpos[ei]), _heading_frame(gt.bodies[gj], gt.qpos[gj])),
         "foot_sliding": M.foot_sliding(corners.reshape(len(ei), -1, 3)),
         "ground_penetration": M.ground_penetration(corners),
     }
@@ -276,10 +290,12 @@ def _forecast_metrics(est: _Run, gt: _Run, models: Any, every: int) -> dict[str,
 
 
 def evaluate(o: EvalOptions) -> dict[str, Any]:
-    """Per sequence and seed: every variant's metrics and the forecasts'; plus means over sequences."""
+    """Per sequence, model and seed: every variant's metrics and the forecasts'; plus, per run (a model and
+    a render seed), means over the sequences, and their mean and spread over runs."""
     from physpose.egopose.models import EgoModels
 
-    models = EgoModels(o.models)  # PolicyError for a missing model, before anything is rendered
+    folders: list[str | None] = list(o.models) or [None]
+    loaded = [EgoModels(f) for f in folders]  # PolicyError for a missing model, before anything is rendered
     tmp = None
     if o.work:
         work = Path(o.work)
@@ -290,20 +306,22 @@ def evaluate(o: EvalOptions) -> dict[str, Any]:
     try:
         results: dict[str, Any] = {"sequences": {}}
         for label, bag in _sequences(o, work):
-            _say(o, f"evaluating {label}")
             gt = _ground_truth(bag)
             flow = _flow_bag(bag, work / f"{bag.stem}.flow.mcap")
-            row: dict[str, Any] = {}
-            for name, params in VARIANTS.items():
-                main = name == next(iter(VARIANTS))
-                est = _estimate(flow, o.models, params, forecasts=main)
-                row[name] = _metrics(est, gt, physics=params.get("mode") != "posereg")
-                if main:
-                    row["forecast"] = _forecast_metrics(est, gt, models, o.forecast_every)
-            row["ground truth"] = _metrics(gt, gt, physics=False)
-            results["sequences"][label] = row
+            for m, (folder, models) in enumerate(zip(folders, loaded, strict=True)):
+                run = f"{label}|model{m}" if len(folders) > 1 else label
+                _say(o, f"evaluating {run}")
+                row: dict[str, Any] = {}
+                for name, params in VARIANTS.items():
+                    main = name == next(iter(VARIANTS))
+                    est = _estimate(flow, folder, params, forecasts=main)
+                    row[name] = _metrics(est, gt, physics=params.get("mode") != "posereg")
+                    if main:
+                        row["forecast"] = _forecast_metrics(est, gt, models, o.forecast_every)
+                row["ground truth"] = _metrics(gt, gt, physics=False)
+                results["sequences"][run] = row
         results["summary"] = _summary(results["sequences"])
-        results["card"] = {"folder": str(models.folder), "sha256": models.card.sha256.get("policy", "")}
+        results["models"] = [{"folder": str(m.folder), "sha256": m.card.sha256} for m in loaded]
         return results
     finally:
         if tmp is not None:
@@ -311,10 +329,11 @@ def evaluate(o: EvalOptions) -> dict[str, Any]:
 
 
 def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
-    """Per seed: frame-weighted means over sequences; then mean and std over seeds."""
+    """Per run (render seed, and model when several): frame-weighted means over sequences; then mean and
+    std over runs."""
     by_seed: dict[str, list[dict[str, Any]]] = {}
     for label, row in seqs.items():
-        by_seed.setdefault(label.split("|")[-1], []).append(row)
+        by_seed.setdefault(label.split("|", 1)[-1], []).append(row)
     per_seed: dict[str, dict[str, dict[str, float]]] = {}
     for seed, rows in by_seed.items():
         agg: dict[str, dict[str, float]] = {}
@@ -322,8 +341,8 @@ def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
             w = np.array([r[name]["frames"] for r in rows])
             keys = [k for k in rows[0][name] if k != "frames"]
             agg[name] = {k: float(np.average([r[name][k] for r in rows], weights=w)) for k in keys}
-            if "N_reset" in agg[name]:
-                agg[name]["N_reset"] = float(sum(r[name]["N_reset"] for r in rows))
+            for counted in ("N_reset", "falls"):
+                agg[name][counted] = float(sum(r[name][counted] for r in rows))
         for name in rows[0]["forecast"]:
             w = np.array([r["forecast"][name]["forecasts"] for r in rows])
             keys = [k for k in rows[0]["forecast"][name] if k != "forecasts"]
@@ -350,18 +369,20 @@ def markdown(results: dict[str, Any]) -> str:
         return m if n < 2 else f"{m} ± {format(std[name][key], fmt)}"
 
     lines = [
-        f"Estimation ({len(results['sequences'])} sequence renders, {n} seed(s); mean ± std over seeds):",
+        f"Estimation ({len(results['sequences'])} sequence runs, {n} run(s) of model and render seed; "
+        "mean ± std over runs):",
         "",
-        "| method | E_pose | E_vel (/s) | A_accl (rad/s²) | N_reset | MPJPE (mm) | foot sliding (mm) "
+        "| method | E_pose | E_vel (/s) | A_accl (rad/s²) | N_reset | falls | MPJPE (mm) | foot sliding (mm) "
         "| ground penetration (mm) | residual force mean / p95 / max (BW) | residual torque mean / p95 / max (N m) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in [*VARIANTS, "ground truth"]:
         forces = " / ".join(cell(name, k, ".3f") for k in ("force_mean", "force_p95", "force_max"))
         torques = " / ".join(cell(name, k, ".1f") for k in ("torque_mean", "torque_p95", "torque_max"))
         lines.append(
             f"| {name} | {cell(name, 'E_pose', '.3f')} | {cell(name, 'E_vel', '.3f')} | {cell(name, 'A_accl', '.2f')} "
-            f"| {cell(name, 'N_reset', '.1f')} | {cell(name, 'MPJPE', '.1f')} | {cell(name, 'foot_sliding', '.2f')} "
+            f"| {cell(name, 'N_reset', '.1f')} | {cell(name, 'falls', '.1f')} | {cell(name, 'MPJPE', '.1f')} "
+            f"| {cell(name, 'foot_sliding', '.2f')} "
             f"| {cell(name, 'ground_penetration', '.2f')} | {forces if 'force_mean' in mean[name] else '-'} "
             f"| {torques if 'torque_mean' in mean[name] else '-'} |"
         )

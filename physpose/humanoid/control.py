@@ -63,12 +63,13 @@ class Action:
 class ResidualBound:
     """Limits of the residual root wrench: force in body weights, torque in N m (norms, heading frame).
 
-    The default (0.3 BW, 100 N m) is the smallest force bound at which the expert of
-    `physpose.humanoid.expert` follows every shared walk and turn for 10 s without a reset (the sweep in
-    models/humanoid/README.md); `ResidualBound.none()` is unbounded, for measuring what a motion needs.
+    The default (0.4 BW, 100 N m): 0.3 BW is the smallest force bound at which the expert of
+    `physpose.humanoid.expert` follows every shared walk and turn for 10 s from its first frame, and the
+    extra 0.1 BW is the margin that following from mid-motion states and matched references needs (the
+    sweeps in models/humanoid/README.md); `ResidualBound.none()` is unbounded, to measure what a motion needs.
     """
 
-    force_bw: float = 0.3
+    force_bw: float = 0.4
     torque_nm: float = 100.0
 
     @staticmethod

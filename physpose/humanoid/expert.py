@@ -63,9 +63,12 @@ class ExpertAction:
 
 
 class Expert:
-    """Computes the action for step k -> k+1 of `reference` from the physics' current state."""
+    """Computes the action for step k -> k+1 of `reference` from the physics' current state (`act`), or
+    the action that tracks any target state (`act_to`: what the kinematic policies' controller uses)."""
 
-    def __init__(self, physics: Physics, reference: Reference, settings: ExpertSettings | None = None) -> None:
+    def __init__(
+        self, physics: Physics, reference: Reference | None = None, settings: ExpertSettings | None = None
+    ) -> None:
         self.physics = physics
         self.reference = reference
         self.settings = s = settings or ExpertSettings()
@@ -88,12 +91,11 @@ class Expert:
         self._w_eta = s.residual_cost * np.array([1 / h.mass] * 3 + [1 / s.torque_inertia] * 3)
         self.foot_bodies = [int(m.geom_bodyid[g]) for g in h.foot_geom_ids]
 
-    def _desired_acceleration(self, k: int) -> Array:
+    def _desired_acceleration(self, q_ref: Array, v_ref: Array, a_ff: Array) -> Array:
         s, d, m = self.settings, self.physics.data, self.physics.model
-        ref = self.reference
         e_q = np.empty(m.nv)
-        mujoco.mj_differentiatePos(m, e_q, 1.0, d.qpos, ref.qpos(k))
-        e_v = ref.qvel(k) - d.qvel
+        mujoco.mj_differentiatePos(m, e_q, 1.0, d.qpos, q_ref)
+        e_v = v_ref - d.qvel
         fb = self._kp * e_q + self._kd * e_v
         fb[0:2] = s.xy_omega**2 * e_q[0:2] + 2 * s.zeta * s.xy_omega * e_v[0:2]
         fb[2] = s.root_omega**2 * e_q[2] + 2 * s.zeta * s.root_omega * e_v[2]
@@ -102,10 +104,10 @@ class Expert:
         kp = np.array([s.root_omega**2, s.root_omega**2, s.yaw_omega**2])
         kd = 2 * s.zeta * np.array([s.root_omega, s.root_omega, s.yaw_omega])
         fb[3:6] = r.T @ (kp * (r @ e_q[3:6]) + kd * (r @ e_v[3:6]))
-        return np.asarray(ref.qacc(k) + fb)
+        return np.asarray(a_ff + fb)
 
     def _mid_state(self, acc: Array) -> mujoco.MjData:
-        d, m, T = self.physics.data, self.physics.model, self.reference.dt
+        d, m, T = self.physics.data, self.physics.model, self.physics.humanoid.control_dt
         s = self.scratch
         s.qpos[:] = d.qpos
         mujoco.mj_integratePos(m, s.qpos, d.qvel + 0.25 * acc * T, 0.5 * T)
@@ -134,10 +136,17 @@ class Expert:
 
     def act(self, k: int) -> ExpertAction:
         """The action over [k, k+1] (k < num_frames - 1) from the current simulated state."""
+        ref = self.reference
+        if ref is None:
+            raise ValueError("this expert has no reference: use act_to")
+        return self.act_to(ref.qpos(k), ref.qvel(k), ref.qacc(k))
+
+    def act_to(self, q_ref: Array, v_ref: Array, a_ff: Array | None = None) -> ExpertAction:
+        """The action that drives the current state toward (q_ref, v_ref) with feed-forward a_ff."""
         physics = self.physics
         h, m, d = physics.humanoid, physics.model, physics.data
         st = self.settings
-        acc = self._desired_acceleration(k)
+        acc = self._desired_acceleration(q_ref, v_ref, np.zeros(m.nv) if a_ff is None else a_ff)
         s = self._mid_state(acc)
         flags = m.opt.disableflags
         m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)

@@ -6,8 +6,10 @@ The network outputs one normalized vector, laid out as
   [nu + 6, nu + 6 + m)       meta-PD: log kp scale per substep, clipped to +-meta_log_range
   [nu + 6 + m, nu + 6 + 2m)  meta-PD: log kd scale per substep
 with m = substeps (15). `decode` and `encode` are exact inverses within the clips, so a demonstration
-(an expert's Action) becomes a training target the same way a policy's output becomes an Action. The
-controller bounds the residual again (physpose.humanoid.control.ResidualBound): a policy cannot exceed it.
+(an expert's Action) becomes a training target the same way a policy's output becomes an Action.
+`correct` reads the same vector as a correction of a base Action (SimPoE's residual form u = q~ + du:
+targets offset, residual added, gains scaled). The controller bounds the residual again
+(physpose.humanoid.control.ResidualBound): a policy cannot exceed it.
 """
 
 from __future__ import annotations
@@ -57,6 +59,19 @@ class ActionSpace:
         kp = np.exp(np.clip(x[nu + 6 : nu + 6 + m], -r, r))
         kd = np.exp(np.clip(x[nu + 6 + m : nu + 6 + 2 * m], -r, r))
         return Action(targets=targets, residual=residual, kp_scale=kp, kd_scale=kd)
+
+    def correct(self, base: Action, x: Array) -> Action:
+        """`base` corrected by the vector x: targets + offset + scale * x, residual + x * limit, gains scaled."""
+        x = np.asarray(x, dtype=np.float64).reshape(-1)
+        nu, m = self.nu, self.substeps
+        r = self.meta_log_range
+        extra = np.clip(x[nu : nu + 6], -self.residual_clip, self.residual_clip) * self._limits()
+        return Action(
+            targets=np.asarray(base.targets) + self.target_offset + self.target_scale * x[:nu],
+            residual=extra if base.residual is None else np.asarray(base.residual) + extra,
+            kp_scale=np.exp(np.clip(x[nu + 6 : nu + 6 + m], -r, r)),
+            kd_scale=np.exp(np.clip(x[nu + 6 + m : nu + 6 + 2 * m], -r, r)),
+        )
 
     def encode(self, action: Action, joint_angles: Array) -> Array:
         """The normalized vector of an Action (no meta-PD: zeros; no residual: zeros)."""

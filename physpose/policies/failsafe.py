@@ -1,9 +1,10 @@
 """The fail-safe of thesis §7.3.3: reset the humanoid before a fall shows in the estimates.
 
 For a stable state the value V(s) stays near r_bar / (1 - gamma); when the humanoid starts to fall it
-drops. `value` mode keeps a running mean of the values of visited states and fires when the current
-value is below kappa times it (kappa = 0.6). `naive` fires when the head is below a height (the
-baseline that resets only once the fall has happened), `off` never fires.
+drops. `value` mode keeps a running mean of the values of visited states and fires when the value has
+been below kappa times it for `consecutive` frames in a row (thesis: kappa = 0.6, one frame; a model card
+may calibrate both on val). `naive` fires when the head is below a height (the baseline that resets only
+once the fall has happened), `off` never fires.
 """
 
 from __future__ import annotations
@@ -21,14 +22,18 @@ class FailSafe:
     kappa: float = 0.6
     head_height: float = 0.9  # m, the naive rule
     warmup: int = 15  # states averaged before the value rule may fire
+    consecutive: int = 1  # low frames in a row that fire the value rule
     mean: float = field(default=0.0, init=False)
     count: int = field(default=0, init=False)
+    lows: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
         if self.mode not in FAIL_SAFE_MODES:
             raise ValueError(f"fail-safe mode {self.mode!r} is not one of {', '.join(FAIL_SAFE_MODES)}")
         if not 0.0 < self.kappa < 1.0:
             raise ValueError(f"kappa must be in (0, 1), not {self.kappa}")
+        if self.consecutive < 1:
+            raise ValueError(f"consecutive must be at least 1, not {self.consecutive}")
 
     def low(self, value: float) -> bool:
         """The value rule's verdict on a state (whatever the mode): below kappa times the running mean."""
@@ -36,13 +41,17 @@ class FailSafe:
 
     def check(self, value: float, head_height: float) -> bool:
         """True when the humanoid should be reset now; otherwise the value joins the running mean."""
+        low = self.low(value)
+        self.lows = self.lows + 1 if low else 0
         if self.mode == "naive":
             fire = head_height < self.head_height
         elif self.mode == "value":
-            fire = self.low(value)
+            fire = self.lows >= self.consecutive
         else:
             fire = False
-        if not fire and not self.low(value):
+        if fire:
+            self.lows = 0
+        if not fire and not low:
             self.count += 1
             self.mean += (value - self.mean) / self.count
         return fire

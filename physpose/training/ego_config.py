@@ -30,7 +30,7 @@ class EgoArgs:
     dagger_steps: int = _arg(16000, "environment steps collected per DAgger iteration")
     dagger_epochs: int = _arg(8, "passes over the aggregate per DAgger iteration")
     horizon: int = _arg(150, "steps per training episode (5 s)")
-    ppo_minutes: float = _arg(20.0, "budget of PPO fine-tuning (0: none)")
+    ppo_minutes: float = _arg(8.0, "budget of PPO fine-tuning (0: none)")
     ppo_steps: int = _arg(12000, "environment steps per PPO iteration")
     ppo_lr: float = _arg(5e-5, "policy learning rate of PPO (the thesis's)")
     value_lr: float = _arg(3e-4, "value function learning rate (the thesis's)")

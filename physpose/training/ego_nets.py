@@ -3,9 +3,10 @@
 Sizes follow the thesis where a measurement did not say otherwise: a small CNN on the pooled flow grid
 (the thesis's three stride-4 convolutions need a full-resolution flow image; the grid is 24 x 32), a
 forward LSTM of 128 (causal: the thesis's Bi-LSTM needs the future), MLPs of (300, 200) for the state
-regressor, the policy and the value function. Normalization lives inside the graphs: the encoder takes
-the flow in pixels, the policy and value take raw state features, the regressor returns raw features,
-so a caller cannot feed them differently from how they were trained.
+regressor, the policy (the correction of the motion-matching controller's action) and the value.
+Normalization lives inside the graphs: the encoder takes the flow in pixels, the policy and value take
+raw state features, the regressor returns raw features, so a caller cannot feed them differently from
+how they were trained.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ from physpose.egopose.card import NETWORKS
 
 __all__ = [
     "FlowEncoder",
-    "ForecastPolicy",
     "KinematicBaseline",
     "Normalizer",
     "PolicyNet",
@@ -30,6 +30,12 @@ __all__ = [
     "export_all",
     "mlp",
 ]
+
+
+def last_linear(net: nn.Sequential) -> nn.Linear:
+    layer = net[-1]
+    assert isinstance(layer, nn.Linear)
+    return layer
 
 
 def mlp(d_in: int, d_out: int, hidden: tuple[int, ...] = (300, 200)) -> nn.Sequential:
@@ -43,6 +49,9 @@ def mlp(d_in: int, d_out: int, hidden: tuple[int, ...] = (300, 200)) -> nn.Seque
 
 class Normalizer(nn.Module):
     """z-scores inputs with fixed statistics (the online z-filter frozen after the demonstrations)."""
+
+    mean: Tensor
+    std: Tensor
 
     def __init__(self, mean: NDArray[np.floating], std: NDArray[np.floating], clip: float = 5.0) -> None:
         super().__init__()
@@ -59,6 +68,8 @@ class Normalizer(nn.Module):
 
 class FlowEncoder(nn.Module):
     """psi_t = CNN(flow_t); phi_t = LSTM(psi_1..t). Flow grids (..., gh, gw, 2) in pixels."""
+
+    flow_scale: Tensor
 
     def __init__(self, flow_std: NDArray[np.floating], hidden: int = 128, grid: tuple[int, int] = (24, 32)) -> None:
         super().__init__()
@@ -81,7 +92,8 @@ class FlowEncoder(nn.Module):
         """psi of flow grids (B, T, gh, gw, 2) -> (B, T, hidden)."""
         b, t = flow.shape[:2]
         x = torch.clamp(flow * self.flow_scale, -5.0, 5.0).reshape(b * t, *flow.shape[2:]).permute(0, 3, 1, 2)
-        return self.fc(self.cnn(x)).reshape(b, t, -1)
+        out: Tensor = self.fc(self.cnn(x))
+        return out.reshape(b, t, -1)
 
     def forward(self, flow: Tensor, state: tuple[Tensor, Tensor] | None = None) -> tuple[Tensor, Tensor]:
         """(psi, phi), each (B, T, hidden)."""
@@ -105,25 +117,32 @@ class StateRegressor(nn.Module):
         self.net = mlp(hidden, state)
 
     def normalized(self, phi: Tensor) -> Tensor:
-        return self.net(phi)
+        out: Tensor = self.net(phi)
+        return out
 
     def forward(self, phi: Tensor) -> Tensor:
-        return self.norm.inverse(self.net(phi))
+        return self.norm.inverse(self.normalized(phi))
+
+    @property
+    def state_size(self) -> int:
+        return int(last_linear(self.net).out_features)
 
 
 class PolicyNet(nn.Module):
-    """(state features, phi) -> the mean action (normalized, physpose.policies.action layout)."""
+    """(state features, phi) -> the correction of the controller's action (physpose.policies.action
+    layout); the last layer starts at zero, so training starts from the controller itself."""
 
     def __init__(self, norm: Normalizer, action: int, hidden: int = 128, state: int = 67) -> None:
         super().__init__()
         self.norm = norm
         self.net = mlp(state + hidden, action)
-        nn.init.zeros_(self.net[-1].bias)
-        with torch.no_grad():
-            self.net[-1].weight.mul_(0.1)
+        nn.init.zeros_(last_linear(self.net).weight)
+        nn.init.zeros_(last_linear(self.net).bias)
+        self.action_size = action
 
     def forward(self, state: Tensor, phi: Tensor) -> Tensor:
-        return self.net(torch.cat([self.norm(state), phi], dim=-1))
+        out: Tensor = self.net(torch.cat([self.norm(state), phi], dim=-1))
+        return out
 
 
 class ValueNet(nn.Module):
@@ -133,36 +152,8 @@ class ValueNet(nn.Module):
         self.net = mlp(state + hidden, 1)
 
     def forward(self, state: Tensor, phi: Tensor) -> Tensor:
-        return self.net(torch.cat([self.norm(state), phi], dim=-1))
-
-
-class ForecastPolicy(nn.Module):
-    """pi(a | nu_t, phi): phi = LSTM over the past frames' psi, held fixed; nu_t = LSTM over the forecast
-    states so far (thesis §7.3.2); the current state is an input too."""
-
-    def __init__(self, norm: Normalizer, action: int, hidden: int = 128, state: int = 67) -> None:
-        super().__init__()
-        self.norm = norm
-        self.context_lstm = nn.LSTM(hidden, hidden, batch_first=True)
-        self.state_lstm = nn.LSTM(state, hidden, batch_first=True)
-        self.net = mlp(state + 2 * hidden, action)
-        self.hidden = hidden
-
-    def context(self, psi_seq: Tensor) -> Tensor:
-        out, _ = self.context_lstm(psi_seq)
-        return out[:, -1]
-
-    def forward(self, states: Tensor, context: Tensor) -> Tensor:
-        """Actions for whole forecast sequences: states (B, T, state), context (B, hidden)."""
-        z = self.norm(states)
-        nu, _ = self.state_lstm(z)
-        ctx = context[:, None].expand(-1, states.shape[1], -1)
-        return self.net(torch.cat([z, nu, ctx], dim=-1))
-
-    def step(self, state: Tensor, context: Tensor, h: Tensor, c: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        z = self.norm(state)
-        nu, (h2, c2) = self.state_lstm(z[:, None], (h, c))
-        return self.net(torch.cat([z, nu[:, 0], context], dim=-1)), h2, c2
+        out: Tensor = self.net(torch.cat([self.norm(state), phi], dim=-1))
+        return out
 
 
 class KinematicBaseline(nn.Module):
@@ -180,7 +171,8 @@ class KinematicBaseline(nn.Module):
 
     def encode(self, states: Tensor) -> Tensor:
         _, h = self.encoder(self.norm(states))
-        return h[0]
+        out: Tensor = h[0]
+        return out
 
     def step_normalized(self, z: Tensor, h: Tensor) -> tuple[Tensor, Tensor]:
         h2 = self.cell(z, h)
@@ -207,11 +199,13 @@ class _Graph(nn.Module):
 
     def forward(self, *args: Tensor) -> object:
         if self.method == "kinematic_encoder":
-            return self.owner.encode(args[0])[None]  # type: ignore[operator]
+            assert isinstance(self.owner, KinematicBaseline)
+            return self.owner.encode(args[0])[None]
         if self.method == "kinematic_step":
-            norm = self.owner.norm  # type: ignore[union-attr]
-            z, h = self.owner.step_normalized(norm(args[0]), args[1][0])  # type: ignore[operator]
-            return norm.inverse(z), h[None]  # type: ignore[operator]
+            kin = self.owner
+            assert isinstance(kin, KinematicBaseline)
+            z, h = kin.step_normalized(kin.norm(args[0]), args[1][0])
+            return kin.norm.inverse(z), h[None]
         return getattr(self.owner, self.method)(*args)
 
 
@@ -221,15 +215,14 @@ def export_all(
     regressor: StateRegressor,
     policy: PolicyNet,
     value: ValueNet,
-    forecast: ForecastPolicy,
     kinematic: KinematicBaseline,
     grid: tuple[int, int],
     context_frames: int,
 ) -> dict[str, str]:
-    """Writes the eight ONNX graphs of `NETWORKS` into `folder`; returns network -> file name."""
+    """Writes the ONNX graphs of `NETWORKS` into `folder`; returns network -> file name."""
     folder.mkdir(parents=True, exist_ok=True)
     hd = encoder.hidden
-    st = regressor.net[-1].out_features
+    st = regressor.state_size
     gh, gw = grid
     z = torch.zeros(1, 1, hd)
     examples: dict[str, tuple[nn.Module, tuple[Tensor, ...]]] = {
@@ -237,8 +230,6 @@ def export_all(
         "regressor": (regressor, (torch.randn(1, hd),)),
         "policy": (policy, (torch.randn(1, st), torch.randn(1, hd))),
         "value": (value, (torch.randn(1, st), torch.randn(1, hd))),
-        "forecast_context": (_Graph(forecast, "context"), (torch.randn(1, context_frames, hd),)),
-        "forecast_policy": (_Graph(forecast, "step"), (torch.randn(1, st), torch.randn(1, hd), z, z)),
         "kinematic_encoder": (_Graph(kinematic, "kinematic_encoder"), (torch.randn(1, context_frames, st),)),
         "kinematic_step": (_Graph(kinematic, "kinematic_step"), (torch.randn(1, st), torch.randn(1, 1, hd))),
     }
@@ -247,9 +238,10 @@ def export_all(
         module.eval()
         inputs, outputs = NETWORKS[name]
         path = folder / f"{name}.onnx"
+        dynamic = {"states": {1: "frames"}} if name == "kinematic_encoder" else None
         torch.onnx.export(
             module, args, str(path), input_names=list(inputs), output_names=list(outputs), opset_version=17,
-            dynamo=False,
+            dynamic_axes=dynamic, dynamo=False,
         )  # fmt: skip
         files[name] = path.name
     return files

@@ -1,17 +1,16 @@
 """Rollout workers of EgoPose training: episodes of the humanoid environment in worker processes.
 
-Each worker holds the training sequences (the rendered ground truth and the frozen encoder's psi/phi),
-one Physics, and a numpy copy of the networks it needs; the main process sends episode specs and
-weights and gets arrays back. Episode kinds:
-- `dagger`: the policy (or, with probability beta per step, the expert) acts; every visited state is
-  labelled with the expert's action (DAgger: the expert knows the reference, the policy sees only the
-  flow context and its own state);
-- `ppo`: the Gaussian policy (fixed std) acts; rewards of physpose.humanoid.tasks.TrackingTask;
-- `value`: the mean policy acts, with a random push now and then, for fitting the fail-safe's value;
-- `forecast`: the forecasting policy rolls out from a ground-truth state with the past frames' context
-  held fixed, labelled by the expert following the true future;
-- `eval`: the mean policy from a ground-truth state; pose error against the ground truth.
-Frames are global indices into a sequence; the context of the step from frame g to g + 1 is phi[g + 1 + L].
+Each worker holds the training (or val) sequences (the rendered ground truth, the frozen encoder's phi and
+the state regressor's reading of each frame), the motion database, one Physics with the motion-matching
+controller (physpose.egopose.matching), and a numpy copy of the policy network; the main process sends
+episode specs and weights and gets arrays back. The controller's action is corrected by the policy's
+output (physpose.policies.action.ActionSpace.correct). Episode kinds:
+- `ppo`: a Gaussian around the policy's correction (fixed std) acts; rewards of
+  physpose.humanoid.tasks.TrackingTask (EgoPose's reward and the residual penalty) against the ground truth;
+- `value`: the mean correction, with a random push now and then, for fitting the fail-safe's value;
+- `eval`: the mean correction from a ground-truth state; pose error against the ground truth.
+Frames are global indices into a sequence; the step from frame g to g + 1 reads phi[g + 1 + L] and the
+regressor's estimate of frame g + 1.
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["EpisodeSpec", "NumpyLSTM", "NumpyMLP", "init_worker", "run_episodes"]
+__all__ = ["EpisodeSpec", "NumpyMLP", "init_worker", "run_episodes"]
 
 Array = NDArray[np.float64]
 
@@ -36,24 +35,19 @@ class EpisodeSpec:
     start: int
     horizon: int
     seed: int
-    beta: float = 0.0  # dagger/forecast: probability that the expert's action is executed
     init_noise: float = 0.0
     push_prob: float = 0.0  # value: probability of a push per episode
-    context: tuple[int, ...] = ()  # forecast: the frames whose psi form the context
 
 
 class NumpyMLP:
     """ReLU MLP from torch state-dict arrays (weight (out, in), bias) with a z-score input normalizer."""
 
-    def __init__(self, layers: list[tuple[Array, Array]], mean: Array | None = None, std: Array | None = None) -> None:
+    def __init__(self, layers: list[tuple[Array, Array]], mean: Array, std: Array) -> None:
         self.layers = [(np.asarray(w, np.float64).T.copy(), np.asarray(b, np.float64)) for w, b in layers]
         self.mean, self.std = mean, std
 
-    def normalize(self, z: Array) -> Array:
-        assert self.mean is not None and self.std is not None
-        return np.asarray(np.clip((z - self.mean) / self.std, -5.0, 5.0))
-
-    def __call__(self, x: Array) -> Array:
+    def __call__(self, state: Array, phi: Array) -> Array:
+        x = np.concatenate([np.clip((state - self.mean) / self.std, -5.0, 5.0), phi])
         for i, (w, b) in enumerate(self.layers):
             x = x @ w + b
             if i < len(self.layers) - 1:
@@ -61,47 +55,25 @@ class NumpyMLP:
         return x
 
 
-class NumpyLSTM:
-    """One torch nn.LSTM layer (gates i, f, g, o), stepped."""
-
-    def __init__(self, w_ih: Array, w_hh: Array, b_ih: Array, b_hh: Array) -> None:
-        self.w_ih, self.w_hh = np.asarray(w_ih, np.float64).T.copy(), np.asarray(w_hh, np.float64).T.copy()
-        self.b = np.asarray(b_ih, np.float64) + np.asarray(b_hh, np.float64)
-        self.n = self.w_hh.shape[0]
-
-    def step(self, x: Array, h: Array, c: Array) -> tuple[Array, Array]:
-        g = x @ self.w_ih + h @ self.w_hh + self.b
-        n = self.n
-        i, f = 1 / (1 + np.exp(-g[:n])), 1 / (1 + np.exp(-g[n : 2 * n]))
-        gg, o = np.tanh(g[2 * n : 3 * n]), 1 / (1 + np.exp(-g[3 * n :]))
-        c2 = f * c + i * gg
-        return o * np.tanh(c2), c2
-
-
 _W: dict[str, Any] = {}
 
 
-def init_worker(paths: list[str], phi_dir: str, space: Any, look_ahead: int) -> None:
-    """Loads the sequences and their psi/phi once per worker process."""
+def init_worker(paths: list[str], phi_dir: str, database: str, card: Any) -> None:
+    """Loads the sequences, their phi and video estimates, and the database once per worker process."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from physpose.egopose.data import load_sequence
+    from physpose.egopose.matching import MatchingController, MotionDatabase
+    from physpose.humanoid.env import Physics
 
     seqs = [load_sequence(p) for p in paths]
     _W["seqs"] = seqs
     _W["phi"] = [np.load(os.path.join(phi_dir, f"{s.name}.phi.npy"), allow_pickle=False) for s in seqs]
-    _W["psi"] = [np.load(os.path.join(phi_dir, f"{s.name}.psi.npy"), allow_pickle=False) for s in seqs]
-    _W["space"] = space
-    _W["look_ahead"] = look_ahead
+    _W["video"] = [np.load(os.path.join(phi_dir, f"{s.name}.video.npy"), allow_pickle=False) for s in seqs]
+    _W["card"] = card
+    _W["physics"] = physics = Physics(bound=card.bound)
+    _W["db"] = MotionDatabase.load(database)
+    _W["controller"] = MatchingController(physics, _W["db"], card.match)
     _W["refs"] = {}
-    _W["physics"] = None
-
-
-def _physics() -> Any:
-    if _W["physics"] is None:
-        from physpose.humanoid.env import Physics
-
-        _W["physics"] = Physics(bound=_W["space"].bound)
-    return _W["physics"]
 
 
 def _reference(seq: int, segment: tuple[int, int]) -> Any:
@@ -113,7 +85,7 @@ def _reference(seq: int, segment: tuple[int, int]) -> Any:
     if ref is None:
         s = _W["seqs"][seq]
         a, b = segment
-        ref = Reference(Motion(f"{s.name}[{a}:{b}]", 30.0, s.qpos[a:b], s.qvel[a:b]), _physics().humanoid)
+        ref = Reference(Motion(f"{s.name}[{a}:{b}]", 30.0, s.qpos[a:b], s.qvel[a:b]), _W["physics"].humanoid)
         _W["refs"][key] = ref
     ref.anchor = Anchor()
     return ref
@@ -129,65 +101,41 @@ def _push(physics: Any, rng: np.random.Generator) -> None:
 
 def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
     from physpose.humanoid.env import Environment
-    from physpose.humanoid.expert import Expert
     from physpose.humanoid.tasks import TrackingTask
 
     rng = np.random.default_rng(spec.seed)
-    physics = _physics()
-    h = physics.humanoid
-    space = _W["space"]
-    phi = _W["phi"][spec.seq]
-    seq = _W["seqs"][spec.seq]
+    physics, controller, card = _W["physics"], _W["controller"], _W["card"]
+    phi, video, seq = _W["phi"][spec.seq], _W["video"][spec.seq], _W["seqs"][spec.seq]
     a, _ = spec.segment
-    ref = _reference(spec.seq, spec.segment)
-    task = TrackingTask(ref, start=spec.start - a, horizon=spec.horizon, init_noise=spec.init_noise)
+    task = TrackingTask(_reference(spec.seq, spec.segment), start=spec.start - a, horizon=spec.horizon,
+                        init_noise=spec.init_noise)  # fmt: skip
     env = Environment(physics, task, rng)
     ts = env.reset()
-    need_expert = spec.kind in ("dagger", "forecast")
-    expert = Expert(physics, ref) if need_expert else None
-    la = _W["look_ahead"]
+    controller.reset()
+    la = card.look_ahead
     policy: NumpyMLP = nets["policy"]
     std = nets.get("std")
+    if "match" in nets:  # trying other match settings (their selection on val)
+        controller.matcher.settings = nets["match"]
     push_at = int(rng.integers(10, max(11, spec.horizon - 30))) if rng.random() < spec.push_prob else -1
-    out: dict[str, list[Any]] = {k: [] for k in ("frame", "state", "label", "action", "reward", "pose_error")}
+    out: dict[str, list[Any]] = {k: [] for k in ("frame", "state", "action", "reward", "pose_error")}
     failure = None
-    hc = None
-    if spec.kind == "forecast":
-        ctx = np.asarray(nets["contexts"][spec.seed], np.float64)
-        lstm: NumpyLSTM = nets["state_lstm"]
-        hc = (np.zeros(lstm.n), np.zeros(lstm.n))
     for _ in range(spec.horizon):
-        k = task.frame
-        g = a + k
+        g = a + task.frame
         z = ts.observation
-        joints = physics.qpos[h.actuator_qpos]
-        if spec.kind == "forecast":
-            assert hc is not None
-            zn = policy.normalize(z)
-            hh, cc = lstm.step(zn, *hc)
-            hc = (hh, cc)
-            mean = policy(np.concatenate([zn, hh, ctx]))
-        else:
-            mean = policy(np.concatenate([policy.normalize(z), phi[g + 1 + la]]))
-        act = mean
-        if spec.kind == "ppo":
-            assert std is not None
-            act = mean + std * rng.standard_normal(mean.shape)
-        action = space.decode(act, joints)
-        if expert is not None:
-            ea = expert.act(k)
-            out["label"].append(space.encode(ea.action, joints))
-            if rng.random() < spec.beta:
-                action = ea.action
+        act = policy(z, phi[g + 1 + la])
+        if std is not None:
+            act = act + std * rng.standard_normal(act.shape)
+        action = card.action.correct(controller.act(z, video[g + 1]).action, act)
         out["frame"].append(g)
         out["state"].append(z)
         out["action"].append(act)
-        if k == push_at:
+        if task.frame - (spec.start - a) == push_at:
             _push(physics, rng)
         ts = env.step(action)
+        controller.followed()
         out["reward"].append(ts.reward)
-        if spec.kind in ("eval", "forecast"):
-            out["pose_error"].append(float(np.linalg.norm(ts.observation[:33] - seq.features[g + 1, :33])))
+        out["pose_error"].append(float(np.linalg.norm(ts.observation[:33] - seq.features[g + 1, :33])))
         if ts.failure is not None:
             failure = ts.failure
             break
@@ -195,10 +143,15 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
             break
     result: dict[str, Any] = {k: np.asarray(v) for k, v in out.items() if v}
     result.update(seq=spec.seq, failure=failure, final_state=ts.observation, final_frame=a + task.frame,
-                  spec=spec)  # fmt: skip
+                  spec=spec, jumps=controller.matcher.jumps)  # fmt: skip
     return result
 
 
 def run_episodes(args: tuple[list[EpisodeSpec], dict[str, Any]]) -> list[dict[str, Any]]:
     specs, nets = args
-    return [_episode(s, nets) for s in specs]
+    saved = _W["controller"].matcher.settings
+    try:
+        return [_episode(s, nets) for s in specs]
+    finally:
+        _W["controller"].matcher.settings = saved
+

@@ -8,7 +8,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from physpose.egopose.data import EgoSequence, load_sequence
@@ -34,8 +33,3 @@ def walk_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def walk(walk_bag: Path) -> EgoSequence:
     return load_sequence(walk_bag.with_suffix(".npz"))
-
-
-def flows(seq: EgoSequence) -> list[tuple[np.ndarray, int]]:
-    """(flow grid, stamp) of every frame with a flow, as the node receives them."""
-    return [(seq.flow[k], round(k * 1e9 / 30)) for k in range(seq.num_frames) if seq.flow_valid[k]]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from egohelpers import flows
 
 from physpose.egopose.data import EgoSequence
 from physpose.egopose.estimator import EgoEstimator
@@ -13,20 +14,18 @@ from physpose.humanoid.features import POSE_DIMS, state_features
 from physpose.humanoid.metrics import mpjpe
 from physpose.policies import FailSafe, PolicyError
 
-from .conftest import flows
-
 
 def test_models_load_and_step(models: EgoModels) -> None:
     card = models.card
     h, c = models.zero_state()
     flow = np.zeros((card.flow.grid_height, card.flow.grid_width, 2), np.float32)
-    psi, phi, h2, c2 = models.encode(flow, h, c)
+    psi, phi, h2, _ = models.encode(flow, h, c)
     assert psi.shape == phi.shape == (card.hidden,) and h2.shape == (1, 1, card.hidden)
     state = models.regress(phi)
     assert state.shape == (card.state_size,) and 0.5 < state[0] < 1.2  # a root height
     assert models.policy(state, phi).shape == (card.action.size,)
     assert np.isfinite(models.value(state, phi))
-    assert card.action.bound.force_bw > 0 and set(card.sha256) == set(card.files)
+    assert card.bound.force_bw > 0 and set(card.sha256) == set(card.files)
 
 
 def test_a_missing_or_changed_model_is_one_clear_error(tmp_path, models: EgoModels) -> None:  # type: ignore[no-untyped-def]
@@ -97,4 +96,4 @@ def test_forecast_holds_three_seconds_of_plausible_motion(models: EgoModels, wal
     f = EgoForecaster(models).forecast(*snap)
     assert f.qpos.shape == (models.card.forecast_steps, 35) and f.bodies.shape == (90, 15, 3)
     assert not f.failed and f.bodies[:, 2, 2].min() > 0.8  # the head stays up
-    assert f.residual_force / EgoEstimator(models).h.weight <= models.card.action.bound.force_bw + 1e-6
+    assert f.residual_force / EgoEstimator(models).h.weight <= models.card.bound.force_bw + 1e-6

@@ -6,19 +6,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from egohelpers import flows
+from physpose.nodes.camera import ImageDecoder
+from physpose.nodes.ego_pose import EgoPoseNode
+from physpose.nodes.optical_flow import OpticalFlowNode
 
 from physpose.bag import BagReader, Lockstep
 from physpose.egopose.data import EgoSequence
 from physpose.humanoid.metrics import mpjpe
 from physpose.interfaces import deserialize, header, msg_class, ns_from_time, time_from_ns
 from physpose.node import Context, NodeOptions
-from physpose.nodes.camera import ImageDecoder
-from physpose.nodes.ego_pose import EgoPoseNode
-from physpose.nodes.optical_flow import OpticalFlowNode
 from physpose.policies import PolicyError
 from physpose.testing import NodeRig
-
-from .conftest import flows
 
 FLOW = "physpose_msgs/msg/OpticalFlow"
 POSE = "physpose_msgs/msg/HumanPose"
@@ -66,7 +65,7 @@ def test_a_gap_starts_over_from_the_regressor(walk: EgoSequence) -> None:
     node = r.node
     assert isinstance(node, EgoPoseNode)
     r.send(flow_msg(frames[10][0], frames[10][1] + 2_000_000_000))
-    assert node.estimator.frames == 11 and len(node.estimator.psi_history) == 1  # the encoder started over
+    assert node.estimator.frames == 11 and node.estimator.stream_frames == 1  # the encoder started over
 
 
 def test_a_missing_model_folder_is_one_clear_error(tmp_path: Path) -> None:
@@ -106,6 +105,6 @@ def test_lockstep_replay_is_identical_twice_and_close_to_the_ground_truth(tmp_pa
             msg = deserialize(m.data, POSE)
             est.append(np.array(msg.body_positions).reshape(-1, 3))
             ref.append(truth[ns_from_time(msg.header.stamp)])
-            bound = 0.3 * 9.81 * 65.02 + 1e-3
+            bound = 0.4 * 9.81 * 65.02 + 1e-3
             assert np.linalg.norm([msg.residual.force.x, msg.residual.force.y, msg.residual.force.z]) <= bound
     assert mpjpe(np.array(est), np.array(ref)) < 150.0

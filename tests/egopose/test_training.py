@@ -24,4 +24,4 @@ def test_a_quick_training_run_exports_networks_that_match_pytorch(tmp_path: Path
     assert card["training"]["sequences"]["train"][0]["sha256"]
     assert (out / "egopose_curves.png").stat().st_size > 10_000
     models = EgoModels(out)  # the run time loads what training wrote, hashes checked
-    assert models.card.action.size == 28 + 6 + 30
+    assert models.card.state_size == 67

@@ -36,9 +36,9 @@ def test_residual_heading_frame_round_trip() -> None:
 
 def test_residual_force_holds_the_weight() -> None:
     """A humanoid with no floor falls; one body weight up through an unbounded residual keeps it in the air,
-    and the default bound lets through only its share (0.3 BW: the fall is 0.7 g)."""
+    and the default bound lets through only its share (0.4 BW: the fall is 0.6 g)."""
     g = 0.5 * 9.81 * 0.5**2
-    for lift, bound, expect in ((0.0, None, -g), (1.0, ResidualBound.none(), 0.0), (1.0, None, -0.7 * g)):
+    for lift, bound, expect in ((0.0, None, -g), (1.0, ResidualBound.none(), 0.0), (1.0, None, -0.6 * g)):
         h = Humanoid(scene=False)
         c = Controller(h) if bound is None else Controller(h, bound=bound)
         q0 = h.model.qpos0.copy()

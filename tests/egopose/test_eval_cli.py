@@ -1,0 +1,39 @@
+"""`physpose eval ego` end to end on a short motion: the table, the JSON, and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from physpose.cli.main import main
+from physpose.evaluation.ego import VARIANTS
+
+
+def test_eval_ego_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "eval.json"
+    rc = main(["eval", "ego", "--motions", "walker/turn_right0", "--seconds", "4", "--seeds", "0",
+               "--work", str(tmp_path / "work"), "--json", str(out)])  # fmt: skip
+    assert rc == 0
+    text = capsys.readouterr().out
+    for name in VARIANTS:
+        assert f"| {name} |" in text
+    assert "| EgoPose forecast |" in text and "| constant pose |" in text and "| kinematic recurrent |" in text
+    results = json.loads(out.read_text())
+    row = results["sequences"]["turn_right0|0"]
+    main_row = row["EgoPose (value fail-safe)"]
+    assert main_row["frames"] > 100 and main_row["E_pose"] > 0
+    assert main_row["force_max"] <= 0.4 + 1e-6 and main_row["torque_max"] <= 100.0 + 1e-6  # the bound, every step
+    assert "force_mean" not in row["PoseReg"]  # no physics, no residual
+    assert row["ground truth"]["E_pose"] == pytest.approx(0.0)
+    assert row["forecast"]["EgoPose forecast"]["forecasts"] >= 1
+
+
+def test_eval_ego_bad_input_is_one_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", "ego", "--bag", str(tmp_path / "missing.mcap")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["eval", "ego", "--models", str(tmp_path), "--motions", "walker/turn_right0"]) == 2
+    assert "no EgoPose model card" in capsys.readouterr().err
+    assert main(["eval", "ego", "--motions", "no_such_clip", "--seconds", "2", "--seeds", "0"]) == 2
+    assert "no_such_clip" in capsys.readouterr().err
