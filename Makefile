@@ -2,9 +2,9 @@
 PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
-DEMO_SECONDS ?= 10
+DEMO_SECONDS ?= 28
 
-.PHONY: demo test lint bench
+.PHONY: demo demo-bus test lint bench
 
 $(BIN)/physpose: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "needs $(PYTHON) (set PYTHON=...)"; exit 1; }
@@ -20,9 +20,14 @@ $(VENV)/.train: $(BIN)/physpose
 	$(BIN)/python -m pip install --quiet -e '.[dev,train]'
 	@touch $@
 
-# The main job on bundled defaults: no router, no device, no network beyond loopback.
+# The main job on bundled defaults: ego-pose estimation on the demo bag (20 s of a held-out walk, plus
+# start-up); no router, no device, no network beyond loopback.
 demo: $(BIN)/physpose
-	$(BIN)/physpose launch demo.launch.yaml --duration $(DEMO_SECONDS)
+	$(BIN)/physpose launch ego.launch.yaml --duration $(DEMO_SECONDS)
+
+# The runtime's toy graph: a camera process, a relay and a listener in a container; rates only.
+demo-bus: $(BIN)/physpose
+	$(BIN)/physpose launch demo.launch.yaml --duration 10
 
 test: $(VENV)/.train
 	$(BIN)/python -m pytest -q

@@ -33,7 +33,7 @@ from physpose.egopose.models import EgoModels
 from physpose.flow import FlowError, GridFlow
 from physpose.humanoid.model import BODY_NAMES
 from physpose.interfaces import InterfaceError, header, human_pose, ns_from_time
-from physpose.node import Node, NodeOptions, param
+from physpose.node import Node, NodeOptions, SkipCounter, param
 from physpose.policies.failsafe import FAIL_SAFE_MODES, FailSafe
 from physpose.qos import DEFAULT, SENSOR_DATA
 
@@ -76,12 +76,18 @@ class EgoPoseNode(Node):
             raise ValueError("forecast_period_s and forecast_horizon_s must be positive")
         self.models = EgoModels(p.models or None, p.threads)  # PolicyError names a missing model or card
         card = self.models.card
-        self.estimator = EgoEstimator(self.models, FailSafe(p.fail_safe, p.kappa, p.naive_height), mode=p.mode)
+        fail_safe = FailSafe(
+            p.fail_safe,
+            p.kappa or card.fail_safe_kappa,
+            p.naive_height,
+            consecutive=p.consecutive or card.fail_safe_consecutive,
+        )
+        self.estimator = EgoEstimator(self.models, fail_safe, mode=p.mode)
         steps = min(card.forecast_steps, max(1, round(p.forecast_horizon_s * card.fps)))
         self.forecaster = EgoForecaster(self.models, steps) if p.forecast and p.mode == "policy" else None
         self._pose_pub = self.create_publisher("physpose_msgs/msg/HumanPose", "ego_pose", DEFAULT)
         self._forecast_pub = self.create_publisher("physpose_msgs/msg/PoseForecast", "ego_pose_forecast", DEFAULT)
-        self._flow_cls = self.msg("physpose_msgs/msg/PoseForecast")
+        self._forecast_cls = self.msg("physpose_msgs/msg/PoseForecast")
         self._grid = GridFlow(card.flow) if p.input == "image" else None
         if p.input == "image":
             self.create_subscription("sensor_msgs/msg/Image", "image", self._on_image, SENSOR_DATA)
@@ -96,7 +102,7 @@ class EgoPoseNode(Node):
         self.forecast_log: list[tuple[int, EgoForecast, npt.NDArray[np.float64]]] | None = None
         self.poses = 0
         self.forecasts = 0
-        self.skipped: dict[str, int] = {}
+        self.skipped = SkipCounter(self)
         self.seconds = {"estimate": 0.0, "forecast": 0.0}
         self.publish_s: deque[float] = deque(maxlen=10_000)  # building and publishing each pose
         self._window = (0, 0.0)
@@ -105,22 +111,16 @@ class EgoPoseNode(Node):
 
     # ------------------------------------------------------------------ inputs
 
-    def _skip(self, reason: str, detail: object) -> None:
-        n = self.skipped[reason] = self.skipped.get(reason, 0) + 1
-        if n == 1 or n % 100 == 0:
-            self.get_logger().warning("skipped frame (%s, %d so far): %s", reason, n, detail)
-            self.report_status(WARN, f"skipped frame ({reason}): {detail}", reason=reason, count=n)
-
     def _on_flow(self, msg: Any) -> None:
         card = self.models.card
         gh, gw = int(msg.grid_height), int(msg.grid_width)
         if msg.method != card.flow.method or (gh, gw) != (card.flow.grid_height, card.flow.grid_width):
-            self._skip("flow_settings", f"flow is {msg.method} on {gw}x{gh}; the model was trained on "
+            self.skipped.count("flow_settings", f"flow is {msg.method} on {gw}x{gh}; the model was trained on "
                        f"{card.flow.method} on {card.flow.grid_width}x{card.flow.grid_height}")  # fmt: skip
             return
         flow = np.asarray(msg.flow, dtype=np.float32)
         if flow.size != gh * gw * 2:
-            self._skip("bad_flow", f"{flow.size} values for a {gw}x{gh} grid")
+            self.skipped.count("bad_flow", f"{flow.size} values for a {gw}x{gh} grid")
             return
         self._frame(flow.reshape(gh, gw, 2), ns_from_time(msg.header.stamp), ns_from_time(msg.previous_stamp))
 
@@ -129,7 +129,7 @@ class EgoPoseNode(Node):
         try:
             frame = self._grid.prepare(msg)
         except (InterfaceError, FlowError) as err:
-            self._skip("bad_image", err)
+            self.skipped.count("bad_image", err)
             return
         stamp = ns_from_time(msg.header.stamp)
         prev, self._prev_image = self._prev_image, (frame, stamp)
@@ -138,7 +138,7 @@ class EgoPoseNode(Node):
         try:
             grid, _ = self._grid.compute(prev[0], frame)
         except FlowError as err:
-            self._skip("bad_flow", err)
+            self.skipped.count("bad_flow", err)
             return
         self._frame(grid, stamp, prev[1])
 
@@ -146,7 +146,7 @@ class EgoPoseNode(Node):
 
     def _frame(self, flow: npt.NDArray[np.float32], stamp: int, previous: int) -> None:
         if not np.isfinite(flow).all():
-            self._skip("non_finite_flow", f"{int(np.count_nonzero(~np.isfinite(flow)))} non-finite values")
+            self.skipped.count("non_finite_flow", f"{int(np.count_nonzero(~np.isfinite(flow)))} non-finite values")
             return
         gap = self.params.max_gap_s
         last = self._last_stamp
@@ -219,7 +219,7 @@ class EgoPoseNode(Node):
             self.forecast_log.append((stamp, f, past))
         steps = f.bodies.shape[0]
         self._forecast_pub.publish(
-            self._flow_cls(
+            self._forecast_cls(
                 header=header(stamp, self.params.frame_id),
                 body_names=list(BODY_NAMES),
                 num_samples=1,

@@ -26,7 +26,7 @@ from physpose.keypoints import (
     PoseResult,
     describe,
 )
-from physpose.node import Node, NodeOptions, param
+from physpose.node import Node, NodeOptions, SkipCounter, param
 from physpose.qos import SENSOR_DATA
 from physpose.resources import share_dir
 
@@ -103,31 +103,24 @@ class KeypointsNode(Node):
         self.create_subscription("sensor_msgs/msg/Image", "image", self._on_image, SENSOR_DATA.with_depth(1))
         self.frames = 0
         self.published = 0
-        self.skipped: dict[str, int] = {}
+        self.skipped = SkipCounter(self)
         self._window: list[tuple[float, float, float]] = []
         if p.report_s > 0:
             self.create_timer(p.report_s, self._report)
         models = describe(pose.card) + (f" with detector {describe(detector.card)}" if detector else "")
         self.get_logger().info("keypoints from %s", models)
 
-    def _skip(self, reason: str, detail: object) -> None:
-        """Counts a skipped frame; logs and reports the first of each reason and every 100th after it."""
-        n = self.skipped[reason] = self.skipped.get(reason, 0) + 1
-        if n == 1 or n % 100 == 0:
-            self.get_logger().warning("skipped frame (%s, %d so far): %s", reason, n, detail)
-            self.report_status(WARN, f"skipped frame ({reason}): {detail}", reason=reason, count=n)
-
     def _on_image(self, msg: Any) -> None:
         self.frames += 1
         try:
             image = rgb_from_image(msg)
         except (InterfaceError, KeypointsError) as err:
-            self._skip("bad_image", err)
+            self.skipped.count("bad_image", err)
             return
         try:
             result = self.estimator(image)
         except KeypointsError as err:
-            self._skip("bad_output", err)
+            self.skipped.count("bad_output", err)
             return
         t = result.times
         self._window.append((t.preprocess_s, t.inference_s, t.decode_s))

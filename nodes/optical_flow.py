@@ -24,7 +24,7 @@ from physpose.interfaces import (
     ns_from_time,
     time_from_ns,
 )
-from physpose.node import Node, NodeOptions, param
+from physpose.node import Node, NodeOptions, SkipCounter, param
 from physpose.qos import SENSOR_DATA
 
 __all__ = ["OpticalFlowNode", "OpticalFlowParams"]
@@ -75,19 +75,12 @@ class OpticalFlowNode(Node):
         self.frames = 0
         self.published = 0
         self.restarts = 0
-        self.skipped: dict[str, int] = {}
+        self.skipped = SkipCounter(self)
         self.compute_s = 0.0  # time in flow + pooling, summed over published frames
         self.frame_s: deque[float] = deque(maxlen=10_000)  # the same per frame, the last ones
         self._window = (0, 0.0)
         if p.report_s > 0:
             self.create_timer(p.report_s, self._report)
-
-    def _skip(self, reason: str, detail: object) -> None:
-        """Counts a skipped frame; logs and reports the first of each reason and every 100th after it."""
-        n = self.skipped[reason] = self.skipped.get(reason, 0) + 1
-        if n == 1 or n % 100 == 0:
-            self.get_logger().warning("skipped frame (%s, %d so far): %s", reason, n, detail)
-            self.report_status(WARN, f"skipped frame ({reason}): {detail}", reason=reason, count=n)
 
     def _restart(self, why: str) -> None:
         self.restarts += 1
@@ -99,7 +92,7 @@ class OpticalFlowNode(Node):
         try:
             current = self.flow.prepare(msg)
         except (InterfaceError, FlowError) as err:
-            self._skip("bad_image", err)
+            self.skipped.count("bad_image", err)
             return
         stamp = ns_from_time(msg.header.stamp)
         size = (int(msg.width), int(msg.height))
@@ -121,7 +114,7 @@ class OpticalFlowNode(Node):
         try:
             grid, dense = self.flow.compute(prev_frame, current)
         except FlowError as err:
-            self._skip("bad_flow", err)
+            self.skipped.count("bad_flow", err)
             return
         elapsed = time.perf_counter() - start
         self.compute_s += elapsed

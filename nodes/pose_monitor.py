@@ -5,7 +5,8 @@ Latency is wall time from the arrival of a camera frame (on `frame`, any message
 image the pipeline starts from) to the arrival of the pose with the same stamp; run it in the same
 process as the pipeline (a container) so that both arrivals are timed on one clock. Errors are against
 `ground_truth` (physpose_msgs/HumanPose, e.g. /human_pose of a `physpose sim generate` bag) at the same
-stamp: MPJPE (root-centred, mm) and E_pose (thesis §7.4.3, the pose vector of physpose.humanoid.features).
+stamp: MPJPE (root-centred in each root's heading frame, mm: an egocentric estimate lives in its own
+odometry frame) and E_pose (thesis §7.4.3, the pose vector of physpose.humanoid.features).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from physpose.humanoid.features import POSE_DIMS, state_features
-from physpose.humanoid.metrics import mpjpe
+from physpose.humanoid.metrics import heading_centred, mpjpe
 from physpose.humanoid.model import Humanoid
 from physpose.interfaces import ns_from_time
 from physpose.node import Node, NodeOptions, param
@@ -97,7 +98,8 @@ class PoseMonitor(Node):
             est = np.asarray(msg.body_positions).reshape(1, -1, 3)
             ref = np.asarray(truth.body_positions).reshape(1, -1, 3)
             if est.shape == ref.shape:
-                self.mpjpe_mm.append(mpjpe(est, ref))
+                q, qt = np.asarray(msg.qpos)[None, 3:7], np.asarray(truth.qpos)[None, 3:7]
+                self.mpjpe_mm.append(mpjpe(heading_centred(est, q), heading_centred(ref, qt)))
                 p = state_features(self._h, np.asarray(msg.qpos), np.asarray(msg.qvel))[:POSE_DIMS]
                 g = state_features(self._h, np.asarray(truth.qpos), np.asarray(truth.qvel))[:POSE_DIMS]
                 self.pose_error.append(float(np.linalg.norm(p - g)))

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from physpose.interfaces import header, msg_class, serialize
-from physpose.node import Node, NodeOptions, param
+from physpose.node import Node, NodeOptions, SkipCounter, param
 from physpose.qos import DEFAULT, LATEST, SENSOR_DATA
 from physpose.serial_bridge import (
     MAX_PAYLOAD,
@@ -121,18 +121,10 @@ class SerialBridge(Node):
         self._reported_errors: Counter[str] = Counter()
         self.received: Counter[str] = Counter()  # frames by type name
         self.sent: Counter[str] = Counter()
-        self.skipped: Counter[str] = Counter()  # outgoing messages not sent, and incoming frames not used
+        self.skipped = SkipCounter(self, "dropped")  # outgoing messages not sent, and incoming frames not used
         self.create_timer(1.0 / p.poll_hz, self._poll)
 
     # -- counting ---------------------------------------------------------------------------------
-
-    def _skip(self, reason: str, detail: object) -> None:
-        """Counts a message or frame that was dropped; logs and reports the first and every 100th."""
-        self.skipped[reason] += 1
-        n = self.skipped[reason]
-        if n == 1 or n % 100 == 0:
-            self.get_logger().warning("dropped (%s, %d so far): %s", reason, n, detail)
-            self.report_status(WARN, f"dropped ({reason}): {detail}", reason=reason, count=n)
 
     def _check_receive_errors(self) -> None:
         for reason, n in self.decoder.errors.items():
@@ -199,7 +191,7 @@ class SerialBridge(Node):
         try:
             data = encode_frame(frame_type, self._sequence, payload)
         except SerialBridgeError as err:
-            self._skip(err.reason, err)
+            self.skipped.count(err.reason, err)
             return False
         if not self.link.connected:
             if frame_type != FrameType.HEARTBEAT:
@@ -210,7 +202,8 @@ class SerialBridge(Node):
             if was_connected and not self.link.connected:
                 self._on_lost()
             elif frame_type != FrameType.HEARTBEAT:
-                self._skip("write_timeout", f"{frame_type.name} frame not taken within {self.params.write_timeout_s} s")
+                waited = self.params.write_timeout_s
+                self.skipped.count("write_timeout", f"{frame_type.name} frame not taken within {waited} s")
             return False
         self._sequence = (self._sequence + 1) & 0xFF
         self.sent[frame_type.name] += 1
@@ -253,7 +246,7 @@ class SerialBridge(Node):
                     "too_large",
                 )
         except SerialBridgeError as err:
-            self._skip(err.reason, err)
+            self.skipped.count(err.reason, err)
             return
         self._last_sent_ns[channel] = self.now_ns()
         self._send(frame_type, payload)
@@ -269,7 +262,7 @@ class SerialBridge(Node):
         try:
             kind = FrameType(frame.type)
         except ValueError:
-            self._skip("unknown_type", f"frame type {frame.type:#04x} from the device")
+            self.skipped.count("unknown_type", f"frame type {frame.type:#04x} from the device")
             return
         self.received[kind.name] += 1
         try:
@@ -280,9 +273,9 @@ class SerialBridge(Node):
                 self.get_logger().log(_LOG_LEVELS.get(line.level, logging.INFO), "device: %s", line.text)
                 self._log_pub.publish(self._log_cls(data=line.text))
             elif kind != FrameType.HEARTBEAT:
-                self._skip("unexpected_type", f"{kind.name} frames go to the device, not from it")
+                self.skipped.count("unexpected_type", f"{kind.name} frames go to the device, not from it")
         except SerialBridgeError as err:
-            self._skip(err.reason, err)
+            self.skipped.count(err.reason, err)
 
     def _publish_imu(self, payload: bytes, now_ns: int) -> None:
         sample = unpack_imu(payload)

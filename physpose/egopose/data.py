@@ -11,6 +11,7 @@ residual bound (models/humanoid/README.md).
 from __future__ import annotations
 
 import hashlib
+import multiprocessing
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -178,7 +179,8 @@ def generate_sequences(
     todo = [s for s in specs if not (out / f"{s.name}.npz").is_file()]
     done = 0
     if todo:
-        with ProcessPoolExecutor(max(1, jobs)) as pool:
+        # spawned, not forked: a fork of a process with threads (Zenoh, onnxruntime) can deadlock
+        with ProcessPoolExecutor(max(1, jobs), mp_context=multiprocessing.get_context("spawn")) as pool:
             for path in pool.map(_generate_one, [(s, str(out), data) for s in todo]):
                 done += 1
                 if progress is not None:

@@ -213,16 +213,6 @@ def _corners(qpos: Array) -> Array:
     return out
 
 
-def _heading_frame(bodies: Array, qpos: Array) -> Array:
-    """Body positions (T, 15, 3) root-centred and turned into each frame's root heading frame."""
-    from physpose.humanoid import quat
-
-    out = np.empty_like(bodies)
-    for k, (b, q) in enumerate(zip(bodies, qpos, strict=True)):
-        out[k] = (b - b[0]) @ quat.heading_rotation(q[3:7])
-    return out
-
-
 def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
     from physpose.humanoid import metrics as M
 
@@ -245,7 +235,9 @@ def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
         "A_accl": M.average_acceleration(joints, 1 / fps),
         "N_reset": float(est.fail_safe.sum()),
         "falls": float(M.number_of_resets(down)),
-        "MPJPE": M.mpjpe(_heading_frame(est.bodies[ei], est.qpos[ei]), _heading_frame(gt.bodies[gj], gt.qpos[gj])),
+        "MPJPE": M.mpjpe(
+            M.heading_centred(est.bodies[ei], est.qpos[ei, 3:7]), M.heading_centred(gt.bodies[gj], gt.qpos[gj, 3:7])
+        ),
         "foot_sliding": M.foot_sliding(corners.reshape(len(ei), -1, 3)),
         "ground_penetration": M.ground_penetration(corners),
     }

@@ -15,6 +15,7 @@ __all__ = [
     "average_acceleration",
     "foot_sliding",
     "ground_penetration",
+    "heading_centred",
     "mean_joint_error_deg",
     "mpjpe",
     "number_of_resets",
@@ -58,6 +59,15 @@ def number_of_resets(fell: Array) -> int:
 def _centre(joints: Array) -> Array:
     j = np.asarray(joints, dtype=float)
     return np.asarray(j - j[..., :1, :])
+
+
+def heading_centred(joints: Array, root_quats: Array) -> Array:
+    """Joints (T, J, 3) root-centred and turned into each frame's root heading frame (root w-x-y-z quats
+    (T, 4)): poses compared without where the body is or which way it faces."""
+    from physpose.humanoid.quat import heading_rotation
+
+    j = _centre(joints)
+    return np.stack([f @ heading_rotation(q) for f, q in zip(j, np.asarray(root_quats), strict=True)])
 
 
 def mpjpe(joints: Array, ref: Array) -> float:

@@ -271,3 +271,23 @@ def params_of(node_class: type[Node]) -> list[ParameterDescriptor]:
     if node_class.Params is not None and dataclasses.is_dataclass(node_class.Params):
         found += describe_parameters(node_class.Params)
     return found
+
+
+class SkipCounter(dict[str, int]):
+    """Inputs a node could not use, counted by reason; the first of each reason and every 100th after
+    it are logged and reported on /node_status (the one throttle of every node). A dict of the counts."""
+
+    def __init__(self, node: Node, what: str = "skipped frame") -> None:
+        super().__init__()
+        self._node = node
+        self._what = what
+
+    def __missing__(self, reason: str) -> int:
+        return 0  # like a Counter: a reason never seen counts 0
+
+    def count(self, reason: str, detail: object) -> int:
+        n = self[reason] = self[reason] + 1
+        if n == 1 or n % 100 == 0:
+            self._node.get_logger().warning("%s (%s, %d so far): %s", self._what, reason, n, detail)
+            self._node.report_status(1, f"{self._what} ({reason}): {detail}", reason=reason, count=n)
+        return n

@@ -121,7 +121,7 @@ def windows(seqs: list[EgoSequence], length: int, count: int, rng: np.random.Gen
 
 def train_encoder(
     a: EgoArgs, data: Data, curves: Curves, rng: np.random.Generator
-) -> tuple[FlowEncoder, StateRegressor]:
+) -> tuple[FlowEncoder, StateRegressor, dict[str, Any]]:
     norm = Normalizer(data.state_mean, data.state_std)
     enc = FlowEncoder(data.flow_std, grid=(DEFAULT_FLOW.grid_height, DEFAULT_FLOW.grid_width))
     reg = StateRegressor(norm)
@@ -179,7 +179,8 @@ def train_encoder(
     enc.load_state_dict(best_state[0])
     reg.load_state_dict(best_state[1])
     print(f"encoder: {step} steps, best val state MSE (normalized) {best:.4f}", flush=True)
-    return enc, reg
+    info = {"steps": step, "batch_windows": batch, "window": length, "best_val_state_mse": round(best, 5)}
+    return enc, reg, info
 
 
 @torch.no_grad()
@@ -577,7 +578,7 @@ def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str
     stage("data", t0)
 
     t0 = time.monotonic()
-    enc, reg = train_encoder(a, data, curves, rng)
+    enc, reg, encoder_log = train_encoder(a, data, curves, rng)
     run_dir = work / f"run-{a.seed}"
     precompute(enc, reg, data.train, run_dir)
     precompute(enc, reg, data.val, run_dir / "val")
@@ -629,6 +630,7 @@ def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str
         "state_mean": data.state_mean.tolist(),
         "state_std": data.state_std.tolist(),
         "flow_std": data.flow_std.tolist(),
+        "encoder": encoder_log,
         "matching": match_log,
         "ppo": ppo_log,
         "value": value_log,

@@ -10,8 +10,8 @@ from physpose.egopose.data import EgoSequence
 from physpose.egopose.estimator import EgoEstimator
 from physpose.egopose.forecast import EgoForecaster
 from physpose.egopose.models import EgoModels
-from physpose.humanoid.features import POSE_DIMS, state_features
-from physpose.humanoid.metrics import mpjpe
+from physpose.humanoid.kinematics import forward_kinematics
+from physpose.humanoid.metrics import average_acceleration, heading_centred, mpjpe
 from physpose.policies import FailSafe, PolicyError
 
 
@@ -25,7 +25,7 @@ def test_models_load_and_step(models: EgoModels) -> None:
     assert state.shape == (card.state_size,) and 0.5 < state[0] < 1.2  # a root height
     assert models.policy(state, phi).shape == (card.action.size,)
     assert np.isfinite(models.value(state, phi))
-    assert card.bound.force_bw > 0 and set(card.sha256) == set(card.files)
+    assert card.bound.force_bw > 0 and set(card.sha256) == {*card.files, "database"}
 
 
 def test_a_missing_or_changed_model_is_one_clear_error(tmp_path, models: EgoModels) -> None:  # type: ignore[no-untyped-def]
@@ -41,8 +41,11 @@ def test_a_missing_or_changed_model_is_one_clear_error(tmp_path, models: EgoMode
         EgoModels(tmp_path)
 
 
-def run(models: EgoModels, seq: EgoSequence, fail_safe: FailSafe, push_at: int | None = None) -> list:  # type: ignore[type-arg]
-    est = EgoEstimator(models, fail_safe)
+def run(
+    models: EgoModels, seq: EgoSequence, fail_safe: FailSafe | None = None, push_at: int | None = None,
+    mode: str = "policy",
+) -> list:  # type: ignore[type-arg]
+    est = EgoEstimator(models, fail_safe, mode=mode)
     out = []
     for i, (flow, stamp) in enumerate(flows(seq)):
         if i == push_at:
@@ -56,30 +59,25 @@ def run(models: EgoModels, seq: EgoSequence, fail_safe: FailSafe, push_at: int |
 
 
 def test_the_estimate_walks_with_the_video(models: EgoModels, walk: EgoSequence) -> None:
-    est = run(models, walk, FailSafe("value"))
+    est, reg = run(models, walk), run(models, walk, mode="posereg")
     h = EgoEstimator(models).h
     frames = [k for k in range(walk.num_frames) if walk.flow_valid[k]]
-    p = np.array([state_features(h, e.qpos, e.qvel)[:POSE_DIMS] for e, _ in est])
-    g = walk.features[frames, :POSE_DIMS]
-    assert np.linalg.norm(p - g, axis=1).mean() < 1.0
-    bodies = []
-    import mujoco
-
-    d = mujoco.MjData(h.model)
-    for e, _ in est:
-        d.qpos[:] = e.qpos
-        mujoco.mj_kinematics(h.model, d)
-        bodies.append(d.xpos[h.body_ids].copy())
-    assert mpjpe(np.array(bodies), walk.body_positions[frames]) < 150.0
+    bodies = np.array([forward_kinematics(h, e.qpos[None])[0][0] for e, _ in est])
+    quats = np.array([e.qpos[3:7] for e, _ in est])
+    truth = heading_centred(walk.body_positions[frames], walk.qpos[frames, 3:7])
+    assert mpjpe(heading_centred(bodies, quats), truth) < 110.0
     assert min(hh for _, hh in est) > 1.2  # it stays upright
     speed = np.linalg.norm(est[-1][0].qpos[:2] - est[10][0].qpos[:2]) / ((len(est) - 11) / 30)
     assert speed > 0.4  # and walks (the clip walks about 1 m/s)
+    # physics smooths what the regressor reads frame by frame: lower joint accelerations than PoseReg
+    joints = [np.array([e.qpos[h.actuator_qpos] for e, _ in r]) for r in (est, reg)]
+    assert average_acceleration(joints[0], 1 / 30) < average_acceleration(joints[1], 1 / 30)
 
 
 def test_the_value_fail_safe_catches_a_push_before_the_fall(models: EgoModels, walk: EgoSequence) -> None:
     off = run(models, walk, FailSafe("off"), push_at=40)
     assert min(hh for _, hh in off[40:]) < 0.9  # without it the shove ends on the floor
-    on = run(models, walk, FailSafe("value"), push_at=40)
+    on = run(models, walk, None, push_at=40)  # the card's calibrated value fail-safe
     fired = [i for i, (e, _) in enumerate(on) if e.fail_safe]
     assert fired and 40 <= fired[0] < 40 + 30
     assert on[fired[0]][0].resets == 1

@@ -13,10 +13,11 @@ from physpose.nodes.optical_flow import OpticalFlowNode
 
 from physpose.bag import BagReader, Lockstep
 from physpose.egopose.data import EgoSequence
-from physpose.humanoid.metrics import mpjpe
+from physpose.humanoid.metrics import heading_centred, mpjpe
 from physpose.interfaces import deserialize, header, msg_class, ns_from_time, time_from_ns
 from physpose.node import Context, NodeOptions
 from physpose.policies import PolicyError
+from physpose.resources import share_dir
 from physpose.testing import NodeRig
 
 FLOW = "physpose_msgs/msg/OpticalFlow"
@@ -87,24 +88,63 @@ def replay(bag: Path, out: Path) -> dict[str, int]:
     return result.outputs
 
 
-def test_lockstep_replay_is_identical_twice_and_close_to_the_ground_truth(tmp_path: Path, walk_bag: Path) -> None:
+DEMO = share_dir() / "recordings" / "demo_walk.mcap"
+
+
+def poses(bag: Path, topic: str) -> dict[int, object]:
+    with BagReader(bag) as r:
+        return {ns_from_time(m.header.stamp): m for m in (deserialize(x.data, POSE) for x in r.messages([topic]))}
+
+
+def test_lockstep_replay_of_the_demo_bag_is_identical_twice_and_follows_the_walk(tmp_path: Path) -> None:
     a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
-    counts = replay(walk_bag, a)
-    assert replay(walk_bag, b) == counts
+    counts = replay(DEMO, a)
+    assert replay(DEMO, b) == counts
     assert a.read_bytes() == b.read_bytes()
-    frames = 4 * 30  # 121 images, flow from the second one
-    assert counts["/ego_pose"] == frames and counts["/ego_pose_forecast"] >= 2
-    truth = {}
+    # 601 images, flow from the second; a forecast every 0.3 s once 1 s has been estimated since a start or reset
+    assert counts["/ego_pose"] == 600 and counts["/ego_pose_forecast"] >= 30
+    truth, est = poses(DEMO, "/human_pose"), poses(a, "/ego_pose")
+    stamps = sorted(est)
+    mine = np.stack([np.array(est[t].body_positions).reshape(-1, 3) for t in stamps])
+    theirs = np.stack([np.array(truth[t].body_positions).reshape(-1, 3) for t in stamps])
+    quats = np.stack([np.array(est[t].qpos)[3:7] for t in stamps])
+    true_quats = np.stack([np.array(truth[t].qpos)[3:7] for t in stamps])
+    # the pose in its own heading frame stays within an error bound of the truth (73 mm measured; holding a
+    # standing pose scores about the same on a walk: the legs' phase is what a head camera tells least)
+    assert mpjpe(heading_centred(mine, quats), heading_centred(theirs, true_quats)) < 110.0
+    assert mine[:, 2, 2].min() > 0.9  # the head never came down: every fall was caught before
+    bound = 0.4 * 9.81 * 65.02 + 1e-3
+    for t in stamps:
+        f = est[t].residual.force
+        assert np.linalg.norm([f.x, f.y, f.z]) <= bound  # the residual bound, every step
+    walked = np.linalg.norm(np.array(est[stamps[-1]].qpos)[:2] - np.array(est[stamps[30]].qpos)[:2])
+    assert walked > 0.5 * np.linalg.norm(np.array(truth[stamps[-1]].qpos)[:2] - np.array(truth[stamps[30]].qpos)[:2])
+
+
+def test_input_image_computes_the_flow_itself_like_the_flow_node(walk_bag: Path) -> None:
+    """The same frames through `input: image` and through optical_flow + ego_pose give the same poses."""
+    from physpose.camera.encoding import decompress
+    from physpose.interfaces import image_from_array
+
+    images = []
     with BagReader(walk_bag) as r:
-        for m in r.messages(["/human_pose"]):
-            msg = deserialize(m.data, POSE)
-            truth[ns_from_time(msg.header.stamp)] = np.array(msg.body_positions).reshape(-1, 3)
-    est, ref = [], []
-    with BagReader(a) as r:
-        for m in r.messages(["/ego_pose"]):
-            msg = deserialize(m.data, POSE)
-            est.append(np.array(msg.body_positions).reshape(-1, 3))
-            ref.append(truth[ns_from_time(msg.header.stamp)])
-            bound = 0.4 * 9.81 * 65.02 + 1e-3
-            assert np.linalg.norm([msg.residual.force.x, msg.residual.force.y, msg.residual.force.z]) <= bound
-    assert mpjpe(np.array(est), np.array(ref)) < 150.0
+        for m in r.messages(["/ego/image_raw/compressed"]):
+            msg = deserialize(m.data, "sensor_msgs/msg/CompressedImage")
+            image, encoding = decompress(msg)
+            images.append(image_from_array(image, encoding, ns_from_time(msg.header.stamp), msg.header.frame_id))
+    context = Context()
+    params = {"background": False, "report_s": 0.0, "forecast": False}
+    direct = NodeRig(EgoPoseNode(NodeOptions(context=context, parameter_overrides={**params, "input": "image"})),
+                     inputs={"/image": "sensor_msgs/msg/Image"}, outputs={"/ego_pose": POSE})  # fmt: skip
+    for image in images[:20]:
+        direct.send(image)
+    context2 = Context()
+    flow = OpticalFlowNode(NodeOptions(context=context2, parameter_overrides={"report_s": 0.0}))
+    ego = EgoPoseNode(NodeOptions(context=context2, parameter_overrides=params))
+    chained = NodeRig(ego, inputs={"/image": "sensor_msgs/msg/Image"}, outputs={"/ego_pose": POSE})
+    chained.executor.add_node(flow)
+    for image in images[:20]:
+        chained.send(image)
+    a, b = direct.received["/ego_pose"], chained.received["/ego_pose"]
+    assert len(a) == len(b) == 19
+    np.testing.assert_allclose(np.array(a[-1].qpos), np.array(b[-1].qpos), atol=1e-9)

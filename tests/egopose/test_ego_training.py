@@ -20,8 +20,11 @@ def test_a_quick_training_run_exports_networks_that_match_pytorch(tmp_path: Path
     card = json.loads((out / "egopose.json").read_text())
     errors = card["training"]["onnx_max_abs_error"]
     assert set(errors) == set(card["files"]) and max(errors.values()) <= 1e-4
-    assert len(card["training"]["dagger"]["iterations"]) == 2 and card["training"]["ppo"]["iterations"]
+    t = card["training"]
+    assert t["ppo"]["iterations"] and t["encoder"]["steps"] > 0 and t["database_frames"] > 100
+    assert len(t["matching"]["candidates"]) == 2 and t["value"]["calibration"]["candidates"]
+    assert 0 < card["fail_safe"]["kappa"] < 1 and card["match"] == t["matching"]["chosen"]
     assert card["training"]["sequences"]["train"][0]["sha256"]
     assert (out / "egopose_curves.png").stat().st_size > 10_000
     models = EgoModels(out)  # the run time loads what training wrote, hashes checked
-    assert models.card.state_size == 67
+    assert models.card.state_size == 67 and models.database.size == t["database_frames"]
