@@ -4,8 +4,10 @@ The pipeline of launch/ego.launch.yaml in one process, on wall time: the player 
 camera at its rate, image_decoder -> optical_flow -> ego_pose (MuJoCo in process, forecasting on a worker
 thread every 0.3 s), one thread per node. Per frame: the flow (decode excluded), the encoder (CNN + LSTM
 step), the policy, the simulation (15 substeps at 450 Hz, meta-PD), the value, the publish; latency is
-from the compressed image's arrival to the pose's; CPU is the process's share of the two cores. Rows:
-forecasting off (the baseline), forecasting on (the default), PoseReg (no physics). Prints a table.
+from the compressed image's arrival to the pose's; CPU is the share of the two cores taken by the process
+and the forecast process (its start included).
+Rows: forecasting off (the baseline), forecasting in its own process (the default), on a thread of the
+node's process, PoseReg (no physics). Prints a table.
 
     python benchmarks/ego.py [--bag recordings/demo_walk.mcap] [--seconds 20]
 """
@@ -76,8 +78,11 @@ def run(bag: str, seconds: float, params: dict[str, Any]) -> dict[str, Any]:
     ex.shutdown()
     thread.join(timeout=10)
     cpu1, wall1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-    ego.destroy_node()
+    kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    ego.destroy_node()  # ends the forecast process, whose time then counts as a child's
+    kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime) / (wall1 - wall0)
+    cpu += (kids1.ru_utime + kids1.ru_stime - kids0.ru_utime - kids0.ru_stime) / (wall1 - wall0)
     lat = np.array([1e3 * (t - watch.frames[s]) for s, t in watch.poses.items() if s in watch.frames])
     times = ego.estimator.times
     return {
@@ -106,7 +111,8 @@ def main() -> None:
     args = parser.parse_args()
     rows: dict[str, dict[str, Any]] = {
         "forecasting off (baseline)": {"forecast": False},
-        "forecasting on (default)": {"forecast": True},
+        "forecasting in its own process (default)": {"forecast": True},
+        "forecasting on a thread": {"forecast": True, "forecast_process": False},
         "PoseReg (no physics)": {"mode": "posereg", "forecast": False},
     }
     results = {name: run(args.bag, args.seconds, p) for name, p in rows.items()}

@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 from physpose.nodes.demo import Relay
 
-from physpose.bag import BagWriter, Lockstep
+from physpose.bag import BagWriter
 from physpose.interfaces import image_from_array, msg_class, serialize
 from physpose.node import Node, NodeOptions
+from physpose.replay import Lockstep
 
 
 class Echo(Node):

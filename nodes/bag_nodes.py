@@ -8,6 +8,7 @@ the player publishes the stored bytes with `publish_serialized`, on the bag's ti
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ from physpose.interfaces import msg_class, time_from_ns, typestore
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import DEFAULT, Durability, QoS, Reliability
 
-__all__ = ["Player", "PlayerParams", "Recorder", "RecorderParams", "RecorderStats"]
+__all__ = ["Player", "PlayerParams", "Recorder", "RecorderParams", "RecorderStats", "TickSchedule"]
 
 
 def default_bag_name() -> str:
@@ -205,6 +206,40 @@ class Recorder(Node):
                 raise
 
 
+class TickSchedule:
+    """Ticks at absolute times start + k·period (k = 0, 1, ...): a late tick never delays the next ones.
+
+    `deadline` is where tick `index` is due, computed from the start each time (no summed rounding);
+    `advance(now)` moves past the tick just done and, when `now` is already more than a period past
+    the next deadline, skips the ticks that are over, counting them in `skipped`.
+    """
+
+    def __init__(self, start_ns: int, rate_hz: float) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"tick rate must be a finite number of Hz > 0, not {rate_hz}")
+        self.start_ns, self.rate_hz = start_ns, rate_hz
+        self.index = 0
+        self.skipped = 0
+
+    def at(self, k: int) -> int:
+        return self.start_ns + round(k * 1e9 / self.rate_hz)
+
+    @property
+    def deadline(self) -> int:
+        return self.at(self.index)
+
+    def advance(self, now_ns: int) -> int:
+        """After tick `index` was done at `now_ns`: the next deadline (ticks already over are skipped)."""
+        self.index += 1
+        late = now_ns - self.deadline
+        period = 1e9 / self.rate_hz
+        if late > period:
+            skip = int(late // period)
+            self.index += skip
+            self.skipped += skip
+        return self.deadline
+
+
 @dataclass
 class PlayerParams:
     bag: list[str] = param([], "the bag: MCAP file(s) of one recording, a .db3 file or a rosbag2 directory")
@@ -228,8 +263,10 @@ class Player(Node):
         p = self.params
         if not p.bag:
             raise ValueError("give the bag to play (parameter bag)")
-        if p.rate <= 0 or p.start_offset < 0 or p.clock < 0 or p.delay < 0:
-            raise ValueError("rate must be positive; start_offset, clock and delay not negative")
+        if not math.isfinite(p.rate) or p.rate <= 0 or p.start_offset < 0 or p.clock < 0 or p.delay < 0:
+            raise ValueError("rate must be positive and finite; start_offset, clock and delay not negative")
+        if not math.isfinite(p.clock):
+            raise ValueError(f"clock must be a finite rate in Hz (0: off), not {p.clock}")
         self.reader = BagReader(p.bag)
         log = self.get_logger()
         for warning in self.reader.warnings:
@@ -257,7 +294,9 @@ class Player(Node):
         self.error: BaseException | None = None
         self.done = threading.Event()
         self._stop = threading.Event()
-        self._next_clock = 0  # monotonic ns of the next /clock message
+        self.clock_schedule: TickSchedule | None = None  # /clock at start + k / clock (monotonic ns), per play
+        self.clock_published = 0
+        self.clock_skipped = 0  # /clock ticks skipped because the player was late by more than a period
         self._thread = threading.Thread(target=self._run, name="player", daemon=True)
         self._thread.start()
 
@@ -269,20 +308,23 @@ class Player(Node):
     def _publish_clock(self, bag_ns: int) -> None:
         if self._clock_pub is not None:
             self._clock_pub.publish(self._clock_cls(clock=time_from_ns(bag_ns)))
+            self.clock_published += 1
 
     def _wait_until(self, wall_ns: int, bag_time: Any) -> bool:
         """Sleeps until `wall_ns` (monotonic), publishing /clock on the way; False when stopped."""
-        period = round(1e9 / self.params.clock) if self._clock_pub is not None else None
+        ticks = self.clock_schedule
         while True:
             now = time.monotonic_ns()
             if self._stop.is_set():
                 return False
-            if period is not None and now >= self._next_clock:
+            if ticks is not None and now >= ticks.deadline:
                 self._publish_clock(bag_time(now))
-                self._next_clock = now + period
+                before = ticks.skipped
+                ticks.advance(time.monotonic_ns())
+                self.clock_skipped += ticks.skipped - before  # over every play of a looping bag
             if now >= wall_ns:
                 return True
-            until = wall_ns if period is None else min(wall_ns, self._next_clock)
+            until = wall_ns if ticks is None else min(wall_ns, ticks.deadline)
             self._stop.wait(max(until - now, 0) / 1e9)
 
     def _run(self) -> None:
@@ -320,6 +362,9 @@ class Player(Node):
             if start_bag is None:
                 start_bag, start_wall = message.log_time_ns, time.monotonic_ns()
                 self._publish_clock(start_bag)
+                if self._clock_pub is not None:  # tick 0 is this one
+                    self.clock_schedule = TickSchedule(start_wall, p.clock)
+                    self.clock_schedule.advance(start_wall)
             target = start_wall + round((message.log_time_ns - start_bag) / p.rate)
             if not self._wait_until(target, bag_time):
                 return False

@@ -29,7 +29,6 @@ import numpy as np
 from physpose.calibration import CalibrationError, CameraCalibration, camera_info_message, read_camera_info
 from physpose.calibration import resolve_camera_info_url as _resolve_url
 from physpose.camera import (
-    COLOUR_ENCODINGS,
     IMAGE_PATTERNS,
     Backoff,
     CameraError,
@@ -37,20 +36,18 @@ from physpose.camera import (
     OakSettings,
     OakSource,
     OpenCVSource,
-    compress,
-    decompress,
-    from_bgr,
     list_images,
     parse_source,
     read_image,
 )
-from physpose.interfaces import InterfaceError, image_from_array, ns_from_time
-from physpose.node import Node, NodeOptions, param
+from physpose.interfaces import InterfaceError, compress, decompress, from_cv, image_from_array, ns_from_time
+from physpose.interfaces.images import CV_ENCODINGS
+from physpose.interfaces.status import ERROR, OK, WARN
+from physpose.node import Node, NodeOptions, param, throttle
 from physpose.qos import DEFAULT, SENSOR_DATA
 
 __all__ = ["ImageDecoder", "ImageFolder", "OakCamera", "OpenCVCamera"]
 
-OK, WARN, ERROR, STALE = 0, 1, 2, 3  # physpose_msgs/NodeStatus levels
 
 
 @dataclass
@@ -72,8 +69,8 @@ class ImageOutputs:
     """The publishers of one camera: image_raw, image_raw/compressed and camera_info, all stamped alike."""
 
     def __init__(self, node: Node, p: OutputParams, calibration: CameraCalibration | None = None) -> None:
-        if p.encoding not in COLOUR_ENCODINGS:
-            raise ValueError(f"encoding must be one of {', '.join(COLOUR_ENCODINGS)}, not {p.encoding!r}")
+        if p.encoding not in CV_ENCODINGS:
+            raise ValueError(f"encoding must be one of {', '.join(CV_ENCODINGS)}, not {p.encoding!r}")
         if not 1 <= p.jpeg_quality <= 100:
             raise ValueError(f"jpeg_quality must be within 1-100, not {p.jpeg_quality}")
         if not (p.publish_raw or p.compressed):
@@ -112,7 +109,7 @@ class ImageOutputs:
 
     def publish(self, frame: np.ndarray, stamp_ns: int) -> None:
         """Publishes one OpenCV frame (BGR or mono) on every enabled topic with `stamp_ns`."""
-        image = from_bgr(frame, self.p.encoding)
+        image = from_cv(frame, self.p.encoding)
         frame_id = self.p.frame_id
         if self._raw is not None:
             self._raw.publish(image_from_array(image, self.p.encoding, stamp_ns, frame_id))
@@ -203,7 +200,7 @@ class OpenCVCamera(Node):
             self.outputs.publish(image, stamp_ns)
         except (CameraError, InterfaceError) as err:
             self.dropped += 1
-            if self.dropped <= 3 or self.dropped % 100 == 0:
+            if throttle(self.dropped - 1, self.dropped):
                 self.get_logger().warning("frame %d not published: %s", self.dropped, err)
                 self.report_status(WARN, f"frame not published: {err}", dropped=self.dropped)
 
@@ -294,8 +291,8 @@ class OakCamera(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("oak", options)
         p = self.params
-        if p.encoding not in COLOUR_ENCODINGS:  # checked before minutes of device start-up
-            raise ValueError(f"encoding must be one of {', '.join(COLOUR_ENCODINGS)}, not {p.encoding!r}")
+        if p.encoding not in CV_ENCODINGS:  # checked before minutes of device start-up
+            raise ValueError(f"encoding must be one of {', '.join(CV_ENCODINGS)}, not {p.encoding!r}")
         self.source = OakSource(OakSettings(p.device_id, p.width, p.height, p.fps, p.depth, p.search_timeout_s))
         self.source.open()  # no device: CameraError within a few seconds
         try:
@@ -414,8 +411,8 @@ class ImageDecoder(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("image_decoder", options)
         p = self.params
-        if p.encoding and p.encoding not in COLOUR_ENCODINGS:
-            raise ValueError(f"encoding must be '' or one of {', '.join(COLOUR_ENCODINGS)}, not {p.encoding!r}")
+        if p.encoding and p.encoding not in CV_ENCODINGS:
+            raise ValueError(f"encoding must be '' or one of {', '.join(CV_ENCODINGS)}, not {p.encoding!r}")
         qos = SENSOR_DATA if p.best_effort else DEFAULT
         self._pub = self.create_publisher("sensor_msgs/msg/Image", "image", qos)
         self.create_subscription("sensor_msgs/msg/CompressedImage", "image_raw/compressed", self._on_image, SENSOR_DATA)

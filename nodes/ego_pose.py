@@ -7,8 +7,9 @@ must be the ones the model was trained on, from its card), or with `input: image
 drives the humanoid one 30 Hz control step in MuJoCo (450 Hz) in this process, and a
 physpose_msgs/HumanPose goes out on `ego_pose`, stamped with the frame's stamp, with the value estimate,
 the fail-safe flag, the reset count and the residual the step took. Every `forecast_period_s` a copy of
-the simulation runs `forecast_horizon_s` ahead (physpose.egopose.forecast) on a worker thread and a
-physpose_msgs/PoseForecast goes out on `ego_pose_forecast`; the estimator never waits for it.
+the simulation runs `forecast_horizon_s` ahead (physpose.egopose.forecast) in a process of its own (or on
+a worker thread: `forecast_process: false`) and a physpose_msgs/PoseForecast goes out on
+`ego_pose_forecast`; the estimator never waits for it.
 
 Poses are in `frame_id` (default `odom`): where the estimate started, x forward and z up at its start.
 A gap longer than `max_gap_s`, or a stamp going backwards, starts the estimate over from the state
@@ -28,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.egopose.estimator import ESTIMATOR_MODES, EgoEstimate, EgoEstimator
-from physpose.egopose.forecast import EgoForecast, EgoForecaster
+from physpose.egopose.forecast import EgoForecast, EgoForecaster, ForecastProcess
 from physpose.egopose.models import EgoModels
 from physpose.flow import FlowError, GridFlow
 from physpose.humanoid.model import BODY_NAMES
@@ -39,7 +40,6 @@ from physpose.qos import DEFAULT, SENSOR_DATA
 
 __all__ = ["EgoPoseNode", "EgoPoseParams"]
 
-WARN = 1
 
 
 @dataclass
@@ -56,7 +56,8 @@ class EgoPoseParams:
     forecast: bool = param(True, "publish forecasts on ego_pose_forecast")
     forecast_period_s: float = param(0.3, "seconds of stream between forecasts")
     forecast_horizon_s: float = param(3.0, "seconds forecast (at most the model's horizon)")
-    background: bool = param(True, "forecast on a worker thread (false: in the callback; deterministic)")
+    background: bool = param(True, "forecast in the background (false: in the callback; deterministic)")
+    forecast_process: bool = param(True, "forecast in a process of its own (false: on a worker thread)")
     max_gap_s: float = param(0.5, "a longer gap between frames starts the estimate over from the regressor")
     frame_id: str = param("odom", "frame of the published poses")
     threads: int = param(1, "onnxruntime intra-op threads per network")
@@ -97,7 +98,12 @@ class EgoPoseNode(Node):
         self._last_stamp: int | None = None
         self._last_forecast: int | None = None
         self._worker = ThreadPoolExecutor(1, thread_name_prefix="ego_forecast") if p.background else None
-        self._pending: Future[tuple[int, EgoForecast, npt.NDArray[np.float64]]] | None = None
+        self._process = (
+            ForecastProcess(self.models.folder, p.threads, steps)
+            if self.forecaster is not None and p.background and p.forecast_process else None
+        )  # fmt: skip
+        self._pending: Future[tuple[EgoForecast, float]] | None = None
+        self._pending_for: tuple[int, npt.NDArray[np.float64]] = (0, np.zeros((0, 0)))
         # when a list: every forecast published, with the estimated past it started from (evaluation)
         self.forecast_log: list[tuple[int, EgoForecast, npt.NDArray[np.float64]]] | None = None
         self.poses = 0
@@ -190,8 +196,16 @@ class EgoPoseNode(Node):
         if self.forecaster is None:
             return
         if self._pending is not None and self._pending.done():
-            self._publish_forecast(*self._pending.result())
-            self._pending = None
+            pending, self._pending = self._pending, None
+            try:
+                forecast, seconds = pending.result()
+            except Exception as err:  # a dead forecast process: forecasts stop, estimation goes on
+                self.skipped.count("forecast_failed", err)
+                self.forecaster = None
+                return
+            self.seconds["forecast"] += seconds
+            stamp_for, past_for = self._pending_for
+            self._publish_forecast(stamp_for, forecast, past_for)
         due = self._last_forecast is None or (stamp - self._last_forecast) / 1e9 >= self.params.forecast_period_s - 1e-3
         if not due or self._pending is not None:
             return
@@ -201,18 +215,21 @@ class EgoPoseNode(Node):
         self._last_forecast = stamp
         past = np.stack(self.estimator.state_history)
         if self._worker is None:
-            self._publish_forecast(*self._forecast(stamp, *snap, past))
+            forecast, seconds = self._forecast(*snap)
+            self.seconds["forecast"] += seconds
+            self._publish_forecast(stamp, forecast, past)
+            return
+        self._pending_for = (stamp, past)
+        if self._process is not None:
+            self._pending = self._process.submit(*snap)
         else:
-            self._pending = self._worker.submit(self._forecast, stamp, *snap, past)
+            self._pending = self._worker.submit(self._forecast, *snap)
 
-    def _forecast(
-        self, stamp: int, state: Any, row: int, video: npt.NDArray[np.float64], past: npt.NDArray[np.float64]
-    ) -> tuple[int, EgoForecast, npt.NDArray[np.float64]]:
+    def _forecast(self, state: Any, row: int, video: npt.NDArray[np.float64]) -> tuple[EgoForecast, float]:
         assert self.forecaster is not None
         start = time.perf_counter()
         out = self.forecaster.forecast(state, row, video)
-        self.seconds["forecast"] += time.perf_counter() - start
-        return stamp, out, past
+        return out, time.perf_counter() - start
 
     def _publish_forecast(self, stamp: int, f: EgoForecast, past: npt.NDArray[np.float64]) -> None:
         if self.forecast_log is not None:
@@ -244,4 +261,6 @@ class EgoPoseNode(Node):
     def destroy_node(self) -> None:
         if self._worker is not None:
             self._worker.shutdown(wait=True, cancel_futures=True)
+        if self._process is not None:
+            self._process.shutdown()
         super().destroy_node()

@@ -12,11 +12,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
-from physpose.interfaces import InterfaceError, array_from_image, header, ns_from_time
+from physpose.interfaces import ENCODINGS, InterfaceError, header, ns_from_time, to_cv
 from physpose.keypoints import (
     BodyMap,
     EstimatorConfig,
@@ -32,9 +31,8 @@ from physpose.resources import share_dir
 
 __all__ = ["KeypointsNode", "KeypointsParams", "resolve_model", "rgb_from_image"]
 
-WARN = 1
-_TO_RGB = {"rgb8": None, "bgr8": cv2.COLOR_BGR2RGB, "rgba8": cv2.COLOR_RGBA2RGB, "bgra8": cv2.COLOR_BGRA2RGB,
-           "mono8": cv2.COLOR_GRAY2RGB}  # fmt: skip
+# the encodings the keypoint models read: integer pictures, colour or grey (to_cv converts them to RGB)
+READS = tuple(name for name, enc in ENCODINGS.items() if enc.order and not enc.dtype.endswith("f4"))
 
 
 @dataclass
@@ -64,15 +62,12 @@ def resolve_model(path: str) -> Path:
 
 
 def rgb_from_image(msg: Any) -> npt.NDArray[np.uint8]:
-    """An (H, W, 3) uint8 RGB array of an rgb8/bgr8/rgba8/bgra8/mono8 image, or KeypointsError/InterfaceError."""
-    array = array_from_image(msg)
-    if msg.encoding not in _TO_RGB:
+    """An (H, W, 3) uint8 RGB array of a colour or grey image, or KeypointsError/InterfaceError."""
+    if msg.encoding in ENCODINGS and msg.encoding not in READS:
         raise KeypointsError(
-            f"encoding {msg.encoding!r} is not an image the keypoint node reads (it reads {', '.join(_TO_RGB)})"
+            f"encoding {msg.encoding!r} is not an image the keypoint node reads (it reads {', '.join(READS)})"
         )
-    code = _TO_RGB[msg.encoding]
-    out = array if code is None else cv2.cvtColor(np.ascontiguousarray(array), code)
-    return np.ascontiguousarray(out, dtype=np.uint8)
+    return to_cv(msg, "rgb8")
 
 
 class KeypointsNode(Node):

@@ -29,7 +29,6 @@ from physpose.qos import SENSOR_DATA
 
 __all__ = ["OpticalFlowNode", "OpticalFlowParams"]
 
-WARN = 1
 
 
 @dataclass

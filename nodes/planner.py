@@ -5,6 +5,13 @@ PoseForecast (K weighted samples of one person's body), drives the robot along i
 takes each person's collision probability as the summed weight of the samples in which they come
 within the safety radius (for a body: any body point, on the floor plane). A people forecast older
 than `max_age_s` is a stop; a stale or foreign-frame body forecast is left out, with a log line.
+
+One decision per new forecast: the trajectories node republishes its latest forecast at 30 Hz with a
+new header.stamp and the same forecast_stamp, and deciding again on a republished forecast would give
+the same answer (the robot's path is placed from the forecast's own stamp), so a message whose
+forecast_stamp was already decided on is counted (`republished`) and skipped. While no fresh forecast
+comes, the staleness check publishes a stop `check_hz` times a second. The path is a parameter, fixed
+for the node's life.
 """
 
 from __future__ import annotations
@@ -40,10 +47,11 @@ class PlannerParams:
 
 
 class Planner(Node):
-    """Publishes physpose_msgs/SafetyDecision on `decision` for each AgentTrajectories on `trajectories`.
+    """Publishes physpose_msgs/SafetyDecision on `decision` for each new forecast on `trajectories`.
 
-    A PoseForecast on `pose_forecast` joins the next decision as one more person; with no people
-    forecast at all, each PoseForecast gets a decision of its own.
+    New: a forecast_stamp not decided on before (republished copies are skipped). A PoseForecast on
+    `pose_forecast` joins the next decision as one more person; with no people forecast at all, each
+    new PoseForecast (by header.stamp) gets a decision of its own.
     """
 
     Params = PlannerParams
@@ -59,7 +67,9 @@ class Planner(Node):
         self.create_subscription("physpose_msgs/msg/PoseForecast", "pose_forecast", self._on_pose, DEFAULT)
         self.create_timer(1.0 / p.check_hz, self._check_stale)
         self._last_forecast_ns: int | None = None
+        self._decided_pose_ns: int | None = None
         self._pose: Any = None
+        self.republished = 0  # messages skipped: their forecast was already decided on
         self._warned: set[str] = set()
         self.decisions: list[tuple[int, str]] = []
 
@@ -113,6 +123,9 @@ class Planner(Node):
         p = self.params
         now = self.now_ns()
         fstamp = ns_from_time(msg.forecast_stamp)
+        if fstamp == self._last_forecast_ns:
+            self.republished += 1
+            return
         self._last_forecast_ns = fstamp
         age = (now - fstamp) * 1e-9
         if age > p.max_age_s:
@@ -128,6 +141,10 @@ class Planner(Node):
         self._pose = msg
         if self._last_forecast_ns is None:  # no people forecast: the body forecast decides alone
             now, stamp = self.now_ns(), ns_from_time(msg.header.stamp)
+            if stamp == self._decided_pose_ns:
+                self.republished += 1
+                return
+            self._decided_pose_ns = stamp
             self._decide(now, stamp, [self._pose_risk(now, stamp, "")])
 
     def _decide(self, now: int, fstamp: int, risks: list[Risk]) -> None:

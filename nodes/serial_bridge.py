@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 
 from physpose.interfaces import header, msg_class, serialize
-from physpose.node import Node, NodeOptions, SkipCounter, param
+from physpose.interfaces.status import OK, STALE, WARN
+from physpose.node import Node, NodeOptions, SkipCounter, param, throttle
 from physpose.qos import DEFAULT, LATEST, SENSOR_DATA
 from physpose.serial_bridge import (
     MAX_PAYLOAD,
@@ -42,7 +43,6 @@ from physpose.serial_bridge.protocol import HUMANOID_BODIES
 
 __all__ = ["SerialBridge", "SerialBridgeParams"]
 
-OK, WARN, STALE = 0, 1, 3
 POSE_FORECAST = "physpose_msgs/msg/PoseForecast"
 TRAJECTORIES = "physpose_msgs/msg/AgentTrajectories"
 _LOG_LEVELS = {0: logging.DEBUG, 1: logging.INFO, 2: logging.WARNING, 3: logging.ERROR}
@@ -129,7 +129,7 @@ class SerialBridge(Node):
     def _check_receive_errors(self) -> None:
         for reason, n in self.decoder.errors.items():
             before = self._reported_errors[reason]
-            if n != before and (before == 0 or n // 100 > before // 100):
+            if throttle(before, n):
                 self.get_logger().warning(
                     "bad frames from the device (%s, %d so far): %s", reason, n, self.decoder.last_error
                 )

@@ -1,9 +1,11 @@
 """The person tracker: per-frame detections (Keypoints2D) to ground-plane tracks with stable ids.
 
 Each person's feet (the ankles when confident, else the bottom centre of the box) are projected onto
-the floor with the camera calibration; tracks are constant-velocity Kalman filters on the floor,
-matched ByteTrack-style (high-score detections first, then low-score ones to the leftover tracks) by
-Hungarian assignment. Confirmed tracks are published on `agents` as AgentTrajectories with one
+the floor with the camera calibration, each with its floor covariance (the feet pixel noise through the
+projection: it grows with the distance from the camera); tracks are constant-velocity Kalman filters
+on the floor, matched ByteTrack-style by Hungarian assignment with a Mahalanobis gate (confirmed
+tracks first: high-score detections, then low-score ones; then tentative tracks; see
+physpose.trajectories.tracking). Confirmed tracks are published on `agents` as AgentTrajectories with one
 history step per agent and no samples: positions in metres in the ground frame, with their ids.
 """
 
@@ -20,7 +22,7 @@ from physpose.interfaces import ns_from_time
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import DEFAULT, SENSOR_DATA
 from physpose.trajectories.bags import agents_msg
-from physpose.trajectories.tracking import GroundTracker, TrackerConfig
+from physpose.trajectories.tracking import GroundTracker, TrackerConfig, ground_covariances
 
 ANKLES = ("left_ankle", "right_ankle")
 
@@ -32,9 +34,14 @@ class TrackerParams:
     frame_id: str = param("ground", "frame of the published positions")
     high_score: float = param(0.5, "detections at or above this score are matched first")
     low_score: float = param(0.1, "detections below this score are ignored")
-    gate_m: float = param(1.0, "largest distance (m) between a track's prediction and its detection")
-    max_missed_s: float = param(1.0, "a track unseen for this long is dropped")
-    min_hits: int = param(2, "detections before a track is published")
+    gate_m: float = param(1.5, "largest distance (m) between a track's prediction and its detection")
+    gating: str = param("mahalanobis", "mahalanobis (prediction + detection covariance) or euclidean (gate_m only)")
+    gate_chi2: float = param(9.21, "Mahalanobis gate (squared; 9.21: 99 % of a 2-D Gaussian)")
+    pixel_noise_px: float = param(2.0, "feet pixel noise (px) that gives each detection's floor covariance")
+    meas_noise_m: float = param(0.05, "floor noise (m) added to every detection's covariance")
+    accel_noise: float = param(2.0, "process noise (m/s²) of the constant-velocity model")
+    max_missed_s: float = param(1.0, "a confirmed track unseen for this long is dropped")
+    min_hits: int = param(2, "detections before a track is published (a tentative track missed once is dropped)")
     ankle_confidence: float = param(0.3, "ankle keypoints above this confidence give the feet")
 
 
@@ -67,7 +74,20 @@ class Tracker(Node):
             raise ValueError("tracker needs camera_info_url and ground (the calibration of the detections' camera)")
         self.calibration = read_camera_info(resolve_camera_info_url(p.camera_info_url))
         self.ground = read_ground(p.ground)
-        self.tracker = GroundTracker(TrackerConfig(p.high_score, p.low_score, p.gate_m, p.max_missed_s, p.min_hits))
+        self.tracker = GroundTracker(
+            TrackerConfig(
+                high_score=p.high_score,
+                low_score=p.low_score,
+                gate_m=p.gate_m,
+                max_missed_s=p.max_missed_s,
+                min_hits=p.min_hits,
+                accel_noise=p.accel_noise,
+                meas_noise_m=p.meas_noise_m,
+                gating=p.gating,
+                gate_chi2=p.gate_chi2,
+                pixel_noise_px=p.pixel_noise_px,
+            )
+        )
         self._pub = self.create_publisher("physpose_msgs/msg/AgentTrajectories", "agents", DEFAULT)
         self.create_subscription("physpose_msgs/msg/Keypoints2D", "keypoints", self._on_detections, SENSOR_DATA)
 
@@ -75,12 +95,13 @@ class Tracker(Node):
         stamp = ns_from_time(msg.header.stamp)
         n = int(msg.num_people)
         if n:
-            feet = pixel_to_ground(self.ground, self.calibration, feet_pixels(msg, self.params.ankle_confidence))
-            positions = feet[:, :2]
+            pixels = feet_pixels(msg, self.params.ankle_confidence)
+            positions = pixel_to_ground(self.ground, self.calibration, pixels)[:, :2]
+            cov = ground_covariances(self.ground, self.calibration, pixels, self.params.pixel_noise_px)
             scores = np.asarray(msg.scores, dtype=np.float64) if len(msg.scores) else np.ones(n)
         else:
-            positions, scores = np.zeros((0, 2)), np.zeros(0)
-        tracks = self.tracker.update(stamp, positions, scores)
+            positions, scores, cov = np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2, 2))
+        tracks = self.tracker.update(stamp, positions, scores, cov)
         ids = [t.id for t in tracks]
         pos = np.array([t.position for t in tracks]).reshape(-1, 2)
         self._pub.publish(agents_msg(stamp, ids, pos, self.params.frame_id))

@@ -11,6 +11,8 @@ import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
+from physpose.errors import PhysposeError
+
 __all__ = [
     "InvalidNameError",
     "Remapping",
@@ -27,7 +29,7 @@ _TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _NODE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
-class InvalidNameError(ValueError):
+class InvalidNameError(PhysposeError, ValueError):
     """A topic, node or namespace name that breaks the ROS 2 naming rules."""
 
 

@@ -1,15 +1,26 @@
 """Quality of service: history depth, reliability, durability, and the presets nodes use.
 
 Every subscription has a bounded queue; when it is full the oldest message is dropped and counted,
-so a slow subscriber never blocks a publisher or a camera.
+so a slow subscriber never blocks a publisher or a camera. History is keep-last only, so over Zenoh
+publishers use congestion control DROP, as rmw_zenoh does for keep-last (it blocks only for keep-all).
 """
 
 from __future__ import annotations
 
 import enum
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
-__all__ = ["DEFAULT", "LATEST", "SENSOR_DATA", "TRANSIENT_LOCAL", "Durability", "QoS", "Reliability"]
+__all__ = [
+    "DEFAULT",
+    "LATEST",
+    "SENSOR_DATA",
+    "TRANSIENT_LOCAL",
+    "Durability",
+    "QoS",
+    "Reliability",
+    "subscription_qos_for",
+]
 
 
 RMW_ZENOH_DEFAULT_DEPTH = 42  # what an empty depth field in rmw_zenoh's QoS text means
@@ -69,3 +80,22 @@ DEFAULT = QoS()
 SENSOR_DATA = QoS(depth=5, reliability=Reliability.BEST_EFFORT)
 LATEST = QoS(depth=1)
 TRANSIENT_LOCAL = QoS(depth=1, durability=Durability.TRANSIENT_LOCAL)
+
+
+def subscription_qos_for(publishers: Iterable[QoS], depth: int = DEFAULT.depth) -> QoS:
+    """A subscription QoS that every one of `publishers` serves, getting the most they offer (what
+    `ros2 topic echo` picks by default): reliable unless one is best effort, transient local if all
+    are, with a depth that takes their whole caches."""
+    offered = list(publishers)
+    if not offered:
+        return DEFAULT.with_depth(depth)
+    latched = all(q.durability is Durability.TRANSIENT_LOCAL for q in offered)
+    return QoS(
+        depth=max([depth, *(q.depth for q in offered)]) if latched else depth,
+        reliability=(
+            Reliability.BEST_EFFORT
+            if any(q.reliability is Reliability.BEST_EFFORT for q in offered)
+            else Reliability.RELIABLE
+        ),
+        durability=Durability.TRANSIENT_LOCAL if latched else Durability.VOLATILE,
+    )

@@ -6,11 +6,12 @@ puts them under `<prefix>/share/physpose` (what `$(find-pkg-share physpose)` res
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 from pathlib import Path
 
-__all__ = ["data_dir", "share_dir"]
+__all__ = ["data_dir", "sha256_file", "share_dir"]
 
 
 def share_dir() -> Path:
@@ -37,3 +38,12 @@ def data_dir(explicit: str | os.PathLike[str] | None = None) -> Path:
             f"data directory {path} does not exist (pass --data DIR or set PHYSPOSE_DATA)"
         )
     return path
+
+
+def sha256_file(path: str | os.PathLike[str]) -> str:
+    """The hex sha256 of a file's bytes, read in 1 MiB pieces: what model cards record of their files."""
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()

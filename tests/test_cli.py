@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -80,6 +81,52 @@ def test_bad_input_is_one_clear_line(args: list[str], message: str) -> None:
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+NOWHERE = ["--zenoh-endpoint", "tcp/127.0.0.1:9"]  # parameters are checked before any network is joined
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["-p", "rate_hz:=abc"],
+            "physpose run: error: -p rate_hz: wrong type: physpose/talker parameter rate_hz is float, got 'abc'",
+        ),
+        (
+            ["-p", "rate_hz:=5", "-p", "widht:=3"],
+            "physpose run: error: -p widht: unknown parameter of physpose/talker; did you mean 'width'? (it has: "
+            "best_effort, frame_id, height, rate_hz, use_sim_time, width)",
+        ),
+        (
+            ["-p", "width:=[1, 2]", "-p", "use_sim_time:=maybe"],
+            "physpose run: error: -p width: wrong type: physpose/talker parameter width is int, got [1, 2]; "
+            "-p use_sim_time: wrong type: physpose/talker parameter use_sim_time is bool, got 'maybe'",
+        ),
+    ],
+)
+def test_bad_parameters_of_run_are_one_error_line(args: list[str], message: str) -> None:
+    result = physpose("run", "talker", *args, *NOWHERE)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [message]
+
+
+def test_a_params_file_of_run_is_checked_like_p(tmp_path: Path) -> None:
+    wrong = tmp_path / "wrong.yaml"
+    wrong.write_text("/cam:\n  ros__parameters:\n    rate_hz: fast\n")
+    result = physpose("run", "talker", "--name", "cam", "--params-file", str(wrong), *NOWHERE)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"physpose run: error: --params-file {wrong}: wrong type: physpose/talker parameter rate_hz is float, "
+        "got 'fast'"
+    ]
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("talker: {ros__parameters: {x: " + "[" * 2000 + "]" * 2000 + "}}\n")
+    result = physpose("run", "talker", "--params-file", str(deep), *NOWHERE)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"physpose run: error: cannot read parameters file {deep}: nested too deeply"
+    ]
 
 
 def test_a_node_that_cannot_start_exits_nonzero() -> None:

@@ -15,7 +15,25 @@ from rosbags.typesys import get_types_from_idl, get_types_from_msg
 from physpose.bag.model import TopicInfo
 from physpose.interfaces import typestore
 
-__all__ = ["register_definitions"]
+__all__ = ["definition_types", "register_definitions"]
+
+
+def definition_types(type_name: str, definition: str, encoding: str) -> dict[str, Any]:
+    """The types (the named one and its dependencies) of a `ros2msg` or `ros2idl` schema text.
+
+    Raises ValueError for another encoding; rosbags raises its own errors for a bad text.
+    """
+    if encoding == "ros2msg":
+        return dict(get_types_from_msg(definition, type_name))
+    if encoding != "ros2idl":
+        raise ValueError(f"no {encoding or 'empty'!r} definitions")
+    types: dict[str, Any] = {}
+    separator = "=" * 80 + "\n"
+    parts = definition.split(separator)[1:] if separator in definition else [definition]
+    for part in parts:
+        text = part.split("\n", 1)[1] if part.startswith("IDL: ") else part
+        types.update(get_types_from_idl(text))
+    return types
 
 
 def register_definitions(topics: Iterable[TopicInfo]) -> tuple[list[str], list[str]]:
@@ -30,16 +48,7 @@ def register_definitions(topics: Iterable[TopicInfo]) -> tuple[list[str], list[s
             problems.append(f"{info.topic}: type {info.type_name} is unknown and the bag has no definition")
             continue
         try:
-            types: dict[str, Any]
-            if info.msgdef_encoding == "ros2msg":
-                types = dict(get_types_from_msg(info.msgdef, info.type_name))
-            else:
-                types = {}
-                separator = "=" * 80 + "\n"
-                parts = info.msgdef.split(separator)[1:] if separator in info.msgdef else [info.msgdef]
-                for part in parts:
-                    text = part.split("\n", 1)[1] if part.startswith("IDL: ") else part
-                    types.update(get_types_from_idl(text))
+            types = definition_types(info.type_name, info.msgdef, info.msgdef_encoding)
             new = {name: fields for name, fields in types.items() if name not in store.types}
             store.register(new)
         except Exception as err:  # rosbags raises its own parser and typesys errors

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from physpose.errors import PhysposeError
+
 __all__ = ["BagError"]
 
 
-class BagError(Exception):
+class BagError(PhysposeError):
     """A bag that cannot be opened, read or written; the message names the file and says why."""

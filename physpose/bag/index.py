@@ -1,30 +1,38 @@
 """The index of one MCAP file: from its summary section, or rebuilt by a linear scan.
 
-A complete file is indexed from its summary (no data is read). A file without a usable summary —
-a recording killed by SIGKILL, a disk that filled up, a copy cut short — is scanned record by record
-up to the last complete one; every chunk is decompressed and CRC-checked on the way, so a partial or
-damaged chunk ends the usable data instead of yielding a corrupt message.
+A complete file is indexed from its summary (no data is read); `verify` then checks every chunk's
+CRC when asked. A file without a usable summary — a recording killed by SIGKILL, a disk that filled
+up, a copy cut short — is scanned record by record; every chunk is decompressed and CRC-checked on the
+way. A damaged chunk (bad CRC, undecodable) or one cut off by the end of the file is salvaged record
+by record (see `recovery`) and noted as a `Damage`; garbage between records is skipped up to the next
+valid chunk. A damaged chunk met while reading an indexed file is salvaged the same way.
 """
 
 from __future__ import annotations
 
+import contextlib
 import io
 import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk, read_magic
+from mcap.stream_reader import breakup_chunk, get_chunk_data_stream, read_magic
+from rosbags.typesys import Stores, get_typestore
 from zstandard import ZstdError
 
+from physpose.bag.definitions import definition_types
 from physpose.bag.errors import BagError
+from physpose.bag.model import Damage
+from physpose.bag.recovery import PayloadCheck, Salvage, decompress_prefix, parse_chunk_head, salvage_records
 
-__all__ = ["Block", "McapIndex", "index_mcap", "read_block"]
+__all__ = ["Block", "McapIndex", "index_mcap", "read_block", "verify"]
 
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
@@ -52,6 +60,8 @@ class Block:
     end_ns: int
     channel_ids: frozenset[int] | None  # channels with messages in it; None when unknown
     chunk: bool = True
+    cut: bool = False  # the end of the file cuts the chunk off: salvaged from what is there
+    message_indexes: tuple[int, ...] = ()  # offsets of the chunk's MessageIndex records
 
 
 @dataclass
@@ -72,7 +82,34 @@ class McapIndex:
     complete: bool = False  # the data section ends properly (DataEnd present and reached)
     usable_bytes: int = 0  # bytes up to the end of the last complete record read
     problem: str = ""  # why the summary was not used, or where reading stopped
-    damaged: list[str] = field(default_factory=list)  # records a scan skipped (bad CRC, bad data)
+    skipped: list[str] = field(default_factory=list)  # records outside chunks a scan could not use
+    damage: list[Damage] = field(default_factory=list)  # damaged chunks and regions, with what was saved
+    salvaged: set[int] = field(default_factory=set)  # offsets of chunks read by salvaging
+    verified: bool = False  # every chunk's CRC has been checked (by a scan or `verify`)
+    _check: PayloadCheck | None = None
+
+    def payload_check(self) -> PayloadCheck:
+        if self._check is None:
+            self._check = PayloadCheck(_schema_store, _process_store)
+        return self._check
+
+
+def _schema_store(schema: Schema) -> Any | None:
+    """A rosbags type store holding the type of a bag's schema, or None when it does not build."""
+    try:
+        text = schema.data.decode("utf-8")
+        store = get_typestore(Stores.EMPTY)
+        store.register(definition_types(schema.name, text, schema.encoding))
+        store.get_msgdef(schema.name)  # every dependency is there
+    except Exception:  # a bad or foreign definition: rosbags raises many kinds of errors
+        return None
+    return store
+
+
+def _process_store() -> Any:
+    from physpose.interfaces import typestore
+
+    return typestore()
 
 
 def _why(err: BaseException) -> str:
@@ -137,6 +174,7 @@ def _from_summary(f: BinaryIO, index: McapIndex) -> str:
             start_ns=ci.message_start_time,
             end_ns=ci.message_end_time,
             channel_ids=frozenset(ci.message_index_offsets) if ci.message_index_offsets else None,
+            message_indexes=tuple(ci.message_index_offsets.values()),
         )
         for ci in summary.chunk_indexes
     ]
@@ -162,43 +200,173 @@ def _valid_opcode(opcode: int) -> bool:
     return 0x01 <= opcode <= 0x0F or opcode >= 0x80
 
 
-def _scan(f: BinaryIO, index: McapIndex, pos: int) -> None:
-    """Walks the data section from `pos` (after the header) to DataEnd or the first unusable record.
+def _message_index_offsets(f: BinaryIO, pos: int, size: int) -> tuple[int, ...]:
+    """Offsets of the MessageIndex records that start at `pos` (they follow their chunk)."""
+    found = []
+    while pos + _RECORD_HEADER.size <= size:
+        f.seek(pos)
+        opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
+        if opcode != Opcode.MESSAGE_INDEX or pos + _RECORD_HEADER.size + length > size:
+            break
+        found.append(pos)
+        pos += _RECORD_HEADER.size + length
+    return tuple(found)
 
-    A damaged record whose framing is intact (a flipped bit in a chunk: its CRC fails) is skipped and
-    noted in `damaged`; a record cut off by the end of the file ends the scan.
+
+def _expected_counts(f: BinaryIO, offsets: tuple[int, ...]) -> dict[int, int] | None:
+    """channel id -> messages, from a chunk's MessageIndex records; None when they are unreadable."""
+    if not offsets:
+        return None
+    counts: dict[int, int] = {}
+    try:
+        for offset in offsets:
+            f.seek(offset)
+            opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
+            channel_id, entries_length = struct.unpack("<HI", f.read(6))
+            if opcode != Opcode.MESSAGE_INDEX or entries_length % 16 or entries_length + 6 != length:
+                return None
+            counts[channel_id] = counts.get(channel_id, 0) + entries_length // 16
+    except struct.error:
+        return None
+    return counts
+
+
+def _salvage_chunk(index: McapIndex, body: bytes) -> tuple[Salvage, str]:
+    """What can be trusted of a chunk record's body (complete or cut off), and what is wrong with it."""
+    try:
+        head = parse_chunk_head(body)
+    except ValueError as err:
+        return Salvage(cut=True, skipped_bytes=len(body)), str(err)
+    data, undecodable = decompress_prefix(head.compression, head.data, head.uncompressed_size)
+    whole = len(data) == head.uncompressed_size
+    if head.cut:
+        problem = f"chunk cut off by the end of the file ({len(head.data)} of its {head.records_length} bytes)"
+    elif undecodable:
+        problem = f"chunk damaged: {undecodable}"
+    elif not whole:
+        problem = f"chunk damaged: {len(data)} of its {head.uncompressed_size} bytes decompress"
+    elif head.uncompressed_crc and zlib.crc32(data) != head.uncompressed_crc:
+        problem = "chunk CRC mismatch (a kept message may still hold a damaged byte)"
+    else:
+        problem = "chunk damaged: its records do not parse"
+    salvage = salvage_records(
+        data,
+        complete=whole,
+        suspect=not head.cut,  # cut off: what is there is as written; otherwise the bytes are suspect
+        channels=index.channels,
+        schemas=index.schemas,
+        time_range=(head.start_ns, head.end_ns),
+        check=index.payload_check(),
+    )
+    return salvage, problem
+
+
+def _note_damage(
+    index: McapIndex, offset: int, problem: str, salvage: Salvage, expected: dict[int, int] | None
+) -> Damage:
+    recovered = len(salvage.messages)
+    if expected is not None:
+        lost, exact = max(sum(expected.values()) - recovered, 0), True
+    else:
+        lost, exact = salvage.rejected + int(salvage.cut_message), False
+    damage = Damage(str(index.path), offset, problem, recovered, lost, exact)
+    index.damage.append(damage)
+    index.salvaged.add(offset)
+    return damage
+
+
+def _looks_like_chunk(f: BinaryIO, pos: int, size: int) -> bool:
+    f.seek(pos)
+    head = f.read(_RECORD_HEADER.size + 64)
+    if len(head) < _RECORD_HEADER.size or head[0] != Opcode.CHUNK:
+        return False
+    _, length = _RECORD_HEADER.unpack_from(head)
+    if pos + _RECORD_HEADER.size + length > size:
+        return False
+    try:
+        chunk = parse_chunk_head(head[_RECORD_HEADER.size :])
+    except (ValueError, struct.error):
+        return False
+    fixed = 8 + 8 + 8 + 4 + 4 + len(chunk.compression) + 8
+    return chunk.compression in ("", "zstd", "lz4") and fixed + chunk.records_length == length
+
+
+def _next_chunk(f: BinaryIO, pos: int, size: int) -> int | None:
+    """The offset of the next plausible chunk record after garbage at `pos`, or None."""
+    window = 1 << 20
+    at = pos + 1
+    while at < size:
+        f.seek(at)
+        data = f.read(window)
+        i = data.find(bytes([Opcode.CHUNK]))
+        while i >= 0:
+            if _looks_like_chunk(f, at + i, size):
+                return at + i
+            i = data.find(bytes([Opcode.CHUNK]), i + 1)
+        at += len(data)
+    return None
+
+
+def _scan(f: BinaryIO, index: McapIndex, pos: int) -> None:
+    """Walks the data section from `pos` (after the header) to DataEnd or the end of what is usable.
+
+    A damaged chunk or record whose framing is intact is salvaged or skipped and noted; garbage is
+    skipped up to the next valid chunk; a record cut off by the end of the file ends the scan (a cut
+    chunk is salvaged first).
     """
     size = index.size
     index.schemas, index.channels, index.blocks, index.counts = {}, {}, [], {}
     index.start_ns = index.end_ns = None
-    index.metadata, index.damaged = [], []
+    index.metadata, index.skipped, index.damage, index.salvaged = [], [], [], set()
+    index.verified = True
     while True:
         index.usable_bytes = pos
         if pos == size:
             index.problem = f"the file ends after {size} bytes without a summary (recording cut short)"
             return
+        f.seek(pos)
         if pos + _RECORD_HEADER.size > size:
             index.problem = f"the file ends inside the record at byte {pos} ({size} bytes)"
+            opcode = f.read(1)[0]
+            if opcode in (Opcode.CHUNK, Opcode.MESSAGE):
+                kind = "chunk" if opcode == Opcode.CHUNK else "message record"
+                index.damage.append(
+                    Damage(str(index.path), pos, f"{kind} cut off by the end of the file", 0, 1, False)
+                )
             return
-        f.seek(pos)
         opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
         end = pos + _RECORD_HEADER.size + length
         if not _valid_opcode(opcode) or opcode in (Opcode.FOOTER, Opcode.HEADER):
-            index.problem = f"garbage at byte {pos} (record type {opcode:#04x})"
-            return
+            nxt = _next_chunk(f, pos, size)
+            what = f"garbage at byte {pos} (record type {opcode:#04x})"
+            if nxt is None:
+                index.problem = what
+                index.damage.append(Damage(str(index.path), pos, f"{what} up to the end", 0, 0, False))
+                return
+            index.damage.append(Damage(str(index.path), pos, f"{what}: {nxt - pos} bytes skipped", 0, 0, False))
+            pos = nxt
+            continue
         if end > size:
             index.problem = f"the record at byte {pos} is cut off by the end of the file ({size} bytes)"
+            if opcode == Opcode.CHUNK:
+                _scan_chunk(f, index, pos, f.read(size - pos - _RECORD_HEADER.size), cut=True)
+            elif opcode == Opcode.MESSAGE:
+                index.damage.append(
+                    Damage(str(index.path), pos, "message record cut off by the end of the file", 0, 1, True)
+                )
             return
         if opcode == Opcode.DATA_END:
             index.complete = True
             index.usable_bytes = end
             return
-        if opcode in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.CHUNK, Opcode.MESSAGE, Opcode.METADATA):
+        if opcode == Opcode.CHUNK:
+            _scan_chunk(f, index, pos, f.read(length), cut=False)
+        elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.METADATA):
             body = f.read(length)
             try:
                 _scan_record(index, pos, opcode, body)
             except _DAMAGE as err:
-                index.damaged.append(f"the record at byte {pos} is damaged ({_why(err)})")
+                index.skipped.append(f"the record at byte {pos} is damaged ({_why(err)})")
         pos = end
 
 
@@ -212,29 +380,54 @@ def _scan_record(index: McapIndex, pos: int, opcode: int, body: bytes) -> None:
         index.channels[channel.id] = channel
     elif opcode == Opcode.METADATA:
         index.metadata.append(Metadata.read(stream))
-    elif opcode == Opcode.MESSAGE:
+    else:
         message = Message.read(stream, len(body))
         _note_message(index, message)
         index.blocks.append(
             Block(pos, message.log_time, message.log_time, frozenset({message.channel_id}), chunk=False)
         )
-    else:  # chunk: decompress and check its CRC now, so a damaged one is never read as data
-        chunk = Chunk.read(stream)
-        ids: set[int] = set()
-        start = end = None
-        for record in breakup_chunk(chunk, validate_crc=True):
-            if isinstance(record, Schema):
-                index.schemas[record.id] = record
-            elif isinstance(record, Channel):
-                index.channels[record.id] = record
-            elif isinstance(record, Message):
-                _note_message(index, record)
-                ids.add(record.channel_id)
-                start = record.log_time if start is None else min(start, record.log_time)
-                end = record.log_time if end is None else max(end, record.log_time)
-        index.compressions.add(chunk.compression)
-        if start is not None and end is not None:
-            index.blocks.append(Block(pos, start, end, frozenset(ids)))
+
+
+def _add_chunk_records(index: McapIndex, records: list[Schema | Channel | Message]) -> tuple[set[int], int, int]:
+    ids: set[int] = set()
+    start = end = -1
+    for record in records:
+        if isinstance(record, Schema):
+            index.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            index.channels[record.id] = record
+        else:
+            _note_message(index, record)
+            ids.add(record.channel_id)
+            start = record.log_time if start < 0 else min(start, record.log_time)
+            end = record.log_time if end < 0 else max(end, record.log_time)
+    return ids, start, end
+
+
+def _scan_chunk(f: BinaryIO, index: McapIndex, pos: int, body: bytes, *, cut: bool) -> None:
+    """Reads a chunk during a scan (CRC-checked); a damaged or cut-off one is salvaged."""
+    records: list[Any] | None = None
+    if not cut:
+        try:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            records = [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Schema | Channel | Message)]
+            index.compressions.add(chunk.compression)
+        except _DAMAGE:
+            records = None
+    indexes: tuple[int, ...] = ()
+    if records is None:
+        salvage, problem = _salvage_chunk(index, body)
+        records = [*salvage.schemas, *salvage.channels, *salvage.messages]
+        end = pos + _RECORD_HEADER.size + len(body)
+        indexes = () if cut else _message_index_offsets(f, end, index.size)
+        _note_damage(index, pos, problem, salvage, _expected_counts(f, indexes))
+        with contextlib.suppress(ValueError):
+            index.compressions.add(parse_chunk_head(body).compression)
+        # schemas and channels first: a message is kept only when its channel is known
+        records = sorted(records, key=lambda r: isinstance(r, Message))
+    ids, start, end_ns = _add_chunk_records(index, records)
+    if start >= 0:
+        index.blocks.append(Block(pos, start, end_ns, frozenset(ids), cut=cut, message_indexes=indexes))
 
 
 def index_mcap(f: BinaryIO, path: Path, *, scan: bool = False) -> McapIndex:
@@ -262,25 +455,84 @@ def index_mcap(f: BinaryIO, path: Path, *, scan: bool = False) -> McapIndex:
     return index
 
 
-def read_block(f: BinaryIO, path: Path, block: Block) -> list[Message]:
-    """The messages of one block, in file order; raises BagError on a damaged chunk."""
+def read_block(f: BinaryIO, index: McapIndex, block: Block) -> list[Message]:
+    """The messages of one block, in file order. A damaged chunk is salvaged (and noted in
+    `index.damage` the first time); raises BagError only when the file cannot be read at all.
+    """
+    path = index.path
     try:
         f.seek(block.offset)
         opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
-        if block.chunk:
-            if opcode != Opcode.CHUNK:
-                raise BagError(f"{path}: no chunk at byte {block.offset} where the index says one is")
-            chunk = Chunk.read(ReadDataStream(f))
-            return [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)]
-        if opcode != Opcode.MESSAGE:
-            raise BagError(f"{path}: no message at byte {block.offset} where the index says one is")
-        return [Message.read(ReadDataStream(f), length)]
+        if not block.chunk:
+            if opcode != Opcode.MESSAGE:
+                raise BagError(f"{path}: no message at byte {block.offset} where the index says one is")
+            return [Message.read(ReadDataStream(f), length)]
+        if opcode != Opcode.CHUNK:
+            raise BagError(f"{path}: no chunk at byte {block.offset} where the index says one is")
+        body = f.read(length)
+        if block.offset not in index.salvaged and not block.cut:
+            try:
+                chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+                return [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)]
+            except _DAMAGE:
+                pass
+        known = block.offset in index.salvaged
+        salvage, problem = _salvage_chunk(index, body)
+        if not known:
+            _damaged_while_reading(f, index, block, problem, salvage)
+        return salvage.messages
     except BagError:
         raise
     except OSError as err:
         raise BagError(f"{path}: cannot read: {err.strerror or err}") from err
-    except _DAMAGE as err:
-        raise BagError(
-            f"{path}: damaged chunk at byte {block.offset}: {_why(err)} "
-            f"(`physpose bag reindex {path}` recovers the other chunks)"
-        ) from err
+    except (struct.error, EOFError) as err:
+        raise BagError(f"{path}: cannot read the record at byte {block.offset}: {_why(err)}") from err
+
+
+def _damaged_while_reading(f: BinaryIO, index: McapIndex, block: Block, problem: str, salvage: Salvage) -> None:
+    """Notes a damaged chunk of an indexed file and corrects the message counts by what it lost."""
+    expected = _expected_counts(f, block.message_indexes)
+    _note_damage(index, block.offset, problem, salvage, expected)
+    if expected is not None:
+        recovered: dict[int, int] = {}
+        for message in salvage.messages:
+            recovered[message.channel_id] = recovered.get(message.channel_id, 0) + 1
+        for channel_id, n in expected.items():
+            if channel_id in index.counts:
+                index.counts[channel_id] = max(index.counts[channel_id] - n + recovered.get(channel_id, 0), 0)
+
+
+def _chunk_sound(body: bytes) -> bool:
+    """The chunk decompresses (in one go) to its declared size and matches its CRC."""
+    try:
+        chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+        _, length = get_chunk_data_stream(chunk, validate_crc=True)
+    except _DAMAGE:
+        return False
+    return bool(length == chunk.uncompressed_size)
+
+
+def verify(f: BinaryIO, index: McapIndex) -> None:
+    """Checks every chunk's CRC once (one pass over the file); damaged ones are salvaged and noted,
+    and the message counts corrected by what they lost. A scanned index is already verified.
+    """
+    if index.verified:
+        return
+    try:
+        for block in index.blocks:
+            if not block.chunk or block.offset in index.salvaged:
+                continue
+            f.seek(block.offset)
+            opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
+            body = f.read(length)
+            if opcode == Opcode.CHUNK and _chunk_sound(body):
+                continue
+            if opcode != Opcode.CHUNK:
+                raise BagError(f"{index.path}: no chunk at byte {block.offset} where the index says one is")
+            salvage, problem = _salvage_chunk(index, body)
+            _damaged_while_reading(f, index, block, problem, salvage)
+    except OSError as err:
+        raise BagError(f"{index.path}: cannot read: {err.strerror or err}") from err
+    except struct.error as err:
+        raise BagError(f"{index.path}: cannot read a chunk: {_why(err)}") from err
+    index.verified = True

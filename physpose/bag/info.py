@@ -1,4 +1,8 @@
-"""`physpose bag info`: what a bag holds (files, duration, topics, types, counts, rates, size)."""
+"""`physpose bag info`: what a bag holds (files, duration, topics, types, counts, rates, size).
+
+By default every chunk's CRC is checked (one pass over the data): a damaged chunk is salvaged, listed,
+and the counts are those of the messages that can be recovered.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
-from physpose.bag.model import BagFile, TopicInfo
+from physpose.bag.model import BagFile, Damage, TopicInfo
 from physpose.bag.reader import BagReader, PathArg
 
 __all__ = ["BagInfo", "bag_info", "format_info"]
@@ -20,6 +24,13 @@ class BagInfo:
     end_ns: int | None
     message_count: int
     warnings: tuple[str, ...]
+    damage: tuple[Damage, ...] = ()
+    checked: bool = False  # every chunk's CRC was checked
+
+    @property
+    def damaged(self) -> bool:
+        """Part of the bag could not be read back as written (messages may be lost)."""
+        return any(f.damaged for f in self.files)
 
     @property
     def duration_ns(self) -> int:
@@ -42,9 +53,11 @@ class BagInfo:
         return (topic.message_count - 1) * 1e9 / self.duration_ns
 
 
-def bag_info(paths: PathArg | Sequence[PathArg]) -> BagInfo:
-    """Reads only the indexes of complete files (no message data); damaged ones are scanned."""
-    with BagReader(paths) as reader:
+def bag_info(paths: PathArg | Sequence[PathArg], *, check: bool = True) -> BagInfo:
+    """What the bag holds. `check` reads every chunk once to check its CRC; without, complete files
+    are known from their indexes alone (no message data is read). Damaged files are always scanned.
+    """
+    with BagReader(paths, check=check) as reader:
         return BagInfo(
             files=tuple(reader.files),
             topics=tuple(sorted(reader.topics.values(), key=lambda t: t.topic)),
@@ -52,6 +65,8 @@ def bag_info(paths: PathArg | Sequence[PathArg]) -> BagInfo:
             end_ns=reader.end_ns,
             message_count=reader.message_count,
             warnings=tuple(reader.warnings),
+            damage=tuple(reader.damage),
+            checked=check,
         )
 
 
@@ -104,7 +119,20 @@ def format_info(info: BagInfo) -> str:
         f"Topics:      {len(info.topics)}",
     ]
     if info.truncated:
-        lines.append("Status:      INCOMPLETE (read up to the last complete chunk; see the warnings)")
+        lines.append("Status:      INCOMPLETE (read up to the last complete record; see the warnings)")
+    if info.damaged:
+        recovered = sum(d.recovered for d in info.damage)
+        lost = sum(d.lost for d in info.damage)
+        at_least = "" if all(d.exact for d in info.damage) else "at least "
+        skipped = sum(f.skipped_records for f in info.files)
+        lines.append(
+            f"Status:      DAMAGED ({len(info.damage)} damaged chunks or regions: {recovered} messages "
+            f"recovered from them, {at_least}{lost} lost"
+            + (f"; {skipped} other records unreadable" if skipped else "")
+            + "; see the warnings)"
+        )
+    elif info.checked and not info.truncated and any(f.storage == "mcap" for f in info.files):
+        lines.append("Status:      OK (every chunk CRC checked)")
     rows = [("topic", "type", "count", "rate", "offered QoS")]
     for topic in info.topics:
         rate = info.rate_hz(topic)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from physpose.qos import QoS
 
-__all__ = ["BagFile", "BagMessage", "Compression", "SplitPolicy", "TopicInfo"]
+__all__ = ["BagFile", "BagMessage", "Compression", "Damage", "SplitPolicy", "TopicInfo"]
 
 
 class Compression(enum.Enum):
@@ -70,6 +70,29 @@ class TopicInfo:
 
 
 @dataclass(frozen=True)
+class Damage:
+    """A part of an MCAP file that did not read back as written, and what was saved from it.
+
+    A chunk whose CRC does not match, that does not decompress, or that the end of the file cuts off
+    (or a region of garbage, or a message record cut off) is read record by record: every record
+    whose framing is complete and whose channel is known is kept; where the CRC failed, a message is
+    kept only if its CDR payload also deserializes as its channel's type (a flipped bit inside a
+    payload that still deserializes cannot be found: MCAP has no per-message checksum).
+    """
+
+    path: str
+    offset: int  # of the damaged record (or region) in the file
+    problem: str  # what is wrong: 'CRC mismatch', 'cut off by the end of the file', ...
+    recovered: int  # messages read out of it
+    lost: int  # messages left out; a lower bound when `exact` is False
+    exact: bool  # `lost` is exact (the chunk's message index said how many it held)
+
+    def describe(self) -> str:
+        lost = f"{self.lost} lost" if self.exact else f"at least {self.lost} lost"
+        return f"{self.path}: byte {self.offset}: {self.problem}; {self.recovered} messages recovered, {lost}"
+
+
+@dataclass(frozen=True)
 class BagFile:
     """One file (or rosbag2 directory) of a bag, as found on disk."""
 
@@ -82,7 +105,18 @@ class BagFile:
     compression: tuple[str, ...] = ()
     truncated: bool = False  # data is missing at the end: read up to the last complete chunk
     problem: str = ""  # what is wrong with it, '' for a sound file
-    skipped_records: int = 0  # damaged records (bad chunk CRC) left out by a scan
+    skipped_records: int = 0  # damaged records outside chunks (schema, channel, metadata) left out
+    damage: tuple[Damage, ...] = ()  # damaged chunks and regions found so far, with what was saved
+
+    @property
+    def damaged(self) -> bool:
+        """Something in the file could not be read back as written (messages may be lost)."""
+        return bool(self.damage) or self.skipped_records > 0
+
+    @property
+    def lost_messages(self) -> int:
+        """Messages known to be lost (a lower bound where a damage is not `exact`)."""
+        return sum(d.lost for d in self.damage)
 
 
 @dataclass(frozen=True, slots=True)

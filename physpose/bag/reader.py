@@ -2,8 +2,11 @@
 
 Messages come in log-time order (ties in file order) as raw CDR bytes, merged across the files of a
 split recording. A damaged or unfinished MCAP file (no summary: a recording killed with SIGKILL) is
-read by a linear scan up to its last complete chunk; the reader then sets `truncated` and explains
-in `warnings`. SQLite bags and rosbag2 directories are read through rosbags; nothing is unpickled.
+read by a linear scan up to its last complete record; the reader then sets `truncated` and explains
+in `warnings`. A damaged chunk (bad CRC, undecodable, cut off) is salvaged record by record, found by
+the scan, by `check=True` (every CRC checked at open) or when reading reaches it; each one is listed
+in `damage` and in `warnings`. SQLite bags and rosbag2 directories are read through rosbags; nothing
+is unpickled. Only regular files and directories are opened (a FIFO would block).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import heapq
 import os
 import re
+import stat
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -19,8 +23,8 @@ from typing import BinaryIO, Protocol
 from mcap.records import Channel
 
 from physpose.bag.errors import BagError
-from physpose.bag.index import MAGIC, McapIndex, index_mcap, read_block
-from physpose.bag.model import BagFile, BagMessage, TopicInfo
+from physpose.bag.index import MAGIC, McapIndex, index_mcap, read_block, verify
+from physpose.bag.model import BagFile, BagMessage, Damage, TopicInfo
 from physpose.bag.qos_profiles import parse_offered_qos
 from physpose.qos import QoS
 
@@ -32,12 +36,14 @@ _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
 class _Source(Protocol):
-    file: BagFile
     topics: dict[str, TopicInfo]
     start_ns: int | None
     end_ns: int | None
     warnings: list[str]
     metadata: list[tuple[str, dict[str, str]]]
+
+    @property
+    def file(self) -> BagFile: ...
 
     def messages(self, topics: set[str] | None, start_ns: int | None) -> Iterator[BagMessage]: ...
 
@@ -67,15 +73,18 @@ def _merge_topic(topics: dict[str, TopicInfo], info: TopicInfo, where: str, warn
 class _McapSource:
     """One MCAP file: index from the summary, or from a scan when the file is damaged."""
 
-    def __init__(self, path: Path, scan: bool = False) -> None:
+    def __init__(self, path: Path, scan: bool = False, check: bool = False) -> None:
         self.path = path
         self.warnings: list[str] = []
+        _require_regular(path)
         try:
             self._f: BinaryIO = open(path, "rb")  # noqa: SIM115 - closed by close()
         except OSError as err:
             raise BagError(f"{path}: cannot open: {err.strerror or err}") from err
         try:
             self.index: McapIndex = index_mcap(self._f, path, scan=scan)
+            if check:
+                verify(self._f, self.index)
         except OSError as err:
             self._f.close()
             raise BagError(f"{path}: cannot read: {err.strerror or err}") from err
@@ -89,7 +98,7 @@ class _McapSource:
         if not index.complete:
             self.warnings.append(
                 f"{path}: incomplete bag ({index.problem}); read {total} messages from the first "
-                f"{index.usable_bytes} of {index.size} bytes, up to the last complete chunk. "
+                f"{index.usable_bytes} of {index.size} bytes, up to the last complete record. "
                 f"`physpose bag reindex {path}` writes a repaired copy."
             )
         elif index.problem:
@@ -97,27 +106,42 @@ class _McapSource:
                 f"{path}: {index.problem}; read by a full scan. "
                 f"`physpose bag reindex {path}` writes an indexed copy."
             )
-        if index.damaged:
+        if index.skipped:
             self.warnings.append(
-                f"{path}: skipped {len(index.damaged)} damaged record(s): {'; '.join(index.damaged[:3])}"
-                + (" ..." if len(index.damaged) > 3 else "")
+                f"{path}: skipped {len(index.skipped)} damaged record(s): {'; '.join(index.skipped[:3])}"
+                + (" ..." if len(index.skipped) > 3 else "")
             )
+        self._warned_damage = 0
+        self._warn_damage()
         if index.profile != "ros2":
             self.warnings.append(f"{path}: MCAP profile is {index.profile!r}, not 'ros2'")
         self.topics: dict[str, TopicInfo] = {}
         for channel in index.channels.values():
             _merge_topic(self.topics, self._topic_info(channel), str(path), self.warnings)
-        self.file = BagFile(
-            path=str(path),
+
+    def _warn_damage(self) -> None:
+        """One warning per damaged chunk or region, the first time it is found."""
+        for damage in self.index.damage[self._warned_damage :]:
+            self.warnings.append(
+                f"{damage.describe()}. `physpose bag reindex {self.path}` writes a copy with what was recovered."
+            )
+        self._warned_damage = len(self.index.damage)
+
+    @property
+    def file(self) -> BagFile:
+        index = self.index
+        return BagFile(
+            path=str(self.path),
             storage="mcap",
             size_bytes=index.size,
-            message_count=total,
+            message_count=sum(index.counts.values()),
             profile=index.profile,
             library=index.library,
             compression=tuple(sorted(c or "none" for c in index.compressions)),
             truncated=not index.complete,
             problem=index.problem,
-            skipped_records=len(index.damaged),
+            skipped_records=len(index.skipped),
+            damage=tuple(index.damage),
         )
 
     def _topic_info(self, channel: Channel) -> TopicInfo:
@@ -162,7 +186,10 @@ class _McapSource:
             if message is not None:
                 yield message
                 continue
-            for i, record in enumerate(read_block(self._f, self.path, blocks[-1 - position])):
+            records = read_block(self._f, self.index, blocks[-1 - position])
+            if len(self.index.damage) > self._warned_damage:
+                self._warn_damage()
+            for i, record in enumerate(records):
                 if record.channel_id not in wanted:
                     if record.channel_id not in channels:
                         raise BagError(f"{self.path}: message on unknown channel {record.channel_id}")
@@ -226,13 +253,17 @@ class _Rosbag2Source:
             if path.is_dir()
             else path.stat().st_size
         )
-        self.file = BagFile(
+        self._file = BagFile(
             path=str(path),
             storage="rosbag2" if path.is_dir() else "sqlite3",
             size_bytes=size,
             message_count=count,
             compression=(reader.compression_format,) if reader.compression_format else (),
         )
+
+    @property
+    def file(self) -> BagFile:
+        return self._file
 
     def messages(self, topics: set[str] | None, start_ns: int | None) -> Iterator[BagMessage]:
         connections = [c for c in self._reader.connections if topics is None or c.topic in topics]
@@ -277,7 +308,20 @@ def _natural_key(path: Path) -> list[object]:
     return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", path.name)]
 
 
-def _open_source(path: Path, scan: bool) -> list[_Source]:
+def _require_regular(path: Path) -> None:
+    """Refuses FIFOs, devices and sockets: opening one would block or read something that is no file."""
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError as err:
+        raise BagError(f"{path}: no such file or directory") from err
+    except OSError as err:
+        raise BagError(f"{path}: cannot open: {err.strerror or err}") from err
+    if not stat.S_ISREG(mode):
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a device"
+        raise BagError(f"{path}: not a regular file ({kind}); bags are read from files or directories")
+
+
+def _open_source(path: Path, scan: bool, check: bool) -> list[_Source]:
     if not path.exists():
         raise BagError(f"{path}: no such file or directory")
     if path.is_dir():
@@ -286,18 +330,19 @@ def _open_source(path: Path, scan: bool) -> list[_Source]:
         files = sorted(path.glob("*.mcap"), key=_natural_key)
         if not files:
             raise BagError(f"{path}: a directory with neither metadata.yaml nor .mcap files")
-        return [_McapSource(f, scan) for f in files]
+        return [_McapSource(f, scan, check) for f in files]
+    _require_regular(path)
     if path.suffix == ".db3":
         return [_Rosbag2Source(path)]
     if path.suffix == ".mcap":
-        return [_McapSource(path, scan)]
+        return [_McapSource(path, scan, check)]
     try:
         with open(path, "rb") as f:
             head = f.read(len(_SQLITE_MAGIC))
     except OSError as err:
         raise BagError(f"{path}: cannot open: {err.strerror or err}") from err
     if head.startswith(MAGIC):
-        return [_McapSource(path, scan)]
+        return [_McapSource(path, scan, check)]
     if head == _SQLITE_MAGIC:
         raise BagError(f"{path}: an SQLite file; rosbag2 SQLite bags must be named *.db3")
     raise BagError(f"{path}: not a bag (neither MCAP nor rosbag2)")
@@ -307,40 +352,50 @@ class BagReader:
     """An open bag: one or more MCAP files (a split recording), a .db3 file or a rosbag2 directory.
 
     Opening reads the indexes (or scans damaged files), so errors surface here as BagError.
-    `scan=True` ignores MCAP summaries and checks every chunk, skipping damaged ones (for repair).
+    `scan=True` ignores MCAP summaries and checks every chunk, salvaging damaged ones (for repair);
+    `check=True` keeps the summaries but checks every chunk's CRC at open (one pass over the data), so
+    `damage` and the message counts are known before reading.
     """
 
-    def __init__(self, paths: PathArg | Sequence[PathArg], *, scan: bool = False) -> None:
+    def __init__(
+        self, paths: PathArg | Sequence[PathArg], *, scan: bool = False, check: bool = False
+    ) -> None:
         items = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
         if not items:
             raise BagError("no bag files given")
         self._sources: list[_Source] = []
+        self._merge_warnings: list[str] = []
+        self._closed_files: list[BagFile] = []
         try:
             for item in items:
-                self._sources.extend(_open_source(Path(item), scan))
+                self._sources.extend(_open_source(Path(item), scan, check))
         except BaseException:
             self.close()
             raise
         self.topics: dict[str, TopicInfo] = {}
-        self.warnings: list[str] = []
         self.metadata: list[tuple[str, dict[str, str]]] = []
         for source in self._sources:
-            self.warnings.extend(source.warnings)
             self.metadata.extend(source.metadata)
             for info in source.topics.values():
-                _merge_topic(self.topics, info, source.file.path, self.warnings)
+                _merge_topic(self.topics, info, source.file.path, self._merge_warnings)
         starts = [s.start_ns for s in self._sources if s.start_ns is not None]
         ends = [s.end_ns for s in self._sources if s.end_ns is not None]
         self.start_ns: int | None = min(starts) if starts else None
         self.end_ns: int | None = max(ends) if ends else None
 
     @property
+    def warnings(self) -> list[str]:
+        """What is wrong with the bag, one line each; grows when reading meets a damaged chunk."""
+        return [w for s in self._sources for w in s.warnings] + self._merge_warnings
+
+    @property
     def files(self) -> list[BagFile]:
-        return [s.file for s in self._sources]
+        """The files, as found so far (and as they stood when the reader was closed)."""
+        return [s.file for s in self._sources] if self._sources else list(self._closed_files)
 
     @property
     def message_count(self) -> int:
-        return sum(s.file.message_count for s in self._sources)
+        return sum(f.message_count for f in self.files)
 
     @property
     def duration_ns(self) -> int:
@@ -351,12 +406,32 @@ class BagReader:
     @property
     def truncated(self) -> bool:
         """True when a file ended early and was read up to its last complete chunk only."""
-        return any(s.file.truncated for s in self._sources)
+        return any(f.truncated for f in self.files)
 
     @property
     def skipped_records(self) -> int:
-        """Damaged records a scan left out (see `warnings`)."""
-        return sum(s.file.skipped_records for s in self._sources)
+        """Damaged records outside chunks that a scan left out (see `warnings`)."""
+        return sum(f.skipped_records for f in self.files)
+
+    @property
+    def damage(self) -> list[Damage]:
+        """Damaged chunks and regions found so far (at open, or since by reading), with what was saved."""
+        return [d for f in self.files for d in f.damage]
+
+    @property
+    def damaged(self) -> bool:
+        """Something could not be read back as written: messages may be lost (see `damage`)."""
+        return any(f.damaged for f in self.files)
+
+    @property
+    def lost_messages(self) -> int:
+        """Messages known to be lost so far (a lower bound where a damage is not exact)."""
+        return sum(f.lost_messages for f in self.files)
+
+    @property
+    def recovered_messages(self) -> int:
+        """Messages read out of damaged chunks so far."""
+        return sum(d.recovered for d in self.damage)
 
     def messages(
         self,
@@ -377,6 +452,9 @@ class BagReader:
         return heapq.merge(*streams, key=lambda m: m.log_time_ns)
 
     def close(self) -> None:
+        if self._sources:  # what was found stays readable after closing
+            self._merge_warnings = self.warnings
+            self._closed_files = self.files
         for source in self._sources:
             source.close()
         self._sources = []

@@ -1,9 +1,10 @@
 """`physpose bag reindex`: a complete, indexed copy of a damaged or unfinished bag.
 
 The source is scanned (its summary is not trusted): every chunk is decompressed and CRC-checked, a
-damaged one is skipped, and reading ends at the last complete record. Every message read is
-written again, unchanged, with its channel's schema and metadata, into a new file that has a summary,
-chunk indexes and statistics. The source is never modified.
+damaged or cut-off one is salvaged record by record (see `physpose.bag.recovery`), and reading ends at
+the last complete record. Every message read is written again, unchanged, with its channel's schema
+and metadata, into a new file that has a summary, chunk indexes and statistics (and a fresh `rosbag2`
+metadata record). The source is never modified. The result lists what was damaged and lost.
 """
 
 from __future__ import annotations
@@ -14,9 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from physpose.bag.errors import BagError
-from physpose.bag.model import Compression
+from physpose.bag.model import Compression, Damage
 from physpose.bag.reader import BagReader, PathArg
-from physpose.bag.writer import BagWriter, WriterOptions
+from physpose.bag.writer import ROSBAG2_METADATA, BagWriter, WriterOptions
 
 __all__ = ["ReindexResult", "default_output", "reindex"]
 
@@ -26,8 +27,19 @@ class ReindexResult:
     output: str
     message_count: int
     source_truncated: bool  # the source ended early (its last, partial chunk is gone)
-    skipped_records: int  # damaged records of the source that could not be copied
+    skipped_records: int  # damaged records of the source outside chunks that could not be copied
     warnings: tuple[str, ...]
+    damage: tuple[Damage, ...] = ()  # damaged chunks and regions of the source, with what was saved
+
+    @property
+    def damaged(self) -> bool:
+        """Something of the source could not be copied as written: messages may be lost."""
+        return bool(self.damage) or self.skipped_records > 0
+
+    @property
+    def lost_messages(self) -> int:
+        """Messages known to be lost (a lower bound where a damage is not exact)."""
+        return sum(d.lost for d in self.damage)
 
 
 def default_output(source: PathArg) -> Path:
@@ -57,7 +69,8 @@ def reindex(
         count = 0
         with BagWriter(out, options) as writer:
             for name, data in reader.metadata:
-                writer.add_metadata(name, data)
+                if name != ROSBAG2_METADATA:  # the writer writes its own, with this file's numbers
+                    writer.add_metadata(name, data)
             for info in reader.topics.values():
                 writer.add_channel(
                     info.topic,
@@ -77,4 +90,5 @@ def reindex(
             source_truncated=reader.truncated,
             skipped_records=reader.skipped_records,
             warnings=tuple(reader.warnings),
+            damage=tuple(reader.damage),
         )

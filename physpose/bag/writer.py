@@ -6,6 +6,12 @@ included), so any MCAP/ROS 2 tool decodes physpose's own types; channel metadata
 bytes they arrived as. Chunks are compressed (zstd, lz4 or none), CRC-protected and written through an
 unbuffered file, so after a SIGKILL everything up to the last complete chunk is on disk; chunks are
 also closed at least every `chunk_interval_ns` so a slow topic does not sit in memory.
+
+Like rosbag2's MCAP plugin, each file carries a Metadata record named `rosbag2` whose
+`serialized_metadata` is the YAML of rosbag2's BagMetadata (version 9: topics with counts and offered
+QoS, files, duration, starting time): one when the file is opened, and the final one when it is
+closed (rosbag2's readers take the last). Its content depends only on what was written, so the same
+messages give the same file. The folder of the output must exist (it is never created).
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, cast
 
+import yaml
 from mcap.writer import CompressionType, Writer
 
 from physpose import __version__
@@ -29,10 +36,14 @@ from physpose.bag.qos_profiles import format_offered_qos
 from physpose.interfaces import InterfaceError, msgdef, type_hash, type_name
 from physpose.qos import QoS
 
-__all__ = ["PROFILE", "BagWriter", "WriterOptions", "split_path"]
+__all__ = ["PROFILE", "ROSBAG2_METADATA", "BagWriter", "WriterOptions", "split_path"]
 
 PROFILE = "ros2"
 MESSAGE_ENCODING = "cdr"
+ROSBAG2_METADATA = "rosbag2"  # the Metadata record rosbag2_storage_mcap writes and reads
+ROSBAG2_VERSION = 9  # rosbag2's BagMetadata version (Humble to Jazzy and later)
+ROS_DISTRO = "jazzy"  # the distribution of the standard definitions in physpose's type store
+_NO_START_NS = 2**63 - 1  # rosbag2's starting time before the first message
 
 _COMPRESSION = {
     Compression.NONE: CompressionType.NONE,
@@ -62,6 +73,26 @@ class WriterOptions:
     def __post_init__(self) -> None:
         if self.chunk_size < 1:
             raise ValueError(f"chunk size must be positive, not {self.chunk_size}")
+
+
+@dataclass
+class _Span:
+    """Messages, first and last log time: of a file, or of the whole bag."""
+
+    count: int = 0
+    start_ns: int | None = None
+    end_ns: int | None = None
+
+    def add(self, log_time_ns: int) -> None:
+        self.count += 1
+        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
+        self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
+
+    def times(self) -> tuple[dict[str, int], dict[str, int]]:
+        """rosbag2's `starting_time` and `duration` nodes."""
+        if self.start_ns is None or self.end_ns is None:
+            return {"nanoseconds_since_epoch": _NO_START_NS}, {"nanoseconds": 0}
+        return {"nanoseconds_since_epoch": self.start_ns}, {"nanoseconds": self.end_ns - self.start_ns}
 
 
 @dataclass(frozen=True)
@@ -129,6 +160,9 @@ class BagWriter:
         self._chunk_started: int | None = None
         self.message_count = 0
         self._bytes_closed = 0  # bytes of files already finished
+        self._topic_counts: dict[str, int] = {}
+        self._bag_span = _Span()
+        self._file_spans: list[_Span] = []
         self._open_file()
 
     # -- files -------------------------------------------------------------------------------------
@@ -146,9 +180,11 @@ class BagWriter:
     def _open_file(self) -> None:
         index = len(self._paths)
         path = split_path(self.path, index) if self.options.split.active else self.path
+        folder = path.parent
+        if not folder.is_dir():
+            what = "is not a folder" if folder.exists() else "does not exist"
+            raise BagError(f"{path}: cannot create the bag: the folder {folder} {what}")
         try:
-            if path.parent and not path.parent.exists():
-                path.parent.mkdir(parents=True, exist_ok=True)
             sink = _FileSink(path, self.options.overwrite)
         except FileExistsError as err:
             raise BagError(f"{path}: already exists (not overwriting it)") from err
@@ -156,6 +192,7 @@ class BagWriter:
             raise BagError(f"{path}: cannot create the bag: {err.strerror or err}") from err
         self._sink = sink
         self._paths.append(path)
+        self._file_spans.append(_Span())
         self._mcap = Writer(
             cast("IO[bytes]", sink),  # write/tell/flush is all the mcap writer uses
             chunk_size=self.options.chunk_size,
@@ -168,6 +205,7 @@ class BagWriter:
         self._chunk_started = None
         try:
             self._mcap.start(profile=PROFILE, library=_library())
+            self._mcap.add_metadata(ROSBAG2_METADATA, self._rosbag2_metadata())
             for channel in self._channels.values():
                 self._register(channel)
             self._flushed_pos = sink.tell()
@@ -180,6 +218,8 @@ class BagWriter:
         if mcap is None or sink is None:
             return
         try:
+            mcap.flush()  # type: ignore[no-untyped-call]  # the last chunk, then the final metadata
+            mcap.add_metadata(ROSBAG2_METADATA, self._rosbag2_metadata())
             mcap.finish()  # type: ignore[no-untyped-call]
         except OSError as err:
             raise BagError(f"{sink.path}: cannot finish the bag: {err.strerror or err}") from err
@@ -283,9 +323,55 @@ class BagWriter:
             raise BagError(f"{self._sink.path}: cannot write: {err.strerror or err}") from err
         self.message_count += 1
         self._file_messages += 1
+        self._topic_counts[topic] = self._topic_counts.get(topic, 0) + 1
+        self._bag_span.add(log_time_ns)
+        self._file_spans[-1].add(log_time_ns)
         if self._file_start_ns is None:
             self._file_start_ns = log_time_ns
         self._maybe_flush_chunk()
+
+    def _rosbag2_metadata(self) -> dict[str, str]:
+        """rosbag2's BagMetadata of the bag so far, as its MCAP plugin serializes it."""
+        topics = []
+        for channel in self._channels.values():
+            try:
+                offered = yaml.safe_load(channel.metadata.get("offered_qos_profiles", "")) or []
+            except yaml.YAMLError:
+                offered = []
+            topics.append(
+                {
+                    "topic_metadata": {
+                        "name": channel.topic,
+                        "type": channel.type_name,
+                        "serialization_format": channel.message_encoding,
+                        "offered_qos_profiles": offered,
+                        "type_description_hash": channel.metadata.get("topic_type_hash", ""),
+                    },
+                    "message_count": self._topic_counts.get(channel.topic, 0),
+                }
+            )
+        files = []
+        for path, span in zip(self._paths, self._file_spans, strict=True):
+            start, duration = span.times()
+            files.append(
+                {"path": path.name, "starting_time": start, "duration": duration, "message_count": span.count}
+            )
+        start, duration = self._bag_span.times()
+        metadata = {
+            "version": ROSBAG2_VERSION,
+            "storage_identifier": "mcap",
+            "duration": duration,
+            "starting_time": start,
+            "message_count": self._bag_span.count,
+            "topics_with_message_count": topics,
+            "compression_format": "",  # chunk compression is MCAP's, not rosbag2's
+            "compression_mode": "",
+            "relative_file_paths": [p.name for p in self._paths],
+            "files": files,
+            "custom_data": {},
+            "ros_distro": ROS_DISTRO,
+        }
+        return {"serialized_metadata": yaml.safe_dump(metadata, sort_keys=False, default_flow_style=False)}
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """A Metadata record (key/value strings) in the current file."""

@@ -31,6 +31,7 @@ from physpose.bus.keys import (
 )
 from physpose.bus.queue import MessageQueue
 from physpose.bus.zenoh_session import ZenohSettings, open_session
+from physpose.errors import PhysposeError
 from physpose.interfaces import InterfaceError, dds_type_name, deserialize, serialize, type_hash
 from physpose.qos import Durability, QoS, Reliability
 
@@ -38,8 +39,10 @@ __all__ = ["Bus", "BusError", "EndpointInfo", "NodeHandle", "Publisher", "Serial
 
 _log = logging.getLogger("physpose.bus")
 
+MISS_HEARTBEAT_S = 0.5  # sporadic sample-miss heartbeat of reliable transient-local publishers (rmw_zenoh's period)
 
-class BusError(Exception):
+
+class BusError(PhysposeError):
     """Misuse of the bus: a message of the wrong type, a closed bus, an unreachable Zenoh network."""
 
 
@@ -146,36 +149,63 @@ class _Endpoint:
 
 
 class Publisher(_Endpoint):
+    """Sends a topic's messages: objects to this process's subscriptions, CDR bytes over Zenoh.
+
+    Over Zenoh it is declared as rmw_zenoh declares its publishers: congestion control DROP (physpose
+    has keep-last history only; rmw_zenoh blocks only for reliable + keep-all), so a slow or stalled
+    subscriber never blocks it. Transient local: a zenoh-ext AdvancedPublisher with a cache of `depth`
+    samples and publisher detection, plus sample-miss heartbeats when reliable, which late-joining
+    AdvancedSubscribers (rmw_zenoh's and physpose's) query at `<key>/@adv/pub/<zid>/**`.
+    """
+
     KIND = "MP"
 
     def __init__(self, node: NodeHandle, topic: str, type_name: str, qos: QoS) -> None:
         super().__init__(node, topic, type_name, qos)
         self.published = 0
-        self._gid = hashlib.blake2b(f"{node.bus.zid}/{self._entity_id}".encode(), digest_size=16).digest()
+        self.gid = hashlib.blake2b(f"{node.bus.zid}/{self._entity_id}".encode(), digest_size=16).digest()
         self._cache: deque[SerializedMessage | Any] = deque(maxlen=qos.depth)
         self._transient = qos.durability is Durability.TRANSIENT_LOCAL
         self._zpub: Any = None
         self._remote_matching = False  # kept by a matching listener: asking Zenoh costs ~50 µs a publish
-        self._zcache: deque[tuple[bytes | bytearray, bytes]] = deque(maxlen=qos.depth)
         bus = node.bus
         if bus.session is not None:
             import zenoh
 
             key = data_key(bus.domain_id, topic, type_name)
             reliable = qos.reliability is Reliability.RELIABLE
-            self._zpub = bus.session.declare_publisher(
-                key,
-                encoding=zenoh.Encoding.APPLICATION_CDR,
-                reliability=zenoh.Reliability.RELIABLE if reliable else zenoh.Reliability.BEST_EFFORT,
-                congestion_control=zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP,
-                express=True,
-                allowed_destination=zenoh.Locality.REMOTE,
-            )
-            self._extras.append(self._zpub.declare_matching_listener(self._on_matching))
-            self._remote_matching = bool(self._zpub.matching_status.matching)
-            self._announce()
+            options: dict[str, Any] = {
+                "encoding": zenoh.Encoding.APPLICATION_CDR,
+                "reliability": zenoh.Reliability.RELIABLE if reliable else zenoh.Reliability.BEST_EFFORT,
+                "congestion_control": zenoh.CongestionControl.DROP,
+                "express": True,
+                "allowed_destination": zenoh.Locality.REMOTE,
+            }
             if self._transient:
-                self._extras.append(bus.session.declare_queryable(key, self._answer_late_joiner))
+                import zenoh.ext
+
+                heartbeat = zenoh.ext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=MISS_HEARTBEAT_S)
+                try:
+                    self._zpub = zenoh.ext.declare_advanced_publisher(
+                        bus.session,
+                        key,
+                        **options,
+                        cache=zenoh.ext.CacheConfig(qos.depth),
+                        publisher_detection=True,
+                        sample_miss_detection=heartbeat if reliable else None,
+                    )
+                except zenoh.ZError as err:  # e.g. a user's Zenoh config without timestamping
+                    reason = str(err).split(" at /")[0].rstrip(". ")
+                    raise BusError(f"publisher on {topic}: cannot declare its transient-local cache: {reason}") from err
+                # an AdvancedPublisher has no matching status in zenoh-python: a plain publisher on the
+                # same key, which never sends, tells whether any remote subscriber matches
+                matcher = bus.session.declare_publisher(key, allowed_destination=zenoh.Locality.REMOTE)
+                self._extras.append(matcher)
+            else:
+                self._zpub = matcher = bus.session.declare_publisher(key, **options)
+            self._extras.append(matcher.declare_matching_listener(self._on_matching))
+            self._remote_matching = bool(matcher.matching_status.matching)
+            self._announce()
         self._register()
 
     def publish(self, msg: Any) -> None:
@@ -217,17 +247,10 @@ class Publisher(_Endpoint):
             if data is None:
                 data = serialize(msg, self.type_name)
             payload = _payload(data)
-            att = attachment(self.published, stamp, self._gid)
-            if self._transient:
-                self._zcache.append((payload, att))
-            self._zpub.put(payload, attachment=att)
+            self._zpub.put(payload, attachment=attachment(self.published, stamp, self.gid))
 
     def _on_matching(self, status: Any) -> None:
         self._remote_matching = bool(status.matching)
-
-    def _answer_late_joiner(self, query: Any) -> None:
-        for payload, att in list(self._zcache):
-            query.reply(self._zpub.key_expr, payload, attachment=att)
 
     @property
     def subscription_count(self) -> int:
@@ -263,7 +286,9 @@ class Subscription(_Endpoint):
         self.callback = callback
         self.raw = raw
         self.queue: MessageQueue[Any] = MessageQueue(qos.depth)
-        self.errors = 0
+        self.decode_errors = 0  # payloads that could not be deserialized (their messages are lost)
+        self.type_mismatches = 0  # messages of a publisher of another type (dropped, logged once per type)
+        self.last_decode_error = ""
         self._logger = logger or _log
         self._rejected: set[str] = set()
         bus = node.bus
@@ -272,18 +297,28 @@ class Subscription(_Endpoint):
         if bus.session is not None:
             import zenoh
 
-            self._extras.append(
-                bus.session.declare_subscriber(
-                    topic_pattern(bus.domain_id, topic), self._on_sample, allowed_origin=zenoh.Locality.REMOTE
-                )
-            )
-            self._announce()
+            pattern = topic_pattern(bus.domain_id, topic)
             if qos.durability is Durability.TRANSIENT_LOCAL:
-                bus.session.get(
-                    data_key(bus.domain_id, topic, type_name),
-                    self._on_reply,
-                    allowed_destination=zenoh.Locality.REMOTE,
+                # as rmw_zenoh: history of `depth` samples from every publisher's cache, publishers that
+                # appear later included; reliable ones also recover a lost last sample from heartbeats
+                import zenoh.ext
+
+                reliable = qos.reliability is Reliability.RELIABLE
+                declared = zenoh.ext.declare_advanced_subscriber(
+                    bus.session,
+                    pattern,
+                    self._on_history_sample,
+                    allowed_origin=zenoh.Locality.REMOTE,
+                    history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=qos.depth),
+                    recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True) if reliable else None,
+                    subscriber_detection=True,
                 )
+            else:
+                declared = bus.session.declare_subscriber(
+                    pattern, self._on_sample, allowed_origin=zenoh.Locality.REMOTE
+                )
+            self._extras.append(declared)
+            self._announce()
         for publisher in bus._publishers.get(topic, ()):
             if publisher._transient:
                 for cached in publisher._cache:
@@ -296,6 +331,11 @@ class Subscription(_Endpoint):
                         self.queue.push(item)
                     else:
                         self.queue.push(cached)
+
+    @property
+    def errors(self) -> int:
+        """Messages lost to this subscription's callback: undecodable ones and ones of another type."""
+        return self.decode_errors + self.type_mismatches
 
     # Runs on a Zenoh thread: only copy the bytes out and queue them.
     def _on_sample(self, sample: Any) -> None:
@@ -315,9 +355,14 @@ class Subscription(_Endpoint):
                 sequence, stamp, _ = parsed
         self.queue.push(SerializedMessage(sample.payload.to_bytes(), self.type_name, stamp, sequence))
 
-    def _on_reply(self, reply: Any) -> None:
-        if reply.ok is not None:
-            self._on_sample(reply.ok)
+    def _on_history_sample(self, sample: Any) -> None:
+        # A cache query also reaches this process's own transient-local publishers, whose messages
+        # this subscription already got in-process: skip those (known by their publisher GID).
+        if sample.attachment is not None:
+            parsed = parse_attachment(sample.attachment.to_bytes())
+            if parsed is not None and parsed[2] in self.node.bus._local_gids:
+                return
+        self._on_sample(sample)
 
     def take(self) -> Any | None:
         """The oldest queued message, deserialized unless raw; None when empty or malformed."""
@@ -331,12 +376,14 @@ class Subscription(_Endpoint):
             return None
 
     def _error(self, text: str) -> None:
-        self.errors += 1
-        if self.errors == 1 or self.errors % 100 == 0:
-            self._logger.error("%s (%d errors on this subscription)", text, self.errors)
+        """Counts an undecodable payload; its node logs and reports the count (Node.check_subscriptions)."""
+        self.decode_errors += 1
+        self.last_decode_error = text
+        if self.queue.on_ready is not None:
+            self.queue.on_ready()  # wake the executor so that it reports even when nothing else comes
 
     def _reject(self, other_type: str, source: str) -> None:
-        self.errors += 1
+        self.type_mismatches += 1
         if other_type not in self._rejected:
             self._rejected.add(other_type)
             self._logger.error(
@@ -365,6 +412,7 @@ class Bus:
         # topic -> tuple, replaced on change so that publishing never takes a lock
         self._local_subscriptions: dict[str, tuple[Subscription, ...]] = {}
         self._publishers: dict[str, tuple[Publisher, ...]] = {}
+        self._local_gids: frozenset[bytes] = frozenset()  # of this process's publishers (read by Zenoh threads)
         self._nodes: dict[int, NodeHandle] = {}
         self._graph_listeners: list[Callable[[], None]] = []
         self._graph_subscriber: Any = None
@@ -397,12 +445,16 @@ class Bus:
         with self._lock:
             table = self._table(endpoint)
             table[endpoint.topic] = (*table.get(endpoint.topic, ()), endpoint)
+            if isinstance(endpoint, Publisher):
+                self._local_gids = self._local_gids | {endpoint.gid}
         self._graph_changed()
 
     def _unregister(self, endpoint: _Endpoint) -> None:
         with self._lock:
             table = self._table(endpoint)
             table[endpoint.topic] = tuple(e for e in table.get(endpoint.topic, ()) if e is not endpoint)
+            if isinstance(endpoint, Publisher):
+                self._local_gids = self._local_gids - {endpoint.gid}
         self._graph_changed()
 
     def add_graph_listener(self, callback: Callable[[], None]) -> Callable[[], None]:

@@ -1,9 +1,10 @@
-"""Opening the process's Zenoh session: loopback-only, no multicast, no gossip, unless configured.
+"""Opening the process's Zenoh session: loopback-only, no multicast scouting, unless configured.
 
 Processes meet at one rendezvous endpoint (default tcp/127.0.0.1:7447, where rmw_zenoh's router also
 listens). The first process that finds it free hosts a Zenoh router there; the others join it as
-clients (with gossip off a router does not broker between peers, but it routes for clients, and
-clients reconnect by themselves when the router comes back).
+clients (a router routes for its clients, and clients reconnect by themselves when the router comes
+back). The hosted router keeps rmw_zenohd's routing defaults (gossip on, peers autoconnect), so that
+ROS 2 nodes on rmw_zenoh, which join it as peers, learn of each other and talk peer to peer.
 """
 
 from __future__ import annotations
@@ -43,14 +44,30 @@ class ZenohSettings:
         )
 
 
+# rmw_zenohd's defaults (DEFAULT_RMW_ZENOH_ROUTER_CONFIG.json5): the router gossips the peers that join
+# it to one another (one hop), peers connect to the peers and routers they hear of, the router connects
+# to none; it does not broker between peers, which talk directly.
+RMW_ZENOHD_GOSSIP: dict[str, Any] = {
+    "enabled": True,
+    "multihop": False,
+    "target": {"router": ["router", "peer"], "peer": ["router"]},
+    "autoconnect": {"router": [], "peer": ["router", "peer"]},
+}
+RMW_ZENOHD_ROUTING: dict[str, Any] = {"router": {"peers_failover_brokering": False}}
+
+
 def _config(mode: str, listen: list[str], connect: list[str]) -> dict[str, Any]:
-    return {
+    config: dict[str, Any] = {
         "mode": mode,
         "listen": {"endpoints": listen},
         "connect": {"endpoints": connect},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
-        "timestamping": {"enabled": True},
+        "timestamping": {"enabled": True},  # zenoh-ext's publication caches (transient local) need it
     }
+    if mode == "router":
+        config["scouting"]["gossip"] = RMW_ZENOHD_GOSSIP
+        config["routing"] = RMW_ZENOHD_ROUTING
+    return config
 
 
 def _loopback_port(endpoint: str) -> int | None:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from physpose.errors import PhysposeError
+
 __all__ = ["CalibrationError"]
 
 
-class CalibrationError(Exception):
+class CalibrationError(PhysposeError):
     """A calibration that cannot be made or trusted (too few views, bad file, board not found), with why."""

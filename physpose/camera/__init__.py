@@ -1,7 +1,6 @@
 """Frame sources: V4L2 devices, video files and streams (OpenCV), Luxonis OAK (depthai), image folders."""
 
 from physpose.camera.backoff import Backoff
-from physpose.camera.encoding import COLOUR_ENCODINGS, compress, decompress, from_bgr, to_bgr
 from physpose.camera.errors import CameraError
 from physpose.camera.folder import IMAGE_PATTERNS, list_images, read_image
 from physpose.camera.frame import Frame
@@ -10,7 +9,6 @@ from physpose.camera.opencv_source import CaptureSettings, OpenCVSource
 from physpose.camera.source import SourceKind, SourceSpec, parse_source
 
 __all__ = [
-    "COLOUR_ENCODINGS",
     "IMAGE_PATTERNS",
     "Backoff",
     "CameraError",
@@ -21,11 +19,7 @@ __all__ = [
     "OpenCVSource",
     "SourceKind",
     "SourceSpec",
-    "compress",
-    "decompress",
-    "from_bgr",
     "list_images",
     "parse_source",
     "read_image",
-    "to_bgr",
 ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import signal
 import sys
@@ -10,6 +11,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from types import FrameType
 from typing import Any
 
@@ -34,16 +36,22 @@ def _size(text: str) -> int:
 
 def _positive(text: str) -> float:
     value = float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, not {text}")
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, not {text}")
     return value
 
 
 def _non_negative(text: str) -> float:
     value = float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must not be negative, not {text}")
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, not {text}")
     return value
+
+
+def _check_rate(rate: float) -> None:
+    """--rate: a finite speed factor > 0 (nan or inf would stop the player's timeline)."""
+    if not math.isfinite(rate) or rate <= 0:
+        raise CliError(f"--rate must be a finite number > 0, not {rate}")
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -102,7 +110,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "a rosbag2 .db3 file or a rosbag2 directory.",
     )
     play.add_argument("bag", nargs="+", help="bag file(s) or rosbag2 directory")
-    play.add_argument("-r", "--rate", type=_positive, default=1.0, help="speed factor (default 1.0)")
+    play.add_argument("-r", "--rate", type=float, default=1.0, help="speed factor > 0 (default 1.0)")
     play.add_argument("-l", "--loop", action="store_true", help="start over at the end, until Ctrl-C")
     play.add_argument(
         "--start-offset",
@@ -112,6 +120,12 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="skip the bag's first SECONDS",
     )
     play.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="play only these topics")
+    play.add_argument(
+        "--allow-damaged",
+        action="store_true",
+        help="exit 0 even when damaged chunks lost messages (they are played as far as they "
+        "can be recovered either way, with a warning)",
+    )
     play.add_argument(
         "--remap",
         "-m",
@@ -168,16 +182,28 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     add_zenoh_arguments(play)
     play.set_defaults(func=_play)
 
-    info = verbs.add_parser("info", help="what a bag holds: duration, topics, types, counts, rates, size")
+    info = verbs.add_parser(
+        "info",
+        help="what a bag holds: duration, topics, types, counts, rates, size",
+        description="Show what a bag holds, after checking every chunk's CRC (one pass over the file). "
+        "Damaged chunks are listed with what can be recovered from them; the exit status is 1 "
+        "when anything is damaged.",
+    )
     info.add_argument("bag", nargs="+", help="bag file(s) or rosbag2 directory")
+    info.add_argument(
+        "--no-check",
+        action="store_true",
+        help="read only the indexes of complete files (fast; chunk CRCs are not checked)",
+    )
     info.set_defaults(func=_info)
 
     rei = verbs.add_parser(
         "reindex",
         help="write a complete, indexed copy of a damaged or unfinished bag",
         description="Scan a bag (for example one whose recorder was killed) up to its last "
-        "complete chunk and write every message into a new, indexed MCAP file. "
-        "The source is not changed.",
+        "complete record and write every message into a new, indexed MCAP file; damaged or "
+        "cut-off chunks give up every record that can be trusted. The source is not changed. "
+        "The exit status is 1 when messages were lost.",
     )
     rei.add_argument("bag", nargs="+", help="the damaged bag (several files: merged into one)")
     rei.add_argument("-o", "--output", help="file to write (default <bag>.reindexed.mcap)")
@@ -273,13 +299,14 @@ def _record(args: argparse.Namespace) -> int:
 
 
 def _lockstep(args: argparse.Namespace) -> int:
-    from physpose.bag import Lockstep
     from physpose.cli.launch_cmd import find_launch_file
     from physpose.launch import LaunchError, parse_cli_arguments, parse_launch_file
     from physpose.node import build_node
+    from physpose.replay import Lockstep
 
     if not args.graph:
         raise CliError("--lockstep needs --graph LAUNCH_FILE (the nodes to feed)")
+    _check_rate(args.rate)
     if args.loop or args.rate != 1.0 or args.clock or args.delay or args.wait_matching:
         raise CliError(
             "--lockstep runs as fast as the nodes go and drives /clock itself: "
@@ -299,8 +326,7 @@ def _lockstep(args: argparse.Namespace) -> int:
         ) as replay:
             for process in graph.processes:
                 for launched in process.nodes:
-                    spec = launched.to_runtime()
-                    spec.parameters["use_sim_time"] = True
+                    spec = replace(launched, parameters={**launched.parameters, "use_sim_time": True})
                     replay.add_node(build_node(spec, replay.context))
             result = replay.run()
     except (LaunchError, BagError, ParameterError, ValueError) as err:
@@ -308,12 +334,22 @@ def _lockstep(args: argparse.Namespace) -> int:
     outputs = ", ".join(f"{topic}: {count}" for topic, count in sorted(result.outputs.items())) or "none recorded"
     print(
         f"replayed {result.messages_in} messages in {result.wall_s:.2f} s ({result.messages_per_s:,.0f}/s); "
-        f"outputs {outputs}; {result.callback_errors} callback errors"
+        f"outputs {outputs}; {result.callback_errors} callback errors, "
+        f"{result.decode_errors} undecodable messages, {result.dropped} dropped"
     )
-    return 1 if result.callback_errors else 0
+    return 1 if result.callback_errors or result.decode_errors or result.dropped else 0
+
+
+def _damage_summary(files: int, damaged: int, lost: int, exact: bool, recovered: int) -> str:
+    at_least = "" if exact else "at least "
+    return (
+        f"{damaged} damaged chunks or regions in {files} file(s): {recovered} messages recovered from them, "
+        f"{at_least}{lost} lost"
+    )
 
 
 def _play(args: argparse.Namespace) -> int:
+    _check_rate(args.rate)
     if args.lockstep:
         return _lockstep(args)
     try:
@@ -340,6 +376,7 @@ def _play(args: argparse.Namespace) -> int:
                 )
             except (BagError, ValueError, ParameterError) as err:
                 raise CliError(str(err)) from err
+            warned = len(player.reader.warnings)  # the player logs these itself
             try:
                 while not stop.is_set() and not player.wait(0.1):
                     pass
@@ -352,19 +389,40 @@ def _play(args: argparse.Namespace) -> int:
             context.close()
     total = sum(player.published.values())
     loops = f" ({player.loops} loops)" if args.loop else ""
+    reader = player.reader
+    for warning in reader.warnings[warned:]:  # damage met while playing
+        print(f"WARNING: {warning}", file=sys.stderr)
     print(f"played {total} messages on {len(player.published)} topics{loops}")
-    return 1 if player.error is not None else 0
+    if player.error is not None:
+        return 1
+    if reader.damaged:
+        damage = reader.damage
+        summary = _damage_summary(
+            len({d.path for d in damage}),
+            len(damage),
+            reader.lost_messages,
+            all(d.exact for d in damage),
+            reader.recovered_messages,
+        )
+        if reader.skipped_records:
+            summary += f"; {reader.skipped_records} other damaged records skipped"
+        if args.allow_damaged:
+            print(f"WARNING: the bag is damaged ({summary}); exiting 0 (--allow-damaged)", file=sys.stderr)
+            return 0
+        print(f"physpose bag play: the bag is damaged ({summary}); --allow-damaged exits 0", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _info(args: argparse.Namespace) -> int:
     try:
-        info = bag_info(args.bag)
+        info = bag_info(args.bag, check=not args.no_check)
     except BagError as err:
         raise CliError(str(err)) from err
     for warning in info.warnings:
         print(f"WARNING: {warning}", file=sys.stderr)
     print(format_info(info))
-    return 0
+    return 1 if info.damaged else 0
 
 
 def _reindex(args: argparse.Namespace) -> int:
@@ -378,8 +436,18 @@ def _reindex(args: argparse.Namespace) -> int:
         print(f"WARNING: {warning}", file=sys.stderr)
     note = ""
     if result.source_truncated:
-        note = " (the source was cut short: its last, incomplete chunk is lost)"
+        note = " (the source was cut short: it was read up to its last complete record)"
+    if result.damage:
+        damage = result.damage
+        summary = _damage_summary(
+            len({d.path for d in damage}),
+            len(damage),
+            result.lost_messages,
+            all(d.exact for d in damage),
+            sum(d.recovered for d in damage),
+        )
+        note += f" ({summary})"
     if result.skipped_records:
         note += f" ({result.skipped_records} damaged records skipped)"
     print(f"wrote {result.output}: {result.message_count} messages{note}")
-    return 0
+    return 1 if result.damaged else 0

@@ -20,8 +20,19 @@ def add_parser(subparsers: Any) -> None:
         "--max-group",
         type=int,
         default=16,
-        help="scenes of more agents are forecast in groups of nearby agents, as the node does (0: one group)",
+        help="scenes of more agents are forecast in groups of nearby agents, as the node does (0: one group, "
+        "AgentFormer's own protocol)",
     )
+    t.add_argument(
+        "--seed-offsets",
+        type=int,
+        nargs="+",
+        default=[0],
+        metavar="K",
+        help="sampling seed offsets (sample i is drawn with seed K*samples+i); several give mean ± std over "
+        "sampling seeds of the one model (default 0: the committed table)",
+    )
+    t.add_argument("--json", default=None, help="also write every number as JSON to this file")
     t.set_defaults(func=_run)
     e = sub.add_parser(
         "ego",
@@ -70,14 +81,25 @@ def _run_ego(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from physpose.trajectories.data import FOLDS
-    from physpose.trajectories.evaluation import table
+    from physpose.trajectories.evaluation import run, table, write_json
 
     folds = list(FOLDS) if args.fold == "all" else [args.fold]
     if any(f not in FOLDS for f in folds):
         raise CliError(f"unknown fold {args.fold!r} (folds: {', '.join(FOLDS)}, all)")
+    if args.max_group < 0:
+        raise CliError(f"--max-group {args.max_group}: must be 0 (one group) or positive")
+    if any(k < 0 for k in args.seed_offsets) or len(set(args.seed_offsets)) != len(args.seed_offsets):
+        raise CliError(f"--seed-offsets {' '.join(map(str, args.seed_offsets))}: must be distinct and not negative")
+    if args.json and not Path(args.json).resolve().parent.is_dir():
+        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
     try:
-        print(table(folds, args.split, args.data, args.models, args.max_group))
-    except FileNotFoundError as err:
+        results = run(folds, args.split, args.data, args.models, args.max_group, args.seed_offsets)
+    except (FileNotFoundError, ValueError) as err:
         raise CliError(str(err)) from err
+    print(table(results))
+    if args.json:
+        write_json(results, args.json)
     return 0

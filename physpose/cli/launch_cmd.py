@@ -10,6 +10,7 @@ from pathlib import Path
 from physpose.cli import CliError
 from physpose.cli.common import add_zenoh_arguments, zenoh_settings
 from physpose.launch import (
+    DEFAULT_MAX_PROCESSES,
     LaunchError,
     declared_arguments,
     parse_cli_arguments,
@@ -23,8 +24,8 @@ launch file actions (ROS 2 launch YAML; `container` is the physpose way to compo
   arg                 name, default, description          (set from the command line: name:=value)
   let                 name, value
   node                pkg, exec, name, namespace, param, remap, env, output (screen|log|both),
-                      respawn, respawn_delay, respawn_max_retries, required (or on_exit: shutdown),
-                      sigterm_timeout, if, unless
+                      respawn, respawn_delay, respawn_delay_max, respawn_burst, respawn_interval,
+                      respawn_max_retries, required (or on_exit: shutdown), sigterm_timeout, if, unless
   container           name, composable_node: [node keys: pkg, exec, name, namespace, param, remap,
                       if, unless], and the process keys of node
   group               a list of actions, or: children, namespace, scoped, forwarding, keep, if, unless
@@ -33,6 +34,12 @@ launch file actions (ROS 2 launch YAML; `container` is the physpose way to compo
   param entries       {name, value} | {name, param: [...]} (nested, dotted names) | {from: FILE}
 substitutions: $(var NAME) $(env NAME [DEFAULT]) $(optenv NAME [DEFAULT]) $(find-pkg-share physpose)
                $(dirname) $(filename)
+respawn: the n-th restart in a row waits respawn_delay * 2^(n-1) s (default 0.1), at most
+  respawn_delay_max (default 10); a run lasting respawn_interval s (default 10) resets the doubling; a
+  process started respawn_burst times (default 5) within respawn_interval s is given up (exit code 1),
+  as is one restarted respawn_max_retries times (default -1: no limit)
+env: variables that change what code a child loads (PYTHON* but for a few, LD_*, DYLD_*, HOME,
+  GCONV_PATH, OPENSSL_CONF/ENGINES/MODULES, PHYSPOSE_ZENOH_CONFIG) need --allow-loader-env
 """
 
 
@@ -71,12 +78,35 @@ def _add_options(p: argparse.ArgumentParser) -> None:
         help="shut the launch down in order after S seconds (exit 0 if nothing failed)",
     )
     p.add_argument(
+        "--max-processes",
+        type=_positive_int,
+        default=DEFAULT_MAX_PROCESSES,
+        metavar="N",
+        help=f"refuse a launch that would start more than N processes (default {DEFAULT_MAX_PROCESSES})",
+    )
+    p.add_argument(
+        "--allow-loader-env",
+        action="store_true",
+        help="let the file's env entries set variables that change what code a child loads "
+        "(PYTHONPATH, LD_PRELOAD, ...); without it they are an error",
+    )
+    p.add_argument(
         "--log-dir",
         type=Path,
         help="where processes with output: log or both write NAME.log "
         "(default $PHYSPOSE_LOG_DIR or ~/.physpose/log, in a folder per launch)",
     )
     add_zenoh_arguments(p)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
 
 
 def _parse_rest(args: argparse.Namespace) -> list[str]:
@@ -134,7 +164,12 @@ def _run(args: argparse.Namespace) -> int:
         if args.show_args:
             print(_show_args(path))
             return 0
-        description = parse_launch_file(path, parse_cli_arguments(arguments))
+        description = parse_launch_file(
+            path,
+            parse_cli_arguments(arguments),
+            max_processes=args.max_processes,
+            allow_loader_env=args.allow_loader_env,
+        )
         if args.print:
             print(description.describe())
             return 0

@@ -8,7 +8,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
-from physpose.cli import CliError
+from physpose.errors import PhysposeError
 
 # Each module defines add_parser(subparsers); the chosen subparser sets `func(args) -> int`.
 COMMANDS = [
@@ -47,7 +47,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args))
-    except CliError as err:
+    except PhysposeError as err:  # CliError and every package's error: one line, exit 2
         print(f"physpose {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

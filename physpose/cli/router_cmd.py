@@ -1,4 +1,5 @@
-"""`physpose router`: a standalone Zenoh router at the rendezvous (the role of rmw_zenohd)."""
+"""`physpose router`: a standalone Zenoh router at the rendezvous, in the role of rmw_zenohd and with its
+routing defaults (gossip on, so that rmw_zenoh peers joined to it connect to each other)."""
 
 from __future__ import annotations
 

@@ -7,6 +7,7 @@ import textwrap
 
 from physpose.cli import CliError
 from physpose.cli.common import add_zenoh_arguments, zenoh_settings
+from physpose.launch.node_index import parameter_problems, params_file_values
 from physpose.names import InvalidNameError, parse_remapping
 from physpose.node import NodeNotFoundError, NodeSpec, ParameterError, load_node_class, params_of, run_nodes
 from physpose.node.parameters import parse_assignment
@@ -55,9 +56,27 @@ def spec_from_args(args: argparse.Namespace) -> NodeSpec:
         name=args.name,
         namespace=args.namespace,
         parameters=parameters,
-        remappings=list(args.remap),
-        params_files=list(args.params_file),
+        remappings=tuple(args.remap),
+        params_files=tuple(args.params_file),
     )
+
+
+def check_parameters(spec: NodeSpec) -> None:
+    """Parameters the node does not declare, or of the wrong type: one CliError (exit 2), before the
+    node joins the network; what the node itself refuses (a negative rate, say) is its own start failure.
+    """
+    problems: list[str] = []
+    try:
+        for path in spec.params_files:
+            values = params_file_values(path, spec.name or spec.exec, spec.namespace)
+            found = parameter_problems(spec.pkg, spec.exec, values)
+            problems += [f"--params-file {path}: {message}" for _, _, message in found]
+    except ParameterError as err:
+        raise CliError(str(err)) from err
+    for name, _, message in parameter_problems(spec.pkg, spec.exec, spec.parameters):
+        problems.append(f"-p {name}: {message}" if name is not None else message)
+    if problems:
+        raise CliError("; ".join(problems))
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -74,4 +93,6 @@ def _run(args: argparse.Namespace) -> int:
         load_node_class(args.pkg, args.exec)
     except NodeNotFoundError as err:
         raise CliError(str(err)) from err
-    return run_nodes([spec_from_args(args)], zenoh_settings(args))
+    spec = spec_from_args(args)
+    check_parameters(spec)
+    return run_nodes([spec], zenoh_settings(args))

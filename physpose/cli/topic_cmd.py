@@ -1,4 +1,9 @@
-"""`physpose topic list|echo|hz|pub`: look at and poke the topics of a running system."""
+"""`physpose topic list|echo|hz|pub`: look at and poke the topics of a running system.
+
+`echo`, `hz` and `pub` join the rendezvous as `physpose run` does, hosting it when it is free, so that
+`topic pub` in one shell and `topic echo` in another meet with nothing else running (the rendezvous
+lasts as long as the process that hosts it; `physpose router` keeps one up). `topic list` only joins.
+"""
 
 from __future__ import annotations
 
@@ -15,13 +20,13 @@ from typing import Any
 
 import yaml
 
-from physpose.bus import BusError
+from physpose.bus import BusError, EndpointInfo
 from physpose.cli import CliError
 from physpose.cli.common import add_zenoh_arguments, zenoh_settings
-from physpose.interfaces import InterfaceError, message_from_dict, message_to_dict, type_name
+from physpose.interfaces import InterfaceError, message_from_dict, message_to_dict, serialize, type_name
 from physpose.names import InvalidNameError, expand_topic_name
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
-from physpose.qos import DEFAULT, QoS, Reliability
+from physpose.qos import DEFAULT, Durability, QoS, Reliability, subscription_qos_for
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -39,7 +44,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     echo.add_argument("-n", "--count", type=int, help="exit after this many messages")
     echo.add_argument("--once", action="store_true", help="exit after the first message")
     echo.add_argument("--full-length", action="store_true", help="print arrays whole")
-    echo.add_argument("--best-effort", action="store_true", help="subscribe best effort")
+    echo.add_argument("--best-effort", action="store_true", help="same as --qos-reliability best_effort")
+    _add_qos_arguments(echo, "(default: what the topic's publishers offer, as ros2 topic echo)")
     echo.set_defaults(func=_echo)
 
     hz = verbs.add_parser("hz", help="rate of a topic")
@@ -62,6 +68,14 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         default=2.0,
         help="seconds to wait for a subscriber before the first message",
     )
+    pub.add_argument(
+        "--keep-alive",
+        type=float,
+        default=0.2,
+        metavar="S",
+        help="seconds to stay on the network after the last message (a transient-local late joiner still gets it)",
+    )
+    _add_qos_arguments(pub, "(default: reliable, volatile, depth 10)")
     pub.set_defaults(func=_pub)
 
     for verb in (ls, echo, hz, pub):
@@ -69,11 +83,33 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         add_zenoh_arguments(verb)
 
 
+def _add_qos_arguments(parser: argparse.ArgumentParser, defaults: str) -> None:
+    group = parser.add_argument_group("quality of service", defaults)
+    group.add_argument("--qos-depth", type=int, metavar="N", help="keep-last history depth")
+    group.add_argument("--qos-reliability", choices=[r.value for r in Reliability], help="reliability")
+    group.add_argument("--qos-durability", choices=[d.value for d in Durability], help="durability")
+
+
+def _qos(args: argparse.Namespace, offered: list[EndpointInfo] | None = None) -> QoS:
+    """The QoS the options ask for; what they leave open follows the publishers `offered` (echo)."""
+    if args.qos_depth is not None and args.qos_depth < 1:
+        raise CliError(f"--qos-depth must be at least 1, not {args.qos_depth}")
+    base = DEFAULT
+    if offered:
+        base = subscription_qos_for([q for e in offered if (q := QoS.from_rmw_zenoh_string(e.qos)) is not None])
+    reliability = args.qos_reliability or ("best_effort" if getattr(args, "best_effort", False) else None)
+    return QoS(
+        depth=args.qos_depth or base.depth,
+        reliability=Reliability(reliability) if reliability else base.reliability,
+        durability=Durability(args.qos_durability) if args.qos_durability else base.durability,
+    )
+
+
 @contextmanager
-def _cli_node(args: argparse.Namespace, role: str) -> Iterator[Node]:
-    """A node of this command on the network (it never hosts the rendezvous)."""
+def _cli_node(args: argparse.Namespace, role: str, *, host: bool = True) -> Iterator[Node]:
+    """A node of this command on the network; it hosts the rendezvous when that is free and `host`."""
     try:
-        context = Context(zenoh_settings(args, host_router=False))
+        context = Context(zenoh_settings(args, host_router=host))
     except BusError as err:
         raise CliError(f"{err} — is anything running?") from err
     try:
@@ -89,14 +125,14 @@ def _absolute(topic: str) -> str:
         raise CliError(str(err)) from err
 
 
+def _publishers(node: Node, topic: str) -> list[EndpointInfo]:
+    return [e for e in node.context.bus.endpoints(timeout_s=0.5) if e.topic == topic and e.kind == "publisher"]
+
+
 def _publisher_type(node: Node, topic: str, wait_s: float) -> str:
     deadline = time.monotonic() + wait_s
     while True:
-        types = {
-            e.type_name
-            for e in node.context.bus.endpoints(timeout_s=0.5)
-            if e.topic == topic and e.kind == "publisher"
-        }
+        types = {e.type_name for e in _publishers(node, topic)}
         if len(types) == 1:
             return types.pop()
         if len(types) > 1:
@@ -109,7 +145,7 @@ def _publisher_type(node: Node, topic: str, wait_s: float) -> str:
 
 
 def _list(args: argparse.Namespace) -> int:
-    with _cli_node(args, "topic_list") as node:
+    with _cli_node(args, "topic_list", host=False) as node:  # a snapshot: nothing to wait for
         time.sleep(min(args.wait, 0.3))
         endpoints = [
             e
@@ -134,11 +170,13 @@ def _list(args: argparse.Namespace) -> int:
 def _echo(args: argparse.Namespace) -> int:
     topic = _absolute(args.topic)
     limit = 1 if args.once else args.count
+    _qos(args)  # bad options fail before the network is joined
     with _cli_node(args, "topic_echo") as node:
         try:
             msg_type = type_name(args.type) if args.type else _publisher_type(node, topic, args.wait)
         except InterfaceError as err:
             raise CliError(str(err)) from err
+        qos = _qos(args, [e for e in _publishers(node, topic) if e.type_name == msg_type])
         executor = SingleThreadedExecutor()
         printed = 0
 
@@ -151,7 +189,6 @@ def _echo(args: argparse.Namespace) -> int:
             if limit is not None and printed >= limit:
                 executor.shutdown()
 
-        qos = QoS(depth=10, reliability=Reliability.BEST_EFFORT if args.best_effort else Reliability.RELIABLE)
         node.create_subscription(msg_type, topic, show, qos)
         executor.add_node(node)
         executor.spin()
@@ -193,23 +230,27 @@ def _pub(args: argparse.Namespace) -> int:
         values = yaml.safe_load(args.values) or {}
         if not isinstance(values, dict):
             raise CliError(f"values must be a YAML mapping, not {args.values!r}")
-        msg = message_from_dict(msg_type, values)
+        msg = message_from_dict(msg_type, values)  # checks every field's type and range
+        data = serialize(msg, msg_type)
     except (InterfaceError, yaml.YAMLError) as err:
         raise CliError(str(err)) from err
     if args.rate <= 0:
         raise CliError("--rate must be positive")
+    if args.keep_alive < 0:
+        raise CliError("--keep-alive must not be negative")
+    qos = _qos(args)
     count = 1 if args.once else args.times
     with _cli_node(args, "topic_pub") as node:
-        pub = node.create_publisher(msg_type, topic)
+        pub = node.create_publisher(msg_type, topic, qos)
         deadline = time.monotonic() + args.wait_matching
         while pub.subscription_count == 0 and time.monotonic() < deadline:
             time.sleep(0.05)
         sent = 0
         while count is None or sent < count:
-            pub.publish(msg)
+            pub.publish_serialized(data)
             sent += 1
             print(f"publishing #{sent}: {message_to_dict(msg)}", flush=True)
             if count is None or sent < count:
                 time.sleep(1.0 / args.rate)
-        time.sleep(0.2)  # let reliable delivery finish before the session closes
+        time.sleep(args.keep_alive)  # reliable delivery finishes, late joiners get the transient-local cache
     return 0

@@ -23,8 +23,8 @@ from physpose.egopose.matching import MatchSettings
 from physpose.flow import FlowSettings
 from physpose.humanoid.control import ResidualBound
 from physpose.policies.action import ActionSpace
-from physpose.policies.onnx import PolicyError, sha256
-from physpose.resources import share_dir
+from physpose.policies.onnx import PolicyError
+from physpose.resources import sha256_file, share_dir
 
 __all__ = ["CARD_NAME", "NETWORKS", "EgoCard", "default_model_dir", "read_card", "write_card"]
 
@@ -98,8 +98,8 @@ class EgoCard:
 
 def write_card(card: EgoCard, folder: str | Path) -> Path:
     folder = Path(folder)
-    card.sha256 = {k: sha256(folder / f) for k, f in card.files.items()}
-    card.sha256["database"] = sha256(folder / card.database)
+    card.sha256 = {k: sha256_file(folder / f) for k, f in card.files.items()}
+    card.sha256["database"] = sha256_file(folder / card.database)
     path = folder / CARD_NAME
     path.write_text(json.dumps(card.to_json(), indent=1) + "\n")
     return path

@@ -7,7 +7,11 @@ estimate) on val at every horizon. Deterministic, so one forecast is one sample.
 
 from __future__ import annotations
 
+import multiprocessing
+import time
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,7 +22,7 @@ from physpose.humanoid.env import Environment, Physics, PhysicsState
 from physpose.humanoid.kinematics import forward_kinematics
 from physpose.humanoid.tasks import FreeTask
 
-__all__ = ["EgoForecast", "EgoForecaster"]
+__all__ = ["EgoForecast", "EgoForecaster", "ForecastProcess"]
 
 Array = NDArray[np.float64]
 
@@ -72,3 +76,40 @@ class EgoForecaster:
             states[t] = obs
         bodies = forward_kinematics(h, qpos)[0]
         return EgoForecast(qpos, bodies, states, force / self.steps, torque / self.steps, failed)
+
+
+# -- a forecaster in its own process ------------------------------------------------------------------
+# Run on a thread, a forecast (about 170 ms of Python and MuJoCo) shares the interpreter lock with the
+# 30 Hz estimator and stretches its frames; in a spawned process it shares only the cores.
+
+_WORKER: EgoForecaster | None = None
+
+
+def _start_worker(folder: str, threads: int, steps: int) -> None:
+    global _WORKER
+    _WORKER = EgoForecaster(EgoModels(folder, threads), steps)
+
+
+def _run_worker(start: PhysicsState, row: int, video: Array) -> tuple[EgoForecast, float]:
+    assert _WORKER is not None, "forecast process not started"
+    t0 = time.perf_counter()
+    out = _WORKER.forecast(start, row, video)
+    return out, time.perf_counter() - t0
+
+
+class ForecastProcess:
+    """An EgoForecaster in a spawned process of its own (the same model folder and steps); `submit`
+    returns a Future of (forecast, seconds it took). The process loads the models once, at start."""
+
+    def __init__(self, folder: str | Path, threads: int, steps: int) -> None:
+        self._pool = ProcessPoolExecutor(
+            1, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
+            initargs=(str(folder), threads, steps),
+        )  # fmt: skip
+        self._pool.submit(int)  # start the process (and load the models) now, not at the first forecast
+
+    def submit(self, start: PhysicsState, row: int, video: Array) -> Future[tuple[EgoForecast, float]]:
+        return self._pool.submit(_run_worker, start, row, video)
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)

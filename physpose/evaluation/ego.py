@@ -121,9 +121,9 @@ def _ground_truth(bag: Path) -> _Run:
 
 def _flow_bag(bag: Path, out: Path) -> Path:
     """The bag's ego images through image_decoder and optical_flow, recorded (lockstep)."""
-    from physpose.bag import Lockstep
     from physpose.nodes.camera import ImageDecoder
     from physpose.nodes.optical_flow import OpticalFlowNode
+    from physpose.replay import Lockstep
 
     if out.is_file():
         return out
@@ -151,9 +151,9 @@ def _flow_bag(bag: Path, out: Path) -> Path:
 
 def _estimate(flow_bag: Path, models: str | None, params: dict[str, Any], forecasts: bool) -> _Run:
     """The flow through one ego_pose node in lockstep; its poses (and forecasts) collected in memory."""
-    from physpose.bag import Lockstep
     from physpose.interfaces import ns_from_time
     from physpose.nodes.ego_pose import EgoPoseNode
+    from physpose.replay import Lockstep
 
     poses: list[Any] = []
     with Lockstep(flow_bag, record=[]) as replay:

@@ -8,26 +8,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
 from physpose.flow.errors import FlowError
 from physpose.flow.grid import pool_flow
 from physpose.flow.methods import FlowEstimator
-from physpose.interfaces import array_from_image
+from physpose.interfaces import ENCODINGS as IMAGE_ENCODINGS
+from physpose.interfaces import to_cv
 
 __all__ = ["DEFAULT_FLOW", "ENCODINGS", "FlowSettings", "GridFlow", "frame_for_flow"]
 
-_GREY = {"mono8", "mono16", "16UC1", "32FC1"}
-# encoding -> (conversion to BGR, conversion to grey); None: already BGR
-_COLOUR = {
-    "rgb8": (cv2.COLOR_RGB2BGR, cv2.COLOR_RGB2GRAY),
-    "bgr8": (None, cv2.COLOR_BGR2GRAY),
-    "rgba8": (cv2.COLOR_RGBA2BGR, cv2.COLOR_RGBA2GRAY),
-    "bgra8": (cv2.COLOR_BGRA2BGR, cv2.COLOR_BGRA2GRAY),
-}
-ENCODINGS = tuple(sorted(_GREY | set(_COLOUR)))
+# the encodings the flow reads: pictures (colour or grey), not data such as flow fields
+ENCODINGS = tuple(sorted(name for name, enc in IMAGE_ENCODINGS.items() if enc.order))
 
 
 @dataclass(frozen=True)
@@ -46,30 +39,13 @@ DEFAULT_FLOW = FlowSettings()
 def frame_for_flow(msg: Any, colour: bool) -> npt.NDArray[np.uint8]:
     """An 8-bit grey (or BGR when `colour`) frame from a sensor_msgs/Image, or FlowError/InterfaceError.
 
-    mono16/16UC1 keep their high byte; 32FC1 is read as intensity in [0, 1] and must be finite.
+    mono16/16UC1 keep their high byte; 32FC1 is read as intensity in [0, 1] and must be finite
+    (physpose.interfaces.to_cv).
     """
-    array = array_from_image(msg)  # InterfaceError for unknown encodings, empty or truncated images
-    encoding = msg.encoding
-    out: Any
-    if encoding in _COLOUR:
-        to_bgr, to_grey = _COLOUR[encoding]
-        code = to_bgr if colour else to_grey
-        out = array if code is None else cv2.cvtColor(array, code)
-    elif encoding in _GREY:
-        if encoding == "32FC1":
-            if not np.isfinite(array).all():
-                bad = int(np.count_nonzero(~np.isfinite(array)))
-                raise FlowError(f"32FC1 frame has {bad} non-finite pixels")
-            out = np.clip(array * 255.0 + 0.5, 0, 255).astype(np.uint8)
-        elif encoding in ("mono16", "16UC1"):
-            out = (array >> 8).astype(np.uint8)
-        else:
-            out = array
-        if colour:
-            out = cv2.cvtColor(np.ascontiguousarray(out), cv2.COLOR_GRAY2BGR)
-    else:
-        raise FlowError(f"encoding {encoding!r} is not an image the flow node reads (it reads {', '.join(ENCODINGS)})")
-    return np.ascontiguousarray(out, dtype=np.uint8)
+    if msg.encoding in IMAGE_ENCODINGS and msg.encoding not in ENCODINGS:
+        reads = ", ".join(ENCODINGS)
+        raise FlowError(f"encoding {msg.encoding!r} is not an image the flow node reads (it reads {reads})")
+    return to_cv(msg, "bgr8" if colour else "mono8")
 
 
 class GridFlow:

@@ -15,7 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from physpose.errors import PhysposeError
 from physpose.humanoid.model import BODY_NAMES
+from physpose.humanoid.quat import from_rotation, to_rotation
 
 __all__ = ["ClipFormatError", "RawClip", "load_amp", "load_clip", "load_deepmimic"]
 
@@ -30,7 +32,7 @@ DEEPMIMIC_WIDTH = 1 + 3 + 4 + sum(n for _, n in _DEEPMIMIC_JOINTS)  # 44
 _Y_TO_Z = Rotation.from_euler("x", 90, degrees=True)
 
 
-class ClipFormatError(ValueError):
+class ClipFormatError(PhysposeError, ValueError):
     """A clip file that is not a valid DeepMimic or AMP clip; the message names the file."""
 
 
@@ -48,14 +50,6 @@ class RawClip:
     local_rot: NDArray[np.float64]  # (T, 15, 4), BODY_NAMES order
     loop: bool
     source: str
-
-
-def _wxyz_to_rot(q: NDArray[np.float64]) -> Rotation:
-    return Rotation.from_quat(np.asarray(q)[..., [1, 2, 3, 0]].reshape(-1, 4))
-
-
-def _rot_to_wxyz(r: Rotation) -> NDArray[np.float64]:
-    return np.asarray(r.as_quat())[:, [3, 0, 1, 2]]
 
 
 def load_deepmimic(path: str | Path) -> RawClip:
@@ -83,7 +77,7 @@ def load_deepmimic(path: str | Path) -> RawClip:
 
     def to_z_up(q_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
         q = q_wxyz / np.linalg.norm(q_wxyz, axis=1, keepdims=True)
-        return _rot_to_wxyz(_Y_TO_Z * _wxyz_to_rot(q) * _Y_TO_Z.inv())
+        return from_rotation(_Y_TO_Z * to_rotation(q.reshape(-1, 4)) * _Y_TO_Z.inv())
 
     rot[:, 0] = to_z_up(frames[:, 4:8])
     col = 8

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from physpose.interfaces.bodies import HUMANOID_BODIES
 from physpose.resources import share_dir
 
 __all__ = [
@@ -28,14 +29,7 @@ __all__ = [
     "model_dir",
 ]
 
-# The 15 bodies of the clips' skeleton, in the order of the AMP files' node_names.
-BODY_NAMES: tuple[str, ...] = (
-    "pelvis", "torso", "head",
-    "right_upper_arm", "right_lower_arm", "right_hand",
-    "left_upper_arm", "left_lower_arm", "left_hand",
-    "right_thigh", "right_shin", "right_foot",
-    "left_thigh", "left_shin", "left_foot",
-)  # fmt: skip
+BODY_NAMES = HUMANOID_BODIES  # the bodies in HumanPose order (physpose.interfaces.bodies)
 END_EFFECTORS: tuple[str, ...] = ("head", "right_hand", "left_hand", "right_foot", "left_foot")
 FOOT_GEOMS: tuple[str, ...] = ("right_foot", "left_foot")
 

@@ -11,14 +11,17 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 __all__ = [
     "angle_between",
     "de_heading",
+    "from_rotation",
     "heading_rotation",
     "mat",
     "mul",
     "rotate_z",
+    "to_rotation",
     "wrap_angle",
     "yaw",
     "yaw_quat",
@@ -79,3 +82,13 @@ def angle_between(a: Array, b: Array) -> float:
     """Rotation angle (rad) of the relative rotation between two quaternions: ||a (-) b||."""
     dot = abs(float(np.dot(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)))
     return float(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
+
+
+def to_rotation(quat_wxyz: Array) -> Rotation:
+    """A scipy Rotation of one or rows of w-x-y-z quaternions (scipy's own order is x-y-z-w)."""
+    return Rotation.from_quat(np.asarray(quat_wxyz, dtype=np.float64), scalar_first=True)
+
+
+def from_rotation(rotation: Rotation) -> Array:
+    """The w-x-y-z quaternion(s) of a scipy Rotation."""
+    return np.asarray(rotation.as_quat(scalar_first=True), dtype=np.float64)

@@ -40,15 +40,6 @@ CONTACT_BAND = 0.03  # m: a lowest point this close to the floor is taken as tou
 TURN_THRESHOLD_DEG = 20.0  # a cycle that changes heading by more than this is a turn, and accumulates it
 
 
-def _rot(q_wxyz: NDArray[np.float64]) -> Rotation:
-    return Rotation.from_quat(np.asarray(q_wxyz)[..., [1, 2, 3, 0]])
-
-
-def _wxyz(r: Rotation) -> NDArray[np.float64]:
-    q = np.asarray(r.as_quat())
-    return q[..., [3, 0, 1, 2]]
-
-
 def heading(quat_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
     """Yaw (rad) of rows of root quaternions (`physpose.humanoid.quat.yaw`), always 1-D."""
     return np.atleast_1d(quat.yaw(np.atleast_2d(quat_wxyz)))
@@ -59,7 +50,7 @@ def _resample_raw(clip: RawClip, fps: float) -> tuple[NDArray[np.float64], NDArr
     root = np.stack([np.interp(t_out, clip.times, clip.root_pos[:, i]) for i in range(3)], axis=1)
     rot = np.empty((len(t_out), clip.local_rot.shape[1], 4))
     for j in range(clip.local_rot.shape[1]):
-        rot[:, j] = _wxyz(Slerp(clip.times, _rot(clip.local_rot[:, j]))(t_out))
+        rot[:, j] = quat.from_rotation(Slerp(clip.times, quat.to_rotation(clip.local_rot[:, j]))(t_out))
     return root, rot
 
 
@@ -80,13 +71,13 @@ def retarget(
         if name not in body_index or m.body_jntnum[b] == 0 or m.jnt_type[m.body_jntadr[b]] != 3:
             continue
         first, count = int(m.body_jntadr[b]), int(m.body_jntnum[b])
-        r = _rot(rot[:, body_index[name]])
+        r = quat.to_rotation(rot[:, body_index[name]])
         adr = m.jnt_qposadr[first]
         if count == 3:
             qpos[:, adr : adr + 3] = np.unwrap(r.as_euler("XYZ"), axis=0)
         else:
             axis = m.jnt_axis[first]
-            q = _wxyz(r)
+            q = quat.from_rotation(r)
             angle = 2.0 * np.arctan2(q[:, 1:] @ axis, q[:, 0])
             qpos[:, adr] = np.unwrap(angle)
     info: dict[str, float] = {}
@@ -121,7 +112,7 @@ def resample(motion: Motion, humanoid: Humanoid, fps: float) -> Motion:
     qpos = np.empty((len(t_out), motion.qpos.shape[1]))
     for i in range(motion.qpos.shape[1]):
         qpos[:, i] = np.interp(t_out, t_in, motion.qpos[:, i])
-    qpos[:, 3:7] = _wxyz(Slerp(t_in, _rot(motion.qpos[:, 3:7]))(t_out))
+    qpos[:, 3:7] = quat.from_rotation(Slerp(t_in, quat.to_rotation(motion.qpos[:, 3:7]))(t_out))
     return replace(motion, fps=fps, qpos=qpos, qvel=finite_difference_qvel(humanoid.model, qpos, 1.0 / fps))
 
 
@@ -129,7 +120,7 @@ def _rotate_about_z(qpos: NDArray[np.float64], yaw: float, pivot: NDArray[np.flo
     out = qpos.copy()
     rz = Rotation.from_euler("z", [yaw])
     out[:, :3] = rz.apply(qpos[:, :3] - pivot) + pivot
-    out[:, 3:7] = _wxyz(rz * _rot(qpos[:, 3:7]))
+    out[:, 3:7] = quat.from_rotation(rz * quat.to_rotation(qpos[:, 3:7]))
     return out
 
 
@@ -147,7 +138,7 @@ def loop(motion: Motion, humanoid: Humanoid, cycles: int) -> Motion:
     turn = float(quat.wrap_angle(yaw[1] - yaw[0]))
     if abs(np.degrees(turn)) <= TURN_THRESHOLD_DEG:
         corr = Rotation.from_euler("z", -ramp * turn)
-        q[:, 3:7] = _wxyz(corr * _rot(q[:, 3:7]))
+        q[:, 3:7] = quat.from_rotation(corr * quat.to_rotation(q[:, 3:7]))
         turn = 0.0
     pieces = [q]
     for _ in range(cycles - 1):
@@ -187,7 +178,8 @@ def concatenate(motions: list[Motion], humanoid: Humanoid, blend_s: float = 0.5)
         tail, head = out[-b:], nxt[:b]
         mixed = (1 - w) * tail + w * head
         for k in range(b):
-            mixed[k, 3:7] = _wxyz(Slerp([0.0, 1.0], _rot(np.stack([tail[k, 3:7], head[k, 3:7]])))([w[k, 0]]))[0]
+            ends = quat.to_rotation(np.stack([tail[k, 3:7], head[k, 3:7]]))
+            mixed[k, 3:7] = quat.from_rotation(Slerp([0.0, 1.0], ends)([w[k, 0]]))[0]
         out = np.concatenate([out[:-b], mixed, nxt[b:]])
     name = "+".join(mo.name for mo in motions)
     qvel = finite_difference_qvel(humanoid.model, out, 1.0 / fps)

@@ -4,15 +4,19 @@ Messages are the rosbags dataclasses; CDR bytes are what a ROS 2 node sends, wit
 encapsulation header. Large primitive arrays decode as numpy views onto the received buffer.
 """
 
-from physpose.interfaces.convert import (
-    array_from_image,
-    header,
-    human_pose,
-    image_from_array,
-    ns_from_time,
-    time_from_ns,
-)
+from physpose.interfaces.bodies import HUMANOID_BODIES
+from physpose.interfaces.convert import header, human_pose, ns_from_time, time_from_ns
 from physpose.interfaces.dicts import message_from_dict, message_to_dict
+from physpose.interfaces.images import (
+    ENCODINGS,
+    Encoding,
+    array_from_image,
+    compress,
+    decompress,
+    from_cv,
+    image_from_array,
+    to_cv,
+)
 from physpose.interfaces.typestore import (
     InterfaceError,
     MessageType,
@@ -28,11 +32,17 @@ from physpose.interfaces.typestore import (
 )
 
 __all__ = [
+    "ENCODINGS",
+    "HUMANOID_BODIES",
+    "Encoding",
     "InterfaceError",
     "MessageType",
     "array_from_image",
+    "compress",
     "dds_type_name",
+    "decompress",
     "deserialize",
+    "from_cv",
     "header",
     "human_pose",
     "image_from_array",
@@ -43,6 +53,7 @@ __all__ = [
     "ns_from_time",
     "serialize",
     "time_from_ns",
+    "to_cv",
     "type_hash",
     "type_name",
     "type_name_of",

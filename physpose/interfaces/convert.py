@@ -1,4 +1,6 @@
-"""Conversions between messages and Python values: stamps as int nanoseconds, images as arrays."""
+"""Conversions between messages and Python values: stamps as int nanoseconds, headers, HumanPose.
+
+Images are in physpose.interfaces.images."""
 
 from __future__ import annotations
 
@@ -7,23 +9,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from physpose.interfaces.typestore import InterfaceError, msg_class
+from physpose.interfaces.typestore import msg_class
 
-__all__ = ["array_from_image", "header", "human_pose", "image_from_array", "ns_from_time", "time_from_ns"]
-
-# encoding -> (dtype, channels)
-_ENCODINGS: dict[str, tuple[str, int]] = {
-    "rgb8": ("u1", 3),
-    "bgr8": ("u1", 3),
-    "rgba8": ("u1", 4),
-    "bgra8": ("u1", 4),
-    "mono8": ("u1", 1),
-    "mono16": ("<u2", 1),
-    "16UC1": ("<u2", 1),
-    "32FC1": ("<f4", 1),
-    "32FC2": ("<f4", 2),
-}
-
+__all__ = ["header", "human_pose", "ns_from_time", "time_from_ns"]
 
 def time_from_ns(ns: int) -> Any:
     """builtin_interfaces/Time from integer nanoseconds."""
@@ -39,47 +27,6 @@ def ns_from_time(stamp: Any) -> int:
 def header(stamp_ns: int, frame_id: str = "") -> Any:
     """std_msgs/Header."""
     return msg_class("std_msgs/msg/Header")(stamp=time_from_ns(stamp_ns), frame_id=frame_id)
-
-
-def image_from_array(array: npt.NDArray[Any], encoding: str, stamp_ns: int, frame_id: str = "") -> Any:
-    """sensor_msgs/Image whose data is a flat view of `array` (no copy when it is contiguous)."""
-    if encoding not in _ENCODINGS:
-        raise InterfaceError(f"unsupported image encoding {encoding!r}")
-    dtype, channels = _ENCODINGS[encoding]
-    if array.ndim not in (2, 3) or (array.shape[2] if array.ndim == 3 else 1) != channels:
-        raise InterfaceError(f"array of shape {array.shape} does not fit encoding {encoding}")
-    array = np.ascontiguousarray(array, dtype=np.dtype(dtype))
-    height, width = array.shape[:2]
-    return msg_class("sensor_msgs/msg/Image")(
-        header=header(stamp_ns, frame_id),
-        height=height,
-        width=width,
-        encoding=encoding,
-        is_bigendian=0,
-        step=width * channels * array.itemsize,
-        data=array.reshape(-1).view(np.uint8),
-    )
-
-
-def array_from_image(image: Any) -> npt.NDArray[Any]:
-    """A (height, width[, channels]) view of a sensor_msgs/Image's data; checks sizes and encoding."""
-    if image.encoding not in _ENCODINGS:
-        raise InterfaceError(f"unsupported image encoding {image.encoding!r}")
-    dtype, channels = _ENCODINGS[image.encoding]
-    itemsize = np.dtype(dtype).itemsize
-    row = image.width * channels * itemsize
-    if image.height == 0 or image.width == 0:
-        raise InterfaceError(f"empty image ({image.width}x{image.height})")
-    if image.step < row or len(image.data) < image.step * image.height:
-        raise InterfaceError(
-            f"image data of {len(image.data)} bytes is too short for {image.width}x{image.height} "
-            f"{image.encoding} with step {image.step}"
-        )
-    data = np.asarray(image.data, dtype=np.uint8)[: image.step * image.height]
-    rows = data.reshape(image.height, image.step)[:, :row]
-    out = rows.view(np.dtype(dtype).newbyteorder(">" if image.is_bigendian else "<"))
-    shape = (image.height, image.width) if channels == 1 else (image.height, image.width, channels)
-    return out.reshape(shape)
 
 
 def human_pose(

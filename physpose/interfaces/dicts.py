@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -48,6 +49,10 @@ def _value(node: tuple[Any, Any], value: Any, where: str) -> Any:
         if base in ("string", "wstring"):
             if not isinstance(value, str):
                 raise InterfaceError(f"{where} must be a string, not {value!r}")
+            if detail[1] and len(value) > detail[1]:
+                raise InterfaceError(
+                    f"{where} must be at most {detail[1]} characters ({base}<={detail[1]}), not {len(value)}"
+                )
             return value
         if base == "bool":
             if not isinstance(value, bool):
@@ -58,7 +63,14 @@ def _value(node: tuple[Any, Any], value: Any, where: str) -> Any:
         if base.startswith(("int", "uint")) or base in ("byte", "char"):
             if isinstance(value, float) and not value.is_integer():
                 raise InterfaceError(f"{where} must be an integer, not {value!r}")
+            limits = np.iinfo(_DTYPES[base])
+            if not limits.min <= value <= limits.max:
+                raise InterfaceError(
+                    f"{where} must be an integer in [{limits.min}, {limits.max}] ({base}), not {value!r}"
+                )
             return int(value)
+        if base == "float32" and math.isfinite(value) and abs(value) > float(np.finfo(np.float32).max):
+            raise InterfaceError(f"{where} is out of the range of a float32, not {value!r}")
         return float(value)
     if kind is Nodetype.NAME:
         if not isinstance(value, Mapping):
@@ -69,6 +81,8 @@ def _value(node: tuple[Any, Any], value: Any, where: str) -> Any:
         raise InterfaceError(f"{where} must be a list, not {value!r}")
     if kind is Nodetype.ARRAY and len(value) != length:
         raise InterfaceError(f"{where} must have {length} elements, not {len(value)}")
+    if kind is Nodetype.SEQUENCE and length and len(value) > length:
+        raise InterfaceError(f"{where} must have at most {length} elements, not {len(value)}")
     items = [_value(inner, v, f"{where}[{i}]") for i, v in enumerate(value)]
     if inner[0] is Nodetype.BASE and inner[1][0] in _DTYPES:
         return np.array(items, dtype=_DTYPES[inner[1][0]])

@@ -10,6 +10,7 @@ from typing import Any
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from physpose.errors import PhysposeError
 from physpose.resources import share_dir
 
 __all__ = [
@@ -32,7 +33,7 @@ CUSTOM_PACKAGE = "physpose_msgs"
 MessageType = type | str
 
 
-class InterfaceError(Exception):
+class InterfaceError(PhysposeError):
     """An unknown message type, or bytes that are not a valid message of the expected type."""
 
 

@@ -5,7 +5,7 @@
 `BodyMap` maps COCO-style keypoints onto the humanoid's 15 bodies.
 """
 
-from physpose.keypoints.card import DECODERS, DecoderSpec, InputSpec, ModelCard, card_path_for, load_card, sha256_of
+from physpose.keypoints.card import DECODERS, DecoderSpec, InputSpec, ModelCard, card_path_for, load_card
 from physpose.keypoints.decoders import (
     Detections,
     decode_boxes,
@@ -53,5 +53,4 @@ __all__ = [
     "load_card",
     "make_input",
     "nms",
-    "sha256_of",
 ]

@@ -9,7 +9,6 @@ the field and what was expected. The format is documented in models/README.md.
 from __future__ import annotations
 
 import difflib
-import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +18,7 @@ import yaml
 
 from physpose.keypoints.errors import KeypointsError
 from physpose.keypoints.skeleton import KEYPOINT_SETS
+from physpose.resources import sha256_file
 
 __all__ = [
     "CARD_VERSION",
@@ -30,7 +30,6 @@ __all__ = [
     "ModelCard",
     "card_path_for",
     "load_card",
-    "sha256_of",
 ]
 
 CARD_VERSION = 1
@@ -97,12 +96,6 @@ class ModelCard:
         return _OUTPUT_COUNTS[self.decoder.type]
 
 
-def sha256_of(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def card_path_for(path: str | Path) -> Path:
@@ -247,7 +240,7 @@ def load_card(path: str | Path) -> ModelCard:
         top.fail("crop_padding", f"must be at least 1, not {card.crop_padding}")
     if not model_path.is_file():
         raise KeypointsError(f"model file {model_path} (named by model card {card_path}) not found")
-    actual = sha256_of(model_path)
+    actual = sha256_file(model_path)
     if actual != sha:
         raise KeypointsError(
             f"model file {model_path} has sha256 {actual}, but its card {card_path} says {sha}: "

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from physpose.errors import PhysposeError
+
 __all__ = ["KeypointsError"]
 
 
-class KeypointsError(Exception):
+class KeypointsError(PhysposeError):
     """A model card or model file that cannot be used, or model outputs that cannot be decoded."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from physpose.interfaces.bodies import HUMANOID_BODIES
 from physpose.keypoints.errors import KeypointsError
 
 __all__ = ["BODY_SOURCES", "COCO_17", "HUMANOID_BODIES", "KEYPOINT_SETS", "BodyMap"]
@@ -28,14 +29,6 @@ COCO_17: tuple[str, ...] = (
 # named keypoint sets a model card may refer to instead of listing names
 KEYPOINT_SETS: dict[str, tuple[str, ...]] = {"coco17": COCO_17}
 
-# the bodies of amp_humanoid.xml, in its order
-HUMANOID_BODIES: tuple[str, ...] = (
-    "pelvis", "torso", "head",
-    "right_upper_arm", "right_lower_arm", "right_hand",
-    "left_upper_arm", "left_lower_arm", "left_hand",
-    "right_thigh", "right_shin", "right_foot",
-    "left_thigh", "left_shin", "left_foot",
-)  # fmt: skip
 
 # body -> (keypoint, weight) pairs whose weighted sum is the body's point
 BODY_SOURCES: dict[str, tuple[tuple[str, float], ...]] = {

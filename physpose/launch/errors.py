@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+from physpose.errors import PhysposeError
+
 __all__ = ["Diagnostic", "LaunchError"]
 
 
@@ -29,7 +31,7 @@ class Diagnostic:
         return f"{where}{key}{self.message}"
 
 
-class LaunchError(Exception):
+class LaunchError(PhysposeError):
     """A launch file that cannot be run, or a launch that failed to start: one or more diagnostics."""
 
     def __init__(

@@ -6,8 +6,6 @@ exactly what would run and the supervisor never looks at YAML.
 
 from __future__ import annotations
 
-import json
-import math
 import shlex
 import sys
 from collections.abc import Mapping
@@ -15,9 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-
-from physpose.node.spec import NodeSpec as RuntimeNodeSpec
+from physpose.node.spec import NodeSpec, ParamValue, format_param_value
 
 __all__ = [
     "LaunchArgument",
@@ -27,10 +23,10 @@ __all__ = [
     "Output",
     "ParamValue",
     "ProcessSpec",
+    "Respawn",
     "format_param_value",
 ]
 
-ParamValue = bool | int | float | str | list[bool] | list[int] | list[float] | list[str]
 Output = Literal["screen", "log", "both"]
 
 
@@ -55,90 +51,33 @@ class LaunchArgument:
     location: Location
 
 
-def format_param_value(value: ParamValue) -> str:
-    """The YAML text of a parameter value, as `-p key:=value` expects (it reads the value as YAML)."""
-    if isinstance(value, list):  # strings are quoted in a flow list, where ',' and ']' are syntax
-        return (
-            "[" + ", ".join(_quoted(i) if isinstance(i, str) else format_param_value(i) for i in value) + "]"
-        )
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return ".nan"
-        if math.isinf(value):
-            return ".inf" if value > 0 else "-.inf"
-        text = repr(value)
-        if "." not in text:  # YAML 1.1 floats need a dot: 1e-05 -> 1.0e-05
-            mantissa, _, exponent = text.partition("e")
-            text = f"{mantissa}.0e{exponent}" if exponent else f"{mantissa}.0"
-        return text
-    if value and value.isprintable() and value.strip() == value:
-        try:
-            if yaml.safe_load(value) == value:
-                return value
-        except yaml.YAMLError:
-            pass
-    return _quoted(value)
-
-
-def _quoted(text: str) -> str:
-    if text.isprintable():
-        return "'" + text.replace("'", "''") + "'"
-    return json.dumps(text)  # YAML would fold a newline in single quotes; double quotes keep escapes
-
-
 @dataclass(frozen=True)
-class NodeSpec:
-    """One node: the `physpose run` arguments, or one entry of a container's spec."""
+class Respawn:
+    """When and how often a process that exited is started again: exponential backoff and a burst limit.
 
-    pkg: str
-    exec: str
-    name: str | None
-    namespace: str
-    parameters: Mapping[str, ParamValue] = field(default_factory=dict)
-    remappings: tuple[str, ...] = ()
-    params_files: tuple[str, ...] = ()
-    location: Location | None = None
+    Like systemd's Restart=: the n-th restart in a row waits `delay * 2**(n-1)` seconds, at most
+    `delay_max` (never less than `delay`); a run that lasted `interval` seconds resets the doubling.
+    A process that would be started more than `burst` times within `interval` seconds is given up, as
+    is one restarted `max_retries` times (-1: no such limit). Giving up is a failure of the launch.
+    """
 
-    @property
-    def fully_qualified_name(self) -> str:
-        shown = self.name if self.name is not None else f"<{self.exec}>"
-        return f"{self.namespace.rstrip('/')}/{shown}"
+    delay: float = 0.1
+    delay_max: float = 10.0
+    burst: int = 5
+    interval: float = 10.0
+    max_retries: int = -1
 
-    def to_runtime(self) -> RuntimeNodeSpec:
-        """The runtime's NodeSpec: what `physpose container` and lockstep replay build nodes from."""
-        return RuntimeNodeSpec(
-            exec=self.exec,
-            pkg=self.pkg,
-            name=self.name,
-            namespace=self.namespace,
-            parameters=dict(self.parameters),
-            remappings=list(self.remappings),
-            params_files=list(self.params_files),
+    def delay_for(self, attempt: int) -> float:
+        """The wait before restart `attempt` (1-based) of a run of quick failures."""
+        cap = max(self.delay, self.delay_max)
+        return min(cap, self.delay * 2.0 ** min(attempt - 1, 60))
+
+    def describe(self) -> str:
+        retries = "unlimited" if self.max_retries < 0 else str(self.max_retries)
+        return (
+            f"respawn (delay {self.delay:g} s doubling to {max(self.delay, self.delay_max):g} s, "
+            f"at most {self.burst} starts in {self.interval:g} s, retries {retries})"
         )
-
-    def to_json(self) -> dict[str, Any]:
-        """The NodeSpec dict of `physpose container --spec FILE.json`."""
-        return self.to_runtime().to_dict()
-
-    def run_arguments(self) -> list[str]:
-        """The arguments after `physpose run`."""
-        args = [self.exec]
-        if self.pkg != "physpose":
-            args += ["--pkg", self.pkg]
-        if self.name is not None:
-            args += ["--name", self.name]
-        args += ["--namespace", self.namespace]
-        for path in self.params_files:
-            args += ["--params-file", path]
-        for key, value in self.parameters.items():
-            args += ["-p", f"{key}:={format_param_value(value)}"]
-        for rule in self.remappings:
-            args += ["-r", rule]
-        return args
 
 
 @dataclass(frozen=True)
@@ -150,9 +89,7 @@ class ProcessSpec:
     nodes: tuple[NodeSpec, ...]
     env: Mapping[str, str] = field(default_factory=dict)
     output: Output = "screen"
-    respawn: bool = False
-    respawn_delay: float = 0.0
-    respawn_max_retries: int = -1
+    respawn: Respawn | None = None  # None: not started again when it exits
     required: bool = False
     sigterm_timeout: float | None = None
     location: Location | None = None
@@ -166,7 +103,7 @@ class ProcessSpec:
         return [python, "-m", "physpose", "container", "--spec", str(spec_file)]
 
     def container_spec(self) -> list[dict[str, Any]]:
-        return [node.to_json() for node in self.nodes]
+        return [node.to_dict() for node in self.nodes]
 
 
 @dataclass(frozen=True)
@@ -201,9 +138,8 @@ class LaunchDescription:
 
 def _policy(proc: ProcessSpec) -> str:
     parts: list[str] = [f"output={proc.output}"]
-    if proc.respawn:
-        retries = "unlimited" if proc.respawn_max_retries < 0 else str(proc.respawn_max_retries)
-        parts.append(f"respawn (delay {proc.respawn_delay:g} s, retries {retries})")
+    if proc.respawn is not None:
+        parts.append(proc.respawn.describe())
     if proc.required:
         parts.append("required")
     if proc.sigterm_timeout is not None:

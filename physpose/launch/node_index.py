@@ -12,9 +12,9 @@ from typing import Any
 
 from physpose.node import NodeNotFoundError, ParameterError, load_node_class, params_of
 from physpose.node import available_nodes as _registry_nodes
-from physpose.node.parameters import coerce_parameter
+from physpose.node.parameters import coerce_parameter, load_params_file, params_file_names
 
-__all__ = ["available_nodes", "parameter_problems", "unknown_node_message"]
+__all__ = ["available_nodes", "parameter_problems", "params_file_values", "unknown_node_message"]
 
 
 def available_nodes() -> dict[str, tuple[str, ...]]:
@@ -69,3 +69,8 @@ def parameter_problems(
             )
             problems.append((name, "value", message))
     return problems
+
+
+def params_file_values(path: str, name: str, namespace: str) -> dict[str, Any]:
+    """The parameters a ROS 2 params file gives node `name` in `namespace`; ParameterError if unreadable."""
+    return load_params_file(path, params_file_names(name, namespace))

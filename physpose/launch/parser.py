@@ -4,8 +4,11 @@ A launch file is data: a top-level `launch:` list of actions (`arg`, `let`, `nod
 `group`, `push_ros_namespace`, `include`), with `$(...)` substitutions in strings. Actions are
 resolved in order, like ROS 2 does, because `arg`/`let` define what later `$(var ...)` read.
 Every problem found is collected with its file, line and key, and reported together before
-anything is started. Parts switched off by `if`/`unless` are still checked for unknown keys and
-wrongly typed literals, but their substitutions are not evaluated.
+anything is started. Resolution is bounded: groups and includes nest at most `MAX_NESTING` deep, at
+most `MAX_ACTIONS` actions are read (YAML aliases and includes can repeat a part many times), and a
+launch starts at most `max_processes` processes (default `DEFAULT_MAX_PROCESSES`). Parts switched
+off by `if`/`unless` are still checked for unknown keys and wrongly typed literals, but their
+substitutions are not evaluated.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from typing import Any, TypeVar
 
 import yaml
 
+from physpose.launch.environment import loader_variable_reason
 from physpose.launch.errors import Diagnostic, LaunchError
 from physpose.launch.model import (
     LaunchArgument,
@@ -31,8 +35,9 @@ from physpose.launch.model import (
     Output,
     ParamValue,
     ProcessSpec,
+    Respawn,
 )
-from physpose.launch.node_index import parameter_problems, unknown_node_message
+from physpose.launch.node_index import parameter_problems, params_file_values, unknown_node_message
 from physpose.launch.substitutions import (
     SubstitutionContext,
     SubstitutionError,
@@ -42,8 +47,20 @@ from physpose.launch.substitutions import (
 )
 from physpose.launch.yaml_loader import MarkedList, MarkedMap, load_yaml_file
 from physpose.names import InvalidNameError, parse_remapping, validate_namespace, validate_node_name
+from physpose.node import ParameterError
 
-__all__ = ["declared_arguments", "parse_cli_arguments", "parse_launch_file"]
+__all__ = [
+    "DEFAULT_MAX_PROCESSES",
+    "MAX_ACTIONS",
+    "MAX_NESTING",
+    "declared_arguments",
+    "parse_cli_arguments",
+    "parse_launch_file",
+]
+
+DEFAULT_MAX_PROCESSES = 64  # processes one launch may start (`physpose launch --max-processes N`)
+MAX_NESTING = 64  # groups and includes nested in each other, counted together across files
+MAX_ACTIONS = 10_000  # actions read in all, switched off or not
 
 T = TypeVar("T")
 
@@ -57,6 +74,9 @@ _PROCESS_KEYS = (
     "output",
     "respawn",
     "respawn_delay",
+    "respawn_delay_max",
+    "respawn_burst",
+    "respawn_interval",
     "respawn_max_retries",
     "required",
     "on_exit",
@@ -119,7 +139,7 @@ class _Scope:
     namespace: str = "/"
     active: bool = True
     chain: tuple[Path, ...] = ()
-
+    depth: int = 0  # groups and includes this scope is inside
     def copy(self, **changes: Any) -> _Scope:
         fields = {"configurations": dict(self.configurations), **changes}
         return dataclasses.replace(self, **fields)
@@ -130,10 +150,28 @@ class _FileRecord:
     declared: list[str] = field(default_factory=list)
 
 
+class _LimitReached(Exception):
+    """Resolution stops at once: the launch is too large or too deeply nested to go on reading."""
+
+    def __init__(self, diagnostic: Diagnostic) -> None:
+        super().__init__(str(diagnostic))
+        self.diagnostic = diagnostic
+
+
 class _Resolver:
-    def __init__(self, environ: Mapping[str, str], check_nodes: bool) -> None:
+    def __init__(
+        self,
+        environ: Mapping[str, str],
+        check_nodes: bool,
+        *,
+        max_processes: int = DEFAULT_MAX_PROCESSES,
+        allow_loader_env: bool = False,
+    ) -> None:
         self.environ = environ
         self.check_nodes = check_nodes
+        self.max_processes = max_processes
+        self.allow_loader_env = allow_loader_env
+        self.actions_read = 0
         self.diagnostics: list[Diagnostic] = []
         self.processes: list[ProcessSpec] = []
         self.arguments: list[LaunchArgument] = []
@@ -154,6 +192,21 @@ class _Resolver:
 
     def location(self, scope: _Scope, line: int) -> Location:
         return Location(scope.display, line)
+
+    def nested(self, scope: _Scope, line: int, key: str) -> None:
+        """Called entering a group or include; stops resolution beyond MAX_NESTING levels."""
+        if scope.depth >= MAX_NESTING:
+            message = f"groups and includes nested more than {MAX_NESTING} levels deep (the limit)"
+            raise _LimitReached(Diagnostic(message, scope.display, line, key))
+
+    def add_process(self, scope: _Scope, proc: ProcessSpec, line: int, key: str) -> None:
+        if len(self.processes) >= self.max_processes:
+            message = (
+                f"the launch would start more than {self.max_processes} processes (the limit; "
+                "includes and groups multiply them; `physpose launch --max-processes N` raises it)"
+            )
+            raise _LimitReached(Diagnostic(message, scope.display, line, key))
+        self.processes.append(proc)
 
     def check_keys(self, scope: _Scope, m: MarkedMap, schema: str, path: str) -> bool:
         """Reports unknown and missing keys; False when a required key is missing."""
@@ -303,6 +356,13 @@ class _Resolver:
     def actions(self, scope: _Scope, actions: MarkedList, path: str, record: _FileRecord) -> None:
         for index, (item, line) in enumerate(zip(actions, actions.item_lines, strict=True)):
             where = f"{path}[{index}]"
+            self.actions_read += 1
+            if self.actions_read > MAX_ACTIONS:
+                message = (
+                    f"more than {MAX_ACTIONS} actions to read (the limit; YAML aliases and includes "
+                    "repeat what they refer to)"
+                )
+                raise _LimitReached(Diagnostic(message, scope.display, line, where))
             if not isinstance(item, MarkedMap) or len(item) != 1:
                 got = _show(item)
                 if isinstance(item, MarkedMap) and item:
@@ -332,6 +392,8 @@ class _Resolver:
             self.action(scope, kind, body, body_line, record)
 
     def action(self, scope: _Scope, kind: str, body: Any, line: int, record: _FileRecord) -> None:
+        if kind in ("group", "include"):
+            self.nested(scope, line, kind)
         if kind == "group" and isinstance(body, MarkedList):
             self.group_children(
                 scope, body, scoped=True, forwarding=True, keep={}, namespace=None, record=record
@@ -474,9 +536,15 @@ class _Resolver:
                 inner.configurations = dict(keep)
             else:
                 inner.configurations.update(keep)
+        outer_depth = scope.depth
+        inner.depth = outer_depth + 1  # an unscoped group shares its scope: restored below
         if namespace is not None and inner.active and m is not None:
             inner.namespace = self.join_namespace(inner, inner.namespace, namespace, m, "group.namespace")
-        self.actions(inner, children, "group.children", record)
+        try:
+            self.actions(inner, children, "group.children", record)
+        finally:
+            if inner is scope:
+                scope.depth = outer_depth
 
     def include(self, scope: _Scope, m: MarkedMap, record: _FileRecord) -> None:
         if not self.check_keys(scope, m, "include", "include"):
@@ -520,6 +588,7 @@ class _Resolver:
             configurations=configurations,
             namespace=scope.namespace,
             chain=(*scope.chain, scope.file.resolve()),
+            depth=scope.depth + 1,
         )
         included = self.run_file(included_scope)
         for name, (_, arg_line) in given.items():
@@ -539,8 +608,28 @@ class _Resolver:
         env: dict[str, str] = {}
         for index, item in self.items(scope, m, "env", path):
             where = f"{path}.env[{index}]"
-            if self.check_keys(scope, item, "env", where):
-                env[self.string(scope, item, "name", where)] = self.scalar(scope, item, "value", where)
+            if not self.check_keys(scope, item, "env", where):
+                continue
+            before = self.problems
+            name = self.string(scope, item, "name", where)
+            value = self.scalar(scope, item, "value", where)
+            if self.problems > before or (not name and not scope.active):
+                continue
+            line = item.value_lines["name"]
+            if not name or "=" in name or "\0" in name:
+                self.error(scope, line, f"{where}.name", f"invalid environment variable name {name!r}")
+                continue
+            reason = loader_variable_reason(name)
+            if reason is not None and not self.allow_loader_env:
+                self.error(
+                    scope,
+                    line,
+                    f"{where}.name",
+                    f"a launch file cannot set {name}: {reason} (`physpose launch --allow-loader-env` "
+                    "allows it)",
+                )
+                continue
+            env[name] = value
         output = self.string(scope, m, "output", path, "screen")
         if output not in _OUTPUTS:
             self.error(
@@ -561,6 +650,7 @@ class _Resolver:
                 )
             required = True
         respawn = self.boolean(scope, m, "respawn", path, False)
+        policy = self.respawn_policy(scope, m, path)
         if respawn and required:
             self.error(
                 scope,
@@ -572,14 +662,29 @@ class _Resolver:
         return {
             "env": env,
             "output": output,
-            "respawn": respawn,
-            "respawn_delay": self.seconds(scope, m, "respawn_delay", path, 0.0),
-            "respawn_max_retries": self.value(
-                scope, m, "respawn_max_retries", path, "an integer >= -1 (-1: no limit)", _to_retries, -1
-            ),
+            "respawn": policy if respawn else None,
             "required": required,
             "sigterm_timeout": None if timeout < 0 else timeout,
         }
+
+    def respawn_policy(self, scope: _Scope, m: MarkedMap, path: str) -> Respawn:
+        """The respawn_* keys (read, and checked, also when respawn is off); defaults from `Respawn`."""
+        default = Respawn()
+        return Respawn(
+            delay=self.seconds(scope, m, "respawn_delay", path, default.delay),
+            delay_max=self.seconds(scope, m, "respawn_delay_max", path, default.delay_max),
+            burst=self.value(scope, m, "respawn_burst", path, "an integer >= 1", _to_count, default.burst),
+            interval=self.seconds(scope, m, "respawn_interval", path, default.interval),
+            max_retries=self.value(
+                scope,
+                m,
+                "respawn_max_retries",
+                path,
+                "an integer >= -1 (-1: no limit)",
+                _to_retries,
+                default.max_retries,
+            ),
+        )
 
     def node_spec(self, scope: _Scope, m: MarkedMap, path: str) -> NodeSpec | None:
         """Reads the keys of node and composable_node; None when switched off or in error."""
@@ -613,6 +718,10 @@ class _Resolver:
         resolved_ns = scope.namespace
         if namespace is not None:
             resolved_ns = self.join_namespace(scope, scope.namespace, namespace, m, f"{path}.namespace")
+        if self.check_nodes and self.problems == before:
+            for file in files:
+                given = where[(file, "from")]
+                self.params_file_problems(scope, pkg, executable, name, resolved_ns, file, given)
         if self.problems > before:
             return None
         spec = NodeSpec(
@@ -623,7 +732,7 @@ class _Resolver:
             parameters=parameters,
             remappings=tuple(remappings),
             params_files=tuple(files),
-            location=self.location(scope, m.line),
+            location=str(self.location(scope, m.line)),
         )
         if name is not None:
             fqn = spec.fully_qualified_name
@@ -649,11 +758,10 @@ class _Resolver:
         if spec is None or self.problems > before:
             return
         label = spec.name if spec.name is not None else spec.exec
-        self.processes.append(
-            ProcessSpec(
-                label=label, kind="node", nodes=(spec,), location=self.location(scope, m.line), **options
-            )
+        proc = ProcessSpec(
+            label=label, kind="node", nodes=(spec,), location=self.location(scope, m.line), **options
         )
+        self.add_process(scope, proc, m.line, "node")
 
     def container(self, scope: _Scope, m: MarkedMap, record: _FileRecord) -> None:
         if not self.check_keys(scope, m, "container", "container"):
@@ -688,15 +796,10 @@ class _Resolver:
                 nodes.append(spec)
         if not inner.active or self.problems > before or not nodes:
             return  # switched off, in error, or every node switched off by its own condition
-        self.processes.append(
-            ProcessSpec(
-                label=name,
-                kind="container",
-                nodes=tuple(nodes),
-                location=self.location(scope, m.line),
-                **options,
-            )
+        proc = ProcessSpec(
+            label=name, kind="container", nodes=tuple(nodes), location=self.location(scope, m.line), **options
         )
+        self.add_process(scope, proc, m.line, "container")
 
     def parameters(
         self,
@@ -726,6 +829,7 @@ class _Resolver:
                     found = self.params_file(scope, path_text, item.value_lines["from"], f"{where}.from")
                     if found is not None:
                         files.append(found)
+                        where_given[(found, "from")] = (item.value_lines["from"], f"{where}.from")
                 continue
             if "name" not in item:
                 self.error(
@@ -773,10 +877,9 @@ class _Resolver:
             self.error(scope, line, key, f"no such parameter file: {path}")
             return None
         try:
-            with path.open(encoding="utf-8") as stream:
-                content = yaml.safe_load(stream)
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-            self.error(scope, line, key, f"unreadable parameter file {path}: {err}")
+            content = load_yaml_file(path)  # bounded nesting, like launch files
+        except LaunchError as err:
+            self.error(scope, line, key, f"unreadable parameter file: {err}")
             return None
         if not isinstance(content, dict):
             self.error(
@@ -784,6 +887,27 @@ class _Resolver:
             )
             return None
         return str(path.resolve())
+
+    def params_file_problems(
+        self,
+        scope: _Scope,
+        pkg: str,
+        executable: str,
+        name: str | None,
+        namespace: str,
+        file: str,
+        where: tuple[int, str],
+    ) -> None:
+        """The node's section of a parameter file, checked like its `param` entries."""
+        line, key = where
+        try:
+            values = params_file_values(file, name or executable, namespace)
+        except ParameterError as err:
+            self.error(scope, line, key, str(err))
+            return
+        for param_name, _, message in parameter_problems(pkg, executable, values):
+            shown = f"{param_name} in {file}" if param_name is not None else file
+            self.error(scope, line, key, f"{shown}: {message}")
 
     def param_value(self, scope: _Scope, raw: Any, line: int, key: str) -> ParamValue | None:
         """A typed parameter value; strings are read as YAML after substitution, like ROS 2 does."""
@@ -862,15 +986,29 @@ def parse_launch_file(
     *,
     environ: Mapping[str, str] | None = None,
     check_nodes: bool = True,
+    max_processes: int = DEFAULT_MAX_PROCESSES,
+    allow_loader_env: bool = False,
 ) -> LaunchDescription:
-    """Resolves a launch file with `name:=value` arguments; a LaunchError lists every problem found."""
+    """Resolves a launch file with `name:=value` arguments; a LaunchError lists every problem found.
+
+    max_processes: more processes than this is an error (found while resolving, before any starts).
+    allow_loader_env: let `env` set variables that change what code a child loads (PYTHONPATH, ...).
+    """
     file = Path(path)
     given = dict(arguments or {})
-    resolver = _Resolver(dict(os.environ) if environ is None else environ, check_nodes)
+    resolver = _Resolver(
+        dict(os.environ) if environ is None else environ,
+        check_nodes,
+        max_processes=max_processes,
+        allow_loader_env=allow_loader_env,
+    )
     scope = _Scope(file=file, display=str(path), configurations=dict(given))
     if not file.is_file():
         raise LaunchError("no such launch file", file=str(path))
-    resolver.run_file(scope)
+    try:
+        resolver.run_file(scope)
+    except _LimitReached as limit:  # what was found before the limit is reported too
+        raise LaunchError([*resolver.diagnostics, limit.diagnostic]) from limit
     for name in given:
         if name not in resolver.declared:
             declared = ", ".join(sorted(resolver.declared)) or "none"
@@ -897,10 +1035,12 @@ def declared_arguments(path: str | os.PathLike[str]) -> list[LaunchArgument]:
     file = Path(path)
     root = load_yaml_file(file, str(path))
     found: list[LaunchArgument] = []
+    walked: set[int] = set()  # a list repeated through aliases is listed once (and not walked 3**n times)
 
     def walk(actions: Any) -> None:
-        if not isinstance(actions, MarkedList):
+        if not isinstance(actions, MarkedList) or id(actions) in walked:
             return
+        walked.add(id(actions))
         for item in actions:
             if not isinstance(item, MarkedMap) or len(item) != 1:
                 continue
@@ -985,6 +1125,15 @@ def _to_seconds(value: Any) -> float:
         raise TypeError("_")
     number = float(value) if isinstance(value, int | float | str) else math.nan
     if not math.isfinite(number) or number < 0:
+        raise ValueError("_")
+    return number
+
+
+def _to_count(value: Any) -> int:
+    if isinstance(value, bool | float) or not isinstance(value, int | str):
+        raise TypeError("_")
+    number = int(value)
+    if number < 1:
         raise ValueError("_")
     return number
 

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from physpose.errors import PhysposeError
 from physpose.resources import share_dir
 
 __all__ = [
@@ -30,7 +31,7 @@ _REFUSED = {
 }
 
 
-class SubstitutionError(ValueError):
+class SubstitutionError(PhysposeError, ValueError):
     """A substitution that cannot be parsed or evaluated (the parser adds file, line and key)."""
 
 

@@ -9,6 +9,10 @@ No child outlives the supervisor:
   every child is spawned from the thread that calls `run()` and lives as long as the launch;
 - on shutdown each child gets SIGTERM, in reverse start order, and SIGKILL when it outlasts its
   timeout; a second SIGINT/SIGTERM kills what is left at once.
+
+A respawning process that keeps failing backs off exponentially and is given up after a burst of
+starts (`Respawn`, like systemd's RestartSec/StartLimitBurst): one log line per restart with its
+delay, one when it is given up, and giving up fails the launch.
 """
 
 from __future__ import annotations
@@ -24,15 +28,16 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
 from typing import IO, Any, Literal, TextIO
 
-from physpose.launch.model import Output
+from physpose.launch.model import Output, Respawn
 
-__all__ = ["ProcessConfig", "Supervisor"]
+__all__ = ["ProcessConfig", "Respawn", "Supervisor"]
 
 _log = logging.getLogger("physpose.launch")
 
@@ -49,11 +54,10 @@ class ProcessConfig:
     argv: tuple[str, ...]
     env: Mapping[str, str] = field(default_factory=dict)
     output: Output = "screen"
-    respawn: bool = False
-    respawn_delay: float = 0.0
-    respawn_max_retries: int = -1  # -1: no limit
+    respawn: Respawn | None = None  # None: not started again when it exits
     required: bool = False
     sigterm_timeout: float | None = None  # None: the supervisor's default
+    pass_fds: tuple[int, ...] = ()  # descriptors the child inherits (a container's spec)
 
 
 def _die_with_parent(parent_pid: int) -> Callable[[], None]:
@@ -85,7 +89,10 @@ class _Child:
     state: State = "new"
     popen: subprocess.Popen[bytes] | None = None
     restarts: int = 0
+    quick_failures: int = 0  # restarts in a row after runs shorter than the respawn interval
     next_start: float = 0.0
+    started_at: float = 0.0
+    starts: deque[float] = field(default_factory=deque)  # start times within the respawn interval
     log_file: IO[str] | None = None
     readers: list[threading.Thread] = field(default_factory=list)
 
@@ -230,6 +237,7 @@ class Supervisor:
                 process_group=0,
                 preexec_fn=_die_with_parent(os.getpid()),
                 close_fds=True,
+                pass_fds=config.pass_fds,
             )
         except OSError as err:
             child.state = "done"
@@ -240,6 +248,8 @@ class Supervisor:
             return
         child.popen = popen
         child.state = "running"
+        child.started_at = time.monotonic()
+        child.starts.append(child.started_at)
         if config.output != "screen" and child.log_file is None:
             child.log_file = self._open_log(config.name)
         assert popen.stdout is not None and popen.stderr is not None
@@ -302,28 +312,47 @@ class Supervisor:
             (_log.info if returncode == 0 else _log.error)("required process %s %s", config.name, how)
             self._shut_down_because(f"required process {config.name} {how}")
             return
-        limit = config.respawn_max_retries
-        if config.respawn and (limit < 0 or child.restarts < limit):
-            child.state = "waiting"
-            child.next_start = time.monotonic() + config.respawn_delay
-            of = f" of {limit}" if limit >= 0 else ""
-            _log.warning(
-                "%s %s; respawning in %g s (restart %d%s)",
-                config.name,
-                how,
-                config.respawn_delay,
-                child.restarts + 1,
-                of,
-            )
-            return
-        if config.respawn:
-            self._failures.append(f"{config.name} {how} after {child.restarts} restarts (the limit)")
-            _log.error("%s %s; not respawning again after %d restarts", config.name, how, child.restarts)
+        if config.respawn is not None:
+            self._respawn_or_give_up(child, config.respawn, how)
         elif returncode != 0:
             self._failures.append(f"{config.name} {how}")
             _log.error("%s %s", config.name, how)
         else:
             _log.info("%s %s", config.name, how)
+
+    def _respawn_or_give_up(self, child: _Child, policy: Respawn, how: str) -> None:
+        """Schedules the next start after the backoff delay, or gives the process up (a failure)."""
+        name = child.config.name
+        now = time.monotonic()
+        if now - child.started_at >= policy.interval:
+            child.quick_failures = 0  # it ran long enough: the backoff starts over
+        if 0 <= policy.max_retries <= child.restarts:
+            self._failures.append(f"{name} {how} after {child.restarts} restarts (the limit)")
+            _log.error("%s %s; not respawning again after %d restarts", name, how, child.restarts)
+            return
+        delay = policy.delay_for(child.quick_failures + 1)
+        planned = now + delay
+        while child.starts and child.starts[0] <= planned - policy.interval:
+            child.starts.popleft()
+        if policy.interval > 0 and len(child.starts) >= policy.burst:
+            self._failures.append(
+                f"{name} gave up: started {len(child.starts)} times within {policy.interval:g} s"
+            )
+            _log.error(
+                "%s %s; giving up: started %d times within %g s (respawn_burst %d, respawn_interval %g s)",
+                name,
+                how,
+                len(child.starts),
+                policy.interval,
+                policy.burst,
+                policy.interval,
+            )
+            return
+        child.quick_failures += 1
+        child.state = "waiting"
+        child.next_start = planned
+        of = f" of {policy.max_retries}" if policy.max_retries >= 0 else ""
+        _log.warning("%s %s; respawning in %g s (restart %d%s)", name, how, delay, child.restarts + 1, of)
 
     # -- stopping ----------------------------------------------------------------------------------
 

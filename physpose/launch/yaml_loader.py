@@ -4,6 +4,8 @@ Launch file errors must name the line they are about, so mappings load as `Marke
 `MarkedList`, both carrying 1-based line numbers for themselves, their keys and their items.
 Only the safe tags are constructed: a launch file is data, and nothing in it can build a Python object.
 Duplicate keys, which plain YAML loaders resolve silently (last one wins), are errors.
+Nesting is bounded (`MAX_DEPTH` levels of mappings and lists, also through aliases, which cannot refer
+to themselves): deeper files are refused with their line instead of overflowing Python's stack.
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ import yaml
 
 from physpose.launch.errors import LaunchError
 
-__all__ = ["MarkedList", "MarkedMap", "load_yaml_file", "load_yaml_text"]
+__all__ = ["MAX_DEPTH", "MarkedList", "MarkedMap", "load_yaml_file", "load_yaml_text"]
+
+MAX_DEPTH = 64  # levels of mappings and lists in one file
 
 
 class MarkedMap(dict[str, Any]):
@@ -43,6 +47,67 @@ class _MarkingLoader(yaml.SafeLoader):  # type: ignore[misc]
     def __init__(self, stream: str, filename: str) -> None:
         super().__init__(stream)
         self.filename = filename
+        self.depth = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+        """PyYAML composes recursively: the depth is bounded here, before Python's stack is."""
+        if self.check_event(yaml.CollectionStartEvent):
+            if self.depth >= MAX_DEPTH:
+                line = self.peek_event().start_mark.line + 1  # type: ignore[no-untyped-call]
+                raise LaunchError(_too_deep(), file=self.filename, line=line)
+            self.depth += 1
+            try:
+                return super().compose_node(parent, index)
+            finally:
+                self.depth -= 1
+        return super().compose_node(parent, index)
+
+
+def _too_deep() -> str:
+    return f"mappings and lists nested more than {MAX_DEPTH} levels deep (the limit)"
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.MappingNode):
+        return [part for pair in node.value for part in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
+
+def _check_depth(root: yaml.Node, filename: str) -> None:
+    """Nesting through aliases, computed without recursion: an alias can repeat a deep part in another."""
+    height: dict[int, int] = {}  # id(node) -> levels of collections from it down
+    on_path: set[int] = set()  # the collections being walked: an alias to one of them is a cycle
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, walked = stack.pop()
+        key = id(node)
+        children = _children(node)
+        if walked:
+            on_path.discard(key)
+            inner = max((height[id(child)] for child in children), default=0)
+            height[key] = 1 + inner if isinstance(node, yaml.CollectionNode) else 0
+            continue
+        if key in height:
+            continue
+        on_path.add(key)
+        stack.append((node, True))
+        for child in children:
+            if id(child) in on_path:
+                raise LaunchError(
+                    "an alias refers to a mapping or list it is part of",
+                    file=filename,
+                    line=child.start_mark.line + 1,
+                )
+            if id(child) not in height:
+                stack.append((child, False))
+    if height[id(root)] <= MAX_DEPTH:
+        return
+    node = root
+    for _ in range(MAX_DEPTH):  # down the deepest branch to the first level beyond the limit
+        node = max(_children(node), key=lambda child: height[id(child)])
+    raise LaunchError(_too_deep(), file=filename, line=node.start_mark.line + 1)
 
 
 def _construct_mapping(loader: _MarkingLoader, node: yaml.MappingNode) -> MarkedMap:
@@ -87,7 +152,11 @@ def load_yaml_text(text: str, filename: str) -> Any:
     """Parses one YAML document; syntax errors become a LaunchError at their line."""
     loader = _MarkingLoader(text, filename)
     try:
-        return loader.get_single_data()
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_depth(node, filename)
+        return loader.construct_document(node)
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         line = mark.line + 1 if mark is not None else None

@@ -4,7 +4,7 @@ from physpose.bus import Publisher, SerializedMessage, Subscription, ZenohSettin
 from physpose.node.clock import Clock
 from physpose.node.context import Context
 from physpose.node.executor import Executor, MultiThreadedExecutor, SingleThreadedExecutor, Spinner
-from physpose.node.node import Node, NodeOptions, SkipCounter, Timer, params_of
+from physpose.node.node import Node, NodeOptions, SkipCounter, Timer, params_of, throttle
 from physpose.node.parameters import ParameterDescriptor, ParameterError, param
 from physpose.node.registry import NodeNotFoundError, available_nodes, load_node_class
 from physpose.node.runner import build_node, run_nodes
@@ -35,4 +35,5 @@ __all__ = [
     "param",
     "params_of",
     "run_nodes",
+    "throttle",
 ]

@@ -67,6 +67,7 @@ class SingleThreadedExecutor(Executor):
         work: list[tuple[Node, Subscription | Timer]] = []
         wait: float | None = None
         for node in self._nodes:
+            node.check_subscriptions()
             for sub in node.subscriptions:
                 if len(sub.queue):
                     work.append((node, sub))

@@ -104,6 +104,7 @@ class Node:
         self.timers: list[Timer] = []
         self._wake: Callable[[], None] = lambda: None
         self.callback_errors = 0
+        self._lost: dict[Subscription, tuple[int, int]] = {}  # (dropped, undecodable) last checked
         self._status_pub: Publisher | None = None
         self._clock = Clock(
             sim=self.declare_parameter("use_sim_time", False, "follow /clock instead of wall time")
@@ -214,6 +215,7 @@ class Node:
         sub.destroy()
         if sub in self.subscriptions:
             self.subscriptions.remove(sub)
+        self._lost.pop(sub, None)
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
         timer = Timer(self._clock, round(period_s * 1e9), callback)
@@ -241,6 +243,39 @@ class Node:
                 values=[str(v) for v in values.values()],
             )
         )
+
+    def check_subscriptions(self) -> None:
+        """Logs and reports on /node_status what the subscriptions lost: messages dropped from a full queue
+        (a callback slower than its input) and payloads that could not be decoded. Executors call it as
+        they look for work; like SkipCounter, the first loss and every 100th after it are reported."""
+        for sub in self.subscriptions:
+            counts = (sub.dropped, sub.decode_errors)
+            before = self._lost.get(sub, (0, 0))
+            if counts == before:
+                continue
+            self._lost[sub] = counts
+            if not (throttle(before[0], counts[0]) or throttle(before[1], counts[1])):
+                continue
+            dropped, undecodable = counts
+            text = (
+                f"subscription {sub.topic} lost messages: {dropped} dropped (queue depth {sub.qos.depth}), "
+                f"{undecodable} undecodable"
+            )
+            if undecodable:
+                text += f" (last: {sub.last_decode_error})"
+            self._logger.warning("%s", text)
+            try:
+                self.report_status(
+                    1, text, topic=sub.topic, dropped=dropped, decode_errors=undecodable, depth=sub.qos.depth
+                )
+            except Exception:  # reporting must never be the second failure
+                self._logger.debug("could not publish the node status", exc_info=True)
+
+    @property
+    def messages_lost(self) -> tuple[int, int]:
+        """(dropped from full queues, undecodable) over this node's subscriptions."""
+        subs = self.subscriptions
+        return sum(s.dropped for s in subs), sum(s.decode_errors for s in subs)
 
     def handle_callback_error(self, where: str, err: BaseException) -> None:
         """Logs a failed callback, counts it, and reports it; the node and its process go on."""
@@ -273,6 +308,12 @@ def params_of(node_class: type[Node]) -> list[ParameterDescriptor]:
     return found
 
 
+def throttle(before: int, after: int) -> bool:
+    """The one throttle of every node's warnings: a count is reported when it first becomes non-zero and
+    each time it passes a multiple of 100 (from `before` to `after`)."""
+    return after > before and (before == 0 or after // 100 > before // 100)
+
+
 class SkipCounter(dict[str, int]):
     """Inputs a node could not use, counted by reason; the first of each reason and every 100th after
     it are logged and reported on /node_status (the one throttle of every node). A dict of the counts."""
@@ -287,7 +328,7 @@ class SkipCounter(dict[str, int]):
 
     def count(self, reason: str, detail: object) -> int:
         n = self[reason] = self[reason] + 1
-        if n == 1 or n % 100 == 0:
+        if throttle(n - 1, n):
             self._node.get_logger().warning("%s (%s, %d so far): %s", self._what, reason, n, detail)
             self._node.report_status(1, f"{self._what} ({reason}): {detail}", reason=reason, count=n)
         return n

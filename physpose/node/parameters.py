@@ -12,6 +12,8 @@ from typing import Any
 
 import yaml
 
+from physpose.errors import PhysposeError
+
 __all__ = [
     "ParameterDescriptor",
     "ParameterError",
@@ -19,13 +21,14 @@ __all__ = [
     "describe_parameters",
     "load_params_file",
     "param",
+    "params_file_names",
     "parse_assignment",
 ]
 
 ParameterValue = bool | int | float | str | list[bool] | list[int] | list[float] | list[str]
 
 
-class ParameterError(ValueError):
+class ParameterError(PhysposeError, ValueError):
     """A parameter override of the wrong type, an unknown parameter, or an unreadable params file."""
 
 
@@ -121,6 +124,12 @@ def _flatten(prefix: str, values: Mapping[str, Any], out: dict[str, Any]) -> Non
             out[name] = value
 
 
+def params_file_names(name: str, namespace: str) -> list[str]:
+    """The names node `name` in `namespace` answers to in a params file: `/ns/name`, `ns/name`, `name`."""
+    fqn = f"{namespace.rstrip('/')}/{name}" if namespace else f"/{name}"
+    return [fqn, fqn.lstrip("/"), name]
+
+
 def load_params_file(path: str | Path, node_names: Iterable[str]) -> dict[str, Any]:
     """Parameters for a node from a ROS 2 params YAML (`<node>: {ros__parameters: {...}}`, `/**` wildcards).
 
@@ -129,8 +138,10 @@ def load_params_file(path: str | Path, node_names: Iterable[str]) -> dict[str, A
     path = Path(path)
     try:
         document = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         raise ParameterError(f"cannot read parameters file {path}: {err}") from err
+    except RecursionError as err:  # PyYAML composes nested collections recursively
+        raise ParameterError(f"cannot read parameters file {path}: nested too deeply") from err
     if document is None:
         return {}
     if not isinstance(document, Mapping):

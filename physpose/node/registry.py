@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from importlib.metadata import EntryPoint, entry_points
 
+from physpose.errors import PhysposeError
 from physpose.node.node import Node
 
 __all__ = ["NodeNotFoundError", "available_nodes", "load_node_class"]
@@ -11,7 +12,7 @@ __all__ = ["NodeNotFoundError", "available_nodes", "load_node_class"]
 GROUP = "physpose.nodes"
 
 
-class NodeNotFoundError(LookupError):
+class NodeNotFoundError(PhysposeError, LookupError):
     """No installed package provides that executable."""
 
 

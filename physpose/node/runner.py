@@ -13,7 +13,7 @@ from physpose.bus import ZenohSettings
 from physpose.node.context import Context
 from physpose.node.executor import Executor, MultiThreadedExecutor, SingleThreadedExecutor
 from physpose.node.node import Node, NodeOptions
-from physpose.node.parameters import load_params_file
+from physpose.node.parameters import load_params_file, params_file_names
 from physpose.node.registry import load_node_class
 from physpose.node.spec import NodeSpec
 
@@ -25,11 +25,10 @@ _log = logging.getLogger("physpose.run")
 def build_node(spec: NodeSpec, context: Context) -> Node:
     """Instantiates the node a spec names, with params files applied first and explicit parameters last."""
     cls = load_node_class(spec.pkg, spec.exec)
-    name = spec.name or spec.exec
-    fqn = f"{spec.namespace.rstrip('/')}/{name}" if spec.namespace else f"/{name}"
+    names = params_file_names(spec.name or spec.exec, spec.namespace)
     overrides: dict[str, object] = {}
     for path in spec.params_files:
-        overrides.update(load_params_file(path, [fqn, fqn.lstrip("/"), name]))
+        overrides.update(load_params_file(path, names))
     overrides.update(spec.parameters)
     factory = cast(Callable[[NodeOptions], Node], cls)  # subclasses take only their options
     node = factory(

@@ -2,22 +2,22 @@
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
 from numpy.typing import NDArray
 
-__all__ = ["OnnxNet", "PolicyError", "sha256"]
+from physpose.errors import PhysposeError
+from physpose.resources import sha256_file
+
+__all__ = ["OnnxNet", "PolicyError"]
 
 
-class PolicyError(Exception):
+class PolicyError(PhysposeError):
     """A missing or mismatched model file or card, or an input the networks cannot take."""
 
 
-def sha256(path: str | Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 class OnnxNet:
@@ -27,7 +27,7 @@ class OnnxNet:
         self.path = Path(path)
         if not self.path.is_file():
             raise PolicyError(f"model file {self.path} not found")
-        if expected_sha256 is not None and sha256(self.path) != expected_sha256:
+        if expected_sha256 is not None and sha256_file(self.path) != expected_sha256:
             raise PolicyError(f"{self.path}: sha256 does not match its model card")
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = max(1, threads)

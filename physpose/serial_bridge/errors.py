@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from physpose.errors import PhysposeError
+
 __all__ = ["SerialBridgeError"]
 
 
-class SerialBridgeError(Exception):
+class SerialBridgeError(PhysposeError):
     """A frame or payload that cannot be encoded or decoded, or a serial port that cannot be used.
 
     reason: a short key for counting (cobs, crc, version, length, short, payload, ...).

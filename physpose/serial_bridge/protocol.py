@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.interfaces import ns_from_time
+from physpose.interfaces.bodies import HUMANOID_BODIES
 from physpose.serial_bridge.errors import SerialBridgeError
 
 __all__ = [
@@ -39,14 +40,6 @@ __all__ = [
     "unpack_trajectories",
 ]
 
-# the humanoid's bodies, by the index POSE_FORECAST frames use (amp_humanoid.xml's order)
-HUMANOID_BODIES: tuple[str, ...] = (
-    "pelvis", "torso", "head",
-    "right_upper_arm", "right_lower_arm", "right_hand",
-    "left_upper_arm", "left_lower_arm", "left_hand",
-    "right_thigh", "right_shin", "right_foot",
-    "left_thigh", "left_shin", "left_foot",
-)  # fmt: skip
 
 
 class FrameType(IntEnum):

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from physpose.bag import BagWriter, Compression, WriterOptions
 from physpose.calibration import camera_info_message
-from physpose.camera.encoding import compress, decompress
+from physpose.errors import PhysposeError
 from physpose.flow import DEFAULT_FLOW, GridFlow
 from physpose.humanoid.env import Physics
 from physpose.humanoid.expert import track
@@ -44,7 +44,17 @@ from physpose.humanoid.features import state_features
 from physpose.humanoid.kinematics import forward_kinematics
 from physpose.humanoid.model import BODY_NAMES, Humanoid
 from physpose.humanoid.motion import Motion
-from physpose.interfaces import header, human_pose, image_from_array, msg_class, ns_from_time, serialize, time_from_ns
+from physpose.interfaces import (
+    compress,
+    decompress,
+    header,
+    human_pose,
+    image_from_array,
+    msg_class,
+    ns_from_time,
+    serialize,
+    time_from_ns,
+)
 from physpose.sim.cameras import PinholeCamera, camera_extrinsics, project
 from physpose.sim.render import SceneRenderer
 from physpose.sim.scene import EGO_CAMERA, Scene, SceneOptions, build_scene
@@ -93,7 +103,7 @@ ARRAYS_DOC = {
 }
 
 
-class SimError(Exception):
+class SimError(PhysposeError):
     """Bad input to the generator (motion, cameras, sizes): one message that says what to fix."""
 
 

@@ -15,12 +15,13 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from physpose.errors import PhysposeError
 from physpose.sim.scene import Scene
 
 __all__ = ["RenderError", "SceneRenderer", "ensure_gl", "make_renderer"]
 
 
-class RenderError(RuntimeError):
+class RenderError(PhysposeError, RuntimeError):
     """The offscreen renderer could not start (no GL backend) or a camera is unknown."""
 
 

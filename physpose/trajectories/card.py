@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CARD_KEYS", "read_card", "sha256", "write_card"]
+from physpose.trajectories.data import fold_dir
+
+__all__ = ["CARD_KEYS", "data_hashes", "read_card", "sha256", "write_card"]
 
 CARD_KEYS = ("model", "fold", "sha256", "inputs", "outputs", "past_steps", "future_steps", "dt", "samples", "dz")
 
@@ -16,10 +19,25 @@ def sha256(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def data_hashes(fold: str, data: str | Path | None = None) -> dict[str, str]:
+    """sha256 of every scene file of a fold, `<split>/<file>` → hash (train, val and test)."""
+    root = fold_dir(fold, data)
+    splits = ("train", "val", "test")
+    return {f"{split}/{f.name}": sha256(f) for split in splits for f in sorted((root / split).glob("*.txt"))}
+
+
 def write_card(onnx_path: str | Path, extra: dict[str, Any]) -> Path:
-    """`<model>.json` beside `onnx_path`, with its hash and interface; `extra` adds training facts."""
+    """`<model>.json` beside `onnx_path`, with its hash and interface; `extra` adds training facts.
+
+    Unless `extra` has them: `output`, where the model was written (absolute), and `data_sha256`,
+    the hashes of the fold's scene files (`data_hashes`) when the data is there.
+    """
     onnx_path = Path(onnx_path)
     args = extra.get("arguments", {})
+    extra = {"output": str(onnx_path.resolve()), **extra}
+    if "data_sha256" not in extra and extra.get("fold"):
+        with contextlib.suppress(FileNotFoundError, ValueError):  # no data here: the card says nothing of it
+            extra["data_sha256"] = data_hashes(str(extra["fold"]), args.get("data"))
     card: dict[str, Any] = {
         "model": "AgentFormer CVAE with DLow trajectory sampler (reimplemented from the thesis, ch. 9-10)",
         "fold": extra.get("fold"),

@@ -1,16 +1,27 @@
-"""The evaluation table: this model beside the constant-velocity baselines and the published rows."""
+"""The evaluation table: this model beside the constant-velocity baselines and the published rows.
+
+Sample i of a fold is forecast with sampling seed `offset * len(samples) + i` (the DLow sampler's and
+the heading noise's ε), so each seed offset is a reproducible, disjoint draw of the K = 20 samples;
+several offsets give the spread of best-of-20 over sampling seeds of one trained model (not over
+training seeds). Offset 0 is the committed table's draw.
+"""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from physpose.trajectories.card import read_card
 from physpose.trajectories.data import FOLDS, Sample, load_fold
 from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, Forecaster, model_path
 from physpose.trajectories.metrics import Errors, agent_errors, summarize
 
-__all__ = ["PUBLISHED", "evaluate", "model_rows", "table"]
+__all__ = ["METHODS", "PUBLISHED", "EvalResults", "evaluate", "model_rows", "run", "table", "write_json"]
 
 # ADE/FDE (m), best of 20, from /work/shared/data/README.md (AgentFormer's README, Trajectron++'s paper)
 PUBLISHED: dict[str, dict[str, tuple[float, float]]] = {
@@ -31,88 +42,159 @@ PUBLISHED: dict[str, dict[str, tuple[float, float]]] = {
         "mean": (0.19, 0.41),
     },
 }
+MODEL = "AgentFormer, this model"
+CV = "constant velocity (K=1)"
+CV_NOISE = "constant velocity + heading noise (K=20)"
+METHODS = (MODEL, CV, CV_NOISE)
 
 
-def evaluate(forecaster: Forecaster, samples: Sequence[Sample]) -> Errors:
-    """Best-of-K errors over all agents of `samples`; sample i is drawn with seed i (reproducible)."""
+def evaluate(forecaster: Forecaster, samples: Sequence[Sample], seed_offset: int = 0) -> Errors:
+    """Best-of-K errors over all agents of `samples`; sample i is drawn with seed offset·len + i (reproducible)."""
     rows = []
+    base = seed_offset * len(samples)
     for i, s in enumerate(samples):
-        pred, _ = forecaster.forecast(s.past + s.centre, seed=i)
+        pred, _ = forecaster.forecast(s.past + s.centre, seed=base + i)
         rows.append(agent_errors(pred - s.centre, s.future))
     return summarize(rows)
 
 
-def table(
+@dataclass
+class EvalResults:
+    split: str
+    folds: list[str]
+    max_group: int
+    seed_offsets: list[int]
+    errors: dict[str, dict[str, list[Errors]]] = field(default_factory=dict)  # method → fold → per seed offset
+    samples: dict[str, int] = field(default_factory=dict)
+    models: dict[str, dict[str, Any]] = field(default_factory=dict)  # fold → what its card says
+
+    def fold_mean(self, method: str) -> list[tuple[float, float]] | None:
+        """Per seed offset, the mean over the folds of (ADE, FDE); None unless every fold has the method."""
+        per = self.errors.get(method, {})
+        if len(per) != len(self.folds):
+            return None
+        n = len(next(iter(per.values())))
+        return [
+            (float(np.mean([per[f][k].ade for f in self.folds])), float(np.mean([per[f][k].fde for f in self.folds])))
+            for k in range(n)
+        ]
+
+
+def run(
     folds: Sequence[str],
     split: str = "test",
     data: str | Path | None = None,
     models: str | Path | None = None,
     max_group: int = 16,
-) -> str:
-    """A markdown table: rows are methods, columns the folds and the mean of the fold means."""
-    methods: dict[str, dict[str, Errors]] = {
-        "AgentFormer, this model": {},
-        "constant velocity (K=1)": {},
-        "constant velocity + heading noise (K=20)": {},
-    }
-    base = {
-        "constant velocity (K=1)": ConstantVelocity(1),
-        "constant velocity + heading noise (K=20)": ConstantVelocity(20),
-    }
-    counts: dict[str, int] = {}
+    seed_offsets: Sequence[int] = (0,),
+) -> EvalResults:
+    """This model (where trained) and the baselines on each fold, once per sampling seed offset."""
+    res = EvalResults(split, list(folds), max_group, list(seed_offsets), {m: {} for m in METHODS})
     for fold in folds:
         samples = load_fold(fold, split, data)
-        counts[fold] = len(samples)
+        res.samples[fold] = len(samples)
         path = model_path(fold, models)
         if path.is_file():
-            methods["AgentFormer, this model"][fold] = evaluate(
-                AgentFormerForecaster(path, threads=2, max_group=max_group), samples
-            )
-        for name, f in base.items():
-            methods[name][fold] = evaluate(f, samples)
-    cols = [*folds, "mean"]
+            model = AgentFormerForecaster(path, threads=2, max_group=max_group)
+            res.errors[MODEL][fold] = [evaluate(model, samples, k) for k in seed_offsets]
+            card = read_card(path)
+            res.models[fold] = {
+                "path": str(path),
+                "sha256": card["sha256"],
+                "parameters": card.get("parameters"),
+                "size_mb": round(path.stat().st_size / 1e6, 2),
+                "train_seconds": card.get("train_seconds"),
+                "val_ade": card.get("val_ade"),
+                "val_fde": card.get("val_fde"),
+            }
+        res.errors[CV][fold] = [evaluate(ConstantVelocity(1), samples)]  # deterministic: one draw
+        res.errors[CV_NOISE][fold] = [evaluate(ConstantVelocity(20), samples, k) for k in seed_offsets]
+    return res
+
+
+def _cell(pairs: Sequence[tuple[float, float]]) -> str:
+    a = np.array(pairs)
+    text = f"{a[:, 0].mean():.3f}/{a[:, 1].mean():.3f}"
+    if len(a) > 1:
+        text += f" ± {a[:, 0].std(ddof=1):.3f}/{a[:, 1].std(ddof=1):.3f}"
+    return text
+
+
+def table(res: EvalResults) -> str:
+    """A markdown table: rows are methods, columns the folds and the mean of the fold means."""
+    folds, cols = res.folds, [*res.folds, "mean"]
+    spread = " (mean ± std over seed offsets)" if len(res.seed_offsets) > 1 else ""
     lines = [
-        f"| method ({split}; ADE/FDE in m; best of K=20 unless noted) | " + " | ".join(cols) + " |",
+        f"| method ({res.split}; ADE/FDE in m; best of K=20 unless noted){spread} | " + " | ".join(cols) + " |",
         "|---" * (len(cols) + 1) + "|",
     ]
-    for name, per in methods.items():
-        cells = [per[f].cell() if f in per else "not trained" for f in folds]
-        mean = (
-            f"{sum(per[f].ade for f in folds) / len(folds):.2f}/{sum(per[f].fde for f in folds) / len(folds):.2f}"
-            if len(per) == len(folds)
-            else "–"
-        )
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {mean} |")
-    if split == "test":
+    for name in METHODS:
+        per = res.errors[name]
+        cells = [_cell([(e.ade, e.fde) for e in per[f]]) if f in per else "not trained" for f in folds]
+        mean = res.fold_mean(name)
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {_cell(mean) if mean else '–'} |")
+    if res.split == "test":
         for name, pub in PUBLISHED.items():
             mean_pub = f"{pub['mean'][0]:.2f}/{pub['mean'][1]:.2f}" if list(folds) == list(FOLDS) else "–"
             lines.append(
                 f"| {name} | " + " | ".join(f"{pub[f][0]:.2f}/{pub[f][1]:.2f}" for f in folds) + f" | {mean_pub} |"
             )
     lines.append("")
-    lines.extend(model_rows(folds, models))
+    lines.extend(model_rows(res))
     lines.append("")
+    agents = {f: res.errors[CV][f][0].agents for f in folds}
     lines.append(
         "samples (agents) per fold: "
-        + ", ".join(f"{f} {counts[f]} ({methods['constant velocity (K=1)'][f].agents})" for f in folds)
+        + ", ".join(f"{f} {res.samples[f]} ({agents[f]})" for f in folds)
         + "; AgentFormer forecasts scenes "
-        + (f"in groups of at most {max_group} nearby agents" if max_group > 0 else "as one group")
+        + (f"in groups of at most {res.max_group} nearby agents" if res.max_group > 0 else "as one group")
+        + f"; sampling seed offsets {', '.join(map(str, res.seed_offsets))}"
     )
     return "\n".join(lines)
 
 
-def model_rows(folds: Sequence[str], models: str | Path | None = None) -> list[str]:
+def model_rows(res: EvalResults) -> list[str]:
     """What each fold's model card says: size, training time, val numbers."""
     out = ["| model | parameters | ONNX size | training (s) | val ADE/FDE (300 samples) |", "|---|---|---|---|---|"]
-    for fold in folds:
-        path = model_path(fold, models)
-        if not path.is_file():
+    for fold in res.folds:
+        m = res.models.get(fold)
+        if m is None:
             out.append(f"| {fold} | not trained | | | |")
             continue
-        card = read_card(path)
-        size = path.stat().st_size / 1e6
-        val = f"{card.get('val_ade', float('nan')):.2f}/{card.get('val_fde', float('nan')):.2f}"
-        out.append(
-            f"| {fold} | {card.get('parameters', '?')} | {size:.1f} MB | {card.get('train_seconds', '?')} | {val} |"
-        )
+        val = f"{m.get('val_ade') or float('nan'):.3f}/{m.get('val_fde') or float('nan'):.3f}"
+        out.append(f"| {fold} | {m['parameters']} | {m['size_mb']:.1f} MB | {m['train_seconds']} | {val} |")
     return out
+
+
+def write_json(res: EvalResults, path: str | Path) -> Path:
+    """Every number of `res` as JSON: per fold and method the per-offset ADE/FDE, their mean and spread."""
+
+    def stats(pairs: Sequence[tuple[float, float]]) -> dict[str, Any]:
+        a = np.array(pairs)
+        sd = a.std(axis=0, ddof=1) if len(a) > 1 else np.zeros(2)
+        return {"ade": [round(float(x), 5) for x in a[:, 0]], "fde": [round(float(x), 5) for x in a[:, 1]],
+                "ade_mean": round(float(a[:, 0].mean()), 5), "fde_mean": round(float(a[:, 1].mean()), 5),
+                "ade_std": round(float(sd[0]), 5), "fde_std": round(float(sd[1]), 5)}  # fmt: skip
+
+    out: dict[str, Any] = {
+        "split": res.split,
+        "max_group": res.max_group,
+        "seed_offsets": res.seed_offsets,
+        "seed_rule": "sample i of a fold is drawn with sampling seed offset * samples + i",
+        "folds": {},
+        "mean": {},
+        "models": res.models,
+    }
+    for fold in res.folds:
+        methods = {n: stats([(e.ade, e.fde) for e in res.errors[n][fold]]) for n in METHODS if fold in res.errors[n]}
+        agents = res.errors[CV][fold][0].agents
+        out["folds"][fold] = {"samples": res.samples[fold], "agents": agents, "methods": methods}
+    for name in METHODS:
+        mean = res.fold_mean(name)
+        if mean:
+            out["mean"][name] = stats(mean)
+    if res.split == "test":
+        out["published"] = {n: {f: list(v) for f, v in pub.items()} for n, pub in PUBLISHED.items()}
+    path = Path(path)
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    return path

@@ -34,7 +34,7 @@ class Errors:
     agents: int
 
     def cell(self) -> str:
-        return f"{self.ade:.2f}/{self.fde:.2f}"
+        return f"{self.ade:.3f}/{self.fde:.3f}"
 
 
 def summarize(per_sample: Iterable[tuple[Array, Array]]) -> Errors:

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.bag import BagReader
+from physpose.errors import PhysposeError
 
 __all__ = ["PoseFrame", "ViewError", "ViewOptions", "read_bag", "render_frames", "write_mp4", "write_sheet"]
 
@@ -29,7 +30,7 @@ POSE_TYPE = "physpose_msgs/msg/HumanPose"
 Image = NDArray[np.uint8]
 
 
-class ViewError(Exception):
+class ViewError(PhysposeError):
     """A bag the viewer cannot show (no pose topic, unknown camera) or an output it cannot write."""
 
 
@@ -65,8 +66,7 @@ def _image_topic(topics: dict[str, str], cam: str) -> str | None:
 
 def read_bag(path: str | Path, options: ViewOptions) -> tuple[list[PoseFrame], str | None]:
     """The poses of the bag, each with the latest image (and keypoints) at or before its stamp."""
-    from physpose.camera.encoding import decompress
-    from physpose.interfaces import array_from_image, deserialize
+    from physpose.interfaces import deserialize, to_cv
 
     try:
         reader = BagReader(path)
@@ -102,11 +102,7 @@ def read_bag(path: str | Path, options: ViewOptions) -> tuple[list[PoseFrame], s
                     )
                 )
             elif m.topic == image_topic:
-                if m.type_name.endswith("CompressedImage"):
-                    img, _ = decompress(msg, "bgr8")
-                else:
-                    arr = array_from_image(msg)
-                    img = np.asarray(cv2.cvtColor(arr, cv2.COLOR_RGB2BGR) if msg.encoding == "rgb8" else arr, np.uint8)
+                img = to_cv(msg, "bgr8")
                 images.append((stamp, np.asarray(img, dtype=np.uint8)))
             elif m.topic == kp_topic:
                 kps = np.array(msg.keypoints, dtype=np.float32).reshape(int(msg.num_people), len(msg.keypoint_names), 3)

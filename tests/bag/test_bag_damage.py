@@ -1,4 +1,4 @@
-"""Damaged, unfinished and foreign files: read up to the last complete chunk, repair, or one clear error."""
+"""Damaged, unfinished and foreign files: read up to the last complete record, repair, or one clear error."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from bagsamples import samples, write_samples
+from bagsamples import complete_messages, samples, write_samples
 from mcap.reader import make_reader
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
@@ -52,7 +52,7 @@ def _chunk_ends(path: Path) -> list[int]:
 
 @pytest.mark.parametrize("compression", [Compression.ZSTD, Compression.NONE])
 @pytest.mark.parametrize("where", ["inside_chunk", "after_chunk", "record_header", "after_header"])
-def test_truncated_bag_is_read_up_to_its_last_complete_chunk_and_repaired(
+def test_truncated_bag_is_read_up_to_its_last_complete_record_and_repaired(
     tmp_path: Path, compression: Compression, where: str
 ) -> None:
     full, items = _complete_bag(tmp_path, compression)
@@ -65,37 +65,52 @@ def test_truncated_bag_is_read_up_to_its_last_complete_chunk_and_repaired(
         "after_header": 8 + 9 + int.from_bytes(full.read_bytes()[9:17], "little"),  # magic + header record
     }[where]
     cut_file = _prefix(full, tmp_path / "cut.mcap", cut)
-    expected = _mcap_linear_messages(cut_file)
+    linear = _mcap_linear_messages(cut_file)  # what mcap's reader gets: whole chunks only
     if where != "after_header":
-        assert 0 < len(expected) < len(items)
+        assert 0 < len(linear) < len(items)
+    with open(full, "rb") as f:
+        summary = make_reader(f).get_summary()
+        assert summary is not None
+    cut_chunk = any(c.chunk_start_offset < cut < c.chunk_start_offset + c.chunk_length for c in summary.chunk_indexes)
+    assert cut_chunk == (where == "inside_chunk" and compression is Compression.NONE)  # zstd chunks are small
     with BagReader(cut_file) as reader:
         assert reader.truncated
-        assert len(reader.warnings) == 1
+        assert len(reader.warnings) == 1 + cut_chunk
         warning = reader.warnings[0]
         assert str(cut_file) in warning and "incomplete" in warning and "physpose bag reindex" in warning
-        assert reader.message_count == len(expected)
         got = [(m.log_time_ns, bytes(m.data)) for m in reader.messages()]
-    assert got == expected
+        assert reader.message_count == len(got)
+        assert reader.damaged == cut_chunk
+        if cut_chunk:
+            (damage,) = reader.damage
+            assert "cut off by the end of the file" in damage.problem and damage.path == str(cut_file)
+            assert damage.recovered == len(got) - len(linear) and not damage.exact
     assert got == [(s.log_time_ns, s.data) for s in items[: len(got)]]  # a prefix of what was written
+    assert got[: len(linear)] == linear
+    if compression is Compression.NONE:  # every complete message record, even inside the cut chunk
+        assert len(got) == complete_messages(full, cut)
+        assert len(got) > len(linear) or not cut_chunk
+    else:
+        assert len(got) == len(linear)
 
     info = bag_info(cut_file)
-    assert info.truncated and info.message_count == len(expected)
+    assert info.truncated and info.message_count == len(got) and info.damaged == cut_chunk
     assert "INCOMPLETE" in format_info(info)
 
     fixed = tmp_path / "fixed.mcap"
     result = reindex(cut_file, fixed)
-    assert result.source_truncated and result.message_count == len(expected)
+    assert result.source_truncated and result.message_count == len(got) and result.damaged == cut_chunk
     with BagReader(fixed) as reader:
         assert not reader.truncated and reader.warnings == []
-        assert [(m.log_time_ns, bytes(m.data)) for m in reader.messages()] == expected
-        assert reader.files[0].compression == ((compression.value,) if expected else ())
-        if expected:  # channels live in the chunks: with the first chunk lost, there are none
+        assert [(m.log_time_ns, bytes(m.data)) for m in reader.messages()] == got
+        assert reader.files[0].compression == ((compression.value,) if got else ())
+        if got:  # channels live in the chunks: with the first chunk lost, there are none
             with BagReader(full) as original:
                 assert {t: (i.type_name, i.offered_qos, i.msgdef) for t, i in reader.topics.items()} == {
                     t: (i.type_name, i.offered_qos, i.msgdef) for t, i in original.topics.items()
                 }
     with AnyReader([fixed]) as reader:  # the repaired copy is indexed: rosbags needs that
-        assert sum(1 for _ in reader.messages()) == len(expected)
+        assert sum(1 for _ in reader.messages()) == len(got)
 
 
 def test_bag_without_summary_but_complete_data_reads_everything_with_a_warning(tmp_path: Path) -> None:
@@ -110,32 +125,42 @@ def test_bag_without_summary_but_complete_data_reads_everything_with_a_warning(t
         ]
 
 
-def test_a_damaged_chunk_in_an_indexed_bag_is_one_clear_error(tmp_path: Path) -> None:
+def test_a_damaged_chunk_in_an_indexed_bag_is_salvaged_and_reported(tmp_path: Path) -> None:
     full, items = _complete_bag(tmp_path, Compression.NONE)
     ends = _chunk_ends(full)
     data = bytearray(full.read_bytes())
     data[ends[3] - 100] ^= 0xFF  # flip a byte of message data inside chunk 4
     bad = tmp_path / "flipped.mcap"
     bad.write_bytes(bytes(data))
-    with BagReader(bad) as reader, pytest.raises(BagError, match="damaged chunk") as err:
-        list(reader.messages())
-    assert str(bad) in str(err.value) and "reindex" in str(err.value) and err.value.__cause__ is not None
-    # Repairing it keeps every chunk but the damaged one, and says so.
     with open(full, "rb") as f:
         summary = make_reader(f).get_summary()
         assert summary is not None
-        lost_chunk = summary.chunk_indexes[3]
-    lost = {
-        t
-        for t in (s.log_time_ns for s in items)
-        if lost_chunk.message_start_time <= t <= lost_chunk.message_end_time
-    }
+        hit = summary.chunk_indexes[3]
+    in_chunk = [s for s in items if hit.message_start_time <= s.log_time_ns <= hit.message_end_time]
+    written = [(s.log_time_ns, s.data) for s in items]
+    with BagReader(bad) as reader:
+        assert reader.warnings == [] and not reader.damaged  # the summary is fine: found when read
+        got = [(m.log_time_ns, bytes(m.data)) for m in reader.messages()]
+        (damage,) = reader.damage
+        assert len(reader.warnings) == 1 and "CRC mismatch" in reader.warnings[0] and str(bad) in reader.warnings[0]
+    assert damage.offset == hit.chunk_start_offset and damage.exact
+    assert damage.recovered + damage.lost == len(in_chunk) and damage.recovered >= len(in_chunk) - 1
+    # every message is there and intact, except at most the one holding the flipped byte
+    wrong = [g for g in got if g not in written]
+    assert len(got) == len(items) - damage.lost and len(wrong) <= 1 and len(wrong) + damage.lost <= 1
+    assert [t for t, _ in got] == sorted(t for t, _ in got)
+
+    info = bag_info(bad)  # checks every CRC: the damage is known before reading
+    assert info.damaged and [d.offset for d in info.damage] == [hit.chunk_start_offset]
+    assert info.message_count == len(got) and "DAMAGED" in format_info(info)
+    assert not bag_info(bad, check=False).damaged  # from the indexes alone it looks fine
+
     result = reindex(bad, tmp_path / "rescued.mcap")
-    assert not result.source_truncated and result.skipped_records == 1
-    assert any("damaged" in w for w in result.warnings)
+    assert not result.source_truncated and result.damaged and result.message_count == len(got)
+    assert any("CRC mismatch" in w for w in result.warnings)
     with BagReader(tmp_path / "rescued.mcap") as reader:
-        got = [m.log_time_ns for m in reader.messages()]
-    assert len(lost) > 0 and got == [s.log_time_ns for s in items if s.log_time_ns not in lost]
+        assert [(m.log_time_ns, bytes(m.data)) for m in reader.messages()] == got
+        assert not reader.damaged and reader.warnings == []
 
 
 GARBAGE = {

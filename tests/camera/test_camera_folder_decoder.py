@@ -10,8 +10,8 @@ import pytest
 from camhelpers import Collector, Spinner, frame_index, frame_pattern, wait_for
 from physpose.nodes.camera import ImageDecoder, ImageFolder
 
-from physpose.camera import CameraError, compress, decompress
-from physpose.interfaces import array_from_image, msg_class, ns_from_time
+from physpose.camera import CameraError
+from physpose.interfaces import array_from_image, compress, msg_class, ns_from_time
 from physpose.node import Context, Node, NodeOptions
 from physpose.qos import SENSOR_DATA
 
@@ -71,20 +71,6 @@ def test_a_missing_or_empty_folder_is_one_clear_error(context: Context, tmp_path
         ImageFolder(NodeOptions(context=context, parameter_overrides={"path": str(tmp_path / "empty")}))
     with pytest.raises(ValueError, match="parameter path"):
         ImageFolder(NodeOptions(context=context))
-
-
-def test_compress_and_decompress_follow_image_transports_format_strings() -> None:
-    rgb = cv2.cvtColor(frame_pattern(3), cv2.COLOR_BGR2RGB)
-    msg = compress(rgb, "rgb8", 123, "cam", quality=95)
-    assert msg.format == "rgb8; jpeg compressed bgr8" and msg.header.frame_id == "cam"
-    back, encoding = decompress(msg)
-    assert encoding == "rgb8" and back.shape == rgb.shape
-    assert np.abs(back.astype(int) - rgb).mean() < 2.0
-    mono, enc = decompress(compress(rgb[..., 0].copy(), "mono8", 0, "", fmt="png"))
-    assert enc == "mono8" and np.array_equal(mono, rgb[..., 0]), "PNG is lossless"
-    assert decompress(msg, "mono8")[0].ndim == 2
-    with pytest.raises(CameraError, match="cannot compress 16UC1"):
-        compress(np.zeros((4, 4), np.uint16), "16UC1", 0, "")  # type: ignore[arg-type]
 
 
 def test_the_decoder_decodes_and_survives_garbage(context: Context) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from physpose.camera import Backoff, CameraError, CaptureSettings, SourceKind, from_bgr, parse_source
+from physpose.camera import Backoff, CameraError, CaptureSettings, SourceKind, parse_source
 
 
 @pytest.mark.parametrize(
@@ -40,11 +40,3 @@ def test_capture_settings_and_conversions_refuse_bad_values() -> None:
         CaptureSettings(width=640)
     with pytest.raises(CameraError, match="timeout_s must be positive"):
         CaptureSettings(timeout_s=0)
-    import numpy as np
-
-    with pytest.raises(CameraError, match="empty frame"):
-        from_bgr(np.zeros((0, 0, 3), np.uint8), "bgr8")
-    with pytest.raises(CameraError, match="8-bit frames expected"):
-        from_bgr(np.zeros((4, 4, 3), np.float32), "bgr8")  # type: ignore[arg-type]
-    with pytest.raises(CameraError, match="unsupported output encoding"):
-        from_bgr(np.zeros((4, 4, 3), np.uint8), "yuv422")

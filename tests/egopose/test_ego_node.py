@@ -11,12 +11,13 @@ from physpose.nodes.camera import ImageDecoder
 from physpose.nodes.ego_pose import EgoPoseNode
 from physpose.nodes.optical_flow import OpticalFlowNode
 
-from physpose.bag import BagReader, Lockstep
+from physpose.bag import BagReader
 from physpose.egopose.data import EgoSequence
 from physpose.humanoid.metrics import heading_centred, mpjpe
 from physpose.interfaces import deserialize, header, msg_class, ns_from_time, time_from_ns
 from physpose.node import Context, NodeOptions
 from physpose.policies import PolicyError
+from physpose.replay import Lockstep
 from physpose.resources import share_dir
 from physpose.testing import NodeRig
 
@@ -97,7 +98,9 @@ def poses(bag: Path, topic: str) -> dict[int, object]:
 
 
 def test_lockstep_replay_of_the_demo_bag_is_identical_twice_and_follows_the_walk(tmp_path: Path) -> None:
-    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()  # the same file name: the rosbag2 metadata record names the file
+    a, b = tmp_path / "a" / "out.mcap", tmp_path / "b" / "out.mcap"
     counts = replay(DEMO, a)
     assert replay(DEMO, b) == counts
     assert a.read_bytes() == b.read_bytes()
@@ -123,8 +126,7 @@ def test_lockstep_replay_of_the_demo_bag_is_identical_twice_and_follows_the_walk
 
 def test_input_image_computes_the_flow_itself_like_the_flow_node(walk_bag: Path) -> None:
     """The same frames through `input: image` and through optical_flow + ego_pose give the same poses."""
-    from physpose.camera.encoding import decompress
-    from physpose.interfaces import image_from_array
+    from physpose.interfaces import decompress, image_from_array
 
     images = []
     with BagReader(walk_bag) as r:
@@ -148,3 +150,33 @@ def test_input_image_computes_the_flow_itself_like_the_flow_node(walk_bag: Path)
     a, b = direct.received["/ego_pose"], chained.received["/ego_pose"]
     assert len(a) == len(b) == 19
     np.testing.assert_allclose(np.array(a[-1].qpos), np.array(b[-1].qpos), atol=1e-9)
+
+
+def test_forecasts_from_the_forecast_process_equal_those_made_in_the_callback(walk: EgoSequence) -> None:
+    """The default forecasts in a spawned process of its own; the same stream forecast in the callback
+    (background: false) gives the same forecasts, and the estimates do not depend on where it ran."""
+    import time
+
+    frames = flows(walk)[:45]
+    inline = rig()
+    for grid, stamp in frames:
+        inline.send(flow_msg(grid, stamp))
+    spawned = rig(background=True, forecast_process=True)
+    node = spawned.node
+    assert isinstance(node, EgoPoseNode)
+    try:
+        for grid, stamp in frames:
+            spawned.send(flow_msg(grid, stamp))
+            deadline = time.monotonic() + 120  # the process starts and loads the models on a loaded machine
+            while node._pending is not None and not node._pending.done():
+                assert time.monotonic() < deadline, "forecast process never answered"
+                time.sleep(0.01)
+        node._maybe_forecast(frames[-1][1])  # collects the last one
+    finally:
+        node.destroy_node()
+    ours, theirs = inline.received["/ego_pose_forecast"], spawned.received["/ego_pose_forecast"]
+    assert len(ours) == 2 and [f.header.stamp for f in theirs] == [f.header.stamp for f in ours]
+    for a, b in zip(ours, theirs, strict=True):
+        assert np.array_equal(a.positions, b.positions)
+    qpos = [np.asarray(p.qpos) for p in inline.received["/ego_pose"]]
+    assert all(np.array_equal(a, np.asarray(b.qpos)) for a, b in zip(qpos, spawned.received["/ego_pose"], strict=True))

@@ -15,6 +15,8 @@ def test_model_mass_dofs_and_rates() -> None:
     assert 60.0 <= h.mass <= 75.0
     assert (m.nq, m.nv, m.nu) == (35, 34, 28)
     assert all(m.body(n).id > 0 for n in BODY_NAMES)
+    # the one body list (physpose.interfaces.bodies) is the MJCF's own order
+    assert [m.body(i).name for i in range(1, m.nbody)] == list(BODY_NAMES)
     assert abs(1 / m.opt.timestep - 450) < 1e-6 and h.substeps == 15
     assert abs(h.control_dt - 1 / 30) < 1e-9
     assert m.camera("egocentric").bodyid[0] == m.body("head").id

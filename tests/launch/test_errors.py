@@ -392,8 +392,8 @@ def test_errors_inside_an_included_file_name_that_file(tmp_path: Path) -> None:
         parse_launch_file(path)
     assert [str(d) for d in caught.value.diagnostics] == [
         f"{inner}:3: node.nme: unknown key; did you mean 'name'? (allowed: pkg, exec, name, namespace, "
-        "param, remap, env, output, respawn, respawn_delay, respawn_max_retries, required, on_exit, "
-        "sigterm_timeout, if, unless)",
+        "param, remap, env, output, respawn, respawn_delay, respawn_delay_max, respawn_burst, "
+        "respawn_interval, respawn_max_retries, required, on_exit, sigterm_timeout, if, unless)",
         f"{path}:6: include.arg.name: inner.launch.yaml declares no argument 'y' (it declares: x)",
     ]
 
@@ -436,3 +436,34 @@ def test_duplicate_node_names_are_refused(tmp_path: Path) -> None:
         str(caught.value)
         == f"{path}:6: container.composable_node[0].name: node /cam is already launched at {path}:2"
     )
+
+
+def test_parameter_files_are_checked_against_the_node(tmp_path: Path) -> None:
+    write(tmp_path, "params.yaml", "/lab/cam:\n  ros__parameters:\n    rate_hz: fast\n    widht: 3\n")
+    path = write(
+        tmp_path,
+        "a.launch.yaml",
+        """
+        launch:
+          - node:
+              exec: talker
+              name: cam
+              namespace: lab
+              param: [{from: params.yaml}]
+        """,
+    )
+    with pytest.raises(LaunchError) as caught:
+        parse_launch_file(path)
+    params = tmp_path / "params.yaml"
+    assert [str(d) for d in caught.value.diagnostics] == [
+        f"{path}:6: node.param[0].from: rate_hz in {params}: wrong type: physpose/talker parameter rate_hz is "
+        "float, got 'fast'",
+        f"{path}:6: node.param[0].from: widht in {params}: unknown parameter of physpose/talker; did you mean "
+        "'width'? (it has: best_effort, frame_id, height, rate_hz, use_sim_time, width)",
+    ]
+    write(tmp_path, "params.yaml", "other:\n  ros__parameters:\n    rate_hz: fast\n")
+    resolved = parse_launch_file(path)  # the file has no section for this node: nothing to check
+    assert resolved.processes[0].nodes[0].params_files == (str(params.resolve()),)
+    write(tmp_path, "params.yaml", "cam: {ros__parameters: {x: " + "[" * 1000 + "]" * 1000 + "}}\n")
+    with pytest.raises(LaunchError, match=r"unreadable parameter file: .*nested more than 64 levels deep"):
+        parse_launch_file(path)

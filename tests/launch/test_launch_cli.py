@@ -6,6 +6,7 @@ and ends by checking that no process carrying the token is left.
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import sys
@@ -108,6 +109,7 @@ def test_ctrl_c_during_startup_leaves_no_process(start_launch, token: str, tmp_p
 
 STUBBORN_NODE = '''
 """A node that ignores SIGTERM, as one stuck in a driver call would."""
+import re
 import signal
 
 from physpose.node import Node, NodeOptions
@@ -234,3 +236,82 @@ def test_show_args_and_print_start_nothing(tmp_path: Path) -> None:
     assert "rate: unknown argument 'rate' given on the command line" in unknown.stderr
     missing = cli(str(tmp_path / "nope.launch.yaml"))
     assert missing.returncode == 2 and "no such launch file" in missing.stderr
+
+
+def test_a_node_failing_at_start_backs_off_and_is_given_up(start_launch, token: str, tmp_path: Path) -> None:
+    path = write(
+        tmp_path,
+        "failing.launch.yaml",
+        """
+        launch:
+          - node:
+              exec: talker
+              name: camera
+              param: [{name: rate_hz, value: -1.0}]   # the talker refuses it when it starts
+              respawn: true
+              respawn_delay: 0.05
+              respawn_burst: 3
+              respawn_interval: 300                   # generous: slow starts still fall within it
+        """,
+    )
+    run: LaunchRun = start_launch(str(path))
+    assert run.wait(timeout=120) == 1, run.output  # it ends by itself, and giving up is a failure
+    assert len(re.findall(r"started camera \(pid \d+\)", run.output)) == 3
+    delays = re.findall(r"camera exited with code 1; respawning in ([0-9.]+) s \(restart \d\)", run.output)
+    assert delays == ["0.05", "0.1"]
+    assert (
+        "camera exited with code 1; giving up: started 3 times within 300 s "
+        "(respawn_burst 3, respawn_interval 300 s)" in run.output
+    )
+    assert "launch failed: camera gave up: started 3 times within 300 s" in run.output
+    assert_nothing_left(token)
+
+
+def test_a_sigkilled_launch_leaves_no_temporary_folder(
+    start_launch, launch_env: dict[str, str], token: str, tmp_path: Path
+) -> None:
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    path = write(tmp_path, "flow.launch.yaml", FLOW)
+    run: LaunchRun = start_launch(str(path), env={**launch_env, "TMPDIR": str(tmp)})
+    run.wait_for(r"^\[perception\] .*" + RATE.format(topic="/t/image_small"), timeout=30)  # it read its spec
+    assert list(tmp.glob("physpose-launch-*")) == []  # the container's spec is in memory, not in a folder
+    run.send(signal.SIGKILL)  # no handler or finally runs in the launcher
+    run.wait()
+    assert_nothing_left(token)
+    assert list(tmp.glob("physpose-launch-*")) == []
+
+
+SITECUSTOMIZE = """
+from pathlib import Path
+Path({marker!r}).write_text("code from the launch file's PYTHONPATH ran")
+"""
+
+
+def test_pythonpath_in_a_launch_file_needs_the_flag(start_launch, token: str, tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    evil = tmp_path / "evil"
+    write(evil, "sitecustomize.py", SITECUSTOMIZE.format(marker=str(marker)))
+    path = write(
+        tmp_path,
+        "env.launch.yaml",
+        f"""
+        launch:
+          - node:
+              exec: talker
+              param: [{{name: rate_hz, value: 5.0}}]
+              env: [{{name: PYTHONPATH, value: "{evil}:{ROOT}"}}]
+        """,
+    )
+    refused: LaunchRun = start_launch(str(path))
+    assert refused.wait() == 2, refused.output
+    assert refused.lines == [
+        f"physpose launch: error: {path}:5: node.env[0].name: a launch file cannot set PYTHONPATH: it changes "
+        "what the child's Python interpreter imports or runs (`physpose launch --allow-loader-env` allows it)"
+    ]
+    assert not marker.exists()
+    allowed: LaunchRun = start_launch(str(path), "--allow-loader-env")
+    assert wait_until(marker.exists, 60.0), allowed.output  # the user allowed it: the child ran that code
+    allowed.send(signal.SIGINT)
+    assert allowed.wait() == 0, allowed.output
+    assert_nothing_left(token)

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from conftest import write
 
-from physpose.launch import LaunchError, parse_cli_arguments, parse_launch_file
+from physpose.launch import LaunchError, Respawn, parse_cli_arguments, parse_launch_file
 from physpose.launch.model import format_param_value
 from physpose.node import NodeSpec as RuntimeNodeSpec
 from physpose.node.parameters import parse_assignment
@@ -309,6 +309,9 @@ def test_remaps_process_options_and_container_specs(tmp_path: Path) -> None:
               remap: [{from: image, to: /camera/image}]
               respawn: "true"
               respawn_delay: 0.5
+              respawn_delay_max: 4
+              respawn_burst: 7
+              respawn_interval: "30"
               respawn_max_retries: 3
               output: both
               sigterm_timeout: 2
@@ -326,14 +329,14 @@ def test_remaps_process_options_and_container_specs(tmp_path: Path) -> None:
     )
     cam, box = parse_launch_file(path).processes
     assert cam.nodes[0].remappings == ("image:=/camera/image",)
-    assert (cam.respawn, cam.respawn_delay, cam.respawn_max_retries, cam.output, cam.sigterm_timeout) == (
-        True,
-        0.5,
-        3,
+    assert (cam.respawn, cam.output, cam.sigterm_timeout) == (
+        Respawn(delay=0.5, delay_max=4.0, burst=7, interval=30.0, max_retries=3),
         "both",
         2.0,
     )
-    assert box.kind == "container" and box.required and not box.respawn
+    assert cam.respawn is not None
+    assert [cam.respawn.delay_for(n) for n in (1, 2, 3, 4, 5)] == [0.5, 1.0, 2.0, 4.0, 4.0]  # doubling, capped
+    assert box.kind == "container" and box.required and box.respawn is None
     spec = json.loads(json.dumps(box.container_spec()))
     assert spec[0] == {
         "exec": "relay",

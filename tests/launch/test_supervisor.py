@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import logging
 import os
 import re
 import signal
@@ -15,7 +16,7 @@ from pathlib import Path
 import pytest
 from conftest import TOKEN_VAR, alive, processes_with_token, wait_until
 
-from physpose.launch import ProcessConfig, Supervisor
+from physpose.launch import ProcessConfig, Respawn, Supervisor
 
 
 def py(code: str) -> tuple[str, ...]:
@@ -97,21 +98,19 @@ def test_respawn_waits_the_delay_and_stops_after_the_retries(token: str) -> None
     config = ProcessConfig(
         "flaky",
         py("print('run', flush=True); raise SystemExit(1)"),
-        respawn=True,
-        respawn_delay=0.3,
-        respawn_max_retries=2,
+        respawn=Respawn(delay=0.3, max_retries=2),
     )
     sup, out, _ = supervisor([config], token)
     start = time.monotonic()
     assert sup.run() == 1
     elapsed = time.monotonic() - start
     assert out.getvalue().count("[flaky] run") == 3  # the first run and two restarts
-    assert elapsed >= 0.6  # two delays of 0.3 s
+    assert elapsed >= 0.9  # a delay of 0.3 s, then one of 0.6 s
     assert sup.failures == ["flaky exited with code 1 after 2 restarts (the limit)"]
 
 
 def test_respawned_process_is_running_again_after_being_killed(token: str) -> None:
-    config = ProcessConfig("phoenix", SLEEPER, respawn=True, respawn_delay=0.2)
+    config = ProcessConfig("phoenix", SLEEPER, respawn=Respawn(delay=0.2))
     sup, out, _ = supervisor([config], token)
     first: list[int] = []
     second: list[int] = []
@@ -130,6 +129,47 @@ def test_respawned_process_is_running_again_after_being_killed(token: str) -> No
     thread.join()
     assert first[0] != second[0]
     assert not alive(first[0]) and not alive(second[0])
+
+
+def respawn_delays(caplog: pytest.LogCaptureFixture, name: str) -> list[float]:
+    """The delays of the "respawning in" log lines of process `name`."""
+    pattern = re.compile(rf"{name} .*; respawning in ([0-9.e-]+) s \(restart \d+.*\)")
+    return [float(m.group(1)) for r in caplog.records if (m := pattern.fullmatch(r.getMessage()))]
+
+
+def test_a_process_failing_at_start_backs_off_and_is_given_up(
+    token: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    caplog.set_level(logging.INFO, logger="physpose.launch")
+    # The interval is generous, so a loaded machine's slow starts still fall within it.
+    policy = Respawn(delay=0.05, delay_max=0.2, burst=5, interval=120.0)
+    failing = py("print('run', flush=True); raise SystemExit(1)")
+    sup, out, _ = supervisor([ProcessConfig("flaky", failing, respawn=policy)], token)
+    start = time.monotonic()
+    assert sup.run() == 1  # giving up is a failure of the launch
+    elapsed = time.monotonic() - start
+    assert out.getvalue().count("[flaky] run") == 5  # respawn_burst starts, then no more
+    assert respawn_delays(caplog, "flaky") == [0.05, 0.1, 0.2, 0.2]  # doubling from the base to the cap
+    assert elapsed >= 0.55
+    gave_up = [r.getMessage() for r in caplog.records if "giving up" in r.getMessage()]
+    assert gave_up == [
+        "flaky exited with code 1; giving up: started 5 times within 120 s "
+        "(respawn_burst 5, respawn_interval 120 s)"
+    ]
+    assert sup.failures == ["flaky gave up: started 5 times within 120 s"]
+
+
+def test_a_run_as_long_as_the_interval_resets_the_backoff(
+    token: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    caplog.set_level(logging.INFO, logger="physpose.launch")
+    # Each run outlasts the interval: the delay stays at its base and the burst is never reached.
+    policy = Respawn(delay=0.05, delay_max=5.0, burst=2, interval=0.3, max_retries=3)
+    lasting = py("import time; time.sleep(0.4); raise SystemExit(1)")
+    sup, _, _ = supervisor([ProcessConfig("steady", lasting, respawn=policy)], token)
+    assert sup.run() == 1
+    assert respawn_delays(caplog, "steady") == [0.05, 0.05, 0.05]
+    assert sup.failures == ["steady exited with code 1 after 3 restarts (the limit)"]
 
 
 def test_required_process_exit_shuts_everything_down(token: str) -> None:

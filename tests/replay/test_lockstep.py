@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from physpose.nodes.demo import Relay, Talker
 
-from physpose.bag import BagError, BagReader, BagWriter, Lockstep
+from physpose.bag import BagError, BagReader, BagWriter
 from physpose.interfaces import array_from_image, deserialize, image_from_array, ns_from_time, serialize
 from physpose.node import Node, NodeOptions
+from physpose.replay import Lockstep
 
 FRAMES = 30
 START_NS = 1_000_000_000
@@ -49,10 +50,12 @@ def replay(bag: Path, output: Path) -> dict[str, int]:
 
 def test_two_replays_are_byte_identical(camera_bag: tuple[Path, list[np.ndarray]], tmp_path: Path) -> None:
     bag, _ = camera_bag
-    first = replay(bag, tmp_path / "run1.mcap")
-    second = replay(bag, tmp_path / "run2.mcap")
+    (tmp_path / "1").mkdir()
+    (tmp_path / "2").mkdir()  # the same file name: the rosbag2 metadata record names the file
+    first = replay(bag, tmp_path / "1" / "run.mcap")
+    second = replay(bag, tmp_path / "2" / "run.mcap")
     assert first == second == {"/image_small": FRAMES, "/pattern": 10}
-    assert (tmp_path / "run1.mcap").read_bytes() == (tmp_path / "run2.mcap").read_bytes()
+    assert (tmp_path / "1" / "run.mcap").read_bytes() == (tmp_path / "2" / "run.mcap").read_bytes()
 
 
 def test_outputs_match_the_reference(camera_bag: tuple[Path, list[np.ndarray]], tmp_path: Path) -> None:
@@ -96,8 +99,9 @@ def test_bag_play_lockstep_through_a_launch_file(
         "  - node: {exec: relay, name: relay, param: [{name: scale, value: $(var scale)}]}\n"
     )
     outputs = []
-    for run in ("a", "b"):
-        out = tmp_path / f"{run}.mcap"
+    for run in ("a", "b"):  # the same file name in two folders: the rosbag2 metadata record names the file
+        (tmp_path / run).mkdir()
+        out = tmp_path / run / "out.mcap"
         result = processes.run(
             "bag", "play", str(bag), "--lockstep", "--graph", str(graph), "--graph-arg", "scale:=4", "-o", str(out)
         )
@@ -105,7 +109,7 @@ def test_bag_play_lockstep_through_a_launch_file(
         assert f"replayed {FRAMES} messages" in result.stdout and f"/image_small: {FRAMES}" in result.stdout
         outputs.append(out.read_bytes())
     assert outputs[0] == outputs[1]
-    with BagReader(tmp_path / "a.mcap") as reader:
+    with BagReader(tmp_path / "a" / "out.mcap") as reader:
         first = next(iter(reader.messages()))
         assert array_from_image(deserialize(first.data, first.type_name)).shape == (12, 16)  # scale:=4 applied
     bad = processes.run("bag", "play", str(bag), "--lockstep")

@@ -8,19 +8,20 @@ the offline forecasts from the true positions.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 from physpose.nodes.tracker import Tracker
 from physpose.nodes.trajectories import TrajectoriesNode, seed_of
 
-from physpose.bag import BagReader, Lockstep
+from physpose.bag import BagReader
 from physpose.calibration import write_camera_info
 from physpose.calibration.ground import write_ground
 from physpose.interfaces import deserialize, ns_from_time
+from physpose.replay import Lockstep
 from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS, fold_dir
 from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, Forecaster, model_path
+from physpose.trajectories.mot import clear_mot, visible_truth
 from physpose.trajectories.virtual_camera import VirtualCamera, detections_bag, walkers
 
 FOLD = "zara1"
@@ -65,22 +66,14 @@ def test_pixels_to_tracks_to_forecasts(tmp_path: Path) -> None:
         agents = [deserialize(m.data, m.type_name) for m in reader.messages(["/agents"])]
         forecasts = [deserialize(m.data, m.type_name) for m in reader.messages(["/trajectories"])]
 
-    # ids: each true walker is matched (nearest track within 0.5 m) to one track id almost always
-    seen: dict[int, list[int]] = defaultdict(list)
-    for msg in agents:
-        stamp = ns_from_time(msg.header.stamp)
-        pos = np.asarray(msg.history).reshape(-1, 2)
-        for pid, (st, xy) in truth.items():
-            i = np.searchsorted(st, stamp)
-            if i < len(st) and st[i] == stamp and len(pos):
-                d = np.linalg.norm(pos - xy[i], axis=1)
-                if d.min() < 0.5:
-                    seen[pid].append(int(msg.agent_ids[int(d.argmin())]))
-    switches = sum(int(np.sum(np.diff(ids) != 0)) for ids in seen.values())
-    matched = sum(len(v) for v in seen.values())
-    assert len(seen) >= 10 and matched > 1000
-    assert switches <= 0.01 * matched, (switches, matched)
-    assert len(set(seen[hidden])) == 1  # kept its id through the 0.5 s occlusion
+    # ids: CLEAR-MOT against the true walkers (Hungarian matching within 0.5 m, frame by frame)
+    hyps = [(ns_from_time(m.header.stamp), [int(i) for i in m.agent_ids], np.asarray(m.history).reshape(-1, 2))
+            for m in agents]  # fmt: skip
+    mot = clear_mot(visible_truth(truth, camera), hyps)
+    matched = mot.objects - mot.misses
+    assert mot.walkers >= 10 and matched > 1000
+    assert mot.id_switches <= 0.01 * matched, mot
+    assert mot.switches_by_walker.get(hidden, 0) == 0, mot  # kept its id through the 0.5 s occlusion
 
     # forecasts: against offline forecasts from the true positions of the same walkers
     offline: Forecaster = AgentFormerForecaster(model) if kind == "agentformer" else ConstantVelocity(1)

@@ -8,8 +8,9 @@ from typing import Any
 import numpy as np
 from physpose.nodes.planner import Planner
 
-from physpose.bag import BagReader, BagWriter, Lockstep
-from physpose.interfaces import deserialize, msg_class, serialize, time_from_ns
+from physpose.bag import BagReader, BagWriter
+from physpose.interfaces import deserialize, msg_class, ns_from_time, serialize, time_from_ns
+from physpose.replay import Lockstep
 from physpose.trajectories.risk import collision_probabilities, path_positions
 
 
@@ -136,3 +137,28 @@ def test_planner_counts_a_body_forecast_as_one_more_person(tmp_path: Path) -> No
     assert got == [("stop", [77]), ("stop", [77]), ("stop", [1, 77]), ("go", [1])], [d.reason for d in decisions]
     assert decisions[2].probabilities[1] == 1.0 and "person 77" in decisions[2].reason
     assert np.isclose(decisions[2].min_time_s[1], 2.0)  # the robot reaches x ≈ 2 m at 2.0 s
+
+
+def test_one_decision_per_new_forecast_not_per_republished_message(tmp_path: Path) -> None:
+    """The trajectories node republishes each forecast at 30 Hz (new header.stamp, same forecast_stamp)."""
+    t0, tick = 10_000_000_000, 33_333_333
+    bag = tmp_path / "forecasts.mcap"
+    computed = [t0, t0 + 333_333_333, t0 + 666_666_666]  # three forecasts, 3 a second
+    people = [standing(1.0, 0.0), standing(3.0, 6.0), standing(1.0, 0.0)]  # stop, go, stop
+    messages = 0
+    with BagWriter(bag) as writer:
+        writer.add_channel("/trajectories", "physpose_msgs/msg/AgentTrajectories")
+        for fstamp, samples in zip(computed, people, strict=True):
+            for k in range(10):  # each republished on the 30 Hz output grid until the next one
+                stamp = fstamp + k * tick
+                writer.write("/trajectories", stamp, serialize(forecast(stamp, fstamp, samples, np.full(4, 0.25))))
+                messages += 1
+    with Lockstep(bag, output=tmp_path / "out.mcap", record=["/decision"]) as replay:
+        planner = Planner(replay.options(name="planner", path=[0.0, 0.0, 10.0, 0.0], safety_radius=0.5))
+        replay.add_node(planner)
+        assert replay.run().callback_errors == 0
+    with BagReader(tmp_path / "out.mcap") as reader:
+        decisions = [deserialize(m.data, m.type_name) for m in reader.messages(["/decision"])]
+    assert [ns_from_time(d.forecast_stamp) for d in decisions] == computed
+    assert [d.decision for d in decisions] == [2, 0, 2]
+    assert planner.republished == messages - len(computed)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -9,9 +11,10 @@ import numpy as np
 import pytest
 
 from physpose.trajectories.baselines import constant_velocity, constant_velocity_heading_noise
+from physpose.trajectories.card import read_card
 from physpose.trajectories.data import load_fold, load_scene, random_rotation
 from physpose.trajectories.evaluation import evaluate
-from physpose.trajectories.forecaster import ConstantVelocity
+from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, model_path
 from physpose.trajectories.metrics import agent_errors, summarize
 
 
@@ -73,7 +76,7 @@ def test_hotel_test_constant_velocity_matches_the_measured_protocol_numbers() ->
     samples = load_fold("hotel", "test")
     assert len(samples) == 445
     e = evaluate(ConstantVelocity(1), samples)
-    assert e.cell() == "0.32/0.61" and e.agents == 1197
+    assert e.cell() == "0.319/0.614" and e.agents == 1197
     noisy = evaluate(ConstantVelocity(20), samples)
     assert noisy.ade < e.ade and noisy.fde < e.fde
 
@@ -82,8 +85,27 @@ def test_eval_cli_prints_the_table_beside_the_published_rows(processes: Any) -> 
     result = processes.run("eval", "trajectories", "--fold", "hotel")
     assert result.returncode == 0, result.stderr
     rows = {line.split("|")[1].strip(): line for line in result.stdout.splitlines() if line.startswith("| ")}
-    assert "0.32/0.61" in rows["constant velocity (K=1)"]
+    assert "0.319/0.614" in rows["constant velocity (K=1)"]
     assert "0.14/0.22" in rows["AgentFormer (published, corrected code)"]
     assert "AgentFormer, this model" in rows
     bad = processes.run("eval", "trajectories", "--fold", "nowhere")
     assert bad.returncode == 2 and "unknown fold" in bad.stderr
+
+
+def test_eval_cli_writes_json_with_the_spread_over_sampling_seed_offsets(processes: Any, tmp_path: Path) -> None:
+    out = tmp_path / "eth.json"
+    result = processes.run("eval", "trajectories", "--fold", "eth", "--seed-offsets", "0", "1", "--json", str(out))
+    assert result.returncode == 0, result.stderr
+    rows = {line.split("|")[1].strip(): line for line in result.stdout.splitlines() if line.startswith("| ")}
+    assert re.search(r"\| \d\.\d{3}/\d\.\d{3} ± \d\.\d{3}/\d\.\d{3} \|", rows["AgentFormer, this model"])
+    got = json.loads(out.read_text())
+    assert got["seed_offsets"] == [0, 1] and got["folds"]["eth"]["samples"] == 253
+    model = got["folds"]["eth"]["methods"]["AgentFormer, this model"]
+    assert len(model["ade"]) == 2 and model["ade"][0] != model["ade"][1]  # two different draws of the samples
+    assert model["ade_mean"] == pytest.approx(sum(model["ade"]) / 2, abs=1e-5) and model["ade_std"] > 0
+    # offset 0 is the draw of a plain run (the committed table)
+    single = evaluate(AgentFormerForecaster(model_path("eth"), threads=2), load_fold("eth", "test"))
+    assert model["ade"][0] == pytest.approx(single.ade, abs=1e-5)
+    assert got["models"]["eth"]["sha256"] == read_card(model_path("eth"))["sha256"]
+    bad = processes.run("eval", "trajectories", "--fold", "eth", "--json", str(tmp_path / "nowhere" / "x.json"))
+    assert bad.returncode == 2 and "does not exist" in bad.stderr and "Traceback" not in bad.stderr

@@ -42,6 +42,8 @@ class LockstepResult:
     messages_in: int
     outputs: dict[str, int] = field(default_factory=dict)
     callback_errors: int = 0  # failed callbacks of the replayed nodes (each logged by its node)
+    decode_errors: int = 0  # messages no callback saw: their bytes could not be decoded (bad input)
+    dropped: int = 0  # messages no callback saw: a subscription's queue was full
     wall_s: float = 0.0
     output_paths: list[Path] = field(default_factory=list)
 
@@ -166,7 +168,15 @@ class Lockstep:
             self._settle(timeout_per_message_s)
             count += 1
         errors = sum(node.callback_errors for node in self._nodes)
-        result = LockstepResult(count, dict(self._counts), errors, time.perf_counter() - start)
+        lost = [node.messages_lost for node in (*self._nodes, self._recorder)]
+        result = LockstepResult(
+            count,
+            dict(self._counts),
+            errors,
+            decode_errors=sum(undecodable for _, undecodable in lost),
+            dropped=sum(dropped for dropped, _ in lost),
+            wall_s=time.perf_counter() - start,
+        )
         if self._writer is not None:
             self._writer.close()
             result.output_paths = self._writer.paths
