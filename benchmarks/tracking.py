@@ -21,6 +21,7 @@ import json
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from physpose.nodes.tracker import feet_pixels
@@ -79,7 +80,13 @@ def main() -> int:
         if key not in {f.name for f in dataclasses.fields(TrackerConfig)}:
             print(f"tracking.py: error: --set {kv}: no setting {key!r}", file=sys.stderr)
             return 2
-        after = dataclasses.replace(after, **{key: type(getattr(after, key))(value)})
+        kind = type(getattr(after, key))
+        try:
+            typed: Any = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
+            after = dataclasses.replace(after, **{key: typed})
+        except ValueError as err:
+            print(f"tracking.py: error: --set {kv}: {err}", file=sys.stderr)
+            return 2
     configs = {"before": TrackerConfig.legacy(), "after": after}
     root = data_dir(a.data) / "eth_ucy"
     scenes = a.scenes or (TUNE if a.tune else TEST)

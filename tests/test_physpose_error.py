@@ -19,7 +19,7 @@ PACKAGE_ERRORS = {
     "physpose.launch": "LaunchError", "physpose.policies": "PolicyError",
     "physpose.serial_bridge": "SerialBridgeError", "physpose.names": "InvalidNameError",
     "physpose.node": "ParameterError", "physpose.humanoid.loaders": "ClipFormatError",
-    "physpose.sim.render": "RenderError", "physpose.sim.generate": "SimError", "physpose.viewer.video": "ViewError",
+    "physpose.sim.render": "RenderError", "physpose.trajectories": "TrajectoryError", "physpose.sim.generate": "SimError", "physpose.viewer.video": "ViewError",
 }  # fmt: skip
 
 

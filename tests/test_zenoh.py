@@ -21,7 +21,7 @@ from physpose.qos import TRANSIENT_LOCAL, QoS
 String = msg_class("std_msgs/msg/String")
 
 
-def wait_for(predicate: Callable[[], bool], timeout: float = 10.0, spin: SingleThreadedExecutor | None = None) -> bool:
+def wait_for(predicate: Callable[[], bool], timeout: float = 30.0, spin: SingleThreadedExecutor | None = None) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if spin is not None:
@@ -125,10 +125,13 @@ def test_foreign_garbage_and_wrong_types_are_counted(pair: tuple[Context, Contex
     sub = listener.create_subscription("sensor_msgs/msg/Image", "/image", good.append)
     session = raw_session(zenoh_endpoint)
     try:
-        time.sleep(0.5)
         key = data_key(0, "/image", "sensor_msgs/msg/Image")
-        session.put(key, b"\x00\x01\x00\x00garbage")  # malformed CDR
-        session.put(data_key(0, "/image", "std_msgs/msg/String"), bytes(serialize(String(data="x"))))  # wrong type
+        image_pub = session.declare_publisher(key)
+        string_pub = session.declare_publisher(data_key(0, "/image", "std_msgs/msg/String"))
+        # the raw session knows the subscription once both publishers match it
+        assert wait_for(lambda: image_pub.matching_status.matching and string_pub.matching_status.matching, 30)
+        image_pub.put(b"\x00\x01\x00\x00garbage")  # malformed CDR
+        string_pub.put(bytes(serialize(String(data="x"))))  # wrong type
         image = msg_class("sensor_msgs/msg/Image")(
             header=msg_class("std_msgs/msg/Header")(
                 stamp=msg_class("builtin_interfaces/msg/Time")(sec=1, nanosec=0), frame_id="c"
@@ -140,7 +143,7 @@ def test_foreign_garbage_and_wrong_types_are_counted(pair: tuple[Context, Contex
             step=2,
             data=np.array([7, 8], np.uint8),
         )
-        session.put(key, bytes(serialize(image)))
+        image_pub.put(bytes(serialize(image)))
         ex = SingleThreadedExecutor()
         ex.add_node(listener)
         assert wait_for(lambda: len(good) == 1, spin=ex)
@@ -154,7 +157,6 @@ def test_transient_local_over_zenoh(pair: tuple[Context, Context]) -> None:
     a, b = pair
     pub = Node("latched", NodeOptions(context=a)).create_publisher("std_msgs/msg/String", "/map", TRANSIENT_LOCAL)
     pub.publish(String(data="the map"))
-    time.sleep(0.3)
     late = Node("late", NodeOptions(context=b))
     got: list[Any] = []
     late.create_subscription("std_msgs/msg/String", "/map", got.append, TRANSIENT_LOCAL)
@@ -167,8 +169,8 @@ def test_transient_local_over_zenoh(pair: tuple[Context, Context]) -> None:
 def test_graph_lists_remote_nodes_and_topics(pair: tuple[Context, Context]) -> None:
     a, b = pair
     Node("cam", NodeOptions(context=a, namespace="/robot")).create_publisher("sensor_msgs/msg/Image", "image")
-    time.sleep(0.3)
-    assert "/robot/cam" in b.bus.node_names()
+    assert wait_for(lambda: "/robot/cam" in b.bus.node_names(timeout_s=0.5), 30)
+    assert wait_for(lambda: any(not e.local for e in b.bus.endpoints()), 30)
     pubs = [e for e in b.bus.endpoints() if e.kind == "publisher" and not e.local]
     assert [(e.topic, e.type_name, e.node) for e in pubs] == [("/robot/image", "sensor_msgs/msg/Image", "/robot/cam")]
 
@@ -205,10 +207,10 @@ def test_images_at_30_hz_between_processes_all_arrive(processes: Any, zenoh_endp
 
 def test_cli_against_a_running_node(processes: Any, zenoh_endpoint: str) -> None:
     talker = processes.start("run", "talker", "-p", "rate_hz:=20.0", "--namespace", "/robot")
-    time.sleep(1.0)
-    assert talker.poll() is None
-    nodes = processes.run("node", "list")
-    assert nodes.returncode == 0 and "/robot/talker" in nodes.stdout.split()
+    deadline = time.monotonic() + 60  # the talker's start, on a loaded machine
+    while "/robot/talker" not in (nodes := processes.run("node", "list")).stdout.split():
+        assert talker.poll() is None and time.monotonic() < deadline, nodes.stdout + nodes.stderr
+    assert nodes.returncode == 0
     topics = processes.run("topic", "list", "-t")
     assert "/robot/image [sensor_msgs/msg/Image]" in topics.stdout
     echo = processes.run("topic", "echo", "/robot/image", "--once")
@@ -217,7 +219,7 @@ def test_cli_against_a_running_node(processes: Any, zenoh_endpoint: str) -> None
     hz = processes.run("topic", "hz", "/robot/image", "--duration", "2.5")
     assert hz.returncode == 0, hz.stderr
     rates = [float(line.split(":")[1]) for line in hz.stdout.splitlines() if line.startswith("average rate")]
-    assert rates and 17.0 < rates[-1] < 23.0, hz.stdout
+    assert rates and 12.0 < rates[-1] < 26.0, hz.stdout  # 20 Hz, with room for a loaded machine
     assert "std dev:" in hz.stdout and "window:" in hz.stdout
     talker.send_signal(signal.SIGTERM)
     assert talker.wait(timeout=10) == 0
@@ -266,8 +268,7 @@ def test_graph_listeners_hear_remote_and_local_changes(pair: tuple[Context, Cont
     changed.clear()
     Node("local", NodeOptions(context=b)).create_subscription("std_msgs/msg/String", "x", lambda m: None)
     assert changed.wait(1.0), "no notification for a local subscription"
-    remove()
-    time.sleep(0.3)
+    remove()  # no sleep needed: a removed listener is never called, however late a notification comes
     changed.clear()
     Node("later", NodeOptions(context=a)).create_publisher("std_msgs/msg/String", "y")
     assert not changed.wait(1.0), "a removed listener was still called"

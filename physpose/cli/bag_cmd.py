@@ -92,6 +92,13 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="start a new file after this much recorded time",
     )
     rec.add_argument(
+        "--progress",
+        type=_non_negative,
+        default=0.0,
+        metavar="SECONDS",
+        help="print 'recorded N messages on T topics' this often, when the count changed (0: never)",
+    )
+    rec.add_argument(
         "--queue-size",
         type=_size,
         default=512 * 1024**2,
@@ -271,9 +278,18 @@ def _record(args: argparse.Namespace) -> int:
             what = "all topics" if args.all else ", ".join(args.topics)
             print(f"recording {what} to {recorder.output} (Ctrl-C to stop)", file=sys.stderr, flush=True)
             end = None if args.duration is None else time.monotonic() + args.duration
+            next_progress, shown = time.monotonic() + args.progress, -1
             while not stop.wait(0.1) and worker.is_alive():
-                if end is not None and time.monotonic() >= end:
+                now = time.monotonic()
+                if end is not None and now >= end:
                     break
+                if args.progress > 0 and now >= next_progress:
+                    next_progress = now + args.progress
+                    now_stats = recorder.stats()
+                    if now_stats.writer.received != shown:
+                        shown = now_stats.writer.received
+                        line = f"recorded {shown} messages on {len(now_stats.topics)} topics"
+                        print(line, file=sys.stderr, flush=True)
             executor.shutdown()
             worker.join(timeout=5.0)
             try:

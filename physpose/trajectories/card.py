@@ -3,27 +3,24 @@
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
 
+from physpose.resources import sha256_file
 from physpose.trajectories.data import fold_dir
+from physpose.trajectories.errors import TrajectoryDataNotFound, TrajectoryError
 
-__all__ = ["CARD_KEYS", "data_hashes", "read_card", "sha256", "write_card"]
+__all__ = ["CARD_KEYS", "data_hashes", "read_card", "write_card"]
 
 CARD_KEYS = ("model", "fold", "sha256", "inputs", "outputs", "past_steps", "future_steps", "dt", "samples", "dz")
-
-
-def sha256(path: str | Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def data_hashes(fold: str, data: str | Path | None = None) -> dict[str, str]:
     """sha256 of every scene file of a fold, `<split>/<file>` → hash (train, val and test)."""
     root = fold_dir(fold, data)
     splits = ("train", "val", "test")
-    return {f"{split}/{f.name}": sha256(f) for split in splits for f in sorted((root / split).glob("*.txt"))}
+    return {f"{split}/{f.name}": sha256_file(f) for split in splits for f in sorted((root / split).glob("*.txt"))}
 
 
 def write_card(onnx_path: str | Path, extra: dict[str, Any]) -> Path:
@@ -41,7 +38,7 @@ def write_card(onnx_path: str | Path, extra: dict[str, Any]) -> Path:
     card: dict[str, Any] = {
         "model": "AgentFormer CVAE with DLow trajectory sampler (reimplemented from the thesis, ch. 9-10)",
         "fold": extra.get("fold"),
-        "sha256": sha256(onnx_path),
+        "sha256": sha256_file(onnx_path),
         "inputs": {
             "past": "agents x 8 x 2 float32, metres, centred on the mean of all past positions",
             "eps": "K x agents x dz float32, standard normal noise (the DLow sampler reads eps[0])",
@@ -65,11 +62,11 @@ def read_card(onnx_path: str | Path) -> dict[str, Any]:
     onnx_path = Path(onnx_path)
     path = onnx_path.with_suffix(".json")
     if not path.is_file():
-        raise FileNotFoundError(f"model card {path} not found beside {onnx_path}")
+        raise TrajectoryDataNotFound(f"model card {path} not found beside {onnx_path}")
     card: dict[str, Any] = json.loads(path.read_text())
     missing = [k for k in CARD_KEYS if k not in card]
     if missing:
-        raise ValueError(f"{path}: missing keys {missing}")
-    if card["sha256"] != sha256(onnx_path):
-        raise ValueError(f"{onnx_path}: sha256 does not match its card {path}")
+        raise TrajectoryError(f"{path}: missing keys {missing}")
+    if card["sha256"] != sha256_file(onnx_path):
+        raise TrajectoryError(f"{onnx_path}: sha256 does not match its card {path}")
     return card

@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.resources import data_dir
+from physpose.trajectories.errors import TrajectoryDataNotFound, TrajectoryError
 
 __all__ = [
     "DT",
@@ -58,11 +59,11 @@ class Sample:
 def fold_dir(fold: str, data: str | Path | None = None) -> Path:
     """`<data>/eth_ucy/<fold>`, checked; `data` as physpose.resources.data_dir takes it."""
     if fold not in FOLDS:
-        raise ValueError(f"unknown fold {fold!r} (folds: {', '.join(FOLDS)})")
+        raise TrajectoryError(f"unknown fold {fold!r} (folds: {', '.join(FOLDS)})")
     root = data_dir(data)
     path = root / "eth_ucy" / fold if (root / "eth_ucy").is_dir() else root / fold
     if not path.is_dir():
-        raise FileNotFoundError(f"fold directory {path} not found")
+        raise TrajectoryDataNotFound(f"fold directory {path} not found")
     return path
 
 
@@ -70,7 +71,7 @@ def read_table(path: str | Path) -> Array:
     """Rows of (frame, id, x, y) from a tab-separated file."""
     table = np.loadtxt(path, dtype=np.float64, ndmin=2)
     if table.shape[1] != 4:
-        raise ValueError(f"{path}: expected 4 columns (frame, id, x, y), got {table.shape[1]}")
+        raise TrajectoryError(f"{path}: expected 4 columns (frame, id, x, y), got {table.shape[1]}")
     return table
 
 
@@ -108,12 +109,12 @@ def load_fold(
 ) -> list[Sample]:
     """All samples of `<fold>/<split>/*.txt` (split: train, val, test); `scenes` limits the files by stem."""
     if split not in ("train", "val", "test"):
-        raise ValueError(f"unknown split {split!r} (train, val, test)")
+        raise TrajectoryError(f"unknown split {split!r} (train, val, test)")
     files = sorted((fold_dir(fold, data) / split).glob("*.txt"))
     if scenes is not None:
         files = [f for f in files if f.stem in scenes]
     if not files:
-        raise FileNotFoundError(f"no scene files in {fold_dir(fold, data) / split}")
+        raise TrajectoryDataNotFound(f"no scene files in {fold_dir(fold, data) / split}")
     out: list[Sample] = []
     for f in files:
         out.extend(load_scene(f, stride))

@@ -17,6 +17,7 @@ from physpose.resources import share_dir
 from physpose.trajectories.baselines import constant_velocity, constant_velocity_heading_noise
 from physpose.trajectories.card import read_card
 from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS
+from physpose.trajectories.errors import TrajectoryError
 
 __all__ = ["AgentFormerForecaster", "ConstantVelocity", "Forecaster", "make_forecaster", "model_path", "spatial_groups"]
 
@@ -33,7 +34,7 @@ class Forecaster(Protocol):
 def _check(past: npt.ArrayLike) -> Array:
     p = np.asarray(past, dtype=np.float64)
     if p.ndim != 3 or p.shape[1:] != (PAST_STEPS, 2):
-        raise ValueError(f"past must be (agents, {PAST_STEPS}, 2), got {p.shape}")
+        raise TrajectoryError(f"past must be (agents, {PAST_STEPS}, 2), got {p.shape}")
     return p
 
 
@@ -123,4 +124,4 @@ def make_forecaster(
         return ConstantVelocity(1)
     if kind == "cv_noise":
         return ConstantVelocity(20)
-    raise ValueError(f"unknown forecaster {kind!r} (agentformer, cv, cv_noise)")
+    raise TrajectoryError(f"unknown forecaster {kind!r} (agentformer, cv, cv_noise)")

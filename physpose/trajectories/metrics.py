@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from physpose.trajectories.errors import TrajectoryError
+
 __all__ = ["Errors", "agent_errors", "summarize"]
 
 Array = npt.NDArray[np.float64]
@@ -22,7 +24,7 @@ def agent_errors(samples: npt.ArrayLike, future: npt.ArrayLike) -> tuple[Array, 
     s = np.asarray(samples, dtype=np.float64)
     y = np.asarray(future, dtype=np.float64)
     if s.ndim != 4 or s.shape[1:] != y.shape:
-        raise ValueError(f"samples must be (K, N, T, 2) matching future {y.shape}, got {s.shape}")
+        raise TrajectoryError(f"samples must be (K, N, T, 2) matching future {y.shape}, got {s.shape}")
     dist = np.linalg.norm(s - y[None], axis=-1)  # (K, N, T)
     return dist.mean(axis=2).min(axis=0), dist[:, :, -1].min(axis=0)
 
@@ -44,6 +46,6 @@ def summarize(per_sample: Iterable[tuple[Array, Array]]) -> Errors:
         ades.append(ade)
         fdes.append(fde)
     if not ades:
-        raise ValueError("no agents to evaluate")
+        raise TrajectoryError("no agents to evaluate")
     a, f = np.concatenate(ades), np.concatenate(fdes)
     return Errors(float(a.mean()), float(f.mean()), int(a.size))

@@ -30,6 +30,7 @@ from scipy.optimize import linear_sum_assignment
 
 from physpose.calibration import CameraCalibration
 from physpose.calibration.ground import GroundPlane, pixel_to_ground
+from physpose.trajectories.errors import TrajectoryError
 
 __all__ = ["GATINGS", "GroundTracker", "Track", "TrackerConfig", "ground_covariances"]
 
@@ -54,9 +55,9 @@ class TrackerConfig:
 
     def __post_init__(self) -> None:
         if self.gating not in GATINGS:
-            raise ValueError(f"gating must be one of {', '.join(GATINGS)}, not {self.gating!r}")
+            raise TrajectoryError(f"gating must be one of {', '.join(GATINGS)}, not {self.gating!r}")
         if self.min_hits < 1 or self.gate_m <= 0 or self.gate_chi2 <= 0 or self.meas_noise_m <= 0:
-            raise ValueError("min_hits, gate_m, gate_chi2 and meas_noise_m must be positive")
+            raise TrajectoryError("min_hits, gate_m, gate_chi2 and meas_noise_m must be positive")
 
     @classmethod
     def legacy(cls) -> TrackerConfig:

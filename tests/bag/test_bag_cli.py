@@ -101,13 +101,14 @@ def test_record_then_play_reproduces_the_bag(
     out = tmp_path / "recorded.mcap"
     # One run also splits: small chunks so that files fill up within the 0.25 s recording.
     split = ["--chunk-size", "4K", "--max-bag-size", "6K"] if kind == "rosbags-mcap" else []
-    recorder = processes.start("bag", "record", "-a", "-o", str(out), "--compression", "zstd", *split)
+    progress = ["--progress", "0.1"]  # tells when every message played has arrived
+    recorder = processes.start("bag", "record", "-a", "-o", str(out), "--compression", "zstd", *progress, *split)
     rec_out = Output(recorder)
     rec_out.wait_for("recording all topics")
     played = processes.run("bag", "play", str(source), "--wait-matching", "15", timeout=60)
     assert played.returncode == 0, played.stdout + played.stderr
     assert "played 75 messages on 3 topics" in played.stdout
-    time.sleep(0.3)
+    rec_out.wait_for("recorded 75 messages on 3 topics", timeout=60)  # in flight after the player ended
     assert _stop(recorder, signal.SIGINT) == 0
     text = rec_out.rest()
     assert "wrote" in text and "75 messages on 3 topics" in text, text

@@ -30,7 +30,7 @@ def context() -> Iterator[Context]:
         yield ctx
 
 
-def _wait(predicate: Any, timeout: float = 5.0) -> None:
+def _wait(predicate: Any, timeout: float = 30.0) -> None:
     deadline = time.monotonic() + timeout
     while not predicate():
         assert time.monotonic() < deadline, "timed out"

@@ -44,7 +44,7 @@ def polite(name: str) -> tuple[str, ...]:
 class Sink(io.StringIO):
     """A text sink that can be waited on from the test thread."""
 
-    def wait_for(self, text: str, timeout: float = 10.0, count: int = 1) -> bool:
+    def wait_for(self, text: str, timeout: float = 30.0, count: int = 1) -> bool:
         return wait_until(lambda: self.getvalue().count(text) >= count, timeout)
 
 

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from physpose.trajectories.card import data_hashes, read_card, sha256, write_card
+from physpose.resources import sha256_file as sha256
+from physpose.trajectories.card import data_hashes, read_card, write_card
 from physpose.trajectories.data import FOLDS, fold_dir
 from physpose.trajectories.forecaster import model_path
 
