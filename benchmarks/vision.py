@@ -5,7 +5,9 @@ known motion, for each method (the node adds ~0.3 ms for conversion and grid poo
 end-point error against the true flow. Keypoints: preprocessing (crop/letterbox, normalization),
 onnxruntime inference and decoding per 640x480 frame, for the tiny ONNX models of the test suite
 (tests/keypoints/tiny_models.py, built into a temporary folder): they measure the pipeline's own
-overhead; a real model's inference time is its own.
+overhead; a real model's inference time is its own. BlazePose (models/blazepose): the detector's and
+the landmark model's milliseconds on a frame of the demo render (320x240) and on scikit-image's
+astronaut photo (512x512, where installed), and a followed frame's total (landmarks only).
 
     python benchmarks/vision.py [--repeat 20] [--threads 1] [--methods dis_fast,farneback] [--budget-s 3]
 """
@@ -107,6 +109,52 @@ def keypoint_table(repeat: int, budget_s: float, threads: int) -> list[str]:
     return rows
 
 
+def blazepose_table(repeat: int, budget_s: float, threads: int) -> list[str]:
+    from physpose.bag import BagReader
+    from physpose.interfaces import decompress, deserialize
+    from physpose.keypoints.blazepose import BlazePose, BlazePoseConfig
+    from physpose.resources import share_dir
+
+    images: list[tuple[str, Any]] = []
+    with BagReader(share_dir() / "recordings" / "demo_walk.mcap") as reader:
+        for i, m in enumerate(reader.messages(["/cam0/image_raw/compressed"])):
+            if i == 150:
+                images.append(
+                    (
+                        "demo_walk cam0 frame 150, 320x240",
+                        decompress(deserialize(m.data, "sensor_msgs/msg/CompressedImage"), "rgb8")[0],
+                    )
+                )
+                break
+    try:
+        from skimage.data import astronaut
+
+        images.append(("astronaut photo, 512x512", astronaut()))  # type: ignore[no-untyped-call]
+    except ImportError:
+        pass
+    landmarks = OnnxModel(share_dir() / "models" / "blazepose" / "pose_landmark_full.yaml", threads)
+    assert landmarks.card.decoder.detector is not None
+    detector = OnnxModel(landmarks.card.decoder.detector, threads)
+    rows = [
+        "| BlazePose | detector ms | landmarks ms | preprocess ms | decode ms | followed frame ms |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, image in images:
+        bp = BlazePose(landmarks, detector, BlazePoseConfig())
+        det, _ = timed(functools.partial(bp.detect, image), repeat, budget_s)
+        bp(image)  # acquire the person; from here on each call follows them by the landmarks alone
+        total, results = timed(functools.partial(bp, image), repeat, budget_s)
+        t = [r.times for r in results if not r.detected]
+        lm, pre, dec = (
+            1000 * statistics.median(getattr(x, f) for x in t) for f in ("landmarks_s", "preprocess_s", "decode_s")
+        )
+        rows.append(
+            f"| {label} | {1000 * statistics.median(det):.2f} | {lm:.2f} | {pre:.2f} | {dec:.2f} "
+            f"| {1000 * statistics.median(total):.2f} |"
+        )
+    return rows
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeat", type=int, default=20, help="timed runs per row (after one warm-up)")
@@ -124,6 +172,8 @@ def main() -> int:
     if not args.no_keypoints:
         print()
         print("\n".join(keypoint_table(args.repeat, args.budget_s, args.threads)))
+        print()
+        print("\n".join(blazepose_table(args.repeat, args.budget_s, args.threads)))
     return 0
 
 

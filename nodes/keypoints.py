@@ -38,8 +38,11 @@ READS = tuple(name for name, enc in ENCODINGS.items() if enc.order and not enc.d
 @dataclass
 class KeypointsParams:
     model: str = param("", "pose model: an .onnx with its card beside it, or the card; also looked up in models/")
-    detector: str = param("", "person detector model for a top-down pose model (empty: the crop tracker alone)")
+    detector: str = param(
+        "", "person detector for a top-down pose model (empty: the crop tracker alone; blazepose: its card's)"
+    )
     detect_every: int = param(1, "run the detector every n-th frame, and whenever nobody is being followed")
+    presence_threshold: float = param(0.5, "blazepose: least pose presence to keep following a person")
     score_threshold: float = param(0.3, "least person score (detector score, or mean keypoint confidence)")
     keypoint_threshold: float = param(0.3, "least confidence of the keypoints a person's box is made from")
     iou_threshold: float = param(0.45, "overlap above which detections are suppressed and tracks merged")
@@ -82,6 +85,8 @@ class KeypointsNode(Node):
         p = self.params
         pose = OnnxModel(resolve_model(p.model), p.threads)
         detector = OnnxModel(resolve_model(p.detector), p.threads) if p.detector else None
+        if detector is None and pose.card.decoder.detector is not None:
+            detector = OnnxModel(pose.card.decoder.detector, p.threads)  # blazepose: the card names its detector
         config = EstimatorConfig(
             score_threshold=p.score_threshold,
             keypoint_threshold=p.keypoint_threshold,
@@ -89,6 +94,7 @@ class KeypointsNode(Node):
             track_iou=p.track_iou,
             max_people=p.max_people,
             detect_every=p.detect_every,
+            presence_threshold=p.presence_threshold,
         )
         self.estimator = KeypointEstimator(pose, detector, config)
         self.bodies = BodyMap.for_keypoints(pose.card.keypoints) if p.publish_bodies else None

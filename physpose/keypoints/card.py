@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,16 +33,20 @@ __all__ = [
 ]
 
 CARD_VERSION = 1
-POSE_DECODERS = ("heatmap", "simcc", "yolo_pose")
-DETECTOR_DECODERS = ("yolo", "boxes")
+POSE_DECODERS = ("heatmap", "simcc", "yolo_pose", "blazepose")
+DETECTOR_DECODERS = ("yolo", "boxes", "blazepose_detector")
 DECODERS = POSE_DECODERS + DETECTOR_DECODERS
 # decoder -> how many model outputs it reads (min, max)
-_OUTPUT_COUNTS = {"heatmap": (1, 1), "simcc": (2, 2), "yolo_pose": (1, 1), "yolo": (1, 1), "boxes": (1, 2)}
+_OUTPUT_COUNTS = {
+    "heatmap": (1, 1), "simcc": (2, 2), "yolo_pose": (1, 1), "yolo": (1, 1), "boxes": (1, 2),
+    "blazepose": (3, 4), "blazepose_detector": (2, 2),
+}  # fmt: skip
 
 _TOP_KEYS = ("card", "name", "model", "sha256", "origin", "licence", "input", "decoder", "keypoints", "crop_padding")
 _REQUIRED = ("card", "sha256", "origin", "licence", "input", "decoder")
 _INPUT_KEYS = ("name", "width", "height", "layout", "channels", "dtype", "mean", "std", "pad_value")
-_DECODER_KEYS = ("type", "outputs", "split_ratio", "person_class")
+_DECODER_KEYS = ("type", "outputs", "split_ratio", "person_class", "detector", "landmarks")
+BLAZEPOSE_LANDMARKS = 33
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,8 @@ class DecoderSpec:
     outputs: tuple[str, ...] = ()  # () : the graph's outputs in order
     split_ratio: float = 2.0  # simcc: bins per input pixel
     person_class: int = 0  # yolo, boxes: class index of people
+    detector: Path | None = None  # blazepose: the person detector's card (resolved against the card's folder)
+    landmarks: tuple[int, ...] = ()  # blazepose: the landmark index of each of the card's keypoints
 
 
 @dataclass(frozen=True)
@@ -91,6 +97,11 @@ class ModelCard:
     def top_down(self) -> bool:
         """Heatmap and SimCC models see one person per crop; yolo_pose finds people in the whole image."""
         return self.decoder.type in ("heatmap", "simcc")
+
+    @property
+    def tracks_itself(self) -> bool:
+        """BlazePose follows people by its own regions of interest and runs its own detector."""
+        return self.decoder.type == "blazepose"
 
     def output_count(self) -> tuple[int, int]:
         return _OUTPUT_COUNTS[self.decoder.type]
@@ -204,6 +215,21 @@ def load_card(path: str | Path) -> ModelCard:
     )
     if decoder.split_ratio <= 0:
         raw_decoder.fail("decoder.split_ratio", f"must be positive, not {decoder.split_ratio}")
+    detector = raw_decoder.get("detector", str)
+    landmarks = raw_decoder.get("landmarks", list)
+    if decoder.type == "blazepose":
+        if detector is None:
+            raw_decoder.fail("decoder.detector", "is required for blazepose: the person detector's card")
+        if landmarks is None:
+            raw_decoder.fail("decoder.landmarks", "is required for blazepose: the landmark index of each keypoint")
+    elif detector is not None or landmarks is not None:
+        raw_decoder.fail("decoder", f"detector and landmarks are blazepose keys, not {decoder.type}")
+    if landmarks is not None and not all(
+        isinstance(i, int) and not isinstance(i, bool) and 0 <= i < BLAZEPOSE_LANDMARKS for i in landmarks
+    ):
+        raw_decoder.fail("decoder.landmarks", f"must be indices 0..{BLAZEPOSE_LANDMARKS - 1}, not {landmarks!r}")
+    if detector is not None:
+        decoder = replace(decoder, detector=(card_path.parent / detector).resolve(), landmarks=tuple(landmarks or ()))
 
     keypoints: tuple[str, ...] = ()
     if decoder.type in POSE_DECODERS:
@@ -218,6 +244,8 @@ def load_card(path: str | Path) -> ModelCard:
             keypoints = tuple(names)
     elif "keypoints" in data:
         top.fail("keypoints", f"a {decoder.type} detector has no keypoints")
+    if decoder.type == "blazepose" and len(decoder.landmarks) != len(keypoints):
+        top.fail("decoder.landmarks", f"has {len(decoder.landmarks)} indices for {len(keypoints)} keypoints")
 
     sha = top.get("sha256", str, required=True).lower()
     if len(sha) != 64 or any(c not in "0123456789abcdef" for c in sha):

@@ -1,9 +1,11 @@
 """The keypoint pipeline: an image in, every person's keypoints, boxes, scores and track ids out.
 
-A bottom-up model (yolo_pose) sees the letterboxed image once. A top-down model (heatmap, simcc) sees one
-crop per tracked person; the person boxes come from an optional detector model, every `detect_every`
-frames and whenever nobody is followed, and from the crop tracker in between. Times are measured per
-stage so that the node and benchmarks/vision.py can say where a frame's milliseconds go.
+A bottom-up model (yolo_pose) sees the letterboxed image once. BlazePose (physpose.keypoints.blazepose)
+runs its own detector and follows each person by a rotated region from the previous landmarks.
+A top-down model (heatmap, simcc) sees one crop per tracked person; the person boxes come from an
+optional detector model, every `detect_every` frames and whenever nobody is followed, and from the
+crop tracker in between. Times are measured per stage so that the node and benchmarks/vision.py can
+say where a frame's milliseconds go.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from physpose.keypoints.blazepose import BlazePose, BlazePoseConfig, BlazePoseResult
 from physpose.keypoints.card import ModelCard
 from physpose.keypoints.decoders import (
     Detections,
@@ -41,6 +44,7 @@ class EstimatorConfig:
     track_iou: float = 0.3  # least overlap of a person's boxes in consecutive frames to keep its id
     max_people: int = 8
     detect_every: int = 1  # top-down with a detector: run it every n-th frame (and when nobody is followed)
+    presence_threshold: float = 0.5  # blazepose: least pose presence to keep following a person
 
 
 @dataclass
@@ -63,6 +67,8 @@ class PoseResult:
     scores: F32
     track_ids: npt.NDArray[np.int32]
     times: StageTimes = field(default_factory=StageTimes)
+    landmarks: F32 | None = None  # blazepose: (N, 33, 5) u, v, z (pixels), visibility, presence
+    world: F32 | None = None  # blazepose: (N, 33, 3) world landmarks, metres, hip-centred
 
     @classmethod
     def empty(cls, num_keypoints: int, times: StageTimes) -> PoseResult:
@@ -83,7 +89,18 @@ class KeypointEstimator:
             raise KeypointsError(f"{pose.card.path} describes a {pose.card.decoder.type} detector, not a pose model")
         if detector is not None and not detector.card.is_detector:
             raise KeypointsError(f"{detector.card.path} is a {detector.card.decoder.type} pose model, not a detector")
-        if detector is not None and not pose.card.top_down:
+        self.blazepose: BlazePose | None = None
+        if pose.card.tracks_itself:
+            if detector is None:
+                raise KeypointsError(f"{pose.card.path}: a blazepose model needs its blazepose_detector")
+            c = config or EstimatorConfig()
+            self.blazepose = BlazePose(
+                pose, detector,
+                BlazePoseConfig(c.score_threshold, c.presence_threshold, c.iou_threshold, c.max_people, c.detect_every),
+            )  # fmt: skip
+        elif detector is not None and detector.card.decoder.type == "blazepose_detector":
+            raise KeypointsError(f"{detector.card.path}: the blazepose detector only works with a blazepose model")
+        elif detector is not None and not pose.card.top_down:
             raise KeypointsError(f"{pose.card.path}: a {pose.card.decoder.type} model finds people itself; no detector")
         self.pose = pose
         self.detector = detector
@@ -101,6 +118,8 @@ class KeypointEstimator:
         """People in an (H, W, 3) uint8 RGB image. KeypointsError for outputs that cannot be decoded."""
         times = StageTimes()
         self.frames += 1
+        if self.blazepose is not None:
+            return self._blazepose(self.blazepose(image), times)
         if self.pose.card.top_down:
             return self._top_down(image, times)
         transform = letterbox(image.shape[1], image.shape[0], self.pose.card.input.width, self.pose.card.input.height)
@@ -194,6 +213,27 @@ class KeypointEstimator:
             np.array([t.score for t in survivors], np.float32),
             np.array([t.id for t in survivors], np.int32),
             times,
+        )
+
+    def _blazepose(self, found: BlazePoseResult, times: StageTimes) -> PoseResult:
+        t = found.times
+        times.preprocess_s += t.preprocess_s
+        times.inference_s += t.detector_s + t.landmarks_s
+        times.decode_s += t.decode_s
+        if not found.people:
+            return PoseResult.empty(len(self.keypoint_names), times)
+        index = list(self.pose.card.decoder.landmarks)
+        landmarks = np.stack([p.landmarks for p in found.people]).astype(np.float32)
+        keypoints = np.ascontiguousarray(landmarks[:, index][..., [0, 1, 3]])  # u, v, visibility
+        lo, hi = landmarks[..., :2].min(axis=1), landmarks[..., :2].max(axis=1)
+        return PoseResult(
+            keypoints,
+            np.concatenate([lo, hi], axis=1).astype(np.float32),
+            np.array([p.presence for p in found.people], np.float32),
+            np.array(found.track_ids, np.int32),
+            times,
+            landmarks,
+            np.stack([p.world for p in found.people]).astype(np.float32),
         )
 
 

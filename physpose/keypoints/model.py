@@ -100,6 +100,12 @@ class OnnxModel:
                     f"output {names[0]!r} has shape {list(outputs[names[0]].shape)}; "
                     f"{k} keypoints need rows of {widths[0]} (or {widths[1]} end-to-end)"
                 )
+        elif kind in ("blazepose", "blazepose_detector"):
+            wanted = [1, 2254, 12] if kind == "blazepose_detector" else [1, 195]  # anchors x 12; 39 landmarks x 5
+            if len(shape) != len(wanted) or any(s is not None and s != w for s, w in zip(shape, wanted, strict=True)):
+                raise self._fail(
+                    f"output {names[0]!r} has shape {list(outputs[names[0]].shape)}; the {kind} decoder needs {wanted}"
+                )
         return names
 
     def run(self, tensor: npt.NDArray[Any]) -> list[npt.NDArray[Any]]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import cv2
 import numpy as np
@@ -18,7 +18,14 @@ import numpy.typing as npt
 from physpose.keypoints.card import InputSpec
 from physpose.keypoints.errors import KeypointsError
 
-__all__ = ["CropTransform", "crop_for_box", "letterbox", "make_input"]
+__all__ = ["CropTransform", "Warp", "crop_for_box", "letterbox", "make_input"]
+
+
+class Warp(Protocol):
+    """Anything that maps source pixels to input pixels by a 2x3 affine matrix (a CropTransform, or
+    BlazePose's rotated regions)."""
+
+    def matrix(self) -> npt.NDArray[np.float64]: ...
 
 
 @dataclass(frozen=True)
@@ -63,7 +70,7 @@ def letterbox(image_width: int, image_height: int, width: int, height: int) -> C
     return crop_for_box((-0.5, -0.5, image_width - 0.5, image_height - 0.5), width, height)
 
 
-def make_input(image: npt.NDArray[np.uint8], transforms: Sequence[CropTransform], spec: InputSpec) -> npt.NDArray[Any]:
+def make_input(image: npt.NDArray[np.uint8], transforms: Sequence[Warp], spec: InputSpec) -> npt.NDArray[Any]:
     """The (N, ...) input tensor of one crop per transform of an (H, W, 3) RGB image."""
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise KeypointsError(f"images must be (H, W, 3) uint8 RGB, not {image.dtype} of shape {image.shape}")

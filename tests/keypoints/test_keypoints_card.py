@@ -108,7 +108,10 @@ def test_decoder_output_names_and_count_are_checked(tmp_path: Path) -> None:
         ({"sha256": "abc"}, "sha256: must be 64 hex digits"),
         ({"keypoints": "coco18"}, "unknown keypoint set 'coco18'"),
         ({"keypoints": ["nose", "nose"]}, "distinct names"),
-        ({"decoder": {"type": "heatmaps"}}, "decoder.type: must be one of heatmap, simcc, yolo_pose, yolo, boxes"),
+        (
+            {"decoder": {"type": "heatmaps"}},
+            "decoder.type: must be one of heatmap, simcc, yolo_pose, blazepose, yolo, boxes, blazepose_detector",
+        ),
         ({"decoder": {"type": "simcc", "split_ratio": 0}}, "split_ratio: must be positive"),
         ({"input": {"width": 192}}, "input.height: is required"),
         ({"input": {"width": 192, "height": 256, "mean": [1, 2]}}, "input.mean: must be three numbers"),

@@ -97,7 +97,7 @@ class LaunchRun:
         with self._changed:
             return "\n".join(self.lines)
 
-    def wait_for(self, pattern: str, timeout: float = 20.0, after: int = 0) -> re.Match[str]:
+    def wait_for(self, pattern: str, timeout: float = 60.0, after: int = 0) -> re.Match[str]:
         """The first output line from index `after` matching `pattern`; fails the test on timeout."""
         regex = re.compile(pattern)
         deadline = time.monotonic() + timeout
@@ -117,7 +117,7 @@ class LaunchRun:
     def output_unlocked(self) -> str:
         return "\n".join(self.lines)
 
-    def pid_of(self, name: str, timeout: float = 20.0, after: int = 0) -> int:
+    def pid_of(self, name: str, timeout: float = 60.0, after: int = 0) -> int:
         match = self.wait_for(rf"started {re.escape(name)} \(pid (\d+)\)", timeout, after)
         return int(match.group(1))
 

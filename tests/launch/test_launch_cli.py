@@ -86,8 +86,8 @@ def test_a_killed_respawning_node_comes_back(start_launch, token: str, tmp_path:
     run: LaunchRun = start_launch(str(write(tmp_path, "flow.launch.yaml", FLOW)))
     run.wait_for(r"^\[perception\] .*" + RATE.format(topic="/t/image_small"), timeout=30)
     first = run.pid_of("camera")
+    mark = len(run.lines)  # before the kill: the launcher may report it before `kill` returns
     subprocess.run(["kill", "-KILL", str(first)], check=True)
-    mark = len(run.lines)
     run.wait_for(r"camera was killed by SIGKILL; respawning in 0.3 s \(restart 1\)", after=mark)
     second = run.pid_of("camera", after=mark)
     assert second != first and alive(second) and not alive(first)

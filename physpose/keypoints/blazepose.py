@@ -1,0 +1,464 @@
+"""BlazePose (MediaPipe Pose): a person detector that finds people, a landmark model that follows them.
+
+The pipeline is MediaPipe's pose_landmark graph, reimplemented around two ONNX models:
+
+- the detector sees the whole image letterboxed to 224x224 and outputs, per SSD anchor, a box (the
+  face) and 4 keypoints (hip centre, a point encoding the full body's size and rotation, shoulder
+  centre, the upper body's point), relative to the anchor in units of 1/224; scores are logits. The
+  2254 anchors are generated as MediaPipe's SsdAnchorsCalculator does for the pose detector (5 layers,
+  strides 8, 16, 32, 32, 32, offset 0.5, aspect ratio 1 plus the interpolated one, fixed size), and
+  overlapping detections are merged by weighted non-maximum suppression;
+- a detection becomes a rotated square region of interest: centred on the hip centre, its side
+  2 x 1.25 x the distance to the size point, rotated so that the body points up (the hip → size point
+  vector at 90 degrees);
+- the landmark model sees that region as a 256x256 crop and outputs 39 points (x, y, z in crop pixels,
+  visibility and presence logits; the first 33 are the body landmarks, 33 and 34 the centre and size
+  points of the next region), a pose presence probability and 39 world points in metres (hip-centred);
+- the next frame's region comes from landmarks 33 and 34 the same way (scale 1.25), so the detector runs
+  only to find people: when nobody is followed, when someone was lost (again in that same frame), and
+  every `detect_every` frames for newcomers. A detection that overlaps someone followed is ignored; two
+  followed regions that converge on one person are merged into the older track.
+
+All image coordinates are source pixels with pixel centres at integers (the project's convention);
+MediaPipe's normalized coordinates have 0 at the image's edge, hence the half-pixel shifts.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from physpose.keypoints.decoders import check_finite, iou
+from physpose.keypoints.errors import KeypointsError
+from physpose.keypoints.model import OnnxModel
+from physpose.keypoints.preprocess import letterbox, make_input
+
+__all__ = [
+    "BLAZEPOSE_33",
+    "DETECTOR_INPUT",
+    "NUM_ANCHORS",
+    "BlazePose",
+    "BlazePoseConfig",
+    "BlazePoseDetections",
+    "BlazePoseFrame",
+    "BlazePoseTimes",
+    "Roi",
+    "decode_detections",
+    "decode_landmarks",
+    "roi_from_points",
+    "ssd_anchors",
+    "weighted_nms",
+]
+
+F32 = npt.NDArray[np.float32]
+
+BLAZEPOSE_33: tuple[str, ...] = (
+    "nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner", "right_eye", "right_eye_outer",
+    "left_ear", "right_ear", "mouth_left", "mouth_right", "left_shoulder", "right_shoulder",
+    "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_pinky", "right_pinky",
+    "left_index", "right_index", "left_thumb", "right_thumb", "left_hip", "right_hip",
+    "left_knee", "right_knee", "left_ankle", "right_ankle", "left_heel", "right_heel",
+    "left_foot_index", "right_foot_index",
+)  # fmt: skip
+NUM_LANDMARKS = 39  # 33 body landmarks, then the next region's centre and size points, then 4 unused
+DETECTOR_INPUT = 224
+NUM_ANCHORS = 2254
+DETECTION_ROI_SCALE = 1.25  # pose_detection_to_roi: RectTransformation scale_x, scale_y
+LANDMARK_ROI_SCALE = 1.25  # from landmarks: 1.25 follows the demo render far better than 1.5 (README there)
+
+
+def _sigmoid(x: npt.NDArray[np.floating]) -> F32:
+    out: F32 = (1.0 / (1.0 + np.exp(-np.clip(np.asarray(x, np.float64), -100.0, 100.0)))).astype(np.float32)
+    return out
+
+
+def ssd_anchors(
+    input_size: int = DETECTOR_INPUT,
+    strides: tuple[int, ...] = (8, 16, 32, 32, 32),
+    offset: float = 0.5,
+    aspect_ratios: tuple[float, ...] = (1.0,),
+    interpolated_aspect_ratio: float = 1.0,
+) -> F32:
+    """(A, 2) anchor centres (x, y) in 0..1 of the input, in the order of MediaPipe's SsdAnchorsCalculator
+    with fixed anchor size (every anchor 1 x 1, so only the centres matter).
+
+    Consecutive layers of the same stride share one feature map; each layer adds one anchor per aspect
+    ratio and one interpolated anchor per cell, all at the cell's centre."""
+    centres: list[F32] = []
+    layer = 0
+    while layer < len(strides):
+        per_cell = 0
+        last = layer
+        while last < len(strides) and strides[last] == strides[layer]:
+            per_cell += len(aspect_ratios) + (1 if interpolated_aspect_ratio > 0 else 0)
+            last += 1
+        size = math.ceil(input_size / strides[layer])
+        y, x = np.meshgrid(np.arange(size), np.arange(size), indexing="ij")
+        cells = np.stack([(x.ravel() + offset) / size, (y.ravel() + offset) / size], axis=1)
+        centres.append(np.repeat(cells, per_cell, axis=0).astype(np.float32))
+        layer = last
+    return np.concatenate(centres)
+
+
+@dataclass(frozen=True)
+class BlazePoseDetections:
+    """Detections in the detector's input pixels (continuous, 0 at the edge): boxes (M, 4) x0, y0, x1, y1;
+    keypoints (M, 4, 2); scores (M,)."""
+
+    boxes: F32
+    keypoints: F32
+    scores: F32
+
+    def __len__(self) -> int:
+        return int(self.scores.shape[0])
+
+
+def weighted_nms(boxes: F32, scores: F32, iou_threshold: float, max_count: int) -> list[npt.NDArray[np.intp]]:
+    """MediaPipe's weighted non-maximum suppression: best first, each kept detection with the indices of
+    all the remaining ones overlapping it by more than `iou_threshold` (itself included), to be averaged."""
+    order = np.argsort(-scores, kind="stable")
+    groups: list[npt.NDArray[np.intp]] = []
+    while order.size and len(groups) < max_count:
+        overlaps = iou(boxes[order[0]], boxes[order])
+        members = overlaps > iou_threshold
+        members[0] = True
+        groups.append(order[members])
+        order = order[~members]
+    return groups
+
+
+def decode_detections(
+    raw_boxes: F32,
+    raw_scores: F32,
+    anchors: F32,
+    score_threshold: float,
+    iou_threshold: float = 0.3,
+    max_count: int = 8,
+    names: tuple[str, str] = ("Identity", "Identity_1"),
+) -> BlazePoseDetections:
+    """The detector's (1, A, 12) regressors and (1, A, 1) score logits → detections above
+    `score_threshold`, merged by weighted NMS (MediaPipe's TensorsToDetections with x/y/w/h scale 224,
+    reversed output order: x, y, w, h, then 4 keypoints as x, y)."""
+    a = anchors.shape[0]
+    if raw_boxes.shape != (1, a, 12):
+        raise KeypointsError(f"model output {names[0]} has shape {list(raw_boxes.shape)}; expected [1, {a}, 12]")
+    if raw_scores.shape not in ((1, a, 1), (1, a)):
+        raise KeypointsError(f"model output {names[1]} has shape {list(raw_scores.shape)}; expected [1, {a}, 1]")
+    check_finite(names[0], raw_boxes)
+    check_finite(names[1], raw_scores)
+    scores = _sigmoid(raw_scores.reshape(a))
+    keep = scores >= score_threshold
+    raw, anc, scores = raw_boxes[0, keep], anchors[keep], scores[keep]
+    s = float(DETECTOR_INPUT)
+    centre = raw[:, 0:2] / s + anc
+    half = raw[:, 2:4] / s / 2
+    boxes = (np.concatenate([centre - half, centre + half], axis=1) * s).astype(np.float32)
+    points = ((raw[:, 4:12].reshape(-1, 4, 2) / s + anc[:, None, :]) * s).astype(np.float32)
+    out_boxes, out_points, out_scores = [], [], []
+    for group in weighted_nms(boxes, scores, iou_threshold, max_count):
+        w = scores[group] / scores[group].sum()
+        out_boxes.append((boxes[group] * w[:, None]).sum(axis=0))
+        out_points.append((points[group] * w[:, None, None]).sum(axis=0))
+        out_scores.append(scores[group[0]])
+    if not out_scores:
+        return BlazePoseDetections(
+            np.zeros((0, 4), np.float32), np.zeros((0, 4, 2), np.float32), np.zeros(0, np.float32)
+        )
+    return BlazePoseDetections(
+        np.stack(out_boxes).astype(np.float32),
+        np.stack(out_points).astype(np.float32),
+        np.array(out_scores, np.float32),
+    )
+
+
+@dataclass(frozen=True)
+class Affine:
+    """A 2x3 affine map of source pixels to input pixels (a preprocess.Warp)."""
+
+    m: npt.NDArray[np.float64]
+
+    def matrix(self) -> npt.NDArray[np.float64]:
+        return self.m
+
+
+@dataclass(frozen=True)
+class Roi:
+    """A rotated square of the source image: centre (pixels, centres at integers), side, rotation
+    (radians; the crop's up is the image's up rotated by `angle`, counter-clockwise as MediaPipe's)."""
+
+    cx: float
+    cy: float
+    size: float
+    angle: float
+
+    def warp(self, side: int) -> Affine:
+        """The map from source pixels to the pixels of a `side` x `side` crop of this region."""
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        k = side / self.size
+        # crop = k * R(-angle) (source - centre) + (side/2 - 0.5)
+        rot = np.array([[c, s], [-s, c]]) * k
+        shift = side / 2 - 0.5 - rot @ np.array([self.cx, self.cy])
+        return Affine(np.hstack([rot, shift[:, None]]))
+
+    def to_source(self, points: F32, side: int) -> F32:
+        """(..., 2) continuous crop coordinates (0 at the crop's edge, as the landmark model outputs them)
+        → source pixels."""
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        rel = (points / side - 0.5) * self.size
+        x = c * rel[..., 0] - s * rel[..., 1] + self.cx
+        y = s * rel[..., 0] + c * rel[..., 1] + self.cy
+        return np.stack([x, y], axis=-1).astype(np.float32)
+
+    def box(self) -> F32:
+        """The axis-aligned bounding box of the square (u0, v0, u1, v1)."""
+        half = self.size / 2 * (abs(math.cos(self.angle)) + abs(math.sin(self.angle)))
+        return np.array([self.cx - half, self.cy - half, self.cx + half, self.cy + half], np.float32)
+
+
+def roi_from_points(centre: F32, scale_point: F32, scale: float) -> Roi:
+    """MediaPipe's AlignmentPointsRects (target angle 90 degrees) then RectTransformation (square_long):
+    the square centred on `centre`, side 2 * |scale_point - centre| * `scale`, rotated so that the vector
+    centre → scale point points up in the crop."""
+    dx, dy = float(scale_point[0] - centre[0]), float(scale_point[1] - centre[1])
+    angle = math.pi / 2 - math.atan2(-dy, dx)
+    angle = angle - 2 * math.pi * math.floor((angle + math.pi) / (2 * math.pi))
+    return Roi(float(centre[0]), float(centre[1]), 2.0 * math.hypot(dx, dy) * scale, angle)
+
+
+@dataclass
+class BlazePoseFrame:
+    """One person's landmarks: (33, 5) u, v (source pixels), z (pixels, relative to the hips),
+    visibility, presence; world (33, 3) metres, hip-centred; the pose presence; the region they came from
+    and the region for the next frame."""
+
+    landmarks: F32
+    world: F32
+    presence: float
+    roi: Roi
+    next_roi: Roi
+
+
+def decode_landmarks(
+    raw: F32,
+    flag: F32,
+    world: F32,
+    roi: Roi,
+    side: int,
+    heatmap: F32 | None = None,
+    names: tuple[str, ...] = ("Identity", "Identity_1", "Identity_4", "Identity_3"),
+) -> BlazePoseFrame:
+    """The landmark model's outputs for one crop of `roi` → landmarks in source pixels (MediaPipe's
+    TensorsToLandmarks with sigmoid visibility and presence, the heatmap refinement with a 7x7 kernel,
+    LandmarkProjection and WorldLandmarkProjection)."""
+    if raw.size != NUM_LANDMARKS * 5:
+        raise KeypointsError(f"model output {names[0]} has shape {list(raw.shape)}; expected [1, {NUM_LANDMARKS * 5}]")
+    if flag.size != 1:
+        raise KeypointsError(f"model output {names[1]} has shape {list(flag.shape)}; expected [1, 1]")
+    if world.size != NUM_LANDMARKS * 3:
+        raise KeypointsError(
+            f"model output {names[2]} has shape {list(world.shape)}; expected [1, {NUM_LANDMARKS * 3}]"
+        )
+    for name, array in zip(names, (raw, flag, world), strict=False):
+        check_finite(name, array)
+    points = raw.reshape(NUM_LANDMARKS, 5).astype(np.float32)
+    xy = points[:, :2].copy()
+    if heatmap is not None:
+        xy = _refine(xy, heatmap, side, names[3])
+    uv = roi.to_source(xy, side)
+    out = np.empty((len(BLAZEPOSE_33), 5), np.float32)
+    out[:, :2] = uv[:33]
+    out[:, 2] = points[:33, 2] / side * roi.size
+    out[:, 3] = _sigmoid(points[:33, 3])
+    out[:, 4] = _sigmoid(points[:33, 4])
+    c, s = math.cos(roi.angle), math.sin(roi.angle)
+    w = world.reshape(NUM_LANDMARKS, 3)[:33].astype(np.float32)
+    rotated = np.stack([c * w[:, 0] - s * w[:, 1], s * w[:, 0] + c * w[:, 1], w[:, 2]], axis=1).astype(np.float32)
+    next_roi = roi_from_points(uv[33], uv[34], LANDMARK_ROI_SCALE)
+    return BlazePoseFrame(out, rotated, float(np.clip(flag.reshape(-1)[0], 0.0, 1.0)), roi, next_roi)
+
+
+def _refine(xy: F32, heatmap: F32, side: int, name: str, kernel: int = 7, min_confidence: float = 0.5) -> F32:
+    """MediaPipe's RefineLandmarksFromHeatmap: each landmark moved to the confidence-weighted mean of the
+    (sigmoid) heatmap in a kernel x kernel window around it, where the window's peak is confident enough."""
+    maps = heatmap.reshape(heatmap.shape[-3:]) if heatmap.ndim == 4 else heatmap
+    if maps.ndim != 3 or maps.shape[2] < NUM_LANDMARKS:
+        raise KeypointsError(f"model output {name} has shape {list(heatmap.shape)}; expected [1, h, w, 39]")
+    check_finite(name, maps)
+    h, w = maps.shape[:2]
+    out = xy.copy()
+    offset = kernel // 2
+    for i in range(NUM_LANDMARKS):
+        cx, cy = int(xy[i, 0] / side * w), int(xy[i, 1] / side * h)
+        x0, x1 = max(0, cx - offset), min(w, cx + offset + 1)
+        y0, y1 = max(0, cy - offset), min(h, cy + offset + 1)
+        if x0 >= x1 or y0 >= y1:
+            continue
+        window = _sigmoid(maps[y0:y1, x0:x1, i])
+        if window.max() < min_confidence or window.sum() <= 0:
+            continue
+        ys, xs = np.mgrid[y0:y1, x0:x1]
+        total = window.sum()
+        # MediaPipe weights cell indices and maps them back by dividing by the heatmap size
+        out[i, 0] = float((xs * window).sum() / total) / w * side
+        out[i, 1] = float((ys * window).sum() / total) / h * side
+    return out
+
+
+@dataclass(frozen=True)
+class BlazePoseConfig:
+    score_threshold: float = 0.5  # detector score of a new person
+    presence_threshold: float = 0.5  # pose presence to keep following a person (MediaPipe's 0.5)
+    iou_threshold: float = 0.3  # weighted NMS of detections; overlap of followed people merged as one
+    max_people: int = 8
+    detect_every: int = 10  # run the detector every n-th frame for newcomers (and whenever nobody is followed)
+    refine: bool = True  # heatmap refinement of the landmarks
+
+
+@dataclass
+class BlazePoseTimes:
+    detector_s: float = 0.0
+    landmarks_s: float = 0.0
+    preprocess_s: float = 0.0
+    decode_s: float = 0.0
+
+
+@dataclass
+class _Track:
+    id: int
+    roi: Roi
+    frame: BlazePoseFrame | None = None
+
+
+@dataclass
+class BlazePoseResult:
+    """Everyone followed in this frame, with their track ids."""
+
+    people: list[BlazePoseFrame]
+    track_ids: list[int]
+    times: BlazePoseTimes = field(default_factory=BlazePoseTimes)
+    detected: bool = False  # whether the detector ran on this frame
+
+
+class BlazePose:
+    """Detector + landmark model, frame after frame, one region of interest per followed person."""
+
+    def __init__(self, landmarks: OnnxModel, detector: OnnxModel, config: BlazePoseConfig | None = None) -> None:
+        if landmarks.card.decoder.type != "blazepose":
+            raise KeypointsError(f"{landmarks.card.path} is a {landmarks.card.decoder.type} model, not blazepose")
+        if detector.card.decoder.type != "blazepose_detector":
+            raise KeypointsError(
+                f"{detector.card.path} is a {detector.card.decoder.type} model, not blazepose_detector"
+            )
+        self.landmarks, self.detector = landmarks, detector
+        self.config = config or BlazePoseConfig()
+        if self.config.max_people < 1 or self.config.detect_every < 1:
+            raise KeypointsError("max_people and detect_every must be at least 1")
+        self.anchors = ssd_anchors()
+        self.side = landmarks.card.input.width
+        self.tracks: list[_Track] = []
+        self.frames = 0
+        self._next_id = 1
+
+    def detect(self, image: npt.NDArray[np.uint8], times: BlazePoseTimes | None = None) -> list[tuple[Roi, float]]:
+        """Regions of interest (and detector scores) of the people the detector finds in the image."""
+        times = times if times is not None else BlazePoseTimes()
+        card = self.detector.card
+        start = time.perf_counter()
+        t = letterbox(image.shape[1], image.shape[0], card.input.width, card.input.height)
+        tensor = make_input(image, [t], card.input)
+        mid = time.perf_counter()
+        raw_boxes, raw_scores = self.detector.run(tensor)[:2]
+        end = time.perf_counter()
+        cfg = self.config
+        found = decode_detections(
+            raw_boxes, raw_scores, self.anchors, cfg.score_threshold, cfg.iou_threshold, cfg.max_people,
+            (self.detector.output_names[0], self.detector.output_names[1]),
+        )  # fmt: skip
+        rois = []
+        for points, score in zip(found.keypoints, found.scores, strict=True):
+            source = t.to_source(points - 0.5)  # continuous input coordinates → input pixels → source
+            rois.append((roi_from_points(source[0], source[1], DETECTION_ROI_SCALE), float(score)))
+        times.preprocess_s += mid - start
+        times.detector_s += end - mid
+        times.decode_s += time.perf_counter() - end
+        return rois
+
+    def landmarks_in(
+        self, image: npt.NDArray[np.uint8], roi: Roi, times: BlazePoseTimes | None = None
+    ) -> BlazePoseFrame:
+        """The landmark model on one region of interest."""
+        times = times if times is not None else BlazePoseTimes()
+        card = self.landmarks.card
+        start = time.perf_counter()
+        tensor = make_input(image, [roi.warp(self.side)], card.input)
+        mid = time.perf_counter()
+        outputs = self.landmarks.run(tensor)
+        end = time.perf_counter()
+        names = tuple(self.landmarks.output_names)
+        frame = decode_landmarks(
+            outputs[0], outputs[1], outputs[2], roi, self.side,
+            outputs[3] if self.config.refine and len(outputs) > 3 else None, names,
+        )  # fmt: skip
+        times.preprocess_s += mid - start
+        times.landmarks_s += end - mid
+        times.decode_s += time.perf_counter() - end
+        return frame
+
+    def __call__(self, image: npt.NDArray[np.uint8]) -> BlazePoseResult:
+        cfg = self.config
+        times = BlazePoseTimes()
+        detected = False
+        before = len(self.tracks)
+        if not self.tracks or self.frames % cfg.detect_every == 0:
+            detected = True
+            self._add(self.detect(image, times))
+        self.frames += 1
+        self.tracks = self._follow(image, self.tracks, [], times)
+        if not detected and len(self.tracks) < before:
+            # someone was lost: look for them (and anyone new) in this frame rather than the next
+            detected = True
+            known = len(self.tracks)
+            self._add(self.detect(image, times))
+            self.tracks = self._follow(image, self.tracks[known:], self.tracks[:known], times)
+        return BlazePoseResult([t.frame for t in self.tracks if t.frame], [t.id for t in self.tracks], times, detected)
+
+    def _add(self, rois: list[tuple[Roi, float]]) -> None:
+        """New tracks for the detections that nobody followed already covers."""
+        for roi, _score in rois:
+            if len(self.tracks) >= self.config.max_people:
+                break
+            if any(iou(roi.box(), t.roi.box()[None])[0] > self.config.iou_threshold for t in self.tracks):
+                continue  # someone already followed
+            self.tracks.append(_Track(self._next_id, roi))
+            self._next_id += 1
+
+    def _follow(
+        self, image: npt.NDArray[np.uint8], tracks: list[_Track], kept: list[_Track], times: BlazePoseTimes
+    ) -> list[_Track]:
+        """`kept` plus the tracks whose landmarks are present, each moved to its next region."""
+        kept = list(kept)
+        for track in tracks:
+            frame = self.landmarks_in(image, track.roi, times)
+            if frame.presence < self.config.presence_threshold:
+                continue
+            box = _extent(frame.landmarks)
+            if any(iou(box, _extent(k.frame.landmarks)[None])[0] > self.config.iou_threshold for k in kept if k.frame):
+                continue  # two regions converged on one person: the older track keeps them
+            track.frame, track.roi = frame, frame.next_roi
+            kept.append(track)
+        return kept
+
+    def reset(self) -> None:
+        self.tracks = []
+        self.frames = 0
+
+
+def _extent(landmarks: F32) -> F32:
+    """The bounding box (u0, v0, u1, v1) of a person's 33 landmarks."""
+    return np.array(
+        [landmarks[:, 0].min(), landmarks[:, 1].min(), landmarks[:, 0].max(), landmarks[:, 1].max()], np.float32
+    )
