@@ -69,7 +69,7 @@ def test_remote_delivery_without_local_duplicates(pair: tuple[Context, Context])
     ex.add_node(talker)
     for i in range(20):  # paced: publishers DROP under congestion (as rmw_zenoh's keep-last ones do)
         pub.publish(String(data=str(i)))
-        assert wait_for(lambda: len(remote) == i + 1, spin=ex), f"message {i} never arrived"
+        assert wait_for(lambda n=i + 1: len(remote) == n, spin=ex), f"message {i} never arrived"
     ex.spin_until_idle()
     assert [m.data for m in remote] == [str(i) for i in range(20)]
     assert len(local) == 20  # the in-process copy only, not a second one back through Zenoh
