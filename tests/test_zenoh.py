@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import signal
 import time
@@ -55,6 +56,10 @@ def raw_session(endpoint: str) -> Any:
     return zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
 
 
+def _has(items: list[Any], n: int) -> bool:
+    return len(items) == n
+
+
 def test_remote_delivery_without_local_duplicates(pair: tuple[Context, Context]) -> None:
     a, b = pair
     talker, listener = Node("talker", NodeOptions(context=a)), Node("listener", NodeOptions(context=b))
@@ -69,7 +74,7 @@ def test_remote_delivery_without_local_duplicates(pair: tuple[Context, Context])
     ex.add_node(talker)
     for i in range(20):  # paced: publishers DROP under congestion (as rmw_zenoh's keep-last ones do)
         pub.publish(String(data=str(i)))
-        assert wait_for(lambda n=i + 1: len(remote) == n, spin=ex), f"message {i} never arrived"
+        assert wait_for(functools.partial(_has, remote, i + 1), spin=ex), f"message {i} never arrived"
     ex.spin_until_idle()
     assert [m.data for m in remote] == [str(i) for i in range(20)]
     assert len(local) == 20  # the in-process copy only, not a second one back through Zenoh
