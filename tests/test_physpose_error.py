@@ -19,7 +19,8 @@ PACKAGE_ERRORS = {
     "physpose.launch": "LaunchError", "physpose.policies": "PolicyError",
     "physpose.serial_bridge": "SerialBridgeError", "physpose.names": "InvalidNameError",
     "physpose.node": "ParameterError", "physpose.humanoid.loaders": "ClipFormatError",
-    "physpose.sim.render": "RenderError", "physpose.trajectories": "TrajectoryError", "physpose.sim.generate": "SimError", "physpose.viewer.video": "ViewError",
+    "physpose.sim.render": "RenderError", "physpose.trajectories": "TrajectoryError",
+    "physpose.sim.generate": "SimError", "physpose.viewer.video": "ViewError",
 }  # fmt: skip
 
 
