@@ -4,6 +4,7 @@ from physpose.calibration.board import DICTIONARIES, BoardSpec
 from physpose.calibration.camera_info import (
     DISTORTION_MODELS,
     CameraCalibration,
+    calibration_from_camera_info,
     camera_info_message,
     read_camera_info,
     resolve_camera_info_url,
@@ -38,6 +39,7 @@ __all__ = [
     "board_png",
     "board_rectangles",
     "calibrate_intrinsics",
+    "calibration_from_camera_info",
     "camera_info_message",
     "read_camera_info",
     "resolve_camera_info_url",

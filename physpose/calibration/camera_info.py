@@ -20,6 +20,7 @@ from physpose.calibration.errors import CalibrationError
 __all__ = [
     "DISTORTION_MODELS",
     "CameraCalibration",
+    "calibration_from_camera_info",
     "camera_info_message",
     "read_camera_info",
     "resolve_camera_info_url",
@@ -245,3 +246,11 @@ def camera_info_message(
         binning_y=0,
         roi=roi,
     )
+
+
+def calibration_from_camera_info(msg: Any) -> CameraCalibration:
+    """The CameraCalibration a sensor_msgs/CameraInfo stands for (the inverse of camera_info_message)."""
+    return CameraCalibration(
+        int(msg.width), int(msg.height), np.asarray(msg.k, dtype=np.float64).reshape(3, 3),
+        np.asarray(msg.d, dtype=np.float64), str(msg.distortion_model) or "plumb_bob", str(msg.header.frame_id),
+    )  # fmt: skip

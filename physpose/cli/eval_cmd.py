@@ -53,6 +53,22 @@ def add_parser(subparsers: Any) -> None:
     e.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
     e.add_argument("--json", default=None, help="also write every number as JSON to this file")
     e.set_defaults(func=_run_ego)
+    b = sub.add_parser(
+        "body",
+        help="third-person body estimation (thesis Tables 5.1/5.2): KinPose, physics tracking, no residual force",
+        description="Generates each motion seen by one third-person camera (seeded placement), takes its 2D "
+        "keypoints (ground truth, detector-like noise or BlazePose on the renders), runs the body estimator once "
+        "per row and prints a markdown table (mean ± std over seeds).",
+    )
+    b.add_argument("--motions", nargs="+", default=[], help="motion files or clip names (default: the split's clips)")
+    b.add_argument("--split", default="test", help="val or test: the sequences when no --motions (choose on val)")
+    b.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (room, camera placement, noise)")
+    b.add_argument("--keypoints", default="truth", help="truth, noisy (detector-like noise) or blazepose")
+    b.add_argument("--seconds", type=float, default=10.0, help="seconds of each sequence made from a motion file")
+    b.add_argument("--work", default=None, help="keep the generated bags here (reused when present)")
+    b.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
+    b.add_argument("--json", default=None, help="also write every number as JSON to this file")
+    b.set_defaults(func=_run_body)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -73,6 +89,45 @@ def _run_ego(args: argparse.Namespace) -> int:
     try:
         results = evaluate(opts)
     except (PolicyError, SimError, BagError, ValueError, FileNotFoundError) as err:
+        raise CliError(str(err)) from err
+    print(markdown(results))
+    if args.json:
+        write_json(results, args.json)
+    return 0
+
+
+def _run_body(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from physpose.evaluation.body import (
+        BODY_SEQUENCES,
+        KEYPOINT_SOURCES,
+        BodyEvalOptions,
+        evaluate,
+        markdown,
+        write_json,
+    )
+    from physpose.policies import PolicyError
+    from physpose.sim.generate import SimError
+
+    if args.keypoints not in KEYPOINT_SOURCES:
+        raise CliError(f"--keypoints {args.keypoints}: must be one of {', '.join(KEYPOINT_SOURCES)}")
+    if args.split not in BODY_SEQUENCES:
+        raise CliError(f"--split {args.split}: must be one of {', '.join(BODY_SEQUENCES)}")
+    if args.seconds <= 0:
+        raise CliError(f"--seconds {args.seconds}: must be positive")
+    if len(set(args.seeds)) != len(args.seeds):
+        raise CliError(f"--seeds {' '.join(map(str, args.seeds))}: must be distinct")
+    for m in args.motions:
+        if Path(m).suffix in (".txt", ".json", ".npz") and not Path(m).is_file():
+            raise CliError(f"--motions {m}: no such file")
+    if args.json and not Path(args.json).resolve().parent.is_dir():
+        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    opts = BodyEvalOptions(motions=args.motions, split=args.split, seeds=args.seeds, keypoints=args.keypoints,
+                           seconds=args.seconds, work=args.work, data=args.data)  # fmt: skip
+    try:
+        results = evaluate(opts)
+    except (PolicyError, SimError, ValueError, FileNotFoundError) as err:
         raise CliError(str(err)) from err
     print(markdown(results))
     if args.json:

@@ -5,7 +5,7 @@ encapsulation header. Large primitive arrays decode as numpy views onto the rece
 """
 
 from physpose.interfaces.bodies import HUMANOID_BODIES
-from physpose.interfaces.convert import header, human_pose, ns_from_time, time_from_ns
+from physpose.interfaces.convert import header, human_pose, human_poses, ns_from_time, time_from_ns
 from physpose.interfaces.dicts import message_from_dict, message_to_dict
 from physpose.interfaces.images import (
     ENCODINGS,
@@ -45,6 +45,7 @@ __all__ = [
     "from_cv",
     "header",
     "human_pose",
+    "human_poses",
     "image_from_array",
     "message_from_dict",
     "message_to_dict",

@@ -11,7 +11,7 @@ import numpy.typing as npt
 
 from physpose.interfaces.typestore import msg_class
 
-__all__ = ["header", "human_pose", "ns_from_time", "time_from_ns"]
+__all__ = ["header", "human_pose", "human_poses", "ns_from_time", "time_from_ns"]
 
 def time_from_ns(ns: int) -> Any:
     """builtin_interfaces/Time from integer nanoseconds."""
@@ -72,4 +72,13 @@ def human_pose(
             torque=vec(x=float(w[3]), y=float(w[4]), z=float(w[5])),
         ),
         failing=bool(failing),
+    )
+
+
+def human_poses(stamp_ns: int, frame_id: str, ids: list[int], poses: list[Any]) -> Any:
+    """physpose_msgs/HumanPoses: several people's HumanPose (built with `human_pose`) by track id."""
+    if len(ids) != len(poses):
+        raise ValueError(f"human_poses: {len(ids)} ids for {len(poses)} poses")
+    return msg_class("physpose_msgs/msg/HumanPoses")(
+        header=header(stamp_ns, frame_id), ids=np.array(ids, dtype=np.uint32), poses=list(poses)
     )

@@ -1,0 +1,141 @@
+"""ms per frame of third-person body estimation for 1, 3 and 5 people: keypoints, fit, simulation, latency.
+
+Generates a short third-person sequence (the humanoid walking a turn, one fixed 320x240 camera), then for
+N people per frame:
+- keypoints: BlazePose (models/blazepose/pose_landmark_full.yaml, one onnxruntime thread per model) on the
+  rendered frame (the person about 100 px tall), detector every 10th frame, and the landmark model run
+  once per person (N regions: the followed person's, N times): detector ms on the frames it runs,
+  landmark ms per frame for all N;
+- fit and simulation: physpose.simpoe.estimator.BodyEstimator (physics on) with N people, the first
+  person's BlazePose keypoints copied and shifted sideways in the image (N different places in the room):
+  the estimator's own stage times, per frame for all N people;
+- frame-to-pose latency: from the decoded image to every person's pose (BlazePose, then the estimator's
+  step), per frame.
+Medians and p99 over the frames after the first 5, with ratios against 1 person. The process is pinned
+to 2 cores (the development machine has 2).
+
+    .venv/bin/python benchmarks/body.py [--motion walker/turn_right0] [--seconds 4] [--people 1 3 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+
+from physpose.bag import BagReader
+from physpose.calibration import CameraCalibration, calibration_from_camera_info
+from physpose.interfaces import decompress, deserialize
+from physpose.keypoints import OnnxModel
+from physpose.keypoints.blazepose import BlazePose, BlazePoseConfig
+from physpose.policies.kinfit import ground_from_extrinsics
+from physpose.resources import share_dir
+from physpose.sim.generate import GenerateOptions, generate
+from physpose.simpoe.estimator import BodyEstimator, BodySettings
+
+SKIP = 5
+SHIFT_PX = 50.0  # sideways offset between copies of the person in the fitted image
+
+
+def _sequence(motion: str, seconds: float, out: Path) -> tuple[list[np.ndarray], CameraCalibration, Any, list[int]]:
+    generate(GenerateOptions(motion, cameras=("third",), seconds=seconds, seed=2000, overwrite=True), out,
+             progress=None)  # fmt: skip
+    arrays = np.load(out.with_suffix(".npz"), allow_pickle=False)
+    images, stamps, cal = [], [], None
+    with BagReader(out) as r:
+        for m in r.messages(["/cam0/image_raw/compressed", "/cam0/camera_info"]):
+            msg = deserialize(m.data, m.type_name)
+            if m.topic.endswith("camera_info"):
+                if cal is None:
+                    cal = calibration_from_camera_info(msg)
+                continue
+            images.append(np.ascontiguousarray(decompress(msg, "rgb8")[0]))
+            stamps.append(m.log_time_ns)
+    assert cal is not None
+    return images, cal, ground_from_extrinsics(arrays["cam0_extrinsics"][0]), stamps
+
+
+def _stats(values: list[float]) -> tuple[float, float]:
+    v = np.asarray(values[SKIP:] if len(values) > SKIP else values)
+    return float(np.median(v)), float(np.percentile(v, 99))
+
+
+def _run(n: int, images: list[np.ndarray], cal: CameraCalibration, ground: Any, stamps: list[int],
+         models: tuple[OnnxModel, OnnxModel]) -> dict[str, tuple[float, float]]:  # fmt: skip
+    landmarks, detector = models
+    bp = BlazePose(landmarks, detector, BlazePoseConfig(max_people=n, detect_every=10))
+    index = list(landmarks.card.decoder.landmarks)
+    names = list(landmarks.card.keypoints)
+    est = BodyEstimator(cal, ground, BodySettings(max_people=n))
+    det, lmk, fit, sim, step, latency = [], [], [], [], [], []
+    found = 0
+    for image, stamp in zip(images, stamps, strict=True):
+        t0 = time.perf_counter()
+        res = bp(image)
+        if res.people:  # N people: the landmark model on N regions (the others' copies of this one's)
+            for _ in range(n - 1):
+                bp.landmarks_in(image, bp.tracks[0].roi, res.times)
+        t1 = time.perf_counter()
+        if res.detected:
+            det.append(1e3 * res.times.detector_s)
+        lmk.append(1e3 * res.times.landmarks_s)
+        if not res.people:
+            continue
+        found += 1
+        kp = np.asarray(res.people[0].landmarks, np.float64)[index][:, [0, 1, 3]]
+        people = {}
+        for i in range(n):
+            k = kp.copy()
+            k[:, 0] += (i - (n - 1) / 2) * SHIFT_PX
+            people[i] = (k, names)
+        f0, p0 = est.times.fit, est.times.physics
+        t2 = time.perf_counter()
+        out = est.step(int(stamp), people)
+        t3 = time.perf_counter()
+        assert len(out) == n
+        fit.append(1e3 * (est.times.fit - f0))
+        sim.append(1e3 * (est.times.physics - p0))
+        step.append(1e3 * (t3 - t2))
+        latency.append(1e3 * ((t1 - t0) + (t3 - t2)))
+    return {
+        "detector (detect frames)": _stats(det), "landmarks": _stats(lmk), "fit": _stats(fit),
+        "simulation": _stats(sim), "estimator step": _stats(step), "frame to pose": _stats(latency),
+        "frames with the person found": (found / max(len(images), 1), found / max(len(images), 1)),
+    }  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--motion", default="walker/turn_right0")
+    ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--people", type=int, nargs="+", default=[1, 3, 5])
+    args = ap.parse_args()
+    if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > 2:
+        os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:2])
+    landmarks = OnnxModel(share_dir() / "models" / "blazepose" / "pose_landmark_full.yaml")
+    assert landmarks.card.decoder.detector is not None
+    models = (landmarks, OnnxModel(landmarks.card.decoder.detector))
+    with tempfile.TemporaryDirectory() as tmp:
+        images, cal, ground, stamps = _sequence(args.motion, args.seconds, Path(tmp) / "seq.mcap")
+    print(f"{args.motion}, {len(images)} frames at {cal.width}x{cal.height}; cores: {len(os.sched_getaffinity(0))}\n")
+    results = {n: _run(n, images, cal, ground, stamps, models) for n in args.people}
+    base = results[args.people[0]]
+    stages = list(base)
+    print("| stage (ms per frame, all people) | " + " | ".join(f"{n} p50 / p99" for n in args.people)
+          + " | " + " | ".join(f"{n}/{args.people[0]} p50" for n in args.people[1:]) + " |")  # fmt: skip
+    print("|---" * (1 + 2 * len(args.people) - 1) + "|")
+    for s in stages:
+        cells = [f"{results[n][s][0]:.2f} / {results[n][s][1]:.2f}" for n in args.people]
+        ratios = [f"{results[n][s][0] / base[s][0]:.2f}" if base[s][0] > 0 else "-" for n in args.people[1:]]
+        print(f"| {s} | " + " | ".join(cells + ratios) + " |")
+
+
+if __name__ == "__main__":
+    main()

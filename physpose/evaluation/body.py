@@ -1,0 +1,684 @@
+"""`physpose eval body`: third-person body estimation (thesis ch. 5, Tables 5.1/5.2) on generated sequences.
+
+For each motion (a sequence of `BODY_SEQUENCES`, or any motion file) and each seed: the humanoid follows
+the motion physically (`physpose sim generate`, one fixed third-person camera `cam0`; the seed picks the
+room and where the camera stands), and its 2D keypoints go, frame by frame, through
+physpose.simpoe.estimator.BodyEstimator once per row:
+
+  KinPose                       BodySettings(physics=False): the per-frame kinematic fit alone
+  physics tracking              BodySettings(): the fit tracked by the simulated humanoid
+  physics, no residual force    BodySettings(residual=False): the residual-force ablation
+
+Without physpose.simpoe the KinPose row runs physpose.policies.kinfit.KinematicFit
+directly and the physics rows are left out. Keypoints are one of
+
+  truth      the generator's ground-truth projection of the `kp_*` sites (visible where inside the image)
+  noisy      the same with the detector-like noise of `KeypointNoise` (stated there)
+  blazepose  the real model (models/blazepose/pose_landmark_full.yaml) on the rendered JPEG images
+
+Metrics against the simulated ground truth at the same stamp, leaving out its failing frames: MPJPE and
+PA-MPJPE (mm) of the 15 bodies, root-centred (pelvis); root error (mm, the pelvis in the ground frame: a
+calibrated camera sees where the person is); acceleration error (mm/frame², root-centred, as the thesis);
+foot sliding and ground penetration of the foot boxes' corners (mm); the residual root force (N) and
+torque (N m) the simulation applied (mean / p95); resets. Per seed, frame-weighted means over the
+sequences; then mean ± std over seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from physpose.egopose.data import SequenceSpec
+
+__all__ = [
+    "BODY_SEQUENCES",
+    "KEYPOINT_SOURCES",
+    "ROWS",
+    "BodyEvalOptions",
+    "KeypointNoise",
+    "available_rows",
+    "evaluate",
+    "markdown",
+    "noisy_keypoints",
+    "write_json",
+]
+
+Array = NDArray[np.float64]
+
+KEYPOINT_SOURCES = ("truth", "noisy", "blazepose")
+
+# row -> BodySettings keyword arguments (physpose.simpoe.estimator)
+ROWS: dict[str, dict[str, Any]] = {
+    "KinPose": {"physics": False},
+    "physics tracking": {},
+    "physics, no residual force": {"residual": False},
+}
+GROUND_TRUTH = "ground truth (simulated)"
+
+
+def _spec(key: str, seconds: float, seed: int, mirror: bool = False) -> SequenceSpec:
+    stem = key.rsplit("/", 1)[-1].removeprefix("humanoid3d_")
+    return SequenceSpec(f"{stem}{'_mirror' if mirror else ''}", ((key, mirror),), seconds, seed)
+
+
+# Clips of the motion library's val and test splits (physpose.humanoid.dataset), none of them in the ego
+# training split (physpose.egopose.data): walking and turning, what the expert follows within the bound.
+BODY_SEQUENCES: dict[str, tuple[SequenceSpec, ...]] = {
+    "val": (
+        _spec("deepmimic/long/humanoid3d_stealthy_walk1", 8.0, 61),
+        _spec("walker/turn_left1", 6.0, 62),
+        _spec("walker/turn_left1", 6.0, 63, mirror=True),
+    ),
+    "test": (
+        _spec("deepmimic/long/humanoid3d_long_walk2", 10.0, 71),
+        _spec("deepmimic/long/humanoid3d_long_walk2_mirror", 10.0, 72),
+        _spec("walker/turn_right0", 6.0, 73),
+        _spec("walker/turn_right0", 6.0, 74, mirror=True),
+    ),
+}
+
+
+# ---- the detector-like noise model ---------------------------------------------------------------------
+
+
+# BlazePose's measured error on the demo render (tests/keypoints/test_blazepose.py, all 601 frames, a
+# person about 100 px tall): median / 90th percentile px per joint group
+BLAZEPOSE_ERRORS_PX: dict[str, tuple[float, float]] = {
+    "shoulders": (2.1, 8.7),
+    "hips": (1.8, 4.5),
+    "ankles": (3.4, 9.7),
+}
+# which measured group stands for each `kp_*` site (the upper body for head and arms, the ankles for
+# everything below the knee)
+SITE_GROUPS: dict[str, str] = {
+    "pelvis": "hips", "torso": "shoulders", "head": "shoulders", "head_top": "shoulders",
+    "right_upper_arm": "shoulders", "right_lower_arm": "shoulders", "right_hand": "shoulders",
+    "left_upper_arm": "shoulders", "left_lower_arm": "shoulders", "left_hand": "shoulders",
+    "right_thigh": "hips", "left_thigh": "hips", "right_shin": "ankles", "left_shin": "ankles",
+    "right_foot": "ankles", "left_foot": "ankles", "right_toe": "ankles", "left_toe": "ankles",
+}  # fmt: skip
+# BlazePose landmark (COCO-17 name) -> the site it is compared with on the render
+COCO_SITES: dict[str, str] = {
+    "left_shoulder": "left_upper_arm", "right_shoulder": "right_upper_arm", "left_hip": "left_thigh",
+    "right_hip": "right_thigh", "left_ankle": "left_foot", "right_ankle": "right_foot",
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class KeypointNoise:
+    """Detector-like 2D noise on ground-truth keypoints.
+
+    Per keypoint, the pixel error is s_t * z_t: z_t a 2D unit Gaussian AR(1) process in time
+    (`correlation` from one frame to the next: a detector's error persists), s_t a two-state Markov
+    chain between an inlier scale and an outlier scale (stationary `outlier_fraction`, mean stretch
+    `outlier_frames`), both scaled by the person's height in the image over `reference_height_px`. Per
+    frame the error is then a mixture of two 2D Gaussians, whose two scales are solved per joint group so
+    that its median and 90th percentile radius are BlazePose's measured ones (`BLAZEPOSE_ERRORS_PX`).
+    Keypoints drop out (confidence 0) in stretches (stationary `drop_fraction`, mean `drop_frames`);
+    the others get a confidence uniform in `confidence`, independent of their error (no hint which
+    keypoints are off). Keypoints outside the image have confidence 0. `correlation` and
+    `outlier_fraction` were chosen on the val sequences, from {0, 0.5, 0.8, 0.95} x {0.15, 0.3}, as the
+    pair whose KinPose MPJPE, PA-MPJPE and acceleration error came closest to KinPose's on BlazePose's own
+    keypoints of the same renders."""
+
+    reference_height_px: float = 100.0
+    outlier_fraction: float = 0.3  # chosen on val (models/simpoe/README.md), with correlation
+    outlier_frames: float = 4.0
+    correlation: float = 0.5
+    drop_fraction: float = 0.02
+    drop_frames: float = 5.0
+    confidence: tuple[float, float] = (0.5, 1.0)
+
+    def scales(self) -> dict[str, tuple[float, float]]:
+        """Per group, the (inlier, outlier) Gaussian sigma (px at the reference height)."""
+        return {g: _mixture_scales(m, p90, self.outlier_fraction) for g, (m, p90) in BLAZEPOSE_ERRORS_PX.items()}
+
+
+def _mixture_cdf(r: float, p: float, s_in: float, s_out: float) -> float:
+    """P(|e| <= r) of a 2D error: Gaussian sigma s_in with probability 1 - p, else sigma s_out."""
+    return (1 - p) * (1 - math.exp(-(r**2) / (2 * s_in**2))) + p * (1 - math.exp(-(r**2) / (2 * s_out**2)))
+
+
+def _bisect(f: Callable[[float], float], lo: float, hi: float) -> float:
+    """The root of an increasing f on [lo, hi] (f(lo) < 0 < f(hi))."""
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def _mixture_scales(median: float, p90: float, p: float) -> tuple[float, float]:
+    """(s_in, s_out) whose mixture has this median and 90th percentile radius."""
+
+    def outlier_for(s_in: float) -> float:  # s_out that puts the 90th percentile at p90 (F decreases in s_out)
+        return _bisect(lambda s: 0.9 - _mixture_cdf(p90, p, s_in, s), 1e-3, 1e3)
+
+    # the median falls as s_in grows: solve F(median) = 0.5
+    s_in = _bisect(lambda s: 0.5 - _mixture_cdf(median, p, s, outlier_for(s)), 1e-3, p90)
+    s_out = outlier_for(s_in)
+    if abs(_mixture_cdf(median, p, s_in, s_out) - 0.5) > 1e-3 or abs(_mixture_cdf(p90, p, s_in, s_out) - 0.9) > 1e-3:
+        raise ValueError(f"no inlier/outlier mixture with outlier fraction {p} has median {median} and p90 {p90} px")
+    return s_in, s_out
+
+
+def _markov(rng: np.random.Generator, shape: tuple[int, int], fraction: float, frames: float) -> NDArray[np.bool_]:
+    """(T, K) two-state chains in time, on with stationary probability `fraction`, stretches of mean `frames`."""
+    t, k = shape
+    out = np.zeros(shape, bool)
+    if fraction <= 0:
+        return out
+    leave = 1.0 / max(frames, 1.0)  # on -> off
+    enter = leave * fraction / max(1.0 - fraction, 1e-9)  # off -> on, for the stationary fraction
+    state = rng.random(k) < fraction
+    for i in range(t):
+        out[i] = state
+        u = rng.random(k)
+        state = np.where(state, u >= leave, u < enter)
+    return out
+
+
+def noisy_keypoints(truth: Array, names: Sequence[str], noise: KeypointNoise, rng: np.random.Generator) -> Array:
+    """Ground-truth keypoints (T, K, 3: u, v, visible) with `noise`'s detector-like errors and drop-outs."""
+    kp = np.asarray(truth, dtype=np.float64).copy()
+    t, k = kp.shape[:2]
+    scales = noise.scales()
+    groups = [SITE_GROUPS.get(n, "shoulders") for n in names]
+    s_in = np.array([scales[g][0] for g in groups])
+    s_out = np.array([scales[g][1] for g in groups])
+    visible = kp[..., 2] > 0
+    v = np.where(visible, kp[..., 1], np.nan)
+    with np.errstate(all="ignore"):
+        height = np.nanmax(v, axis=1) - np.nanmin(v, axis=1)
+    height = np.where(np.isfinite(height) & (height > 1), height, noise.reference_height_px)
+    rho = noise.correlation
+    z = np.empty((t, k, 2))
+    z[0] = rng.normal(size=(k, 2))
+    for i in range(1, t):
+        z[i] = rho * z[i - 1] + math.sqrt(1 - rho**2) * rng.normal(size=(k, 2))
+    outlier = _markov(rng, (t, k), noise.outlier_fraction, noise.outlier_frames)
+    sigma = np.where(outlier, s_out, s_in) * (height / noise.reference_height_px)[:, None]
+    kp[..., :2] += sigma[..., None] * z
+    dropped = _markov(rng, (t, k), noise.drop_fraction, noise.drop_frames)
+    conf = rng.uniform(*noise.confidence, size=(t, k))
+    kp[..., 2] = np.where(visible & ~dropped, conf, 0.0)
+    return kp
+
+
+# ---- sequences ------------------------------------------------------------------------------------------
+
+
+@dataclass
+class BodyEvalOptions:
+    motions: Sequence[str] = ()  # motion files or clip names; empty: the sequences of `split`
+    split: str = "test"
+    seeds: Sequence[int] = (0, 1, 2)
+    keypoints: str = "truth"  # one of KEYPOINT_SOURCES
+    seconds: float = 10.0  # length of a sequence made from a motion file
+    work: str | None = None  # where the generated bags go (default: a temporary folder); reused when there
+    data: str | None = None
+    noise: KeypointNoise = field(default_factory=KeypointNoise)
+    rows: Sequence[str] = tuple(ROWS)
+    progress: Callable[[str], None] | None = field(default=None, repr=False)
+
+
+def _say(o: BodyEvalOptions, text: str) -> None:
+    (o.progress or (lambda t: print(t, file=sys.stderr, flush=True)))(text)
+
+
+@dataclass
+class _Sequence:
+    label: str
+    seed: int
+    bag: Path
+    arrays: dict[str, Any]
+
+
+def _specs(o: BodyEvalOptions) -> list[SequenceSpec]:
+    from physpose.egopose.data import motion_from_file
+
+    if o.motions:
+        return [motion_from_file(m, o.seconds) for m in o.motions]
+    if o.split not in BODY_SEQUENCES:
+        raise ValueError(f"unknown split {o.split!r} (one of {', '.join(BODY_SEQUENCES)})")
+    return list(BODY_SEQUENCES[o.split])
+
+
+def _sequences(o: BodyEvalOptions, work: Path) -> list[_Sequence]:
+    """Every sequence x seed, generated where its bag and arrays are not in `work` yet."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from physpose.egopose.data import build_motion
+    from physpose.sim.generate import GenerateOptions, arrays_path, generate
+
+    specs = _specs(o)
+    motions = {s.name: build_motion(s, o.data) for s in specs}  # bad motions fail here, before any render
+    out = []
+    for spec in specs:
+        for seed in o.seeds:
+            bag = work / f"{spec.name}-third-seed{seed}.mcap"
+            if not (bag.is_file() and arrays_path(bag).is_file()):
+                _say(o, f"generating {spec.name} (seed {seed})")
+                opts = GenerateOptions(motion=spec.name, cameras=("third",), seconds=spec.seconds,
+                                       seed=2000 + 10 * spec.seed + seed, data=o.data, overwrite=True)  # fmt: skip
+                generate(opts, bag, progress=None, motion=motions[spec.name])
+            with np.load(arrays_path(bag), allow_pickle=False) as f:
+                arrays = {k: np.asarray(f[k]) for k in f.files}
+            out.append(_Sequence(f"{spec.name}|{seed}", seed, bag, arrays))
+    return out
+
+
+def _calibration(bag: Path) -> Any:
+    from physpose.bag import BagReader
+    from physpose.calibration import calibration_from_camera_info
+    from physpose.interfaces import deserialize
+
+    with BagReader(bag) as r:
+        for m in r.messages(["/cam0/camera_info"]):
+            return calibration_from_camera_info(deserialize(m.data, "sensor_msgs/msg/CameraInfo"))
+    raise ValueError(f"{bag}: no /cam0/camera_info (not a third-person sequence)")
+
+
+_MODELS: list[Any] = []
+
+
+def _blazepose() -> Any:
+    from physpose.keypoints import EstimatorConfig, KeypointEstimator, OnnxModel
+    from physpose.resources import share_dir
+
+    if not _MODELS:
+        landmarks = OnnxModel(share_dir() / "models" / "blazepose" / "pose_landmark_full.yaml")
+        assert landmarks.card.decoder.detector is not None
+        _MODELS.append((landmarks, OnnxModel(landmarks.card.decoder.detector)))
+    landmarks, detector = _MODELS[0]
+    return KeypointEstimator(landmarks, detector, EstimatorConfig(max_people=1, detect_every=10))
+
+
+def _blazepose_keypoints(bag: Path, stamps: NDArray[np.int64]) -> tuple[Array, list[str], float]:
+    """BlazePose's COCO-17 keypoints (T, 17, 3) on the bag's cam0 images (NaN where nobody was found),
+    and the mean ms per frame."""
+    from physpose.bag import BagReader
+    from physpose.interfaces import decompress, deserialize, ns_from_time
+
+    est = _blazepose()
+    names = list(est.keypoint_names)
+    index = {int(s): i for i, s in enumerate(stamps)}
+    out = np.full((len(stamps), len(names), 3), np.nan)
+    spent = 0.0
+    with BagReader(bag) as r:
+        for m in r.messages(["/cam0/image_raw/compressed"]):
+            msg = deserialize(m.data, "sensor_msgs/msg/CompressedImage")
+            image, _ = decompress(msg, "rgb8")
+            t0 = time.perf_counter()
+            found = est(np.asarray(image))
+            spent += time.perf_counter() - t0
+            i = index.get(ns_from_time(msg.header.stamp))
+            if i is not None and len(found.keypoints):
+                out[i] = found.keypoints[0]
+    return out, names, 1e3 * spent / max(len(stamps), 1)
+
+
+def _keypoint_errors(kp: Array, names: Sequence[str], truth: Array, truth_names: Sequence[str]) -> dict[str, Any]:
+    """Median / p90 px error of the measured groups (where both are there), and the person's median height."""
+    site = {n: i for i, n in enumerate(truth_names)}
+    out: dict[str, Any] = {}
+    for group in BLAZEPOSE_ERRORS_PX:
+        errs = []
+        for coco, s in COCO_SITES.items():
+            if SITE_GROUPS[s] != group:
+                continue
+            i = names.index(coco) if coco in names else names.index(s) if s in names else -1
+            if i < 0:
+                continue
+            a, b = kp[:, i], truth[:, site[s]]
+            ok = np.isfinite(a).all(axis=1) & (a[:, 2] > 0) & (b[:, 2] > 0)
+            errs += list(np.linalg.norm(a[ok, :2] - b[ok, :2], axis=1))
+        if errs:
+            out[group] = [float(np.median(errs)), float(np.percentile(errs, 90))]
+    v = np.where(truth[..., 2] > 0, truth[..., 1], np.nan)
+    with np.errstate(all="ignore"):
+        out["height_px"] = float(np.nanmedian(np.nanmax(v, axis=1) - np.nanmin(v, axis=1)))
+    return out
+
+
+def _keypoints(o: BodyEvalOptions, seq: _Sequence) -> tuple[Array, list[str], dict[str, Any]]:
+    a = seq.arrays
+    truth = np.asarray(a["cam0_keypoints"], dtype=np.float64)
+    names = [str(n) for n in a["keypoint_names"]]
+    if o.keypoints == "truth":
+        return truth, names, {}
+    if o.keypoints == "noisy":
+        rng = np.random.default_rng([7, seq.seed, int.from_bytes(seq.label.encode()[:8], "little")])
+        kp = noisy_keypoints(truth, names, o.noise, rng)
+        return kp, names, _keypoint_errors(kp, names, truth, names)
+    if o.keypoints == "blazepose":
+        kp, coco, ms = _blazepose_keypoints(seq.bag, a["stamps_ns"])
+        info = _keypoint_errors(kp, coco, truth, names)
+        info["found"] = float(np.isfinite(kp[:, 0, 0]).mean())
+        info["ms_per_frame"] = ms
+        return kp, coco, info
+    raise ValueError(f"unknown keypoints {o.keypoints!r} (one of {', '.join(KEYPOINT_SOURCES)})")
+
+
+# ---- the estimator ---------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Run:
+    index: NDArray[np.int64]  # frames of the sequence estimated
+    qpos: Array
+    bodies: Array
+    residual: Array  # (n, 6) force N, torque N m
+    resets: int
+    failing: NDArray[np.bool_]
+    reprojection_px: Array
+    ms: Array  # per frame
+
+
+def _estimator_module() -> Any | None:
+    try:
+        import physpose.simpoe.estimator as est
+    except ModuleNotFoundError as err:
+        if err.name not in ("physpose.simpoe", "physpose.simpoe.estimator"):
+            raise
+        return None
+    return est
+
+
+def _estimator_version() -> dict[str, str] | None:
+    """The estimator's source file and its sha256 (which code made the rows), None without it."""
+    import hashlib
+
+    mod = _estimator_module()
+    if mod is None or not getattr(mod, "__file__", None):
+        return None
+    return {"file": str(mod.__file__), "sha256": hashlib.sha256(Path(mod.__file__).read_bytes()).hexdigest()}
+
+
+def available_rows(rows: Sequence[str]) -> list[str]:
+    """The rows that can run now: all with physpose.simpoe, KinPose alone without it."""
+    return list(rows) if _estimator_module() is not None else [r for r in rows if not ROWS[r].get("physics", True)]
+
+
+def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArray[np.int64], kp: Array,
+                   names: list[str]) -> _Run:  # fmt: skip
+    mod = _estimator_module()
+    index, qpos, bodies, residual, failing, reproj, ms = [], [], [], [], [], [], []
+    resets = 0
+    if mod is None:  # KinPose through the kinematic fit itself
+        from physpose.humanoid.kinematics import body_positions
+        from physpose.humanoid.model import Humanoid
+        from physpose.policies.kinfit import KinematicFit
+
+        h = Humanoid()
+        fit = KinematicFit(h, names, cal, ground)
+        for i in range(len(stamps)):
+            t0 = time.perf_counter()
+            r = fit.fit(kp[i])
+            ms.append(1e3 * (time.perf_counter() - t0))
+            index.append(i)
+            qpos.append(r.qpos)
+            reproj.append(r.reprojection_error_px)
+        q = np.array(qpos)
+        return _Run(np.array(index), q, body_positions(h, q), np.zeros((len(q), 6)), 0,
+                    np.zeros(len(q), bool), np.array(reproj), np.array(ms))  # fmt: skip
+    est = mod.BodyEstimator(cal, ground, mod.BodySettings(**params))
+    last_resets: Any = None
+    for i in range(len(stamps)):
+        t0 = time.perf_counter()
+        out = est.step(int(stamps[i]), {0: (kp[i], names)})
+        ms.append(1e3 * (time.perf_counter() - t0))
+        e = out.get(0)
+        if e is None:
+            continue
+        index.append(i)
+        qpos.append(np.asarray(e.qpos, dtype=np.float64))
+        bodies.append(np.asarray(e.bodies, dtype=np.float64).reshape(-1, 3))
+        residual.append(np.asarray(e.residual, dtype=np.float64).reshape(6))
+        failing.append(bool(e.failing))
+        reproj.append(float(e.reprojection_px))
+        if isinstance(e.resets, (bool, np.bool_)):  # a flag per frame, or a running count
+            resets += int(e.resets)
+        else:
+            last_resets = int(e.resets)
+    if last_resets is not None:
+        resets = last_resets
+    n = len(index)
+    return _Run(np.array(index, dtype=np.int64), np.array(qpos).reshape(n, -1), np.array(bodies).reshape(n, -1, 3),
+                np.array(residual).reshape(n, 6), resets, np.array(failing, bool), np.array(reproj),
+                np.array(ms))  # fmt: skip
+
+
+# ---- metrics ---------------------------------------------------------------------------------------------
+
+_H: list[Any] = []
+
+
+def _humanoid() -> Any:
+    from physpose.humanoid.model import Humanoid
+
+    if not _H:
+        _H.append(Humanoid())
+    return _H[0]
+
+
+def _corners(qpos: Array) -> Array:
+    import mujoco
+
+    h = _humanoid()
+    d = mujoco.MjData(h.model)
+    out = np.empty((len(qpos), 2, 8, 3))
+    for k, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(h.model, d)
+        out[k] = h.foot_corners(d)
+    return out
+
+
+def _stretches(index: NDArray[np.int64]) -> list[NDArray[np.int64]]:
+    """Positions into `index` split where consecutive frames are not consecutive."""
+    if index.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(index) != 1) + 1
+    return np.split(np.arange(index.size), cuts)
+
+
+def _over_stretches(fn: Callable[..., float], parts: list[NDArray[np.int64]], minimum: int, *arrays: Array) -> float:
+    """fn over each stretch of consecutive frames at least `minimum` long, weighted by its length."""
+    vals, weights = [], []
+    for p in parts:
+        if len(p) >= minimum:
+            vals.append(fn(*[a[p] for a in arrays]))
+            weights.append(len(p))
+    return float(np.average(vals, weights=weights)) if vals else float("nan")
+
+
+def _metrics(run: _Run, arrays: dict[str, Any], physics: bool) -> dict[str, float]:
+    from physpose.humanoid import metrics as M
+
+    failing = np.asarray(arrays["failing"], bool)
+    keep = ~failing[run.index]
+    index = run.index[keep]
+    bodies, gt = run.bodies[keep], np.asarray(arrays["body_positions"])[index]
+    parts = _stretches(index)
+    corners = _corners(run.qpos[keep])
+    out = {
+        "frames": float(len(index)),
+        "MPJPE": M.mpjpe(bodies, gt),
+        "PA_MPJPE": M.pa_mpjpe(bodies, gt),
+        "root": float(1000 * np.linalg.norm(bodies[:, 0] - gt[:, 0], axis=1).mean()),
+        "accel": _over_stretches(M.acceleration_error, parts, 3, bodies, gt),
+        "foot_sliding": _over_stretches(M.foot_sliding, parts, 2, corners.reshape(len(index), -1, 3)),
+        "ground_penetration": M.ground_penetration(corners),
+        "resets": float(run.resets),
+        "failing": float(run.failing[keep].sum()),
+        "reprojection_px": float(np.nanmean(run.reprojection_px[keep])) if keep.any() else float("nan"),
+        "ms_median": float(np.median(run.ms)),
+        "ms_p99": float(np.percentile(run.ms, 99)),
+    }
+    if physics:
+        force = np.linalg.norm(run.residual[keep, :3], axis=1)
+        torque = np.linalg.norm(run.residual[keep, 3:], axis=1)
+        out.update(force_mean=float(force.mean()), force_p95=float(np.percentile(force, 95)),
+                   torque_mean=float(torque.mean()), torque_p95=float(np.percentile(torque, 95)))  # fmt: skip
+    return out
+
+
+def _ground_truth_metrics(arrays: dict[str, Any]) -> dict[str, float]:
+    """The simulated ground truth's own foot sliding, penetration and residual (what physics can reach)."""
+    from physpose.humanoid import metrics as M
+
+    failing = np.asarray(arrays["failing"], bool)
+    index = np.flatnonzero(~failing)
+    corners = _corners(np.asarray(arrays["qpos"])[index])
+    res = np.asarray(arrays["residuals"])[index[index > 0] - 1]  # the step into each frame
+    force, torque = np.linalg.norm(res[:, :3], axis=1), np.linalg.norm(res[:, 3:], axis=1)
+    return {
+        "frames": float(len(index)),
+        "foot_sliding": _over_stretches(M.foot_sliding, _stretches(index), 2, corners.reshape(len(index), -1, 3)),
+        "ground_penetration": M.ground_penetration(corners),
+        "force_mean": float(force.mean()), "force_p95": float(np.percentile(force, 95)),
+        "torque_mean": float(torque.mean()), "torque_p95": float(np.percentile(torque, 95)),
+        "resets": float(np.asarray(arrays["resets"]).sum()),
+    }  # fmt: skip
+
+
+# ---- the evaluation --------------------------------------------------------------------------------------
+
+
+def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
+    """Per sequence and seed: every row's metrics (and the keypoints' error statistics); per seed, the
+    frame-weighted means over the sequences; their mean and std over seeds."""
+    from physpose.policies.kinfit import ground_from_extrinsics
+
+    if o.keypoints not in KEYPOINT_SOURCES:
+        raise ValueError(f"unknown keypoints {o.keypoints!r} (one of {', '.join(KEYPOINT_SOURCES)})")
+    unknown = [r for r in o.rows if r not in ROWS]
+    if unknown:
+        raise ValueError(f"unknown rows {', '.join(unknown)} (rows: {', '.join(ROWS)})")
+    rows = available_rows(o.rows)
+    version = _estimator_version()  # of the source as imported now (it may be edited while this runs)
+    if o.keypoints == "noisy":
+        o.noise.scales()  # a noise model that cannot match the measured errors fails before anything runs
+    tmp = None
+    if o.work:
+        work = Path(o.work)
+        work.mkdir(parents=True, exist_ok=True)
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix="physpose-eval-body-")
+        work = Path(tmp.name)
+    try:
+        results: dict[str, Any] = {"keypoints": o.keypoints, "rows": rows, "sequences": {}, "keypoint_errors": {}}
+        if o.keypoints == "noisy":
+            results["noise"] = asdict(o.noise) | {"scales_px": o.noise.scales()}
+        for seq in _sequences(o, work):
+            ground = ground_from_extrinsics(np.asarray(seq.arrays["cam0_extrinsics"])[0])
+            cal = _calibration(seq.bag)
+            kp, names, info = _keypoints(o, seq)
+            if info:
+                results["keypoint_errors"][seq.label] = info
+            stamps = np.asarray(seq.arrays["stamps_ns"], dtype=np.int64)
+            row: dict[str, Any] = {}
+            for name in rows:
+                _say(o, f"estimating {seq.label}: {name}")
+                run = _run_estimator(ROWS[name], cal, ground, stamps, kp, names)
+                row[name] = _metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
+            row[GROUND_TRUTH] = _ground_truth_metrics(seq.arrays)
+            results["sequences"][seq.label] = row
+        results["summary"] = _summary(results["sequences"], rows)
+        results["estimator"] = version
+        return results
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+_COUNTED = ("resets", "failing")
+
+
+def _summary(seqs: dict[str, Any], rows: Sequence[str]) -> dict[str, Any]:
+    by_seed: dict[str, list[dict[str, Any]]] = {}
+    for label, row in seqs.items():
+        by_seed.setdefault(label.split("|", 1)[-1], []).append(row)
+    per_seed: dict[str, dict[str, dict[str, float]]] = {}
+    for seed, group in by_seed.items():
+        agg: dict[str, dict[str, float]] = {}
+        for name in [*rows, GROUND_TRUTH]:
+            w = np.array([r[name]["frames"] for r in group])
+            agg[name] = {}
+            for k in group[0][name]:
+                vals = np.array([r[name][k] for r in group])
+                if k == "frames" or k in _COUNTED:
+                    agg[name][k] = float(vals.sum())
+                else:
+                    ok = np.isfinite(vals)
+                    agg[name][k] = float(np.average(vals[ok], weights=w[ok])) if ok.any() else float("nan")
+        per_seed[seed] = agg
+    out: dict[str, Any] = {"seeds": sorted(per_seed), "per_seed": per_seed, "mean": {}, "std": {}}
+    first = next(iter(per_seed.values()))
+    for name, metrics in first.items():
+        out["mean"][name] = {k: float(np.mean([per_seed[s][name][k] for s in per_seed])) for k in metrics}
+        out["std"][name] = {k: float(np.std([per_seed[s][name][k] for s in per_seed])) for k in metrics}
+    return out
+
+
+def markdown(results: dict[str, Any]) -> str:
+    s = results["summary"]
+    mean, std = s["mean"], s["std"]
+    n = len(s["seeds"])
+
+    def cell(name: str, key: str, fmt: str) -> str:
+        if key not in mean[name]:
+            return "-"
+        m = format(mean[name][key], fmt)
+        return m if n < 2 else f"{m} ± {format(std[name][key], fmt)}"
+
+    def pair(name: str, a: str, b: str, fmt: str) -> str:
+        return "-" if a not in mean[name] else f"{cell(name, a, fmt)} / {cell(name, b, fmt)}"
+
+    frames = sum(r[GROUND_TRUTH]["frames"] for r in results["sequences"].values())
+    lines = [
+        f"Body estimation from {results['keypoints']} keypoints ({len(results['sequences'])} sequence runs, "
+        f"{int(frames)} frames, {n} seed(s); mean ± std over seeds):",
+        "",
+        "| method | MPJPE (mm) | PA-MPJPE (mm) | root (mm) | accel (mm/frame²) | foot sliding (mm) "
+        "| ground penetration (mm) | residual force mean / p95 (N) | residual torque mean / p95 (N m) "
+        "| resets | ms/frame p50 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in [*results["rows"], GROUND_TRUTH]:
+        lines.append(
+            f"| {name} | {cell(name, 'MPJPE', '.1f')} | {cell(name, 'PA_MPJPE', '.1f')} | {cell(name, 'root', '.0f')} "
+            f"| {cell(name, 'accel', '.1f')} | {cell(name, 'foot_sliding', '.2f')} "
+            f"| {cell(name, 'ground_penetration', '.2f')} | {pair(name, 'force_mean', 'force_p95', '.0f')} "
+            f"| {pair(name, 'torque_mean', 'torque_p95', '.1f')} | {cell(name, 'resets', '.1f')} "
+            f"| {cell(name, 'ms_median', '.1f')} |"
+        )
+    missing = [r for r in ROWS if r not in results["rows"]]
+    if missing:
+        lines += ["", f"Not run (physpose.simpoe is not there): {', '.join(missing)}."]
+    errs = results.get("keypoint_errors") or {}
+    if errs:
+        lines += ["", "Keypoint error against the ground-truth projection, median / p90 px (mean over runs):", ""]
+        groups = [g for g in BLAZEPOSE_ERRORS_PX if any(g in e for e in errs.values())]
+        lines += ["| " + " | ".join(["height (px)", *groups]) + " |", "|---" * (len(groups) + 1) + "|"]
+        cells = [format(np.mean([e["height_px"] for e in errs.values()]), ".0f")]
+        for g in groups:
+            vals = np.array([e[g] for e in errs.values() if g in e])
+            cells.append(f"{vals[:, 0].mean():.1f} / {vals[:, 1].mean():.1f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_json(results: dict[str, Any], path: str | Path) -> None:
+    Path(path).write_text(json.dumps(results, indent=1) + "\n")

@@ -1,0 +1,299 @@
+"""Third-person body estimation: the kinematic fit to 2D keypoints, followed by a simulated humanoid.
+
+SimPoE (thesis ch. 5) without its learned correction: per camera frame and tracked person, KinPose
+(physpose.policies.kinfit) fits the humanoid's qpos to that person's keypoints, and the inverse-dynamics
+expert (physpose.humanoid.expert, `act_to`) drives that person's own simulated humanoid (Physics +
+Environment: its own MuJoCo world) one 30 Hz control step toward the fit, within the residual bound. The
+physics is what makes the estimate physically plausible (feet that do not slide or sink, no jitter); the
+fit is what keeps it on the image.
+
+The step from frame k-1 to k drives the humanoid toward fit k with the fits' velocity over that interval
+(finite differences, smoothed exponentially: `smoothing`; `lead`), plus `feedforward` times the change of
+that velocity as feed-forward acceleration; PD feedback on the whole state takes up the simulation's
+drift. (`lead=False` tracks the fits as the expert tracks a clip: fit k-1 and its velocity as the
+reference, the change of velocity fed forward; on a generated turn that lags a frame and follows worse.)
+A person seen for the first time, or again after a reset, starts at its kinematic fit (with the fits'
+velocity when there is one). A step fails when MuJoCo's instability check fires, when the simulated head
+is more than `head_drop_m` below the fit's, or when the simulated body is more than `max_drift_m` (mean
+over the 15 bodies) from the fit; the humanoid is then reset to the current fit and the person's reset
+count goes up.
+
+People come by track id. Each id keeps its KinematicFit and its humanoid until it has not been seen for
+`timeout_s`; at most `max_people` are followed at once (the ids already followed first, then the new
+ones in increasing id). A stamp that goes backwards forgets everyone.
+
+One world per person, not several humanoids in one MuJoCo model: Physics, the Controller and the expert
+address one humanoid's qpos, dofs and actuators; MuJoCo's instability check resets the whole data (one
+person's blow-up would teleport all of them); and people seen by one camera never touch, so a shared
+world would add only their contact pairs. Not measured: MuJoCo's cost grows with the bodies either way, so
+a shared world could save only the per-call Python overhead, at the price of all of the above.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from physpose.calibration import CameraCalibration
+from physpose.calibration.ground import GroundPlane, ground_to_pixel
+from physpose.humanoid.control import DEFAULT_BOUND, ResidualBound
+from physpose.humanoid.env import Environment, Physics
+from physpose.humanoid.expert import Expert, ExpertSettings
+from physpose.humanoid.kinematics import body_positions
+from physpose.humanoid.model import Humanoid
+from physpose.humanoid.tasks import FreeTask
+from physpose.policies.kinfit import KinematicFit, KinFitResult, KinFitSettings
+
+__all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person"]
+
+Array = NDArray[np.float64]
+
+# the expert's gains for following fits: the root's horizontal position and heading as firm as its height
+# and tilt (1 and 2 rad/s for a clip, where an anchor follows the body; here the fit is where the body is:
+# on a generated 2 s turn, 3 and 4 rad/s lag up to 40 degrees behind the turn and reset)
+FOLLOW_EXPERT = ExpertSettings(xy_omega=8.0, yaw_omega=8.0)
+
+
+_FIT = KinFitSettings()
+
+
+@dataclass(frozen=True)
+class BodySettings:
+    """How the estimator fits, simulates and keeps people."""
+
+    fit: KinFitSettings = _FIT  # KinFitSettings()
+    physics: bool = True  # False: KinPose only (the fit is the estimate)
+    residual: bool = True  # False: the residual wrench off (bound 0), an ablation
+    timeout_s: float = 1.0  # a person unseen this long is dropped
+    max_people: int = 5  # most people followed at once
+    bound: ResidualBound = DEFAULT_BOUND  # the residual root wrench's bound (when residual is on)
+    expert: ExpertSettings = FOLLOW_EXPERT  # the inverse-dynamics controller's gains
+    feedforward: float = 0.5  # scale of the feed-forward acceleration from the fits' second differences
+    lead: bool = True  # PD toward the newest fit (True) or toward the one before it, fed forward (False)
+    smoothing: float = 0.7  # weight of the previous reference velocity in the new one (exponential; 0: none):
+    # finite differences of fits to noisy keypoints jitter, and the humanoid would follow the jitter
+    max_velocity: float = 30.0  # rad/s (and m/s) clamp of each finite-difference velocity: a jumping fit
+    head_drop_m: float = 0.4  # a step fails when the simulated head is this far below the fit's head
+    max_drift_m: float = 0.5  # ... or when the bodies are this far (mean) from the fit's
+    max_dt_s: float = 0.2  # frames further apart than this restart the finite differences (no velocity)
+
+
+@dataclass(frozen=True)
+class BodyEstimate:
+    """One person's estimate for one frame. qpos/qvel: the simulated humanoid (ground frame of the
+    calibration: z up, floor at z = 0), or the fit's with physics off; kin_qpos: the kinematic fit;
+    bodies (15, 3): world positions in HUMANOID_BODIES order; residual (6,): the root force (N) and torque
+    (N m) in the heading frame that the step applied; resets: this person's resets so far; failing: this
+    frame's step failed and the humanoid was reset to the fit; reprojection_px: mean pixel distance of
+    the estimate's keypoint points, projected through the calibration, to the keypoints used (NaN when
+    none were usable)."""
+
+    person: int
+    qpos: Array
+    qvel: Array
+    kin_qpos: Array
+    bodies: Array
+    residual: Array
+    resets: int
+    failing: bool
+    reprojection_px: float
+
+
+@dataclass
+class Person:
+    """What the estimator keeps per track id."""
+
+    id: int
+    names: tuple[str, ...]
+    fit: KinematicFit
+    physics: Physics | None
+    env: Environment | None
+    expert: Expert | None
+    last_seen_ns: int
+    scratch: mujoco.MjData  # forward kinematics of the estimate (reprojection)
+    fits: list[tuple[int, Array]] = field(default_factory=list)  # (stamp, qpos) of the last two fits
+    velocity: Array | None = None  # the smoothed reference velocity of the last fit
+    started: bool = False  # the humanoid holds a state
+    resets: int = 0
+    steps: int = 0
+
+
+@dataclass
+class StageTimes:
+    """Seconds spent per stage over all frames (what a benchmark reports)."""
+
+    fit: float = 0.0
+    physics: float = 0.0
+    frames: int = 0
+    people: int = 0
+
+
+class BodyEstimator:
+    """Keeps one KinematicFit and one simulated humanoid per tracked person (see the module's doc)."""
+
+    def __init__(
+        self,
+        calibration: CameraCalibration | None,
+        ground: GroundPlane | None,
+        settings: BodySettings = BodySettings(),
+    ) -> None:
+        if settings.timeout_s <= 0 or settings.max_people < 1:
+            raise ValueError(f"timeout_s must be positive and max_people at least 1 ({settings})")
+        self.settings = settings
+        self.calibration = calibration
+        self.ground = ground
+        self.people: dict[int, Person] = {}
+        self.dropped = 0  # people dropped after timeout_s
+        self.times = StageTimes()
+        self._last_ns: int | None = None
+        self._bound = settings.bound if settings.residual else ResidualBound(0.0, 0.0)
+        # checks the camera now, not at the first person: one KinematicFitError naming what is missing
+        KinematicFit(Humanoid(), ["nose"], calibration, ground, settings.fit)
+
+    # ---- people ----------------------------------------------------------------------------------
+
+    def _new_person(self, pid: int, names: tuple[str, ...], stamp_ns: int) -> Person:
+        s = self.settings
+        if s.physics:
+            physics = Physics(bound=self._bound)
+            humanoid = physics.humanoid
+            env = Environment(physics, FreeTask())
+            expert = Expert(physics, None, s.expert)
+        else:
+            humanoid, physics, env, expert = Humanoid(), None, None, None
+        fit = KinematicFit(humanoid, names, self.calibration, self.ground, s.fit)
+        return Person(pid, names, fit, physics, env, expert, stamp_ns, mujoco.MjData(humanoid.model))
+
+    def clear(self) -> None:
+        """Forget everyone (a stream that starts over)."""
+        self.people.clear()
+        self._last_ns = None
+
+    # ---- one frame -------------------------------------------------------------------------------
+
+    def step(
+        self, stamp_ns: int, people: Mapping[int, tuple[NDArray[np.floating], Sequence[str]]]
+    ) -> dict[int, BodyEstimate]:
+        """One camera frame: each tracked person's keypoints ((K, 3): u, v, confidence; NaN or low
+        confidence left out) and their names, by track id. Returns the estimate of each person in it."""
+        s = self.settings
+        if self._last_ns is not None and stamp_ns < self._last_ns:
+            self.clear()
+        self._last_ns = stamp_ns
+        for pid in [p for p, person in self.people.items() if (stamp_ns - person.last_seen_ns) / 1e9 > s.timeout_s]:
+            del self.people[pid]
+            self.dropped += 1
+        out: dict[int, BodyEstimate] = {}
+        order = sorted(people, key=lambda p: (p not in self.people, p))
+        for pid in order:
+            keypoints, names = people[pid]
+            names_t = tuple(str(n) for n in names)
+            person = self.people.get(pid)
+            if person is not None and person.names != names_t:
+                person = None  # another keypoint layout: start this person over
+            if person is None:
+                if len(self.people) - (pid in self.people) >= s.max_people:
+                    continue
+                person = self.people[pid] = self._new_person(pid, names_t, stamp_ns)
+            person.last_seen_ns = stamp_ns
+            out[pid] = self._estimate(person, stamp_ns, np.asarray(keypoints, dtype=np.float64))
+        self.times.frames += 1
+        self.times.people += len(out)
+        return out
+
+    def _velocity(self, person: Person, stamp_ns: int, q: Array, m: mujoco.MjModel) -> Array | None:
+        """Finite-difference velocity from the previous fit to q (None: no previous fit close enough)."""
+        if not person.fits:
+            return None
+        t0, q0 = person.fits[-1]
+        dt = (stamp_ns - t0) / 1e9
+        if not 0 < dt <= self.settings.max_dt_s:
+            return None
+        v = np.empty(m.nv)
+        mujoco.mj_differentiatePos(m, v, dt, q0, q)
+        return np.clip(v, -self.settings.max_velocity, self.settings.max_velocity)
+
+    def _estimate(self, person: Person, stamp_ns: int, keypoints: Array) -> BodyEstimate:
+        s = self.settings
+        t0 = time.perf_counter()
+        result: KinFitResult = person.fit.fit(keypoints)
+        t1 = time.perf_counter()
+        self.times.fit += t1 - t0
+        q_fit = result.qpos
+        m = person.fit.model
+        if not result.fitted and not person.fits:  # nothing usable and nothing before: no velocity either
+            v_fit = np.zeros(m.nv)
+            v_prev = None
+        else:
+            v_new = self._velocity(person, stamp_ns, q_fit, m)
+            v_prev = person.velocity if v_new is not None else None
+            v_fit = np.zeros(m.nv) if v_new is None else v_new
+            if v_prev is not None and s.smoothing > 0:
+                v_fit = s.smoothing * v_prev + (1.0 - s.smoothing) * v_fit
+        residual = np.zeros(6)
+        failing = False
+        if person.physics is None or person.env is None or person.expert is None:
+            qpos, qvel = q_fit.copy(), v_fit.copy()
+            bodies = body_positions(person.fit.humanoid, q_fit[None])[0]
+        else:
+            ph = person.physics
+            if not person.started or not person.fits:
+                ph.reset(q_fit, v_fit)
+                person.started = True
+            else:
+                _, q_prev = person.fits[-1]
+                v_ref = v_prev if v_prev is not None else v_fit
+                a_ff = s.feedforward * (v_fit - v_ref) / ph.humanoid.control_dt
+                if s.lead:
+                    action = person.expert.act_to(q_fit, v_fit, a_ff)
+                else:
+                    action = person.expert.act_to(q_prev, v_ref, a_ff)
+                ts = person.env.step(action.action)
+                person.steps += 1
+                residual = ts.report.residual.copy() if ts.report is not None else residual
+                failing = ts.failure is not None or self._off(person, q_fit)
+                if failing:
+                    ph.reset(q_fit, v_fit)
+                    person.resets += 1
+            qpos, qvel = ph.qpos.copy(), ph.qvel.copy()
+            bodies = ph.body_positions()
+            self.times.physics += time.perf_counter() - t1
+        if result.fitted:
+            person.fits = [*person.fits[-1:], (stamp_ns, q_fit.copy())]
+            person.velocity = v_fit.copy()
+        return BodyEstimate(person.id, qpos, qvel, q_fit.copy(), bodies, residual, person.resets, failing,
+                            self._reprojection(person, qpos, keypoints))  # fmt: skip
+
+    def _off(self, person: Person, q_fit: Array) -> bool:
+        """The simulated body has come apart from the fit: the head too low, or the body too far."""
+        assert person.physics is not None
+        ph = person.physics
+        fit_bodies = body_positions(ph.humanoid, q_fit[None])[0]
+        sim_bodies = ph.body_positions()
+        if not np.all(np.isfinite(sim_bodies)):
+            return True
+        head = ph.humanoid.body_ids.tolist().index(ph.model.body("head").id)
+        if sim_bodies[head, 2] < fit_bodies[head, 2] - self.settings.head_drop_m:
+            return True
+        return bool(np.linalg.norm(sim_bodies - fit_bodies, axis=1).mean() > self.settings.max_drift_m)
+
+    def _reprojection(self, person: Person, qpos: Array, keypoints: Array) -> float:
+        """Mean pixel distance of qpos's keypoint points, projected, to the keypoints the fit could use."""
+        assert self.calibration is not None and self.ground is not None
+        fit = person.fit
+        conf = np.nan_to_num(keypoints[:, 2], nan=0.0)
+        used = np.all(np.isfinite(keypoints), axis=1) & (conf > fit.settings.min_confidence)
+        if not used.any():
+            return math.nan
+        d = person.scratch
+        d.qpos[:] = qpos
+        mujoco.mj_kinematics(fit.model, d)
+        pixels = ground_to_pixel(self.ground, self.calibration, fit.points.world(d)[used])
+        err = np.linalg.norm(pixels - keypoints[used, :2], axis=1)
+        return float(np.nanmean(err)) if np.isfinite(err).any() else math.nan

@@ -1,0 +1,177 @@
+"""physpose.simpoe.BodyEstimator on a generated third-person turn: the simulated humanoid follows the
+kinematic fit within the residual bound, people are kept apart by track id and dropped after a timeout."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import Sequence
+
+from physpose.calibration import CameraCalibration
+from physpose.humanoid.control import DEFAULT_BOUND
+from physpose.humanoid.metrics import acceleration_error, foot_sliding, ground_penetration, mpjpe
+from physpose.humanoid.model import Humanoid
+from physpose.interfaces import HUMANOID_BODIES
+from physpose.simpoe import BodyEstimate, BodyEstimator, BodySettings, KinematicFitError
+
+NOISE_PX = 2.0
+
+
+@dataclass
+class Run:
+    estimates: list[BodyEstimate]
+    bodies: np.ndarray
+    qpos: np.ndarray
+
+    def report(self, seq: Sequence, h: Humanoid, label: str) -> dict[str, float]:
+        d = mujoco.MjData(h.model)
+        corners = []
+        for q in self.qpos:
+            d.qpos[:] = q
+            mujoco.mj_kinematics(h.model, d)
+            corners.append(h.foot_corners(d))
+        c = np.array(corners)
+        force = np.array([np.linalg.norm(e.residual[:3]) for e in self.estimates]) / h.weight
+        row = {
+            "mpjpe_mm": mpjpe(self.bodies, seq.joints),
+            "world_mm": float(1000 * np.linalg.norm(self.bodies - seq.joints, axis=-1).mean()),
+            "accel": acceleration_error(self.bodies, seq.joints),
+            "foot_sliding_mm": foot_sliding(c),
+            "penetration_mm": ground_penetration(c),
+            "resets": float(self.estimates[-1].resets),
+            "force_bw": float(force.mean()),
+            "reprojection_px": float(np.nanmean([e.reprojection_px for e in self.estimates])),
+        }
+        print(f"\n[simpoe] {label}: " + ", ".join(f"{k} {v:.2f}" for k, v in row.items()))
+        return row
+
+
+def run(seq: Sequence, keypoints: np.ndarray, settings: BodySettings | None = None) -> Run:
+    est = BodyEstimator(seq.calibration, seq.ground, settings or BodySettings())
+    stamps = seq.stamps[: len(keypoints)]
+    out = [est.step(t, {7: (kp, seq.names)})[7] for t, kp in zip(stamps, keypoints, strict=True)]
+    return Run(out, np.array([e.bodies for e in out]), np.array([e.qpos for e in out]))
+
+
+def noisy(seq: Sequence) -> np.ndarray:
+    kp = seq.keypoints.copy()
+    kp[..., :2] += np.random.default_rng(11).normal(0.0, NOISE_PX, kp[..., :2].shape)
+    return kp
+
+
+@pytest.fixture(scope="module")
+def humanoid() -> Humanoid:
+    return Humanoid()
+
+
+@pytest.fixture(scope="module")
+def exact_sim(seq: Sequence) -> Run:
+    return run(seq, seq.keypoints)
+
+
+@pytest.fixture(scope="module")
+def noisy_sim(seq: Sequence) -> Run:
+    return run(seq, noisy(seq))
+
+
+def test_the_simulated_humanoid_follows_the_ground_truth(seq: Sequence, humanoid: Humanoid, exact_sim: Run,
+                                                         noisy_sim: Run) -> None:  # fmt: skip
+    kin = run(seq, seq.keypoints, BodySettings(physics=False)).report(seq, humanoid, "KinPose, exact 2D")
+    sim = exact_sim.report(seq, humanoid, "simulated, exact 2D")
+    kin_n = run(seq, noisy(seq), BodySettings(physics=False)).report(seq, humanoid, f"KinPose, {NOISE_PX:.0f} px")
+    sim_n = noisy_sim.report(seq, humanoid, f"simulated, {NOISE_PX:.0f} px")
+    off = run(seq, seq.keypoints, BodySettings(residual=False)).report(seq, humanoid, "simulated, no residual")
+    for row in (sim, sim_n):
+        assert row["mpjpe_mm"] < 90 and row["world_mm"] < 150 and row["resets"] <= 2
+        assert row["penetration_mm"] < 6  # a simulated foot stands on the floor, as the ground truth's (2 mm)
+    # the physics smooths what the noisy fit jitters, and its feet slide less (ground truth: 6.5 mm)
+    assert sim_n["accel"] < 0.8 * kin_n["accel"] and sim_n["foot_sliding_mm"] < 0.6 * kin_n["foot_sliding_mm"]
+    assert kin["mpjpe_mm"] < 35  # the fit it follows is the KinPose of tests/policies/test_kinfit.py
+    assert np.isfinite(off["mpjpe_mm"])
+    # the estimate's first frame is the fit; every frame carries the fit it followed
+    e0 = exact_sim.estimates[0]
+    assert np.array_equal(e0.qpos, e0.kin_qpos) and e0.bodies.shape == (len(HUMANOID_BODIES), 3)
+    assert all(not e.failing or e.resets > 0 for e in exact_sim.estimates)
+
+
+def test_the_residual_stays_within_its_bound(seq: Sequence, humanoid: Humanoid, exact_sim: Run, noisy_sim: Run) -> None:
+    for r in (exact_sim, noisy_sim):
+        w = np.array([e.residual for e in r.estimates])
+        assert np.linalg.norm(w[:, :3], axis=1).max() <= DEFAULT_BOUND.force_bw * humanoid.weight * (1 + 1e-9)
+        assert np.linalg.norm(w[:, 3:], axis=1).max() <= DEFAULT_BOUND.torque_nm * (1 + 1e-9)
+        assert np.linalg.norm(w[:, :3], axis=1).max() > 0  # it did help: the bound is what held it
+    off = run(seq, seq.keypoints[:20], BodySettings(residual=False))
+    assert all(np.array_equal(e.residual, np.zeros(6)) for e in off.estimates)
+    kin = run(seq, seq.keypoints[:5], BodySettings(physics=False))
+    assert all(np.array_equal(e.qpos, e.kin_qpos) for e in kin.estimates)
+
+
+def test_two_people_stay_two_humanoids_and_a_dropped_one_goes_after_the_timeout(seq: Sequence) -> None:
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(timeout_s=0.5))
+    shifted = seq.keypoints.copy()
+    shifted[..., 0] -= 60.0  # the same walk, further left in the image: another place on the floor
+    alone: list[BodyEstimate] = []
+    solo = BodyEstimator(seq.calibration, seq.ground)
+    for t in range(30):
+        out = est.step(seq.stamps[t], {1: (seq.keypoints[t], seq.names), 2: (shifted[t], seq.names)})
+        alone.append(solo.step(seq.stamps[t], {1: (seq.keypoints[t], seq.names)})[1])
+        assert sorted(out) == [1, 2] and out[1].person == 1 and out[2].person == 2
+    assert est.people[1].physics is not est.people[2].physics
+    assert est.people[1].physics.model is not est.people[2].physics.model  # type: ignore[union-attr]
+    apart = np.linalg.norm(out[1].bodies[0, :2] - out[2].bodies[0, :2])
+    assert apart > 0.3
+    # person 1 is exactly what it is alone: the other person's humanoid does not touch it
+    assert np.array_equal(out[1].qpos, alone[-1].qpos)
+    # person 2 leaves: kept while within the timeout, dropped after it
+    t_left = seq.stamps[29]
+    for t in range(30, 61):
+        out = est.step(seq.stamps[t], {1: (seq.keypoints[t], seq.names)})
+        gone = (seq.stamps[t] - t_left) / 1e9 > 0.5
+        assert (2 in est.people) is not gone and sorted(out) == [1], t
+    assert est.dropped == 1 and list(est.people) == [1]
+    # back after the drop: a new humanoid, starting at its fit
+    back = est.step(seq.stamps[60] + 33_333_333, {2: (shifted[0], seq.names)})[2]
+    assert np.array_equal(back.qpos, back.kin_qpos)
+
+
+def test_at_most_max_people_are_followed(seq: Sequence) -> None:
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(max_people=2, physics=False))
+    frame = {i: (seq.keypoints[0] + [10.0 * i, 0.0, 0.0], seq.names) for i in (5, 3, 9)}
+    assert sorted(est.step(seq.stamps[0], frame)) == [3, 5]
+    frame[1] = (seq.keypoints[1], seq.names)
+    assert sorted(est.step(seq.stamps[1], frame)) == [3, 5]  # those already followed keep their places
+
+
+def test_nan_keypoints_are_left_out_and_a_nan_frame_keeps_the_pose(seq: Sequence) -> None:
+    est = BodyEstimator(seq.calibration, seq.ground)
+    for t in range(5):
+        est.step(seq.stamps[t], {0: (seq.keypoints[t], seq.names)})
+    kp = seq.keypoints[5].copy()
+    kp[[0, 3, 4]] = np.nan
+    e = est.step(seq.stamps[5], {0: (kp, seq.names)})[0]
+    assert np.all(np.isfinite(e.qpos)) and np.isfinite(e.reprojection_px) and e.reprojection_px < 10
+    blank = est.step(seq.stamps[6], {0: (np.full_like(kp, np.nan), seq.names)})[0]
+    assert np.all(np.isfinite(blank.qpos)) and np.isnan(blank.reprojection_px) and not blank.failing
+    again = est.step(seq.stamps[7], {0: (seq.keypoints[7], seq.names)})[0]
+    assert np.all(np.isfinite(again.qpos)) and again.resets == 0
+
+
+def test_a_stamp_going_back_starts_everyone_over(seq: Sequence) -> None:
+    est = BodyEstimator(seq.calibration, seq.ground)
+    for t in range(10):
+        est.step(seq.stamps[t], {0: (seq.keypoints[t], seq.names)})
+    first = est.people[0]
+    e = est.step(seq.stamps[2], {0: (seq.keypoints[2], seq.names)})[0]
+    assert est.people[0] is not first and np.array_equal(e.qpos, e.kin_qpos)
+
+
+def test_a_camera_without_calibration_is_one_clear_error(seq: Sequence) -> None:
+    zero = CameraCalibration(seq.calibration.width, seq.calibration.height, np.zeros((3, 3)), np.zeros(5),
+                             camera_name="cam0_optical_frame")  # fmt: skip
+    with pytest.raises(KinematicFitError, match=r"cam0_optical_frame.*not calibrated"):
+        BodyEstimator(zero, seq.ground)
+    with pytest.raises(KinematicFitError, match="no ground plane"):
+        BodyEstimator(seq.calibration, None)
