@@ -6,8 +6,8 @@ thread every 0.3 s), one thread per node. Per frame: the flow (decode excluded),
 step), the policy, the simulation (15 substeps at 450 Hz, meta-PD), the value, the publish; latency is
 from the compressed image's arrival to the pose's; CPU is the share of the two cores taken by the process
 and the forecast process (its start included).
-Rows: forecasting off (the baseline), forecasting in its own process (the default), on a thread of the
-node's process, PoseReg (no physics). Prints a table.
+Rows: forecasting off (the baseline), forecasting on a thread of the node's process (the default), in a
+process of its own, PoseReg (no physics). Prints a table.
 
     python benchmarks/ego.py [--bag recordings/demo_walk.mcap] [--seconds 20]
 """
@@ -111,8 +111,8 @@ def main() -> None:
     args = parser.parse_args()
     rows: dict[str, dict[str, Any]] = {
         "forecasting off (baseline)": {"forecast": False},
-        "forecasting in its own process (default)": {"forecast": True},
-        "forecasting on a thread": {"forecast": True, "forecast_process": False},
+        "forecasting on a thread (default)": {"forecast": True},
+        "forecasting in its own process": {"forecast": True, "forecast_process": True},
         "PoseReg (no physics)": {"mode": "posereg", "forecast": False},
     }
     results = {name: run(args.bag, args.seconds, p) for name, p in rows.items()}

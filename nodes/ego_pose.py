@@ -7,8 +7,8 @@ must be the ones the model was trained on, from its card), or with `input: image
 drives the humanoid one 30 Hz control step in MuJoCo (450 Hz) in this process, and a
 physpose_msgs/HumanPose goes out on `ego_pose`, stamped with the frame's stamp, with the value estimate,
 the fail-safe flag, the reset count and the residual the step took. Every `forecast_period_s` a copy of
-the simulation runs `forecast_horizon_s` ahead (physpose.egopose.forecast) in a process of its own (or on
-a worker thread: `forecast_process: false`) and a physpose_msgs/PoseForecast goes out on
+the simulation runs `forecast_horizon_s` ahead (physpose.egopose.forecast) on a worker thread (or in a
+process of its own: `forecast_process: true`) and a physpose_msgs/PoseForecast goes out on
 `ego_pose_forecast`; the estimator never waits for it.
 
 Poses are in `frame_id` (default `odom`): where the estimate started, x forward and z up at its start.
@@ -57,7 +57,7 @@ class EgoPoseParams:
     forecast_period_s: float = param(0.3, "seconds of stream between forecasts")
     forecast_horizon_s: float = param(3.0, "seconds forecast (at most the model's horizon)")
     background: bool = param(True, "forecast in the background (false: in the callback; deterministic)")
-    forecast_process: bool = param(True, "forecast in a process of its own (false: on a worker thread)")
+    forecast_process: bool = param(False, "forecast in a process of its own (measured slower on 2 cores than a thread)")
     max_gap_s: float = param(0.5, "a longer gap between frames starts the estimate over from the regressor")
     frame_id: str = param("odom", "frame of the published poses")
     threads: int = param(1, "onnxruntime intra-op threads per network")
