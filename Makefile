@@ -2,7 +2,7 @@
 PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
-DEMO_SECONDS ?= 28
+DEMO_SECONDS ?= 21
 
 .PHONY: demo demo-bus test lint bench
 
@@ -20,8 +20,8 @@ $(VENV)/.train: $(BIN)/physpose
 	$(BIN)/python -m pip install --quiet -e '.[dev,train]'
 	@touch $@
 
-# The main job on bundled defaults: ego-pose estimation on the demo bag (20 s of a held-out walk, plus
-# start-up); no router, no device, no network beyond loopback.
+# The main job on bundled defaults: ego-pose estimation on the demo bag (20 s of a held-out walk; the
+# duration counts from when every node is up); no router, no device, no network beyond loopback.
 demo: $(BIN)/physpose
 	$(BIN)/physpose launch ego.launch.yaml --duration $(DEMO_SECONDS)
 
