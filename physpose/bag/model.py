@@ -92,8 +92,25 @@ class Damage:
         return f"{self.path}: byte {self.offset}: {self.problem}; {self.recovered} messages recovered, {lost}"
 
 
+class DamageSummary:
+    """What a damaged bag lost, for the records that carry `damage` and `skipped_records`."""
+
+    damage: tuple[Damage, ...]
+    skipped_records: int
+
+    @property
+    def damaged(self) -> bool:
+        """Something could not be read or copied as written (messages may be lost)."""
+        return bool(self.damage) or self.skipped_records > 0
+
+    @property
+    def lost_messages(self) -> int:
+        """Messages known to be lost (a lower bound where a damage is not `exact`)."""
+        return sum(d.lost for d in self.damage)
+
+
 @dataclass(frozen=True)
-class BagFile:
+class BagFile(DamageSummary):
     """One file (or rosbag2 directory) of a bag, as found on disk."""
 
     path: str
@@ -107,16 +124,6 @@ class BagFile:
     problem: str = ""  # what is wrong with it, '' for a sound file
     skipped_records: int = 0  # damaged records outside chunks (schema, channel, metadata) left out
     damage: tuple[Damage, ...] = ()  # damaged chunks and regions found so far, with what was saved
-
-    @property
-    def damaged(self) -> bool:
-        """Something in the file could not be read back as written (messages may be lost)."""
-        return bool(self.damage) or self.skipped_records > 0
-
-    @property
-    def lost_messages(self) -> int:
-        """Messages known to be lost (a lower bound where a damage is not `exact`)."""
-        return sum(d.lost for d in self.damage)
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from physpose.bag.errors import BagError
-from physpose.bag.model import Compression, Damage
+from physpose.bag.model import Compression, Damage, DamageSummary
 from physpose.bag.reader import BagReader, PathArg
 from physpose.bag.writer import ROSBAG2_METADATA, BagWriter, WriterOptions
 
@@ -23,23 +23,13 @@ __all__ = ["ReindexResult", "default_output", "reindex"]
 
 
 @dataclass(frozen=True)
-class ReindexResult:
+class ReindexResult(DamageSummary):
     output: str
     message_count: int
     source_truncated: bool  # the source ended early (its last, partial chunk is gone)
     skipped_records: int  # damaged records of the source outside chunks that could not be copied
     warnings: tuple[str, ...]
     damage: tuple[Damage, ...] = ()  # damaged chunks and regions of the source, with what was saved
-
-    @property
-    def damaged(self) -> bool:
-        """Something of the source could not be copied as written: messages may be lost."""
-        return bool(self.damage) or self.skipped_records > 0
-
-    @property
-    def lost_messages(self) -> int:
-        """Messages known to be lost (a lower bound where a damage is not exact)."""
-        return sum(d.lost for d in self.damage)
 
 
 def default_output(source: PathArg) -> Path:

@@ -473,16 +473,9 @@ def _humanoid() -> Any:
 
 
 def _corners(qpos: Array) -> Array:
-    import mujoco
+    from physpose.humanoid.kinematics import foot_corner_positions
 
-    h = _humanoid()
-    d = mujoco.MjData(h.model)
-    out = np.empty((len(qpos), 2, 8, 3))
-    for k, q in enumerate(qpos):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(h.model, d)
-        out[k] = h.foot_corners(d)
-    return out
+    return foot_corner_positions(_humanoid(), qpos)
 
 
 def _stretches(index: NDArray[np.int64]) -> list[NDArray[np.int64]]:

@@ -201,16 +201,9 @@ def _humanoid() -> Any:
 
 
 def _corners(qpos: Array) -> Array:
-    import mujoco
+    from physpose.humanoid.kinematics import foot_corner_positions
 
-    h = _humanoid()
-    d = mujoco.MjData(h.model)
-    out = np.empty((len(qpos), 2, 8, 3))
-    for k, q in enumerate(qpos):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(h.model, d)
-        out[k] = h.foot_corners(d)
-    return out
+    return foot_corner_positions(_humanoid(), qpos)
 
 
 def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:

@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 
 from physpose.humanoid.model import Humanoid
 
-__all__ = ["body_positions", "forward_kinematics", "lowest_points"]
+__all__ = ["body_positions", "foot_corner_positions", "forward_kinematics", "lowest_points"]
 
 
 def forward_kinematics(
@@ -64,4 +64,16 @@ def lowest_points(humanoid: Humanoid, qpos: NDArray[np.float64]) -> NDArray[np.f
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         out[k] = _geom_lowest(m, d, humanoid.floor_id)
+    return out
+
+
+def foot_corner_positions(humanoid: Humanoid, qpos: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T, 2, 8, 3) world positions of both foot boxes' corners along rows of qpos (foot sliding and
+    ground penetration are measured on them)."""
+    d = mujoco.MjData(humanoid.model)
+    out = np.empty((len(qpos), 2, 8, 3))
+    for k, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(humanoid.model, d)
+        out[k] = humanoid.foot_corners(d)
     return out
