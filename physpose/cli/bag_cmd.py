@@ -9,13 +9,13 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import replace
 from types import FrameType
 from typing import Any
 
-from physpose.bag import BagError, Compression, bag_info, default_output, format_info, reindex
+from physpose.bag import BagError, Compression, Damage, bag_info, default_output, format_info, reindex
 from physpose.bus import BusError
 from physpose.cli import CliError
 from physpose.cli.common import add_zenoh_arguments, zenoh_settings
@@ -356,10 +356,12 @@ def _lockstep(args: argparse.Namespace) -> int:
     return 1 if result.callback_errors or result.decode_errors or result.dropped else 0
 
 
-def _damage_summary(files: int, damaged: int, lost: int, exact: bool, recovered: int) -> str:
-    at_least = "" if exact else "at least "
+def _damage_summary(damage: Sequence[Damage], lost: int) -> str:
+    """One line of what damaged chunks or regions cost: files, recovered and lost messages."""
+    at_least = "" if all(d.exact for d in damage) else "at least "
+    files, recovered = len({d.path for d in damage}), sum(d.recovered for d in damage)
     return (
-        f"{damaged} damaged chunks or regions in {files} file(s): {recovered} messages recovered from them, "
+        f"{len(damage)} damaged chunks or regions in {files} file(s): {recovered} messages recovered from them, "
         f"{at_least}{lost} lost"
     )
 
@@ -412,14 +414,7 @@ def _play(args: argparse.Namespace) -> int:
     if player.error is not None:
         return 1
     if reader.damaged:
-        damage = reader.damage
-        summary = _damage_summary(
-            len({d.path for d in damage}),
-            len(damage),
-            reader.lost_messages,
-            all(d.exact for d in damage),
-            reader.recovered_messages,
-        )
+        summary = _damage_summary(reader.damage, reader.lost_messages)
         if reader.skipped_records:
             summary += f"; {reader.skipped_records} other damaged records skipped"
         if args.allow_damaged:
@@ -454,14 +449,7 @@ def _reindex(args: argparse.Namespace) -> int:
     if result.source_truncated:
         note = " (the source was cut short: it was read up to its last complete record)"
     if result.damage:
-        damage = result.damage
-        summary = _damage_summary(
-            len({d.path for d in damage}),
-            len(damage),
-            result.lost_messages,
-            all(d.exact for d in damage),
-            sum(d.recovered for d in damage),
-        )
+        summary = _damage_summary(result.damage, result.lost_messages)
         note += f" ({summary})"
     if result.skipped_records:
         note += f" ({result.skipped_records} damaged records skipped)"

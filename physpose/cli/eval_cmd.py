@@ -76,7 +76,8 @@ def _run_ego(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from physpose.bag import BagError
-    from physpose.evaluation.ego import EvalOptions, evaluate, markdown, write_json
+    from physpose.evaluation.ego import EvalOptions, evaluate, markdown
+    from physpose.evaluation.tables import write_json
     from physpose.policies import PolicyError
     from physpose.sim.generate import SimError
 
@@ -105,8 +106,8 @@ def _run_body(args: argparse.Namespace) -> int:
         BodyEvalOptions,
         evaluate,
         markdown,
-        write_json,
     )
+    from physpose.evaluation.tables import write_json
     from physpose.policies import PolicyError
     from physpose.sim.generate import SimError
 

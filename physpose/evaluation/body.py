@@ -26,7 +26,6 @@ sequences; then mean ± std over seeds.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -41,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.egopose.data import SequenceSpec
+from physpose.evaluation.tables import MeanStd, nominal_humanoid, spread_over_seeds
 
 __all__ = [
     "BODY_SEQUENCES",
@@ -52,7 +52,6 @@ __all__ = [
     "evaluate",
     "markdown",
     "noisy_keypoints",
-    "write_json",
 ]
 
 Array = NDArray[np.float64]
@@ -461,21 +460,10 @@ def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArra
 
 # ---- metrics ---------------------------------------------------------------------------------------------
 
-_H: list[Any] = []
-
-
-def _humanoid() -> Any:
-    from physpose.humanoid.model import Humanoid
-
-    if not _H:
-        _H.append(Humanoid())
-    return _H[0]
-
-
 def _corners(qpos: Array) -> Array:
     from physpose.humanoid.kinematics import foot_corner_positions
 
-    return foot_corner_positions(_humanoid(), qpos)
+    return foot_corner_positions(nominal_humanoid(), qpos)
 
 
 def _stretches(index: NDArray[np.int64]) -> list[NDArray[np.int64]]:
@@ -617,27 +605,15 @@ def _summary(seqs: dict[str, Any], rows: Sequence[str]) -> dict[str, Any]:
                     ok = np.isfinite(vals)
                     agg[name][k] = float(np.average(vals[ok], weights=w[ok])) if ok.any() else float("nan")
         per_seed[seed] = agg
-    out: dict[str, Any] = {"seeds": sorted(per_seed), "per_seed": per_seed, "mean": {}, "std": {}}
-    first = next(iter(per_seed.values()))
-    for name, metrics in first.items():
-        out["mean"][name] = {k: float(np.mean([per_seed[s][name][k] for s in per_seed])) for k in metrics}
-        out["std"][name] = {k: float(np.std([per_seed[s][name][k] for s in per_seed])) for k in metrics}
-    return out
+    return spread_over_seeds(per_seed)
 
 
 def markdown(results: dict[str, Any]) -> str:
-    s = results["summary"]
-    mean, std = s["mean"], s["std"]
-    n = len(s["seeds"])
-
-    def cell(name: str, key: str, fmt: str) -> str:
-        if key not in mean[name]:
-            return "-"
-        m = format(mean[name][key], fmt)
-        return m if n < 2 else f"{m} ± {format(std[name][key], fmt)}"
+    cell = MeanStd(results["summary"])
+    n = cell.seeds
 
     def pair(name: str, a: str, b: str, fmt: str) -> str:
-        return "-" if a not in mean[name] else f"{cell(name, a, fmt)} / {cell(name, b, fmt)}"
+        return "-" if not cell.has(name, a) else f"{cell(name, a, fmt)} / {cell(name, b, fmt)}"
 
     frames = sum(r[GROUND_TRUTH]["frames"] for r in results["sequences"].values())
     lines = [
@@ -672,6 +648,3 @@ def markdown(results: dict[str, Any]) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
-
-def write_json(results: dict[str, Any], path: str | Path) -> None:
-    Path(path).write_text(json.dumps(results, indent=1) + "\n")

@@ -20,7 +20,6 @@ simulation applied.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import tempfile
@@ -31,6 +30,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from physpose.evaluation.tables import MeanStd, nominal_humanoid, spread_over_seeds
 
 __all__ = ["HORIZONS_S", "VARIANTS", "EvalOptions", "evaluate", "markdown"]
 
@@ -185,25 +186,14 @@ def _estimate(flow_bag: Path, models: str | None, params: dict[str, Any], foreca
 def _pose_vectors(qpos: Array, qvel: Array) -> Array:
     from physpose.humanoid.features import POSE_DIMS, state_features
 
-    h = _humanoid()
+    h = nominal_humanoid()
     return np.array([state_features(h, q, v)[:POSE_DIMS] for q, v in zip(qpos, qvel, strict=True)])
-
-
-_H: list[Any] = []
-
-
-def _humanoid() -> Any:
-    from physpose.humanoid.model import Humanoid
-
-    if not _H:
-        _H.append(Humanoid())
-    return _H[0]
 
 
 def _corners(qpos: Array) -> Array:
     from physpose.humanoid.kinematics import foot_corner_positions
 
-    return foot_corner_positions(_humanoid(), qpos)
+    return foot_corner_positions(nominal_humanoid(), qpos)
 
 
 def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
@@ -217,7 +207,7 @@ def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
     fps = 30.0
     p = _pose_vectors(est.qpos[ei], est.qvel[ei])
     g = _pose_vectors(gt.qpos[gj], gt.qvel[gj])
-    h = _humanoid()
+    h = nominal_humanoid()
     joints = est.qpos[ei][:, h.actuator_qpos]
     corners = _corners(est.qpos[ei])
     down = est.bodies[ei, 2, 2] < 0.9  # the head (body 2) below the naive fail-safe's height
@@ -334,24 +324,12 @@ def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
             agg[f"forecast: {name}"] = {k: float(np.average([r["forecast"][name][k] for r in rows],
                                                             weights=np.maximum(w, 1e-9))) for k in keys}  # fmt: skip
         per_seed[seed] = agg
-    out: dict[str, Any] = {"seeds": sorted(per_seed), "per_seed": per_seed, "mean": {}, "std": {}}
-    first = next(iter(per_seed.values()))
-    for name, metrics in first.items():
-        out["mean"][name] = {k: float(np.mean([per_seed[s][name][k] for s in per_seed])) for k in metrics}
-        out["std"][name] = {k: float(np.std([per_seed[s][name][k] for s in per_seed])) for k in metrics}
-    return out
+    return spread_over_seeds(per_seed)
 
 
 def markdown(results: dict[str, Any]) -> str:
-    s = results["summary"]
-    mean, std = s["mean"], s["std"]
-    n = len(s["seeds"])
-
-    def cell(name: str, key: str, fmt: str) -> str:
-        if key not in mean[name]:
-            return "-"
-        m = format(mean[name][key], fmt)
-        return m if n < 2 else f"{m} ± {format(std[name][key], fmt)}"
+    cell = MeanStd(results["summary"])
+    n = cell.seeds
 
     lines = [
         f"Estimation ({len(results['sequences'])} sequence runs, {n} run(s) of model and render seed; "
@@ -368,8 +346,8 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {name} | {cell(name, 'E_pose', '.3f')} | {cell(name, 'E_vel', '.3f')} | {cell(name, 'A_accl', '.2f')} "
             f"| {cell(name, 'N_reset', '.1f')} | {cell(name, 'falls', '.1f')} | {cell(name, 'MPJPE', '.1f')} "
             f"| {cell(name, 'foot_sliding', '.2f')} "
-            f"| {cell(name, 'ground_penetration', '.2f')} | {forces if 'force_mean' in mean[name] else '-'} "
-            f"| {torques if 'torque_mean' in mean[name] else '-'} |"
+            f"| {cell(name, 'ground_penetration', '.2f')} | {forces if cell.has(name, 'force_mean') else '-'} "
+            f"| {torques if cell.has(name, 'torque_mean') else '-'} |"
         )
     lines += ["", "Forecasting, E_pose within each horizon:", "",
               "| method | " + " | ".join(f"{h:.2f} s" for h in HORIZONS_S) + " |",
@@ -379,6 +357,3 @@ def markdown(results: dict[str, Any]) -> str:
         lines.append(f"| {name} | " + " | ".join(cell(key, f"{h:.2f}s", ".3f") for h in HORIZONS_S) + " |")
     return "\n".join(lines)
 
-
-def write_json(results: dict[str, Any], path: str | Path) -> None:
-    Path(path).write_text(json.dumps(results, indent=1) + "\n")

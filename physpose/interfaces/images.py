@@ -16,6 +16,7 @@ OpenCV is imported on first use, so a process that only moves messages never loa
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -119,6 +120,20 @@ def _grey8(array: npt.NDArray[Any], encoding: str) -> Image:
     return np.asarray(array, dtype=np.uint8)
 
 
+@functools.cache
+def _conversion_codes() -> dict[tuple[str, str], int]:
+    """(channel order, target order) -> the cv2.cvtColor code; built once, on first use (imports cv2)."""
+    import cv2
+
+    return {
+        ("grey", "bgr"): cv2.COLOR_GRAY2BGR, ("grey", "rgb"): cv2.COLOR_GRAY2RGB,
+        ("bgr", "rgb"): cv2.COLOR_BGR2RGB, ("bgr", "grey"): cv2.COLOR_BGR2GRAY,
+        ("rgb", "bgr"): cv2.COLOR_RGB2BGR, ("rgb", "grey"): cv2.COLOR_RGB2GRAY,
+        ("bgra", "bgr"): cv2.COLOR_BGRA2BGR, ("bgra", "rgb"): cv2.COLOR_BGRA2RGB, ("bgra", "grey"): cv2.COLOR_BGRA2GRAY,
+        ("rgba", "bgr"): cv2.COLOR_RGBA2BGR, ("rgba", "rgb"): cv2.COLOR_RGBA2RGB, ("rgba", "grey"): cv2.COLOR_RGBA2GRAY,
+    }  # fmt: skip
+
+
 def _convert(array: npt.NDArray[Any], order: str, wanted: str) -> Image:
     """An 8-bit array of channel `order` ("bgr", "rgb", "bgra", "rgba", "grey") in encoding `wanted`."""
     import cv2
@@ -126,14 +141,8 @@ def _convert(array: npt.NDArray[Any], order: str, wanted: str) -> Image:
     target = {"bgr8": "bgr", "rgb8": "rgb", "mono8": "grey"}[wanted]
     if order == target:
         return np.ascontiguousarray(array, dtype=np.uint8)
-    codes = {
-        ("grey", "bgr"): cv2.COLOR_GRAY2BGR, ("grey", "rgb"): cv2.COLOR_GRAY2RGB,
-        ("bgr", "rgb"): cv2.COLOR_BGR2RGB, ("bgr", "grey"): cv2.COLOR_BGR2GRAY,
-        ("rgb", "bgr"): cv2.COLOR_RGB2BGR, ("rgb", "grey"): cv2.COLOR_RGB2GRAY,
-        ("bgra", "bgr"): cv2.COLOR_BGRA2BGR, ("bgra", "rgb"): cv2.COLOR_BGRA2RGB, ("bgra", "grey"): cv2.COLOR_BGRA2GRAY,
-        ("rgba", "bgr"): cv2.COLOR_RGBA2BGR, ("rgba", "rgb"): cv2.COLOR_RGBA2RGB, ("rgba", "grey"): cv2.COLOR_RGBA2GRAY,
-    }  # fmt: skip
-    return np.ascontiguousarray(cv2.cvtColor(np.ascontiguousarray(array), codes[(order, target)]), dtype=np.uint8)
+    code = _conversion_codes()[(order, target)]
+    return np.ascontiguousarray(cv2.cvtColor(np.ascontiguousarray(array), code), dtype=np.uint8)
 
 
 def _cv_order(frame: npt.NDArray[Any]) -> str:

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from physpose.bag import BagReader
-from physpose.calibration import CameraCalibration
+from physpose.calibration import CameraCalibration, calibration_from_camera_info
 from physpose.calibration.ground import GroundPlane
 from physpose.errors import PhysposeError
 from physpose.humanoid.keypoint_points import COCO_POINTS, keypoint_points
@@ -49,13 +49,6 @@ class Sequence:
     keypoints_3d: np.ndarray  # (T, K, 3) world
 
 
-def _calibration(info: Any) -> CameraCalibration:
-    """The CameraCalibration a sensor_msgs/CameraInfo stands for."""
-    return CameraCalibration(
-        int(info.width), int(info.height), np.asarray(info.k).reshape(3, 3), np.asarray(info.d),
-        str(info.distortion_model), str(info.header.frame_id),
-    )  # fmt: skip
-
 
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
@@ -75,7 +68,7 @@ def seq(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
     ext = arrays["cam0_extrinsics"]
     assert np.allclose(ext, ext[0])  # a fixed camera
     return Sequence(
-        _calibration(by_topic["/cam0/camera_info"][0]),
+        calibration_from_camera_info(by_topic["/cam0/camera_info"][0]),
         ground_from_extrinsics(ext[0]),
         ext[0],
         names,

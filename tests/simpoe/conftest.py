@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from physpose.bag import BagReader
-from physpose.calibration import CameraCalibration
+from physpose.calibration import CameraCalibration, calibration_from_camera_info
 from physpose.calibration.ground import GroundPlane
 from physpose.interfaces import deserialize, ns_from_time
 from physpose.policies.kinfit import ground_from_extrinsics
@@ -29,12 +29,6 @@ class Sequence:
     qpos: np.ndarray  # (T, nq) ground truth
     joints: np.ndarray  # (T, 15, 3) ground truth body positions
 
-
-def calibration_of(info: Any) -> CameraCalibration:
-    return CameraCalibration(
-        int(info.width), int(info.height), np.asarray(info.k).reshape(3, 3), np.asarray(info.d),
-        str(info.distortion_model), str(info.header.frame_id),
-    )  # fmt: skip
 
 
 @pytest.fixture(scope="session")
@@ -58,7 +52,7 @@ def seq(turn_bag: Any) -> Sequence:
     keypoints = np.array([np.asarray(k.keypoints, dtype=np.float64).reshape(len(names), 3) for k in kps])
     ext = arrays["cam0_extrinsics"]
     return Sequence(
-        calibration_of(by_topic["/cam0/camera_info"][0]),
+        calibration_from_camera_info(by_topic["/cam0/camera_info"][0]),
         ground_from_extrinsics(ext[0]),
         names,
         [ns_from_time(k.header.stamp) for k in kps],
