@@ -32,7 +32,8 @@ demo-bus: $(BIN)/physpose
 test: $(VENV)/.train
 	$(BIN)/python -m pytest -q
 
-lint: $(BIN)/physpose
+# mypy checks the training modules too, so it needs torch's type information: the same venv as the tests.
+lint: $(VENV)/.train
 	$(BIN)/ruff check physpose nodes tests benchmarks
 	$(BIN)/mypy
 
