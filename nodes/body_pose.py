@@ -3,8 +3,9 @@
 Inputs: physpose_msgs/Keypoints2D on `keypoints` (the keypoints node's output, or a bag's), and
 sensor_msgs/CameraInfo on `camera_info` (or a camera_info YAML: `camera_info_url`) of the same camera; the
 camera's ground plane comes from a ground YAML (`ground`, as `physpose calibrate ground` writes it). Per
-keypoint frame the estimator (physpose.simpoe: a kinematic fit per person, then that person's own
-humanoid driven one 30 Hz control step by the inverse-dynamics expert toward it, in this process) updates
+keypoint frame the estimator (physpose.simpoe: a kinematic fit per person, refined by the SimPoE policy's
+refinement unit, then that person's own humanoid driven one 30 Hz control step by the inverse-dynamics
+expert toward it, corrected by the policy's control generation unit, in this process) updates
 everyone in the frame, by track id, and a physpose_msgs/HumanPoses goes out on `body_poses` stamped with
 the frame's stamp, in `frame_id` (the ground frame: z up, z = 0 on the floor). With `publish_first` the
 lowest id's pose also goes out as a HumanPose on `body_pose`, for tools that take one person.
@@ -41,6 +42,12 @@ from physpose.simpoe import BodyEstimate, BodyEstimator, BodySettings
 __all__ = ["BodyPoseNode", "BodyPoseParams"]
 
 
+def _default_model() -> str:
+    from physpose.simpoe.policy import default_model_dir
+
+    return str(default_model_dir())
+
+
 @dataclass
 class BodyPoseParams:
     ground: str = param("", "ground-plane YAML of the camera (physpose calibrate ground); required")
@@ -48,6 +55,8 @@ class BodyPoseParams:
     frame_id: str = param("ground", "frame of the published poses (the ground YAML's frame)")
     physics: bool = param(True, "simulate each person (false: the kinematic fit only, KinPose)")
     residual: bool = param(True, "allow the bounded residual root wrench (false: an ablation)")
+    policy: str = param("default", "SimPoE model folder (default: models/simpoe; none: the expert alone, no "
+                        "learned policy)")
     timeout_s: float = param(1.0, "a person unseen this long is dropped")
     max_people: int = param(5, "most people followed at once")
     publish_first: bool = param(True, "also publish the lowest track id's pose as HumanPose on body_pose")
@@ -67,7 +76,13 @@ class BodyPoseNode(Node):
             raise ValueError("timeout_s must be positive and max_people at least 1")
         self.ground = read_ground(p.ground)  # CalibrationError names the file
         self.settings = replace(BodySettings(), physics=p.physics, residual=p.residual, timeout_s=p.timeout_s,
-                                max_people=p.max_people)  # fmt: skip
+                                max_people=p.max_people,
+                                policy=None if p.policy in ("", "none") else p.policy)  # fmt: skip
+        if self.settings.policy is not None and self.settings.physics:  # a missing model fails at start
+            from physpose.simpoe.policy import read_card
+
+            folder = self.settings.policy
+            read_card(folder if folder != "default" else _default_model())
         self.calibration: CameraCalibration | None = None
         self.estimator: BodyEstimator | None = None
         self._joint_names = list(Humanoid().hinge_names)
@@ -153,7 +168,8 @@ class BodyPoseNode(Node):
 
     def _pose(self, stamp: int, e: BodyEstimate) -> Any:
         return human_pose(stamp, self.params.frame_id, self._joint_names, e.qpos, e.qvel, list(BODY_NAMES), e.bodies,
-                          fail_safe=e.failing, resets=e.resets, residual=e.residual, failing=e.failing)  # fmt: skip
+                          value=0.0 if np.isnan(e.value) else e.value, fail_safe=e.failing or e.fail_safe,
+                          resets=e.resets, residual=e.residual, failing=e.failing)  # fmt: skip
 
     def _publish(self, stamp: int, estimates: dict[int, BodyEstimate]) -> None:
         ids = sorted(estimates)

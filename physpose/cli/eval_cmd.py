@@ -55,7 +55,7 @@ def add_parser(subparsers: Any) -> None:
     e.set_defaults(func=_run_ego)
     b = sub.add_parser(
         "body",
-        help="third-person body estimation (thesis Tables 5.1/5.2): KinPose, physics tracking, no residual force",
+        help="third-person body estimation (thesis Tables 5.1/5.2): KinPose, physics tracking, SimPoE, ablations",
         description="Generates each motion seen by one third-person camera (seeded placement), takes its 2D "
         "keypoints (ground truth, detector-like noise or BlazePose on the renders), runs the body estimator once "
         "per row and prints a markdown table (mean ± std over seeds).",
@@ -68,6 +68,9 @@ def add_parser(subparsers: Any) -> None:
     b.add_argument("--work", default=None, help="keep the generated bags here (reused when present)")
     b.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
     b.add_argument("--json", default=None, help="also write every number as JSON to this file")
+    b.add_argument("--models", nargs="+", default=[], help="SimPoE model folders for the SimPoE rows (default: "
+                   "models/simpoe); several: the spread is over models x seeds")
+    b.add_argument("--rows", nargs="+", default=None, help="rows to run (default: all that can run)")
     b.set_defaults(func=_run_body)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -98,6 +101,7 @@ def _run_ego(args: argparse.Namespace) -> int:
 
 
 def _run_body(args: argparse.Namespace) -> int:
+    from dataclasses import replace
     from pathlib import Path
 
     from physpose.evaluation.body import (
@@ -124,8 +128,19 @@ def _run_body(args: argparse.Namespace) -> int:
             raise CliError(f"--motions {m}: no such file")
     if args.json and not Path(args.json).resolve().parent.is_dir():
         raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    for m in args.models:
+        if not (Path(m) / "simpoe.json").is_file():
+            raise CliError(f"--models {m}: no SimPoE model card (simpoe.json) there")
+    if args.rows is not None:
+        from physpose.evaluation.body import ROWS
+
+        unknown = [r for r in args.rows if r not in ROWS]
+        if unknown:
+            raise CliError(f"--rows {', '.join(unknown)}: unknown (rows: {', '.join(ROWS)})")
     opts = BodyEvalOptions(motions=args.motions, split=args.split, seeds=args.seeds, keypoints=args.keypoints,
-                           seconds=args.seconds, work=args.work, data=args.data)  # fmt: skip
+                           seconds=args.seconds, work=args.work, data=args.data, models=args.models)  # fmt: skip
+    if args.rows:
+        opts = replace(opts, rows=tuple(args.rows))
     try:
         results = evaluate(opts)
     except (PolicyError, SimError, ValueError, FileNotFoundError) as err:

@@ -31,6 +31,17 @@ def add_parser(subparsers: Any) -> None:
 
     add_ego_arguments(e)
     e.set_defaults(func=_run_ego)
+    sp = sub.add_parser(
+        "simpoe",
+        help="SimPoE: refinement unit (supervised), control generation unit (DAgger, then PPO), value",
+        description="Train SimPoE on the CPU: simulates the third-person training sequences (reused from "
+        "--work), fits KinPose to their noisy keypoints, trains each stage on its wall-clock budget, exports "
+        "the ONNX networks and their card to --out.",
+    )
+    from physpose.training.simpoe_config import add_arguments as add_simpoe_arguments
+
+    add_simpoe_arguments(sp)
+    sp.set_defaults(func=_run_simpoe)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -43,6 +54,20 @@ def _run_ego(args: argparse.Namespace) -> int:
         raise CliError(f"training needs torch ({err}); install it with: pip install torch==2.13.0") from err
     try:
         egopose.main(args=from_namespace(args))
+    except FileNotFoundError as err:
+        raise CliError(str(err)) from err
+    return 0
+
+
+def _run_simpoe(args: argparse.Namespace) -> int:
+    from physpose.training.simpoe_config import from_namespace
+
+    try:
+        from physpose.training import simpoe
+    except ModuleNotFoundError as err:
+        raise CliError(f"training needs torch ({err}); install it with: pip install torch==2.13.0") from err
+    try:
+        simpoe.main(args=from_namespace(args))
     except FileNotFoundError as err:
         raise CliError(str(err)) from err
     return 0

@@ -26,7 +26,6 @@ sequences; then mean ± std over seeds.
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import tempfile
@@ -41,6 +40,7 @@ from numpy.typing import NDArray
 
 from physpose.egopose.data import SequenceSpec
 from physpose.evaluation.tables import MeanStd, nominal_humanoid, spread_over_seeds
+from physpose.simpoe.noise import BLAZEPOSE_ERRORS_PX, SITE_GROUPS, KeypointNoise, noisy_keypoints
 
 __all__ = [
     "BODY_SEQUENCES",
@@ -63,6 +63,13 @@ ROWS: dict[str, dict[str, Any]] = {
     "KinPose": {"physics": False},
     "physics tracking": {},
     "physics, no residual force": {"residual": False},
+    # the learned SimPoE policy ("default": models/simpoe, or each of --models) and Table 5.2's ablations,
+    # each a part of the one trained policy left out at inference
+    "SimPoE": {"policy": "default"},
+    "SimPoE w/o Refine": {"policy": "default", "refine": False},
+    "SimPoE w/o Meta-PD": {"policy": "default", "meta_pd": False},
+    "SimPoE w/o ResAngle": {"policy": "default", "residual_angles": False},
+    "SimPoE w/o ResForce": {"policy": "default", "residual": False},
 }
 GROUND_TRUTH = "ground truth (simulated)"
 
@@ -92,127 +99,12 @@ BODY_SEQUENCES: dict[str, tuple[SequenceSpec, ...]] = {
 # ---- the detector-like noise model ---------------------------------------------------------------------
 
 
-# BlazePose's measured error on the demo render (tests/keypoints/test_blazepose.py, all 601 frames, a
-# person about 100 px tall): median / 90th percentile px per joint group
-BLAZEPOSE_ERRORS_PX: dict[str, tuple[float, float]] = {
-    "shoulders": (2.1, 8.7),
-    "hips": (1.8, 4.5),
-    "ankles": (3.4, 9.7),
-}
-# which measured group stands for each `kp_*` site (the upper body for head and arms, the ankles for
-# everything below the knee)
-SITE_GROUPS: dict[str, str] = {
-    "pelvis": "hips", "torso": "shoulders", "head": "shoulders", "head_top": "shoulders",
-    "right_upper_arm": "shoulders", "right_lower_arm": "shoulders", "right_hand": "shoulders",
-    "left_upper_arm": "shoulders", "left_lower_arm": "shoulders", "left_hand": "shoulders",
-    "right_thigh": "hips", "left_thigh": "hips", "right_shin": "ankles", "left_shin": "ankles",
-    "right_foot": "ankles", "left_foot": "ankles", "right_toe": "ankles", "left_toe": "ankles",
-}  # fmt: skip
 # BlazePose landmark (COCO-17 name) -> the site it is compared with on the render
 COCO_SITES: dict[str, str] = {
     "left_shoulder": "left_upper_arm", "right_shoulder": "right_upper_arm", "left_hip": "left_thigh",
     "right_hip": "right_thigh", "left_ankle": "left_foot", "right_ankle": "right_foot",
 }  # fmt: skip
 
-
-@dataclass(frozen=True)
-class KeypointNoise:
-    """Detector-like 2D noise on ground-truth keypoints.
-
-    Per keypoint, the pixel error is s_t * z_t: z_t a 2D unit Gaussian AR(1) process in time
-    (`correlation` from one frame to the next: a detector's error persists), s_t a two-state Markov
-    chain between an inlier scale and an outlier scale (stationary `outlier_fraction`, mean stretch
-    `outlier_frames`), both scaled by the person's height in the image over `reference_height_px`. Per
-    frame the error is then a mixture of two 2D Gaussians, whose two scales are solved per joint group so
-    that its median and 90th percentile radius are BlazePose's measured ones (`BLAZEPOSE_ERRORS_PX`).
-    Keypoints drop out (confidence 0) in stretches (stationary `drop_fraction`, mean `drop_frames`);
-    the others get a confidence uniform in `confidence`, independent of their error (no hint which
-    keypoints are off). Keypoints outside the image have confidence 0. `correlation` and
-    `outlier_fraction` were chosen on the val sequences, from {0, 0.5, 0.8, 0.95} x {0.15, 0.3}, as the
-    pair whose KinPose MPJPE, PA-MPJPE and acceleration error came closest to KinPose's on BlazePose's own
-    keypoints of the same renders."""
-
-    reference_height_px: float = 100.0
-    outlier_fraction: float = 0.3  # chosen on val (models/simpoe/README.md), with correlation
-    outlier_frames: float = 4.0
-    correlation: float = 0.5
-    drop_fraction: float = 0.02
-    drop_frames: float = 5.0
-    confidence: tuple[float, float] = (0.5, 1.0)
-
-    def scales(self) -> dict[str, tuple[float, float]]:
-        """Per group, the (inlier, outlier) Gaussian sigma (px at the reference height)."""
-        return {g: _mixture_scales(m, p90, self.outlier_fraction) for g, (m, p90) in BLAZEPOSE_ERRORS_PX.items()}
-
-
-def _mixture_cdf(r: float, p: float, s_in: float, s_out: float) -> float:
-    """P(|e| <= r) of a 2D error: Gaussian sigma s_in with probability 1 - p, else sigma s_out."""
-    return (1 - p) * (1 - math.exp(-(r**2) / (2 * s_in**2))) + p * (1 - math.exp(-(r**2) / (2 * s_out**2)))
-
-
-def _bisect(f: Callable[[float], float], lo: float, hi: float) -> float:
-    """The root of an increasing f on [lo, hi] (f(lo) < 0 < f(hi))."""
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
-    return 0.5 * (lo + hi)
-
-
-def _mixture_scales(median: float, p90: float, p: float) -> tuple[float, float]:
-    """(s_in, s_out) whose mixture has this median and 90th percentile radius."""
-
-    def outlier_for(s_in: float) -> float:  # s_out that puts the 90th percentile at p90 (F decreases in s_out)
-        return _bisect(lambda s: 0.9 - _mixture_cdf(p90, p, s_in, s), 1e-3, 1e3)
-
-    # the median falls as s_in grows: solve F(median) = 0.5
-    s_in = _bisect(lambda s: 0.5 - _mixture_cdf(median, p, s, outlier_for(s)), 1e-3, p90)
-    s_out = outlier_for(s_in)
-    if abs(_mixture_cdf(median, p, s_in, s_out) - 0.5) > 1e-3 or abs(_mixture_cdf(p90, p, s_in, s_out) - 0.9) > 1e-3:
-        raise ValueError(f"no inlier/outlier mixture with outlier fraction {p} has median {median} and p90 {p90} px")
-    return s_in, s_out
-
-
-def _markov(rng: np.random.Generator, shape: tuple[int, int], fraction: float, frames: float) -> NDArray[np.bool_]:
-    """(T, K) two-state chains in time, on with stationary probability `fraction`, stretches of mean `frames`."""
-    t, k = shape
-    out = np.zeros(shape, bool)
-    if fraction <= 0:
-        return out
-    leave = 1.0 / max(frames, 1.0)  # on -> off
-    enter = leave * fraction / max(1.0 - fraction, 1e-9)  # off -> on, for the stationary fraction
-    state = rng.random(k) < fraction
-    for i in range(t):
-        out[i] = state
-        u = rng.random(k)
-        state = np.where(state, u >= leave, u < enter)
-    return out
-
-
-def noisy_keypoints(truth: Array, names: Sequence[str], noise: KeypointNoise, rng: np.random.Generator) -> Array:
-    """Ground-truth keypoints (T, K, 3: u, v, visible) with `noise`'s detector-like errors and drop-outs."""
-    kp = np.asarray(truth, dtype=np.float64).copy()
-    t, k = kp.shape[:2]
-    scales = noise.scales()
-    groups = [SITE_GROUPS.get(n, "shoulders") for n in names]
-    s_in = np.array([scales[g][0] for g in groups])
-    s_out = np.array([scales[g][1] for g in groups])
-    visible = kp[..., 2] > 0
-    v = np.where(visible, kp[..., 1], np.nan)
-    with np.errstate(all="ignore"):
-        height = np.nanmax(v, axis=1) - np.nanmin(v, axis=1)
-    height = np.where(np.isfinite(height) & (height > 1), height, noise.reference_height_px)
-    rho = noise.correlation
-    z = np.empty((t, k, 2))
-    z[0] = rng.normal(size=(k, 2))
-    for i in range(1, t):
-        z[i] = rho * z[i - 1] + math.sqrt(1 - rho**2) * rng.normal(size=(k, 2))
-    outlier = _markov(rng, (t, k), noise.outlier_fraction, noise.outlier_frames)
-    sigma = np.where(outlier, s_out, s_in) * (height / noise.reference_height_px)[:, None]
-    kp[..., :2] += sigma[..., None] * z
-    dropped = _markov(rng, (t, k), noise.drop_fraction, noise.drop_frames)
-    conf = rng.uniform(*noise.confidence, size=(t, k))
-    kp[..., 2] = np.where(visible & ~dropped, conf, 0.0)
-    return kp
 
 
 # ---- sequences ------------------------------------------------------------------------------------------
@@ -229,6 +121,8 @@ class BodyEvalOptions:
     data: str | None = None
     noise: KeypointNoise = field(default_factory=KeypointNoise)
     rows: Sequence[str] = tuple(ROWS)
+    models: Sequence[str] = ()  # SimPoE model folders for the policy rows (empty: models/simpoe); with
+    # several, the spread is over models x seeds
     progress: Callable[[str], None] | None = field(default=None, repr=False)
 
 
@@ -404,9 +298,23 @@ def _estimator_version() -> dict[str, str] | None:
     return {"file": str(mod.__file__), "sha256": hashlib.sha256(Path(mod.__file__).read_bytes()).hexdigest()}
 
 
-def available_rows(rows: Sequence[str]) -> list[str]:
-    """The rows that can run now: all with physpose.simpoe, KinPose alone without it."""
-    return list(rows) if _estimator_module() is not None else [r for r in rows if not ROWS[r].get("physics", True)]
+def _model_version(folder: str) -> dict[str, Any]:
+    from physpose.resources import sha256_file
+    from physpose.simpoe.policy import CARD_NAME
+
+    card = Path(folder) / CARD_NAME
+    return {"folder": str(folder), "card_sha256": sha256_file(card) if card.is_file() else None}
+
+
+def available_rows(rows: Sequence[str], models: Sequence[str] = ()) -> list[str]:
+    """The rows that can run now: KinPose always; the physics rows with physpose.simpoe; the SimPoE rows
+    when a model is given or models/simpoe holds a card."""
+    if _estimator_module() is None:
+        return [r for r in rows if not ROWS[r].get("physics", True)]
+    from physpose.simpoe.policy import CARD_NAME, default_model_dir
+
+    have_model = bool(models) or (default_model_dir() / CARD_NAME).is_file()
+    return [r for r in rows if have_model or "policy" not in ROWS[r]]
 
 
 def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArray[np.int64], kp: Array,
@@ -547,7 +455,7 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
     unknown = [r for r in o.rows if r not in ROWS]
     if unknown:
         raise ValueError(f"unknown rows {', '.join(unknown)} (rows: {', '.join(ROWS)})")
-    rows = available_rows(o.rows)
+    rows = available_rows(o.rows, o.models)
     version = _estimator_version()  # of the source as imported now (it may be edited while this runs)
     if o.keypoints == "noisy":
         o.noise.scales()  # a noise model that cannot match the measured errors fails before anything runs
@@ -570,12 +478,22 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
                 results["keypoint_errors"][seq.label] = info
             stamps = np.asarray(seq.arrays["stamps_ns"], dtype=np.int64)
             row: dict[str, Any] = {}
-            for name in rows:
+            for name in [r for r in rows if "policy" not in ROWS[r]]:
                 _say(o, f"estimating {seq.label}: {name}")
                 run = _run_estimator(ROWS[name], cal, ground, stamps, kp, names)
                 row[name] = _metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
             row[GROUND_TRUTH] = _ground_truth_metrics(seq.arrays)
-            results["sequences"][seq.label] = row
+            models = list(o.models) or ["default"]
+            for j, model in enumerate(models):
+                mrow = dict(row)
+                for name in [r for r in rows if "policy" in ROWS[r]]:
+                    _say(o, f"estimating {seq.label}: {name}" + (f" (model {model})" if o.models else ""))
+                    run = _run_estimator(ROWS[name] | {"policy": model}, cal, ground, stamps, kp, names)
+                    mrow[name] = _metrics(run, seq.arrays, physics=True)
+                label = seq.label if len(models) == 1 else f"{seq.label}|m{j}"
+                results["sequences"][label] = mrow
+        if o.models:
+            results["models"] = [_model_version(m) for m in o.models]
         results["summary"] = _summary(results["sequences"], rows)
         results["estimator"] = version
         return results
@@ -635,7 +553,7 @@ def markdown(results: dict[str, Any]) -> str:
         )
     missing = [r for r in ROWS if r not in results["rows"]]
     if missing:
-        lines += ["", f"Not run (physpose.simpoe is not there): {', '.join(missing)}."]
+        lines += ["", f"Not run (no physpose.simpoe, or no SimPoE model): {', '.join(missing)}."]
     errs = results.get("keypoint_errors") or {}
     if errs:
         lines += ["", "Keypoint error against the ground-truth projection, median / p90 px (mean over runs):", ""]

@@ -219,6 +219,35 @@ class KinematicFit:
         self._before, self.previous = (None if restarted else self.previous), q.copy()
         return KinFitResult(q, error, iterations, n_used, True, float(cost), restarted)
 
+    def reprojection_gradient(self, q: Array, keypoints: Array) -> tuple[Array, Array]:
+        """The gradient of the confidence-weighted (Huber) reprojection loss with respect to the 3D
+        keypoint points of pose q: ((K, 3) px^2 per m in the ground frame, 0 for keypoints not used;
+        the points themselves (K, 3)). SimPoE's refinement feature (thesis §5.3)."""
+        frame = self._frame(keypoints, None)
+        d = self.data
+        d.qpos[:] = q
+        mujoco.mj_kinematics(self.model, d)
+        x = self.points.world(d)
+        cam = (x - self._t) @ self._r
+        grad = np.zeros_like(x)
+        used = np.flatnonzero(frame.used & (cam[:, 2] > 1e-3))
+        if used.size:
+            z = cam[used, 2]
+            n = cam[used, :2] / z[:, None]
+            e = n @ self._k2.T + self._c - frame.uv[used]
+            dist = np.linalg.norm(e, axis=1)
+            hub = self.settings.huber_px
+            robust = np.where(dist <= hub, 1.0, hub / np.maximum(dist, 1e-12))
+            g_uv = 2.0 * (frame.conf[used] * robust)[:, None] * e  # d loss / d uv
+            g_n = g_uv @ self._k2  # d loss / d normalized coordinates
+            g_cam = np.concatenate([g_n / z[:, None], -(g_n * n).sum(1, keepdims=True) / z[:, None]], axis=1)
+            grad[used] = g_cam @ self._r.T  # cam = R^T (x - t)
+        return grad, x
+
+    def limited(self, q: Array) -> Array:
+        """q with its hinges inside the joint ranges and a unit root quaternion."""
+        return self._project(np.asarray(q, dtype=np.float64))
+
     def _first(self, frame: _Frame) -> tuple[Array, float, int]:
         """A fit from the standing pose: each heading tried, the best refined with the lighter rest pull."""
         s = self.settings

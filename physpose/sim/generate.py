@@ -120,6 +120,7 @@ class GenerateOptions:
     jpeg_quality: int = 80
     arrays: bool = True
     flow: bool = False  # also compute the ego camera's flow as the optical_flow node would (arrays only)
+    render: bool = True  # False: no images (the bag holds poses only; cameras, keypoints in the arrays)
     data: str | None = None  # data folder for clip names (default: physpose.resources.data_dir)
     overwrite: bool = False
 
@@ -350,7 +351,7 @@ def generate(
     cam_ids = [renderer.camera_id(c.mj_name) for c in cams]
     kp_names = [h.model.site(i).name.removeprefix("kp_") for i in h.site_ids]
     render_sites = [renderer.model.site(f"kp_{n}").id for n in kp_names]
-    flow = GridFlow(DEFAULT_FLOW) if opts.flow and "ego" in opts.cameras else None
+    flow = GridFlow(DEFAULT_FLOW) if opts.flow and opts.render and "ego" in opts.cameras else None
     ego_flow = np.zeros((n, DEFAULT_FLOW.grid_height, DEFAULT_FLOW.grid_width, 2), np.float32) if flow else None
     flow_valid = np.zeros(n, dtype=bool)
     prev_frame: NDArray[np.uint8] | None = None
@@ -375,13 +376,14 @@ def generate(
                 renderer.set_state(qpos[k])
                 frames = []
                 for cam, cid in zip(cams, cam_ids, strict=True):
-                    frames.append(renderer.render(cid))
+                    if opts.render:
+                        frames.append(renderer.render(cid))
                     ext = camera_extrinsics(renderer.data, cid)
                     cam.extrinsics.append(ext)
                     cam.keypoints.append(_keypoints(renderer.data.site_xpos[render_sites], ext, cam.model))
                 render_s += time.perf_counter() - t0
-                rendered += len(cams)
-                for cam, rgb in zip(cams, frames, strict=True):
+                rendered += len(frames)
+                for cam, rgb in zip(cams[: len(frames)], frames, strict=True):
                     img = msgs.camera_image(t, cam, rgb)
                     msgs.camera(t, cam, img, cam.keypoints[-1])
                     if flow is not None and ego_flow is not None and cam.topic == "ego":

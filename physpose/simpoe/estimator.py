@@ -22,6 +22,14 @@ People come by track id. Each id keeps its KinematicFit and its humanoid until i
 `timeout_s`; at most `max_people` are followed at once (the ids already followed first, then the new
 ones in increasing id). A stamp that goes backwards forgets everyone.
 
+With a learned SimPoE policy (`policy`: a model folder, physpose.simpoe.policy), the fit is first refined
+by the refinement unit (n iterations, `refine`), the expert drives toward the refined pose, and the control
+generation unit corrects the expert's action: residual PD target angles (`residual_angles`), meta-PD gains
+per substep (`meta_pd`) and residual wrench (bounded again). The three switches are Table 5.2's ablations
+at inference (the policy trained once with all parts on, the part left out when running). The policy's
+value of each state is published; with the card's fail-safe threshold kappa > 0, a value below it for the
+card's number of frames in a row resets the humanoid to the fit, as EgoPose's fail-safe.
+
 One world per person, not several humanoids in one MuJoCo model: Physics, the Controller and the expert
 address one humanoid's qpos, dofs and actuators; MuJoCo's instability check resets the whole data (one
 person's blow-up would teleport all of them); and people seen by one camera never touch, so a shared
@@ -33,8 +41,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -42,12 +51,13 @@ from numpy.typing import NDArray
 
 from physpose.calibration import CameraCalibration
 from physpose.calibration.ground import GroundPlane, ground_to_pixel
-from physpose.humanoid.control import DEFAULT_BOUND, ResidualBound
+from physpose.humanoid.control import DEFAULT_BOUND, Action, ResidualBound
 from physpose.humanoid.env import Environment, Physics
 from physpose.humanoid.expert import Expert, ExpertSettings
 from physpose.humanoid.kinematics import body_positions
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.tasks import FreeTask
+from physpose.policies.action import ActionSpace
 from physpose.policies.kinfit import KinematicFit, KinFitResult, KinFitSettings
 
 __all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person"]
@@ -82,6 +92,30 @@ class BodySettings:
     head_drop_m: float = 0.4  # a step fails when the simulated head is this far below the fit's head
     max_drift_m: float = 0.5  # ... or when the bodies are this far (mean) from the fit's
     max_dt_s: float = 0.2  # frames further apart than this restart the finite differences (no velocity)
+    policy: str | None = None  # a SimPoE model folder ("default": models/simpoe); None: the expert alone
+    refine: bool = True  # with a policy: the refinement unit refines the fit (False: "w/o Refine")
+    meta_pd: bool = True  # with a policy: its meta-PD gains (False: unit gains, "w/o Meta-PD")
+    residual_angles: bool = True  # with a policy: its PD target corrections (False: "w/o ResAngle")
+    fail_safe: bool = True  # with a policy: the value fail-safe (when its card has a threshold)
+
+
+class ControlPolicy(Protocol):
+    """What the estimator needs of a SimPoE policy (physpose.simpoe.policy.SimpoePolicy; training passes
+    its own numpy copy)."""
+
+    @property
+    def action(self) -> ActionSpace: ...
+
+    def refine(self, fit: KinematicFit, qpos: Array, keypoints: Array, iterations: int | None = None) -> Array: ...
+
+    def correction(self, feature: Array) -> Array: ...
+
+    def value(self, feature: Array) -> float: ...
+
+
+# training's hook: (person, control feature, the expert's action, the policy's correction) -> the correction
+# to apply (exploration noise, recording)
+ControlHook = Callable[["Person", Array, Action, Array], Array]
 
 
 @dataclass(frozen=True)
@@ -103,6 +137,9 @@ class BodyEstimate:
     resets: int
     failing: bool
     reprojection_px: float
+    value: float = math.nan  # the policy's value of the state (NaN without a policy)
+    fail_safe: bool = False  # the value fail-safe reset the humanoid on this frame
+    refined_qpos: Array | None = None  # the refinement unit's pose (None without one)
 
 
 @dataclass
@@ -122,6 +159,8 @@ class Person:
     started: bool = False  # the humanoid holds a state
     resets: int = 0
     steps: int = 0
+    low_value: int = 0  # frames in a row with the value below the fail-safe's threshold
+    fail_safes: int = 0
 
 
 @dataclass
@@ -129,6 +168,8 @@ class StageTimes:
     """Seconds spent per stage over all frames (what a benchmark reports)."""
 
     fit: float = 0.0
+    refine: float = 0.0
+    policy: float = 0.0
     physics: float = 0.0
     frames: int = 0
     people: int = 0
@@ -142,6 +183,9 @@ class BodyEstimator:
         calibration: CameraCalibration | None,
         ground: GroundPlane | None,
         settings: BodySettings = BodySettings(),
+        *,
+        policy: ControlPolicy | None = None,
+        hook: ControlHook | None = None,
     ) -> None:
         if settings.timeout_s <= 0 or settings.max_people < 1:
             raise ValueError(f"timeout_s must be positive and max_people at least 1 ({settings})")
@@ -153,6 +197,15 @@ class BodyEstimator:
         self.times = StageTimes()
         self._last_ns: int | None = None
         self._bound = settings.bound if settings.residual else ResidualBound(0.0, 0.0)
+        if policy is None and settings.policy is not None and settings.physics:
+            from physpose.simpoe.policy import SimpoePolicy
+
+            policy = SimpoePolicy(None if settings.policy == "default" else settings.policy)
+        self.policy = policy
+        self.hook = hook
+        card = getattr(policy, "card", None)
+        self._kappa = float(getattr(card, "fail_safe_kappa", 0.0)) if settings.fail_safe else 0.0
+        self._consecutive = int(getattr(card, "fail_safe_consecutive", 1))
         # checks the camera now, not at the first person: one KinematicFitError naming what is missing
         KinematicFit(Humanoid(), ["nose"], calibration, ground, settings.fit)
 
@@ -225,7 +278,15 @@ class BodyEstimator:
         result: KinFitResult = person.fit.fit(keypoints)
         t1 = time.perf_counter()
         self.times.fit += t1 - t0
-        q_fit = result.qpos
+        q_kin = result.qpos
+        refined = None
+        if self.policy is not None and s.refine and result.fitted:
+            refined = q_fit = self.policy.refine(person.fit, q_kin, keypoints)
+            t2 = time.perf_counter()
+            self.times.refine += t2 - t1
+            t1 = t2
+        else:
+            q_fit = q_kin
         m = person.fit.model
         if not result.fitted and not person.fits:  # nothing usable and nothing before: no velocity either
             v_fit = np.zeros(m.nv)
@@ -238,6 +299,8 @@ class BodyEstimator:
                 v_fit = s.smoothing * v_prev + (1.0 - s.smoothing) * v_fit
         residual = np.zeros(6)
         failing = False
+        value = math.nan
+        fail_safe = False
         if person.physics is None or person.env is None or person.expert is None:
             qpos, qvel = q_fit.copy(), v_fit.copy()
             bodies = body_positions(person.fit.humanoid, q_fit[None])[0]
@@ -251,24 +314,58 @@ class BodyEstimator:
                 v_ref = v_prev if v_prev is not None else v_fit
                 a_ff = s.feedforward * (v_fit - v_ref) / ph.humanoid.control_dt
                 if s.lead:
-                    action = person.expert.act_to(q_fit, v_fit, a_ff)
+                    expert = person.expert.act_to(q_fit, v_fit, a_ff)
                 else:
-                    action = person.expert.act_to(q_prev, v_ref, a_ff)
-                ts = person.env.step(action.action)
+                    expert = person.expert.act_to(q_prev, v_ref, a_ff)
+                action = expert.action
+                if self.policy is not None:
+                    tp = time.perf_counter()
+                    action, value = self._control(person, action, q_fit, v_fit)
+                    self.times.policy += time.perf_counter() - tp
+                ts = person.env.step(action)
                 person.steps += 1
                 residual = ts.report.residual.copy() if ts.report is not None else residual
                 failing = ts.failure is not None or self._off(person, q_fit)
-                if failing:
+                if not failing and self._kappa > 0 and value < self._kappa:
+                    person.low_value += 1
+                    fail_safe = person.low_value >= self._consecutive
+                else:
+                    person.low_value = 0
+                if failing or fail_safe:
                     ph.reset(q_fit, v_fit)
                     person.resets += 1
+                    person.low_value = 0
+                    person.fail_safes += int(fail_safe)
             qpos, qvel = ph.qpos.copy(), ph.qvel.copy()
             bodies = ph.body_positions()
             self.times.physics += time.perf_counter() - t1
         if result.fitted:
             person.fits = [*person.fits[-1:], (stamp_ns, q_fit.copy())]
             person.velocity = v_fit.copy()
-        return BodyEstimate(person.id, qpos, qvel, q_fit.copy(), bodies, residual, person.resets, failing,
-                            self._reprojection(person, qpos, keypoints))  # fmt: skip
+        return BodyEstimate(person.id, qpos, qvel, q_kin.copy(), bodies, residual, person.resets, failing,
+                            self._reprojection(person, qpos, keypoints), value, fail_safe,
+                            None if refined is None else refined.copy())  # fmt: skip
+
+    def _control(self, person: Person, base: Action, q_ref: Array, v_ref: Array) -> tuple[Action, float]:
+        """The policy's correction of the expert's action toward the (refined) fit, and its value."""
+        from physpose.simpoe.policy import control_features
+
+        assert self.policy is not None and person.physics is not None
+        s, ph = self.settings, person.physics
+        feature = control_features(ph.humanoid, ph.qpos, ph.qvel, q_ref, v_ref)
+        x = self.policy.correction(feature)
+        if self.hook is not None:
+            x = self.hook(person, feature, base, x)
+        space = self.policy.action
+        x = np.array(x, dtype=np.float64)
+        if not s.residual_angles:
+            x[: space.nu] = 0.0
+        if not s.meta_pd:
+            x[space.nu + 6 :] = 0.0
+        if not s.residual:
+            x[space.nu : space.nu + 6] = 0.0
+        value = self.policy.value(feature) if self._kappa > 0 or self.hook is None else math.nan
+        return space.correct(base, x), value
 
     def _off(self, person: Person, q_fit: Array) -> bool:
         """The simulated body has come apart from the fit: the head too low, or the body too far."""

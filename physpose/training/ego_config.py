@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+
+from physpose.training.arguments import add_dataclass_arguments, arg, dataclass_from_namespace
 
 __all__ = ["EgoArgs", "add_arguments", "from_namespace"]
 
 
-def _arg(default: Any, help: str) -> Any:
-    return field(default=default, metadata={"help": help})
+_arg = arg
 
 
 @dataclass
@@ -44,15 +43,8 @@ class EgoArgs:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    for f in dataclasses.fields(EgoArgs):
-        flag = f"--{f.name.replace('_', '-')}"
-        helptext = f"{f.metadata.get('help', '')} (default {f.default})"
-        if isinstance(f.default, bool):
-            p.add_argument(flag, action="store_true", help=helptext)
-        else:
-            kind = type(f.default) if f.default is not None else str
-            p.add_argument(flag, type=kind, default=f.default, help=helptext)
+    add_dataclass_arguments(p, EgoArgs)
 
 
 def from_namespace(ns: argparse.Namespace) -> EgoArgs:
-    return EgoArgs(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(EgoArgs)})
+    return dataclass_from_namespace(EgoArgs, ns)

@@ -1,0 +1,599 @@
+"""SimPoE (thesis ch. 5) on the CPU: the kinematic refinement unit and the control generation unit.
+
+One readable script in CleanRL's shape. Stages, each on a wall-clock budget:
+0. data: the training split's motions (physpose.egopose.data.EGO_SEQUENCES["train"]: clips, mirrors,
+   speed changes, concatenations) followed physically by the expert and seen by `cameras` randomised
+   third-person cameras each (physpose.simpoe.data; no images: only the keypoints' projection); val: the
+   val split's sequences with one camera each. Keypoints: the exact projection plus the detector-like
+   noise fitted to BlazePose's errors (physpose.simpoe.noise), a seed per view;
+1. KinPose (physpose.policies.kinfit) on every view: the refinement unit's input;
+2. the refinement unit, pretrained with supervised learning (thesis §5.4 "Other details": MSE on the
+   refined pose): n rounds, each training on the features of the iterates that the unit produced so far
+   (the gradient feature of every iterate depends on the unit before it), each update trained to remove
+   `refine_alpha` of the pose error left; the normaliser's running estimates frozen after round 0;
+3. imitation of the expert (DAgger): rollouts of the estimator with the current policy; at every control
+   step the label is the correction that turns the expert's action toward the refined fit into the
+   expert's action toward the ground truth, from the same simulated state; the correction network is
+   fitted by MSE on the aggregate; the round kept is the best on val (round 0: no correction);
+4. PPO with SimPoE's multiplicative reward (Eq. 5.2-5.6) on the kept policy, a Gaussian of fixed std
+   around its mean; the value network fitted on the returns; the policy kept is the best on val;
+5. ONNX export, each network checked against the numpy copy within 1e-4, and the model card.
+Val picks every choice (round, PPO iteration); the test split is never read here (`physpose eval body`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import multiprocessing as mp
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from physpose.egopose.data import EGO_SEQUENCES, SequenceSpec
+from physpose.humanoid.control import DEFAULT_BOUND
+from physpose.humanoid.kinematics import body_positions
+from physpose.humanoid.metrics import mpjpe
+from physpose.humanoid.model import Humanoid
+from physpose.policies.action import ActionSpace
+from physpose.policies.kinfit import KinematicFit
+from physpose.simpoe.data import BodySequence, generate_body_sequences, load_body_sequence
+from physpose.simpoe.policy import (
+    CONTROL_FEATURES,
+    NETWORKS,
+    REFINE_FEATURES,
+    REFINE_OUTPUT,
+    Normalizer,
+    RunningNormalizer,
+    SimpoeCard,
+    SimpoePolicy,
+    apply_update,
+    pose_update,
+    refine_features,
+    write_card,
+)
+from physpose.training.common import Budget, Curves, loss_curve_png
+from physpose.training.simpoe_config import SimpoeArgs, add_arguments, from_namespace
+from physpose.training.simpoe_rollouts import EpisodeSpec, Mlp, init_worker, kinpose_fits, run_episodes
+
+Array = NDArray[np.float64]
+
+# ----------------------------------------------------------------------------------------------
+# 1. Networks
+
+
+def mlp(inputs: int, outputs: int, hidden: int, zero_last: bool = False) -> nn.Sequential:
+    net = nn.Sequential(nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
+                        nn.Linear(hidden, outputs))  # fmt: skip
+    if zero_last:  # starts as "no correction": training starts from the expert
+        last = net[-1]
+        assert isinstance(last, nn.Linear)
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)
+    return net
+
+
+def layers(net: nn.Sequential) -> list[tuple[Array, Array]]:
+    return [(m.weight.detach().numpy().astype(np.float64), m.bias.detach().numpy().astype(np.float64))
+            for m in net if isinstance(m, nn.Linear)]  # fmt: skip
+
+
+def fit_mse(net: nn.Sequential, x: Array, y: Array, epochs: int, lr: float, budget: Budget, curves: Curves,
+            stage: str, batch: int = 256) -> float:  # fmt: skip
+    """Minibatch Adam on the mean squared error; stops at `epochs` or when the budget is spent."""
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    xt, yt = torch.tensor(x, dtype=torch.float32), torch.tensor(y, dtype=torch.float32)
+    n = len(xt)
+    loss = torch.zeros(())
+    for _ in range(epochs):
+        perm = torch.randperm(n)
+        for i in range(0, n, batch):
+            idx = perm[i : i + batch]
+            loss = ((net(xt[idx]) - yt[idx]) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()  # type: ignore[no-untyped-call]
+            opt.step()
+            curves.add(stage, mse=loss.item())
+        if budget.over():
+            break
+    return float(loss.item())
+
+
+# ----------------------------------------------------------------------------------------------
+# 2. Data
+
+
+@dataclass
+class Data:
+    train: list[BodySequence]
+    val: list[BodySequence]
+    paths: list[str]  # train then val (the workers' indices)
+
+    def index(self, split: str, i: int) -> int:
+        return i if split == "train" else len(self.train) + i
+
+
+def load_data(a: SimpoeArgs) -> Data:
+    train_specs: tuple[SequenceSpec, ...] = EGO_SEQUENCES["train"]
+    val_specs: tuple[SequenceSpec, ...] = EGO_SEQUENCES["val"]
+    if a.quick:
+        train_specs = (dataclasses.replace(train_specs[3], name="quick_walk", seconds=4.0),)
+        val_specs = (dataclasses.replace(val_specs[1], name="quick_turn", seconds=3.0),)
+    folder = Path(a.work) / "data"
+
+    def progress(done: int, total: int, path: str) -> None:
+        print(f"data: simulated {done}/{total} ({Path(path).stem})", flush=True)
+
+    train_p = generate_body_sequences(train_specs, folder / "train", cameras=a.cameras, seed_offset=5000,
+                                      data=a.data, jobs=a.jobs, progress=progress)  # fmt: skip
+    val_p = generate_body_sequences(val_specs, folder / "val", cameras=1, seed_offset=6000, data=a.data,
+                                    jobs=a.jobs, progress=progress)  # fmt: skip
+    train = [load_body_sequence(p) for p in train_p]
+    val = [load_body_sequence(p) for p in val_p]
+    frames = sum(s.num_frames * len(s.views) for s in train)
+    print(f"data: {len(train)} training sequences x {a.cameras} cameras ({frames} views-frames), "
+          f"{len(val)} val ({sum(s.num_frames for s in val)} frames)", flush=True)  # fmt: skip
+    return Data(train, val, [str(p) for p in (*train_p, *val_p)])
+
+
+# ----------------------------------------------------------------------------------------------
+# 3. KinPose and the refinement unit
+
+View = tuple[str, int, int]  # split, sequence, view
+
+
+def noise_seed(a: SimpoeArgs, split: str, seq: int, view: int) -> int:
+    return (a.seed * 7919 + (0 if split == "train" else 500) + 10 * seq + view) % 1000
+
+
+def kinpose_all(a: SimpoeArgs, data: Data, pool: Any) -> dict[View, tuple[Array, Array]]:
+    tasks, keys = [], []
+    for split, seqs in (("train", data.train), ("val", data.val)):
+        for i, s in enumerate(seqs):
+            for v in range(len(s.views)):
+                tasks.append((data.index(split, i), v, noise_seed(a, split, i, v)))
+                keys.append((split, i, v))
+    out: dict[View, tuple[Array, Array]] = {}
+    t0 = time.monotonic()
+    for n, (key, (_, _, q, kp)) in enumerate(zip(keys, pool.imap(kinpose_fits, tasks), strict=True), 1):
+        out[key] = (q, kp)
+        sys.stderr.write(f"\rkinpose: {n}/{len(tasks)} views {time.monotonic() - t0:.0f}s")
+        sys.stderr.flush()
+    sys.stderr.write("\n")
+    return out
+
+
+class RefineTrainer:
+    """Features, labels and updates of the refinement unit over every view (numpy, main process)."""
+
+    def __init__(self, a: SimpoeArgs, data: Data, fits: dict[View, tuple[Array, Array]]) -> None:
+        self.a, self.data, self.h = a, data, Humanoid()
+        self.fitters: dict[View, KinematicFit] = {}
+        for key in fits:
+            seq = self.seq(key)
+            view = seq.views[key[2]]
+            self.fitters[key] = KinematicFit(self.h, seq.keypoint_names, view.calibration, view.ground)
+        self.kp = {k: v[1] for k, v in fits.items()}
+        self.q0 = {k: v[0] for k, v in fits.items()}
+
+    def seq(self, key: View) -> BodySequence:
+        return (self.data.train if key[0] == "train" else self.data.val)[key[1]]
+
+    def frames(self, key: View) -> NDArray[np.int64]:
+        seq = self.seq(key)
+        ok = ~(seq.failing | seq.resets)
+        idx = np.flatnonzero(ok)
+        return idx[:: self.a.refine_stride] if key[0] == "train" else idx
+
+    def features(self, key: View, q: Array, idx: NDArray[np.int64]) -> tuple[Array, Array]:
+        fit, seq = self.fitters[key], self.seq(key)
+        z = np.array([refine_features(fit, q[k], self.kp[key][k]) for k in idx])
+        y = np.array([self.a.refine_alpha * pose_update(self.h, q[k], seq.qpos[k]) for k in idx])
+        return z.reshape(-1, REFINE_FEATURES), y.reshape(-1, REFINE_OUTPUT)
+
+    def step(self, key: View, q: Array, idx: NDArray[np.int64], unit: Mlp, norm: Normalizer, scale: Array) -> Array:
+        fit = self.fitters[key]
+        out = q.copy()
+        for k in idx:
+            z = refine_features(fit, q[k], self.kp[key][k])
+            out[k] = apply_update(self.h, fit, q[k], unit(norm(z)) * scale)
+        return out
+
+    def val_mpjpe(self, qs: dict[View, Array]) -> float:
+        errs, counts = [], []
+        for key, q in qs.items():
+            if key[0] != "val":
+                continue
+            idx = self.frames(key)
+            errs.append(mpjpe(body_positions(self.h, q[idx]), self.seq(key).body_positions[idx]))
+            counts.append(len(idx))
+        return float(np.average(errs, weights=counts))
+
+
+def train_refinement(a: SimpoeArgs, data: Data, fits: dict[View, tuple[Array, Array]], curves: Curves,
+                     ) -> tuple[nn.Sequential, Normalizer, Array, dict[str, Any]]:  # fmt: skip
+    rt = RefineTrainer(a, data, fits)
+    budget = Budget(60 * a.refine_minutes)
+    net = mlp(REFINE_FEATURES, REFINE_OUTPUT, a.hidden, zero_last=True)
+    q = dict(rt.q0)
+    idx = {k: rt.frames(k) for k in q}
+    zs, ys = [], []
+    norm: Normalizer | None = None
+    scale = np.ones(REFINE_OUTPUT)
+    kin_val = rt.val_mpjpe(rt.q0)
+    info: dict[str, Any] = {"rounds": [], "kinpose_val_mpjpe_mm": round(kin_val, 2)}
+    for r in range(a.iterations):
+        t0 = time.monotonic()
+        feats = [rt.features(k, q[k], idx[k]) for k in q if k[0] == "train"]
+        z = np.concatenate([f[0] for f in feats])
+        y = np.concatenate([f[1] for f in feats])
+        if norm is None:  # the running estimates of round 0, frozen (the features of later rounds shrink)
+            running = RunningNormalizer(REFINE_FEATURES)
+            running.update(z)
+            norm = running.frozen()
+            scale = np.maximum(y.std(0), 1e-4)
+        zs.append(norm(z))
+        ys.append(y / scale)
+        left = Budget(max(budget.seconds - (time.monotonic() - budget.start), 1.0) / (a.iterations - r))
+        mse = fit_mse(net, np.concatenate(zs), np.concatenate(ys), 30, 1e-3, left, curves, "refine")
+        unit = Mlp(layers(net))
+        q = {k: rt.step(k, q[k], idx[k], unit, norm, scale) for k in q}
+        v = rt.val_mpjpe(q)
+        curves.point("refine", "val", v)
+        info["rounds"].append({"samples": int(sum(len(x) for x in zs)), "train_mse": round(mse, 5),
+                               "val_mpjpe_mm_after": round(v, 2),
+                               "seconds": round(time.monotonic() - t0, 1)})  # fmt: skip
+        print(f"refine round {r}: {sum(len(x) for x in zs)} samples, mse {mse:.4f}, val MPJPE after round "
+              f"{v:.1f} mm (KinPose {kin_val:.1f})", flush=True)  # fmt: skip
+    assert norm is not None
+    # what inference does: the final unit applied n times from KinPose
+    unit = Mlp(layers(net))
+    qf = dict(rt.q0)
+    for _ in range(a.iterations):
+        qf = {k: rt.step(k, qf[k], idx[k], unit, norm, scale) for k in qf if k[0] == "val"}
+    info["val_mpjpe_mm"] = round(rt.val_mpjpe(qf), 2)
+    print(f"refine: val MPJPE {info['val_mpjpe_mm']:.1f} mm after {a.iterations} iterations of the final unit "
+          f"(KinPose {kin_val:.1f})", flush=True)  # fmt: skip
+    return net, norm, scale, info
+
+
+# ----------------------------------------------------------------------------------------------
+# 4. Rollouts, DAgger, PPO
+
+
+class Rollouts:
+    def __init__(self, pool: Any, jobs: int) -> None:
+        self.pool, self.jobs = pool, max(1, jobs)
+
+    def run(self, specs: list[EpisodeSpec], nets: dict[str, Any]) -> list[dict[str, Any]]:
+        chunks = [specs[i :: self.jobs * 2] for i in range(self.jobs * 2)]
+        out: list[dict[str, Any]] = []
+        for part in self.pool.imap_unordered(run_episodes, [(c, nets) for c in chunks if c]):
+            out.extend(part)
+        return out
+
+
+def train_specs(a: SimpoeArgs, data: Data, steps: int, rng: np.random.Generator, std: float = 0.0,
+                label: bool = True) -> list[EpisodeSpec]:  # fmt: skip
+    pool = [(i, v, s0, s1) for i, s in enumerate(data.train) for v in range(len(s.views)) for s0, s1 in s.segments()
+            if s1 - s0 > 10]  # fmt: skip
+    weights = np.array([s1 - s0 for _, _, s0, s1 in pool], dtype=float)
+    specs, total = [], 0
+    while total < steps:
+        i, v, s0, s1 = pool[int(rng.choice(len(pool), p=weights / weights.sum()))]
+        horizon = min(a.horizon, s1 - s0 - 1)
+        start = int(rng.integers(s0, max(s0 + 1, s1 - horizon)))
+        seed = int(rng.integers(0, 2**31 - 1000)) // 1000 * 1000 + noise_seed(a, "train", i, v)
+        specs.append(EpisodeSpec(data.index("train", i), v, start, horizon, seed, std, label))
+        total += horizon
+    return specs
+
+
+def val_specs(a: SimpoeArgs, data: Data, settings: dict[str, Any] | None = None) -> list[EpisodeSpec]:
+    out = []
+    for i, s in enumerate(data.val):
+        for s0, s1 in s.segments():
+            if s1 - s0 > 10:
+                out.append(EpisodeSpec(data.index("val", i), 0, s0, s1 - s0, noise_seed(a, "val", i, 0), 0.0, False,
+                                       dict(settings or {}), stop_on_failure=False))  # fmt: skip
+    return out
+
+
+def summarize(results: list[dict[str, Any]]) -> dict[str, float]:
+    mp_all = np.concatenate([r["mpjpe"] for r in results if "mpjpe" in r])
+    rew = np.concatenate([r["reward"] for r in results if "reward" in r])
+    return {"mpjpe_mm": float(1000 * mp_all.mean()), "reward": float(rew.mean()),
+            "failures": float(sum(r["failures"] for r in results)), "steps": float(len(mp_all))}  # fmt: skip
+
+
+def score(v: dict[str, float]) -> float:
+    """Val score: MPJPE, each failure counted as 30 frames of 300 mm more."""
+    return v["mpjpe_mm"] + 300.0 * 30 * v["failures"] / max(v["steps"], 1.0)
+
+
+def nets_for(space: ActionSpace, refine: tuple[nn.Sequential, Normalizer, Array], control_norm: Normalizer,
+             control: nn.Sequential | None, value: nn.Sequential | None,
+             iterations: int) -> dict[str, Any]:  # fmt: skip
+    return {"space": space, "refine_norm": refine[1], "update_scale": refine[2], "refine": layers(refine[0]),
+            "control_norm": control_norm, "control": None if control is None else layers(control),
+            "value": None if value is None else layers(value), "iterations": iterations}  # fmt: skip
+
+
+def imitation(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace,
+              refine: tuple[nn.Sequential, Normalizer, Array], curves: Curves, rng: np.random.Generator,
+              ) -> tuple[nn.Sequential, Normalizer, dict[str, Any]]:  # fmt: skip
+    budget = Budget(60 * a.imitation_minutes)
+    dummy = Normalizer(np.zeros(CONTROL_FEATURES), np.ones(CONTROL_FEATURES))
+    net = mlp(CONTROL_FEATURES, space.size, a.hidden, zero_last=True)
+    norm: Normalizer | None = None
+    feats, labels = [], []
+    info: dict[str, Any] = {"rounds": []}
+    best: tuple[float, dict[str, Any] | None, dict[str, float]] = (np.inf, None, {})
+    for r in range(a.dagger_rounds):
+        t0 = time.monotonic()
+        nets = nets_for(space, refine, norm or dummy, None if r == 0 else net, None, a.iterations)
+        res = ro.run(train_specs(a, data, a.dagger_steps, rng), nets)
+        f = np.concatenate([x["feature"] for x in res if "feature" in x])
+        y = np.concatenate([x["label"] for x in res if "label" in x])
+        if norm is None:
+            running = RunningNormalizer(CONTROL_FEATURES)
+            running.update(f)
+            norm = running.frozen()
+        # the policy as it rolled out this round, measured on val (round 0: the expert, refined targets)
+        v = summarize(ro.run(val_specs(a, data), nets_for(space, refine, norm, None if r == 0 else net, None,
+                                                             a.iterations)))  # fmt: skip
+        curves.point("imitation", "val", v["mpjpe_mm"])
+        if score(v) < best[0]:
+            best = (score(v), None if r == 0 else {k: t.clone() for k, t in net.state_dict().items()}, v)
+        feats.append(norm(f))
+        labels.append(y)
+        left = Budget(max(budget.seconds - (time.monotonic() - budget.start), 1.0) / max(a.dagger_rounds - r, 1))
+        mse = fit_mse(net, np.concatenate(feats), np.concatenate(labels), a.dagger_epochs, 3e-4, left, curves,
+                      "imitation")  # fmt: skip
+        train_mp = float(1000 * np.concatenate([x["mpjpe"] for x in res if "mpjpe" in x]).mean())
+        info["rounds"].append({"steps": len(f), "train_mpjpe_mm": round(train_mp, 2), "mse": round(mse, 5),
+                               "val_before_fit": {k: round(x, 3) for k, x in v.items()},
+                               "seconds": round(time.monotonic() - t0, 1)})  # fmt: skip
+        print(f"dagger round {r}: {len(f)} steps (train MPJPE {train_mp:.1f} mm), mse {mse:.4f}; val of the "
+              f"policy that rolled out: MPJPE {v['mpjpe_mm']:.1f} mm, failures {v['failures']:.0f}",
+              flush=True)  # fmt: skip
+        if budget.over():
+            break
+    assert norm is not None
+    v = summarize(ro.run(val_specs(a, data), nets_for(space, refine, norm, net, None, a.iterations)))
+    curves.point("imitation", "val", v["mpjpe_mm"])
+    print(f"dagger final: val MPJPE {v['mpjpe_mm']:.1f} mm, failures {v['failures']:.0f}", flush=True)
+    if score(v) < best[0]:
+        best = (score(v), {k: t.clone() for k, t in net.state_dict().items()}, v)
+    if best[1] is None:
+        print("imitation: no correction beat the expert on val: the correction is kept at zero", flush=True)
+        net = mlp(CONTROL_FEATURES, space.size, a.hidden, zero_last=True)
+    else:
+        net.load_state_dict(best[1])
+    info["kept_val"] = {k: round(x, 3) for k, x in best[2].items()}
+    info["kept"] = "zero correction" if best[1] is None else "DAgger"
+    return net, norm, info
+
+
+def advantages(res: list[dict[str, Any]], values: list[Array], gamma: float, lam: float) -> tuple[Array, Array]:
+    """GAE per episode; an episode that ends at its horizon bootstraps from its last value, a failure from 0."""
+    adv, ret = [], []
+    for r, v in zip(res, values, strict=True):
+        rew = r["reward"]
+        n = len(rew)
+        nxt = np.append(v[1:], 0.0 if r["failure"] else v[-1])
+        delta = rew + gamma * nxt - v
+        a = np.zeros(n)
+        acc = 0.0
+        for t in range(n - 1, -1, -1):
+            acc = delta[t] + gamma * lam * acc
+            a[t] = acc
+        adv.append(a)
+        ret.append(a + v)
+    return np.concatenate(adv), np.concatenate(ret)
+
+
+def ppo(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace, refine: tuple[nn.Sequential, Normalizer, Array],
+        norm: Normalizer, policy: nn.Sequential, curves: Curves, rng: np.random.Generator,
+        ) -> tuple[nn.Sequential, nn.Sequential, dict[str, Any]]:  # fmt: skip
+    value = mlp(CONTROL_FEATURES, 1, a.hidden)
+    budget = Budget(60 * a.ppo_minutes)
+    pi_opt = torch.optim.Adam(policy.parameters(), lr=a.ppo_lr)
+    v_opt = torch.optim.Adam(value.parameters(), lr=a.value_lr)
+    start_val = summarize(ro.run(val_specs(a, data), nets_for(space, refine, norm, policy, None, a.iterations)))
+    best = (score(start_val), {k: t.clone() for k, t in policy.state_dict().items()}, start_val, 0)
+    info: dict[str, Any] = {"iterations": [], "start_val": {k: round(x, 3) for k, x in start_val.items()}}
+    it = 0
+    var = a.ppo_std**2
+    while a.ppo_minutes > 0 and not budget.over():
+        t0 = time.monotonic()
+        specs = train_specs(a, data, a.ppo_steps, rng, std=a.ppo_std, label=False)
+        res = [r for r in ro.run(specs, nets_for(space, refine, norm, policy, None, a.iterations)) if "reward" in r]
+        with torch.no_grad():
+            vals = [value(torch.tensor(norm(r["feature"]), dtype=torch.float32))[:, 0].numpy().astype(np.float64)
+                    for r in res]  # fmt: skip
+        adv, ret = advantages(res, vals, a.gamma, a.gae_lambda)
+        f = torch.tensor(np.concatenate([norm(r["feature"]) for r in res]), dtype=torch.float32)
+        act = torch.tensor(np.concatenate([r["applied"] for r in res]), dtype=torch.float32)
+        with torch.no_grad():
+            old_logp = -((act - policy(f)) ** 2).sum(1) / (2 * var)
+        adv_t = torch.tensor((adv - adv.mean()) / (adv.std() + 1e-8), dtype=torch.float32)
+        ret_t = torch.tensor(ret, dtype=torch.float32)
+        n = len(f)
+        for _ in range(4):
+            perm = torch.randperm(n)
+            for i in range(0, n, 512):
+                idx = perm[i : i + 512]
+                logp = -((act[idx] - policy(f[idx])) ** 2).sum(1) / (2 * var)
+                ratio = torch.exp(torch.clamp(logp - old_logp[idx], -20, 20))
+                pl = -torch.min(ratio * adv_t[idx], torch.clamp(ratio, 0.8, 1.2) * adv_t[idx]).mean()
+                pi_opt.zero_grad()
+                pl.backward()  # type: ignore[no-untyped-call]
+                nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
+                pi_opt.step()
+                vl = ((value(f[idx])[:, 0] - ret_t[idx]) ** 2).mean()
+                v_opt.zero_grad()
+                vl.backward()  # type: ignore[no-untyped-call]
+                v_opt.step()
+                curves.add("ppo", policy_loss=abs(pl.item()), value_loss=vl.item())
+        it += 1
+        rew = float(np.concatenate([r["reward"] for r in res]).mean())
+        terms = np.concatenate([r["terms"] for r in res]).mean(0)
+        entry: dict[str, Any] = {"iteration": it, "steps": n, "reward": round(rew, 4),
+                                 "failures": int(sum(r["failure"] for r in res)),
+                                 "seconds": round(time.monotonic() - t0, 1)}  # fmt: skip
+        if it % a.val_every == 0 or budget.over():
+            v = summarize(ro.run(val_specs(a, data), nets_for(space, refine, norm, policy, None, a.iterations)))
+            curves.point("ppo", "val", v["mpjpe_mm"])
+            entry["val"] = {k: round(x, 3) for k, x in v.items()}
+            if score(v) < best[0]:
+                best = (score(v), {k: t.clone() for k, t in policy.state_dict().items()}, v, it)
+        info["iterations"].append(entry)
+        entry["reward_terms"] = [round(float(x), 3) for x in terms]
+        print(f"ppo {it}: {n} steps, reward {rew:.3f} (pose, vel, joints, kp {np.round(terms, 2).tolist()}), "
+              f"failures {entry['failures']}"
+              + (f"; val MPJPE {entry['val']['mpjpe_mm']:.1f} mm" if "val" in entry else ""), flush=True)  # fmt: skip
+    policy.load_state_dict(best[1])
+    info["kept_iteration"] = best[3]
+    info["kept_val"] = {k: round(x, 3) for k, x in best[2].items()}
+    # the value of the kept policy: refitted on its own rollouts (mean actions), returns as targets
+    res = [r for r in ro.run(train_specs(a, data, a.ppo_steps, rng, label=False),
+                             nets_for(space, refine, norm, policy, None, a.iterations)) if "reward" in r]  # fmt: skip
+    with torch.no_grad():
+        vals = [value(torch.tensor(norm(r["feature"]), dtype=torch.float32))[:, 0].numpy().astype(np.float64)
+                for r in res]  # fmt: skip
+    _, ret = advantages(res, vals, a.gamma, 1.0)
+    f_all = np.concatenate([norm(r["feature"]) for r in res])
+    fit_mse(value, f_all, ret[:, None], 20, a.value_lr, Budget(120.0), curves, "value")
+    return policy, value, info
+
+
+# ----------------------------------------------------------------------------------------------
+# 5. Export
+
+
+def _inputs(net: nn.Sequential) -> int:
+    first = net[0]
+    assert isinstance(first, nn.Linear)
+    return int(first.in_features)
+
+
+def export(folder: Path, nets: dict[str, nn.Sequential]) -> dict[str, str]:
+    folder.mkdir(parents=True, exist_ok=True)
+    files = {}
+    for name, net in nets.items():
+        inputs, outputs = NETWORKS[name]
+        path = folder / f"{name}.onnx"
+        net.eval()
+        example = torch.zeros(1, _inputs(net))
+        torch.onnx.export(net, (example,), str(path), input_names=list(inputs), output_names=list(outputs),
+                          opset_version=17, dynamo=False)  # fmt: skip
+        files[name] = path.name
+    return files
+
+
+def check_exports(folder: Path, nets: dict[str, nn.Sequential], rng: np.random.Generator) -> dict[str, float]:
+    policy = SimpoePolicy(folder)
+    out = {}
+    for name, net in nets.items():
+        x = rng.normal(size=(8, _inputs(net)))
+        ref = Mlp(layers(net))(x)
+        got = np.concatenate([policy.nets[name].run(**{NETWORKS[name][0][0]: x[i : i + 1]})[NETWORKS[name][1][0]]
+                              for i in range(len(x))])  # fmt: skip
+        out[name] = float(np.abs(got.reshape(ref.shape) - ref).max())
+        if out[name] > 1e-4:
+            raise RuntimeError(f"ONNX export of {name} differs from the network by {out[name]:.2e}")
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# 6. Main
+
+
+def main(args: SimpoeArgs | None = None) -> Path:
+    a = args or from_namespace(_parser().parse_args())
+    if a.quick:
+        a = dataclasses.replace(a, refine_minutes=0.2, imitation_minutes=0.5, ppo_minutes=0.2, dagger_rounds=2,
+                                dagger_steps=120, dagger_epochs=2, ppo_steps=120, horizon=40, val_every=1,
+                                iterations=2, hidden=32)  # fmt: skip
+    torch.manual_seed(a.seed)
+    torch.set_num_threads(max(1, a.threads))
+    rng = np.random.default_rng(a.seed)
+    t_start = time.monotonic()
+    times: dict[str, float] = {}
+    curves = Curves(every=10)
+    data = load_data(a)
+    times["data"] = time.monotonic() - t_start
+    h = Humanoid()
+    space = ActionSpace(np.zeros(h.model.nu), np.full(h.model.nu, 0.05), DEFAULT_BOUND, h.weight, h.substeps)
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(max(1, a.jobs), initializer=init_worker, initargs=(data.paths,)) as pool:
+        t = time.monotonic()
+        fits = kinpose_all(a, data, pool)
+        times["kinpose"] = time.monotonic() - t
+        t = time.monotonic()
+        refine_net, refine_norm, update_scale, refine_info = train_refinement(a, data, fits, curves)
+        refine = (refine_net, refine_norm, update_scale)
+        times["refine"] = time.monotonic() - t
+        ro = Rollouts(pool, a.jobs)
+        t = time.monotonic()
+        control, control_norm, imitation_info = imitation(a, data, ro, space, refine, curves, rng)
+        times["imitation"] = time.monotonic() - t
+        t = time.monotonic()
+        control, value, ppo_info = ppo(a, data, ro, space, refine, control_norm, control, curves, rng)
+        times["ppo"] = time.monotonic() - t
+        ablations = {}
+        for name, settings in (("expert (no policy, no refinement)", None), ("SimPoE", {}),
+                               ("w/o Refine", {"refine": False}), ("w/o Meta-PD", {"meta_pd": False}),
+                               ("w/o ResAngle", {"residual_angles": False})):  # fmt: skip
+            nets = nets_for(space, refine, control_norm, control, None, a.iterations)
+            if settings is None:
+                nets["refine"], nets["control"], settings = None, None, {}
+            ablations[name] = {k: round(x, 3) for k, x in summarize(ro.run(val_specs(a, data, settings), nets)).items()}
+            print(f"val {name}: {ablations[name]}", flush=True)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    nets_t = {"refine": refine_net, "control": control, "value": value}
+    card = SimpoeCard(space, refine_norm, control_norm, a.iterations, update_scale, 1.0, 0.0, 2,
+                      export(out, nets_t))  # fmt: skip
+    card.training = {
+        "args": dataclasses.asdict(a),
+        "train_sequences": [{"name": s.name, "frames": s.num_frames, "cameras": len(s.views), "sha256": s.hash}
+                            for s in data.train],
+        "val_sequences": [{"name": s.name, "frames": s.num_frames, "sha256": s.hash} for s in data.val],
+        "keypoints": "exact projection + physpose.simpoe.noise.KeypointNoise() (fitted to BlazePose on renders)",
+        "stages": {"refine": refine_info, "imitation": imitation_info, "ppo": ppo_info},
+        "wall_s": {k: round(v, 1) for k, v in times.items()} | {"total": round(time.monotonic() - t_start, 1)},
+        "torch": torch.__version__,
+        "machine": "2-core CPU",
+    }  # fmt: skip
+    card.metrics = {"val": ablations, "note": "val sequences with noisy keypoints (one noise draw, one camera each)"}
+    write_card(card, out)
+    diffs = check_exports(out, nets_t, rng)
+    card.training["onnx_max_abs_diff"] = diffs
+    write_card(card, out)
+    loss_curve_png(out / "simpoe_curves.png", curves.series, curves.every, "SimPoE",
+                   stages=("refine", "imitation", "ppo", "value"), ylabel="loss", twin="val",
+                   twin_label="val MPJPE (mm)")  # fmt: skip
+    (out / "training.json").write_text(json.dumps({"curves": curves.series}, indent=1) + "\n")
+    print(f"simpoe: wrote {out} in {time.monotonic() - t_start:.0f} s (ONNX max diff "
+          f"{max(diffs.values()):.1e})", flush=True)  # fmt: skip
+    return out
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    add_arguments(p)
+    return p
+
+
+if __name__ == "__main__":
+    main()

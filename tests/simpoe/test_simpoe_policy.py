@@ -1,0 +1,186 @@
+"""The SimPoE policy's pieces: the refinement feature (the reprojection loss's gradient), pose updates,
+running normalisers, the card's refusals, a quick training run whose ONNX networks equal the trained
+ones, and the estimator driven by that policy (ablation switches, residual within the bound)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import Sequence
+
+from physpose.humanoid.control import DEFAULT_BOUND
+from physpose.humanoid.model import Humanoid
+from physpose.policies import PolicyError
+from physpose.policies.kinfit import KinematicFit
+from physpose.simpoe import BodyEstimator, BodySettings
+from physpose.simpoe.policy import (
+    REFINE_FEATURES,
+    RunningNormalizer,
+    SimpoePolicy,
+    apply_update,
+    control_features,
+    pose_update,
+    read_card,
+    refine_features,
+)
+
+
+def _loss(fit: KinematicFit, points: np.ndarray, kp: np.ndarray) -> float:
+    """The confidence-weighted Huber reprojection loss of 3D points, written out independently."""
+    r, t, k = fit.ground.rotation, fit.ground.translation, fit.calibration.k  # type: ignore[union-attr]
+    cam = (points - t) @ r
+    uv = cam[:, :2] / cam[:, 2:3] @ k[:2, :2].T + k[:2, 2]
+    d = np.linalg.norm(uv - kp[:, :2], axis=1)
+    hub = fit.settings.huber_px
+    return float(np.sum(kp[:, 2] * np.where(d <= hub, d**2, 2 * hub * d - hub**2)))
+
+
+def test_reprojection_gradient_matches_finite_differences(seq: Sequence) -> None:
+    h = Humanoid()
+    fit = KinematicFit(h, seq.names, seq.calibration, seq.ground)
+    kp = seq.keypoints[20].copy()
+    kp[:, 2] = np.where(kp[:, 2] > 0, np.linspace(0.5, 1.0, len(kp)), 0.0)  # unequal confidences
+    q = seq.qpos[20].copy()
+    q[7:] += 0.15  # off the truth: inliers and Huber outliers both
+    grad, x = fit.reprojection_gradient(q, kp)
+    num = np.zeros_like(x)
+    for i in range(len(x)):
+        for j in range(3):
+            step = np.zeros_like(x)
+            step[i, j] = 1e-6
+            num[i, j] = (_loss(fit, x + step, kp) - _loss(fit, x - step, kp)) / 2e-6
+    assert np.abs(grad).max() > 1.0
+    np.testing.assert_allclose(grad, num, atol=1e-4 * np.abs(num).max())
+    # at the exact pose of exact keypoints the gradient vanishes
+    g0, _ = fit.reprojection_gradient(seq.qpos[20], seq.keypoints[20])
+    assert np.abs(g0).max() < 1e-3 * np.abs(grad).max()
+    z = refine_features(fit, q, kp)
+    assert z.shape == (REFINE_FEATURES,) and np.all(np.isfinite(z))
+
+
+def test_pose_update_inverts_apply_update(seq: Sequence) -> None:
+    h = Humanoid()
+    fit = KinematicFit(h, seq.names, seq.calibration, seq.ground)
+    a, b = seq.qpos[5], seq.qpos[40]
+    dq = pose_update(h, a, b)
+    back = apply_update(h, fit, a, dq)
+    np.testing.assert_allclose(back[:3], b[:3], atol=1e-9)
+    assert abs(abs(float(back[3:7] @ b[3:7])) - 1.0) < 1e-9
+    np.testing.assert_allclose(back[7:], fit.limited(b)[7:], atol=1e-9)
+    f = control_features(h, a, np.zeros(h.model.nv), b, np.zeros(h.model.nv))
+    assert np.all(np.isfinite(f)) and f.shape == (67 + 67 + 28 + 6,)
+
+
+def test_running_normalizer_equals_batch_statistics() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(3.0, 2.0, size=(1000, 4)) * np.array([1, 10, 0.1, 1])
+    run = RunningNormalizer(4)
+    for part in np.array_split(x, 7):
+        run.update(part)
+    n = run.frozen()
+    np.testing.assert_allclose(n.mean, x.mean(0), rtol=1e-10)
+    np.testing.assert_allclose(n.std, x.std(0, ddof=1), rtol=1e-10)
+    assert np.abs(n(x)).max() <= n.clip
+
+
+def test_card_refusals(tmp_path: Path) -> None:
+    with pytest.raises(PolicyError, match="no SimPoE model card"):
+        read_card(tmp_path)
+    (tmp_path / "simpoe.json").write_text("{}")
+    with pytest.raises(PolicyError, match="not a valid SimPoE card"):
+        read_card(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def quick_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """`physpose train simpoe --quick`: every stage on two short sequences (a pipeline check, not a model)."""
+    pytest.importorskip("torch")
+    from physpose.training import simpoe
+    from physpose.training.simpoe_config import SimpoeArgs
+
+    work = tmp_path_factory.mktemp("simpoe-train")
+    return simpoe.main(SimpoeArgs(work=str(work / "w"), out=str(work / "model"), quick=True, jobs=1, threads=1))
+
+
+def test_quick_training_exports_networks_equal_to_the_trained_ones(quick_model: Path, tmp_path: Path) -> None:
+    card = json.loads((quick_model / "simpoe.json").read_text())
+    assert set(card["files"]) == {"refine", "control", "value"}
+    diffs = card["training"]["onnx_max_abs_diff"]
+    assert set(diffs) == {"refine", "control", "value"} and max(diffs.values()) < 1e-4
+    assert (quick_model / "simpoe_curves.png").stat().st_size > 1000
+    stages = card["training"]["stages"]
+    assert len(stages["refine"]["rounds"]) == card["refine"]["iterations"]
+    assert stages["imitation"]["rounds"] and "kept_val" in stages["ppo"]
+    for row in ("SimPoE", "w/o Refine", "w/o Meta-PD", "w/o ResAngle"):
+        assert np.isfinite(card["metrics"]["val"][row]["mpjpe_mm"])
+    # a tampered network is refused
+    import shutil
+
+    copy = Path(shutil.copytree(quick_model, tmp_path / "model"))
+    (copy / "value.onnx").write_bytes((copy / "value.onnx").read_bytes() + b"\0")
+    with pytest.raises(PolicyError, match="sha256"):
+        SimpoePolicy(copy)
+
+
+def _run(seq: Sequence, settings: BodySettings, policy: Any = None) -> list[Any]:
+    est = BodyEstimator(seq.calibration, seq.ground, settings, policy=policy)
+    return [est.step(t, {0: (kp, seq.names)})[0] for t, kp in zip(seq.stamps, seq.keypoints, strict=True)]
+
+
+class _Recorder:
+    """A policy whose correction is a fixed vector: what the estimator applies of it is observable."""
+
+    def __init__(self, space: Any, x: np.ndarray) -> None:
+        self.action, self.x, self.refined = space, x, 0
+
+    def refine(self, fit: Any, qpos: np.ndarray, keypoints: np.ndarray, iterations: int | None = None) -> np.ndarray:
+        self.refined += 1
+        return qpos
+
+    def correction(self, feature: np.ndarray) -> np.ndarray:
+        return self.x.copy()
+
+    def value(self, feature: np.ndarray) -> float:
+        return 0.5
+
+
+def test_estimator_applies_the_policy_and_its_ablations(seq: Sequence) -> None:
+    from physpose.policies.action import ActionSpace
+
+    h = Humanoid()
+    space = ActionSpace(np.zeros(h.model.nu), np.full(h.model.nu, 0.05), DEFAULT_BOUND, h.weight, h.substeps)
+    x = np.zeros(space.size)
+    x[space.nu : space.nu + 3] = 1.0  # the full residual force bound, straight up
+    pol = _Recorder(space, x)
+    plain = _run(seq, BodySettings())
+    pushed = _run(seq, BodySettings(), pol)
+    assert pol.refined == len(seq.stamps)
+    # the upward push shows in the residual, and the controller still bounds it
+    f_plain = np.mean([np.linalg.norm(e.residual[:3]) for e in plain[1:]])
+    f_pushed = np.mean([np.linalg.norm(e.residual[:3]) for e in pushed[1:]])
+    assert f_pushed > f_plain
+    assert max(np.linalg.norm(e.residual[:3]) for e in pushed) <= DEFAULT_BOUND.force_bw * h.weight * (1 + 1e-6)
+    assert all(e.value == 0.5 for e in pushed[1:])
+    # "w/o ResForce": the policy's residual is dropped (and the bound is zero)
+    off = _run(seq, BodySettings(residual=False), _Recorder(space, x))
+    assert max(np.linalg.norm(e.residual) for e in off) == 0.0
+    # "w/o Refine": the refinement unit is not called
+    pol2 = _Recorder(space, np.zeros(space.size))
+    _run(seq, BodySettings(refine=False), pol2)
+    assert pol2.refined == 0
+
+
+def test_estimator_with_the_trained_quick_model(seq: Sequence, quick_model: Path) -> None:
+    h = Humanoid()
+    for settings in (BodySettings(policy=str(quick_model)), BodySettings(policy=str(quick_model), meta_pd=False)):
+        est = _run(seq, settings)
+        assert all(np.all(np.isfinite(e.qpos)) for e in est)
+        assert all(e.refined_qpos is not None for e in est)
+        assert max(np.linalg.norm(e.residual[:3]) for e in est) <= DEFAULT_BOUND.force_bw * h.weight * (1 + 1e-6)
+        assert np.isfinite(est[-1].value)
+    with pytest.raises(PolicyError, match="no SimPoE model card"):
+        BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=str(quick_model / "nope")))
