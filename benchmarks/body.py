@@ -6,7 +6,9 @@ N people per frame:
   rendered frame (the person about 100 px tall), detector every 10th frame, and the landmark model run
   once per person (N regions: the followed person's, N times): detector ms on the frames it runs,
   landmark ms per frame for all N;
-- fit and simulation: physpose.simpoe.estimator.BodyEstimator (physics on) with N people, the first
+- fit, refinement, policy and simulation: physpose.simpoe.estimator.BodyEstimator (physics on, the
+  SimPoE policy of --policy: the refinement unit's n iterations and the control generation unit in
+  onnxruntime, one thread; `--policy none`: the expert alone) with N people, the first
   person's BlazePose keypoints copied and shifted sideways in the image (N different places in the room):
   the estimator's own stage times, per frame for all N people;
 - frame-to-pose latency: from the decoded image to every person's pose (BlazePose, then the estimator's
@@ -15,6 +17,7 @@ Medians and p99 over the frames after the first 5, with ratios against 1 person.
 to 2 cores (the development machine has 2).
 
     .venv/bin/python benchmarks/body.py [--motion walker/turn_right0] [--seconds 4] [--people 1 3 5]
+                                        [--policy default|none|FOLDER]
 """
 
 from __future__ import annotations
@@ -68,13 +71,13 @@ def _stats(values: list[float]) -> tuple[float, float]:
 
 
 def _run(n: int, images: list[np.ndarray], cal: CameraCalibration, ground: Any, stamps: list[int],
-         models: tuple[OnnxModel, OnnxModel]) -> dict[str, tuple[float, float]]:  # fmt: skip
+         models: tuple[OnnxModel, OnnxModel], policy: str | None) -> dict[str, tuple[float, float]]:  # fmt: skip
     landmarks, detector = models
     bp = BlazePose(landmarks, detector, BlazePoseConfig(max_people=n, detect_every=10))
     index = list(landmarks.card.decoder.landmarks)
     names = list(landmarks.card.keypoints)
-    est = BodyEstimator(cal, ground, BodySettings(max_people=n))
-    det, lmk, fit, sim, step, latency = [], [], [], [], [], []
+    est = BodyEstimator(cal, ground, BodySettings(max_people=n, policy=policy))
+    det, lmk, fit, ref, pol, sim, step, latency = [], [], [], [], [], [], [], []
     found = 0
     for image, stamp in zip(images, stamps, strict=True):
         t0 = time.perf_counter()
@@ -95,18 +98,21 @@ def _run(n: int, images: list[np.ndarray], cal: CameraCalibration, ground: Any, 
             k = kp.copy()
             k[:, 0] += (i - (n - 1) / 2) * SHIFT_PX
             people[i] = (k, names)
-        f0, p0 = est.times.fit, est.times.physics
+        f0, r0, q0, p0 = est.times.fit, est.times.refine, est.times.policy, est.times.physics
         t2 = time.perf_counter()
         out = est.step(int(stamp), people)
         t3 = time.perf_counter()
         assert len(out) == n
         fit.append(1e3 * (est.times.fit - f0))
-        sim.append(1e3 * (est.times.physics - p0))
+        ref.append(1e3 * (est.times.refine - r0))
+        pol.append(1e3 * (est.times.policy - q0))
+        sim.append(1e3 * (est.times.physics - p0 - (est.times.policy - q0)))
         step.append(1e3 * (t3 - t2))
         latency.append(1e3 * ((t1 - t0) + (t3 - t2)))
     return {
         "detector (detect frames)": _stats(det), "landmarks": _stats(lmk), "fit": _stats(fit),
-        "simulation": _stats(sim), "estimator step": _stats(step), "frame to pose": _stats(latency),
+        "refinement (n iterations)": _stats(ref), "policy (features, network)": _stats(pol),
+        "expert and simulation": _stats(sim), "estimator step": _stats(step), "frame to pose": _stats(latency),
         "frames with the person found": (found / max(len(images), 1), found / max(len(images), 1)),
     }  # fmt: skip
 
@@ -116,6 +122,8 @@ def main() -> None:
     ap.add_argument("--motion", default="walker/turn_right0")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--people", type=int, nargs="+", default=[1, 3, 5])
+    ap.add_argument("--policy", default="default", help="SimPoE model folder (default: models/simpoe; none: the "
+                    "expert alone)")
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > 2:
         os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:2])
@@ -125,7 +133,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         images, cal, ground, stamps = _sequence(args.motion, args.seconds, Path(tmp) / "seq.mcap")
     print(f"{args.motion}, {len(images)} frames at {cal.width}x{cal.height}; cores: {len(os.sched_getaffinity(0))}\n")
-    results = {n: _run(n, images, cal, ground, stamps, models) for n in args.people}
+    policy = None if args.policy == "none" else args.policy
+    print(f"policy: {args.policy}")
+    results = {n: _run(n, images, cal, ground, stamps, models, policy) for n in args.people}
     base = results[args.people[0]]
     stages = list(base)
     print("| stage (ms per frame, all people) | " + " | ".join(f"{n} p50 / p99" for n in args.people)

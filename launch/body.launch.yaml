@@ -1,13 +1,15 @@
 # Third-person body estimation: a camera's images (a bag by default: recordings/demo_walk.mcap's cam0) →
 # image decoder → 2D keypoints (BlazePose) → body_pose, composed in one process. body_pose fits the
-# humanoid to each tracked person's keypoints and follows the fit with that person's own simulated
-# humanoid (MuJoCo, in the same process), publishing /body_poses (HumanPoses, every person, at the
+# humanoid to each tracked person's keypoints, refines the fit with the SimPoE policy's refinement unit
+# and follows it with that person's own simulated humanoid (MuJoCo, in the same process; the expert's
+# control corrected by the policy), publishing /body_poses (HumanPoses, every person, at the
 # camera's rate) and /body_pose (HumanPose, the lowest track id). A monitor prints the rate, latency,
 # resets and, when the bag carries ground truth (/human_pose), the pose error, once a second.
 #
 #   physpose launch body.launch.yaml --duration 20                       # the demo bag
 #   physpose launch body.launch.yaml blazepose:=false keypoints_topic:=/cam0/keypoints   # the bag's exact keypoints
 #   physpose launch body.launch.yaml physics:=false                       # KinPose: the fit only
+#   physpose launch body.launch.yaml policy:=none                         # physics without the learned policy
 launch:
   - arg: {name: bag, default: $(find-pkg-share physpose)/recordings/demo_walk.mcap, description: "bag with /<camera>/image_raw/compressed and /<camera>/camera_info (and /human_pose ground truth)"}
   - arg: {name: camera, default: cam0, description: "the bag's camera namespace"}
@@ -18,6 +20,7 @@ launch:
   - arg: {name: keypoints_topic, default: /body/keypoints, description: "keypoints body_pose reads (the model's; /cam0/keypoints: the bag's exact ones)"}
   - arg: {name: physics, default: "true", description: "false: the kinematic fit only (KinPose)"}
   - arg: {name: residual, default: "true", description: "false: no residual root wrench (an ablation)"}
+  - arg: {name: policy, default: default, description: "SimPoE model folder (default: models/simpoe; none: the expert alone)"}
   - arg: {name: report_s, default: "1.0", description: seconds between the monitor's lines}
 
   - container:
@@ -50,6 +53,7 @@ launch:
             - {name: ground, value: $(var ground)}
             - {name: physics, value: $(var physics)}
             - {name: residual, value: $(var residual)}
+            - {name: policy, value: $(var policy)}
             - {name: report_s, value: 0.0}
           remap:
             - {from: keypoints, to: $(var keypoints_topic)}

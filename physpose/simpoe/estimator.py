@@ -27,8 +27,9 @@ by the refinement unit (n iterations, `refine`), the expert drives toward the re
 generation unit corrects the expert's action: residual PD target angles (`residual_angles`), meta-PD gains
 per substep (`meta_pd`) and residual wrench (bounded again). The three switches are Table 5.2's ablations
 at inference (the policy trained once with all parts on, the part left out when running). The policy's
-value of each state is published; with the card's fail-safe threshold kappa > 0, a value below it for the
-card's number of frames in a row resets the humanoid to the fit, as EgoPose's fail-safe.
+value of each state is published; with the card's fail-safe threshold kappa > 0 the value fail-safe of
+physpose.policies.failsafe (EgoPose's: a value below kappa times its running mean for the card's number of
+frames in a row) resets the humanoid to the fit before the step's own failure checks would.
 
 One world per person, not several humanoids in one MuJoCo model: Physics, the Controller and the expert
 address one humanoid's qpos, dofs and actuators; MuJoCo's instability check resets the whole data (one
@@ -58,6 +59,7 @@ from physpose.humanoid.kinematics import body_positions
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.tasks import FreeTask
 from physpose.policies.action import ActionSpace
+from physpose.policies.failsafe import FailSafe
 from physpose.policies.kinfit import KinematicFit, KinFitResult, KinFitSettings
 
 __all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person"]
@@ -159,7 +161,7 @@ class Person:
     started: bool = False  # the humanoid holds a state
     resets: int = 0
     steps: int = 0
-    low_value: int = 0  # frames in a row with the value below the fail-safe's threshold
+    fail_safe: FailSafe | None = None  # the value fail-safe (with a policy whose card calibrated one)
     fail_safes: int = 0
 
 
@@ -221,7 +223,10 @@ class BodyEstimator:
         else:
             humanoid, physics, env, expert = Humanoid(), None, None, None
         fit = KinematicFit(humanoid, names, self.calibration, self.ground, s.fit)
-        return Person(pid, names, fit, physics, env, expert, stamp_ns, mujoco.MjData(humanoid.model))
+        person = Person(pid, names, fit, physics, env, expert, stamp_ns, mujoco.MjData(humanoid.model))
+        if self._kappa > 0 and physics is not None:
+            person.fail_safe = FailSafe("value", self._kappa, consecutive=self._consecutive)
+        return person
 
     def clear(self) -> None:
         """Forget everyone (a stream that starts over)."""
@@ -326,15 +331,11 @@ class BodyEstimator:
                 person.steps += 1
                 residual = ts.report.residual.copy() if ts.report is not None else residual
                 failing = ts.failure is not None or self._off(person, q_fit)
-                if not failing and self._kappa > 0 and value < self._kappa:
-                    person.low_value += 1
-                    fail_safe = person.low_value >= self._consecutive
-                else:
-                    person.low_value = 0
+                if person.fail_safe is not None and np.isfinite(value):
+                    fail_safe = person.fail_safe.check(value, ph.head_height()) and not failing
                 if failing or fail_safe:
                     ph.reset(q_fit, v_fit)
                     person.resets += 1
-                    person.low_value = 0
                     person.fail_safes += int(fail_safe)
             qpos, qvel = ph.qpos.copy(), ph.qvel.copy()
             bodies = ph.body_positions()

@@ -282,8 +282,10 @@ class Rollouts:
 
 
 def train_specs(a: SimpoeArgs, data: Data, steps: int, rng: np.random.Generator, std: float = 0.0,
-                label: bool = True) -> list[EpisodeSpec]:  # fmt: skip
-    pool = [(i, v, s0, s1) for i, s in enumerate(data.train) for v in range(len(s.views)) for s0, s1 in s.segments()
+                label: bool = True, split: str = "train", **extra: Any) -> list[EpisodeSpec]:  # fmt: skip
+    """Random windows of `horizon` steps, weighted by length, until `steps` (train, or val for calibration)."""
+    seqs = data.train if split == "train" else data.val
+    pool = [(i, v, s0, s1) for i, s in enumerate(seqs) for v in range(len(s.views)) for s0, s1 in s.segments()
             if s1 - s0 > 10]  # fmt: skip
     weights = np.array([s1 - s0 for _, _, s0, s1 in pool], dtype=float)
     specs, total = [], 0
@@ -291,8 +293,8 @@ def train_specs(a: SimpoeArgs, data: Data, steps: int, rng: np.random.Generator,
         i, v, s0, s1 = pool[int(rng.choice(len(pool), p=weights / weights.sum()))]
         horizon = min(a.horizon, s1 - s0 - 1)
         start = int(rng.integers(s0, max(s0 + 1, s1 - horizon)))
-        seed = int(rng.integers(0, 2**31 - 1000)) // 1000 * 1000 + noise_seed(a, "train", i, v)
-        specs.append(EpisodeSpec(data.index("train", i), v, start, horizon, seed, std, label))
+        seed = int(rng.integers(0, 2**31 - 1000)) // 1000 * 1000 + noise_seed(a, split, i, v)
+        specs.append(EpisodeSpec(data.index(split, i), v, start, horizon, seed, std, label, **extra))
         total += horizon
     return specs
 
@@ -476,6 +478,42 @@ def ppo(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace, refine: tup
     return policy, value, info
 
 
+def calibrate_fail_safe(a: SimpoeArgs, data: Data, ro: Rollouts, nets: dict[str, Any],
+                        ) -> tuple[float, int, dict[str, Any]]:  # fmt: skip
+    """kappa and the low frames in a row of the value fail-safe, on val, as EgoPose's (physpose.policies
+    .failsafe, the same class): val episodes, half of them with a shove, run until their first failure; the
+    rule runs over each episode's values; a firing within 1.5 s before the failure detects it, any other
+    firing is a false alarm; the best of detections - false alarms wins (ties: the thesis's 0.6). None
+    better than zero: the fail-safe stays off (kappa 0)."""
+    from physpose.policies.failsafe import FailSafe
+
+    specs = train_specs(a, data, 40 * a.horizon, np.random.default_rng(7), label=False, split="val", push_prob=0.5,
+                        values=True)  # fmt: skip
+    res = [r for r in ro.run(specs, nets) if "value" in r]
+    falls = sum(bool(r["failure"]) for r in res)
+    rows = []
+    for consecutive in (1, 2, 3):
+        for kappa in (0.6, 0.5, 0.4, 0.7, 0.3):
+            hits = false = 0
+            for r in res:
+                fs = FailSafe("value", kappa, consecutive=consecutive)
+                fired = [t for t, x in enumerate(r["value"]) if fs.check(float(x), 1.5)]
+                end = len(r["value"]) if r["failure"] else None
+                for t in fired:
+                    if end is not None and end - t <= 45:
+                        hits += 1
+                        break
+                    false += 1
+            rows.append({"kappa": kappa, "consecutive": consecutive, "detected": hits, "false_alarms": false})
+    best = max(rows, key=lambda r: (r["detected"] - r["false_alarms"], r["kappa"] == 0.6, -r["consecutive"]))
+    kappa = float(best["kappa"]) if best["detected"] > best["false_alarms"] else 0.0
+    print(f"fail-safe: {falls} of {len(res)} val episodes failed; best kappa {best['kappa']}, "
+          f"{best['consecutive']} frame(s): {best['detected']} detected, {best['false_alarms']} false alarms"
+          + ("" if kappa > 0 else " (not better than none: off)"), flush=True)  # fmt: skip
+    info = {"episodes": len(res), "failures": falls, "candidates": rows}
+    return kappa, int(best["consecutive"]), info
+
+
 # ----------------------------------------------------------------------------------------------
 # 5. Export
 
@@ -550,6 +588,10 @@ def main(args: SimpoeArgs | None = None) -> Path:
         t = time.monotonic()
         control, value, ppo_info = ppo(a, data, ro, space, refine, control_norm, control, curves, rng)
         times["ppo"] = time.monotonic() - t
+        t = time.monotonic()
+        kappa, consecutive, fail_info = calibrate_fail_safe(
+            a, data, ro, nets_for(space, refine, control_norm, control, value, a.iterations))
+        times["fail_safe"] = time.monotonic() - t
         ablations = {}
         for name, settings in (("expert (no policy, no refinement)", None), ("SimPoE", {}),
                                ("w/o Refine", {"refine": False}), ("w/o Meta-PD", {"meta_pd": False}),
@@ -562,7 +604,7 @@ def main(args: SimpoeArgs | None = None) -> Path:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     nets_t = {"refine": refine_net, "control": control, "value": value}
-    card = SimpoeCard(space, refine_norm, control_norm, a.iterations, update_scale, 1.0, 0.0, 2,
+    card = SimpoeCard(space, refine_norm, control_norm, a.iterations, update_scale, 1.0, kappa, consecutive,
                       export(out, nets_t))  # fmt: skip
     card.training = {
         "args": dataclasses.asdict(a),
@@ -570,7 +612,8 @@ def main(args: SimpoeArgs | None = None) -> Path:
                             for s in data.train],
         "val_sequences": [{"name": s.name, "frames": s.num_frames, "sha256": s.hash} for s in data.val],
         "keypoints": "exact projection + physpose.simpoe.noise.KeypointNoise() (fitted to BlazePose on renders)",
-        "stages": {"refine": refine_info, "imitation": imitation_info, "ppo": ppo_info},
+        "stages": {"refine": refine_info, "imitation": imitation_info, "ppo": ppo_info,
+                   "fail_safe": fail_info},
         "wall_s": {k: round(v, 1) for k, v in times.items()} | {"total": round(time.monotonic() - t_start, 1)},
         "torch": torch.__version__,
         "machine": "2-core CPU",

@@ -101,6 +101,8 @@ class EpisodeSpec:
     label: bool = True  # query the expert toward the ground truth (DAgger)
     settings: dict[str, Any] = field(default_factory=dict)  # BodySettings overrides (ablations in val)
     stop_on_failure: bool = True  # False (val): the estimator resets the humanoid and the episode goes on
+    push_prob: float = 0.0  # probability of one shove in the episode (the fail-safe's calibration)
+    values: bool = False  # record the value network's value of each control step
 
 
 _W: dict[str, Any] = {}
@@ -167,9 +169,10 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
     weights: RewardWeights = nets.get("reward", RewardWeights())
     dt = 1.0 / 30.0
     limits = np.concatenate([np.full(3, space.bound.force_bw * space.weight), np.full(3, space.bound.torque_nm)])
-    keys = ("feature", "mean", "applied", "label", "reward", "terms", "mpjpe", "frame")
+    keys = ("feature", "mean", "applied", "label", "value", "reward", "terms", "mpjpe", "frame")
     rec: dict[str, list[Any]] = {k: [] for k in keys}
     frame = [spec.start]
+    push_at = spec.start + int(rng.integers(15, max(16, spec.horizon - 30))) if rng.random() < spec.push_prob else -1
 
     def hook(person: Person, feature: Array, base: Action, x: Array) -> Array:
         k = frame[0]
@@ -177,6 +180,13 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
         rec["feature"].append(feature)
         rec["mean"].append(x)
         rec["applied"].append(applied)
+        if spec.values:
+            rec["value"].append(policy.value(feature))
+        if k == push_at and person.physics is not None:  # a shove: 1-3 m/s of root velocity sideways
+            ang = rng.uniform(0, 2 * np.pi)
+            qvel = person.physics.qvel.copy()
+            qvel[:2] += rng.uniform(1.0, 3.0) * np.array([np.cos(ang), np.sin(ang)])
+            person.physics.reset(person.physics.qpos.copy(), qvel)
         if spec.label:
             assert person.expert is not None
             a_ff = (seq.qvel[k] - seq.qvel[k - 1]) / dt if k > 0 else None
@@ -229,7 +239,7 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
                 break
     out_d: dict[str, Any] = {k: np.asarray(v) for k, v in rec.items() if v}
     n = len(rec["reward"])
-    for name in ("feature", "mean", "applied", "label"):  # the last control step may have no reward (ended)
+    for name in ("feature", "mean", "applied", "label", "value"):  # the last control step may have no reward (ended)
         if name in out_d:
             out_d[name] = out_d[name][:n]
     resets = est.people[0].resets if 0 in est.people else 0

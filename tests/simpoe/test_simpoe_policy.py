@@ -115,6 +115,7 @@ def test_quick_training_exports_networks_equal_to_the_trained_ones(quick_model: 
     stages = card["training"]["stages"]
     assert len(stages["refine"]["rounds"]) == card["refine"]["iterations"]
     assert stages["imitation"]["rounds"] and "kept_val" in stages["ppo"]
+    assert stages["fail_safe"]["candidates"] and 0.0 <= card["fail_safe"]["kappa"] < 1.0
     for row in ("SimPoE", "w/o Refine", "w/o Meta-PD", "w/o ResAngle"):
         assert np.isfinite(card["metrics"]["val"][row]["mpjpe_mm"])
     # a tampered network is refused
@@ -172,6 +173,33 @@ def test_estimator_applies_the_policy_and_its_ablations(seq: Sequence) -> None:
     pol2 = _Recorder(space, np.zeros(space.size))
     _run(seq, BodySettings(refine=False), pol2)
     assert pol2.refined == 0
+
+
+class _Falling(_Recorder):
+    """A value that collapses after 30 steps: the value fail-safe (physpose.policies.failsafe) must fire."""
+
+    card = type("Card", (), {"fail_safe_kappa": 0.6, "fail_safe_consecutive": 2})()
+
+    def __init__(self, space: Any) -> None:
+        super().__init__(space, np.zeros(space.size))
+        self.calls = 0
+
+    def value(self, feature: np.ndarray) -> float:
+        self.calls += 1
+        return 10.0 if self.calls <= 30 else 1.0
+
+
+def test_value_fail_safe_resets_the_humanoid(seq: Sequence) -> None:
+    from physpose.policies.action import ActionSpace
+
+    h = Humanoid()
+    space = ActionSpace(np.zeros(h.model.nu), np.full(h.model.nu, 0.05), DEFAULT_BOUND, h.weight, h.substeps)
+    est = _run(seq, BodySettings(), _Falling(space))
+    fired = [i for i, e in enumerate(est) if e.fail_safe]
+    assert fired and fired[0] == 32  # 30 high values, then two low ones in a row (frame 0 has no step)
+    assert est[-1].resets >= len(fired)
+    off = _run(seq, BodySettings(fail_safe=False), _Falling(space))
+    assert not any(e.fail_safe for e in off)
 
 
 def test_estimator_with_the_trained_quick_model(seq: Sequence, quick_model: Path) -> None:
