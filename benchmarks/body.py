@@ -122,20 +122,27 @@ def main() -> None:
     ap.add_argument("--motion", default="walker/turn_right0")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--people", type=int, nargs="+", default=[1, 3, 5])
+    ap.add_argument("--threads", type=int, nargs="+", default=[1], help="onnxruntime threads of the BlazePose "
+                    "models (several: a table each, in this run)")
     ap.add_argument("--policy", default="default", help="SimPoE model folder (default: models/simpoe; none: the "
                     "expert alone)")
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > 2:
         os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:2])
-    landmarks = OnnxModel(share_dir() / "models" / "blazepose" / "pose_landmark_full.yaml")
-    assert landmarks.card.decoder.detector is not None
-    models = (landmarks, OnnxModel(landmarks.card.decoder.detector))
     with tempfile.TemporaryDirectory() as tmp:
         images, cal, ground, stamps = _sequence(args.motion, args.seconds, Path(tmp) / "seq.mcap")
     print(f"{args.motion}, {len(images)} frames at {cal.width}x{cal.height}; cores: {len(os.sched_getaffinity(0))}\n")
     policy = None if args.policy == "none" else args.policy
-    print(f"policy: {args.policy}")
-    results = {n: _run(n, images, cal, ground, stamps, models, policy) for n in args.people}
+    for threads in args.threads:
+        landmarks = OnnxModel(share_dir() / "models" / "blazepose" / "pose_landmark_full.yaml", threads)
+        assert landmarks.card.decoder.detector is not None
+        models = (landmarks, OnnxModel(landmarks.card.decoder.detector, threads))
+        print(f"\npolicy: {args.policy}; BlazePose onnxruntime threads: {threads}\n")
+        _table(args.people, {n: _run(n, images, cal, ground, stamps, models, policy) for n in args.people})
+
+
+def _table(people: list[int], results: dict[int, dict[str, tuple[float, float]]]) -> None:
+    args = argparse.Namespace(people=people)
     base = results[args.people[0]]
     stages = list(base)
     print("| stage (ms per frame, all people) | " + " | ".join(f"{n} p50 / p99" for n in args.people)
