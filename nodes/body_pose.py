@@ -77,7 +77,7 @@ class BodyPoseNode(Node):
         self.ground = read_ground(p.ground)  # CalibrationError names the file
         self.settings = replace(BodySettings(), physics=p.physics, residual=p.residual, timeout_s=p.timeout_s,
                                 max_people=p.max_people,
-                                policy=None if p.policy in ("", "none") else p.policy)  # fmt: skip
+                                policy=None if p.policy in ("", "none") or not p.physics else p.policy)  # fmt: skip
         if self.settings.policy is not None and self.settings.physics:  # a missing model fails at start
             from physpose.simpoe.policy import read_card
 

@@ -42,6 +42,17 @@ def add_parser(subparsers: Any) -> None:
 
     add_simpoe_arguments(sp)
     sp.set_defaults(func=_run_simpoe)
+    mo = sub.add_parser(
+        "motion",
+        help="diverse body-motion forecasts: CVAE, DLow and DSF samplers (thesis ch. 8 and 9)",
+        description="Train the motion forecasting CVAE and its DLow and DSF samplers on the CPU from the motion "
+        "library's training clips; trains each stage on its wall-clock budget, exports the ONNX networks, "
+        "their card (motion.json) and loss curves to --out.",
+    )
+    from physpose.training.motion_config import add_arguments as add_motion_arguments
+
+    add_motion_arguments(mo)
+    mo.set_defaults(func=_run_motion)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -68,6 +79,20 @@ def _run_simpoe(args: argparse.Namespace) -> int:
         raise CliError(f"training needs torch ({err}); install it with: pip install torch==2.13.0") from err
     try:
         simpoe.main(args=from_namespace(args))
+    except FileNotFoundError as err:
+        raise CliError(str(err)) from err
+    return 0
+
+
+def _run_motion(args: argparse.Namespace) -> int:
+    from physpose.training.motion_config import from_namespace
+
+    try:
+        from physpose.training import motion
+    except ModuleNotFoundError as err:
+        raise CliError(f"training needs torch ({err}); install it with: pip install torch==2.13.0") from err
+    try:
+        motion.main(args=from_namespace(args))
     except FileNotFoundError as err:
         raise CliError(str(err)) from err
     return 0

@@ -65,6 +65,7 @@ ROWS: dict[str, dict[str, Any]] = {
     "physics, no residual force": {"residual": False},
     # the learned SimPoE policy ("default": models/simpoe, or each of --models) and Table 5.2's ablations,
     # each a part of the one trained policy left out at inference
+    "KinPose + refinement": {"physics": False, "policy": "default"},  # the refinement unit's pose, no physics
     "SimPoE": {"policy": "default"},
     "SimPoE w/o Refine": {"policy": "default", "refine": False},
     "SimPoE w/o Meta-PD": {"policy": "default", "meta_pd": False},
@@ -489,7 +490,7 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
                 for name in [r for r in rows if "policy" in ROWS[r]]:
                     _say(o, f"estimating {seq.label}: {name}" + (f" (model {model})" if o.models else ""))
                     run = _run_estimator(ROWS[name] | {"policy": model}, cal, ground, stamps, kp, names)
-                    mrow[name] = _metrics(run, seq.arrays, physics=True)
+                    mrow[name] = _metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
                 label = seq.label if len(models) == 1 else f"{seq.label}|m{j}"
                 results["sequences"][label] = mrow
         if o.models:

@@ -199,7 +199,7 @@ class BodyEstimator:
         self.times = StageTimes()
         self._last_ns: int | None = None
         self._bound = settings.bound if settings.residual else ResidualBound(0.0, 0.0)
-        if policy is None and settings.policy is not None and settings.physics:
+        if policy is None and settings.policy is not None:
             from physpose.simpoe.policy import SimpoePolicy
 
             policy = SimpoePolicy(None if settings.policy == "default" else settings.policy)

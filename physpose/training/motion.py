@@ -1,0 +1,642 @@
+"""Diverse human motion forecasting on the CPU: a CVAE of the future body motion with the DLow and DSF
+samplers (thesis ch. 8 and 9), reimplemented from the thesis text.
+
+One readable script in CleanRL's shape. Stages, each on a wall-clock budget:
+0. data: windows of 0.5 s past and 2 s future joint positions at 30 Hz (physpose.forecasting.data) from the
+   motion library's training clips, mirrored and played at several speeds; val windows from the val clips;
+1. CVAE (§9.4, Eq. 9.15): a GRU encoder of the past (the context c), a GRU encoder of the future, the
+   Gaussian posterior q(z | x, c), the prior N(0, I), a GRU decoder of the future given (c, z); loss = summed
+   squared error + beta * KL; kept: the best val best-of-K ADE of prior samples (fixed noise), early stop;
+2. DLow (§9.3, §9.4.1): the CVAE frozen, a K-head network Q(c) gives diagonal A_k(c) and b_k(c); one shared
+   eps ~ N(0, I) maps to z_k = A_k eps + b_k; loss = beta * sum_k KL(N(b_k, A_k A_k^T) || N(0, I)) (Eq. 9.11)
+   + lambda_d * E_d (Eq. 9.14, RBF energy over the K decoded samples) + lambda_r * E_r (Eq. 9.17, the squared
+   distance of the closest sample to the ground truth), Eq. 9.16; kept: the best val objective (fixed eps);
+3. DSF (ch. 8, §8.4): the CVAE frozen, a network S(c) gives N latent codes; loss = -E[|Y|] of the DPP with
+   kernel L = Diag(r) S Diag(r) (Eq. 8.4, 8.8-8.11) + lambda_r * E_r; at inference greedy MAP (Alg. 5,
+   physpose.forecasting.dpp) picks K of the N samples;
+4. ONNX export (past encoder, decoder, DLow, DSF), each checked against PyTorch within 1e-4 on random
+   inputs; val metrics (APD, ADE, FDE, MMADE, MMFDE at K) of random CVAE sampling, DLow and DSF; the model
+   card (physpose.forecasting.card) and the loss curves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor, nn
+
+from physpose.forecasting import metrics
+from physpose.forecasting.card import NETWORKS, MotionCard, write_card
+from physpose.forecasting.data import FUTURE_FRAMES, JOINTS, PAST_FRAMES, MotionWindows, load_windows
+from physpose.forecasting.dpp import dpp_kernel, greedy_map, latent_radius, quality, similarity_matrix
+from physpose.forecasting.metrics import ForecastError
+from physpose.humanoid.model import Humanoid
+from physpose.training.common import Budget, Curves, loss_curve_png
+from physpose.training.motion_config import MotionArgs, add_arguments, from_namespace
+
+F32 = NDArray[np.float32]
+
+QUICK_TRAIN = ("deepmimic/humanoid3d_walk", "walker/turn_left0")
+QUICK_VAL = ("walker/turn_left1",)
+SAMPLERS = ("cvae", "dlow", "dsf")  # random CVAE sampling, DLow, DSF
+
+# ----------------------------------------------------------------------------------------------
+# 1. Networks. Poses go in and come out in metres; each network normalises with fixed statistics.
+
+
+class Normalizer(nn.Module):
+    mean: Tensor
+    std: Tensor
+
+    def __init__(self, mean: NDArray[np.floating], std: NDArray[np.floating]) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.tensor(np.asarray(mean), dtype=torch.float32))
+        self.register_buffer("std", torch.tensor(np.maximum(np.asarray(std), 1e-3), dtype=torch.float32))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return (x - self.mean) / self.std
+
+    def inverse(self, y: Tensor) -> Tensor:
+        return y * self.std + self.mean
+
+
+class SequenceEncoder(nn.Module):
+    """A GRU over normalised poses (B, L, V): its last hidden state (B, hidden)."""
+
+    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.norm = norm
+        self.gru = nn.GRU(pose_dim, hidden, batch_first=True)
+
+    def forward(self, poses: Tensor) -> Tensor:
+        _, h = self.gru(self.norm(poses))
+        out: Tensor = h[0]
+        return out
+
+
+class Decoder(nn.Module):
+    """G(z, c): a GRU cell unrolled over the T future frames; each step reads the previous pose, z and the
+    context and adds a residual to the previous pose (normalised space)."""
+
+    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, frames: int) -> None:
+        super().__init__()
+        self.norm, self.frames = norm, frames
+        self.init = nn.Linear(hidden + nz, hidden)
+        self.cell = nn.GRUCell(pose_dim + nz + hidden, hidden)
+        self.out = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, pose_dim))
+
+    def forward(self, context: Tensor, last: Tensor, z: Tensor) -> Tensor:
+        y = self.norm(last)
+        h = torch.tanh(self.init(torch.cat([context, z], dim=-1)))
+        outs = []
+        for _ in range(self.frames):
+            h = self.cell(torch.cat([y, z, context], dim=-1), h)
+            y = y + self.out(h)
+            outs.append(y)
+        return self.norm.inverse(torch.stack(outs, dim=1))
+
+
+class CVAE(nn.Module):
+    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, frames: int) -> None:
+        super().__init__()
+        self.nz = nz
+        self.past_encoder = SequenceEncoder(norm, pose_dim, hidden)
+        self.future_encoder = SequenceEncoder(norm, pose_dim, hidden)
+        self.posterior = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.Tanh(), nn.Linear(hidden, 2 * nz))
+        self.decoder = Decoder(norm, pose_dim, hidden, nz, frames)
+
+    def encode(self, past: Tensor, future: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The context c and the posterior's mean and log-variance of q(z | x, c)."""
+        c = self.past_encoder(past)
+        mu, logvar = self.posterior(torch.cat([self.future_encoder(future), c], dim=-1)).chunk(2, dim=-1)
+        return c, mu, logvar
+
+    def decode_many(self, c: Tensor, last: Tensor, z: Tensor) -> Tensor:
+        """Futures (B, K, T, V) of latent codes z (B, K, nz) for contexts c (B, C)."""
+        b, k, nz = z.shape
+        x: Tensor = self.decoder(c.repeat_interleave(k, 0), last.repeat_interleave(k, 0), z.reshape(b * k, nz))
+        return x.reshape(b, k, *x.shape[1:])
+
+
+class DLowNet(nn.Module):
+    """Q(c): its own GRU over the past, then K heads of a diagonal A_k and b_k; z_k = A_k eps + b_k."""
+
+    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, k: int) -> None:
+        super().__init__()
+        self.k, self.nz = k, nz
+        self.encoder = SequenceEncoder(norm, pose_dim, hidden)
+        self.head = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, 2 * k * nz))
+        last = self.head[-1]
+        assert isinstance(last, nn.Linear)
+        # Start from K different reflections (A_k diagonal of +-1, b_k = 0, the first the identity): each has
+        # zero KL to the prior and maps one eps to K different codes (the feasible set of §9.3's hard constraint).
+        signs = torch.where(torch.rand(k, nz) < 0.5, -1.0, 1.0)
+        signs[0] = 1.0
+        with torch.no_grad():
+            last.weight.mul_(0.1)
+            last.bias.zero_()
+            last.bias[: k * nz] = signs.flatten()
+
+    def mappings(self, past: Tensor) -> tuple[Tensor, Tensor]:
+        """The diagonals of A_k (B, K, nz) and b_k (B, K, nz)."""
+        a, b = self.head(self.encoder(past)).chunk(2, dim=-1)
+        return a.reshape(-1, self.k, self.nz), b.reshape(-1, self.k, self.nz)
+
+    def forward(self, past: Tensor, eps: Tensor) -> Tensor:
+        a, b = self.mappings(past)
+        return a * eps[:, None, :] + b
+
+
+class DSFNet(nn.Module):
+    """S(c): its own GRU over the past, then N latent codes."""
+
+    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, n: int) -> None:
+        super().__init__()
+        self.n, self.nz = n, nz
+        self.encoder = SequenceEncoder(norm, pose_dim, hidden)
+        self.head = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, n * nz))
+
+    def forward(self, past: Tensor) -> Tensor:
+        out: Tensor = self.head(self.encoder(past)).reshape(-1, self.n, self.nz)
+        return out
+
+
+# ----------------------------------------------------------------------------------------------
+# 2. Losses
+
+
+def squared_error(samples: Tensor, gt: Tensor) -> Tensor:
+    """||x_k - x^||^2 over all frames and coordinates: (B, K) for samples (B, K, T, V) and gt (B, T, V)."""
+    return ((samples - gt[:, None]) ** 2).sum(dim=(2, 3))
+
+
+def pairwise_sq(samples: Tensor) -> Tensor:
+    """D^2(x_i, x_j) (B, K, K) of flattened samples (B, K, T, V)."""
+    flat = samples.flatten(2)
+    sq = (flat * flat).sum(-1)
+    return (sq[:, :, None] + sq[:, None, :] - 2.0 * flat @ flat.transpose(1, 2)).clamp_min(0.0)
+
+
+def dlow_kl(a: Tensor, b: Tensor) -> Tensor:
+    """Eq. 9.11 with diagonal A_k: 0.5 (tr(A A^T) + b^T b - n_z - log det(A A^T)), summed over k: (B,)."""
+    a2 = a * a
+    kl = 0.5 * (a2.sum(-1) + (b * b).sum(-1) - a.shape[-1] - torch.log(a2 + 1e-8).sum(-1))
+    return kl.sum(-1)
+
+
+def energy_d(samples: Tensor, sigma_d: float) -> Tensor:
+    """E_d of Eq. 9.14: the mean over pairs i != j of exp(-D^2 / sigma_d): (B,)."""
+    k = samples.shape[1]
+    off = 1.0 - torch.eye(k, dtype=samples.dtype)
+    return (torch.exp(-pairwise_sq(samples) / sigma_d) * off).sum(dim=(1, 2)) / (k * (k - 1))
+
+
+def dpp_quality(z: Tensor, radius: float, omega: float) -> Tensor:
+    """r of Eq. 8.9 (as physpose.forecasting.dpp.quality): omega inside ||z|| <= R, else omega exp(-z^T z + R^2)."""
+    sq = (z * z).sum(-1)
+    return torch.where(sq <= radius * radius, torch.full_like(sq, omega), omega * torch.exp(-sq + radius * radius))
+
+
+def expected_cardinality(samples: Tensor, z: Tensor, scale: float, radius: float, omega: float) -> Tensor:
+    """E[|Y|] = tr(I - (L + I)^-1) (Eq. 8.10) of L = Diag(r) S Diag(r), S_ij = exp(-k D^2) (Eq. 8.4, 8.8): (B,)."""
+    s = torch.exp(-scale * pairwise_sq(samples))
+    r = dpp_quality(z, radius, omega)
+    kernel = r[:, :, None] * s * r[:, None, :]
+    eye = torch.eye(kernel.shape[-1], dtype=kernel.dtype).expand_as(kernel)
+    inv = torch.linalg.solve(kernel + eye, eye)
+    out: Tensor = (eye - inv).diagonal(dim1=1, dim2=2).sum(-1)
+    return out
+
+
+def dsf_select(samples: NDArray[np.floating], z: NDArray[np.floating], count: int, dsf: dict[str, float]) -> list[int]:
+    """Alg. 5: greedy DPP MAP over the N DSF samples (N, T, V) and their codes (N, nz), exactly `count` items."""
+    kernel = dpp_kernel(similarity_matrix(samples, k=dsf["scale"]), quality(z, dsf["radius"], dsf["omega"]))
+    return greedy_map(kernel, count, stop_on_negative_gain=False)
+
+
+# ----------------------------------------------------------------------------------------------
+# 3. Data
+
+
+@dataclasses.dataclass
+class Data:
+    train: MotionWindows
+    val_past: F32
+    val_future: F32
+    val_clips: list[dict[str, Any]]
+    mean: NDArray[np.float64]
+    std: NDArray[np.float64]
+
+
+def load_data(a: MotionArgs) -> Data:
+    h = Humanoid()
+    speeds = [float(s) for s in a.speeds.split(",") if s.strip()]
+    files = [f.strip() for f in a.motions.split(",") if f.strip()]
+    train = load_windows("train", h, data=a.data, keys=QUICK_TRAIN if a.quick else None, files=files,
+                         augment=True, speeds=speeds)  # fmt: skip
+    val = load_windows("val", h, data=a.data, keys=QUICK_VAL if a.quick else None, stride=a.val_stride)
+    vp, vf, _ = val.take()
+    rng = np.random.default_rng(0)
+    rows = rng.choice(len(train), size=min(len(train), 4000), replace=False)
+    tp, tf, _ = train.take(rows)
+    both = np.concatenate([tp, tf], axis=1).reshape(-1, tp.shape[-1]).astype(np.float64)
+    print(f"data: {len(train)} training windows from {len(train.names)} sequences ({train.frames} frames), "
+          f"{len(vp)} val windows", flush=True)  # fmt: skip
+    return Data(train, vp, vf, [c.to_json() for c in val.clips], both.mean(0), both.std(0))
+
+
+def batch(data: Data, size: int, rng: np.random.Generator) -> tuple[Tensor, Tensor]:
+    past, future, _ = data.train.take(rng.integers(0, len(data.train), size))
+    return torch.from_numpy(past), torch.from_numpy(future)
+
+
+# ----------------------------------------------------------------------------------------------
+# 4. Training stages
+
+
+def train_loop(
+    name: str, a: MotionArgs, minutes: float, lr: float, batch_size: int, params: list[nn.Parameter],
+    step_fn: Callable[[], dict[str, Tensor]], val_fn: Callable[[], float], modules: list[nn.Module],
+    curves: Curves,
+) -> dict[str, Any]:  # fmt: skip
+    """Adam on `params` until the budget is spent or val (lower is better) stops improving; keeps the best."""
+    opt = torch.optim.Adam(params, lr=lr)
+    budget = Budget(60 * minutes)
+    best, best_state, since, steps = math.inf, [m.state_dict() for m in modules], 0, 0
+    best_state = [{k: t.clone() for k, t in s.items()} for s in best_state]
+    history: list[float] = []
+    terms: dict[str, Tensor] = {}
+    while not budget.over():
+        for m in modules:
+            m.train()
+        for _ in range(a.check_every):
+            budget.schedule(opt, lr)
+            terms = step_fn()
+            opt.zero_grad()
+            terms["loss"].backward()  # type: ignore[no-untyped-call]
+            nn.utils.clip_grad_norm_(params, 100.0)
+            opt.step()
+            curves.add(name, **{k: v.item() for k, v in terms.items()})
+            steps += 1
+            if budget.over():
+                break
+        for m in modules:
+            m.eval()
+        with torch.no_grad():
+            v = val_fn()
+        history.append(round(v, 5))
+        curves.point(name, "val", v)
+        if v < best:
+            best, since = v, 0
+            best_state = [{k: t.clone() for k, t in m.state_dict().items()} for m in modules]
+        else:
+            since += 1
+        shown = " ".join(f"{k} {t.item():.3f}" for k, t in terms.items())
+        sys.stderr.write(f"\r{name} step {steps} {shown} val {v:.4f} (best {best:.4f}) {budget.fraction() * 100:.0f}%")
+        sys.stderr.flush()
+        if since >= a.patience:
+            sys.stderr.write(f"\n{name}: val has not improved for {since} checks: stopping")
+            break
+    sys.stderr.write("\n")
+    curves.flush(name)
+    for m, s in zip(modules, best_state, strict=True):
+        m.load_state_dict(s)
+        m.eval()
+    seconds = round(time.monotonic() - budget.start, 1)
+    print(f"{name}: {steps} steps in {seconds} s, best val {best:.4f}", flush=True)
+    return {"steps": steps, "seconds": seconds, "best_val": round(best, 5), "val_history": history,
+            "checks": len(history), "windows_seen": steps * batch_size}  # fmt: skip
+
+
+def val_batches(data: Data, size: int = 128) -> list[tuple[Tensor, Tensor]]:
+    return [(torch.from_numpy(data.val_past[i : i + size]), torch.from_numpy(data.val_future[i : i + size]))
+            for i in range(0, len(data.val_past), size)]  # fmt: skip
+
+
+def best_of_k_ade(samples: Tensor, gt: Tensor) -> Tensor:
+    """Best-of-K ADE (physpose.forecasting.metrics.ade) per window: (B,)."""
+    out: Tensor = torch.linalg.vector_norm(samples - gt[:, None], dim=-1).mean(-1).min(-1).values
+    return out
+
+
+def train_cvae(a: MotionArgs, data: Data, curves: Curves, rng: np.random.Generator) -> tuple[CVAE, dict[str, Any]]:
+    norm = Normalizer(data.mean, data.std)
+    v = data.val_past.shape[-1]
+    model = CVAE(norm, v, a.hidden, a.nz, FUTURE_FRAMES)
+    vb = val_batches(data)
+    g = torch.Generator().manual_seed(123)
+    val_z = [torch.randn(p.shape[0], a.k, a.nz, generator=g) for p, _ in vb]
+
+    def step() -> dict[str, Tensor]:
+        past, future = batch(data, a.batch, rng)
+        c, mu, logvar = model.encode(past, future)
+        z = mu + torch.exp(0.5 * logvar) * torch.randn_like(mu)
+        x = model.decoder(c, past[:, -1], z)
+        recon = ((x - future) ** 2).sum(dim=(1, 2)).mean()
+        kl = (-0.5 * (1 + logvar - mu * mu - logvar.exp()).sum(-1)).mean()
+        return {"loss": recon + a.beta * kl, "recon": recon, "kl": kl}
+
+    def val() -> float:
+        ades = [best_of_k_ade(model.decode_many(model.past_encoder(p), p[:, -1], z), f)
+                for (p, f), z in zip(vb, val_z, strict=True)]  # fmt: skip
+        return float(torch.cat(ades).mean())
+
+    log = train_loop(
+        "cvae", a, a.cvae_minutes, a.cvae_lr, a.batch, list(model.parameters()), step, val, [model], curves
+    )
+    log["selection"] = f"val best-of-{a.k} ADE of prior samples (fixed noise), m"
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return model, log
+
+
+def train_dlow(a: MotionArgs, data: Data, cvae: CVAE, curves: Curves,
+               rng: np.random.Generator) -> tuple[DLowNet, dict[str, Any]]:  # fmt: skip
+    net = DLowNet(Normalizer(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.k)
+    vb = val_batches(data)
+    g = torch.Generator().manual_seed(321)
+    val_eps = [torch.randn(p.shape[0], a.nz, generator=g) for p, _ in vb]
+
+    def objective(past: Tensor, future: Tensor, eps: Tensor) -> dict[str, Tensor]:
+        a_k, b_k = net.mappings(past)
+        z = a_k * eps[:, None, :] + b_k
+        x = cvae.decode_many(cvae.past_encoder(past), past[:, -1], z)
+        kl = dlow_kl(a_k, b_k).mean()
+        e_d = energy_d(x, a.sigma_d).mean()
+        e_r = squared_error(x, future).min(-1).values.mean()
+        loss = a.dlow_beta * kl + a.lambda_d * e_d + a.lambda_r * e_r
+        return {"loss": loss, "kl": kl, "e_d": e_d, "e_r": e_r}
+
+    def step() -> dict[str, Tensor]:
+        past, future = batch(data, a.dlow_batch, rng)
+        return objective(past, future, torch.randn(past.shape[0], a.nz))
+
+    def val() -> float:
+        total = sum(float(objective(p, f, e)["loss"]) * p.shape[0] for (p, f), e in zip(vb, val_eps, strict=True))
+        return total / len(data.val_past)
+
+    log = train_loop(
+        "dlow", a, a.dlow_minutes, a.dlow_lr, a.dlow_batch, list(net.parameters()), step, val, [net], curves
+    )
+    log["selection"] = "val DLow objective (Eq. 9.9 with the energy of Eq. 9.16), fixed eps"
+    return net, log
+
+
+def dsf_settings(a: MotionArgs, data: Data, cvae: CVAE, rng: np.random.Generator) -> dict[str, float]:
+    """k (Eq. 8.8; automatic: 1 / the mean squared distance of random CVAE samples), omega, R (Eq. 8.9)."""
+    scale = a.dsf_scale
+    if scale <= 0:
+        with torch.no_grad():
+            past, _ = batch(data, 64, rng)
+            x = cvae.decode_many(cvae.past_encoder(past), past[:, -1], torch.randn(past.shape[0], a.dsf_n, a.nz))
+            d2 = pairwise_sq(x)
+            n = x.shape[1]
+            mean = float(d2.sum() / (past.shape[0] * n * (n - 1)))
+        scale = 1.0 / max(mean, 1e-6)
+    return {"scale": scale, "omega": a.dsf_omega, "radius": latent_radius(a.nz, a.dsf_rho), "rho": a.dsf_rho}
+
+
+def train_dsf(a: MotionArgs, data: Data, cvae: CVAE, dsf: dict[str, float], curves: Curves,
+              rng: np.random.Generator) -> tuple[DSFNet, dict[str, Any]]:  # fmt: skip
+    net = DSFNet(Normalizer(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.dsf_n)
+    vb = val_batches(data)
+
+    def objective(past: Tensor, future: Tensor) -> dict[str, Tensor]:
+        z = net(past)
+        x = cvae.decode_many(cvae.past_encoder(past), past[:, -1], z)
+        card = expected_cardinality(x, z, dsf["scale"], dsf["radius"], dsf["omega"]).mean()
+        e_r = squared_error(x, future).min(-1).values.mean()
+        return {"loss": -card + a.lambda_r * e_r, "cardinality": card, "e_r": e_r}
+
+    def step() -> dict[str, Tensor]:
+        return objective(*batch(data, a.dlow_batch, rng))
+
+    def val() -> float:
+        return sum(float(objective(p, f)["loss"]) * p.shape[0] for p, f in vb) / len(data.val_past)
+
+    log = train_loop("dsf", a, a.dsf_minutes, a.dsf_lr, a.dlow_batch, list(net.parameters()), step, val, [net], curves)
+    log["selection"] = "val DSF objective (-E[|Y|] + lambda_r E_r)"
+    return net, log
+
+
+# ----------------------------------------------------------------------------------------------
+# 5. Val metrics of the three samplers
+
+
+@torch.no_grad()
+def sample_sets(a: MotionArgs, data: Data, cvae: CVAE, dlow: DLowNet, dsf_net: DSFNet,
+                dsf: dict[str, float]) -> dict[str, NDArray[np.float64]]:  # fmt: skip
+    """K samples per val window (N, K, T, V) of random CVAE sampling, DLow (one eps) and DSF (greedy MAP)."""
+    g = torch.Generator().manual_seed(7)
+    out: dict[str, list[NDArray[np.float64]]] = {"cvae": [], "dlow": [], "dsf": []}
+    for p, _ in val_batches(data):
+        c, last = cvae.past_encoder(p), p[:, -1]
+        out["cvae"].append(cvae.decode_many(c, last, torch.randn(p.shape[0], a.k, a.nz, generator=g)).double().numpy())
+        out["dlow"].append(
+            cvae.decode_many(c, last, dlow(p, torch.randn(p.shape[0], a.nz, generator=g))).double().numpy()
+        )
+        z = dsf_net(p)
+        x = cvae.decode_many(c, last, z).double().numpy()
+        picks = [dsf_select(x[i], z[i].double().numpy(), min(a.k, a.dsf_n), dsf) for i in range(len(x))]
+        out["dsf"].append(np.stack([x[i][idx] for i, idx in enumerate(picks)]))
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def val_metrics(a: MotionArgs, data: Data, sets: dict[str, NDArray[np.float64]]) -> dict[str, Any]:
+    gt = data.val_future.astype(np.float64)
+    groups = metrics.multimodal_groups(data.val_past, a.mm_threshold, window="last")
+    res: dict[str, Any] = {"windows": len(gt), "k": a.k, "mm_threshold": a.mm_threshold,
+                           "mm_mean_group_size": round(float(np.mean([len(x) for x in groups])), 2)}  # fmt: skip
+    for name, s in sets.items():
+        res[name] = {
+            "apd": round(float(np.mean([metrics.apd(x) for x in s])), 4),
+            "ade": round(float(np.mean([metrics.ade(x, y) for x, y in zip(s, gt, strict=True)])), 4),
+            "fde": round(float(np.mean([metrics.fde(x, y) for x, y in zip(s, gt, strict=True)])), 4),
+            "mmade": round(metrics.mmade(s, gt, groups), 4),
+            "mmfde": round(metrics.mmfde(s, gt, groups), 4),
+        }
+    return res
+
+
+# ----------------------------------------------------------------------------------------------
+# 6. Export and checks
+
+
+class _Head(nn.Module):
+    def __init__(self, cvae: CVAE, part: str) -> None:
+        super().__init__()
+        self.cvae, self.part = cvae, part
+
+    def forward(self, *args: Tensor) -> Tensor:
+        if self.part == "past_encoder":
+            out: Tensor = self.cvae.past_encoder(args[0])
+            return out
+        out = self.cvae.decoder(*args)
+        return out
+
+
+def export_all(
+    folder: Path, cvae: CVAE, dlow: DLowNet, dsf_net: DSFNet, a: MotionArgs, pose_dim: int
+) -> dict[str, str]:
+    h, c = PAST_FRAMES, a.hidden
+    examples: dict[str, tuple[nn.Module, tuple[Tensor, ...]]] = {
+        "past_encoder": (_Head(cvae, "past_encoder"), (torch.randn(2, h, pose_dim),)),
+        "decoder": (_Head(cvae, "decoder"), (torch.randn(2, c), torch.randn(2, pose_dim), torch.randn(2, a.nz))),
+        "dlow": (dlow, (torch.randn(2, h, pose_dim), torch.randn(2, a.nz))),
+        "dsf": (dsf_net, (torch.randn(2, h, pose_dim),)),
+    }
+    files = {}
+    for name, (module, args) in examples.items():
+        module.eval()
+        inputs, outputs = NETWORKS[name]
+        path = folder / f"{name}.onnx"
+        dynamic = {n: {0: "B"} for n in (*inputs, *outputs)}
+        torch.onnx.export(module, args, str(path), input_names=list(inputs), output_names=list(outputs),
+                          opset_version=17, dynamic_axes=dynamic, dynamo=False)  # fmt: skip
+        files[name] = path.name
+    return files
+
+
+@torch.no_grad()
+def check_exports(folder: Path, card: MotionCard, cvae: CVAE, dlow: DLowNet, dsf_net: DSFNet) -> dict[str, float]:
+    """Largest |ONNX - PyTorch| of each network on random inputs (batches of 1 and 3); must stay within 1e-4."""
+    from physpose.policies.onnx import OnnxNet
+
+    g = torch.Generator().manual_seed(0)
+    mean = torch.tensor(card.normaliser["mean"], dtype=torch.float32)
+    std = torch.tensor(card.normaliser["std"], dtype=torch.float32)
+    nets = {n: OnnxNet(folder / f, card.sha256.get(n)) for n, f in card.files.items()}
+
+    def diff(o: NDArray[np.float32], t: Tensor) -> float:
+        return float(np.abs(o - t.numpy()).max())
+
+    out = dict.fromkeys(nets, 0.0)
+    for b in (1, 3):
+        past = mean + std * torch.randn(b, card.past_frames, card.pose_dim, generator=g)
+        eps = torch.randn(b, card.nz, generator=g)
+        context = cvae.past_encoder(past)
+        z = torch.randn(b, card.nz, generator=g)
+        last = past[:, -1]
+        errors = {
+            "past_encoder": diff(nets["past_encoder"].run(past=past.numpy())["context"], context),
+            "decoder": diff(nets["decoder"].run(context=context.numpy(), last=last.numpy(), z=z.numpy())["future"],
+                            cvae.decoder(context, last, z)),
+            "dlow": diff(nets["dlow"].run(past=past.numpy(), eps=eps.numpy())["z"], dlow(past, eps)),
+            "dsf": diff(nets["dsf"].run(past=past.numpy())["z"], dsf_net(past)),
+        }  # fmt: skip
+        out = {k: max(out[k], v) for k, v in errors.items()}
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# 7. Main
+
+
+def quick(a: MotionArgs) -> MotionArgs:
+    return dataclasses.replace(a, cvae_minutes=min(a.cvae_minutes, 0.1), dlow_minutes=min(a.dlow_minutes, 0.06),
+                               dsf_minutes=min(a.dsf_minutes, 0.06), check_every=10, batch=16, dlow_batch=8,
+                               hidden=32, nz=8, k=min(a.k, 5), dsf_n=min(a.dsf_n, 8), val_stride=10)  # fmt: skip
+
+
+def main(argv: list[str] | None = None, args: MotionArgs | None = None) -> dict[str, Any]:
+    a = args or parse(argv)
+    if a.quick:
+        a = quick(a)
+    if a.k < 2 or a.dsf_n < a.k:
+        raise ForecastError(f"need --k >= 2 and --dsf-n >= --k, got k={a.k}, dsf_n={a.dsf_n}")
+    torch.manual_seed(a.seed)
+    torch.set_num_threads(a.threads)
+    rng = np.random.default_rng(a.seed)
+    started = time.monotonic()
+    timings: dict[str, float] = {}
+    out, work = Path(a.out), Path(a.work)
+    curves = Curves(every=25)
+
+    def stage(name: str, t0: float) -> None:
+        timings[name] = round(time.monotonic() - t0, 1)
+        print(f"== {name}: {timings[name]} s (total {time.monotonic() - started:.0f} s)", flush=True)
+
+    t0 = time.monotonic()
+    data = load_data(a)
+    stage("data", t0)
+    t0 = time.monotonic()
+    cvae, cvae_log = train_cvae(a, data, curves, rng)
+    stage("cvae", t0)
+    t0 = time.monotonic()
+    dlow, dlow_log = train_dlow(a, data, cvae, curves, rng)
+    stage("dlow", t0)
+    t0 = time.monotonic()
+    dsf = dsf_settings(a, data, cvae, rng)
+    dsf_net, dsf_log = train_dsf(a, data, cvae, dsf, curves, rng)
+    stage("dsf", t0)
+
+    t0 = time.monotonic()
+    val = val_metrics(a, data, sample_sets(a, data, cvae, dlow, dsf_net, dsf))
+    shown = [f"{m} APD {val[m]['apd']:.3f} ADE {val[m]['ade']:.3f} FDE {val[m]['fde']:.3f}" for m in SAMPLERS]
+    print(f"val (K = {a.k}): " + ", ".join(shown), flush=True)
+    stage("val", t0)
+    t0 = time.monotonic()
+    out.mkdir(parents=True, exist_ok=True)
+    work.mkdir(parents=True, exist_ok=True)
+    pose_dim = data.val_past.shape[-1]
+    card = MotionCard(joints=list(JOINTS), nz=a.nz, context_size=a.hidden, k=a.k, dsf_n=a.dsf_n,
+                      dsf={k: round(v, 6) for k, v in dsf.items()},
+                      normaliser={"mean": data.mean.round(6).tolist(),
+                                  "std": np.maximum(data.std, 1e-3).round(6).tolist()})  # fmt: skip
+    # the graphs hold the float32 statistics; the card's are those rounded to 1e-6 (m)
+    card.files = export_all(out, cvae, dlow, dsf_net, a, pose_dim)
+    card.clips = {"train": [c.to_json() for c in data.train.clips], "val": data.val_clips}
+    card.training = {
+        "arguments": dataclasses.asdict(a),
+        "windows": {"train": len(data.train), "train_sequences": data.train.names, "train_frames": data.train.frames,
+                    "val": len(data.val_past)},
+        "cvae": cvae_log,
+        "dlow": dlow_log,
+        "dsf": dsf_log,
+        "epochs": {k: round(v["windows_seen"] / max(len(data.train), 1), 2)
+                   for k, v in (("cvae", cvae_log), ("dlow", dlow_log), ("dsf", dsf_log))},
+        "seconds": timings,
+        "curves": curves.series,
+        "curve_every": curves.every,
+    }  # fmt: skip
+    card.metrics = {"val": val}
+    write_card(card, out)
+    errors = check_exports(out, card, cvae, dlow, dsf_net)
+    card.training["onnx_max_abs_error"] = errors
+    card.training["seconds"]["export"] = round(time.monotonic() - t0, 1)
+    card.training["seconds"]["total"] = round(time.monotonic() - started, 1)
+    write_card(card, out)
+    bad = {k: v for k, v in errors.items() if not v <= 1e-4}
+    if bad:
+        raise RuntimeError(f"ONNX export differs from PyTorch by more than 1e-4: {bad}")
+    loss_curve_png(out / "motion_curves.png", curves.series, curves.every, f"seed {a.seed}", twin="val",
+                   twin_label="val (selection metric)", ylabel="loss terms", log=False)  # fmt: skip
+    torch.save({"cvae": cvae.state_dict(), "dlow": dlow.state_dict(), "dsf": dsf_net.state_dict()},
+               work / f"motion-{a.seed}.pt")  # fmt: skip
+    print(f"motion: wrote {out} in {time.monotonic() - started:.0f} s; val {json.dumps(val)}", flush=True)
+    return {"card": str(out / "motion.json"), "val": val, "seconds": card.training["seconds"]}
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    return p
+
+
+def parse(argv: list[str] | None) -> MotionArgs:
+    return from_namespace(parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
