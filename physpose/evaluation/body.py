@@ -71,6 +71,7 @@ ROWS: dict[str, dict[str, Any]] = {
     "SimPoE w/o Meta-PD": {"policy": "default", "meta_pd": False},
     "SimPoE w/o ResAngle": {"policy": "default", "residual_angles": False},
     "SimPoE w/o ResForce": {"policy": "default", "residual": False},
+    "SimPoE w/o fail-safe": {"policy": "default", "fail_safe": False},  # the value fail-safe off
 }
 GROUND_TRUTH = "ground truth (simulated)"
 
@@ -468,7 +469,8 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
         tmp = tempfile.TemporaryDirectory(prefix="physpose-eval-body-")
         work = Path(tmp.name)
     try:
-        results: dict[str, Any] = {"keypoints": o.keypoints, "rows": rows, "sequences": {}, "keypoint_errors": {}}
+        results: dict[str, Any] = {"keypoints": o.keypoints, "rows": rows, "requested": list(o.rows), "sequences": {},
+                                   "keypoint_errors": {}}  # fmt: skip
         if o.keypoints == "noisy":
             results["noise"] = asdict(o.noise) | {"scales_px": o.noise.scales()}
         for seq in _sequences(o, work):
@@ -552,7 +554,7 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {pair(name, 'torque_mean', 'torque_p95', '.1f')} | {cell(name, 'resets', '.1f')} "
             f"| {cell(name, 'ms_median', '.1f')} |"
         )
-    missing = [r for r in ROWS if r not in results["rows"]]
+    missing = [r for r in results.get("requested", ROWS) if r not in results["rows"]]
     if missing:
         lines += ["", f"Not run (no physpose.simpoe, or no SimPoE model): {', '.join(missing)}."]
     errs = results.get("keypoint_errors") or {}

@@ -4,8 +4,10 @@ Each sequence is one motion (physpose.egopose.data.SequenceSpec: the training sp
 sped up and slowed down, concatenated) followed physically by the expert (`physpose sim generate` with
 `render=False`: the physics and the cameras, no images), seen by `cameras` third-person cameras whose
 placement the seed randomises (physpose.sim.scene). What a view holds is what the estimator gets at run
-time: the camera's calibration and ground plane and the exact 2D projection of the keypoint sites (the
-training adds the detector-like noise of physpose.simpoe.noise).
+time: the camera's calibration and ground plane and the exact 2D projection of the keypoints (the
+training adds the detector-like noise of physpose.simpoe.noise), in two layouts per camera: the generator's
+18 `kp_*` sites, and COCO-17 (BlazePose's layout: the points of physpose.humanoid.keypoint_points.COCO_POINTS
+on the simulated humanoid), so that the policy sees both kinds of input it gets at run time.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from physpose.calibration.ground import GroundPlane
 from physpose.egopose.data import SequenceSpec, content_hash
 from physpose.policies.kinfit import ground_from_extrinsics
 
-__all__ = ["BodySequence", "BodyView", "generate_body_sequences", "load_body_sequence"]
+__all__ = ["BodySequence", "BodyView", "coco17_keypoints", "generate_body_sequences", "load_body_sequence"]
 
 Array = NDArray[np.float64]
 
@@ -37,6 +39,7 @@ class BodyView:
     calibration: CameraCalibration
     ground: GroundPlane
     keypoints: Array  # (T, K, 3): u, v, visible (the exact projection)
+    names: list[str]  # the keypoints' names (K)
 
 
 @dataclass
@@ -106,8 +109,33 @@ def generate_body_sequences(
     return [out / f"{s.name}.npz" for s in specs]
 
 
-def load_body_sequence(path: str | Path) -> BodySequence:
-    """The arrays of a generated third-person sequence (a ValueError names what is missing)."""
+def coco17_keypoints(qpos: Array, extrinsics: Array, k: Array, width: int, height: int) -> Array:
+    """(T, 17, 3) COCO-17 keypoints (u, v, visible) of the humanoid at qpos, seen by a camera."""
+    import mujoco
+
+    from physpose.humanoid.keypoint_points import keypoint_points
+    from physpose.humanoid.model import Humanoid
+    from physpose.keypoints.skeleton import COCO_17
+    from physpose.sim.cameras import project
+
+    h = Humanoid()
+    points = keypoint_points(h, list(COCO_17))
+    d = mujoco.MjData(h.model)
+    out = np.zeros((len(qpos), len(COCO_17), 3))
+    for t, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(h.model, d)
+        uv, z = project(points.world(d), extrinsics[t], k)
+        inside = (z > 0.05) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= width - 0.5) & (uv[:, 1] >= -0.5)
+        inside &= uv[:, 1] <= height - 0.5
+        out[t, :, :2] = np.where(z[:, None] > 0.05, uv, 0.0)
+        out[t, :, 2] = inside
+    return out
+
+
+def load_body_sequence(path: str | Path, coco17: bool = True) -> BodySequence:
+    """The arrays of a generated third-person sequence (a ValueError names what is missing); with `coco17`,
+    each camera gives a second view with the COCO-17 layout."""
     keys = ("stamps_ns", "qpos", "qvel", "body_positions", "failing", "resets", "keypoint_names", "cameras")
     with np.load(path, allow_pickle=False) as f:
         missing = [k for k in keys if k not in f]
@@ -126,5 +154,12 @@ def load_body_sequence(path: str | Path) -> BodySequence:
         k = np.asarray(a[f"{cam}_K"], dtype=np.float64)
         width, height = int(options.get("width", round(2 * k[0, 2]))), int(options.get("height", round(2 * k[1, 2])))
         cal = CameraCalibration(width, height, k, np.zeros(5), camera_name=cam)
-        seq.views.append(BodyView(cam, cal, ground_from_extrinsics(a[f"{cam}_extrinsics"][0]), kp))
+        ext = np.asarray(a[f"{cam}_extrinsics"], dtype=np.float64)
+        ground = ground_from_extrinsics(ext[0])
+        seq.views.append(BodyView(cam, cal, ground, kp, seq.keypoint_names))
+        if coco17:
+            from physpose.keypoints.skeleton import COCO_17
+
+            coco = coco17_keypoints(seq.qpos, ext, k, width, height)
+            seq.views.append(BodyView(f"{cam}_coco17", cal, ground, coco, list(COCO_17)))
     return seq

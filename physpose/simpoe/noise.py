@@ -32,6 +32,12 @@ SITE_GROUPS: dict[str, str] = {
     "left_upper_arm": "shoulders", "left_lower_arm": "shoulders", "left_hand": "shoulders",
     "right_thigh": "hips", "left_thigh": "hips", "right_shin": "ankles", "left_shin": "ankles",
     "right_foot": "ankles", "left_foot": "ankles", "right_toe": "ankles", "left_toe": "ankles",
+    # COCO-17 (BlazePose's layout): the face and arms as the shoulders, the hips as the hips, below as the ankles
+    "nose": "shoulders", "left_eye": "shoulders", "right_eye": "shoulders", "left_ear": "shoulders",
+    "right_ear": "shoulders", "left_shoulder": "shoulders", "right_shoulder": "shoulders",
+    "left_elbow": "shoulders", "right_elbow": "shoulders", "left_wrist": "shoulders", "right_wrist": "shoulders",
+    "left_hip": "hips", "right_hip": "hips", "left_knee": "ankles", "right_knee": "ankles",
+    "left_ankle": "ankles", "right_ankle": "ankles",
 }  # fmt: skip
 @dataclass(frozen=True)
 class KeypointNoise:

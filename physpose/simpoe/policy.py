@@ -2,9 +2,11 @@
 generation unit, as ONNX networks with a card, and the features both read.
 
 Refinement unit R (Eq. 5.11-5.13): n = `iterations` times, the feature z is the gradient of the
-confidence-weighted reprojection loss with respect to the 3D keypoint points of the current kinematic
-pose, in the root's frame (physpose.policies.kinfit.KinematicFit.reprojection_gradient, divided by the
-focal length), beside that pose's own joint angles, gravity in the root frame and root height; the MLP U
+confidence-weighted reprojection loss with respect to the 3D joints (the 15 bodies' origins: each keypoint
+point's gradient goes to the body it is fixed in, whatever the keypoint layout: the generator's 18 sites or
+BlazePose's COCO-17) of the current kinematic pose, in the root's frame
+(physpose.policies.kinfit.KinematicFit.reprojection_gradient, divided by the focal length), beside that
+pose's own joint angles, gravity in the root frame and root height; the MLP U
 maps it to a pose update (28 hinge angles, a root rotation vector in the root frame, a root translation in
 the heading frame) applied as q <- q (+) dq, inside the joint ranges.
 
@@ -68,8 +70,8 @@ NETWORKS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "control": (("feature",), ("action",)),
     "value": (("feature",), ("value",)),
 }
-KEYPOINT_POINTS = 18  # the humanoid's kp_* sites
-REFINE_FEATURES = 3 * KEYPOINT_POINTS + 28 + 3 + 1  # gradient | hinges | gravity in root frame | root height
+JOINTS = 15  # the humanoid's bodies (HUMANOID_BODIES order)
+REFINE_FEATURES = 3 * JOINTS + 28 + 3 + 1  # gradient per joint | hinges | gravity in root frame | root height
 REFINE_OUTPUT = 28 + 3 + 3  # hinges | root rotation vector (root frame) | root translation (heading frame)
 CONTROL_FEATURES = 67 + 67 + 28 + 3 + 3
 
@@ -132,9 +134,12 @@ class RunningNormalizer:
 def refine_features(fit: KinematicFit, qpos: Array, keypoints: Array) -> Array:
     """The refinement unit's input z for kinematic pose `qpos` and one frame's keypoints (K, 3)."""
     grad, _ = fit.reprojection_gradient(qpos, keypoints)
+    # a translation of a body moves its keypoint points with it: the joint's gradient is their sum
+    per_joint = np.zeros((JOINTS, 3))
+    np.add.at(per_joint, np.asarray(fit.points.body_ids) - 1, grad)  # body ids 1..15 (0 is the world)
     r = quat.mat(qpos[3:7])
     focal = float(np.sqrt(fit.calibration.k[0, 0] * fit.calibration.k[1, 1]))  # type: ignore[union-attr]
-    z_grad = (grad @ r) / focal  # root frame: R^T g per point
+    z_grad = (per_joint @ r) / focal  # root frame: R^T g per joint
     gravity = r.T @ np.array([0.0, 0.0, -1.0])
     return np.concatenate([z_grad.reshape(-1), qpos[fit.humanoid.actuator_qpos], gravity, qpos[2:3]])
 

@@ -111,7 +111,6 @@ def loss_curve_png(
         ax.grid(alpha=0.3)
         ax.legend(loc="upper left", fontsize=8)
         if val:
-            twin = ax.twinx()
             steps = len(next((ys for n, ys in curves[stage].items() if n != twin), [0])) * every
             axis = ax.twinx()
             axis.plot(np.linspace(steps / len(val), steps, len(val)), val, "ko--", label=twin_label)

@@ -139,8 +139,8 @@ def load_data(a: SimpoeArgs) -> Data:
     train = [load_body_sequence(p) for p in train_p]
     val = [load_body_sequence(p) for p in val_p]
     frames = sum(s.num_frames * len(s.views) for s in train)
-    print(f"data: {len(train)} training sequences x {a.cameras} cameras ({frames} views-frames), "
-          f"{len(val)} val ({sum(s.num_frames for s in val)} frames)", flush=True)  # fmt: skip
+    print(f"data: {len(train)} training sequences x {a.cameras} cameras x 2 keypoint layouts "
+          f"({frames} view-frames), {len(val)} val ({sum(s.num_frames for s in val)} frames)", flush=True)  # fmt: skip
     return Data(train, val, [str(p) for p in (*train_p, *val_p)])
 
 
@@ -180,7 +180,7 @@ class RefineTrainer:
         for key in fits:
             seq = self.seq(key)
             view = seq.views[key[2]]
-            self.fitters[key] = KinematicFit(self.h, seq.keypoint_names, view.calibration, view.ground)
+            self.fitters[key] = KinematicFit(self.h, view.names, view.calibration, view.ground)
         self.kp = {k: v[1] for k, v in fits.items()}
         self.q0 = {k: v[0] for k, v in fits.items()}
 
@@ -302,10 +302,11 @@ def train_specs(a: SimpoeArgs, data: Data, steps: int, rng: np.random.Generator,
 def val_specs(a: SimpoeArgs, data: Data, settings: dict[str, Any] | None = None) -> list[EpisodeSpec]:
     out = []
     for i, s in enumerate(data.val):
-        for s0, s1 in s.segments():
-            if s1 - s0 > 10:
-                out.append(EpisodeSpec(data.index("val", i), 0, s0, s1 - s0, noise_seed(a, "val", i, 0), 0.0, False,
-                                       dict(settings or {}), stop_on_failure=False))  # fmt: skip
+        for v in range(len(s.views)):  # both keypoint layouts
+            for s0, s1 in s.segments():
+                if s1 - s0 > 10:
+                    out.append(EpisodeSpec(data.index("val", i), v, s0, s1 - s0, noise_seed(a, "val", i, v), 0.0,
+                                           False, dict(settings or {}), stop_on_failure=False))  # fmt: skip
     return out
 
 
@@ -608,8 +609,8 @@ def main(args: SimpoeArgs | None = None) -> Path:
                       export(out, nets_t))  # fmt: skip
     card.training = {
         "args": dataclasses.asdict(a),
-        "train_sequences": [{"name": s.name, "frames": s.num_frames, "cameras": len(s.views), "sha256": s.hash}
-                            for s in data.train],
+        "train_sequences": [{"name": s.name, "frames": s.num_frames, "views": [v.camera for v in s.views],
+                             "sha256": s.hash} for s in data.train],
         "val_sequences": [{"name": s.name, "frames": s.num_frames, "sha256": s.hash} for s in data.val],
         "keypoints": "exact projection + physpose.simpoe.noise.KeypointNoise() (fitted to BlazePose on renders)",
         "stages": {"refine": refine_info, "imitation": imitation_info, "ppo": ppo_info,

@@ -125,7 +125,7 @@ def _keypoints(seq_i: int, view_i: int, seed: int) -> Array:
     if kp is None:
         seq = _W["seqs"][seq_i]
         truth = seq.views[view_i].keypoints
-        kp = truth.copy() if seed < 0 else noisy_keypoints(truth, seq.keypoint_names, KeypointNoise(),
+        kp = truth.copy() if seed < 0 else noisy_keypoints(truth, seq.views[view_i].names, KeypointNoise(),
                                                            np.random.default_rng(seed))  # fmt: skip
         if len(_W["noisy"]) > 64:
             _W["noisy"].clear()
@@ -142,7 +142,7 @@ def kinpose_fits(args: tuple[int, int, int]) -> tuple[int, int, Array, Array]:
     seq = _W["seqs"][seq_i]
     view = seq.views[view_i]
     kp = _keypoints(seq_i, view_i, seed)
-    fit = KinematicFit(Humanoid(), seq.keypoint_names, view.calibration, view.ground)
+    fit = KinematicFit(Humanoid(), view.names, view.calibration, view.ground)
     q = np.array([fit.fit(kp[k]).qpos for k in range(seq.num_frames)])
     return seq_i, view_i, q, kp
 
@@ -201,7 +201,7 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
 
     settings = BodySettings(**spec.settings)
     est = BodyEstimator(view.calibration, view.ground, settings, policy=policy, hook=hook)
-    names = seq.keypoint_names
+    names = view.names
     failure = False
     failures = 0
     steps = 0

@@ -212,3 +212,26 @@ def test_estimator_with_the_trained_quick_model(seq: Sequence, quick_model: Path
         assert np.isfinite(est[-1].value)
     with pytest.raises(PolicyError, match="no SimPoE model card"):
         BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=str(quick_model / "nope")))
+
+
+def test_policy_takes_both_keypoint_layouts(seq: Sequence, quick_model: Path, turn_bag: Any) -> None:
+    """BlazePose gives COCO-17 keypoints, the generator 18 sites: the refinement feature is per joint, so
+    one policy takes both (trained on both); the estimator runs on COCO-17 keypoints of the same turn."""
+    from physpose.keypoints.skeleton import COCO_17
+    from physpose.simpoe.data import coco17_keypoints
+
+    arrays = np.load(turn_bag.with_suffix(".npz"), allow_pickle=False)
+    coco = coco17_keypoints(seq.qpos, arrays["cam0_extrinsics"], seq.calibration.k, seq.calibration.width,
+                            seq.calibration.height)  # fmt: skip
+    assert coco.shape == (len(seq.qpos), 17, 3) and coco[..., 2].mean() > 0.9
+    h = Humanoid()
+    sites = KinematicFit(h, seq.names, seq.calibration, seq.ground)
+    coco_fit = KinematicFit(h, list(COCO_17), seq.calibration, seq.ground)
+    q = seq.qpos[10].copy()
+    q[7:] += 0.1
+    z_sites, z_coco = refine_features(sites, q, seq.keypoints[10]), refine_features(coco_fit, q, coco[10])
+    assert z_sites.shape == z_coco.shape == (REFINE_FEATURES,)
+    assert np.all(np.isfinite(z_coco)) and np.abs(z_coco[:45]).max() > 0
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=str(quick_model)))
+    out = [est.step(t, {0: (kp, list(COCO_17))})[0] for t, kp in zip(seq.stamps, coco, strict=True)]
+    assert all(np.all(np.isfinite(e.qpos)) and e.refined_qpos is not None for e in out)
