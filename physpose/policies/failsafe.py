@@ -9,9 +9,11 @@ once the fall has happened), `off` never fires.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
-__all__ = ["FAIL_SAFE_MODES", "FailSafe"]
+__all__ = ["FAIL_SAFE_MODES", "FailSafe", "calibrate"]
 
 FAIL_SAFE_MODES = ("value", "naive", "off")
 
@@ -55,3 +57,29 @@ class FailSafe:
             self.count += 1
             self.mean += (value - self.mean) / self.count
         return fire
+
+
+def calibrate(
+    episodes: Sequence[tuple[Sequence[float], bool]], within: int = 45
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """kappa and the low frames in a row of the value rule, from val episodes given as (values per step,
+    whether the episode ended in a fall): the rule runs over each episode's values; a firing within
+    `within` steps before the fall detects it (once per episode), any other firing is a false alarm. The
+    best of detections - false alarms wins (ties: the thesis's kappa = 0.6, then fewer frames). Returns
+    the best candidate and all of them ({kappa, consecutive, detected, false_alarms})."""
+    rows = []
+    for consecutive in (1, 2, 3):
+        for kappa in (0.6, 0.5, 0.4, 0.7, 0.3):
+            hits = false = 0
+            for values, fell in episodes:
+                fs = FailSafe("value", kappa, consecutive=consecutive)
+                fired = [t for t, x in enumerate(values) if fs.check(float(x), 1.5)]
+                end = len(values) if fell else None
+                for t in fired:
+                    if end is not None and end - t <= within:
+                        hits += 1
+                        break
+                    false += 1
+            rows.append({"kappa": kappa, "consecutive": consecutive, "detected": hits, "false_alarms": false})
+    best = max(rows, key=lambda r: (r["detected"] - r["false_alarms"], r["kappa"] == 0.6, -r["consecutive"]))
+    return best, rows

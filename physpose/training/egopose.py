@@ -458,28 +458,14 @@ def calibrate_fail_safe(a: EgoArgs, data: Data, val_pool: Workers, val_phi: list
     the same class) is run over the values of pushed and unpushed val episodes; a firing within 1.5 s before
     a fall detects it, any other is a false alarm; the best of detections - false alarms wins (ties: the
     thesis's kappa = 0.6 first)."""
-    from physpose.policies.failsafe import FailSafe
+    from physpose.policies.failsafe import calibrate
 
     specs = episode_specs("value", data.val, a.val_episodes * 2 * a.horizon, a.horizon,
                           np.random.default_rng(7), a.look_ahead, push_prob=0.5)  # fmt: skip
     res = val_pool.run(specs, {"policy": numpy_policy(policy)})
     _, values, _ = rollout_arrays(res, val_phi, a.look_ahead, value)
     falls = sum(r["failure"] is not None for r in res)
-    rows = []
-    for consecutive in (1, 2, 3):
-        for kappa in (0.6, 0.5, 0.4, 0.7, 0.3):
-            hits = false = 0
-            for r, v in zip(res, values, strict=True):
-                fs = FailSafe("value", kappa, consecutive=consecutive)
-                fired = [t for t, x in enumerate(v) if fs.check(float(x), 1.5)]
-                end = len(v) if r["failure"] is not None else None
-                for t in fired:
-                    if end is not None and end - t <= 45:
-                        hits += 1
-                        break
-                    false += 1
-            rows.append({"kappa": kappa, "consecutive": consecutive, "detected": hits, "false_alarms": false})
-    best = max(rows, key=lambda r: (r["detected"] - r["false_alarms"], r["kappa"] == 0.6, -r["consecutive"]))
+    best, rows = calibrate([(list(v), r["failure"] is not None) for r, v in zip(res, values, strict=True)])
     print(f"fail-safe: {falls} of {len(res)} val episodes fell; kappa {best['kappa']}, {best['consecutive']} "
           f"frame(s): {best['detected']} detected, {best['false_alarms']} false alarms", flush=True)  # fmt: skip
     return float(best["kappa"]), int(best["consecutive"]), {"episodes": len(res), "falls": falls, "candidates": rows}

@@ -486,27 +486,13 @@ def calibrate_fail_safe(a: SimpoeArgs, data: Data, ro: Rollouts, nets: dict[str,
     rule runs over each episode's values; a firing within 1.5 s before the failure detects it, any other
     firing is a false alarm; the best of detections - false alarms wins (ties: the thesis's 0.6). None
     better than zero: the fail-safe stays off (kappa 0)."""
-    from physpose.policies.failsafe import FailSafe
+    from physpose.policies.failsafe import calibrate
 
     specs = train_specs(a, data, 40 * a.horizon, np.random.default_rng(7), label=False, split="val", push_prob=0.5,
                         values=True)  # fmt: skip
     res = [r for r in ro.run(specs, nets) if "value" in r]
     falls = sum(bool(r["failure"]) for r in res)
-    rows = []
-    for consecutive in (1, 2, 3):
-        for kappa in (0.6, 0.5, 0.4, 0.7, 0.3):
-            hits = false = 0
-            for r in res:
-                fs = FailSafe("value", kappa, consecutive=consecutive)
-                fired = [t for t, x in enumerate(r["value"]) if fs.check(float(x), 1.5)]
-                end = len(r["value"]) if r["failure"] else None
-                for t in fired:
-                    if end is not None and end - t <= 45:
-                        hits += 1
-                        break
-                    false += 1
-            rows.append({"kappa": kappa, "consecutive": consecutive, "detected": hits, "false_alarms": false})
-    best = max(rows, key=lambda r: (r["detected"] - r["false_alarms"], r["kappa"] == 0.6, -r["consecutive"]))
+    best, rows = calibrate([(list(r["value"]), bool(r["failure"])) for r in res])
     kappa = float(best["kappa"]) if best["detected"] > best["false_alarms"] else 0.0
     print(f"fail-safe: {falls} of {len(res)} val episodes failed; best kappa {best['kappa']}, "
           f"{best['consecutive']} frame(s): {best['detected']} detected, {best['false_alarms']} false alarms"

@@ -59,3 +59,18 @@ def test_value_fail_safe_fires_on_a_drop_below_kappa_of_the_running_mean() -> No
         FailSafe("value", kappa=1.5)
     with pytest.raises(ValueError, match="one of"):
         FailSafe("always")
+
+
+def test_calibrate_picks_the_rule_that_detects_falls_without_false_alarms() -> None:
+    from physpose.policies.failsafe import calibrate
+
+    steady = [10.0] * 60
+    # falls: the value sinks to 0.45 of its mean over the last 10 steps; steady episodes never dip
+    falling = [10.0] * 50 + [4.5] * 10
+    best, rows = calibrate([(falling, True), (falling, True), (steady, False)])
+    assert best["detected"] == 2 and best["false_alarms"] == 0
+    assert best["kappa"] > 0.45  # a threshold below the dip would not fire
+    assert len(rows) == 15
+    # a dip in an episode that does not fall is a false alarm for every rule that fires on it
+    best2, _ = calibrate([(falling, False)])
+    assert best2["detected"] == 0
