@@ -98,7 +98,7 @@ def test_noise_model_matches_blazeposes_measured_errors() -> None:
 
 def test_noise_model_rejects_errors_no_mixture_has() -> None:
     # a p90 below the median's Rayleigh ratio cannot come from a Gaussian mixture of this outlier fraction
-    from physpose.evaluation.body import _mixture_scales
+    from physpose.simpoe.noise import _mixture_scales
 
     with pytest.raises(ValueError, match="no inlier/outlier mixture"):
         _mixture_scales(3.0, 3.1, 0.15)
