@@ -56,46 +56,33 @@ def add_parser(subparsers: Any) -> None:
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
-def _run_ego(args: argparse.Namespace) -> int:
-    from physpose.training.ego_config import from_namespace
+def _run_script(script: str, config: str, args: argparse.Namespace) -> int:
+    """Runs physpose.training.<script>.main with the args dataclass of physpose.training.<config>; torch
+    missing or a missing file is one CLI error."""
+    import importlib
 
+    from_namespace = importlib.import_module(f"physpose.training.{config}").from_namespace
     try:
-        from physpose.training import egopose
+        module = importlib.import_module(f"physpose.training.{script}")
     except ModuleNotFoundError as err:
         raise CliError(f"training needs torch ({err}); install it with: pip install torch==2.13.0") from err
     try:
-        egopose.main(args=from_namespace(args))
+        module.main(args=from_namespace(args))
     except FileNotFoundError as err:
         raise CliError(str(err)) from err
     return 0
+
+
+def _run_ego(args: argparse.Namespace) -> int:
+    return _run_script("egopose", "ego_config", args)
 
 
 def _run_simpoe(args: argparse.Namespace) -> int:
-    from physpose.training.simpoe_config import from_namespace
-
-    try:
-        from physpose.training import simpoe
-    except ModuleNotFoundError as err:
-        raise CliError(f"training needs torch ({err}); install it with: pip install torch==2.13.0") from err
-    try:
-        simpoe.main(args=from_namespace(args))
-    except FileNotFoundError as err:
-        raise CliError(str(err)) from err
-    return 0
+    return _run_script("simpoe", "simpoe_config", args)
 
 
 def _run_motion(args: argparse.Namespace) -> int:
-    from physpose.training.motion_config import from_namespace
-
-    try:
-        from physpose.training import motion
-    except ModuleNotFoundError as err:
-        raise CliError(f"training needs torch ({err}); install it with: pip install torch==2.13.0") from err
-    try:
-        motion.main(args=from_namespace(args))
-    except FileNotFoundError as err:
-        raise CliError(str(err)) from err
-    return 0
+    return _run_script("motion", "motion_config", args)
 
 
 def _run(args: argparse.Namespace) -> int:

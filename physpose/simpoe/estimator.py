@@ -61,6 +61,7 @@ from physpose.humanoid.tasks import FreeTask
 from physpose.policies.action import ActionSpace
 from physpose.policies.failsafe import FailSafe
 from physpose.policies.kinfit import KinematicFit, KinFitResult, KinFitSettings
+from physpose.simpoe.policy import SimpoePolicy, control_features
 
 __all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person"]
 
@@ -200,8 +201,6 @@ class BodyEstimator:
         self._last_ns: int | None = None
         self._bound = settings.bound if settings.residual else ResidualBound(0.0, 0.0)
         if policy is None and settings.policy is not None:
-            from physpose.simpoe.policy import SimpoePolicy
-
             policy = SimpoePolicy(None if settings.policy == "default" else settings.policy)
         self.policy = policy
         self.hook = hook
@@ -349,8 +348,6 @@ class BodyEstimator:
 
     def _control(self, person: Person, base: Action, q_ref: Array, v_ref: Array) -> tuple[Action, float]:
         """The policy's correction of the expert's action toward the (refined) fit, and its value."""
-        from physpose.simpoe.policy import control_features
-
         assert self.policy is not None and person.physics is not None
         s, ph = self.settings, person.physics
         feature = control_features(ph.humanoid, ph.qpos, ph.qvel, q_ref, v_ref)
