@@ -3,7 +3,8 @@
 Generates a short third-person sequence (the humanoid walking a turn, one fixed 320x240 camera), then for
 N people per frame:
 - keypoints: BlazePose (models/blazepose/pose_landmark_full.yaml, one onnxruntime thread per model) on the
-  rendered frame (the person about 100 px tall), detector every 10th frame, and the landmark model run
+  rendered frame (the person about 100 px tall), detector every 10th frame (in that frame, or on a worker
+  thread merged on the next: --detect), and the landmark model run
   once per person (N regions: the followed person's, N times): detector ms on the frames it runs,
   landmark ms per frame for all N;
 - fit, refinement, policy and simulation: physpose.simpoe.estimator.BodyEstimator (physics on, the
@@ -71,9 +72,10 @@ def _stats(values: list[float]) -> tuple[float, float]:
 
 
 def _run(n: int, images: list[np.ndarray], cal: CameraCalibration, ground: Any, stamps: list[int],
-         models: tuple[OnnxModel, OnnxModel], policy: str | None) -> dict[str, tuple[float, float]]:  # fmt: skip
+         models: tuple[OnnxModel, OnnxModel], policy: str | None,
+         detect_async: bool) -> dict[str, tuple[float, float]]:  # fmt: skip
     landmarks, detector = models
-    bp = BlazePose(landmarks, detector, BlazePoseConfig(max_people=n, detect_every=10))
+    bp = BlazePose(landmarks, detector, BlazePoseConfig(max_people=n, detect_every=10, detect_async=detect_async))
     index = list(landmarks.card.decoder.landmarks)
     names = list(landmarks.card.keypoints)
     est = BodyEstimator(cal, ground, BodySettings(max_people=n, policy=policy))
@@ -109,6 +111,7 @@ def _run(n: int, images: list[np.ndarray], cal: CameraCalibration, ground: Any, 
         sim.append(1e3 * (est.times.physics - p0 - (est.times.policy - q0)))
         step.append(1e3 * (t3 - t2))
         latency.append(1e3 * ((t1 - t0) + (t3 - t2)))
+    bp.close()
     return {
         "detector (detect frames)": _stats(det), "landmarks": _stats(lmk), "fit": _stats(fit),
         "refinement (n iterations)": _stats(ref), "policy (features, network)": _stats(pol),
@@ -122,10 +125,24 @@ def main() -> None:
     ap.add_argument("--motion", default="walker/turn_right0")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--people", type=int, nargs="+", default=[1, 3, 5])
-    ap.add_argument("--threads", type=int, nargs="+", default=[1], help="onnxruntime threads of the BlazePose "
-                    "models (several: a table each, in this run)")
-    ap.add_argument("--policy", default="default", help="SimPoE model folder (default: models/simpoe; none: the "
-                    "expert alone)")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        nargs="+",
+        default=[1],
+        help="onnxruntime threads of the BlazePose models (several: a table each, in this run)",
+    )
+    ap.add_argument(
+        "--detect",
+        nargs="+",
+        choices=("sync", "async"),
+        default=["sync", "async"],
+        help="the newcomers' detection every 10th frame: in the frame (sync) or on a worker thread, "
+        "merged on the next frame (async, the keypoint node's default); several: a table each",
+    )
+    ap.add_argument(
+        "--policy", default="default", help="SimPoE model folder (default: models/simpoe; none: the expert alone)"
+    )
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > 2:
         os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:2])
@@ -137,8 +154,10 @@ def main() -> None:
         landmarks = OnnxModel(share_dir() / "models" / "blazepose" / "pose_landmark_full.yaml", threads)
         assert landmarks.card.decoder.detector is not None
         models = (landmarks, OnnxModel(landmarks.card.decoder.detector, threads))
-        print(f"\npolicy: {args.policy}; BlazePose onnxruntime threads: {threads}\n")
-        _table(args.people, {n: _run(n, images, cal, ground, stamps, models, policy) for n in args.people})
+        for mode in args.detect:
+            print(f"\npolicy: {args.policy}; BlazePose onnxruntime threads: {threads}; newcomers' detector: {mode}\n")
+            _table(args.people, {n: _run(n, images, cal, ground, stamps, models, policy, mode == "async")
+                                 for n in args.people})  # fmt: skip
 
 
 def _table(people: list[int], results: dict[int, dict[str, tuple[float, float]]]) -> None:

@@ -43,6 +43,9 @@ class KeypointsParams:
     )
     detect_every: int = param(1, "run the detector every n-th frame, and whenever nobody is being followed")
     presence_threshold: float = param(0.5, "blazepose: least pose presence to keep following a person")
+    detect_async: bool = param(
+        True, "blazepose: detect newcomers on a worker thread while the frame is followed (added a frame later)"
+    )
     score_threshold: float = param(0.3, "least person score (detector score, or mean keypoint confidence)")
     keypoint_threshold: float = param(0.3, "least confidence of the keypoints a person's box is made from")
     iou_threshold: float = param(0.45, "overlap above which detections are suppressed and tracks merged")
@@ -95,6 +98,7 @@ class KeypointsNode(Node):
             max_people=p.max_people,
             detect_every=p.detect_every,
             presence_threshold=p.presence_threshold,
+            detect_async=p.detect_async,
         )
         self.estimator = KeypointEstimator(pose, detector, config)
         self.bodies = BodyMap.for_keypoints(pose.card.keypoints) if p.publish_bodies else None
@@ -110,6 +114,10 @@ class KeypointsNode(Node):
             self.create_timer(p.report_s, self._report)
         models = describe(pose.card) + (f" with detector {describe(detector.card)}" if detector else "")
         self.get_logger().info("keypoints from %s", models)
+
+    def destroy_node(self) -> None:
+        self.estimator.close()
+        super().destroy_node()
 
     def _on_image(self, msg: Any) -> None:
         self.frames += 1

@@ -2,7 +2,7 @@
 card: 1
 name: blazepose-full
 model: pose_landmark_full.onnx
-sha256: 20ded4325fe17fb8c5f7db54fe7a2bb6e6c08bc33c00814dc0ff62663859d920
+sha256: 0f597b40ea353d23d0610111d6d2aa9a46dd9a00db70ff2bf46f760c5d06502c
 # source: mediapipe-0.10.14-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl
 #   (sha256 a807328339e7356fda0bb14df12fedbf1d33bdf81649c5f8666b0026b1cc30b4),
 #   mediapipe/modules/pose_landmark/pose_landmark_full.tflite
@@ -10,6 +10,8 @@ sha256: 20ded4325fe17fb8c5f7db54fe7a2bb6e6c08bc33c00814dc0ff62663859d920
 # parity with the .tflite (LiteRT 2.3) over 5 inputs: max |onnx - tflite| Identity 4.5e-3 (values up to
 #   346 crop pixels), Identity_1 6.1e-6, Identity_3 2.8e-4, Identity_4 3.0e-5 m; Identity_2 (segmentation
 #   logits up to 1.7e3, unused) 0.41
+# pruned: the segmentation head (Identity_2, unused) cut out with onnx.utils.Extractor (README.md here):
+#   the four kept outputs are bit-identical to the unpruned graph's; 18.3 -> 9.9 ms per pass, one thread
 origin: https://github.com/google-ai-edge/mediapipe (pose_landmark_full.tflite in the mediapipe 0.10.14 wheel)
 licence: Apache-2.0
 input:
@@ -23,7 +25,7 @@ input:
   pad_value: 0
 # outputs: Identity (1, 195) 39 points x (x, y, z in crop pixels, visibility logit, presence logit);
 # Identity_1 (1, 1) pose presence (a probability); Identity_4 (1, 117) 39 world points in metres (hip
-# centred); Identity_3 (1, 64, 64, 39) heatmaps (landmark refinement); Identity_2 segmentation (unused).
+# centred); Identity_3 (1, 64, 64, 39) heatmaps (landmark refinement). The segmentation output Identity_2 is pruned.
 decoder:
   type: blazepose
   outputs: [Identity, Identity_1, Identity_4, Identity_3]

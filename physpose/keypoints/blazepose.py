@@ -17,7 +17,11 @@ The pipeline is MediaPipe's pose_landmark graph, reimplemented around two ONNX m
 - the next frame's region comes from landmarks 33 and 34 the same way (scale 1.25), so the detector runs
   only to find people: when nobody is followed, when someone was lost (again in that same frame), and
   every `detect_every` frames for newcomers. A detection that overlaps someone followed is ignored; two
-  followed regions that converge on one person are merged into the older track.
+  followed regions that converge on one person are merged into the older track. With `detect_async`,
+  the newcomers' detection (only that one: not the first, nor the one after a loss) runs on a worker
+  thread while the frame's landmarks and whatever follows them downstream run, and its people are added
+  on the next frame (waiting for it if it is not done): off the critical path on two cores, and as
+  deterministic as the synchronous way (always merged one frame later).
 
 All image coordinates are source pixels with pixel centres at integers (the project's convention);
 MediaPipe's normalized coordinates have 0 at the image's edge, hence the half-pixel shifts.
@@ -27,6 +31,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -316,6 +321,7 @@ class BlazePoseConfig:
     max_people: int = 8
     detect_every: int = 10  # run the detector every n-th frame for newcomers (and whenever nobody is followed)
     refine: bool = True  # heatmap refinement of the landmarks
+    detect_async: bool = False  # newcomers' detection on a worker thread, merged on the next frame
 
 
 @dataclass
@@ -340,7 +346,7 @@ class BlazePoseResult:
     people: list[BlazePoseFrame]
     track_ids: list[int]
     times: BlazePoseTimes = field(default_factory=BlazePoseTimes)
-    detected: bool = False  # whether the detector ran on this frame
+    detected: bool = False  # whether detections were used in this frame (async: the previous frame's)
 
 
 class BlazePose:
@@ -362,6 +368,8 @@ class BlazePose:
         self.tracks: list[_Track] = []
         self.frames = 0
         self._next_id = 1
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: Future[tuple[list[tuple[Roi, float]], BlazePoseTimes]] | None = None
 
     def detect(self, image: npt.NDArray[np.uint8], times: BlazePoseTimes | None = None) -> list[tuple[Roi, float]]:
         """Regions of interest (and detector scores) of the people the detector finds in the image."""
@@ -412,13 +420,22 @@ class BlazePose:
         cfg = self.config
         times = BlazePoseTimes()
         detected = False
-        before = len(self.tracks)
-        if not self.tracks or self.frames % cfg.detect_every == 0:
+        followed = {t.id for t in self.tracks}  # a loss among these is searched for in this frame
+        if self._pending is not None:  # the previous frame's newcomers
+            rois, waited = self._pending.result()
+            self._pending = None
+            self._add(rois)
+            times.detector_s += waited.detector_s
             detected = True
+        searched = False  # whether this frame was searched for people (then a loss is not searched again)
+        if not self.tracks or (self.frames % cfg.detect_every == 0 and not cfg.detect_async):
+            detected = searched = True
             self._add(self.detect(image, times))
+        elif self.frames % cfg.detect_every == 0:
+            self._detect_later(image)
         self.frames += 1
         self.tracks = self._follow(image, self.tracks, [], times)
-        if not detected and len(self.tracks) < before:
+        if not searched and not followed <= {t.id for t in self.tracks}:
             # someone was lost: look for them (and anyone new) in this frame rather than the next
             detected = True
             known = len(self.tracks)
@@ -452,9 +469,30 @@ class BlazePose:
             kept.append(track)
         return kept
 
+    def _detect_later(self, image: npt.NDArray[np.uint8]) -> None:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="blazepose-detector")
+        copy = image.copy()  # the caller may reuse its buffer
+
+        def run() -> tuple[list[tuple[Roi, float]], BlazePoseTimes]:
+            t = BlazePoseTimes()
+            return self.detect(copy, t), t
+
+        self._pending = self._pool.submit(run)
+
     def reset(self) -> None:
+        if self._pending is not None:
+            self._pending.result()
+        self._pending = None
         self.tracks = []
         self.frames = 0
+
+    def close(self) -> None:
+        """Stop the detector's worker thread (if `detect_async` started one)."""
+        self.reset()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
 
 def _extent(landmarks: F32) -> F32:

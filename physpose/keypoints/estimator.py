@@ -45,6 +45,7 @@ class EstimatorConfig:
     max_people: int = 8
     detect_every: int = 1  # top-down with a detector: run it every n-th frame (and when nobody is followed)
     presence_threshold: float = 0.5  # blazepose: least pose presence to keep following a person
+    detect_async: bool = False  # blazepose: newcomers' detection on a worker thread, merged on the next frame
 
 
 @dataclass
@@ -96,7 +97,10 @@ class KeypointEstimator:
             c = config or EstimatorConfig()
             self.blazepose = BlazePose(
                 pose, detector,
-                BlazePoseConfig(c.score_threshold, c.presence_threshold, c.iou_threshold, c.max_people, c.detect_every),
+                BlazePoseConfig(
+                    c.score_threshold, c.presence_threshold, c.iou_threshold, c.max_people, c.detect_every,
+                    detect_async=c.detect_async,
+                ),
             )  # fmt: skip
         elif detector is not None and detector.card.decoder.type == "blazepose_detector":
             raise KeypointsError(f"{detector.card.path}: the blazepose detector only works with a blazepose model")
@@ -113,6 +117,11 @@ class KeypointEstimator:
     @property
     def keypoint_names(self) -> tuple[str, ...]:
         return self.pose.card.keypoints
+
+    def close(self) -> None:
+        """Stops BlazePose's detector thread, if it started one."""
+        if self.blazepose is not None:
+            self.blazepose.close()
 
     def __call__(self, image: npt.NDArray[np.uint8]) -> PoseResult:
         """People in an (H, W, 3) uint8 RGB image. KeypointsError for outputs that cannot be decoded."""

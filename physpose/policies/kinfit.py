@@ -71,6 +71,8 @@ class KinFitSettings:
     headings: int = 4  # headings tried on the first frame (the estimated one first, then turns of 360/n deg)
     restart_fraction: float = 0.05  # a tracked frame whose mean reprojection error exceeds this fraction of
     # the keypoints' bounding-box diagonal is also fitted afresh, as a first frame, keeping the better fit
+    restart_headings: int = 2  # headings such a fresh fit tries (the estimated one first; val: 2 of 1, 2, 4)
+    restart_iterations: int = 20  # its iterations per heading and of its final refinement (val: 20 of 10, 20, 40)
 
 
 @dataclass(frozen=True)
@@ -208,7 +210,7 @@ class KinematicFit:
         error = self._reprojection_error(q, frame)
         if not restarted and error > s.restart_fraction * self._extent(frame):  # lost: try from scratch
             fresh = replace(frame, prev=None, rest=s.first_rest_weight)
-            q2, _, it = self._first(fresh)
+            q2, _, it = self._first(fresh, s.restart_headings, s.restart_iterations)
             iterations += it
             if s.ground:
                 q2 = self._on_floor(q2)
@@ -248,20 +250,24 @@ class KinematicFit:
         """q with its hinges inside the joint ranges and a unit root quaternion."""
         return self._project(np.asarray(q, dtype=np.float64))
 
-    def _first(self, frame: _Frame) -> tuple[Array, float, int]:
+    def _first(
+        self, frame: _Frame, headings: int | None = None, first_iterations: int | None = None
+    ) -> tuple[Array, float, int]:
         """A fit from the standing pose: each heading tried, the best refined with the lighter rest pull."""
         s = self.settings
+        n = max(1, s.headings if headings is None else headings)
+        iters = s.first_iterations if first_iterations is None else first_iterations
         best: tuple[Array, float] | None = None
         yaw0 = self._heading(frame)
         iterations = 0
-        for i in range(max(1, s.headings)):
-            q0 = self._standing(frame, yaw0 + 2.0 * math.pi * i / max(1, s.headings))
-            q, cost, it = self._solve(q0, frame, s.first_iterations)
+        for i in range(n):
+            q0 = self._standing(frame, yaw0 + 2.0 * math.pi * i / n)
+            q, cost, it = self._solve(q0, frame, iters)
             iterations += it
             if best is None or cost < best[1]:
                 best = (q, cost)
         assert best is not None
-        q, cost, it = self._solve(best[0], replace(frame, rest=s.rest_weight), s.first_iterations)
+        q, cost, it = self._solve(best[0], replace(frame, rest=s.rest_weight), iters)
         return q, cost, iterations + it
 
     @staticmethod

@@ -167,6 +167,32 @@ def test_two_people_are_followed_with_their_own_ids(models: tuple[OnnxModel, Onn
     assert bp(np.zeros_like(two)).people == [] and bp.tracks == []  # a black frame: everyone lost
 
 
+def test_a_newcomer_detected_in_the_background_joins_one_frame_later_the_same_way_each_run(
+    models: tuple[OnnxModel, OnnxModel],
+) -> None:
+    photo = astronaut()
+    alone = np.ascontiguousarray(np.concatenate([photo, np.zeros_like(photo)], axis=1))
+    two = np.ascontiguousarray(np.concatenate([photo, photo[:, ::-1]], axis=1))  # her mirror image walks in
+    frames = [alone, alone, two, two, two]
+
+    def run(detect_async: bool) -> list[Any]:
+        bp = blazepose(models, max_people=4, detect_every=2, detect_async=detect_async)
+        try:
+            return [bp(f) for f in frames]
+        finally:
+            bp.close()
+
+    sync, a, b = run(False), run(True), run(True)
+    assert [sorted(r.track_ids) for r in sync] == [[1], [1], [1, 2], [1, 2], [1, 2]]
+    # the detection started on frame 2 runs beside that frame's landmarks and is merged on frame 3
+    assert [sorted(r.track_ids) for r in a] == [[1], [1], [1], [1, 2], [1, 2]]
+    assert [r.detected for r in a] == [True, False, False, True, False]
+    for ra, rb in zip(a, b, strict=True):  # as deterministic as the synchronous way
+        assert ra.track_ids == rb.track_ids
+        for pa, pb in zip(ra.people, rb.people, strict=True):
+            np.testing.assert_array_equal(pa.landmarks, pb.landmarks)
+
+
 def test_estimator_publishes_coco17_from_the_card_mapping(models: tuple[OnnxModel, OnnxModel]) -> None:
     est = KeypointEstimator(models[0], models[1], EstimatorConfig(detect_every=10))
     result = est(astronaut())
