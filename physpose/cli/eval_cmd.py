@@ -68,10 +68,52 @@ def add_parser(subparsers: Any) -> None:
     b.add_argument("--work", default=None, help="keep the generated bags here (reused when present)")
     b.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
     b.add_argument("--json", default=None, help="also write every number as JSON to this file")
-    b.add_argument("--models", nargs="+", default=[], help="SimPoE model folders for the SimPoE rows (default: "
-                   "models/simpoe); several: the spread is over models x seeds")
+    b.add_argument(
+        "--models",
+        nargs="+",
+        default=[],
+        help="SimPoE model folders for the SimPoE rows (default: "
+        "models/simpoe); several: the spread is over models x seeds",
+    )
     b.add_argument("--rows", nargs="+", default=None, help="rows to run (default: all that can run)")
     b.set_defaults(func=_run_body)
+    m = sub.add_parser(
+        "motion",
+        help="diverse body-motion forecasts (thesis Tables 9.1/9.2): cVAE, DSF, DLow and its ablations at each K",
+        description="Cuts 0.5 s past / 2 s future windows from the test clips (or --motions files), forecasts K "
+        "futures with each model folder's samplers and prints APD, ADE, FDE, MMADE, MMFDE (mean ± std over "
+        "folders of the same kind: seeds).",
+    )
+    m.add_argument(
+        "--models",
+        nargs="+",
+        required=True,
+        help="folders written by `physpose train motion` (each "
+        "gives cVAE, DSF and DLow rows at its K; one trained with --lambda-d 0 or --lambda-r 0 gives its "
+        "DLow ablation row)",
+    )
+    m.add_argument("--motions", nargs="+", default=[], help="motion files (default: the split's clips)")
+    m.add_argument("--split", default="test", choices=["val", "test"], help="clips when no --motions (choose on val)")
+    m.add_argument("--stride", type=int, default=5, help="frames between windows")
+    m.add_argument(
+        "--mm-threshold",
+        type=float,
+        default=0.2,
+        help="MMADE/MMFDE: windows whose last past poses "
+        "lie within this L2 distance (m) share their futures (chosen on val)",
+    )
+    m.add_argument(
+        "--rows",
+        nargs="+",
+        default=None,
+        help="rows to run (cVAE, DSF, DLow, 'DLow w/o E_d', 'DLow w/o E_r'; default all)",
+    )
+    m.add_argument("--tracked", type=int, default=0, help="also follow the DLow samples of this many windows (the "
+                   "first model's) with the simulated humanoid: foot sliding and ground penetration, kinematic "
+                   "against tracked, and the cost per sample")
+    m.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
+    m.add_argument("--json", default=None, help="also write every number as JSON to this file")
+    m.set_defaults(func=_run_motion)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -144,6 +186,37 @@ def _run_body(args: argparse.Namespace) -> int:
     try:
         results = evaluate(opts)
     except (PolicyError, SimError, ValueError, FileNotFoundError) as err:
+        raise CliError(str(err)) from err
+    print(markdown(results))
+    if args.json:
+        write_json(results, args.json)
+    return 0
+
+
+def _run_motion(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from physpose.evaluation.motion import ORDER, MotionEvalOptions, evaluate, markdown
+    from physpose.evaluation.tables import write_json
+    from physpose.forecasting.card import MotionCardError
+    from physpose.forecasting.metrics import ForecastError
+
+    if args.json and not Path(args.json).resolve().parent.is_dir():
+        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    for f in args.motions:
+        if not Path(f).is_file():
+            raise CliError(f"--motions {f}: no such file")
+    if args.stride < 1:
+        raise CliError(f"--stride {args.stride}: must be at least 1")
+    unknown = [r for r in args.rows or [] if r not in ORDER]
+    if unknown:
+        raise CliError(f"--rows {', '.join(unknown)}: unknown (rows: {', '.join(ORDER)})")
+    opts = MotionEvalOptions(models=args.models, motions=args.motions, split=args.split, data=args.data,
+                             stride=args.stride, mm_threshold=args.mm_threshold,
+                             rows=tuple(args.rows or ()), tracked=max(0, args.tracked))  # fmt: skip
+    try:
+        results = evaluate(opts)
+    except (ForecastError, MotionCardError, FileNotFoundError) as err:
         raise CliError(str(err)) from err
     print(markdown(results))
     if args.json:

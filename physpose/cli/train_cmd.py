@@ -53,6 +53,16 @@ def add_parser(subparsers: Any) -> None:
 
     add_motion_arguments(mo)
     mo.set_defaults(func=_run_motion)
+    cr = sub.add_parser(
+        "crossroad",
+        help="the synthetic crossroad of thesis §8.5.1: cVAE, MCL and DSF, Table 8.1's shape",
+        description="Train and test cVAE, MCL and DSF on the synthetic crossroad (balanced and imbalanced, a few "
+        "minutes on the CPU); prints the test table (ADE, FDE, ASD, FSD at N samples, mean ± std over seeds).",
+    )
+    from physpose.training.crossroad_config import add_arguments as add_crossroad_arguments
+
+    add_crossroad_arguments(cr)
+    cr.set_defaults(func=_run_crossroad)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -83,6 +93,10 @@ def _run_simpoe(args: argparse.Namespace) -> int:
 
 def _run_motion(args: argparse.Namespace) -> int:
     return _run_script("motion", "motion_config", args)
+
+
+def _run_crossroad(args: argparse.Namespace) -> int:
+    return _run_script("crossroad", "crossroad_config", args)
 
 
 def _run(args: argparse.Namespace) -> int:

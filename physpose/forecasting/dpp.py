@@ -32,6 +32,7 @@ __all__ = [
     "greedy_map",
     "latent_radius",
     "quality",
+    "select",
     "similarity_matrix",
 ]
 
@@ -174,3 +175,12 @@ def greedy_map(
         selected.append(best)
         available[best] = False
     return selected
+
+
+def select(samples: npt.ArrayLike, latents: npt.ArrayLike, count: int, scale: float, radius: float,
+           omega: float) -> list[int]:  # fmt: skip
+    """DSF at inference: greedy DPP MAP (Alg. 5) over N samples (N, ...) with latent codes (N, n_z), exactly
+    `count` of them, in selection order (kernel of Eq. 8.4 with similarity scale k and quality omega, R)."""
+    x = np.asarray(samples, dtype=np.float64)
+    kernel = dpp_kernel(similarity_matrix(x.reshape(x.shape[0], -1), k=scale), quality(latents, radius, omega))
+    return greedy_map(kernel, count, stop_on_negative_gain=False)

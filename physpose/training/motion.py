@@ -39,7 +39,7 @@ from torch import Tensor, nn
 from physpose.forecasting import metrics
 from physpose.forecasting.card import NETWORKS, MotionCard, write_card
 from physpose.forecasting.data import FUTURE_FRAMES, JOINTS, PAST_FRAMES, MotionWindows, load_windows
-from physpose.forecasting.dpp import dpp_kernel, greedy_map, latent_radius, quality, similarity_matrix
+from physpose.forecasting.dpp import latent_radius, select
 from physpose.forecasting.metrics import ForecastError
 from physpose.humanoid.model import Humanoid
 from physpose.training.common import Budget, Curves, loss_curve_png
@@ -221,8 +221,7 @@ def expected_cardinality(samples: Tensor, z: Tensor, scale: float, radius: float
 
 def dsf_select(samples: NDArray[np.floating], z: NDArray[np.floating], count: int, dsf: dict[str, float]) -> list[int]:
     """Alg. 5: greedy DPP MAP over the N DSF samples (N, T, V) and their codes (N, nz), exactly `count` items."""
-    kernel = dpp_kernel(similarity_matrix(samples, k=dsf["scale"]), quality(z, dsf["radius"], dsf["omega"]))
-    return greedy_map(kernel, count, stop_on_negative_gain=False)
+    return select(samples, z, count, dsf["scale"], dsf["radius"], dsf["omega"])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -334,6 +333,20 @@ def train_cvae(a: MotionArgs, data: Data, curves: Curves, rng: np.random.Generat
     norm = Normalizer(data.mean, data.std)
     v = data.val_past.shape[-1]
     model = CVAE(norm, v, a.hidden, a.nz, FUTURE_FRAMES)
+    init: dict[str, Any] = {}
+    if a.cvae_init:
+        try:
+            state = torch.load(a.cvae_init, map_location="cpu", weights_only=True)["cvae"]
+            model.load_state_dict(state)
+        except (OSError, KeyError, RuntimeError) as err:
+            raise ForecastError(f"--cvae-init {a.cvae_init}: not a motion checkpoint of this shape: {err}") from err
+        init = {"init": str(a.cvae_init)}
+        if a.cvae_minutes <= 0:
+            for p in model.parameters():
+                p.requires_grad_(False)
+            model.eval()
+            print(f"cvae: loaded from {a.cvae_init}, not trained further", flush=True)
+            return model, {**init, "steps": 0, "seconds": 0.0, "windows_seen": 0}
     vb = val_batches(data)
     g = torch.Generator().manual_seed(123)
     val_z = [torch.randn(p.shape[0], a.k, a.nz, generator=g) for p, _ in vb]
@@ -356,6 +369,7 @@ def train_cvae(a: MotionArgs, data: Data, curves: Curves, rng: np.random.Generat
         "cvae", a, a.cvae_minutes, a.cvae_lr, a.batch, list(model.parameters()), step, val, [model], curves
     )
     log["selection"] = f"val best-of-{a.k} ADE of prior samples (fixed noise), m"
+    log.update(init)
     for p in model.parameters():
         p.requires_grad_(False)
     return model, log
@@ -368,15 +382,25 @@ def train_dlow(a: MotionArgs, data: Data, cvae: CVAE, curves: Curves,
     g = torch.Generator().manual_seed(321)
     val_eps = [torch.randn(p.shape[0], a.nz, generator=g) for p, _ in vb]
 
+    legs = leg_columns() if a.lambda_s > 0 else None
+    upper = None if legs is None else np.setdiff1d(np.arange(data.val_past.shape[-1]), legs)
+
     def objective(past: Tensor, future: Tensor, eps: Tensor) -> dict[str, Tensor]:
         a_k, b_k = net.mappings(past)
         z = a_k * eps[:, None, :] + b_k
         x = cvae.decode_many(cvae.past_encoder(past), past[:, -1], z)
         kl = dlow_kl(a_k, b_k).mean()
-        e_d = energy_d(x, a.sigma_d).mean()
         e_r = squared_error(x, future).min(-1).values.mean()
-        loss = a.dlow_beta * kl + a.lambda_d * e_d + a.lambda_r * e_r
-        return {"loss": loss, "kl": kl, "e_d": e_d, "e_r": e_r}
+        if legs is None:
+            e_d = energy_d(x, a.sigma_d).mean()
+            loss = a.dlow_beta * kl + a.lambda_d * e_d + a.lambda_r * e_r
+            return {"loss": loss, "kl": kl, "e_d": e_d, "e_r": e_r}
+        # controllable (Eq. 9.18-9.19): diverse upper body (E_d on J_d), legs alike (E_s on J_s)
+        e_d = energy_d(x[..., upper], a.sigma_d).mean()
+        k = x.shape[1]
+        e_s = (pairwise_sq(x[..., legs]).sum(dim=(1, 2)) / (k * (k - 1))).mean()
+        loss = a.dlow_beta * kl + a.lambda_d * e_d + a.lambda_s * e_s + a.lambda_r * e_r
+        return {"loss": loss, "kl": kl, "e_d": e_d, "e_s": e_s, "e_r": e_r}
 
     def step() -> dict[str, Tensor]:
         past, future = batch(data, a.dlow_batch, rng)
@@ -390,7 +414,15 @@ def train_dlow(a: MotionArgs, data: Data, cvae: CVAE, curves: Curves,
         "dlow", a, a.dlow_minutes, a.dlow_lr, a.dlow_batch, list(net.parameters()), step, val, [net], curves
     )
     log["selection"] = "val DLow objective (Eq. 9.9 with the energy of Eq. 9.16), fixed eps"
+    if legs is not None:
+        log["controllable"] = {"same": "legs (thighs, shins, feet)", "diverse": "the rest", "lambda_s": a.lambda_s}
     return net, log
+
+
+def leg_columns() -> NDArray[np.intp]:
+    """The pose vector's columns of the leg joints (J_s of §9.4.2): thighs, shins and feet."""
+    legs = [i for i, n in enumerate(JOINTS) if n.endswith(("thigh", "shin", "foot"))]
+    return np.array([3 * i + c for i in legs for c in range(3)], dtype=np.intp)
 
 
 def dsf_settings(a: MotionArgs, data: Data, cvae: CVAE, rng: np.random.Generator) -> dict[str, float]:

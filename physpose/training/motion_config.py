@@ -26,6 +26,11 @@ class MotionArgs:
     batch: int = arg(64, "windows per batch (the thesis's)")
     k: int = arg(10, "DLow: samples per eps (K)")
     cvae_minutes: float = arg(24.0, "budget of the CVAE")
+    cvae_init: str = arg(
+        "",
+        "a trained CVAE to start from (the motion-SEED.pt a run leaves in --work): its "
+        "stage is skipped when --cvae-minutes is 0 (DLow and DSF variants on one CVAE)",
+    )
     cvae_lr: float = arg(1e-3, "CVAE learning rate (the thesis's)")
     beta: float = arg(0.1, "CVAE: weight of the KL term against the summed squared error (beta = 1 / alpha)")
     patience: int = arg(12, "stop a stage after this many val checks without improvement")
@@ -36,6 +41,8 @@ class MotionArgs:
     dlow_beta: float = arg(1.0, "DLow: weight of the KL of each mapping to the prior (Human3.6M: 1)")
     lambda_d: float = arg(25.0, "DLow: weight of the diversity energy E_d (Human3.6M: 25)")
     lambda_r: float = arg(2.0, "DLow and DSF: weight of the reconstruction energy E_r (Human3.6M: 2)")
+    lambda_s: float = arg(0.0, "controllable DLow (§9.4.2, Eq. 9.18): weight of E_s, the legs' squared distance "
+                          "between samples (E_d then counts the upper body only); 0: plain DLow")
     sigma_d: float = arg(50.0, "DLow: RBF scale of E_d in m^2 (Human3.6M: 100 over 100 frames of 16 joints)")
     dsf_minutes: float = arg(12.0, "budget of DSF")
     dsf_lr: float = arg(1e-4, "DSF learning rate")
