@@ -1,5 +1,7 @@
 # Third-person body estimation: a camera's images (a bag by default: recordings/demo_walk.mcap's cam0) →
-# image decoder → 2D keypoints (BlazePose) → body_pose, composed in one process. body_pose fits the
+# image decoder → 2D keypoints (BlazePose) in one process (`camera`), → body_pose in a second (`body`),
+# joined by Zenoh: each has a core of its own, so the two halves of a frame's work overlap (measured: 29-31
+# poses/s where one process held 22-30). body_pose fits the
 # humanoid to each tracked person's keypoints, refines the fit with the SimPoE policy's refinement unit
 # and follows it with that person's own simulated humanoid (MuJoCo, in the same process; the expert's
 # control corrected by the policy), publishing /body_poses (HumanPoses, every person, at the
@@ -28,6 +30,25 @@ launch:
       required: true
       composable_node:
         - pkg: physpose
+          exec: body_pose
+          name: body_pose
+          param:
+            - {name: ground, value: $(var ground)}
+            - {name: physics, value: $(var physics)}
+            - {name: residual, value: $(var residual)}
+            - {name: policy, value: $(var policy)}
+            - {name: report_s, value: 0.0}
+          remap:
+            - {from: keypoints, to: $(var keypoints_topic)}
+            - {from: camera_info, to: /$(var camera)/camera_info}
+            - {from: body_poses, to: /body_poses}
+            - {from: body_pose, to: /body_pose}
+
+  - container:
+      name: camera
+      required: true
+      composable_node:
+        - pkg: physpose
           exec: image_decoder
           name: image_decoder
           if: $(var blazepose)
@@ -46,20 +67,6 @@ launch:
           remap:
             - {from: image, to: /$(var camera)/image}
             - {from: keypoints, to: /body/keypoints}
-        - pkg: physpose
-          exec: body_pose
-          name: body_pose
-          param:
-            - {name: ground, value: $(var ground)}
-            - {name: physics, value: $(var physics)}
-            - {name: residual, value: $(var residual)}
-            - {name: policy, value: $(var policy)}
-            - {name: report_s, value: 0.0}
-          remap:
-            - {from: keypoints, to: $(var keypoints_topic)}
-            - {from: camera_info, to: /$(var camera)/camera_info}
-            - {from: body_poses, to: /body_poses}
-            - {from: body_pose, to: /body_pose}
         - pkg: physpose
           exec: pose_monitor
           name: pose_monitor
@@ -80,4 +87,4 @@ launch:
             - {name: rate, value: $(var rate)}
             - {name: clock, value: 30.0}
             - {name: topics, value: [/$(var camera)/image_raw/compressed, /$(var camera)/camera_info, /$(var camera)/keypoints, /human_pose]}
-            - {name: wait_matching, value: 5.0}
+            - {name: wait_matching, value: 10.0}

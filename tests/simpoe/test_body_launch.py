@@ -1,5 +1,5 @@
 """The README's body launch on the demo bag, with the bag's exact keypoints (the model is the keypoints
-tests' business): player → body_pose → monitor in one container, poses at the camera's rate."""
+tests' business): player and monitor in one process, body_pose in another, poses at the camera's rate."""
 
 from __future__ import annotations
 

@@ -1,0 +1,171 @@
+# The whole mission as one graph, on the demo bag by default (recordings/demo_walk.mcap: a walker seen by a
+# head camera and by a third-person camera, with its ground truth):
+#
+#   ego camera → image decoder → optical flow → ego_pose (EgoPose: the wearer's simulated pose, 3 s forecasts)
+#   cam0       → image decoder → BlazePose keypoints → body_pose (SimPoE: everyone's simulated pose)
+#                                                   → motion_forecast (DLow: 10 body futures per person)
+#                                                   ↘ tracker (feet on the floor) → trajectories (AgentFormer)
+#   trajectories + motion forecasts → planner (go / slow / stop for a robot's path)
+#
+# Three processes (containers) joined by Zenoh: `ego`, `body` and `people`; each prints its own summary
+# lines once a second (pose_monitor: rate, frame-to-pose latency, fail-safe resets, residual, error against
+# the bag's ground truth; motion_forecast: outputs/s; the planner: each change of decision).
+#
+#   physpose launch physpose.launch.yaml --duration 20
+#   physpose launch physpose.launch.yaml ego:=false          # the third-person half only
+launch:
+  - arg: {name: bag, default: $(find-pkg-share physpose)/recordings/demo_walk.mcap, description: "bag with /ego/image_raw/compressed, /cam0/image_raw/compressed, /cam0/camera_info (and /human_pose ground truth)"}
+  - arg: {name: ego, default: "true", description: "run the egocentric half (ego camera → EgoPose)"}
+  - arg: {name: body, default: "true", description: "run the third-person half (cam0 → SimPoE → motion forecasts)"}
+  - arg: {name: people, default: "true", description: "run the trajectories half (tracker → AgentFormer) and the planner"}
+  - arg: {name: camera_info, default: $(find-pkg-share physpose)/calibration/demo_cam0.yaml, description: "cam0's camera_info YAML (the tracker)"}
+  - arg: {name: ground, default: $(find-pkg-share physpose)/calibration/demo_cam0_ground.yaml, description: "cam0's ground-plane YAML"}
+  - arg: {name: fold, default: zara1, description: "AgentFormer model (an ETH/UCY fold's)"}
+  - arg: {name: path, default: "[-3.0, -2.6, 3.0, -2.6]", description: "the robot's planned path x0, y0, x1, y1, ... (m, ground frame)"}
+  - arg: {name: rate, default: "1.0", description: playback speed factor}
+  - arg: {name: report_s, default: "1.0", description: "seconds between summary lines"}
+
+  - container:
+      name: body
+      if: $(var body)
+      composable_node:
+        - pkg: physpose
+          exec: image_decoder
+          name: cam0_decoder
+          remap:
+            - {from: image_raw/compressed, to: /cam0/image_raw/compressed}
+            - {from: image, to: /cam0/image}
+        - pkg: physpose
+          exec: keypoints
+          name: keypoints
+          param:
+            - {name: model, value: models/blazepose/pose_landmark_full.yaml}
+            - {name: detect_every, value: 10}
+            - {name: publish_bodies, value: false}
+            - {name: report_s, value: 0.0}
+          remap:
+            - {from: image, to: /cam0/image}
+            - {from: keypoints, to: /cam0/detections}
+        - pkg: physpose
+          exec: body_pose
+          name: body_pose
+          param:
+            - {name: ground, value: $(var ground)}
+            - {name: report_s, value: 0.0}
+          remap:
+            - {from: keypoints, to: /cam0/detections}
+            - {from: camera_info, to: /cam0/camera_info}
+            - {from: body_poses, to: /body_poses}
+            - {from: body_pose, to: /body_pose}
+        - pkg: physpose
+          exec: motion_forecast
+          name: motion_forecast
+          param:
+            - {name: use_sim_time, value: true}
+            - {name: report_s, value: $(var report_s)}
+          remap:
+            - {from: body_poses, to: /body_poses}
+            - {from: ego_pose, to: /no_ego_pose}
+            - {from: pose_forecast, to: /pose_forecast}
+            - {from: pose_forecasts, to: /pose_forecasts}
+        - pkg: physpose
+          exec: pose_monitor
+          name: body_monitor
+          param:
+            - {name: frame_type, value: sensor_msgs/msg/CompressedImage}
+            - {name: report_s, value: $(var report_s)}
+            - {name: label, value: body_pose}
+          remap:
+            - {from: frame, to: /cam0/image_raw/compressed}
+            - {from: pose, to: /body_pose}
+            - {from: ground_truth, to: /human_pose}
+
+  - container:
+      name: people
+      if: $(var people)
+      composable_node:
+        - pkg: physpose
+          exec: tracker
+          name: tracker
+          param:
+            - {name: use_sim_time, value: true}
+            - {name: camera_info_url, value: $(var camera_info)}
+            - {name: ground, value: $(var ground)}
+          remap:
+            - {from: keypoints, to: /cam0/detections}
+            - {from: agents, to: /agents}
+        - pkg: physpose
+          exec: trajectories
+          name: trajectories
+          param:
+            - {name: use_sim_time, value: true}
+            - {name: fold, value: $(var fold)}
+          remap:
+            - {from: agents, to: /agents}
+            - {from: trajectories, to: /trajectories}
+        - pkg: physpose
+          exec: planner
+          name: planner
+          param:
+            - {name: use_sim_time, value: true}
+            - {name: path, value: $(var path)}
+            - {name: speed, value: 0.5}
+            - {name: path_start_s, value: 2.0}
+          remap:
+            - {from: trajectories, to: /trajectories}
+            - {from: pose_forecast, to: /pose_forecast}
+            - {from: decision, to: /decision}
+
+  - container:
+      name: ego
+      required: true
+      composable_node:
+        - pkg: physpose
+          exec: image_decoder
+          name: ego_decoder
+          if: $(var ego)
+          remap:
+            - {from: image_raw/compressed, to: /ego/image_raw/compressed}
+            - {from: image, to: /ego/image}
+        - pkg: physpose
+          exec: optical_flow
+          name: optical_flow
+          if: $(var ego)
+          param:
+            - {name: report_s, value: 0.0}
+          remap:
+            - {from: image, to: /ego/image}
+            - {from: optical_flow, to: /ego/optical_flow}
+        - pkg: physpose
+          exec: ego_pose
+          name: ego_pose
+          if: $(var ego)
+          param:
+            - {name: report_s, value: 0.0}
+          remap:
+            - {from: optical_flow, to: /ego/optical_flow}
+            - {from: ego_pose, to: /ego_pose}
+            - {from: ego_pose_forecast, to: /ego_pose_forecast}
+        - pkg: physpose
+          exec: pose_monitor
+          name: ego_monitor
+          if: $(var ego)
+          param:
+            - {name: frame_type, value: sensor_msgs/msg/CompressedImage}
+            - {name: report_s, value: $(var report_s)}
+            - {name: label, value: ego_pose}
+          remap:
+            - {from: frame, to: /ego/image_raw/compressed}
+            - {from: pose, to: /ego_pose}
+            - {from: ground_truth, to: /human_pose}
+            - {from: forecast, to: /ego_pose_forecast}
+        # last: the player waits (wait_matching) until the other processes' subscriptions have matched
+        - pkg: physpose
+          exec: player
+          name: player
+          param:
+            - {name: bag, value: ["$(var bag)"]}
+            - {name: rate, value: $(var rate)}
+            - {name: clock, value: 30.0}
+            - {name: topics, value: [/ego/image_raw/compressed, /cam0/image_raw/compressed, /cam0/camera_info, /human_pose]}
+            - {name: wait_matching, value: 10.0}

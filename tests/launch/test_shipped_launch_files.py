@@ -1,0 +1,35 @@
+"""Every launch file in launch/ resolves with its defaults (nodes, parameters and remappings checked against
+the registered nodes), and the whole graph and the forecast launch have the processes their comments say."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from physpose.launch import parse_launch_file
+
+LAUNCH = Path(__file__).resolve().parents[2] / "launch"
+NEEDS = {  # the files with a required argument
+    "trajectories.launch.yaml": {"bag": "/tmp/x.mcap"},
+    "camera_folder.launch.yaml": {"folder": "/tmp"},
+    "keypoints.launch.yaml": {"model": "models/blazepose/pose_landmark_full.yaml"},
+    "vision.launch.yaml": {"video": "0"},
+}
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in LAUNCH.glob("*.launch.yaml")))
+def test_each_shipped_launch_file_resolves_with_its_defaults(name: str) -> None:
+    d = parse_launch_file(LAUNCH / name, NEEDS.get(name, {}))
+    assert d.processes
+
+
+def test_the_whole_graph_is_three_processes_and_its_halves_switch_off() -> None:
+    d = parse_launch_file(LAUNCH / "physpose.launch.yaml")
+    assert [p.label for p in d.processes] == ["body", "people", "ego"]
+    names = {n.name for p in d.processes for n in p.nodes}
+    assert {"ego_pose", "body_pose", "motion_forecast", "tracker", "trajectories", "planner", "player"} <= names
+    only_ego = parse_launch_file(LAUNCH / "physpose.launch.yaml", {"body": "false", "people": "false"})
+    assert [p.label for p in only_ego.processes] == ["ego"]
+    body = parse_launch_file(LAUNCH / "motion_forecast.launch.yaml", {"body": "true"})
+    assert {n.name for p in body.processes for n in p.nodes} >= {"body_pose", "motion_forecast", "planner"}
