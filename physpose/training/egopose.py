@@ -83,8 +83,8 @@ class Data:
 def load_data(a: EgoArgs) -> Data:
     specs = {"train": EGO_SEQUENCES["train"], "val": EGO_SEQUENCES["val"]}
     if a.quick:  # two short sequences: enough to run every stage, not to learn
-        specs = {"train": (dataclasses.replace(specs["train"][3], name="quick_walk", seconds=8.0),),
-                 "val": (dataclasses.replace(specs["val"][1], name="quick_turn", seconds=11.0),)}  # fmt: skip
+        specs = {"train": (dataclasses.replace(specs["train"][3], name="quick_walk", seconds=5.0),),
+                 "val": (dataclasses.replace(specs["val"][1], name="quick_turn", seconds=7.0),)}  # fmt: skip
     folder = Path(a.work) / "data"
 
     def progress(done: int, total: int, path: str) -> None:
@@ -283,7 +283,7 @@ def stack(results: list[dict[str, Any]], key: str) -> Array:
 def validate(workers: Pools, policy: PolicyNet, data: Data, a: EgoArgs, **nets: Any) -> dict[str, float]:
     """The controller with the mean correction from ground-truth states on val (10 s episodes): pose error
     per frame, falls, reward per step. The same episodes every time (seeded)."""
-    horizon = 300 if not a.quick else 200
+    horizon = 300 if not a.quick else 150
     specs = episode_specs("eval", data.val, a.val_episodes * horizon, horizon, np.random.default_rng(123),
                           a.look_ahead)  # fmt: skip
     res = workers.run(specs, {"policy": numpy_policy(policy), **nets})
@@ -540,8 +540,8 @@ def check_exports(folder: Path, nets: dict[str, nn.Module], card: EgoCard) -> di
 def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str, Any]:
     a = args or parse(argv)
     if a.quick:
-        a = dataclasses.replace(a, encoder_minutes=min(a.encoder_minutes, 0.1), horizon=60,
-                                ppo_minutes=min(a.ppo_minutes, 0.15), ppo_steps=600,
+        a = dataclasses.replace(a, encoder_minutes=min(a.encoder_minutes, 0.06), horizon=60,
+                                ppo_minutes=min(a.ppo_minutes, 0.08), ppo_steps=600,
                                 value_minutes=min(a.value_minutes, 0.05), kinematic_minutes=0.03,
                                 val_episodes=2, window=40)  # fmt: skip
     torch.manual_seed(a.seed)

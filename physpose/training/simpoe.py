@@ -546,7 +546,7 @@ def check_exports(folder: Path, nets: dict[str, nn.Sequential], rng: np.random.G
 def main(args: SimpoeArgs | None = None) -> Path:
     a = args or from_namespace(_parser().parse_args())
     if a.quick:
-        a = dataclasses.replace(a, refine_minutes=0.2, imitation_minutes=0.5, ppo_minutes=0.2, dagger_rounds=2,
+        a = dataclasses.replace(a, refine_minutes=0.1, imitation_minutes=0.25, ppo_minutes=0.1, dagger_rounds=2,
                                 dagger_steps=120, dagger_epochs=2, ppo_steps=120, horizon=40, val_every=1,
                                 iterations=2, hidden=32)  # fmt: skip
     torch.manual_seed(a.seed)

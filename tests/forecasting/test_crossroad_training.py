@@ -17,10 +17,11 @@ from physpose.training.crossroad_config import CrossroadArgs
 def test_a_short_run_writes_its_table_json_and_picture_reproducibly(tmp_path: Path) -> None:
     def run(name: str) -> dict:
         files = {"json": str(tmp_path / f"{name}.json"), "png": str(tmp_path / f"{name}.png")}
+        # measured on val (the search mode): the 1,000 test examples would only make the check slower
         args = CrossroadArgs(settings="balanced", seeds="3", cvae_steps=60, sampler_steps=40, val_every=20,
-                             val_n=100, **files)  # fmt: skip
+                             val_n=80, eval_split="val", **files)  # fmt: skip
         out = main(args=args)
-        assert all(f"| {m} |" in out["table"] for m in METHODS)
+        assert all(f"| {m} |" in out["table"] for m in METHODS) and "VAL (80 examples" in out["table"]
         return json.loads((tmp_path / f"{name}.json").read_text())
 
     a, b = run("a"), run("b")
