@@ -72,7 +72,7 @@ class _Person:
     bodies: deque[F64] = field(default_factory=lambda: deque(maxlen=64))
     yaws: deque[float] = field(default_factory=lambda: deque(maxlen=64))
     qpos: F64 | None = None  # the latest pose's qpos (where a tracked forecast starts)
-    forecast: tuple[int, Forecast] | None = None  # (stamp of its last past pose, forecast)
+    forecast: Any = None  # the latest PoseForecast, built once and republished until the next
     last_forecast_ns: int | None = None
 
 
@@ -87,8 +87,7 @@ class MotionForecastNode(Node):
             raise ValueError("period_s, stale_s and max_gap_s must be positive")
         # ForecastError names a missing model, card or network
         self.forecaster = MotionForecaster(p.model or None, p.sampler, k=p.k or None, threads=p.threads)
-        self._humanoid = Humanoid()
-        self._nq = self._humanoid.nq
+        self._humanoid = Humanoid() if p.track else None  # the tracked samples' humanoid
         self.span_ns = round((self.forecaster.past_frames - 1) * self.forecaster.dt * 1e9)
         self.people: dict[int, _Person] = {}
         self._one = self.msg("physpose_msgs/msg/PoseForecast")
@@ -153,17 +152,18 @@ class MotionForecastNode(Node):
             self.skipped.count("not_finite", f"person {pid}: non-finite body positions or root quaternion")
             return
         person = self.people.setdefault(pid, _Person())
-        if person.stamps and (stamp <= person.stamps[-1] or stamp - person.stamps[-1] > self.params.max_gap_s * 1e9):
-            if stamp <= person.stamps[-1]:
-                self.skipped.count("out_of_order", f"person {pid}: a pose at or before the last one")
-                return
+        last = person.stamps[-1] if person.stamps else None
+        if last is not None and stamp <= last:
+            self.skipped.count("out_of_order", f"person {pid}: a pose at or before the last one")
+            return
+        if last is not None and stamp - last > self.params.max_gap_s * 1e9:  # a gap: the past starts over
             person.stamps.clear()
             person.bodies.clear()
             person.yaws.clear()
         person.stamps.append(stamp)
         person.bodies.append(bodies)
         person.yaws.append(float(yaw(qpos[3:7])))
-        person.qpos = qpos.copy() if qpos.size == self._nq else None
+        person.qpos = qpos.copy()
 
     def _drop_stale(self) -> None:
         assert self._newest_ns is not None
@@ -210,8 +210,9 @@ class MotionForecastNode(Node):
         start = time.perf_counter()
         rng = np.random.default_rng([self.params.seed, pid, stamp])
         out = self.forecaster.forecast(positions, heading, rng)
-        if self.params.track and q_now is not None:
-            tracked = np.stack([track_sample(self._humanoid, s, q_now).tracked for s in out.positions])
+        h = self._humanoid
+        if h is not None and q_now is not None and q_now.size == h.nq:
+            tracked = np.stack([track_sample(h, s, q_now).tracked for s in out.positions])
             out = Forecast(tracked, out.weights, out.dt, f"{out.sampler}+tracked")
         return stamp, out, time.perf_counter() - start
 
@@ -219,7 +220,7 @@ class MotionForecastNode(Node):
         self.forecast_s.append(seconds)
         self.forecasts += 1
         if pid in self.people:
-            self.people[pid].forecast = (stamp, forecast)
+            self.people[pid].forecast = self._message(stamp, forecast)
 
     def _collect(self) -> None:
         for pid, fut in list(self._pending.items()):
@@ -246,7 +247,7 @@ class MotionForecastNode(Node):
 
     def _publish(self, stamp: int) -> None:
         ready = sorted((pid, p.forecast) for pid, p in self.people.items() if p.forecast is not None)
-        msgs = [self._message(s, f) for _, (s, f) in ready]
+        msgs = [m for _, m in ready]
         ids = np.array([pid for pid, _ in ready], np.uint32)
         self._pub_all.publish(self._all(header=header(stamp, self.frame_id), ids=ids, forecasts=msgs))
         if msgs:

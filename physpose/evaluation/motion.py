@@ -30,8 +30,7 @@ from numpy.typing import NDArray
 
 from physpose.forecasting import metrics
 from physpose.forecasting.card import read_card
-from physpose.forecasting.data import JOINTS, MotionWindows, load_windows
-from physpose.forecasting.dpp import select
+from physpose.forecasting.data import LEG_COLUMNS, POSE_DIM, MotionWindows, load_windows
 from physpose.forecasting.forecaster import MotionForecaster
 from physpose.forecasting.metrics import ForecastError
 from physpose.forecasting.tracked import fit_positions, track_sample
@@ -41,8 +40,7 @@ __all__ = ["MotionEvalOptions", "evaluate", "markdown", "model_rows"]
 
 F32 = NDArray[np.float32]
 METRICS = ("apd", "ade", "fde", "mmade", "mmfde", "apd_legs", "apd_upper")
-LEGS = np.array([3 * i + c for i, n in enumerate(JOINTS) if n.endswith(("thigh", "shin", "foot")) for c in range(3)])
-UPPER = np.setdiff1d(np.arange(3 * len(JOINTS)), LEGS)
+UPPER = np.setdiff1d(np.arange(POSE_DIM), LEG_COLUMNS)
 
 
 @dataclass(frozen=True)
@@ -72,28 +70,9 @@ def model_rows(folder: str | Path) -> list[str]:
 
 
 def _sets(f: MotionForecaster, sampler: str, past: F32, rng: np.random.Generator, batch: int = 64) -> F32:
-    """K futures (n, K, T, V) of normalised pasts (n, H, V) with `sampler`, batched through the networks."""
-    card, k = f.card, f.k
-    out = []
-    for i in range(0, len(past), batch):
-        p = past[i : i + batch]
-        b = len(p)
-        context = f.nets["past_encoder"].run(past=p)["context"]
-        if sampler == "cvae":
-            z = rng.standard_normal((b, k, card.nz)).astype(np.float32)
-        elif sampler == "dlow":
-            z = f.nets["dlow"].run(past=p, eps=rng.standard_normal((b, card.nz)).astype(np.float32))["z"]
-        else:
-            z = f.nets["dsf"].run(past=p)["z"]
-        n = z.shape[1]
-        x = f.nets["decoder"].run(context=np.repeat(context, n, 0), last=np.repeat(p[:, -1], n, 0),
-                                  z=z.reshape(b * n, card.nz))["future"]  # fmt: skip
-        x = x.reshape(b, n, card.future_frames, card.pose_dim)
-        if sampler == "dsf":
-            d = card.dsf
-            x = np.stack([x[j][select(x[j], z[j], k, d["scale"], d["radius"], d["omega"])] for j in range(b)])
-        out.append(x)
-    return np.concatenate(out)
+    """K futures (n, K, T, V) of normalised pasts (n, H, V) with `f`'s sampler, `batch` pasts at a time."""
+    assert sampler == f.sampler
+    return np.concatenate([f.sample_normalised(past[i : i + batch], rng) for i in range(0, len(past), batch)])
 
 
 def _score(sets: F32, past: F32, future: F32, groups: list[NDArray[np.intp]]) -> dict[str, float]:
@@ -104,7 +83,7 @@ def _score(sets: F32, past: F32, future: F32, groups: list[NDArray[np.intp]]) ->
         "fde": float(np.mean([metrics.fde(x, y) for x, y in zip(s, gt, strict=True)])),
         "mmade": metrics.mmade(s, gt, groups),
         "mmfde": metrics.mmfde(s, gt, groups),
-        "apd_legs": float(np.mean([metrics.apd(x[..., LEGS]) for x in s])),  # §9.4.2: legs alike,
+        "apd_legs": float(np.mean([metrics.apd(x[..., LEG_COLUMNS]) for x in s])),  # §9.4.2: legs alike,
         "apd_upper": float(np.mean([metrics.apd(x[..., UPPER]) for x in s])),  # the upper body diverse
     }
 
@@ -128,11 +107,10 @@ def evaluate(o: MotionEvalOptions) -> dict[str, Any]:
             if o.rows and row not in o.rows:
                 continue
             sampler = {"cVAE": "cvae", "DSF": "dsf"}.get(row, "dlow")
-            card = read_card(folder)
-            f = MotionForecaster(folder, sampler, k=card.k)
+            f = MotionForecaster(folder, sampler)  # the card's K
             rng = np.random.default_rng([o.seed, i])
-            per_row.setdefault(f"{row}|{card.k}", {})[str(folder)] = _score(_sets(f, sampler, past, rng), past,
-                                                                            future, groups)  # fmt: skip
+            per_row.setdefault(f"{row}|{f.k}", {})[str(folder)] = _score(_sets(f, sampler, past, rng), past,
+                                                                         future, groups)  # fmt: skip
     summary = {}
     for key, by_folder in per_row.items():
         vals = {m: np.array([r[m] for r in by_folder.values()]) for m in METRICS}

@@ -37,6 +37,7 @@ __all__ = [
     "FPS",
     "FUTURE_FRAMES",
     "JOINTS",
+    "LEG_COLUMNS",
     "PAST_FRAMES",
     "POSE_DIM",
     "ClipEntry",
@@ -52,6 +53,10 @@ PAST_FRAMES = 15  # 0.5 s (thesis §9.5, Human3.6M setting)
 FUTURE_FRAMES = 60  # 2 s
 JOINTS: tuple[str, ...] = tuple(BODY_NAMES[1:])  # every body but the pelvis, relative to it
 POSE_DIM = 3 * len(JOINTS)
+# the pose vector's columns of the leg joints (thighs, shins, feet): J_s of controllable forecasts (§9.4.2)
+LEG_COLUMNS = np.array(
+    [3 * i + c for i, n in enumerate(JOINTS) if n.endswith(("thigh", "shin", "foot")) for c in range(3)], dtype=np.intp
+)
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]

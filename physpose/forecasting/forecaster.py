@@ -94,35 +94,30 @@ class MotionForecaster:
     def dt(self) -> float:
         return 1.0 / self.card.fps
 
-    def latents(self, past: F32, rng: np.random.Generator) -> F32:
-        """The K latent codes (K, nz) of one normalised past (H, V) (DSF: all N; `forecast` picks K)."""
-        c = self.card
+    def sample_normalised(self, pasts: F32, rng: np.random.Generator) -> F32:
+        """K futures (n, K, T, V) of n normalised pasts (n, H, V), in the model's own frame: the sampler's codes
+        (cvae: prior draws; dlow: one eps per past, mapped; dsf: all N, then K by greedy MAP) decoded."""
+        c, k, n = self.card, self.k, len(pasts)
+        context = self.nets["past_encoder"].run(past=pasts)["context"]
         if self.sampler == "cvae":
-            return rng.standard_normal((self.k, c.nz)).astype(np.float32)
-        if self.sampler == "dlow":
-            eps = rng.standard_normal((1, c.nz)).astype(np.float32)
-            z: F32 = self.nets["dlow"].run(past=past[None], eps=eps)["z"][0]
-            return z
-        codes: F32 = self.nets["dsf"].run(past=past[None])["z"][0]
-        return codes
-
-    def decode(self, past: F32, z: F32) -> F32:
-        """Root-relative heading-normalised futures (n, T, V) of codes z (n, nz) after a normalised past (H, V)."""
-        context = self.nets["past_encoder"].run(past=past[None])["context"]
-        n = z.shape[0]
-        return self.nets["decoder"].run(context=np.repeat(context, n, 0), last=np.repeat(past[-1:], n, 0), z=z)[
-            "future"
-        ]
+            z = rng.standard_normal((n, k, c.nz)).astype(np.float32)
+        elif self.sampler == "dlow":
+            z = self.nets["dlow"].run(past=pasts, eps=rng.standard_normal((n, c.nz)).astype(np.float32))["z"]
+        else:
+            z = self.nets["dsf"].run(past=pasts)["z"]
+        m = z.shape[1]
+        x = self.nets["decoder"].run(context=np.repeat(context, m, 0), last=np.repeat(pasts[:, -1], m, 0),
+                                     z=z.reshape(n * m, c.nz))["future"]  # fmt: skip
+        x = x.reshape(n, m, c.future_frames, c.pose_dim)
+        if self.sampler == "dsf":
+            d = c.dsf
+            x = np.stack([x[j][select(x[j], z[j], k, d["scale"], d["radius"], d["omega"])] for j in range(n)])
+        return x
 
     def forecast_normalised(self, past: F32, rng: np.random.Generator) -> F32:
         """K futures (K, T, V) of one normalised past (H, V), in the model's own frame."""
-        z = self.latents(past, rng)
-        x = self.decode(past, z)
-        if self.sampler == "dsf":
-            d = self.card.dsf
-            picks = select(x, z, self.k, d["scale"], d["radius"], d["omega"])
-            x = x[picks]
-        return x
+        out: F32 = self.sample_normalised(past[None], rng)[0]
+        return out
 
     def forecast(self, positions: F64, heading: float, rng: np.random.Generator) -> Forecast:
         """K futures of the bodies whose last `past_frames` world positions (H, 15, 3) are `positions`, the

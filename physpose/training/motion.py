@@ -38,7 +38,7 @@ from torch import Tensor, nn
 
 from physpose.forecasting import metrics
 from physpose.forecasting.card import NETWORKS, MotionCard, write_card
-from physpose.forecasting.data import FUTURE_FRAMES, JOINTS, PAST_FRAMES, MotionWindows, load_windows
+from physpose.forecasting.data import FUTURE_FRAMES, JOINTS, LEG_COLUMNS, PAST_FRAMES, MotionWindows, load_windows
 from physpose.forecasting.dpp import latent_radius, select
 from physpose.forecasting.metrics import ForecastError
 from physpose.humanoid.model import Humanoid
@@ -382,7 +382,7 @@ def train_dlow(a: MotionArgs, data: Data, cvae: CVAE, curves: Curves,
     g = torch.Generator().manual_seed(321)
     val_eps = [torch.randn(p.shape[0], a.nz, generator=g) for p, _ in vb]
 
-    legs = leg_columns() if a.lambda_s > 0 else None
+    legs = LEG_COLUMNS if a.lambda_s > 0 else None
     upper = None if legs is None else np.setdiff1d(np.arange(data.val_past.shape[-1]), legs)
 
     def objective(past: Tensor, future: Tensor, eps: Tensor) -> dict[str, Tensor]:
@@ -417,12 +417,6 @@ def train_dlow(a: MotionArgs, data: Data, cvae: CVAE, curves: Curves,
     if legs is not None:
         log["controllable"] = {"same": "legs (thighs, shins, feet)", "diverse": "the rest", "lambda_s": a.lambda_s}
     return net, log
-
-
-def leg_columns() -> NDArray[np.intp]:
-    """The pose vector's columns of the leg joints (J_s of §9.4.2): thighs, shins and feet."""
-    legs = [i for i, n in enumerate(JOINTS) if n.endswith(("thigh", "shin", "foot"))]
-    return np.array([3 * i + c for i in legs for c in range(3)], dtype=np.intp)
 
 
 def dsf_settings(a: MotionArgs, data: Data, cvae: CVAE, rng: np.random.Generator) -> dict[str, float]:
