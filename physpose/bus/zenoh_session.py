@@ -63,6 +63,9 @@ def _config(mode: str, listen: list[str], connect: list[str]) -> dict[str, Any]:
         "connect": {"endpoints": connect},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "timestamping": {"enabled": True},  # zenoh-ext's publication caches (transient local) need it
+        # DROP publishers wait up to 10 ms (Zenoh's default: 1 ms) for room in a full queue: a process starved
+        # of the CPU for a few ms on a loaded machine then delays a burst rather than losing part of it
+        "transport": {"link": {"tx": {"queue": {"congestion_control": {"drop": {"wait_before_drop": 10000}}}}}},
     }
     if mode == "router":
         config["scouting"]["gossip"] = RMW_ZENOHD_GOSSIP

@@ -129,7 +129,8 @@ def pixel_to_ground(ground: GroundPlane, calibration: CameraCalibration, pixels:
         scale = np.where(dz < -1e-12, -ground.translation[2] / dz, np.nan)
     points = ground.translation + rays * scale[:, None]
     points[:, 2] = np.where(np.isnan(scale), np.nan, 0.0)
-    return points[0] if single else points
+    result: Array = points[0] if single else points
+    return result
 
 
 def ground_to_pixel(ground: GroundPlane, calibration: CameraCalibration, points: npt.ArrayLike) -> Array:

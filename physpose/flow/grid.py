@@ -38,7 +38,9 @@ def pool_flow(flow: npt.NDArray[np.float32], grid_width: int, grid_height: int) 
     else:
         rows, cols = cell_edges(h, grid_height), cell_edges(w, grid_width)
         sums = np.add.reduceat(np.add.reduceat(flow, rows, axis=0, dtype=np.float64), cols, axis=1)
-        counts = np.diff(np.append(rows, h))[:, None] * np.diff(np.append(cols, w))[None, :]
+        heights = np.diff(np.append(rows, h)).astype(np.int64)
+        widths = np.diff(np.append(cols, w)).astype(np.int64)
+        counts = heights[:, None] * widths[None, :]
         means = (sums / counts[..., None]).astype(np.float32)
     if not np.isfinite(means).all():  # NaN and inf propagate into the means: one cheap check for the field
         bad = int(np.count_nonzero(~np.isfinite(flow).all(axis=2)))

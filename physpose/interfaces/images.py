@@ -114,7 +114,8 @@ def _grey8(array: npt.NDArray[Any], encoding: str) -> Image:
         if not np.isfinite(array).all():
             bad = int(np.count_nonzero(~np.isfinite(array)))
             raise InterfaceError(f"32FC1 image has {bad} non-finite pixels")
-        return np.clip(array * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        grey: Image = np.clip(array * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        return grey
     if array.dtype != np.uint8:
         return (array.astype(np.uint16) >> 8).astype(np.uint8)
     return np.asarray(array, dtype=np.uint8)

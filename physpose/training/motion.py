@@ -508,8 +508,8 @@ class _Head(nn.Module):
         if self.part == "past_encoder":
             out: Tensor = self.cvae.past_encoder(args[0])
             return out
-        out = self.cvae.decoder(*args)
-        return out
+        decoded: Tensor = self.cvae.decoder(*args)
+        return decoded
 
 
 def export_all(

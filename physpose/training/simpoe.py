@@ -488,8 +488,9 @@ def calibrate_fail_safe(a: SimpoeArgs, data: Data, ro: Rollouts, nets: dict[str,
     better than zero: the fail-safe stays off (kappa 0)."""
     from physpose.policies.failsafe import calibrate
 
-    specs = train_specs(a, data, 40 * a.horizon, np.random.default_rng(7), label=False, split="val", push_prob=0.5,
-                        values=True)  # fmt: skip
+    episodes = 12 if a.quick else 40
+    specs = train_specs(a, data, episodes * a.horizon, np.random.default_rng(7), label=False, split="val",
+                        push_prob=0.5, values=True)  # fmt: skip
     res = [r for r in ro.run(specs, nets) if "value" in r]
     falls = sum(bool(r["failure"]) for r in res)
     best, rows = calibrate([(list(r["value"]), bool(r["failure"])) for r in res])

@@ -103,7 +103,7 @@ def quick_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from physpose.training.simpoe_config import SimpoeArgs
 
     work = tmp_path_factory.mktemp("simpoe-train")
-    return simpoe.main(SimpoeArgs(work=str(work / "w"), out=str(work / "model"), quick=True, jobs=1, threads=1))
+    return simpoe.main(SimpoeArgs(work=str(work / "w"), out=str(work / "model"), quick=True, jobs=2, threads=1))
 
 
 def test_quick_training_exports_networks_equal_to_the_trained_ones(quick_model: Path, tmp_path: Path) -> None:

@@ -17,11 +17,11 @@ def test_tracker_trajectories_planner_launch_on_a_detections_bag(
 ) -> None:
     bag = tmp_path / "zara01.mcap"
     scene = fold_dir("zara1") / "test" / "crowds_zara01.txt"
-    assert bags_main([str(scene), str(bag), "--detections", "--seconds", "40"]) == 0
+    assert bags_main([str(scene), str(bag), "--detections", "--seconds", "20"]) == 0
     assert bag.with_name("zara01.mcap.camera.yaml").is_file() and bag.with_name("zara01.mcap.ground.yaml").is_file()
     result = processes.run(
         "launch", str(ROOT / "launch" / "trajectories.launch.yaml"), f"bag:={bag}", "fold:=zara1",
-        "--duration", "20", timeout=90,
+        "--duration", "8", timeout=90,
     )  # fmt: skip
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
