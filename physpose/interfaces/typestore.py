@@ -28,6 +28,7 @@ __all__ = [
 ]
 
 CUSTOM_PACKAGE = "physpose_msgs"
+EXTERNAL_FOLDER = "external"  # msgs/external/<package>/<Name>.msg
 
 # A message class of the type store (a dataclass with a `__msgtype__` attribute) or its name.
 MessageType = type | str
@@ -39,11 +40,15 @@ class InterfaceError(PhysposeError):
 
 @cache
 def typestore() -> Typestore:
-    """ROS 2 Jazzy's standard types plus the physpose_msgs types defined in msgs/."""
+    """ROS 2 Jazzy's standard types, the physpose_msgs types defined in msgs/, and the other packages' types
+    that physpose publishes for ROS 2 consumers (msgs/external/<package>/<Name>.msg, upstream verbatim)."""
     store = get_typestore(Stores.ROS2_JAZZY)
     types: dict[str, Any] = {}
-    for path in sorted((share_dir() / "msgs").glob("*.msg")):
+    folder = share_dir() / "msgs"
+    for path in sorted(folder.glob("*.msg")):
         types.update(get_types_from_msg(path.read_text(), f"{CUSTOM_PACKAGE}/msg/{path.stem}"))
+    for path in sorted(folder.glob(f"{EXTERNAL_FOLDER}/*/*.msg")):
+        types.update(get_types_from_msg(path.read_text(), f"{path.parent.name}/msg/{path.stem}"))
     store.register(types)
     return store
 
