@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 DEMO_SECONDS ?= 21
 
-.PHONY: demo demo-bus test lint bench
+.PHONY: demo demo-ego demo-bus test lint bench
 
 $(BIN)/physpose: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "needs $(PYTHON) (set PYTHON=...)"; exit 1; }
@@ -20,9 +20,14 @@ $(VENV)/.train: $(BIN)/physpose
 	$(BIN)/python -m pip install --quiet -e '.[dev,train]'
 	@touch $@
 
-# The main job on bundled defaults: ego-pose estimation on the demo bag (20 s of a held-out walk; the
-# duration counts from when every node is up); no router, no device, no network beyond loopback.
+# The main job on bundled defaults: the whole mission (launch/physpose.launch.yaml) on the demo bag (20 s of a
+# held-out walk seen by a head camera and a third-person camera; the duration counts from when every node
+# is up), one summary screen a second; no router, no device, no network beyond loopback.
 demo: $(BIN)/physpose
+	$(BIN)/physpose launch physpose.launch.yaml --duration $(DEMO_SECONDS)
+
+# Ego-pose estimation alone, one process (the demo before the whole graph).
+demo-ego: $(BIN)/physpose
 	$(BIN)/physpose launch ego.launch.yaml --duration $(DEMO_SECONDS)
 
 # The runtime's toy graph: a camera process, a relay and a listener in a container; rates only.

@@ -7,9 +7,14 @@
 #                                                   ↘ tracker (feet on the floor) → trajectories (AgentFormer)
 #   trajectories + motion forecasts → planner (go / slow / stop for a robot's path)
 #
-# Three processes (containers) joined by Zenoh: `ego`, `body` and `people`; each prints its own summary
-# lines once a second (pose_monitor: rate, frame-to-pose latency, fail-safe resets, residual, error against
-# the bag's ground truth; motion_forecast: outputs/s; the planner: each change of decision).
+#   body_pose → hri_bodies (REP-155: /humans/bodies/..., /tf, the humanoid's URDF)
+#   trajectories → predicted_paths (Autoware PredictedObjects, people_msgs/People for Nav2)
+#
+# Three processes (containers) joined by Zenoh: `ego`, `body` and `people`. Every node publishes
+# diagnostic_msgs/DiagnosticArray on /diagnostics each diagnostics_s; the summary node (in `ego`) prints
+# them as one screen each report_s: rate, frame-to-pose latency, fail-safe resets, residual and error
+# against the bag's ground truth per output, CPU % per process, any node not OK. The planner logs each
+# change of decision.
 #
 #   physpose launch physpose.launch.yaml --duration 20
 #   physpose launch physpose.launch.yaml ego:=false          # the third-person half only
@@ -23,7 +28,10 @@ launch:
   - arg: {name: fold, default: zara1, description: "AgentFormer model (an ETH/UCY fold's)"}
   - arg: {name: path, default: "[-3.0, -2.6, 3.0, -2.6]", description: "the robot's planned path x0, y0, x1, y1, ... (m, ground frame)"}
   - arg: {name: rate, default: "1.0", description: playback speed factor}
-  - arg: {name: report_s, default: "1.0", description: "seconds between summary lines"}
+  - arg: {name: report_s, default: "1.0", description: "seconds between summaries"}
+  - arg: {name: diagnostics_s, default: "1.0", description: "seconds between each node's /diagnostics (diagnostic_msgs/DiagnosticArray; 0: none)"}
+  - arg: {name: lines, default: "false", description: "also print each pose monitor's own line"}
+  - arg: {name: summary_json, default: "", description: "write the run's medians (the summary's) to this JSON file"}
 
   - container:
       name: body
@@ -32,6 +40,8 @@ launch:
         - pkg: physpose
           exec: image_decoder
           name: cam0_decoder
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
           remap:
             - {from: image_raw/compressed, to: /cam0/image_raw/compressed}
             - {from: image, to: /cam0/image}
@@ -39,6 +49,7 @@ launch:
           exec: keypoints
           name: keypoints
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: model, value: models/blazepose/pose_landmark_full.yaml}
             - {name: detect_every, value: 10}
             - {name: publish_bodies, value: false}
@@ -50,6 +61,7 @@ launch:
           exec: body_pose
           name: body_pose
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: ground, value: $(var ground)}
             - {name: report_s, value: 0.0}
           remap:
@@ -58,11 +70,20 @@ launch:
             - {from: body_poses, to: /body_poses}
             - {from: body_pose, to: /body_pose}
         - pkg: physpose
+          exec: hri_bodies
+          name: hri_bodies
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
+          remap:
+            - {from: body_poses, to: /body_poses}
+            - {from: keypoints, to: /cam0/detections}
+        - pkg: physpose
           exec: motion_forecast
           name: motion_forecast
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: use_sim_time, value: true}
-            - {name: report_s, value: $(var report_s)}
+            - {name: report_s, value: 0.0}
           remap:
             - {from: body_poses, to: /body_poses}
             - {from: ego_pose, to: /no_ego_pose}
@@ -72,9 +93,11 @@ launch:
           exec: pose_monitor
           name: body_monitor
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: frame_type, value: sensor_msgs/msg/CompressedImage}
             - {name: report_s, value: $(var report_s)}
             - {name: label, value: body_pose}
+            - {name: print_lines, value: $(var lines)}
           remap:
             - {from: frame, to: /cam0/image_raw/compressed}
             - {from: pose, to: /body_pose}
@@ -88,6 +111,7 @@ launch:
           exec: tracker
           name: tracker
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: use_sim_time, value: true}
             - {name: camera_info_url, value: $(var camera_info)}
             - {name: ground, value: $(var ground)}
@@ -98,15 +122,26 @@ launch:
           exec: trajectories
           name: trajectories
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: use_sim_time, value: true}
             - {name: fold, value: $(var fold)}
           remap:
             - {from: agents, to: /agents}
             - {from: trajectories, to: /trajectories}
         - pkg: physpose
+          exec: predicted_paths
+          name: predicted_paths
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
+          remap:
+            - {from: trajectories, to: /trajectories}
+            - {from: objects, to: /perception/object_recognition/objects}
+            - {from: people, to: /people}
+        - pkg: physpose
           exec: planner
           name: planner
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: use_sim_time, value: true}
             - {name: path, value: $(var path)}
             - {name: speed, value: 0.5}
@@ -123,6 +158,8 @@ launch:
         - pkg: physpose
           exec: image_decoder
           name: ego_decoder
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
           if: $(var ego)
           remap:
             - {from: image_raw/compressed, to: /ego/image_raw/compressed}
@@ -132,6 +169,7 @@ launch:
           name: optical_flow
           if: $(var ego)
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: report_s, value: 0.0}
           remap:
             - {from: image, to: /ego/image}
@@ -141,6 +179,7 @@ launch:
           name: ego_pose
           if: $(var ego)
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: report_s, value: 0.0}
           remap:
             - {from: optical_flow, to: /ego/optical_flow}
@@ -151,19 +190,28 @@ launch:
           name: ego_monitor
           if: $(var ego)
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: frame_type, value: sensor_msgs/msg/CompressedImage}
             - {name: report_s, value: $(var report_s)}
             - {name: label, value: ego_pose}
+            - {name: print_lines, value: $(var lines)}
           remap:
             - {from: frame, to: /ego/image_raw/compressed}
             - {from: pose, to: /ego_pose}
             - {from: ground_truth, to: /human_pose}
             - {from: forecast, to: /ego_pose_forecast}
+        - pkg: physpose
+          exec: summary
+          name: summary
+          param:
+            - {name: report_s, value: $(var report_s)}
+            - {name: json_out, value: $(var summary_json)}
         # last: the player waits (wait_matching) until the other processes' subscriptions have matched
         - pkg: physpose
           exec: player
           name: player
           param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: bag, value: ["$(var bag)"]}
             - {name: rate, value: $(var rate)}
             - {name: clock, value: 30.0}

@@ -179,6 +179,12 @@ class BodyPoseNode(Node):
             self._pose_pub.publish(poses[0])
         self.poses += len(poses)
 
+    def diagnostic_values(self) -> dict[str, object]:
+        est = self.estimator
+        people = est.people.values() if est is not None else ()
+        return {"frames": self.frames, "poses": self.poses, "people": len(people),
+                "fail-safe resets": sum(p.resets for p in people), "skipped": sum(self.skipped.values())}  # fmt: skip
+
     def _report(self) -> None:
         frames, people, seconds = self._window
         self._window = (0, 0, 0.0)

@@ -248,6 +248,10 @@ class EgoPoseNode(Node):
         )
         self.forecasts += 1
 
+    def diagnostic_values(self) -> dict[str, object]:
+        return {"poses": self.poses, "forecasts": self.forecasts, "fail-safe resets": self.estimator.resets,
+                "skipped": sum(self.skipped.values())}  # fmt: skip
+
     def _report(self) -> None:
         count, seconds = self._window
         self._window = (0, 0.0)

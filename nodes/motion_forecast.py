@@ -266,6 +266,10 @@ class MotionForecastNode(Node):
             what = "no pose input yet" if self._last_input_clock is None else "no pose input"
             self.report_status(3, f"{what} for {self.params.stale_s:g} s: no forecasts")
 
+    def diagnostic_values(self) -> dict[str, object]:
+        return {"frames": self.frames, "forecasts": self.forecasts, "stale": self._stale_reported,
+                "skipped": sum(self.skipped.values())}  # fmt: skip
+
     def _report(self) -> None:
         count, people = self._window
         self._window = (0, 0)

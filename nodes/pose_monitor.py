@@ -33,6 +33,7 @@ class PoseMonitorParams:
     frame_type: str = param("sensor_msgs/msg/CompressedImage", "message type on `frame` (any with a header)")
     report_s: float = param(1.0, "seconds between summary lines")
     label: str = param("ego_pose", "name printed at the start of each line")
+    print_lines: bool = param(True, "print the summary line (false: only in diagnostic_values, for /diagnostics)")
 
 
 class PoseMonitor(Node):
@@ -54,6 +55,7 @@ class PoseMonitor(Node):
         self.create_subscription("physpose_msgs/msg/PoseForecast", "forecast", self._on_forecast, DEFAULT)
         self._reset_window()
         self.lines: list[str] = []
+        self.figures: dict[str, object] = {"output": p.label}
         self._start = time.monotonic()
         self._last = self._start
         self.create_timer(p.report_s, self._report)  # on wall time unless use_sim_time is set
@@ -120,5 +122,18 @@ class PoseMonitor(Node):
             parts.append(f"MPJPE {np.mean(self.mpjpe_mm):.0f} mm, E_pose {np.mean(self.pose_error):.3f}")
         line = ", ".join(parts)
         self.lines.append(line)
-        print(line, flush=True)
+        if self.params.print_lines:
+            print(line, flush=True)
+        self.figures = {"output": self.params.label, "rate Hz": f"{self.poses / span:.1f}",
+                        "fail-safe resets": self.resets, "forecasts Hz": f"{self.forecasts / span:.1f}"}  # fmt: skip
+        if lat.size:
+            self.figures |= {"latency p50 ms": f"{np.percentile(lat, 50):.1f}",
+                             "latency p99 ms": f"{np.percentile(lat, 99):.1f}"}  # fmt: skip
+        if self.force_bw:
+            self.figures["residual BW"] = f"{np.mean(self.force_bw):.3f}"
+        if self.mpjpe_mm:
+            self.figures["MPJPE mm"] = f"{np.mean(self.mpjpe_mm):.0f}"
         self._reset_window()
+
+    def diagnostic_values(self) -> dict[str, object]:
+        return dict(self.figures)

@@ -244,3 +244,34 @@ def test_predicted_paths_publishes_each_new_forecast_once() -> None:
         assert node.forecasts == 2
     finally:
         ctx.close()
+
+
+def test_every_node_can_publish_diagnostics_that_ros_tools_decode() -> None:
+    from physpose.node import Node
+
+    ctx = Context()
+    try:
+        node = Node("worker", NodeOptions(context=ctx, parameter_overrides={"diagnostics_s": 0.05}))
+        pub = node.create_publisher("std_msgs/msg/String", "/out")
+        node.create_subscription("std_msgs/msg/String", "/in", lambda m: pub.publish(m))
+        rig = NodeRig(node, {"/in": "std_msgs/msg/String"}, {"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"})
+        string = msg_class("std_msgs/msg/String")
+        for i in range(3):
+            rig.send(string(data=str(i)))
+        rig.spin_until(lambda: len(rig.received["/diagnostics"]) >= 1)  # the node's own timer
+        node.report_status(1, "input is late")
+        node.publish_diagnostics()
+        node.publish_diagnostics()
+        rig.executor.spin_until_idle()
+        decode = _independent_decoder("diagnostic_msgs/msg/DiagnosticArray")
+        arrays = [decode(serialize(m)) for m in rig.received["/diagnostics"]]
+        warned, calm = arrays[-2].status[0], arrays[-1].status[0]
+        assert warned.name == "/worker" and warned.level == 1 and warned.message == "input is late"
+        assert calm.level == 0 and calm.message == "ok"
+        first = {kv.key: kv.value for kv in arrays[0].status[0].values}
+        assert float(first["/out published/s"]) > 0 and float(first["/in received/s"]) > 0
+        assert first["dropped"] == "0" and first["decode errors"] == "0" and first["callback errors"] == "0"
+    finally:
+        ctx.close()
+    with pytest.raises(Exception, match="diagnostics_s"):
+        Node("bad", NodeOptions(context=Context(), parameter_overrides={"diagnostics_s": -1.0}))

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
+import socket
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -35,7 +38,12 @@ from physpose.qos import DEFAULT, LATEST, QoS
 
 __all__ = ["Node", "NodeOptions", "Timer"]
 
+_HOSTNAME = socket.gethostname()
+_PID = os.getpid()
+
 STATUS_TOPIC = "/node_status"
+DIAGNOSTICS_TOPIC = "/diagnostics"  # diagnostic_msgs/DiagnosticArray, as ROS 2's diagnostic_updater publishes
+DIAGNOSTICS_PARAM = ("diagnostics_s", 0.0, "seconds between DiagnosticArrays on /diagnostics (0: off)")
 
 
 @dataclass
@@ -111,8 +119,20 @@ class Node:
         )
         if self._clock.sim:
             self.create_subscription("rosgraph_msgs/msg/Clock", "/clock", self._on_clock, LATEST)
+        self._worst: tuple[int, str] | None = None  # the most severe status reported since the last diagnostics
+        self._diag_counts: dict[int, int] = {}
+        self._diag_last_ns: int | None = None
+        self._diag_pub: Publisher | None = None
+        self._diag_cpu: tuple[float, float] | None = (time.monotonic(), time.process_time())
+        period = float(self.declare_parameter(*DIAGNOSTICS_PARAM))
+        if period < 0:
+            raise ParameterError(f"node {self.fully_qualified_name}: diagnostics_s must not be negative")
         if self.Params is not None:
             self.params = self.declare_parameters(self.Params)
+        self._diag_last_ns = self.now_ns() or None  # None: simulated time that has not started yet
+        if period > 0:
+            self._diag_pub = self.create_publisher("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_TOPIC)
+            self.create_timer(period, self.publish_diagnostics)
 
     # -- parameters -------------------------------------------------------------------------------
 
@@ -232,6 +252,8 @@ class Node:
         """Publishes a physpose_msgs/NodeStatus on /node_status (levels: NodeStatus.OK, WARN, ERROR, STALE)."""
         if self._status_pub is None:
             self._status_pub = self.create_publisher("physpose_msgs/msg/NodeStatus", STATUS_TOPIC)
+        if self._worst is None or level >= self._worst[0]:
+            self._worst = (level, message)
         cls = msg_class("physpose_msgs/msg/NodeStatus")
         self._status_pub.publish(
             cls(
@@ -243,6 +265,47 @@ class Node:
                 values=[str(v) for v in values.values()],
             )
         )
+
+    def diagnostic_values(self) -> dict[str, object]:
+        """A node's own figures for /diagnostics (fail-safe resets, staleness...); the base has none."""
+        return {}
+
+    def publish_diagnostics(self) -> None:
+        """One diagnostic_msgs/DiagnosticArray on /diagnostics (every `diagnostics_s` when that is set): the
+        node's status (the most severe NodeStatus level and message reported since the last one, else OK),
+        the rate of each publisher and subscription over the period (messages/s of the node's clock), the
+        messages its subscriptions lost (dropped from full queues, undecodable), its callback errors and
+        the node's own values (`diagnostic_values`)."""
+        if self._diag_pub is None:
+            self._diag_pub = self.create_publisher("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_TOPIC)
+        now = self.now_ns()
+        seconds = (now - self._diag_last_ns) / 1e9 if self._diag_last_ns is not None else 0.0
+        values: dict[str, object] = {}
+        counted: list[tuple[Publisher | Subscription, int, str]] = [
+            (p, p.published, "published") for p in self.publishers if p is not self._diag_pub
+        ]
+        counted += [(s, s.queue.received, "received") for s in self.subscriptions]
+        for endpoint, count, kind in counted:
+            before = self._diag_counts.get(id(endpoint), 0)
+            self._diag_counts[id(endpoint)] = count
+            values[f"{endpoint.topic} {kind}/s"] = f"{(count - before) / seconds:.1f}" if seconds > 0 else "n/a"
+        dropped, undecodable = self.messages_lost
+        values |= {"dropped": dropped, "decode errors": undecodable, "callback errors": self.callback_errors}
+        wall, cpu = time.monotonic(), time.process_time()
+        if self._diag_cpu is not None and wall > self._diag_cpu[0]:  # the whole process's (every node in it)
+            values["process cpu %"] = f"{100 * (cpu - self._diag_cpu[1]) / (wall - self._diag_cpu[0]):.0f}"
+        self._diag_cpu = (wall, cpu)
+        values["pid"] = _PID
+        try:
+            values |= self.diagnostic_values()
+        except Exception as err:  # reporting must never be the second failure
+            values["diagnostic values"] = f"failed: {type(err).__name__}: {err}"
+        level, message = self._worst or (0, "ok")
+        self._worst, self._diag_last_ns = None, now
+        kv, status = msg_class("diagnostic_msgs/msg/KeyValue"), msg_class("diagnostic_msgs/msg/DiagnosticStatus")
+        entry = status(level=int(level), name=self.fully_qualified_name, message=message, hardware_id=_HOSTNAME,
+                       values=[kv(key=k, value=str(v)) for k, v in values.items()])  # fmt: skip
+        self._diag_pub.publish(msg_class("diagnostic_msgs/msg/DiagnosticArray")(header=header(now), status=[entry]))
 
     def check_subscriptions(self) -> None:
         """Logs and reports on /node_status what the subscriptions lost: messages dropped from a full queue
@@ -302,7 +365,8 @@ class Node:
 
 def params_of(node_class: type[Node]) -> list[ParameterDescriptor]:
     """What `physpose run <node> --help` lists: use_sim_time and the node's Params fields."""
-    found = [ParameterDescriptor("use_sim_time", False, "follow /clock instead of wall time")]
+    found = [ParameterDescriptor("use_sim_time", False, "follow /clock instead of wall time"),
+             ParameterDescriptor(*DIAGNOSTICS_PARAM)]
     if node_class.Params is not None and dataclasses.is_dataclass(node_class.Params):
         found += describe_parameters(node_class.Params)
     return found

@@ -1,0 +1,146 @@
+"""The graph on one screen: every node's /diagnostics (diagnostic_msgs/DiagnosticArray), summarised once a
+second, what `make demo` prints.
+
+Two tables: the outputs (pose monitors' figures: rate, frame-to-output latency, fail-safe resets,
+residual, error against the bag's ground truth; other nodes' output rates), and the processes (CPU % of
+each process, from its nodes' diagnostics). Then one line per node that is not OK. At the end (or when
+`json_out` is set) the medians over the run go to a JSON file, which benchmarks/pipeline.py reads.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from physpose.node import Node, NodeOptions, param
+from physpose.qos import QoS
+
+__all__ = ["Summary", "SummaryParams", "summary_table"]
+
+LEVELS = ("OK", "WARN", "ERROR", "STALE")
+CUMULATIVE = ("fail-safe resets",)  # counts since the start: the run's value is the last, not the median
+# outputs worth a row when a node publishes them (topic suffixes), besides the pose monitors' rows
+OUTPUT_TOPICS = ("/pose_forecast", "/pose_forecasts", "/trajectories", "/decision", "/objects", "/people",
+                 "/humans/bodies/tracked", "/ego/optical_flow", "/cam0/detections")  # fmt: skip
+
+
+@dataclass
+class SummaryParams:
+    report_s: float = param(1.0, "seconds between summaries (wall time)")
+    json_out: str = param("", "write the run's medians here at the end (empty: do not)")
+    print_summary: bool = param(True, "print the summary block")
+
+
+def _float(text: object) -> float | None:
+    try:
+        return float(str(text))
+    except ValueError:
+        return None
+
+
+class Summary(Node):
+    Params = SummaryParams
+    params: SummaryParams
+
+    def __init__(self, options: NodeOptions | None = None) -> None:
+        super().__init__("summary", options)
+        if self.params.report_s <= 0:
+            raise ValueError(f"report_s must be positive, not {self.params.report_s}")
+        self.latest: dict[str, dict[str, Any]] = {}  # node -> level, message, values
+        self.history: dict[tuple[str, str], list[float]] = {}  # (row, column) -> values over the run
+        self.blocks: list[str] = []
+        self._start = time.monotonic()
+        self.create_subscription("diagnostic_msgs/msg/DiagnosticArray", "/diagnostics", self._on_diagnostics,
+                                 QoS(depth=100))  # fmt: skip
+        self._timer = _WallTimer(self.params.report_s)
+        self.create_timer(min(0.2, self.params.report_s), self._tick)
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            self.latest[status.name] = {"level": int(status.level), "message": status.message, "values": values}
+
+    def _tick(self) -> None:
+        if not self._timer.due():
+            return
+        rows = summary_rows(self.latest)
+        for row, columns in rows["outputs"].items():
+            for column, value in columns.items():
+                v = _float(value)
+                if v is not None:
+                    self.history.setdefault((row, column), []).append(v)
+        for proc in rows["processes"].values():
+            self.history.setdefault((f"process {proc['nodes'][0]}", "cpu %"), []).append(proc["cpu %"])
+        block = summary_table(rows, time.monotonic() - self._start)
+        self.blocks.append(block)
+        if self.params.print_summary:
+            print(block, flush=True)
+
+    def medians(self) -> dict[str, dict[str, float]]:
+        out: dict[str, dict[str, float]] = {}
+        for (row, column), values in sorted(self.history.items()):
+            value = max(values) if column in CUMULATIVE else float(np.median(values))
+            out.setdefault(row, {})[column] = round(value, 2)
+        return out
+
+    def destroy_node(self) -> None:
+        if self.params.json_out:
+            data = {"medians": self.medians(), "seconds": round(time.monotonic() - self._start, 1),
+                    "nodes": sorted(self.latest)}  # fmt: skip
+            Path(self.params.json_out).write_text(json.dumps(data, indent=1) + "\n")
+        super().destroy_node()
+
+
+class _WallTimer:
+    def __init__(self, period_s: float) -> None:
+        self.period, self.next = period_s, time.monotonic() + period_s
+
+    def due(self) -> bool:
+        now = time.monotonic()
+        if now < self.next:
+            return False
+        self.next = max(self.next + self.period, now)
+        return True
+
+
+def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Output rows (row -> column -> text), processes (pid -> cpu % and its nodes) and problems (text)."""
+    outputs: dict[str, dict[str, str]] = {}
+    processes: dict[str, dict[str, Any]] = {}
+    problems = []
+    for name, entry in sorted(latest.items()):
+        values = entry["values"]
+        if "output" in values:  # a pose monitor
+            row = {k: v for k, v in values.items() if k in ("rate Hz", "latency p50 ms", "latency p99 ms",
+                                                            "fail-safe resets", "residual BW", "MPJPE mm")}  # fmt: skip
+            outputs[str(values["output"])] = row
+        for key, value in values.items():
+            topic = key.removesuffix(" published/s")
+            if key.endswith(" published/s") and topic.endswith(OUTPUT_TOPICS) and _float(value) is not None:
+                outputs.setdefault(topic, {})["rate Hz"] = value
+        pid, cpu = values.get("pid"), _float(values.get("process cpu %", ""))
+        if pid is not None and cpu is not None:
+            proc = processes.setdefault(str(pid), {"cpu %": cpu, "nodes": []})
+            proc["nodes"].append(name)
+        if entry["level"] != 0:
+            problems.append(f"{LEVELS[min(entry['level'], 3)]} {name}: {entry['message']}")
+    return {"outputs": outputs, "processes": processes, "problems": problems, "nodes": len(latest)}
+
+
+def summary_table(rows: dict[str, Any], seconds: float) -> str:
+    columns = ("rate Hz", "latency p50 ms", "latency p99 ms", "fail-safe resets", "residual BW", "MPJPE mm")
+    width = max([24, *(len(r) + 2 for r in rows["outputs"])])
+    lines = [f"== physpose: {rows['nodes']} nodes, {seconds:.0f} s " + "=" * 40,
+             "output".ljust(width) + "".join(c.rjust(17) for c in columns)]  # fmt: skip
+    for row, values in rows["outputs"].items():
+        lines.append(row.ljust(width) + "".join(str(values.get(c, "")).rjust(17) for c in columns))
+    total = sum(p["cpu %"] for p in rows["processes"].values())
+    procs = ", ".join(f"{p['nodes'][0]} +{len(p['nodes']) - 1}: {p['cpu %']:.0f}%" for p in rows["processes"].values())
+    lines.append(f"cpu: {total:.0f}% of one core in all ({procs})")
+    lines += rows["problems"] or ["all nodes OK"]
+    return "\n".join(lines)
