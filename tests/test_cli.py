@@ -96,7 +96,7 @@ NOWHERE = ["--zenoh-endpoint", "tcp/127.0.0.1:9"]  # parameters are checked befo
         (
             ["-p", "rate_hz:=5", "-p", "widht:=3"],
             "physpose run: error: -p widht: unknown parameter of physpose/talker; did you mean 'width'? (it has: "
-            "best_effort, frame_id, height, rate_hz, use_sim_time, width)",
+            "best_effort, diagnostics_s, frame_id, height, rate_hz, use_sim_time, width)",
         ),
         (
             ["-p", "width:=[1, 2]", "-p", "use_sim_time:=maybe"],
