@@ -34,9 +34,12 @@ def _run(args: argparse.Namespace) -> int:
     except BusError as err:
         raise CliError(str(err)) from err
     try:
-        if bus.role != "router":
+        if bus.role == "config":  # the user's config says where it listens (and whether it is a router)
+            print(f"physpose router running with {settings.config_file}", flush=True)
+        elif bus.role != "router":
             raise CliError(f"something already listens at {settings.endpoint}")
-        print(f"physpose router listening at {settings.endpoint}", flush=True)
+        else:
+            print(f"physpose router listening at {settings.endpoint}", flush=True)
         stop.wait()
         return 0
     finally:
