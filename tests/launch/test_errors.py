@@ -459,7 +459,7 @@ def test_parameter_files_are_checked_against_the_node(tmp_path: Path) -> None:
         f"{path}:6: node.param[0].from: rate_hz in {params}: wrong type: physpose/talker parameter rate_hz is "
         "float, got 'fast'",
         f"{path}:6: node.param[0].from: widht in {params}: unknown parameter of physpose/talker; did you mean "
-        "'width'? (it has: best_effort, frame_id, height, rate_hz, use_sim_time, width)",
+        "'width'? (it has: best_effort, diagnostics_s, frame_id, height, rate_hz, use_sim_time, width)",
     ]
     write(tmp_path, "params.yaml", "other:\n  ros__parameters:\n    rate_hz: fast\n")
     resolved = parse_launch_file(path)  # the file has no section for this node: nothing to check

@@ -12,6 +12,7 @@ from physpose.launch import parse_launch_file
 LAUNCH = Path(__file__).resolve().parents[2] / "launch"
 NEEDS = {  # the files with a required argument
     "trajectories.launch.yaml": {"bag": "/tmp/x.mcap"},
+    "distributed.launch.yaml": {"bag": "/tmp/x.mcap"},
     "camera_folder.launch.yaml": {"folder": "/tmp"},
     "keypoints.launch.yaml": {"model": "models/blazepose/pose_landmark_full.yaml"},
     "vision.launch.yaml": {"video": "0"},
@@ -28,7 +29,8 @@ def test_the_whole_graph_is_three_processes_and_its_halves_switch_off() -> None:
     d = parse_launch_file(LAUNCH / "physpose.launch.yaml")
     assert [p.label for p in d.processes] == ["body", "people", "ego"]
     names = {n.name for p in d.processes for n in p.nodes}
-    assert {"ego_pose", "body_pose", "motion_forecast", "tracker", "trajectories", "planner", "player"} <= names
+    assert {"ego_pose", "body_pose", "motion_forecast", "tracker", "trajectories", "planner", "player", "hri_bodies",
+            "predicted_paths", "summary"} <= names
     only_ego = parse_launch_file(LAUNCH / "physpose.launch.yaml", {"body": "false", "people": "false"})
     assert [p.label for p in only_ego.processes] == ["ego"]
     body = parse_launch_file(LAUNCH / "motion_forecast.launch.yaml", {"body": "true"})
