@@ -437,13 +437,14 @@ def train_dsf(a: MotionArgs, data: Data, cvae: CVAE, dsf: dict[str, float], curv
               rng: np.random.Generator) -> tuple[DSFNet, dict[str, Any]]:  # fmt: skip
     net = DSFNet(Normalizer(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.dsf_n)
     vb = val_batches(data)
+    lambda_r = a.lambda_r if a.dsf_lambda_r < 0 else a.dsf_lambda_r
 
     def objective(past: Tensor, future: Tensor) -> dict[str, Tensor]:
         z = net(past)
         x = cvae.decode_many(cvae.past_encoder(past), past[:, -1], z)
         card = expected_cardinality(x, z, dsf["scale"], dsf["radius"], dsf["omega"]).mean()
         e_r = squared_error(x, future).min(-1).values.mean()
-        return {"loss": -card + a.lambda_r * e_r, "cardinality": card, "e_r": e_r}
+        return {"loss": -card + lambda_r * e_r, "cardinality": card, "e_r": e_r}
 
     def step() -> dict[str, Tensor]:
         return objective(*batch(data, a.dlow_batch, rng))
