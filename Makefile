@@ -34,8 +34,11 @@ demo-ego: $(BIN)/physpose
 demo-bus: $(BIN)/physpose
 	$(BIN)/physpose launch demo.launch.yaml --duration 10
 
+# Two workers (pytest-xdist), a test file per worker at a time: the suite's processes mostly wait on each
+# other, so two files at once take about 0.7 of the time on two cores. TEST_WORKERS=0 runs it serially.
+TEST_WORKERS ?= 2
 test: $(VENV)/.train
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
 
 # mypy checks the training modules too, so it needs torch's type information: the same venv as the tests.
 lint: $(VENV)/.train

@@ -18,11 +18,17 @@
 #
 #   physpose launch physpose.launch.yaml --duration 20
 #   physpose launch physpose.launch.yaml ego:=false          # the third-person half only
+#   physpose launch physpose.launch.yaml ego:=false cam0_live:=true video:=/dev/video0 use_sim_time:=false \
+#       camera_info:=cam0.yaml ground:=cam0_ground.yaml      # a live V4L2 camera (oak:=true: an OAK)
 launch:
   - arg: {name: bag, default: $(find-pkg-share physpose)/recordings/demo_walk.mcap, description: "bag with /ego/image_raw/compressed, /cam0/image_raw/compressed, /cam0/camera_info (and /human_pose ground truth)"}
   - arg: {name: ego, default: "true", description: "run the egocentric half (ego camera → EgoPose)"}
   - arg: {name: body, default: "true", description: "run the third-person half (cam0 → SimPoE → motion forecasts)"}
   - arg: {name: people, default: "true", description: "run the trajectories half (tracker → AgentFormer) and the planner"}
+  - arg: {name: cam0_live, default: "false", description: "cam0 from a live camera instead of the bag (then pass its camera_info and ground, and use_sim_time:=false)"}
+  - arg: {name: use_sim_time, default: "true", description: "the forecasters and the planner follow the bag's /clock (false: wall time, for live cameras)"}
+  - arg: {name: video, default: "0", description: "with cam0_live: the OpenCV source (a V4L2 index or /dev/video path, a video file, a URL)"}
+  - arg: {name: oak, default: "false", description: "with cam0_live: an OAK (depthai) instead of the OpenCV source"}
   - arg: {name: camera_info, default: $(find-pkg-share physpose)/calibration/demo_cam0.yaml, description: "cam0's camera_info YAML (the tracker)"}
   - arg: {name: ground, default: $(find-pkg-share physpose)/calibration/demo_cam0_ground.yaml, description: "cam0's ground-plane YAML"}
   - arg: {name: fold, default: zara1, description: "AgentFormer model (an ETH/UCY fold's)"}
@@ -32,6 +38,37 @@ launch:
   - arg: {name: diagnostics_s, default: "1.0", description: "seconds between each node's /diagnostics (diagnostic_msgs/DiagnosticArray; 0: none)"}
   - arg: {name: lines, default: "false", description: "also print each pose monitor's own line"}
   - arg: {name: summary_json, default: "", description: "write the run's medians (the summary's) to this JSON file"}
+
+  - container:
+      name: camera
+      if: $(var cam0_live)
+      composable_node:
+        - pkg: physpose
+          exec: opencv_camera
+          name: cam0
+          unless: $(var oak)
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
+            - {name: source, value: $(var video)}
+            - {name: camera_info_url, value: $(var camera_info)}
+            - {name: frame_id, value: cam0_optical_frame}
+            - {name: compressed, value: true}
+            - {name: publish_raw, value: false}
+          remap:
+            - {from: image_raw/compressed, to: /cam0/image_raw/compressed}
+            - {from: camera_info, to: /cam0/camera_info}
+        - pkg: physpose
+          exec: oak_camera
+          name: oak
+          if: $(var oak)
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
+            - {name: compressed, value: true}
+            - {name: frame_id, value: cam0_optical_frame}
+          remap:
+            - {from: image_raw/compressed, to: /cam0/image_raw/compressed}
+            - {from: image_raw, to: /cam0/image_raw}
+            - {from: camera_info, to: /cam0/camera_info}
 
   - container:
       name: body
@@ -82,7 +119,7 @@ launch:
           name: motion_forecast
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
-            - {name: use_sim_time, value: true}
+            - {name: use_sim_time, value: $(var use_sim_time)}
             - {name: report_s, value: 0.0}
           remap:
             - {from: body_poses, to: /body_poses}
@@ -112,7 +149,7 @@ launch:
           name: tracker
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
-            - {name: use_sim_time, value: true}
+            - {name: use_sim_time, value: $(var use_sim_time)}
             - {name: camera_info_url, value: $(var camera_info)}
             - {name: ground, value: $(var ground)}
           remap:
@@ -123,7 +160,7 @@ launch:
           name: trajectories
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
-            - {name: use_sim_time, value: true}
+            - {name: use_sim_time, value: $(var use_sim_time)}
             - {name: fold, value: $(var fold)}
           remap:
             - {from: agents, to: /agents}
@@ -142,7 +179,7 @@ launch:
           name: planner
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
-            - {name: use_sim_time, value: true}
+            - {name: use_sim_time, value: $(var use_sim_time)}
             - {name: path, value: $(var path)}
             - {name: speed, value: 0.5}
             - {name: path_start_s, value: 2.0}
@@ -210,10 +247,22 @@ launch:
         - pkg: physpose
           exec: player
           name: player
+          unless: $(var cam0_live)
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: bag, value: ["$(var bag)"]}
             - {name: rate, value: $(var rate)}
             - {name: clock, value: 30.0}
             - {name: topics, value: [/ego/image_raw/compressed, /cam0/image_raw/compressed, /cam0/camera_info, /human_pose]}
+            - {name: wait_matching, value: 10.0}
+        - pkg: physpose
+          exec: player
+          name: player
+          if: $(var cam0_live)
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
+            - {name: bag, value: ["$(var bag)"]}
+            - {name: rate, value: $(var rate)}
+            - {name: clock, value: 30.0}
+            - {name: topics, value: [/ego/image_raw/compressed]}
             - {name: wait_matching, value: 10.0}

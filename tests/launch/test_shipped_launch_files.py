@@ -35,3 +35,17 @@ def test_the_whole_graph_is_three_processes_and_its_halves_switch_off() -> None:
     assert [p.label for p in only_ego.processes] == ["ego"]
     body = parse_launch_file(LAUNCH / "motion_forecast.launch.yaml", {"body": "true"})
     assert {n.name for p in body.processes for n in p.nodes} >= {"body_pose", "motion_forecast", "planner"}
+
+
+def test_the_whole_graph_takes_cam0_from_a_live_camera_or_an_oak() -> None:
+    live = parse_launch_file(LAUNCH / "physpose.launch.yaml", {"cam0_live": "true", "use_sim_time": "false"})
+    by_label = {p.label: {n.name: n for n in p.nodes} for p in live.processes}
+    assert set(by_label["camera"]) == {"cam0"} and by_label["camera"]["cam0"].exec == "opencv_camera"
+    (player,) = [n for p in live.processes for n in p.nodes if n.name == "player"]
+    assert player.parameters["topics"] == ["/ego/image_raw/compressed"]
+    assert all(not n.parameters.get("use_sim_time", False) for p in live.processes for n in p.nodes)
+    oak = parse_launch_file(LAUNCH / "physpose.launch.yaml", {"cam0_live": "true", "oak": "true"})
+    assert [n.exec for p in oak.processes if p.label == "camera" for n in p.nodes] == ["oak_camera"]
+    bag = parse_launch_file(LAUNCH / "physpose.launch.yaml")
+    assert "camera" not in {p.label for p in bag.processes}
+
