@@ -8,6 +8,7 @@
 #   trajectories + motion forecasts → planner (go / slow / stop for a robot's path)
 #
 #   body_pose → hri_bodies (REP-155: /humans/bodies/..., /tf, the humanoid's URDF)
+#   body_pose + forecasts → scene (/scene for Foxglove, /markers for RViz); foxglove:=true serves it all live
 #   trajectories → predicted_paths (Autoware PredictedObjects, people_msgs/People for Nav2)
 #
 # Three processes (containers) joined by Zenoh: `ego`, `body` and `people`. Every node publishes
@@ -37,6 +38,7 @@ launch:
   - arg: {name: report_s, default: "1.0", description: "seconds between summaries"}
   - arg: {name: diagnostics_s, default: "1.0", description: "seconds between each node's /diagnostics (diagnostic_msgs/DiagnosticArray; 0: none)"}
   - arg: {name: lines, default: "false", description: "also print each pose monitor's own line"}
+  - arg: {name: foxglove, default: "false", description: "serve the bus to Foxglove on ws://127.0.0.1:8765 (needs physpose[view]; open launch/foxglove_layout.json)"}
   - arg: {name: summary_json, default: "", description: "write the run's medians (the summary's) to this JSON file"}
 
   - container:
@@ -114,6 +116,23 @@ launch:
           remap:
             - {from: body_poses, to: /body_poses}
             - {from: keypoints, to: /cam0/detections}
+        - pkg: physpose
+          exec: scene
+          name: scene
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
+          remap:
+            - {from: body_poses, to: /body_poses}
+            - {from: pose_forecasts, to: /pose_forecasts}
+            - {from: trajectories, to: /trajectories}
+            - {from: scene, to: /scene}
+            - {from: markers, to: /markers}
+        - pkg: physpose
+          exec: foxglove_bridge
+          name: foxglove_bridge
+          if: $(var foxglove)
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
         - pkg: physpose
           exec: motion_forecast
           name: motion_forecast

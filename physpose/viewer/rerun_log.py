@@ -12,6 +12,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from physpose.viewer.skeleton import bones
 from physpose.viewer.video import PoseFrame, ViewError
 
 __all__ = ["log_to_rerun"]
@@ -26,17 +27,7 @@ def _rerun() -> Any:
 
 
 def _bones(body_names: list[str]) -> list[tuple[int, int]]:
-    """Parent-child pairs of the humanoid's bodies, from its MJCF tree."""
-    from physpose.humanoid.model import Humanoid
-
-    m = Humanoid(scene=False).model
-    index = {n: i for i, n in enumerate(body_names)}
-    pairs = []
-    for name, i in index.items():
-        parent = m.body(m.body(name).parentid[0]).name
-        if parent in index:
-            pairs.append((index[parent], i))
-    return pairs
+    return bones(body_names)
 
 
 def log_to_rerun(frames: list[PoseFrame], output: str | Path, camera: str | None) -> None:

@@ -1,0 +1,74 @@
+"""The estimates as a 3D scene for Foxglove (foxglove_msgs/SceneUpdate on `scene`) and RViz
+(visualization_msgs/MarkerArray on `markers`): the simulated skeletons of `body_poses`, the latest body
+forecasts of `pose_forecasts` (fading with time), the latest predicted paths of `trajectories`, and the
+ground plane; one update per HumanPoses. Drawing: physpose.viewer.scene. Recorded in a bag, Foxglove opens
+them with the camera image (launch/foxglove_layout.json)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from physpose.interfaces import ns_from_time
+from physpose.node import Node, NodeOptions, param
+from physpose.qos import DEFAULT
+from physpose.viewer.scene import (
+    SceneStyle,
+    body_layers,
+    forecast_layers,
+    ground_layer,
+    markers,
+    path_layers,
+    scene_update,
+)
+
+__all__ = ["Scene", "SceneParams"]
+
+
+@dataclass
+class SceneParams:
+    foxglove: bool = param(True, "publish foxglove_msgs/SceneUpdate on `scene`")
+    rviz: bool = param(True, "publish visualization_msgs/MarkerArray on `markers`")
+    lifetime_s: float = param(0.5, "seconds a drawn thing stays when no update replaces it")
+
+
+class Scene(Node):
+    Params = SceneParams
+    params: SceneParams
+
+    def __init__(self, options: NodeOptions | None = None) -> None:
+        super().__init__("scene", options)
+        p = self.params
+        self.style = SceneStyle(lifetime_s=p.lifetime_s)
+        self._scene = self.create_publisher("foxglove_msgs/msg/SceneUpdate", "scene", DEFAULT) if p.foxglove else None
+        marker_type = "visualization_msgs/msg/MarkerArray"
+        self._markers = self.create_publisher(marker_type, "markers", DEFAULT) if p.rviz else None
+        self._forecasts: Any = None
+        self._paths: Any = None
+        self.updates = 0
+        self.create_subscription("physpose_msgs/msg/HumanPoses", "body_poses", self._on_poses, DEFAULT)
+        self.create_subscription("physpose_msgs/msg/PoseForecasts", "pose_forecasts", self._on_forecasts, DEFAULT)
+        self.create_subscription("physpose_msgs/msg/AgentTrajectories", "trajectories", self._on_paths, DEFAULT)
+
+    def _on_forecasts(self, msg: Any) -> None:
+        self._forecasts = msg
+
+    def _on_paths(self, msg: Any) -> None:
+        if int(msg.num_samples) > 0:
+            self._paths = msg
+
+    def _on_poses(self, msg: Any) -> None:
+        layers = [ground_layer(self.style)]
+        for track, pose in zip(msg.ids, msg.poses, strict=True):
+            layers += body_layers(int(track), list(pose.body_names), pose.body_positions, self.style)
+        if self._forecasts is not None:
+            for track, forecast in zip(self._forecasts.ids, self._forecasts.forecasts, strict=True):
+                layers += forecast_layers(int(track), forecast, self.style)
+        if self._paths is not None:
+            layers += path_layers(self._paths, self.style)
+        stamp = ns_from_time(msg.header.stamp)
+        if self._scene is not None:
+            self._scene.publish(scene_update(stamp, msg.header.frame_id, layers, self.style))
+        if self._markers is not None:
+            self._markers.publish(markers(stamp, msg.header.frame_id, layers, self.style))
+        self.updates += 1
