@@ -342,6 +342,9 @@ def _lockstep(args: argparse.Namespace) -> int:
         ) as replay:
             for process in graph.processes:
                 for launched in process.nodes:
+                    if launched.exec == "player":  # the replay plays the bag: a second player would play it again
+                        print(f"lockstep: leaving out {launched.fully_qualified_name} (the replay plays the bag)")
+                        continue
                     spec = replace(launched, parameters={**launched.parameters, "use_sim_time": True})
                     replay.add_node(build_node(spec, replay.context))
             result = replay.run()
