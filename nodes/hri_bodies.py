@@ -20,7 +20,7 @@ import numpy as np
 
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.urdf import urdf
-from physpose.interfaces import msg_class
+from physpose.interfaces import msg_class, ns_from_time
 from physpose.interfaces.hri import body_id, body_topic, ids_list, joint_state, root_transform, skeleton2d
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import DEFAULT, TRANSIENT_LOCAL, QoS
@@ -66,7 +66,7 @@ class HriBodies(Node):
 
     def _on_poses(self, msg: Any) -> None:
         ids = [int(i) for i in msg.ids]
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = ns_from_time(msg.header.stamp)
         self._tracked.publish(ids_list(stamp, msg.header.frame_id, ids))
         transforms = []
         for track, pose in zip(ids, msg.poses, strict=True):
@@ -87,7 +87,7 @@ class HriBodies(Node):
         if people == 0 or not names:
             return
         kps = np.asarray(msg.keypoints, dtype=np.float32).reshape(people, len(names), 3)
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = ns_from_time(msg.header.stamp)
         for i, track in enumerate(np.asarray(msg.track_ids, dtype=np.int64)[:people]):
             if track < 0:
                 continue  # not (yet) a track: REP-155 ids are stable ones
