@@ -20,6 +20,8 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--camera", default="auto", help="image beside the pose: cam0, ego, ..., 'none' (default: cam0, else ego)"
     )
     parser.add_argument("--size", default="320x240", help="size of each panel WxH")
+    parser.add_argument("--truth", metavar="TOPIC", help="HumanPose topic of ground truth, a third panel (/human_pose)")
+    parser.add_argument("--ground", metavar="YAML", help="the camera's ground plane: the estimate drawn on the image")
     parser.add_argument("--every", type=int, default=1, help="MP4: keep every n-th pose")
     parser.add_argument("--tiles", type=int, default=12, help="contact sheet: number of frames")
     parser.add_argument("--columns", type=int, default=4, help="contact sheet: columns")
@@ -51,6 +53,8 @@ def _view(args: argparse.Namespace) -> int:
         every=args.every,
         tiles=args.tiles,
         columns=args.columns,
+        truth_topic=args.truth,
+        ground=args.ground,
     )
     if not Path(args.bag).exists():
         raise CliError(f"bag {args.bag} does not exist")

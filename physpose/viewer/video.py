@@ -43,6 +43,8 @@ class ViewOptions:
     every: int = 1  # keep every n-th pose (MP4)
     tiles: int = 12  # frames on a contact sheet
     columns: int = 4
+    truth_topic: str | None = None  # a HumanPose topic of ground truth, rendered as a third panel
+    ground: str | None = None  # the camera's ground-plane YAML: the estimate's bodies drawn on the image
 
 
 @dataclass
@@ -55,6 +57,8 @@ class PoseFrame:
     image: Image | None = None  # BGR
     keypoints: NDArray[np.float32] | None = None  # (people, K, 3)
     extras: dict[str, Any] = field(default_factory=dict)
+    truth_qpos: NDArray[np.float64] | None = None
+    overlay: NDArray[np.float64] | None = None  # the bodies' pixels in the image (B, 2), NaN where not in view
 
 
 def _image_topic(topics: dict[str, str], cam: str) -> str | None:
@@ -66,7 +70,7 @@ def _image_topic(topics: dict[str, str], cam: str) -> str | None:
 
 def read_bag(path: str | Path, options: ViewOptions) -> tuple[list[PoseFrame], str | None]:
     """The poses of the bag, each with the latest image (and keypoints) at or before its stamp."""
-    from physpose.interfaces import deserialize, to_cv
+    from physpose.interfaces import deserialize, ns_from_time, to_cv
 
     try:
         reader = BagReader(path)
@@ -84,10 +88,18 @@ def read_bag(path: str | Path, options: ViewOptions) -> tuple[list[PoseFrame], s
         if cam and image_topic is None:
             raise ViewError(f"{path} has no image topic for camera {cam!r} (/{cam}/image_raw[/compressed])")
         kp_topic = f"/{cam}/keypoints" if cam and f"/{cam}/keypoints" in topics else None
-        wanted = [options.pose_topic] + [t for t in (image_topic, kp_topic) if t]
+        info_topic = f"/{cam}/camera_info" if cam and f"/{cam}/camera_info" in topics else None
+        truth = options.truth_topic
+        if truth and topics.get(truth) != POSE_TYPE:
+            raise ViewError(f"{path} has no {truth} ({POSE_TYPE}) topic for the ground truth")
+        if options.ground and info_topic is None:
+            raise ViewError(f"{path}: --ground needs /{cam}/camera_info in the bag")
+        wanted = [options.pose_topic] + [t for t in (image_topic, kp_topic, info_topic, truth) if t]
         frames: list[PoseFrame] = []
         images: list[tuple[int, Image]] = []
         keypoints: list[tuple[int, NDArray[np.float32]]] = []
+        truths: dict[int, NDArray[np.float64]] = {}
+        calibration: Any = None
         for m in reader.messages(wanted):
             msg = deserialize(m.data, m.type_name)
             stamp = m.log_time_ns
@@ -104,11 +116,31 @@ def read_bag(path: str | Path, options: ViewOptions) -> tuple[list[PoseFrame], s
             elif m.topic == image_topic:
                 img = to_cv(msg, "bgr8")
                 images.append((stamp, np.asarray(img, dtype=np.uint8)))
+            elif m.topic == info_topic and calibration is None:
+                from physpose.calibration import calibration_from_camera_info
+
+                calibration = calibration_from_camera_info(msg)
+            elif m.topic == truth and m.topic != options.pose_topic:
+                truths[ns_from_time(msg.header.stamp)] = np.array(msg.qpos, dtype=np.float64)
             elif m.topic == kp_topic:
                 kps = np.array(msg.keypoints, dtype=np.float32).reshape(int(msg.num_people), len(msg.keypoint_names), 3)
                 keypoints.append((stamp, kps))
+            if m.topic == options.pose_topic and truth:
+                frames[-1].extras["header_ns"] = ns_from_time(msg.header.stamp)
     if not frames:
         raise ViewError(f"{path}: {options.pose_topic} holds no messages")
+    if truth:
+        for f in frames:
+            f.truth_qpos = truths.get(f.extras.get("header_ns", -1))
+    if options.ground:
+        from physpose.calibration.ground import ground_to_pixel, read_ground
+
+        try:
+            plane = read_ground(options.ground)
+        except Exception as err:
+            raise ViewError(f"--ground {options.ground}: {err}") from err
+        for f in frames:
+            f.overlay = ground_to_pixel(plane, calibration, f.body_positions)
     for items, attr in ((images, "image"), (keypoints, "keypoints")):
         stamps = [s for s, _ in items]
         for f in frames:
@@ -161,10 +193,29 @@ def _draw_keypoints(img: Image, kps: NDArray[np.float32] | None) -> Image:
     return out
 
 
-def _compose(frame: PoseFrame, pose_img: Image, width: int, height: int) -> Image:
-    panels = [pose_img]
+OVERLAY_BGR = (0, 255, 0)  # the estimate's bodies and bones drawn on the camera image
+
+
+def _draw_overlay(img: Image, frame: PoseFrame) -> Image:
+    if frame.overlay is None:
+        return img
+    from physpose.viewer.skeleton import bones
+
+    px = frame.overlay
+    for a, b in bones(frame.body_names):
+        if np.isfinite(px[[a, b]]).all():
+            p, q = (round(float(v)) for v in px[a]), (round(float(v)) for v in px[b])
+            cv2.line(img, tuple(p), tuple(q), OVERLAY_BGR, 1, cv2.LINE_AA)  # type: ignore[arg-type]
+    for u, v in px:
+        if np.isfinite([u, v]).all():
+            cv2.circle(img, (round(float(u)), round(float(v))), 2, OVERLAY_BGR, -1, cv2.LINE_AA)
+    return img
+
+
+def _compose(frame: PoseFrame, pose_img: Image, width: int, height: int, truth_img: Image | None = None) -> Image:
+    panels = [pose_img] + ([truth_img] if truth_img is not None else [])
     if frame.image is not None:
-        img = _draw_keypoints(frame.image, frame.keypoints)
+        img = _draw_overlay(_draw_keypoints(frame.image, frame.keypoints), frame)
         if img.shape[:2] != (height, width):
             img = np.asarray(cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA), np.uint8)
         if img.ndim == 2:
@@ -178,9 +229,13 @@ def _compose(frame: PoseFrame, pose_img: Image, width: int, height: int) -> Imag
 
 def render_frames(frames: list[PoseFrame], options: ViewOptions) -> Iterator[Image]:
     renderer = _PoseRenderer(options.width, options.height)
+    blank = np.zeros((options.height, options.width, 3), np.uint8)
     try:
         for f in frames:
-            yield _compose(f, renderer.render(f.qpos), options.width, options.height)
+            truth = None
+            if options.truth_topic:
+                truth = renderer.render(f.truth_qpos) if f.truth_qpos is not None else blank
+            yield _compose(f, renderer.render(f.qpos), options.width, options.height, truth)
     finally:
         renderer.close()
 

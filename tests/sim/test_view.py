@@ -10,7 +10,7 @@ import pytest
 
 from physpose.bag import BagWriter
 from physpose.cli.main import main
-from physpose.interfaces import msg_class, serialize, time_from_ns
+from physpose.interfaces import deserialize, msg_class, serialize, time_from_ns
 
 
 def test_contact_sheet(sim_bag: Path, tmp_path: Path) -> None:
@@ -64,3 +64,53 @@ def test_rerun_is_optional(sim_bag: Path, tmp_path: Path, capsys: pytest.Capture
         assert rc == 2 and "needs rerun-sdk: pip install 'physpose[view]'" in capsys.readouterr().err
     else:
         assert rc == 0 and out.stat().st_size > 10_000
+
+
+def test_the_overlay_lands_on_the_keypoints_and_the_truth_panel_matches(tmp_path: Path) -> None:
+    """On the demo bag: the ground truth drawn through cam0's calibration (--ground) lies on the bag's
+    keypoints (exact projections), and a ground-truth panel of the same poses renders like the estimate."""
+    from physpose.bag import BagReader, BagWriter
+    from physpose.resources import share_dir
+    from physpose.viewer.video import OVERLAY_BGR, ViewOptions, read_bag, render_frames
+
+    demo = share_dir() / "recordings" / "demo_walk.mcap"
+    bag = tmp_path / "short.mcap"
+    with BagReader(demo) as reader, BagWriter(bag) as writer:
+        wanted = ["/cam0/image_raw/compressed", "/cam0/camera_info", "/cam0/keypoints", "/human_pose"]
+        for topic in wanted:
+            writer.add_channel(topic, reader.topics[topic].type_name)
+        writer.add_channel("/estimate", "physpose_msgs/msg/HumanPose")
+        for m in reader.messages(wanted):
+            if m.log_time_ns > 4_000_000_000:
+                break
+            writer.write(m.topic, m.log_time_ns, bytes(m.data))
+            if m.topic == "/human_pose":
+                writer.write("/estimate", m.log_time_ns, bytes(m.data))
+    ground = str(share_dir() / "calibration" / "demo_cam0_ground.yaml")
+    first_options = ViewOptions(pose_topic="/estimate", camera="cam0", truth_topic="/human_pose", ground=ground)
+    frames, _ = read_bag(bag, first_options)
+    h, w = frames[0].image.shape[:2]  # type: ignore[union-attr]
+    picks = frames[10::40]
+    options = ViewOptions(pose_topic="/estimate", camera="cam0", truth_topic="/human_pose", ground=ground, width=w,
+                          height=h)  # fmt: skip
+    with BagReader(bag) as reader:
+        first = next(reader.messages(["/cam0/keypoints"]))
+        names = list(deserialize(bytes(first.data), first.type_name).keypoint_names)
+    bodies = [i for i, n in enumerate(names) if n in frames[0].body_names]  # head_top and the toes are no bodies
+    assert len(bodies) == 15
+    hits = misses = 0
+    for frame, out in zip(picks, render_frames(picks, options), strict=True):
+        assert out.shape == (h, 3 * w, 3)  # estimate | ground truth | image
+        assert np.array_equal(out[20:, :w], out[20:, w : 2 * w])  # the same pose twice (below the time label)
+        image = out[:, 2 * w :].astype(int)
+        green = (image[..., 1] > 200) & (image[..., 0] < 80) & (image[..., 2] < 80)
+        for person in frame.keypoints:  # type: ignore[union-attr]
+            for u, v, c in person[bodies]:
+                if c <= 0:
+                    continue
+                iu, iv = round(float(u)), round(float(v))
+                near = green[max(iv - 3, 0) : iv + 4, max(iu - 3, 0) : iu + 4]
+                hits, misses = hits + bool(near.any()), misses + (not near.any())
+        assert green.mean() < 0.05  # the overlay is a skeleton, not a green image
+    assert hits > 0 and misses == 0, (hits, misses)
+    assert OVERLAY_BGR == (0, 255, 0)
