@@ -21,6 +21,13 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
+@pytest.fixture(autouse=True)
+def _own_rendezvous(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every test's processes meet at a rendezvous of their own, never the default tcp/127.0.0.1:7447: tests
+    that run at once (two xdist workers) or a developer's running graph do not see each other's topics."""
+    monkeypatch.setenv("PHYSPOSE_ZENOH_ENDPOINT", f"tcp/127.0.0.1:{free_port()}")
+
+
 @pytest.fixture
 def zenoh_endpoint(monkeypatch: pytest.MonkeyPatch) -> str:
     """A fresh loopback rendezvous for this test, also exported to child processes."""
