@@ -53,6 +53,8 @@ class Summary(Node):
             raise ValueError(f"report_s must be positive, not {self.params.report_s}")
         self.latest: dict[str, dict[str, Any]] = {}  # node -> level, message, values
         self.history: dict[tuple[str, str], list[float]] = {}  # (row, column) -> values over the run
+        self.started: set[str] = set()  # outputs that have had a message
+        self.process_nodes: dict[str, set[str]] = {}  # pid -> every node seen in that process
         self.blocks: list[str] = []
         self._start = time.monotonic()
         self.create_subscription("diagnostic_msgs/msg/DiagnosticArray", "/diagnostics", self._on_diagnostics,
@@ -70,12 +72,17 @@ class Summary(Node):
             return
         rows = summary_rows(self.latest)
         for row, columns in rows["outputs"].items():
+            if (_float(columns.get("rate Hz", "")) or 0.0) > 0:
+                self.started.add(row)  # the run's figures of an output count from its first message on
+            if row not in self.started:
+                continue
             for column, value in columns.items():
                 v = _float(value)
                 if v is not None:
                     self.history.setdefault((row, column), []).append(v)
-        for proc in rows["processes"].values():
-            self.history.setdefault((f"process {proc['nodes'][0]}", "cpu %"), []).append(proc["cpu %"])
+        for pid, proc in rows["processes"].items():
+            self.process_nodes.setdefault(pid, set()).update(proc["nodes"])
+            self.history.setdefault((f"pid {pid}", "cpu %"), []).append(proc["cpu %"])
         block = summary_table(rows, time.monotonic() - self._start)
         self.blocks.append(block)
         if self.params.print_summary:
@@ -85,6 +92,9 @@ class Summary(Node):
         out: dict[str, dict[str, float]] = {}
         for (row, column), values in sorted(self.history.items()):
             value = max(values) if column in CUMULATIVE else float(np.median(values))
+            if row.startswith("pid "):  # a process by its nodes: the first of them by name, and how many
+                nodes = sorted(self.process_nodes.get(row.removeprefix("pid "), set()))
+                row = f"process {nodes[0]} +{len(nodes) - 1}" if nodes else row
             out.setdefault(row, {})[column] = round(value, 2)
         return out
 
