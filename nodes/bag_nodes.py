@@ -120,10 +120,7 @@ class Recorder(Node):
 
     def discover(self) -> list[str]:
         """Subscribes to the publishers' topics that are wanted and not yet recorded; returns them."""
-        publishers: dict[str, list[Any]] = {}
-        for endpoint in self.context.bus.endpoints(timeout_s=1.0):
-            if endpoint.kind == "publisher" and endpoint.node != self.fully_qualified_name:
-                publishers.setdefault(endpoint.topic, []).append(endpoint)
+        publishers = self.context.bus.publishers(exclude_node=self.fully_qualified_name)
         started = []
         for topic, endpoints in sorted(publishers.items()):
             if topic in self._subs or topic in self._excluded:

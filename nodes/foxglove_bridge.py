@@ -3,7 +3,7 @@
 decodes images, /tf, the scene (nodes/scene.py), poses and forecasts as it does a ROS 2 graph. Connect
 Foxglove to ws://HOST:PORT and open launch/foxglove_layout.json.
 
-Topics are found on the graph (every `discovery_s`): every published topic, or those of `topics`.
+Topics are found on the graph (when it changes, and every `discovery_s`): every published topic, or those of `topics`.
 The server listens on loopback unless `host` says otherwise.
 """
 
@@ -48,31 +48,32 @@ class FoxgloveBridge(Node):
         self.served = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._graph_changed = threading.Event()  # as the recorder: look at once when the graph changes
+        self._stop_listening = self.context.bus.add_graph_listener(self._graph_changed.set)
         self._thread = threading.Thread(target=self._discover_loop, name="foxglove-discovery", daemon=True)
         self._thread.start()
         self.get_logger().info("Foxglove WebSocket server on ws://%s:%d", p.host, self.server.port)
 
     def _discover_loop(self) -> None:
         while not self._stop.is_set():
+            self._graph_changed.clear()
             try:
                 self.discover()
             except Exception as err:  # a closing bus: try again next period
                 if not self._stop.is_set():
                     self.get_logger().debug("graph query failed: %s", err)
-            self._stop.wait(self.params.discovery_s)
+            self._graph_changed.wait(self.params.discovery_s)
 
     def discover(self) -> list[str]:
         """Serves the published topics not served yet; returns the new ones."""
         p = self.params
-        found: dict[str, str] = {}
-        for e in self.context.bus.endpoints(timeout_s=1.0):
-            if e.kind == "publisher" and e.node != self.fully_qualified_name and e.type_name in typestore().types:
-                found.setdefault(e.topic, e.type_name)
+        known = typestore().types
         new = []
-        for topic, type_name in sorted(found.items()):
-            if topic in self.channels or topic in p.exclude or (p.topics and topic not in p.topics):
+        for topic, endpoints in sorted(self.context.bus.publishers(exclude_node=self.fully_qualified_name).items()):
+            types = [e.type_name for e in endpoints if e.type_name in known]
+            if not types or topic in self.channels or topic in p.exclude or (p.topics and topic not in p.topics):
                 continue
-            self.serve(topic, type_name)
+            self.serve(topic, types[0])
             new.append(topic)
         return new
 
@@ -91,6 +92,8 @@ class FoxgloveBridge(Node):
 
     def destroy_node(self) -> None:
         self._stop.set()
+        self._stop_listening()
+        self._graph_changed.set()
         self._thread.join(timeout=3.0)
         self.server.stop()
         super().destroy_node()

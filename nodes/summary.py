@@ -31,7 +31,7 @@ OUTPUT_TOPICS = ("/pose_forecast", "/pose_forecasts", "/trajectories", "/decisio
 
 @dataclass
 class SummaryParams:
-    report_s: float = param(1.0, "seconds between summaries (wall time)")
+    report_s: float = param(1.0, "seconds between summaries (of the node's clock: wall time unless use_sim_time)")
     json_out: str = param("", "write the run's medians here at the end (empty: do not)")
     print_summary: bool = param(True, "print the summary block")
 
@@ -59,8 +59,7 @@ class Summary(Node):
         self._start = time.monotonic()
         self.create_subscription("diagnostic_msgs/msg/DiagnosticArray", "/diagnostics", self._on_diagnostics,
                                  QoS(depth=100))  # fmt: skip
-        self._timer = _WallTimer(self.params.report_s)
-        self.create_timer(min(0.2, self.params.report_s), self._tick)
+        self.create_timer(self.params.report_s, self._tick)
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
@@ -68,8 +67,6 @@ class Summary(Node):
             self.latest[status.name] = {"level": int(status.level), "message": status.message, "values": values}
 
     def _tick(self) -> None:
-        if not self._timer.due():
-            return
         rows = summary_rows(self.latest)
         for row, columns in rows["outputs"].items():
             if (_float(columns.get("rate Hz", "")) or 0.0) > 0:
@@ -94,7 +91,7 @@ class Summary(Node):
             value = max(values) if column in CUMULATIVE else float(np.median(values))
             if row.startswith("pid "):  # a process by its nodes: the first of them by name, and how many
                 nodes = sorted(self.process_nodes.get(row.removeprefix("pid "), set()))
-                row = f"process {nodes[0]} +{len(nodes) - 1}" if nodes else row
+                row = f"process {_process_label(nodes)}" if nodes else row
             out.setdefault(row, {})[column] = round(value, 2)
         return out
 
@@ -106,16 +103,9 @@ class Summary(Node):
         super().destroy_node()
 
 
-class _WallTimer:
-    def __init__(self, period_s: float) -> None:
-        self.period, self.next = period_s, time.monotonic() + period_s
-
-    def due(self) -> bool:
-        now = time.monotonic()
-        if now < self.next:
-            return False
-        self.next = max(self.next + self.period, now)
-        return True
+def _process_label(nodes: list[str]) -> str:
+    """A process by its nodes: the first of them by name, and how many more."""
+    return f"{nodes[0]} +{len(nodes) - 1}"
 
 
 def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -150,7 +140,7 @@ def summary_table(rows: dict[str, Any], seconds: float) -> str:
     for row, values in rows["outputs"].items():
         lines.append(row.ljust(width) + "".join(str(values.get(c, "")).rjust(17) for c in columns))
     total = sum(p["cpu %"] for p in rows["processes"].values())
-    procs = ", ".join(f"{p['nodes'][0]} +{len(p['nodes']) - 1}: {p['cpu %']:.0f}%" for p in rows["processes"].values())
+    procs = ", ".join(f"{_process_label(p['nodes'])}: {p['cpu %']:.0f}%" for p in rows["processes"].values())
     lines.append(f"cpu: {total:.0f}% of one core in all ({procs})")
     lines += rows["problems"] or ["all nodes OK"]
     return "\n".join(lines)

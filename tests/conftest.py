@@ -21,6 +21,12 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
+@pytest.fixture
+def tcp_port() -> int:
+    """A free loopback TCP port (for servers a test starts)."""
+    return free_port()
+
+
 @pytest.fixture(autouse=True)
 def _own_rendezvous(monkeypatch: pytest.MonkeyPatch) -> None:
     """Every test's processes meet at a rendezvous of their own, never the default tcp/127.0.0.1:7447: tests

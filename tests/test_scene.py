@@ -67,21 +67,13 @@ def test_the_scene_draws_every_body_its_forecasts_and_the_ground() -> None:
         ctx.close()
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def test_foxglove_clients_receive_the_bus_topics_as_cdr() -> None:
+def test_foxglove_clients_receive_the_bus_topics_as_cdr(tcp_port: int) -> None:
     pytest.importorskip("foxglove")
     from physpose.nodes.foxglove_bridge import FoxgloveBridge
     from websockets.sync.client import connect
 
     ctx = Context()
-    port = _free_port()
+    port = tcp_port
     try:
         scene = Scene(NodeOptions(context=ctx))
         bridge = FoxgloveBridge(NodeOptions(context=ctx, parameter_overrides={"port": port, "discovery_s": 0.1}))

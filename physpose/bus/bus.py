@@ -502,6 +502,14 @@ class Bus:
                 found.append(EndpointInfo(kind, token.topic, token.type_name, node, token.qos, False))
         return found
 
+    def publishers(self, exclude_node: str = "", timeout_s: float = 1.0) -> dict[str, list[EndpointInfo]]:
+        """The graph's publishers by topic (those of the node `exclude_node` left out)."""
+        found: dict[str, list[EndpointInfo]] = {}
+        for e in self.endpoints(timeout_s):
+            if e.kind == "publisher" and e.node != exclude_node:
+                found.setdefault(e.topic, []).append(e)
+        return found
+
     def node_names(self, timeout_s: float = 1.0) -> list[str]:
         """Fully qualified names of every node: this process's and the network's."""
         names = [h.fully_qualified_name for h in self._nodes.values()]

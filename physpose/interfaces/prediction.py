@@ -61,14 +61,16 @@ def _headings(points: npt.NDArray[np.float64], start_yaw: float) -> list[float]:
     return out
 
 
+def _velocity(hist: npt.NDArray[np.float64], dt: float) -> npt.NDArray[np.float64]:
+    """The velocity (m/s) of an agent's last history step; zero with one position."""
+    return (hist[-1] - hist[-2]) / dt if len(hist) >= 2 and dt > 0 else np.zeros(2)
+
+
 def _state(hist: npt.NDArray[np.float64], dt: float) -> tuple[npt.NDArray[np.float64], float, float]:
     """Position, heading and speed at the end of an agent's history."""
-    pos = hist[-1]
-    if len(hist) < 2 or dt <= 0:
-        return pos, 0.0, 0.0
-    step = hist[-1] - hist[-2]
-    speed = float(np.hypot(*step)) / dt
-    return pos, (float(np.arctan2(step[1], step[0])) if speed > 1e-6 else 0.0), speed
+    vel = _velocity(hist, dt)
+    speed = float(np.hypot(*vel))
+    return hist[-1], (float(np.arctan2(vel[1], vel[0])) if speed > 1e-6 else 0.0), speed
 
 
 def predicted_objects(msg: Any) -> Any:
@@ -127,8 +129,7 @@ def people(msg: Any) -> Any:
     person = msg_class("people_msgs/msg/Person")
     out = []
     for a, agent in enumerate(msg.agent_ids):
-        pos = hist[a, -1]
-        vel = (hist[a, -1] - hist[a, -2]) / dt if hist.shape[1] >= 2 and dt > 0 else np.zeros(2)
+        pos, vel = hist[a, -1], _velocity(hist[a], dt)
         out.append(person(name=str(int(agent)), position=point(x=float(pos[0]), y=float(pos[1]), z=0.0),
                           velocity=point(x=float(vel[0]), y=float(vel[1]), z=0.0), reliability=1.0,
                           tagnames=[], tags=[]))  # fmt: skip

@@ -123,7 +123,7 @@ class Node:
         self._diag_counts: dict[int, int] = {}
         self._diag_last_ns: int | None = None
         self._diag_pub: Publisher | None = None
-        self._diag_cpu: tuple[float, float] | None = (time.monotonic(), time.process_time())
+        self._diag_cpu = (time.monotonic(), time.process_time())
         period = float(self.declare_parameter(*DIAGNOSTICS_PARAM))
         if period < 0:
             raise ParameterError(f"node {self.fully_qualified_name}: diagnostics_s must not be negative")
@@ -131,7 +131,6 @@ class Node:
             self.params = self.declare_parameters(self.Params)
         self._diag_last_ns = self.now_ns() or None  # None: simulated time that has not started yet
         if period > 0:
-            self._diag_pub = self.create_publisher("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_TOPIC)
             self.create_timer(period, self.publish_diagnostics)
 
     # -- parameters -------------------------------------------------------------------------------
@@ -292,7 +291,7 @@ class Node:
         dropped, undecodable = self.messages_lost
         values |= {"dropped": dropped, "decode errors": undecodable, "callback errors": self.callback_errors}
         wall, cpu = time.monotonic(), time.process_time()
-        if self._diag_cpu is not None and wall > self._diag_cpu[0]:  # the whole process's (every node in it)
+        if wall > self._diag_cpu[0]:  # the whole process's (every node in it)
             values["process cpu %"] = f"{100 * (cpu - self._diag_cpu[1]) / (wall - self._diag_cpu[0]):.0f}"
         self._diag_cpu = (wall, cpu)
         values["pid"] = _PID

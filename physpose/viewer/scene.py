@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from physpose.interfaces import msg_class, time_from_ns
+from physpose.interfaces import header, msg_class, time_from_ns
 from physpose.interfaces.prediction import trajectory_arrays
 from physpose.viewer.skeleton import bones
 
@@ -150,7 +150,7 @@ def markers(stamp_ns: int, frame_id: str, layers: Sequence[Layer], style: SceneS
     rgba = msg_class("std_msgs/msg/ColorRGBA")
     vec = msg_class("geometry_msgs/msg/Vector3")
     life = time_from_ns(round(style.lifetime_s * 1e9))
-    head = msg_class("std_msgs/msg/Header")(stamp=time_from_ns(stamp_ns), frame_id=frame_id)
+    head = header(stamp_ns, frame_id)
     out = []
     for i, layer in enumerate(layers):
         kind = {"lines": marker.LINE_LIST, "strip": marker.LINE_STRIP, "spheres": marker.SPHERE_LIST,
@@ -167,7 +167,7 @@ def markers(stamp_ns: int, frame_id: str, layers: Sequence[Layer], style: SceneS
             lifetime=_lifetime(layer, life),
             frame_locked=False, points=[] if layer.kind == "ground" else [_point(p) for p in layer.points], colors=[],
             texture_resource="", texture=msg_class("sensor_msgs/msg/CompressedImage")(
-                header=msg_class("std_msgs/msg/Header")(stamp=time_from_ns(0), frame_id=""), format="",
+                header=header(0), format="",
                 data=np.zeros(0, dtype=np.uint8)),
             uv_coordinates=[], text="", mesh_resource="",
             mesh_file=msg_class("visualization_msgs/msg/MeshFile")(filename="", data=np.zeros(0, dtype=np.uint8)),
