@@ -9,6 +9,8 @@
 #
 #   body_pose → hri_bodies (REP-155: /humans/bodies/..., /tf, the humanoid's URDF)
 #   body_pose + forecasts → scene (/scene for Foxglove, /markers for RViz); foxglove:=true serves it all live
+#   rerun:=true: the rerun_view node (its own process) shows cameras, keypoints, bodies, forecasts and paths in
+#   Rerun on one timeline (rerun_sink: serve, a viewer's rerun+http:// URL, or FILE.rrd)
 #   trajectories → predicted_paths (Autoware PredictedObjects, people_msgs/People for Nav2)
 #
 # Three processes (containers) joined by Zenoh: `ego`, `body` and `people`. Every node publishes
@@ -39,6 +41,8 @@ launch:
   - arg: {name: diagnostics_s, default: "1.0", description: "seconds between each node's /diagnostics (diagnostic_msgs/DiagnosticArray; 0: none)"}
   - arg: {name: lines, default: "false", description: "also print each pose monitor's own line"}
   - arg: {name: foxglove, default: "false", description: "serve the bus to Foxglove on ws://127.0.0.1:8765 (needs physpose[view]; open launch/foxglove_layout.json)"}
+  - arg: {name: rerun, default: "false", description: "show the graph in Rerun (the rerun_view node in a process of its own; needs physpose[view])"}
+  - arg: {name: rerun_sink, default: serve, description: "with rerun: 'serve' (a gRPC server: rerun --connect with the logged URL), a viewer's rerun+http://HOST:PORT/proxy, or FILE.rrd"}
   - arg: {name: summary_json, default: "", description: "write the run's medians (the summary's) to this JSON file"}
 
   - container:
@@ -285,3 +289,14 @@ launch:
             - {name: clock, value: 30.0}
             - {name: topics, value: [/ego/image_raw/compressed]}
             - {name: wait_matching, value: 10.0}
+
+  - container:
+      name: view
+      if: $(var rerun)
+      composable_node:
+        - pkg: physpose
+          exec: rerun_view
+          name: rerun_view
+          param:
+            - {name: diagnostics_s, value: $(var diagnostics_s)}
+            - {name: sink, value: $(var rerun_sink)}

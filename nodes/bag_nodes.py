@@ -29,7 +29,7 @@ from physpose.bag import (
 )
 from physpose.bus import Publisher, SerializedMessage, Subscription
 from physpose.interfaces import msg_class, time_from_ns, typestore
-from physpose.node import Node, NodeOptions, param
+from physpose.node import GraphWatcher, Node, NodeOptions, param
 from physpose.qos import DEFAULT, Durability, QoS, Reliability
 
 __all__ = ["Player", "PlayerParams", "Recorder", "RecorderParams", "RecorderStats", "TickSchedule"]
@@ -95,10 +95,11 @@ class Recorder(Node):
         self._warned: set[str] = set()
         self._stop = threading.Event()
         self._final: WriterStats | None = None
-        self._graph_changed = threading.Event()
-        self._stop_listening = self.context.bus.add_graph_listener(self._graph_changed.set)
-        self._discovery = threading.Thread(target=self._discover_loop, name="recorder-discovery", daemon=True)
-        self._discovery.start()
+        # looks at the graph when a liveliness token comes or goes (and every discovery_period anyway)
+        self._discovery = GraphWatcher(
+            self.context.bus, self.discover, self.params.discovery_period, "recorder-discovery",
+            lambda err: self._warn_once(f"discovery:{type(err).__name__}", f"graph query failed: {err}"),
+        )  # fmt: skip
 
     # -- discovery ---------------------------------------------------------------------------------
 
@@ -106,17 +107,6 @@ class Recorder(Node):
         if key not in self._warned:
             self._warned.add(key)
             self.get_logger().warning(text)
-
-    def _discover_loop(self) -> None:
-        """Looks at the graph when a liveliness token comes or goes (and every discovery_period anyway)."""
-        while not self._stop.is_set():
-            self._graph_changed.clear()
-            try:
-                self.discover()
-            except Exception as err:  # a closing bus, a network hiccup: try again next period
-                if not self._stop.is_set():
-                    self._warn_once(f"discovery:{type(err).__name__}", f"graph query failed: {err}")
-            self._graph_changed.wait(self.params.discovery_period)
 
     def discover(self) -> list[str]:
         """Subscribes to the publishers' topics that are wanted and not yet recorded; returns them."""
@@ -185,9 +175,7 @@ class Recorder(Node):
     def destroy_node(self) -> None:
         """Stops subscribing, records what is still queued, and finishes the bag (a complete file)."""
         self._stop.set()
-        self._stop_listening()
-        self._graph_changed.set()
-        self._discovery.join(timeout=5.0)
+        self._discovery.close()
         super().destroy_node()
         with self._lock:
             subs = dict(self._subs)

@@ -16,7 +16,7 @@ from typing import Any
 
 from physpose.bus import SerializedMessage
 from physpose.interfaces import msgdef, typestore
-from physpose.node import Node, NodeOptions, param
+from physpose.node import GraphWatcher, Node, NodeOptions, param
 from physpose.qos import QoS
 
 __all__ = ["FoxgloveBridge", "FoxgloveBridgeParams"]
@@ -47,22 +47,11 @@ class FoxgloveBridge(Node):
         self.channels: dict[str, Any] = {}
         self.served = 0
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._graph_changed = threading.Event()  # as the recorder: look at once when the graph changes
-        self._stop_listening = self.context.bus.add_graph_listener(self._graph_changed.set)
-        self._thread = threading.Thread(target=self._discover_loop, name="foxglove-discovery", daemon=True)
-        self._thread.start()
+        self._discovery = GraphWatcher(
+            self.context.bus, self.discover, p.discovery_s, "foxglove-discovery",
+            lambda err: self.get_logger().debug("graph query failed: %s", err),
+        )  # fmt: skip
         self.get_logger().info("Foxglove WebSocket server on ws://%s:%d", p.host, self.server.port)
-
-    def _discover_loop(self) -> None:
-        while not self._stop.is_set():
-            self._graph_changed.clear()
-            try:
-                self.discover()
-            except Exception as err:  # a closing bus: try again next period
-                if not self._stop.is_set():
-                    self.get_logger().debug("graph query failed: %s", err)
-            self._graph_changed.wait(self.params.discovery_s)
 
     def discover(self) -> list[str]:
         """Serves the published topics not served yet; returns the new ones."""
@@ -91,9 +80,6 @@ class FoxgloveBridge(Node):
         self.served += 1
 
     def destroy_node(self) -> None:
-        self._stop.set()
-        self._stop_listening()
-        self._graph_changed.set()
-        self._thread.join(timeout=3.0)
+        self._discovery.close(timeout_s=3.0)
         self.server.stop()
         super().destroy_node()

@@ -3,6 +3,7 @@
 from physpose.bus import Publisher, SerializedMessage, Subscription, ZenohSettings
 from physpose.node.clock import Clock
 from physpose.node.context import Context
+from physpose.node.discovery import GraphWatcher
 from physpose.node.executor import Executor, MultiThreadedExecutor, SingleThreadedExecutor, Spinner
 from physpose.node.node import Node, NodeOptions, SkipCounter, Timer, params_of, throttle
 from physpose.node.parameters import ParameterDescriptor, ParameterError, param
@@ -14,6 +15,7 @@ __all__ = [
     "Clock",
     "Context",
     "Executor",
+    "GraphWatcher",
     "MultiThreadedExecutor",
     "Node",
     "NodeNotFoundError",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+import time
 from collections.abc import Callable, Sequence
 from types import FrameType
 from typing import cast
@@ -49,9 +50,14 @@ def build_node(spec: NodeSpec, context: Context) -> Node:
 
 
 def run_nodes(
-    specs: Sequence[NodeSpec], zenoh: ZenohSettings | None, *, multithreaded: bool | None = None
+    specs: Sequence[NodeSpec],
+    zenoh: ZenohSettings | None,
+    *,
+    multithreaded: bool | None = None,
+    duration_s: float | None = None,
 ) -> int:
-    """Runs the nodes in one process; returns the exit code (1 if any node could not be built)."""
+    """Runs the nodes in one process until a signal (or `duration_s` of wall time); returns the exit code (1
+    if any node could not be built)."""
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -78,8 +84,9 @@ def run_nodes(
             executor.add_node(node)
         worker = threading.Thread(target=executor.spin, name="physpose-executor", daemon=True)
         worker.start()
-        while not stop.wait(0.5):
-            if not worker.is_alive():
+        deadline = None if duration_s is None else time.monotonic() + duration_s
+        while not stop.wait(0.5 if deadline is None else max(0.0, min(0.5, deadline - time.monotonic()))):
+            if not worker.is_alive() or (deadline is not None and time.monotonic() >= deadline):
                 break
         executor.shutdown()
         worker.join(timeout=5.0)

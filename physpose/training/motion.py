@@ -161,11 +161,22 @@ class DLowNet(nn.Module):
 class DSFNet(nn.Module):
     """S(c): its own GRU over the past, then N latent codes."""
 
-    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, n: int) -> None:
+    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, n: int, init: str = "prior") -> None:
         super().__init__()
         self.n, self.nz = n, nz
         self.encoder = SequenceEncoder(norm, pose_dim, hidden)
         self.head = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, n * nz))
+        if init == "prior":
+            # Start from N fixed draws of the prior (weights scaled down): the first ground set is as diverse as
+            # random CVAE sampling. With PyTorch's default init all N codes lie near 0 and decode to nearly one
+            # future (E[|Y|] about 2 of N = 100), a collapse that a few hundred steps do not undo.
+            last = self.head[-1]
+            assert isinstance(last, nn.Linear)
+            with torch.no_grad():
+                last.weight.mul_(0.1)
+                last.bias.copy_(torch.randn(n * nz))
+        elif init != "small":
+            raise ForecastError(f"--dsf-init must be 'prior' or 'small', got {init!r}")
 
     def forward(self, past: Tensor) -> Tensor:
         out: Tensor = self.head(self.encoder(past)).reshape(-1, self.n, self.nz)
@@ -435,8 +446,9 @@ def dsf_settings(a: MotionArgs, data: Data, cvae: CVAE, rng: np.random.Generator
 
 def train_dsf(a: MotionArgs, data: Data, cvae: CVAE, dsf: dict[str, float], curves: Curves,
               rng: np.random.Generator) -> tuple[DSFNet, dict[str, Any]]:  # fmt: skip
-    net = DSFNet(Normalizer(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.dsf_n)
+    net = DSFNet(Normalizer(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.dsf_n, a.dsf_init)
     vb = val_batches(data)
+    size = a.dsf_batch if a.dsf_batch > 0 else a.dlow_batch
     lambda_r = a.lambda_r if a.dsf_lambda_r < 0 else a.dsf_lambda_r
 
     def objective(past: Tensor, future: Tensor) -> dict[str, Tensor]:
@@ -447,12 +459,12 @@ def train_dsf(a: MotionArgs, data: Data, cvae: CVAE, dsf: dict[str, float], curv
         return {"loss": -card + lambda_r * e_r, "cardinality": card, "e_r": e_r}
 
     def step() -> dict[str, Tensor]:
-        return objective(*batch(data, a.dlow_batch, rng))
+        return objective(*batch(data, size, rng))
 
     def val() -> float:
         return sum(float(objective(p, f)["loss"]) * p.shape[0] for p, f in vb) / len(data.val_past)
 
-    log = train_loop("dsf", a, a.dsf_minutes, a.dsf_lr, a.dlow_batch, list(net.parameters()), step, val, [net], curves)
+    log = train_loop("dsf", a, a.dsf_minutes, a.dsf_lr, size, list(net.parameters()), step, val, [net], curves)
     log["selection"] = "val DSF objective (-E[|Y|] + lambda_r E_r)"
     return net, log
 

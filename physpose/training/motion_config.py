@@ -46,6 +46,12 @@ class MotionArgs:
     sigma_d: float = arg(50.0, "DLow: RBF scale of E_d in m^2 (Human3.6M: 100 over 100 frames of 16 joints)")
     dsf_minutes: float = arg(12.0, "budget of DSF")
     dsf_lr: float = arg(1e-4, "DSF learning rate")
+    dsf_batch: int = arg(0, "DSF: windows per batch (each decodes N samples; 0: --dlow-batch's)")
+    dsf_init: str = arg(
+        "prior",
+        "DSF's first codes: 'prior' (N draws of the prior, so training starts from random CVAE sampling) or "
+        "'small' (PyTorch's default init, codes near 0: the first and second model sets)",
+    )
     dsf_lambda_r: float = arg(-1.0, "DSF: weight of its E_r (negative: --lambda-r's)")
     dsf_n: int = arg(20, "DSF: latent codes per past (the ground set N); greedy MAP picks K of them")
     dsf_scale: float = arg(0.0, "DSF: similarity scale k of Eq. 8.8 in 1/m^2 (0: 1 / the mean squared distance "

@@ -22,16 +22,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.bag import BagReader
-from physpose.errors import PhysposeError
+from physpose.viewer.errors import ViewError
 
 __all__ = ["PoseFrame", "ViewError", "ViewOptions", "read_bag", "render_frames", "write_mp4", "write_sheet"]
 
 POSE_TYPE = "physpose_msgs/msg/HumanPose"
 Image = NDArray[np.uint8]
-
-
-class ViewError(PhysposeError):
-    """A bag the viewer cannot show (no pose topic, unknown camera) or an output it cannot write."""
 
 
 @dataclass(frozen=True)

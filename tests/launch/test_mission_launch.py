@@ -1,5 +1,6 @@
 """`make demo`'s graph: launch/physpose.launch.yaml on the demo bag prints the summary screen with a rate
-for every output, and its summary JSON has them (the benchmark reads it)."""
+for every output, and its summary JSON has them (the benchmark reads it); with rerun:=true its Rerun view
+holds the cameras, keypoints, simulated bodies, forecasts and paths on one timeline."""
 
 from __future__ import annotations
 
@@ -13,9 +14,9 @@ OUTPUTS = ("ego_pose", "body_pose", "/pose_forecast", "/trajectories", "/decisio
 
 
 def test_the_whole_mission_prints_every_output_rate(processes: Any, zenoh_endpoint: str, tmp_path: Path) -> None:
-    summary = tmp_path / "summary.json"
+    summary, rrd = tmp_path / "summary.json", tmp_path / "mission.rrd"
     result = processes.run("launch", str(ROOT / "launch" / "physpose.launch.yaml"), "--duration", "6",
-                           f"summary_json:={summary}", timeout=240)  # fmt: skip
+                           f"summary_json:={summary}", "rerun:=true", f"rerun_sink:={rrd}", timeout=240)  # fmt: skip
     output = result.stdout + result.stderr
     assert result.returncode == 0, output[-4000:]
     assert "Traceback" not in output, output[-4000:]
@@ -29,3 +30,14 @@ def test_the_whole_mission_prints_every_output_rate(processes: Any, zenoh_endpoi
         assert name in output
     assert medians["ego_pose"]["latency p50 ms"] > 0 and "MPJPE mm" in medians["ego_pose"]
     assert any(k.startswith("process ") for k in medians)
+    from physpose.viewer.rerun_log import recording_summary
+
+    held = recording_summary(rrd)
+    kinds = {"/cam0/image", "/ego/image", "/cam0/image/keypoints", "/world/body_poses/", "/world/pose_forecasts/",
+             "/world/trajectories/lines", "/world/ego_pose/joints", "/world/ego_pose_forecast/lines",
+             "/world/human_pose/joints"}  # fmt: skip
+    for kind in kinds:
+        rows = [v["rows"] for e, v in held.items() if e == kind or (kind.endswith("/") and e.startswith(kind))]
+        assert rows and min(rows) > 0, (kind, sorted(held))
+    assert all(v["timelines"] >= {"stamp"} for v in held.values())
+    assert held["/cam0/image"]["archetypes"] == {"EncodedImage"}  # the JPEG, not also the decoded /cam0/image

@@ -55,15 +55,47 @@ def test_bad_output_and_missing_bag(sim_bag: Path, tmp_path: Path, capsys: pytes
     assert "does not exist" in capsys.readouterr().err
 
 
-def test_rerun_is_optional(sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_rerun_recording_of_a_bag_holds_every_message_on_one_timeline(sim_bag: Path, tmp_path: Path) -> None:
+    """`view BAG --rerun`: each camera's image and keypoints and the pose, one row per bag message, on the
+    `stamp` timeline; the body's joints are the message's body positions."""
+    from physpose.bag import BagReader
+    from physpose.viewer.rerun_log import recording_summary
+
     out = tmp_path / "walk.rrd"
-    rc = main(["view", str(sim_bag), "--rerun", "-o", str(out)])
-    try:
-        import rerun  # noqa: F401
-    except ImportError:
-        assert rc == 2 and "needs rerun-sdk: pip install 'physpose[view]'" in capsys.readouterr().err
-    else:
-        assert rc == 0 and out.stat().st_size > 10_000
+    assert main(["view", str(sim_bag), "--rerun", "-o", str(out)]) == 0
+    with BagReader(sim_bag) as reader:
+        counts = {t: i.message_count for t, i in reader.topics.items()}
+        first_pose = next(deserialize(m.data, m.type_name) for m in reader.messages(["/human_pose"]))
+    held = recording_summary(out)
+    expected = {"/cam0/image": counts["/cam0/image_raw/compressed"], "/ego/image": counts["/ego/image_raw/compressed"],
+                "/cam0/image/keypoints": counts["/cam0/keypoints"], "/world/human_pose/joints": counts["/human_pose"],
+                "/world/human_pose/lines": counts["/human_pose"]}  # fmt: skip
+    assert {e: held[e]["rows"] for e in expected} == expected and min(expected.values()) > 30
+    assert all("stamp" in held[e]["timelines"] for e in expected)
+    assert "EncodedImage" in held["/cam0/image"]["archetypes"]
+    assert "Points3D" in held["/world/human_pose/joints"]["archetypes"]
+    from rerun.chunk import RrdReader
+
+    chunk = next(c for c in RrdReader(out).stream() if c.entity_path == "/world/human_pose/joints")
+    batch = chunk.to_record_batch()
+    joints = np.array(batch.column(batch.schema.names.index("Points3D:positions"))[0].as_py())
+    np.testing.assert_allclose(joints, np.reshape(first_pose.body_positions, (-1, 3)), atol=1e-6)
+
+
+def test_rerun_bad_sink_and_no_drawable_topic(
+    sim_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["view", str(sim_bag), "--rerun", "-o", str(tmp_path / "x.mp4")]) == 2
+    assert "with --rerun give FILE.rrd, 'serve'" in capsys.readouterr().err
+    bag = tmp_path / "clock.mcap"
+    with BagWriter(bag) as w:
+        w.add_channel("/clock", "rosgraph_msgs/msg/Clock")
+        w.write("/clock", 0, serialize(msg_class("rosgraph_msgs/msg/Clock")(clock=time_from_ns(0))))
+    assert main(["view", str(bag), "--rerun", "-o", str(tmp_path / "c.rrd")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no topic Rerun can show (topics: /clock [rosgraph_msgs/msg/Clock])" in err[0]
+    assert main(["view", "--live", "-o", str(tmp_path / "y.png")]) == 2
+    assert "--live needs --rerun" in capsys.readouterr().err
 
 
 def test_the_overlay_lands_on_the_keypoints_and_the_truth_panel_matches(tmp_path: Path) -> None:

@@ -1,0 +1,93 @@
+"""A live view of the bus in Rerun (the `rerun-sdk` package, extra `physpose[view]`): the cameras' images and
+keypoints, the simulated bodies, the body forecasts and the predicted paths on one timeline of header
+stamps, drawn by physpose.viewer.rerun_log (as `physpose view --rerun` draws a bag).
+
+Topics are found on the graph (when it changes, and every `discovery_s`): every published topic of a type the
+view draws, or those of `topics`. `sink` says where the recording goes: `serve` (a gRPC server on loopback;
+connect a viewer with `rerun --connect URL`, the URL is logged), a running viewer's URL
+(rerun+http://127.0.0.1:9876/proxy, what `rerun` listens on), or a FILE.rrd.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+from physpose.interfaces import deserialize
+from physpose.node import GraphWatcher, Node, NodeOptions, param
+from physpose.qos import QoS
+from physpose.viewer.rerun_log import RerunLogger, camera_of, open_recording  # rerun-sdk only when one is opened
+
+__all__ = ["RerunView", "RerunViewParams"]
+
+COMPRESSED, RAW = "sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image"
+
+
+@dataclass
+class RerunViewParams:
+    sink: str = param("serve", "'serve' / 'serve:PORT' (a gRPC server viewers connect to), a viewer's "
+                      "rerun+http:// URL, or FILE.rrd")  # fmt: skip
+    topics: list[str] = param([], "topics to show (empty: every published topic of a type the view draws)")
+    exclude: list[str] = param([], "topics never shown")
+    discovery_s: float = param(1.0, "seconds between looks at the graph for new topics")
+
+
+class RerunView(Node):
+    Params = RerunViewParams
+    params: RerunViewParams
+
+    def __init__(self, options: NodeOptions | None = None) -> None:
+        super().__init__("rerun_view", options)
+        p = self.params
+        self.recording, self.where = open_recording(p.sink)
+        self.logger = RerunLogger(self.recording)
+        self.shown: dict[str, str] = {}
+        self.errors = 0
+        self._wanted = {self.resolve_topic(t) for t in p.topics}
+        self._excluded = {self.resolve_topic(t) for t in p.exclude}
+        self._discovery = GraphWatcher(
+            self.context.bus, self.discover, p.discovery_s, "rerun-discovery",
+            lambda err: self.get_logger().debug("graph query failed: %s", err),
+        )  # fmt: skip
+        self.get_logger().info("Rerun recording to %s", self.where)
+
+    def discover(self) -> list[str]:
+        """Subscribes to the published topics the view draws and does not show yet; returns them."""
+        new = []
+        found = {
+            topic: types
+            for topic, endpoints in self.context.bus.publishers(exclude_node=self.fully_qualified_name).items()
+            if (types := [e.type_name for e in endpoints if self.logger.knows(e.type_name)])
+            and topic not in self._excluded
+            and (not self._wanted or topic in self._wanted)
+        }
+        # a camera's compressed image rather than its decoded copy (the images of one camera share an entity)
+        compressed = {camera_of(t) for t, ts in found.items() if ts[0] == COMPRESSED}
+        compressed |= {camera_of(t) for t, ty in self.shown.items() if ty == COMPRESSED}
+        for topic, types in sorted(found.items()):
+            if topic in self.shown or (types[0] == RAW and camera_of(topic) in compressed):
+                continue
+            self.shown[topic] = types[0]
+            callback = partial(self._on_message, topic, types[0])
+            self.create_subscription(types[0], topic, callback, QoS(depth=5), raw=True)
+            new.append(topic)
+            self.get_logger().info("showing %s [%s]", topic, types[0])
+        return new
+
+    def _on_message(self, topic: str, type_name: str, msg: Any) -> None:
+        try:
+            self.logger.log(topic, type_name, deserialize(msg.data, type_name))
+        except Exception as err:  # one bad message: counted and said once per topic, the view goes on
+            self.errors += 1
+            if self.errors <= len(self.shown):
+                self.get_logger().warning("cannot show a %s on %s: %s", type_name, topic, err)
+
+    def diagnostic_values(self) -> dict[str, object]:
+        return {"sink": self.where, "topics": str(len(self.shown)), "undrawable": str(self.errors)}
+
+    def destroy_node(self) -> None:
+        self._discovery.close(timeout_s=3.0)
+        super().destroy_node()
+        self.logger.flush()
+        self.recording.disconnect()
