@@ -5,7 +5,7 @@ stamps, drawn by physpose.viewer.rerun_log (as `physpose view --rerun` draws a b
 Topics are found on the graph (when it changes, and every `discovery_s`): every published topic of a type the
 view draws, or those of `topics`. `sink` says where the recording goes: `serve` (a gRPC server on loopback;
 connect a viewer with `rerun --connect URL`, the URL is logged), a running viewer's URL
-(rerun+http://127.0.0.1:9876/proxy, what `rerun` listens on), or a FILE.rrd.
+(rerun+http://127.0.0.1:9876/relay, what `rerun` listens on), or a FILE.rrd.
 """
 
 from __future__ import annotations
