@@ -42,7 +42,7 @@ launch:
   - arg: {name: lines, default: "false", description: "also print each pose monitor's own line"}
   - arg: {name: foxglove, default: "false", description: "serve the bus to Foxglove on ws://127.0.0.1:8765 (needs physpose[view]; open launch/foxglove_layout.json)"}
   - arg: {name: rerun, default: "false", description: "show the graph in Rerun (the rerun_view node in a process of its own; needs physpose[view])"}
-  - arg: {name: rerun_sink, default: serve, description: "with rerun: 'serve' (a gRPC server: rerun --connect with the logged URL), a viewer's rerun+http://HOST:PORT/proxy, or FILE.rrd"}
+  - arg: {name: rerun_sink, default: serve, description: "with rerun: 'serve' (a gRPC server: rerun --connect with the logged URL), a viewer's rerun+http://HOST:PORT/relay, or FILE.rrd"}
   - arg: {name: summary_json, default: "", description: "write the run's medians (the summary's) to this JSON file"}
 
   - container:

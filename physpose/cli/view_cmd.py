@@ -25,7 +25,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "-o",
         "--output",
         help="out.mp4 or sheet.png; with --rerun: FILE.rrd (default BAG.rrd), 'serve' / 'serve:PORT' (a gRPC "
-        "server a viewer connects to, the default with --live) or a running viewer's rerun+http://HOST:PORT/proxy",
+        "server a viewer connects to, the default with --live) or a running viewer's rerun+http://HOST:PORT/relay",
     )
     parser.add_argument("--topic", default="/human_pose", help="HumanPose topic")
     parser.add_argument(

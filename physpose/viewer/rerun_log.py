@@ -56,7 +56,7 @@ def rerun_module() -> Any:
 
 def open_recording(sink: str, application: str = "physpose") -> tuple[Any, str]:
     """A Rerun RecordingStream sending to `sink`: 'serve' (a gRPC server on loopback that viewers connect
-    to; its URL is returned), 'serve:PORT', a viewer's URL (rerun+http://HOST:PORT/proxy), or a FILE.rrd."""
+    to; its URL is returned), 'serve:PORT', a viewer's URL (rerun+http://HOST:PORT/relay), or a FILE.rrd."""
     rr = rerun_module()
     rec = rr.RecordingStream(application)
     try:
