@@ -70,6 +70,16 @@ def main() -> None:
         for name, cpu in procs.items():
             print(f"| {config} | {name.removeprefix('process ')} | {cpu:.0f} |")
         print(f"| {config} | all | {sum(procs.values()):.0f} |")
+    print("\nWhere the time goes: each node's callbacks (CPU of the thread that runs them, median of the one-second"
+          "\nwindows); the rest of a process's CPU is Zenoh, (de)serialisation, and threads of its own.\n")
+    print("| graph | node | callback CPU % of one core |\n|---|---|---|")
+    for config, r in results.items():
+        nodes = sorted(((k.removeprefix("node "), v["callback cpu %"]) for k, v in r.items()
+                        if k.startswith("node ") and "callback cpu %" in v), key=lambda kv: -kv[1])  # fmt: skip
+        for name, cpu in nodes:
+            if cpu >= 0.5:
+                print(f"| {config} | {name} | {cpu:.1f} |")
+        print(f"| {config} | all callbacks | {sum(c for _, c in nodes):.0f} |")
 
 
 if __name__ == "__main__":

@@ -80,6 +80,8 @@ class Summary(Node):
         for pid, proc in rows["processes"].items():
             self.process_nodes.setdefault(pid, set()).update(proc["nodes"])
             self.history.setdefault((f"pid {pid}", "cpu %"), []).append(proc["cpu %"])
+        for name, cpu in rows["node_cpu"].items():
+            self.history.setdefault((f"node {name}", "callback cpu %"), []).append(cpu)
         block = summary_table(rows, time.monotonic() - self._start)
         self.blocks.append(block)
         if self.params.print_summary:
@@ -112,6 +114,7 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """Output rows (row -> column -> text), processes (pid -> cpu % and its nodes) and problems (text)."""
     outputs: dict[str, dict[str, str]] = {}
     processes: dict[str, dict[str, Any]] = {}
+    node_cpu: dict[str, float] = {}
     problems = []
     for name, entry in sorted(latest.items()):
         values = entry["values"]
@@ -127,9 +130,12 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
         if pid is not None and cpu is not None:
             proc = processes.setdefault(str(pid), {"cpu %": cpu, "nodes": []})
             proc["nodes"].append(name)
+        if (own := _float(values.get("callback cpu %", ""))) is not None:
+            node_cpu[name] = own
         if entry["level"] != 0:
             problems.append(f"{LEVELS[min(entry['level'], 3)]} {name}: {entry['message']}")
-    return {"outputs": outputs, "processes": processes, "problems": problems, "nodes": len(latest)}
+    return {"outputs": outputs, "processes": processes, "node_cpu": node_cpu, "problems": problems,
+            "nodes": len(latest)}  # fmt: skip
 
 
 def summary_table(rows: dict[str, Any], seconds: float) -> str:
@@ -142,5 +148,8 @@ def summary_table(rows: dict[str, Any], seconds: float) -> str:
     total = sum(p["cpu %"] for p in rows["processes"].values())
     procs = ", ".join(f"{_process_label(p['nodes'])}: {p['cpu %']:.0f}%" for p in rows["processes"].values())
     lines.append(f"cpu: {total:.0f}% of one core in all ({procs})")
+    busiest = sorted(rows["node_cpu"].items(), key=lambda kv: -kv[1])[:5]
+    if busiest:
+        lines.append("busiest nodes (their callbacks' cpu %): " + ", ".join(f"{n} {c:.0f}" for n, c in busiest))
     lines += rows["problems"] or ["all nodes OK"]
     return "\n".join(lines)

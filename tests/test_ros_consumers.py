@@ -275,3 +275,38 @@ def test_every_node_can_publish_diagnostics_that_ros_tools_decode() -> None:
         ctx.close()
     with pytest.raises(Exception, match="diagnostics_s"):
         Node("bad", NodeOptions(context=Context(), parameter_overrides={"diagnostics_s": -1.0}))
+
+
+def test_diagnostics_count_the_cpu_of_each_nodes_callbacks() -> None:
+    """A callback that burns 20 ms of its thread's CPU per message: the node's callback CPU counts at least
+    that much per message, its busy time no less, and /diagnostics reports both as percentages."""
+    import time
+
+    from physpose.node import Node
+
+    def burn(_: object) -> None:
+        start = time.thread_time_ns()
+        while time.thread_time_ns() - start < 20_000_000:
+            pass
+
+    ctx = Context()
+    try:
+        node = Node("burner", NodeOptions(context=ctx))
+        node.create_subscription("std_msgs/msg/String", "/in", burn)
+        idle = Node("idle", NodeOptions(context=ctx))
+        idle.create_subscription("std_msgs/msg/String", "/in", lambda m: None)
+        rig = NodeRig(node, {"/in": "std_msgs/msg/String"}, {"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"})
+        rig.executor.add_node(idle)
+        string = msg_class("std_msgs/msg/String")
+        for i in range(5):
+            rig.send(string(data=str(i)))
+        rig.spin_until(lambda: node.callbacks >= 5 and idle.callbacks >= 5, timeout=60)
+        assert node.callback_cpu_ns >= 5 * 20_000_000 and node.callback_wall_ns >= node.callback_cpu_ns * 0.99
+        assert idle.callback_cpu_ns < node.callback_cpu_ns / 10
+        node.publish_diagnostics()
+        rig.spin_until(lambda: len(rig.received["/diagnostics"]) >= 1, timeout=60)
+        values = {kv.key: kv.value for kv in rig.received["/diagnostics"][-1].status[0].values}
+        cpu, busy = float(values["callback cpu %"]), float(values["callback busy %"])
+        assert cpu > 0 and busy >= cpu * 0.99
+    finally:
+        ctx.close()

@@ -95,10 +95,15 @@ class SingleThreadedExecutor(Executor):
             def call() -> None:
                 callback(msg)
 
+        cpu, wall = time.thread_time_ns(), time.perf_counter_ns()
         try:
             call()
         except Exception as err:
             node.handle_callback_error(where, err)
+        finally:
+            node.callback_cpu_ns += time.thread_time_ns() - cpu
+            node.callback_wall_ns += time.perf_counter_ns() - wall
+            node.callbacks += 1
 
     def spin_once(self, timeout_s: float | None = None) -> bool:
         """Runs one round of ready work, waiting up to `timeout_s` for some; returns whether any ran."""

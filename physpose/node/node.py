@@ -112,6 +112,11 @@ class Node:
         self.timers: list[Timer] = []
         self._wake: Callable[[], None] = lambda: None
         self.callback_errors = 0
+        # CPU and wall time spent in this node's callbacks and timers (the executor counts them; CPU is the
+        # executing thread's, which includes onnxruntime and MuJoCo run on it, not other threads')
+        self.callback_cpu_ns = 0
+        self.callback_wall_ns = 0
+        self.callbacks = 0
         self._lost: dict[Subscription, tuple[int, int]] = {}  # (dropped, undecodable) last checked
         self._status_pub: Publisher | None = None
         self._clock = Clock(
@@ -124,6 +129,7 @@ class Node:
         self._diag_last_ns: int | None = None
         self._diag_pub: Publisher | None = None
         self._diag_cpu = (time.monotonic(), time.process_time())
+        self._diag_callbacks = (0, 0)  # callback CPU and wall ns at the last diagnostics
         period = float(self.declare_parameter(*DIAGNOSTICS_PARAM))
         if period < 0:
             raise ParameterError(f"node {self.fully_qualified_name}: diagnostics_s must not be negative")
@@ -293,7 +299,11 @@ class Node:
         wall, cpu = time.monotonic(), time.process_time()
         if wall > self._diag_cpu[0]:  # the whole process's (every node in it)
             values["process cpu %"] = f"{100 * (cpu - self._diag_cpu[1]) / (wall - self._diag_cpu[0]):.0f}"
+            span_ns = (wall - self._diag_cpu[0]) * 1e9  # this node's own: CPU in its callbacks, time busy in them
+            values["callback cpu %"] = f"{100 * (self.callback_cpu_ns - self._diag_callbacks[0]) / span_ns:.1f}"
+            values["callback busy %"] = f"{100 * (self.callback_wall_ns - self._diag_callbacks[1]) / span_ns:.1f}"
         self._diag_cpu = (wall, cpu)
+        self._diag_callbacks = (self.callback_cpu_ns, self.callback_wall_ns)
         values["pid"] = _PID
         try:
             values |= self.diagnostic_values()

@@ -30,6 +30,7 @@ def test_the_whole_mission_prints_every_output_rate(processes: Any, zenoh_endpoi
         assert name in output
     assert medians["ego_pose"]["latency p50 ms"] > 0 and "MPJPE mm" in medians["ego_pose"]
     assert any(k.startswith("process ") for k in medians)
+    assert medians["node /body_pose"]["callback cpu %"] > 0 and "busiest nodes" in last
     from physpose.viewer.rerun_log import recording_summary
 
     held = recording_summary(rrd)
