@@ -16,7 +16,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from physpose.bus.keys import (
     LIVELINESS_PREFIX,
@@ -32,10 +32,23 @@ from physpose.bus.keys import (
 from physpose.bus.queue import MessageQueue
 from physpose.bus.zenoh_session import ZenohSettings, open_session
 from physpose.errors import PhysposeError
-from physpose.interfaces import InterfaceError, dds_type_name, deserialize, serialize, type_hash
+from physpose.interfaces import (
+    InterfaceError,
+    dds_type_name,
+    deserialize,
+    serialize,
+    serialize_into,
+    serialized_size,
+    type_hash,
+)
+from physpose.interfaces.loaned import LoanLayout, loan_layout, prefix_bytes
 from physpose.qos import Durability, QoS, Reliability
 
-__all__ = ["Bus", "BusError", "EndpointInfo", "NodeHandle", "Publisher", "SerializedMessage", "Subscription"]
+if TYPE_CHECKING:
+    from physpose.bus.same_host import SameHost
+
+__all__ = ["Bus", "BusError", "EndpointInfo", "LoanedMessage", "NodeHandle", "Publisher", "SerializedMessage",
+           "Subscription"]
 
 _log = logging.getLogger("physpose.bus")
 
@@ -168,7 +181,9 @@ class Publisher(_Endpoint):
         self._transient = qos.durability is Durability.TRANSIENT_LOCAL
         self._zpub: Any = None
         self._remote_matching = False  # kept by a matching listener: asking Zenoh costs ~50 µs a publish
+        self._zenoh_needed = True  # False while every remote subscriber gets shared memory (same_host)
         bus = node.bus
+        self._shm = bus.same_host.publisher(self) if bus.same_host is not None else None
         if bus.session is not None:
             import zenoh
 
@@ -220,12 +235,104 @@ class Publisher(_Endpoint):
         """Publishes CDR bytes as they are (bag players); local subscribers get them deserialized."""
         self._send(None, data)
 
+    def _shm_wanted(self) -> bool:
+        """Whether a subscription of another process has opened this publisher's shared-memory service."""
+        if self._shm is None:
+            return False
+        local = sum(1 for s in self.node.bus._local_subscriptions.get(self.topic, ())
+                    if s._shm is not None and s.type_name == self.type_name)  # fmt: skip
+        return self._shm.subscriber_count > local
+
+    def _zenoh_wanted(self) -> bool:
+        return self._zpub is not None and (self._transient or (self._remote_matching and self._zenoh_needed))
+
+    def borrow_loaned_message(self, count: int) -> LoanedMessage:
+        """A message of this publisher's type whose last field, an array of `count` elements, lies in shared memory
+        when another process's subscription reads it that way (else in private memory): fill it in place, set
+        the other fields, then `publish_loaned` it (or `return_loan`). Types: those whose last field is an array
+        of a primitive of at most 4 bytes (Image, CompressedImage, OpticalFlow)."""
+        layout = loan_layout(self.type_name)
+        if layout is None:
+            raise BusError(f"publisher on {self.topic}: {self.type_name} is not loanable (its last field is not an "
+                           "array of a primitive of at most 4 bytes)")  # fmt: skip
+        if count < 0:
+            raise BusError(f"publisher on {self.topic}: cannot loan {count} elements")
+        shm_loan = None
+        if self._shm_wanted():
+            assert self._shm is not None
+            shm_loan = self._shm.loan(layout.buffer_bytes(count))
+            start = layout.array_offset()
+            array = shm_loan.array[start : start + count * layout.dtype.itemsize].view(layout.dtype)
+        else:
+            import numpy as np
+
+            array = np.empty(count, dtype=layout.dtype)
+        return LoanedMessage(self, layout.new_message(array), layout, count, shm_loan)
+
+    def publish_loaned(self, loan: LoanedMessage) -> None:
+        """Publishes a loaned message: in shared memory its CDR is written around the array, which is not copied
+        (a copy goes to this process's subscriptions and to Zenoh only when some subscriber there needs it)."""
+        if loan.publisher is not self or loan.done:
+            raise BusError(f"publisher on {self.topic}: this loan is not one of its open ones")
+        msg, layout = loan.msg, loan.layout
+        if loan.shm is None:
+            loan.done = True
+            self.publish(msg)
+            return
+        bus = self.node.bus
+        if bus.closed:
+            raise BusError(f"publisher on {self.topic}: the bus is closed")
+        import numpy as np
+
+        from physpose.bus.shm import ShmError
+
+        try:
+            head = prefix_bytes(msg, layout, loan.count)
+        except InterfaceError as err:
+            raise BusError(f"publisher on {self.topic}: {err}") from err
+        start, at = layout.array_offset() - len(head), layout.array_offset()
+        end = at + loan.count * layout.dtype.itemsize
+        setattr(msg, layout.field, np.empty(0, dtype=layout.dtype))  # the message lets go of shared memory
+        try:
+            loan.shm.check()
+        except ShmError as err:  # the loan stays open, with its array back in the message
+            setattr(msg, layout.field, loan.shm.array[at:end].view(layout.dtype))
+            raise BusError(f"publisher on {self.topic}: {err}") from err
+        loan.done = True
+        loan.shm.array[start:at] = np.frombuffer(head, dtype=np.uint8)
+        local = bool(bus._local_subscriptions.get(self.topic)) or self._transient
+        zenoh = self._zenoh_wanted()
+        data = bytes(loan.shm.array[start:end]) if local or zenoh else None  # their copy
+        self.published += 1
+        stamp = time.time_ns()
+        loan.shm.send(start, end - start, self.published, stamp, self.gid)
+        if data is not None:
+            self._deliver(None, data, stamp, zenoh=zenoh)
+
     def _send(self, msg: Any, data: bytes | bytearray | memoryview | None) -> None:
         bus = self.node.bus
         if bus.closed:
             raise BusError(f"publisher on {self.topic}: the bus is closed")
         self.published += 1
         stamp = time.time_ns()
+        zenoh = self._zenoh_wanted()
+        if self._shm_wanted():
+            assert self._shm is not None
+            if data is None and not zenoh:  # CDR written straight into the shared-memory sample
+                loan = self._shm.loan(serialized_size(msg, self.type_name))
+                n = serialize_into(loan.array, msg, self.type_name)
+                loan.send(0, n, self.published, stamp, self.gid)
+            else:
+                if data is None:
+                    data = serialize(msg, self.type_name)
+                self._shm.send_bytes(data, self.published, stamp, self.gid)
+        self._deliver(msg, data, stamp, zenoh=zenoh)
+
+    def _deliver(
+        self, msg: Any, data: bytes | bytearray | memoryview | None, stamp: int, *, zenoh: bool
+    ) -> None:
+        """This process's subscriptions, the transient-local cache, and Zenoh."""
+        bus = self.node.bus
         for sub in bus._local_subscriptions.get(self.topic, ()):
             if sub.type_name != self.type_name:
                 sub._reject(self.type_name, "a local publisher")
@@ -243,7 +350,7 @@ class Publisher(_Endpoint):
                 sub.queue.push(msg)
         if self._transient:
             self._cache.append(msg if msg is not None else SerializedMessage(data, self.type_name))  # type: ignore[arg-type]
-        if self._zpub is not None and (self._transient or self._remote_matching):
+        if zenoh:
             if data is None:
                 data = serialize(msg, self.type_name)
             payload = _payload(data)
@@ -264,6 +371,37 @@ class Publisher(_Endpoint):
         if self._zpub is not None:
             self._zpub.undeclare()
             self._zpub = None
+        if self._shm is not None:
+            self.node.bus.same_host.forget(self)  # type: ignore[union-attr]
+            self._shm.close()
+            self._shm = None
+
+
+@dataclass
+class LoanedMessage:
+    """A message whose last array lies in a publisher's loan (Publisher.borrow_loaned_message)."""
+
+    publisher: Publisher
+    msg: Any
+    layout: LoanLayout
+    count: int
+    shm: Any = None  # the shared-memory loan, or None for private memory
+    done: bool = False
+
+    def shm_release(self, msg: Any) -> None:
+        import numpy as np
+
+        setattr(msg, self.layout.field, np.empty(0, dtype=self.layout.dtype))
+        if self.shm is not None:
+            self.shm.release()
+
+    def __enter__(self) -> LoanedMessage:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if not self.done:  # left without publishing: back to the pool
+            self.done = True
+            self.shm_release(self.msg)
 
 
 class Subscription(_Endpoint):
@@ -291,8 +429,11 @@ class Subscription(_Endpoint):
         self.last_decode_error = ""
         self._logger = logger or _log
         self._rejected: set[str] = set()
+        self._seen: dict[bytes, int] = {}  # a remote publisher's (GID) last sequence, when shared memory is on
+        self._seen_lock = threading.Lock()
         bus = node.bus
         self._suffix = f"/{dds_type_name(type_name)}/{type_hash(type_name)}"
+        self._shm: Any = None
         self._register()
         if bus.session is not None:
             import zenoh
@@ -319,6 +460,8 @@ class Subscription(_Endpoint):
                 )
             self._extras.append(declared)
             self._announce()
+        if bus.same_host is not None:
+            self._shm = bus.same_host.subscription(self)
         for publisher in bus._publishers.get(topic, ()):
             if publisher._transient:
                 for cached in publisher._cache:
@@ -352,8 +495,18 @@ class Subscription(_Endpoint):
         if sample.attachment is not None:
             parsed = parse_attachment(sample.attachment.to_bytes())
             if parsed is not None:
-                sequence, stamp, _ = parsed
+                sequence, stamp, gid = parsed
+                if self._shm is not None and not self._fresh(gid, sequence):
+                    return  # it came through shared memory first
         self.queue.push(SerializedMessage(sample.payload.to_bytes(), self.type_name, stamp, sequence))
+
+    def _fresh(self, gid: bytes, sequence: int) -> bool:
+        """With shared memory on, a message may come both ways: only the first of a (GID, sequence) counts."""
+        with self._seen_lock:
+            if sequence <= self._seen.get(gid, 0):
+                return False
+            self._seen[gid] = sequence
+            return True
 
     def _on_history_sample(self, sample: Any) -> None:
         # A cache query also reaches this process's own transient-local publishers, whose messages
@@ -398,6 +551,12 @@ class Subscription(_Endpoint):
     def dropped(self) -> int:
         return self.queue.dropped
 
+    def destroy(self) -> None:
+        if self._shm is not None:
+            self._shm.close()
+            self._shm = None
+        super().destroy()
+
 
 class Bus:
     """One per process: the in-process router, and the Zenoh session when `zenoh` is given."""
@@ -416,12 +575,22 @@ class Bus:
         self._nodes: dict[int, NodeHandle] = {}
         self._graph_listeners: list[Callable[[], None]] = []
         self._graph_subscriber: Any = None
+        self.same_host: SameHost | None = None
         if zenoh is not None:
             try:
                 self.session, self.role = open_session(zenoh)
             except Exception as err:
                 raise BusError(str(err)) from err
         self.zid = str(self.session.zid()) if self.session is not None else f"local{id(self):x}"
+        if zenoh is not None and zenoh.shm:
+            from physpose.bus.same_host import SameHost
+            from physpose.bus.shm import ShmError
+
+            try:
+                self.same_host = SameHost(self)
+            except ShmError as err:
+                self.close()
+                raise BusError(str(err)) from err
 
     def _next_id(self) -> int:
         return next(self._ids)
@@ -537,6 +706,8 @@ class Bus:
         for handle in list(self._nodes.values()):
             handle.close()
         self.closed = True
+        if self.same_host is not None:
+            self.same_host.close()
         self._graph_listeners.clear()
         if self._graph_subscriber is not None:
             self._graph_subscriber.undeclare()

@@ -26,13 +26,15 @@ class ZenohSettings:
     """How this process joins the Zenoh network.
 
     endpoint: the rendezvous. config_file: a user's Zenoh JSON5 config, used as it is (multi-machine
-    set-ups, TLS, authentication). host_router: host a router at a free loopback endpoint.
+    set-ups, TLS, authentication). host_router: host a router at a free loopback endpoint. shm: same-host
+    messages through iceoryx2 shared memory as well (physpose.bus.same_host; needs iceoryx2).
     """
 
     endpoint: str = DEFAULT_ENDPOINT
     config_file: Path | None = None
     host_router: bool = True
     domain_id: int = 0
+    shm: bool = False
 
     @classmethod
     def from_env(cls) -> ZenohSettings:
@@ -41,7 +43,13 @@ class ZenohSettings:
             endpoint=os.environ.get("PHYSPOSE_ZENOH_ENDPOINT", DEFAULT_ENDPOINT),
             config_file=Path(config) if config else None,
             domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+            shm=shm_from_env(),
         )
+
+
+def shm_from_env() -> bool:
+    """PHYSPOSE_SHM=1 (true, yes, on) turns on shared memory between the processes of one host."""
+    return os.environ.get("PHYSPOSE_SHM", "").strip().lower() in ("1", "true", "yes", "on")
 
 
 # rmw_zenohd's defaults (DEFAULT_RMW_ZENOH_ROUTER_CONFIG.json5): the router gossips the peers that join

@@ -21,6 +21,8 @@ __all__ = [
     "msg_class",
     "msgdef",
     "serialize",
+    "serialize_into",
+    "serialized_size",
     "type_hash",
     "type_name",
     "type_name_of",
@@ -132,6 +134,40 @@ def serialize(msg: object, msg_type: str | None = None) -> bytes:
     if end + 4 != size:
         raise InterfaceError(f"serializing {name} wrote {end + 4} of {size} bytes")
     return out
+
+
+def serialized_size(msg: object, msg_type: str | None = None) -> int:
+    """Bytes of `msg`'s CDR with the encapsulation header."""
+    name = msg_type or type_name_of(msg)
+    store = typestore()
+    try:
+        return 4 + int(store.get_msgdef(name).getsize_cdr(0, msg, store))
+    except Exception as err:
+        raise InterfaceError(f"cannot serialize {type(msg).__name__} as {name}: {err}") from err
+
+
+def serialize_into(out: Any, msg: object, msg_type: str | None = None) -> int:
+    """Writes `msg`'s CDR (with the encapsulation header) at the start of `out`, a writable uint8 numpy array of
+    at least serialized_size bytes (a loan in shared memory); returns the bytes written. The first 64 KiB are
+    zeroed first, so the padding of small messages is zeros as `serialize` makes it; past that, the padding
+    between the fields of a big message keeps whatever the buffer held (receivers never read it)."""
+    name = msg_type or type_name_of(msg)
+    store = typestore()
+    try:
+        msgdef = store.get_msgdef(name)
+        size = 4 + msgdef.getsize_cdr(0, msg, store)
+        if len(out) < size:
+            raise ValueError(f"needs {size} bytes, the buffer has {len(out)}")
+        ctypes.memset(out.ctypes.data, 0, min(size, 1 << 16))
+        view = memoryview(out)[:size]
+        pack_into("BB", view, 0, 0, 1)
+        end = msgdef.serialize_cdr_le(view[4:], 0, msg, store)
+        view.release()
+    except Exception as err:
+        raise InterfaceError(f"cannot serialize {type(msg).__name__} as {name}: {err}") from err
+    if end + 4 != size:
+        raise InterfaceError(f"serializing {name} wrote {end + 4} of {size} bytes")
+    return int(size)
 
 
 def deserialize(data: bytes | bytearray | memoryview, msg_type: str) -> Any:

@@ -1,0 +1,108 @@
+"""Where a loanable message's CDR goes in a loaned buffer, so that its big array is written in place.
+
+A type is loanable when its last field is a sequence of a primitive of at most 4 bytes (sensor_msgs Image and
+CompressedImage, physpose OpticalFlow): its CDR is then a small prefix (the encapsulation header, the other
+fields, the sequence's length) followed by the array's elements, with nothing after them. A loan reserves
+`reserve` bytes for the prefix and puts the array right after; at publish the prefix is serialised (the message
+with an empty array, its length patched) and written just before the array, so the whole CDR is one contiguous
+slice of the buffer and the array was never copied. CDR aligns relative to the message's start, and the
+elements follow a 4-byte length, so they are aligned whatever the prefix's length.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import struct
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from physpose.interfaces.typestore import InterfaceError, msg_class, serialize, typestore
+
+__all__ = ["RESERVE", "LoanLayout", "loan_layout", "prefix_bytes"]
+
+RESERVE = 512  # bytes kept for the prefix: the header's frame_id, an encoding or format string, a few numbers
+_PRIMITIVES = {"uint8": "u1", "int8": "i1", "byte": "u1", "char": "u1", "uint16": "<u2", "int16": "<i2",
+               "uint32": "<u4", "int32": "<i4", "float32": "<f4"}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class LoanLayout:
+    type_name: str
+    field: str  # the last field, the array written in place
+    dtype: np.dtype[Any]
+    reserve: int = RESERVE
+
+    def array_offset(self) -> int:
+        return self.reserve
+
+    def buffer_bytes(self, count: int) -> int:
+        return self.reserve + count * self.dtype.itemsize
+
+    def new_message(self, array: Any) -> Any:
+        """A message of this type with every other field at its zero value and `array` as its last field."""
+        return _blank(self.type_name, self.field, array)
+
+
+@cache
+def loan_layout(type_name: str) -> LoanLayout | None:
+    """The layout of a loanable type, or None when its last field is not a primitive sequence of <= 4 bytes."""
+    try:
+        fields = typestore().fielddefs[type_name][1]
+    except KeyError:
+        return None
+    if not fields:
+        return None
+    name, (node, spec) = fields[-1]
+    if getattr(node, "name", "") != "SEQUENCE":
+        return None
+    spec_: Any = spec
+    (inner_node, inner), _bound = spec_
+    if getattr(inner_node, "name", "") != "BASE" or inner[0] not in _PRIMITIVES:
+        return None
+    return LoanLayout(type_name, name, np.dtype(_PRIMITIVES[inner[0]]))
+
+
+def _blank(type_name: str, field: str, array: Any) -> Any:
+    """A message with every field at its zero value and `array` in `field`."""
+    store = typestore()
+    values: dict[str, Any] = {}
+    for name, (node, spec) in store.fielddefs[type_name][1]:
+        if name == field:
+            values[name] = array
+        else:
+            values[name] = _zero(node, spec)
+    return msg_class(type_name)(**values)
+
+
+def _zero(node: Any, spec: Any) -> Any:
+    kind = getattr(node, "name", "")
+    if kind == "BASE":
+        base = spec[0]
+        return "" if base in ("string", "wstring") else (False if base == "bool" else (0.0 if "float" in base else 0))
+    if kind == "NAME":
+        return _blank_nested(spec)
+    if kind == "SEQUENCE":
+        return []
+    if kind == "ARRAY":
+        (inner_node, inner), length = spec
+        return [_zero(inner_node, inner) for _ in range(length)]
+    raise InterfaceError(f"cannot make a zero value of {kind} {spec}")
+
+
+def _blank_nested(type_name: str) -> Any:
+    store = typestore()
+    values = {name: _zero(node, spec) for name, (node, spec) in store.fielddefs[type_name][1]}
+    return msg_class(type_name)(**values)
+
+
+def prefix_bytes(msg: Any, layout: LoanLayout, count: int) -> bytes:
+    """The CDR of `msg` up to the first element of its last field, for `count` elements."""
+    empty = dataclasses.replace(msg, **{layout.field: np.empty(0, dtype=layout.dtype)})
+    data = serialize(empty, layout.type_name)
+    if len(data) > layout.reserve:
+        raise InterfaceError(f"{layout.type_name}: its fields before {layout.field} take {len(data)} bytes of CDR, "
+                             f"more than a loan's {layout.reserve}")  # fmt: skip
+    return data[:-4] + struct.pack("<I", count)
