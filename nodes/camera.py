@@ -40,7 +40,15 @@ from physpose.camera import (
     parse_source,
     read_image,
 )
-from physpose.interfaces import InterfaceError, compress, decompress, from_cv, image_from_array, ns_from_time
+from physpose.interfaces import (
+    InterfaceError,
+    compress,
+    decompress,
+    fill_image,
+    from_cv,
+    image_from_array,
+    ns_from_time,
+)
 from physpose.interfaces.images import CV_ENCODINGS
 from physpose.interfaces.status import ERROR, OK, WARN
 from physpose.node import Node, NodeOptions, param, throttle
@@ -417,16 +425,26 @@ class ImageDecoder(Node):
         self._pub = self.create_publisher("sensor_msgs/msg/Image", "image", qos)
         self.create_subscription("sensor_msgs/msg/CompressedImage", "image_raw/compressed", self._on_image, SENSOR_DATA)
         self.decoded = 0
+        self.loaned = 0  # of them, published as loans in shared memory
         self.failed = 0
 
     def _on_image(self, msg: Any) -> None:
         try:
             image, encoding = decompress(msg, self.params.encoding)
-            out = image_from_array(image, encoding, ns_from_time(msg.header.stamp), msg.header.frame_id)
+            stamp = ns_from_time(msg.header.stamp)
+            if self._pub.can_loan:  # another process reads it from shared memory: the pixels go straight there
+                with self._pub.borrow_loaned_message(image.nbytes) as loan:
+                    fill_image(loan.msg, image, encoding, stamp, msg.header.frame_id)
+                    self._pub.publish_loaned(loan)
+                    self.loaned += 1
+            else:
+                self._pub.publish(image_from_array(image, encoding, stamp, msg.header.frame_id))
         except (CameraError, InterfaceError) as err:
             self.failed += 1
             self.get_logger().warning("cannot decode a compressed image: %s", err)
             self.report_status(WARN, f"undecodable compressed image: {err}", failed=self.failed)
             return
-        self._pub.publish(out)
         self.decoded += 1
+
+    def diagnostic_values(self) -> dict[str, object]:
+        return {"decoded": self.decoded, "loaned": self.loaned, "undecodable": self.failed}

@@ -176,6 +176,8 @@ class Publisher(_Endpoint):
     def __init__(self, node: NodeHandle, topic: str, type_name: str, qos: QoS) -> None:
         super().__init__(node, topic, type_name, qos)
         self.published = 0
+        self.zenoh_sent = 0  # of them, also put on Zenoh
+        self.shm_sent = 0  # of them, also sent through shared memory
         self.gid = hashlib.blake2b(f"{node.bus.zid}/{self._entity_id}".encode(), digest_size=16).digest()
         self._cache: deque[SerializedMessage | Any] = deque(maxlen=qos.depth)
         self._transient = qos.durability is Durability.TRANSIENT_LOCAL
@@ -246,6 +248,12 @@ class Publisher(_Endpoint):
     def _zenoh_wanted(self) -> bool:
         return self._zpub is not None and (self._transient or (self._remote_matching and self._zenoh_needed))
 
+    @property
+    def can_loan(self) -> bool:
+        """Whether a loaned message would lie in shared memory now: a subscription of another process reads
+        this topic that way (rclcpp's can_loan_messages); else a loan is private memory, no better than a message."""
+        return self._shm_wanted()
+
     def borrow_loaned_message(self, count: int) -> LoanedMessage:
         """A message of this publisher's type whose last field, an array of `count` elements, lies in shared memory
         when another process's subscription reads it that way (else in private memory): fill it in place, set
@@ -304,6 +312,7 @@ class Publisher(_Endpoint):
         zenoh = self._zenoh_wanted()
         data = bytes(loan.shm.array[start:end]) if local or zenoh else None  # their copy
         self.published += 1
+        self.shm_sent += 1
         stamp = time.time_ns()
         loan.shm.send(start, end - start, self.published, stamp, self.gid)
         if data is not None:
@@ -318,6 +327,7 @@ class Publisher(_Endpoint):
         zenoh = self._zenoh_wanted()
         if self._shm_wanted():
             assert self._shm is not None
+            self.shm_sent += 1
             if data is None and not zenoh:  # CDR written straight into the shared-memory sample
                 loan = self._shm.loan(serialized_size(msg, self.type_name))
                 n = serialize_into(loan.array, msg, self.type_name)
@@ -351,6 +361,7 @@ class Publisher(_Endpoint):
         if self._transient:
             self._cache.append(msg if msg is not None else SerializedMessage(data, self.type_name))  # type: ignore[arg-type]
         if zenoh:
+            self.zenoh_sent += 1
             if data is None:
                 data = serialize(msg, self.type_name)
             payload = _payload(data)

@@ -32,6 +32,7 @@ __all__ = [
     "array_from_image",
     "compress",
     "decompress",
+    "fill_image",
     "from_cv",
     "image_from_array",
     "to_cv",
@@ -87,6 +88,23 @@ def image_from_array(array: npt.NDArray[Any], encoding: str, stamp_ns: int, fram
         step=width * enc.channels * array.itemsize,
         data=array.reshape(-1).view(np.uint8),
     )
+
+
+def fill_image(msg: Any, array: npt.NDArray[Any], encoding: str, stamp_ns: int, frame_id: str = "") -> None:
+    """Sets a sensor_msgs/Image whose `data` is already `array.nbytes` long (a loaned message) to `array`: its
+    pixels are copied into `data` in place, the other fields set as image_from_array sets them."""
+    enc = _encoding(encoding)
+    if array.ndim not in (2, 3) or (array.shape[2] if array.ndim == 3 else 1) != enc.channels:
+        raise InterfaceError(f"array of shape {array.shape} does not fit encoding {encoding}")
+    array = np.asarray(array, dtype=np.dtype(enc.dtype))
+    if len(msg.data) != array.nbytes:
+        raise InterfaceError(f"the message's data has {len(msg.data)} bytes, the image {array.nbytes}")
+    height, width = array.shape[:2]
+    np.copyto(msg.data.reshape(array.shape[:2] + array.shape[2:] if array.itemsize == 1 else (-1,)),
+              array if array.itemsize == 1 else array.reshape(-1).view(np.uint8))  # fmt: skip
+    msg.header = header(stamp_ns, frame_id)
+    msg.height, msg.width, msg.encoding, msg.is_bigendian = height, width, encoding, 0
+    msg.step = width * enc.channels * array.itemsize
 
 
 def array_from_image(image: Any) -> npt.NDArray[Any]:

@@ -67,35 +67,40 @@ def loan_layout(type_name: str) -> LoanLayout | None:
 
 def _blank(type_name: str, field: str, array: Any) -> Any:
     """A message with every field at its zero value and `array` in `field`."""
-    store = typestore()
-    values: dict[str, Any] = {}
-    for name, (node, spec) in store.fielddefs[type_name][1]:
-        if name == field:
-            values[name] = array
-        else:
-            values[name] = _zero(node, spec)
-    return msg_class(type_name)(**values)
+    return _factory(type_name, field)(array)
 
 
-def _zero(node: Any, spec: Any) -> Any:
+@cache
+def _factory(type_name: str, field: str = "") -> Any:
+    """A function making `type_name` with zero fields (and its argument in `field`): the field walk done once."""
+    cls = msg_class(type_name)
+    makers = [(name, _zero_maker(node, spec)) for name, (node, spec) in typestore().fielddefs[type_name][1]
+              if name != field]  # fmt: skip
+
+    def make(array: Any = None) -> Any:
+        values = {name: maker() for name, maker in makers}
+        if field:
+            values[field] = array
+        return cls(**values)
+
+    return make
+
+
+def _zero_maker(node: Any, spec: Any) -> Any:
     kind = getattr(node, "name", "")
     if kind == "BASE":
         base = spec[0]
-        return "" if base in ("string", "wstring") else (False if base == "bool" else (0.0 if "float" in base else 0))
+        value = "" if base in ("string", "wstring") else (False if base == "bool" else (0.0 if "float" in base else 0))
+        return lambda: value
     if kind == "NAME":
-        return _blank_nested(spec)
+        return _factory(spec)
     if kind == "SEQUENCE":
-        return []
+        return list
     if kind == "ARRAY":
         (inner_node, inner), length = spec
-        return [_zero(inner_node, inner) for _ in range(length)]
+        inner_maker = _zero_maker(inner_node, inner)
+        return lambda: [inner_maker() for _ in range(length)]
     raise InterfaceError(f"cannot make a zero value of {kind} {spec}")
-
-
-def _blank_nested(type_name: str) -> Any:
-    store = typestore()
-    values = {name: _zero(node, spec) for name, (node, spec) in store.fielddefs[type_name][1]}
-    return msg_class(type_name)(**values)
 
 
 def prefix_bytes(msg: Any, layout: LoanLayout, count: int) -> bytes:

@@ -294,6 +294,13 @@ class Node:
             before = self._diag_counts.get(id(endpoint), 0)
             self._diag_counts[id(endpoint)] = count
             values[f"{endpoint.topic} {kind}/s"] = f"{(count - before) / seconds:.1f}" if seconds > 0 else "n/a"
+        for pub in self.publishers:  # same-host shared memory on: how each message went
+            if getattr(pub, "_shm", None) is not None:
+                values[f"{pub.topic} via shared memory"] = pub.shm_sent
+                values[f"{pub.topic} via zenoh"] = pub.zenoh_sent
+        for sub in self.subscriptions:
+            if getattr(sub, "_shm", None) is not None:
+                values[f"{sub.topic} from shared memory"] = sub._shm.received
         dropped, undecodable = self.messages_lost
         values |= {"dropped": dropped, "decode errors": undecodable, "callback errors": self.callback_errors}
         wall, cpu = time.monotonic(), time.process_time()
