@@ -149,7 +149,7 @@ class ShmContext:
 
 @dataclass(frozen=True)
 class ShmLimits:
-    max_subscribers: int = 16
+    max_subscribers: int = 8
     max_publishers: int = 4
     buffer: int = 8  # unread samples per subscriber before the oldest is recycled
     max_borrowed: int = 8  # samples a subscriber may hold (queued or kept by its callbacks)
