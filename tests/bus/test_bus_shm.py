@@ -20,6 +20,7 @@ from physpose.bus import BusError, ZenohSettings
 from physpose.bus.shm import ShmContext, ShmError, ShmPublisher, ShmSubscriber
 from physpose.interfaces import msg_class, time_from_ns
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
+from physpose.qos import QoS
 
 IMAGE = "sensor_msgs/msg/Image"
 
@@ -293,3 +294,53 @@ def test_two_graphs_on_one_host_do_not_see_each_others_shared_memory(
         assert {int(m.data[0]) for m in got} == {1}
     finally:
         other.close()
+
+
+@pytest.fixture
+def sdk(tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
+    from bushelpers import close_sdk_session, install_sdk
+
+    monkeypatch.setenv(
+        "ZENOH_CONFIG_OVERRIDE",
+        'mode="peer";scouting/multicast/enabled=false;listen/endpoints=["tcp/127.0.0.1:0"]',
+    )
+    monkeypatch.setenv("ZENOH_ROS2_SDK_CACHE", str(tmp_path / "sdk-cache"))  # never cloned: messages are local
+    module = install_sdk(tmp_path)
+    try:
+        yield module
+    finally:
+        close_sdk_session(module)
+
+
+def test_a_ros2_node_on_rmw_zenoh_still_receives_every_message(
+    sdk: Any, shm_pair: tuple[Context, Context], zenoh_endpoint: str
+) -> None:
+    """The independent rmw_zenoh client beside a shared-memory subscriber: both get every message, once."""
+    from rosbags.typesys import Stores, get_typestore
+
+    a, b = shm_pair
+    string = msg_class("std_msgs/msg/String")
+    pub = Node("talker", NodeOptions(context=a)).create_publisher("std_msgs/msg/String", "/chatter")
+    shm_got: list[str] = []
+    node = Node("listener", NodeOptions(context=b))
+    node.create_subscription("std_msgs/msg/String", "/chatter", lambda m: shm_got.append(m.data), QoS(depth=50))
+    spin = SingleThreadedExecutor()
+    spin.add_node(node)
+    ros_got: list[str] = []
+    sub = sdk.ROS2Subscriber("/chatter", "std_msgs/msg/String", lambda m: ros_got.append(m.data),
+                             router_port=int(zenoh_endpoint.rsplit(":", 1)[1]),
+                             type_hash=get_typestore(Stores.ROS2_JAZZY).hash_rihs01("std_msgs/msg/String"))  # fmt: skip
+    try:
+        linked(pub)
+        assert wait_for(lambda: pub.publish(string(data="hello")) or (bool(ros_got) and bool(shm_got)), spin=spin), (
+            len(ros_got), len(shm_got))
+        assert pub._zenoh_needed  # the ROS 2 node is no same-host physpose subscription
+        spin.spin_for(0.5)
+        ros_got.clear(), shm_got.clear()
+        for i in range(20):
+            pub.publish(string(data=str(i)))
+        assert wait_for(lambda: len(ros_got) == 20 and len(shm_got) == 20, spin=spin), (ros_got, shm_got)
+        spin.spin_for(0.3)
+        assert ros_got == shm_got == [str(i) for i in range(20)]
+    finally:
+        sub.close()
