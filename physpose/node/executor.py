@@ -83,6 +83,7 @@ class SingleThreadedExecutor(Executor):
 
     @staticmethod
     def _execute(node: Node, entity: Subscription | Timer) -> None:
+        cpu, wall = time.thread_time_ns(), time.perf_counter_ns()  # the node's own work: decoding and callback
         if isinstance(entity, Timer):
             where, call = "timer", entity.fire
         else:
@@ -95,7 +96,6 @@ class SingleThreadedExecutor(Executor):
             def call() -> None:
                 callback(msg)
 
-        cpu, wall = time.thread_time_ns(), time.perf_counter_ns()
         try:
             call()
         except Exception as err:

@@ -112,8 +112,8 @@ class Node:
         self.timers: list[Timer] = []
         self._wake: Callable[[], None] = lambda: None
         self.callback_errors = 0
-        # CPU and wall time spent in this node's callbacks and timers (the executor counts them; CPU is the
-        # executing thread's, which includes onnxruntime and MuJoCo run on it, not other threads')
+        # CPU and wall time in this node's callbacks and timers, decoding included (the executor counts them; the
+        # CPU is the executing thread's: onnxruntime and MuJoCo run on it count, other threads do not)
         self.callback_cpu_ns = 0
         self.callback_wall_ns = 0
         self.callbacks = 0
