@@ -30,6 +30,7 @@ class SceneParams:
     foxglove: bool = param(True, "publish foxglove_msgs/SceneUpdate on `scene`")
     rviz: bool = param(True, "publish visualization_msgs/MarkerArray on `markers`")
     lifetime_s: float = param(0.5, "seconds a drawn thing stays when no update replaces it")
+    max_hz: float = param(0.0, "at most this many updates a second, by the poses' stamps (0: one per HumanPoses)")
 
 
 class Scene(Node):
@@ -46,6 +47,9 @@ class Scene(Node):
         self._forecasts: Any = None
         self._paths: Any = None
         self.updates = 0
+        self._last_ns: int | None = None
+        if p.max_hz < 0:
+            raise ValueError(f"max_hz must not be negative, got {p.max_hz}")
         self.create_subscription("physpose_msgs/msg/HumanPoses", "body_poses", self._on_poses, DEFAULT)
         self.create_subscription("physpose_msgs/msg/PoseForecasts", "pose_forecasts", self._on_forecasts, DEFAULT)
         self.create_subscription("physpose_msgs/msg/AgentTrajectories", "trajectories", self._on_paths, DEFAULT)
@@ -58,6 +62,11 @@ class Scene(Node):
             self._paths = msg
 
     def _on_poses(self, msg: Any) -> None:
+        stamp = ns_from_time(msg.header.stamp)
+        hz = self.params.max_hz
+        if hz > 0 and self._last_ns is not None and 0 <= stamp - self._last_ns < 0.9e9 / hz:  # 10 %: stamps jitter
+            return
+        self._last_ns = stamp
         layers = [ground_layer(self.style)]
         for track, pose in zip(msg.ids, msg.poses, strict=True):
             layers += body_layers(int(track), list(pose.body_names), pose.body_positions, self.style)
@@ -66,7 +75,6 @@ class Scene(Node):
                 layers += forecast_layers(int(track), forecast, self.style)
         if self._paths is not None:
             layers += path_layers(self._paths, self.style)
-        stamp = ns_from_time(msg.header.stamp)
         if self._scene is not None:
             self._scene.publish(scene_update(stamp, msg.header.frame_id, layers, self.style))
         if self._markers is not None:

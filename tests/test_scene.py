@@ -67,6 +67,21 @@ def test_the_scene_draws_every_body_its_forecasts_and_the_ground() -> None:
         ctx.close()
 
 
+def test_the_scene_keeps_to_max_hz_by_the_poses_stamps() -> None:
+    ctx = Context()
+    try:
+        node = Scene(NodeOptions(context=ctx, parameter_overrides={"max_hz": 10.0}))
+        rig = NodeRig(node, {"/body_poses": "physpose_msgs/msg/HumanPoses"}, {"/scene": "foxglove_msgs/msg/SceneUpdate"})
+        period = 1_000_000_000 // 30
+        for i in range(30):  # one second of poses at 30 Hz
+            rig.send(_poses(i * period, [1]))
+        assert len(rig.received["/scene"]) == 10  # every third
+        rig.send(_poses(0, [1]))  # a bag that starts over: stamps going back are drawn at once
+        assert len(rig.received["/scene"]) == 11
+    finally:
+        ctx.close()
+
+
 def test_foxglove_clients_receive_the_bus_topics_as_cdr(tcp_port: int) -> None:
     pytest.importorskip("foxglove")
     from physpose.nodes.foxglove_bridge import FoxgloveBridge
