@@ -71,7 +71,8 @@ def test_the_scene_keeps_to_max_hz_by_the_poses_stamps() -> None:
     ctx = Context()
     try:
         node = Scene(NodeOptions(context=ctx, parameter_overrides={"max_hz": 10.0}))
-        rig = NodeRig(node, {"/body_poses": "physpose_msgs/msg/HumanPoses"}, {"/scene": "foxglove_msgs/msg/SceneUpdate"})
+        ins, outs = {"/body_poses": "physpose_msgs/msg/HumanPoses"}, {"/scene": "foxglove_msgs/msg/SceneUpdate"}
+        rig = NodeRig(node, ins, outs)
         period = 1_000_000_000 // 30
         for i in range(30):  # one second of poses at 30 Hz
             rig.send(_poses(i * period, [1]))
