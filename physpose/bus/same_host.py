@@ -167,5 +167,6 @@ class ShmReceiver:
 
     def close(self) -> None:
         self._stop.set()
+        self.shm.wake()
         self._thread.join(timeout=3.0)
         self.shm.close()

@@ -302,7 +302,9 @@ class ShmSubscriber:
                                         max_borrowed=limits.max_borrowed)  # fmt: skip
         try:
             self._sub = self._service.subscriber_builder().buffer_size(limits.buffer).create()
-            self._listener = context.event(name).listener_builder().create()
+            event = context.event(name)
+            self._listener = event.listener_builder().create()
+            self._waker = event.notifier_builder().create()  # wakes `wait` at close
         except Exception as err:
             raise ShmError(f"shared-memory subscriber on {name}: {err}") from err
         self._iox = context.iox
@@ -349,11 +351,16 @@ class ShmSubscriber:
             sample.delete()
         return ShmSample(view, int(header.sequence), int(header.stamp_ns), bytes(header.gid), bytes(header.session))
 
+    def wake(self) -> None:
+        """Ends a `wait` under way now (the topic's other receivers wake too, and find nothing new)."""
+        if getattr(self, "_waker", None) is not None:
+            self._waker.notify()
+
     def close(self) -> None:
-        for obj in (getattr(self, "_sub", None), getattr(self, "_listener", None)):
+        for obj in (getattr(self, "_sub", None), getattr(self, "_listener", None), getattr(self, "_waker", None)):
             if obj is not None:
                 obj.delete()
-        self._sub = self._listener = None
+        self._sub = self._listener = self._waker = None
 
 
 def session_bytes(zid: str) -> bytes:

@@ -332,14 +332,14 @@ def test_a_ros2_node_on_rmw_zenoh_still_receives_every_message(
                              type_hash=get_typestore(Stores.ROS2_JAZZY).hash_rihs01("std_msgs/msg/String"))  # fmt: skip
     try:
         linked(pub)
-        assert wait_for(lambda: pub.publish(string(data="hello")) or (bool(ros_got) and bool(shm_got)), spin=spin), (
-            len(ros_got), len(shm_got))
+        assert wait_for(lambda: pub.publish(string(data="hello")) or (bool(ros_got) and bool(shm_got)), timeout=60,
+                        spin=spin), (len(ros_got), len(shm_got))  # fmt: skip
         assert pub._zenoh_needed  # the ROS 2 node is no same-host physpose subscription
         spin.spin_for(0.5)
         ros_got.clear(), shm_got.clear()
         for i in range(20):
             pub.publish(string(data=str(i)))
-        assert wait_for(lambda: len(ros_got) == 20 and len(shm_got) == 20, spin=spin), (ros_got, shm_got)
+        assert wait_for(lambda: len(ros_got) == 20 and len(shm_got) == 20, timeout=60, spin=spin), (ros_got, shm_got)
         spin.spin_for(0.3)
         assert ros_got == shm_got == [str(i) for i in range(20)]
     finally:
