@@ -134,8 +134,8 @@ def _tracked(o: MotionEvalOptions, windows: MotionWindows) -> dict[str, Any]:
     h = Humanoid()
     f = MotionForecaster(o.models[0], "dlow")
     rows = np.linspace(0, len(windows) - 1, o.tracked).round().astype(int)
-    keys = ("fs_kinematic", "gp_kinematic", "fs_tracked", "gp_tracked", "residual_force", "resets", "ik_ms",
-            "track_ms")  # fmt: skip
+    keys = ("fs_kinematic", "gp_kinematic", "fs_tracked", "gp_tracked", "residual_force", "residual_torque", "resets",
+            "ik_ms", "track_ms")  # fmt: skip
     per: dict[str, list[float]] = {k: [] for k in (*keys, "deviation_mm")}
     for n, r in enumerate(rows):
         s, a = windows.index[r]
@@ -188,11 +188,12 @@ def markdown(results: dict[str, Any]) -> str:
             f"Physically tracked DLow samples ({t['samples']} samples of {t['windows']} windows, {t['model']}): the "
             "inverse-dynamics expert follows each kinematic sample (its IK qpos) in a world of its own:",
             "",
-            "| samples | foot sliding (mm) | ground penetration (mm) | residual force (N) | resets per sample | "
-            "tracked vs kinematic (mm) | ms per sample (IK + tracking, median) |",
-            "|---|---|---|---|---|---|---|",
-            f"| kinematic | {m['fs_kinematic']:.1f} | {m['gp_kinematic']:.1f} | - | - | - | - |",
+            "| samples | foot sliding (mm) | ground penetration (mm) | residual force (N) | residual torque (N m) | "
+            "resets per sample | tracked vs kinematic (mm) | ms per sample (IK + tracking, median) |",
+            "|---|---|---|---|---|---|---|---|",
+            f"| kinematic | {m['fs_kinematic']:.1f} | {m['gp_kinematic']:.1f} | - | - | - | - | - |",
             f"| tracked | {m['fs_tracked']:.1f} | {m['gp_tracked']:.1f} | {m['residual_force']:.0f} | "
+            f"{m['residual_torque']:.0f} | "
             f"{m['resets']:.2f} | {m['deviation_mm']:.0f} | {t['median_ms']['ik_ms']:.0f} + "
             f"{t['median_ms']['track_ms']:.0f} |",
         ]

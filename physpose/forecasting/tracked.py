@@ -75,7 +75,8 @@ def fit_positions(humanoid: Humanoid, targets: F64, q0: F64, iterations: int = 6
 @dataclass(frozen=True)
 class TrackedSample:
     """One sample followed by the simulated humanoid: body positions (T, 15, 3) kinematic (the IK fit) and
-    tracked, their foot sliding / ground penetration (mm), the residual force applied (mean N), resets, ms."""
+    tracked, their foot sliding / ground penetration (mm), the residual force and torque applied at the root
+    (mean |f| in N, mean |tau| in N m), resets, ms."""
 
     kinematic: F64
     tracked: F64
@@ -84,6 +85,7 @@ class TrackedSample:
     fs_tracked: float
     gp_tracked: float
     residual_force: float
+    residual_torque: float
     resets: int
     ik_ms: float
     track_ms: float
@@ -103,9 +105,10 @@ def track_sample(humanoid: Humanoid, sample: F64, q_now: F64, fps: float = 30.0)
     kin_corners = foot_corner_positions(humanoid, qpos[1:])
     sim_corners = foot_corner_positions(humanoid, result.qpos[1:])
     force = float(np.linalg.norm(result.residuals[:, :3], axis=1).mean()) if len(result.residuals) else 0.0
+    torque = float(np.linalg.norm(result.residuals[:, 3:6], axis=1).mean()) if len(result.residuals) else 0.0
     return TrackedSample(
         body_positions(humanoid, qpos[1:]), body_positions(humanoid, result.qpos[1:]),
         foot_sliding(kin_corners), ground_penetration(kin_corners),
         foot_sliding(sim_corners), ground_penetration(sim_corners),
-        force, result.falls, 1e3 * (t1 - t0), 1e3 * (t2 - t1),
+        force, torque, result.falls, 1e3 * (t1 - t0), 1e3 * (t2 - t1),
     )  # fmt: skip

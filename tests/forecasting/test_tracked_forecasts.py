@@ -36,10 +36,12 @@ def test_a_sinking_sliding_future_is_tracked_on_the_floor() -> None:
     out = track_sample(h, future, q[PAST_FRAMES - 1])
     fs, gp = f"{out.fs_kinematic:.1f} -> {out.fs_tracked:.1f}", f"{out.gp_kinematic:.1f} -> {out.gp_tracked:.1f}"
     ms = f"{out.ik_ms:.0f} + {out.track_ms:.0f}"
-    print(f"\n[tracked] FS {fs} mm, GP {gp} mm, residual {out.residual_force:.0f} N, ms {ms}")
+    wrench = f"{out.residual_force:.0f} N, {out.residual_torque:.0f} N m"
+    print(f"\n[tracked] FS {fs} mm, GP {gp} mm, residual {wrench}, ms {ms}")
     assert out.kinematic.shape == out.tracked.shape == future.shape
     assert out.gp_kinematic > 15.0 and out.gp_tracked < 0.5 * out.gp_kinematic
     assert out.fs_tracked < out.fs_kinematic
     assert out.resets == 0
+    assert out.residual_torque >= 0 and np.isfinite(out.residual_torque)
     # the tracked body still goes where the sample goes (within the anchor's leash and the slide it refused)
     assert np.linalg.norm(out.tracked[-1, 0, :2] - future[-1, 0, :2]) < 0.6
