@@ -151,7 +151,7 @@ class ShmReceiver:
         assert same_host is not None
         while not self._stop.is_set():
             try:
-                self.shm.wait(0.2)
+                self.shm.wait(1.0)  # a publisher's notify (or close's wake) ends it sooner
                 while not self._stop.is_set() and (sample := self.shm.receive()) is not None:
                     if sample.session not in same_host.session_ids or sample.gid in local._local_gids:
                         continue  # another graph on this host; this process's own publisher (got in-process)
