@@ -80,6 +80,18 @@ def main() -> None:
             if cpu >= 0.5:
                 print(f"| {config} | {name} | {cpu:.1f} |")
         print(f"| {config} | all callbacks | {sum(c for _, c in nodes):.0f} |")
+    print("\nEvery thread of each process (CPU % of one core, median; Python threads by name: physpose:<node> runs a"
+          "\nnode's callbacks; the others by their kernel names), where a process's CPU goes in all:\n")
+    print("| graph | process | thread | CPU % of one core |\n|---|---|---|---|")
+    for config, r in results.items():
+        for process, values in r.items():
+            if not process.startswith("process "):
+                continue
+            threads = sorted(((k.removeprefix("thread ").removesuffix(" cpu %"), v) for k, v in values.items()
+                              if k.startswith("thread ")), key=lambda kv: -kv[1])  # fmt: skip
+            for name, cpu in threads:
+                if cpu >= 1.0:
+                    print(f"| {config} | {process.removeprefix('process ')} | {name} | {cpu:.1f} |")
 
 
 if __name__ == "__main__":

@@ -82,6 +82,9 @@ class Summary(Node):
             self.history.setdefault((f"pid {pid}", "cpu %"), []).append(proc["cpu %"])
         for name, cpu in rows["node_cpu"].items():
             self.history.setdefault((f"node {name}", "callback cpu %"), []).append(cpu)
+        for pid, threads in rows["threads"].items():
+            for label, cpu in threads.items():
+                self.history.setdefault((f"pid {pid}", f"thread {label} cpu %"), []).append(cpu)
         block = summary_table(rows, time.monotonic() - self._start)
         self.blocks.append(block)
         if self.params.print_summary:
@@ -115,6 +118,7 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
     outputs: dict[str, dict[str, str]] = {}
     processes: dict[str, dict[str, Any]] = {}
     node_cpu: dict[str, float] = {}
+    threads: dict[str, dict[str, float]] = {}
     problems = []
     for name, entry in sorted(latest.items()):
         values = entry["values"]
@@ -132,10 +136,14 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
             proc["nodes"].append(name)
         if (own := _float(values.get("callback cpu %", ""))) is not None:
             node_cpu[name] = own
+        if pid is not None:
+            for key, value in values.items():
+                if key.startswith("thread ") and key.endswith(" cpu %") and (v := _float(value)) is not None:
+                    threads.setdefault(str(pid), {})[key.removeprefix("thread ").removesuffix(" cpu %")] = v
         if entry["level"] != 0:
             problems.append(f"{LEVELS[min(entry['level'], 3)]} {name}: {entry['message']}")
-    return {"outputs": outputs, "processes": processes, "node_cpu": node_cpu, "problems": problems,
-            "nodes": len(latest)}  # fmt: skip
+    return {"outputs": outputs, "processes": processes, "node_cpu": node_cpu, "threads": threads,
+            "problems": problems, "nodes": len(latest)}  # fmt: skip
 
 
 def summary_table(rows: dict[str, Any], seconds: float) -> str:

@@ -17,7 +17,11 @@ class Context:
     """Owns the bus. Without `zenoh` it is in-process only (unit tests, lockstep replay)."""
 
     def __init__(self, zenoh: ZenohSettings | None = None) -> None:
+        from physpose.node.threads import ThreadClock
+
         self.bus = Bus(zenoh)
+        self.thread_clock = ThreadClock()  # the process's threads, reported by one node's diagnostics
+        self.thread_reporter: object | None = None
 
     @classmethod
     def default(cls) -> Context:

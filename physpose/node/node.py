@@ -311,6 +311,10 @@ class Node:
             values["callback busy %"] = f"{100 * (self.callback_wall_ns - self._diag_callbacks[1]) / span_ns:.1f}"
         self._diag_cpu = (wall, cpu)
         self._diag_callbacks = (self.callback_cpu_ns, self.callback_wall_ns)
+        if self.context.thread_reporter in (None, self):  # one node per process: its threads' CPU
+            self.context.thread_reporter = self
+            busiest = sorted(self.context.thread_clock.sample(wall).items(), key=lambda kv: -kv[1])[:8]
+            values |= {f"thread {name} cpu %": f"{cpu_pct:.1f}" for name, cpu_pct in busiest}
         values["pid"] = _PID
         try:
             values |= self.diagnostic_values()
@@ -369,6 +373,8 @@ class Node:
 
     def destroy_node(self) -> None:
         """Undeclares every publisher, subscription and the node itself. Called once at shutdown."""
+        if self.context.thread_reporter is self:
+            self.context.thread_reporter = None
         for timer in self.timers:
             timer.cancel()
         self._handle.close()
