@@ -41,6 +41,7 @@ launch:
   - arg: {name: diagnostics_s, default: "1.0", description: "seconds between each node's /diagnostics (diagnostic_msgs/DiagnosticArray; 0: none)"}
   - arg: {name: lines, default: "false", description: "also print each pose monitor's own line"}
   - arg: {name: foxglove, default: "false", description: "serve the bus to Foxglove on ws://127.0.0.1:8765 (needs physpose[view]; open launch/foxglove_layout.json)"}
+  - arg: {name: opencv_threads, default: "0", description: "OpenCV's threads in the ego process (cv2.setNumThreads; 0: OpenCV's default, one per core)"}
   - arg: {name: scene_hz, default: "10.0", description: "updates a second of the 3D scene (/scene, /markers), a viewer's refresh (0: one per pose, 30 Hz)"}
   - arg: {name: rerun, default: "false", description: "show the graph in Rerun (the rerun_view node in a process of its own; needs physpose[view])"}
   - arg: {name: rerun_sink, default: serve, description: "with rerun: 'serve' (a gRPC server: rerun --connect with the logged URL), a viewer's rerun+http://HOST:PORT/relay, or FILE.rrd"}
@@ -233,6 +234,7 @@ launch:
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: report_s, value: 0.0}
+            - {name: opencv_threads, value: $(var opencv_threads)}
           remap:
             - {from: image, to: /ego/image}
             - {from: optical_flow, to: /ego/optical_flow}

@@ -79,12 +79,14 @@ class Summary(Node):
                     self.history.setdefault((row, column), []).append(v)
         for pid, proc in rows["processes"].items():
             self.process_nodes.setdefault(pid, set()).update(proc["nodes"])
-            self.history.setdefault((f"pid {pid}", "cpu %"), []).append(proc["cpu %"])
-        for name, cpu in rows["node_cpu"].items():
-            self.history.setdefault((f"node {name}", "callback cpu %"), []).append(cpu)
-        for pid, threads in rows["threads"].items():
-            for label, cpu in threads.items():
-                self.history.setdefault((f"pid {pid}", f"thread {label} cpu %"), []).append(cpu)
+        if self.started:  # CPU counts from the first output on too (a player may wait for its subscribers)
+            for pid, proc in rows["processes"].items():
+                self.history.setdefault((f"pid {pid}", "cpu %"), []).append(proc["cpu %"])
+            for name, cpu in rows["node_cpu"].items():
+                self.history.setdefault((f"node {name}", "callback cpu %"), []).append(cpu)
+            for pid, threads in rows["threads"].items():
+                for label, cpu in threads.items():
+                    self.history.setdefault((f"pid {pid}", f"thread {label} cpu %"), []).append(cpu)
         block = summary_table(rows, time.monotonic() - self._start)
         self.blocks.append(block)
         if self.params.print_summary:

@@ -5,8 +5,14 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
+
+# numpy's OpenBLAS threads spin while they wait for work: for the nodes' small matrix products they only burn
+# CPU (45 % of a core in the ego process on 2 cores, measured with benchmarks/pipeline.py). Set before any
+# command imports numpy; launched processes inherit it; a user's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from physpose.errors import PhysposeError
 
