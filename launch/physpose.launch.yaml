@@ -41,6 +41,7 @@ launch:
   - arg: {name: diagnostics_s, default: "1.0", description: "seconds between each node's /diagnostics (diagnostic_msgs/DiagnosticArray; 0: none)"}
   - arg: {name: lines, default: "false", description: "also print each pose monitor's own line"}
   - arg: {name: foxglove, default: "false", description: "serve the bus to Foxglove on ws://127.0.0.1:8765 (needs physpose[view]; open launch/foxglove_layout.json)"}
+  - arg: {name: ego_forecast_period_s, default: "1.0", description: "seconds of stream between EgoPose's 3 s forecasts, each a simulated rollout (on 2 cores: 12 % of a core at 1.0, 40 % at 0.3, ego.launch's)"}
   - arg: {name: opencv_threads, default: "0", description: "OpenCV's threads in the ego process (cv2.setNumThreads; 0: OpenCV's default, one per core)"}
   - arg: {name: scene_hz, default: "10.0", description: "updates a second of the 3D scene (/scene, /markers), a viewer's refresh (0: one per pose, 30 Hz)"}
   - arg: {name: rerun, default: "false", description: "show the graph in Rerun (the rerun_view node in a process of its own; needs physpose[view])"}
@@ -245,6 +246,7 @@ launch:
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: report_s, value: 0.0}
+            - {name: forecast_period_s, value: $(var ego_forecast_period_s)}
           remap:
             - {from: optical_flow, to: /ego/optical_flow}
             - {from: ego_pose, to: /ego_pose}
