@@ -88,6 +88,9 @@ def install_sdk(tmp: Path) -> Any:
     ours.mkdir(parents=True, exist_ok=True)
     for msg in (ROOT / "msgs").glob("*.msg"):
         shutil.copy(msg, ours / msg.name)
+    for name in [m for m in sys.modules if m == "zenoh_ros2_sdk" or m.startswith("zenoh_ros2_sdk.")]:
+        del sys.modules[name]  # another test's copy, imported earlier in this process
+    sys.path[:] = [p for p in sys.path if Path(p).name != "zenoh_ros2_sdk"]  # and its folder
     sys.path.insert(0, str(copy))
     import zenoh_ros2_sdk
 
