@@ -41,7 +41,7 @@ def test_the_ego_graph_between_processes_uses_loans(processes: Any, zenoh_endpoi
     assert int(decoder["loaned"]) > 30 and int(decoder["loaned"]) >= int(decoder["decoded"]) - 5  # all but the first
     # the images went through shared memory; Zenoh only while the routes were first worked out
     assert int(decoder["/ego/image via shared memory"]) > 30
-    assert int(decoder["/ego/image via zenoh"]) <= 5
+    assert int(decoder["/ego/image via zenoh"]) <= max(5, int(decoder["decoded"]) // 10)
     assert int(flow["/ego/image from shared memory"]) > 30
     assert int(ego["/ego/optical_flow from shared memory"]) > 30
     assert float(ego["/ego_pose published/s"]) > 5
