@@ -317,7 +317,7 @@ def _record(args: argparse.Namespace) -> int:
 def _lockstep(args: argparse.Namespace) -> int:
     from physpose.cli.launch_cmd import find_launch_file
     from physpose.launch import LaunchError, parse_cli_arguments, parse_launch_file
-    from physpose.node import build_node
+    from physpose.node import build_node, load_node_class, params_of
     from physpose.replay import Lockstep
 
     if not args.graph:
@@ -345,7 +345,10 @@ def _lockstep(args: argparse.Namespace) -> int:
                     if launched.exec == "player":  # the replay plays the bag: a second player would play it again
                         print(f"lockstep: leaving out {launched.fully_qualified_name} (the replay plays the bag)")
                         continue
-                    spec = replace(launched, parameters={**launched.parameters, "use_sim_time": True})
+                    fixed: dict[str, object] = {"use_sim_time": True}
+                    if "background" in {d.name for d in params_of(load_node_class(launched.pkg, launched.exec))}:
+                        fixed["background"] = False  # its work in the callback: outputs do not race a worker thread
+                    spec = replace(launched, parameters={**launched.parameters, **fixed})
                     replay.add_node(build_node(spec, replay.context))
             result = replay.run()
     except (LaunchError, BagError, ParameterError, ValueError) as err:
