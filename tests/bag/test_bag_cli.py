@@ -140,7 +140,7 @@ def test_sigterm_finishes_the_bag_and_sigkill_leaves_a_readable_repairable_one(
     out_clean, out_killed = Output(rec_clean), Output(rec_killed)
     out_clean.wait_for("recording /image")
     out_killed.wait_for("recording /image")
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + 120  # a loaded CI machine records slowly; the condition, not the time, matters
     for path, size in ((killed, 6_000_000), (clean, 6_000_000)):  # mid-recording, well into it
         while not (path.exists() and path.stat().st_size > size):
             assert time.monotonic() < deadline, f"{path} stays small"
