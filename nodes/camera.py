@@ -421,12 +421,13 @@ class ImageDecoder(Node):
         p = self.params
         if p.encoding and p.encoding not in CV_ENCODINGS:
             raise ValueError(f"encoding must be '' or one of {', '.join(CV_ENCODINGS)}, not {p.encoding!r}")
-        qos = SENSOR_DATA if p.best_effort else DEFAULT
-        self._pub = self.create_publisher("sensor_msgs/msg/Image", "image", qos)
-        self.create_subscription("sensor_msgs/msg/CompressedImage", "image_raw/compressed", self._on_image, SENSOR_DATA)
         self.decoded = 0
         self.loaned = 0  # of them, published as loans in shared memory
         self.failed = 0
+        # its input first: a graph that shows `image` also shows that it comes from a compressed topic
+        self.create_subscription("sensor_msgs/msg/CompressedImage", "image_raw/compressed", self._on_image, SENSOR_DATA)
+        qos = SENSOR_DATA if p.best_effort else DEFAULT
+        self._pub = self.create_publisher("sensor_msgs/msg/Image", "image", qos)
 
     def _on_image(self, msg: Any) -> None:
         try:

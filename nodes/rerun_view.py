@@ -10,6 +10,7 @@ connect a viewer with `rerun --connect URL`, the URL is logged), a running viewe
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -43,6 +44,8 @@ class RerunView(Node):
         self.recording, self.where = open_recording(p.sink)
         self.logger = RerunLogger(self.recording)
         self.shown: dict[str, str] = {}
+        self._subscriptions: dict[str, Any] = {}
+        self._discover_lock = threading.Lock()
         self.errors = 0
         self._wanted = {self.resolve_topic(t) for t in p.topics}
         self._excluded = {self.resolve_topic(t) for t in p.exclude}
@@ -54,26 +57,38 @@ class RerunView(Node):
 
     def discover(self) -> list[str]:
         """Subscribes to the published topics the view draws and does not show yet; returns them."""
+        with self._discover_lock:  # the graph watcher's thread, or anyone's
+            return self._discover()
+
+    def _discover(self) -> list[str]:
         new = []
-        found = {
-            topic: types
-            for topic, endpoints in self.context.bus.publishers(exclude_node=self.fully_qualified_name).items()
-            if (types := [e.type_name for e in endpoints if self.logger.knows(e.type_name)])
-            and topic not in self._excluded
-            and (not self._wanted or topic in self._wanted)
-        }
-        # a camera's compressed image rather than its decoded copy (the images of one camera share an entity)
-        compressed = {camera_of(t) for t, ts in found.items() if ts[0] == COMPRESSED}
+        me = self.fully_qualified_name
+        endpoints = [e for e in self.context.bus.endpoints() if e.node != me and self._drawn(e.topic)]
+        found: dict[str, list[str]] = {}
+        for e in endpoints:
+            if e.kind == "publisher" and self.logger.knows(e.type_name):
+                found.setdefault(e.topic, []).append(e.type_name)
+        # a camera's compressed image rather than its decoded copy (the images of one camera share an entity):
+        # a compressed topic anyone publishes or subscribes to (a decoder's input, its player not up yet) counts
+        compressed = {camera_of(e.topic) for e in endpoints if e.type_name == COMPRESSED}
         compressed |= {camera_of(t) for t, ty in self.shown.items() if ty == COMPRESSED}
+        for topic, type_name in list(self.shown.items()):
+            if type_name == RAW and camera_of(topic) in compressed:  # its compressed image came up later
+                self.destroy_subscription(self._subscriptions.pop(topic))
+                del self.shown[topic]
+                self.get_logger().info("%s: showing %s's compressed image instead", topic, camera_of(topic))
         for topic, types in sorted(found.items()):
             if topic in self.shown or (types[0] == RAW and camera_of(topic) in compressed):
                 continue
             self.shown[topic] = types[0]
             callback = partial(self._on_message, topic, types[0])
-            self.create_subscription(types[0], topic, callback, QoS(depth=5), raw=True)
+            self._subscriptions[topic] = self.create_subscription(types[0], topic, callback, QoS(depth=5), raw=True)
             new.append(topic)
             self.get_logger().info("showing %s [%s]", topic, types[0])
         return new
+
+    def _drawn(self, topic: str) -> bool:
+        return topic not in self._excluded and (not self._wanted or topic in self._wanted)
 
     def _on_message(self, topic: str, type_name: str, msg: Any) -> None:
         try:

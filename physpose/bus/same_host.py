@@ -118,7 +118,7 @@ class SameHost:
 
     def subscription(self, sub: Subscription) -> ShmReceiver:
         name = service_name(self.bus.domain_id, sub.topic, type_hash(sub.type_name))
-        return ShmReceiver(ShmSubscriber(self.context, name), sub)
+        return ShmReceiver(ShmSubscriber(self.context, name, depth=sub.qos.depth), sub)
 
     def close(self) -> None:
         self._closed.set()

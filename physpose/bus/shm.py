@@ -10,12 +10,14 @@ Lifetime rules, which cannot corrupt data:
   back to the publisher's pool when the last reference goes: a subscriber may keep a message past its callback;
 - a subscriber holds at most `max_borrowed` - 1 samples; while it holds that many, new samples are copied out
   and given back at once (counted), and the publisher never waits for it (safe overflow: a subscriber's oldest
-  unread sample is recycled when its buffer is full);
+  unread sample is recycled when its buffer is full; a subscriber's buffer is its QoS depth, up to
+  `ShmLimits.buffer`, so shared memory keeps as many unread messages as the subscription's own queue);
 - a publisher never writes a slot that a receiver still holds (iceoryx2 hands out only free slots), and a loan
   is sent only when nothing but the loan refers to its memory;
 - a process that dies holding samples: `cleanup_dead_nodes` (every new ShmContext runs it) returns them.
 Memory is bounded per service: `max_subscribers` x (`buffer` + `max_borrowed`) + `max_loans` slots of the
-largest message size.
+largest message size. That is address space: the segment is a sparse tmpfs file, and only the slots in use
+take memory (iceoryx2 hands the most recently freed slot out again; 300 sends of 4 MB touch 6.7 MB).
 """
 
 from __future__ import annotations
@@ -151,7 +153,7 @@ class ShmContext:
 class ShmLimits:
     max_subscribers: int = 8
     max_publishers: int = 4
-    buffer: int = 8  # unread samples per subscriber before the oldest is recycled
+    buffer: int = 64  # at most this many unread samples per subscriber (its QoS depth) before the oldest goes
     max_borrowed: int = 8  # samples a subscriber may hold (queued or kept by its callbacks)
     max_loans: int = 2  # samples a publisher may have loaned and not yet sent
 
@@ -293,15 +295,16 @@ class ShmSample:
 class ShmSubscriber:
     """Receives a service's samples: `wait(timeout)` blocks for the publishers' wake-ups, `receive()` takes one."""
 
-    def __init__(self, context: ShmContext, name: str, limits: ShmLimits | None = None) -> None:
+    def __init__(self, context: ShmContext, name: str, limits: ShmLimits | None = None, depth: int = 8) -> None:
         limits = limits or ShmLimits()
+        self.depth = max(1, min(depth, limits.buffer))  # unread samples kept: the subscription's QoS depth
         self.name = name
         self.limits = limits
         self._service = context.service(name, max_subscribers=limits.max_subscribers,
                                         max_publishers=limits.max_publishers, buffer=limits.buffer,
                                         max_borrowed=limits.max_borrowed)  # fmt: skip
         try:
-            self._sub = self._service.subscriber_builder().buffer_size(limits.buffer).create()
+            self._sub = self._service.subscriber_builder().buffer_size(self.depth).create()
             event = context.event(name)
             self._listener = event.listener_builder().create()
             self._waker = event.notifier_builder().create()  # wakes `wait` at close

@@ -269,6 +269,31 @@ def test_raw_shared_memory_services() -> None:
         pub.close()
 
 
+def test_a_subscriber_keeps_as_many_unread_samples_as_its_qos_depth() -> None:
+    """A receiver that falls behind (a loaded machine) loses only what its subscription's queue would lose: with
+    depth 50 it finds all 40 samples sent meanwhile, in order; with depth 5 the last 5 (keep-last)."""
+    ctx = ShmContext("depth-test")
+    name = f"physpose/test/depth{os.getpid()}"
+    pub = ShmPublisher(ctx, name, 64)
+    deep, shallow = ShmSubscriber(ctx, name, depth=50), ShmSubscriber(ctx, name, depth=5)
+    try:
+        for i in range(40):
+            pub.send_bytes(str(i).encode(), i + 1, i, b"g" * 16)
+        for sub, expected in ((deep, list(range(40))), (shallow, list(range(35, 40)))):
+            got = []
+            while (sample := sub.receive()) is not None:
+                got.append(int(bytes(sample.data)))
+                del sample
+            assert got == expected, sub.depth
+        widest = ShmSubscriber(ctx, name, depth=10_000)
+        assert widest.depth == 64  # bounded by the service's buffer
+        widest.close()
+    finally:
+        for sub in (deep, shallow):
+            sub.close()
+        pub.close()
+
+
 def test_two_graphs_on_one_host_do_not_see_each_others_shared_memory(
     shm_pair: tuple[Context, Context], tcp_port: int
 ) -> None:

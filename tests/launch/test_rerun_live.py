@@ -4,10 +4,12 @@
 from __future__ import annotations
 
 import signal
+import time
 from pathlib import Path
 from typing import Any
 
 from physpose.bag import BagReader
+from physpose.node import Context, Node, NodeOptions
 from physpose.resources import share_dir
 
 
@@ -34,3 +36,38 @@ def test_the_live_view_shows_what_the_graph_publishes(processes: Any, tmp_path: 
     for entity in ("/cam0/image", "/cam0/image/keypoints", "/world/human_pose/joints"):
         assert sent // 2 <= held[entity]["rows"] <= sent, (entity, held[entity]["rows"], sent)
         assert "stamp" in held[entity]["timelines"]
+
+
+def test_a_cameras_decoded_image_gives_way_to_its_compressed_one(tmp_path: Path) -> None:
+    """Whatever order the graph comes up in: a decoded image whose camera has a compressed topic (published, or
+    only a decoder's input so far) is not shown, and one shown before its compressed image appeared is dropped."""
+    from nodes.rerun_view import COMPRESSED, RAW, RerunView
+
+    context = Context()
+    try:
+        decoder = Node("cam0_decoder", NodeOptions(context=context))
+        decoder.create_subscription(COMPRESSED, "/cam0/image_raw/compressed", lambda m: None)
+        decoder.create_publisher(RAW, "/cam0/image")
+        other = Node("cam1_source", NodeOptions(context=context))
+        other.create_publisher(RAW, "/cam1/image")
+        view = RerunView(NodeOptions(context=context, parameter_overrides={"sink": str(tmp_path / "v.rrd")}))
+        try:  # the view looks at the graph on its own (each change): what it shows settles
+            assert shown_settles(view, {"/cam1/image": RAW})  # cam0's player is not up yet: its decoded copy waits
+            player = Node("player", NodeOptions(context=context))
+            player.create_publisher(COMPRESSED, "/cam1/image_raw/compressed")
+            assert shown_settles(view, {"/cam1/image_raw/compressed": COMPRESSED}), view.shown
+            assert [s.topic for s in view.subscriptions] == ["/cam1/image_raw/compressed"]
+        finally:
+            view.destroy_node()
+    finally:
+        context.close()
+
+
+def shown_settles(view: Any, expected: dict[str, str], timeout_s: float = 60.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        view.discover()
+        if view.shown == expected:
+            return True
+        time.sleep(0.05)
+    return False
