@@ -41,7 +41,7 @@ from physpose.interfaces import (
     serialized_size,
     type_hash,
 )
-from physpose.interfaces.loaned import LoanLayout, loan_layout, prefix_bytes
+from physpose.interfaces.loaned import LoanLayout, loan_layout, write_prefix
 from physpose.qos import Durability, QoS, Reliability
 
 if TYPE_CHECKING:
@@ -294,20 +294,16 @@ class Publisher(_Endpoint):
 
         from physpose.bus.shm import ShmError
 
-        try:
-            head = prefix_bytes(msg, layout, loan.count)
-        except InterfaceError as err:
-            raise BusError(f"publisher on {self.topic}: {err}") from err
-        start, at = layout.array_offset() - len(head), layout.array_offset()
+        at = layout.array_offset()
         end = at + loan.count * layout.dtype.itemsize
-        setattr(msg, layout.field, np.empty(0, dtype=layout.dtype))  # the message lets go of shared memory
+        setattr(msg, layout.field, np.empty(0, dtype=layout.dtype))  # it lets go
         try:
             loan.shm.check()
-        except ShmError as err:  # the loan stays open, with its array back in the message
+            start = write_prefix(loan.shm.array, msg, layout, loan.count)
+        except (ShmError, InterfaceError) as err:  # the loan stays open, with its array back in the message
             setattr(msg, layout.field, loan.shm.array[at:end].view(layout.dtype))
             raise BusError(f"publisher on {self.topic}: {err}") from err
         loan.done = True
-        loan.shm.array[start:at] = np.frombuffer(head, dtype=np.uint8)
         local = bool(bus._local_subscriptions.get(self.topic)) or self._transient
         zenoh = self._zenoh_wanted()
         data = bytes(loan.shm.array[start:end]) if local or zenoh else None  # their copy

@@ -118,7 +118,7 @@ class SameHost:
 
     def subscription(self, sub: Subscription) -> ShmReceiver:
         name = service_name(self.bus.domain_id, sub.topic, type_hash(sub.type_name))
-        return ShmReceiver(ShmSubscriber(self.context, name, depth=sub.qos.depth), sub)
+        return ShmReceiver(ShmSubscriber(self.context, name, depth=sub.qos.depth), sub, self.context)
 
     def close(self) -> None:
         self._closed.set()
@@ -133,40 +133,86 @@ class SameHost:
 
 
 class ShmReceiver:
-    """A subscription's thread that moves its shared-memory samples into its queue."""
+    """Moves a subscription's shared-memory samples into its queue: on a thread of its own, or, once an executor
+    has adopted it, in the executor's thread as it waits (a ShmWaitSet): then no thread hop between the
+    publisher's wake-up and the callback."""
 
-    def __init__(self, shm: ShmSubscriber, sub: Subscription) -> None:
+    def __init__(self, shm: ShmSubscriber, sub: Subscription, context: ShmContext) -> None:
         self.shm = shm
+        self.shm_context = context
         self.sub = sub
-        self._stop = threading.Event()
         self.received = 0
-        self._thread = threading.Thread(target=self._loop, name=f"physpose-shm:{sub.topic}", daemon=True)
+        self.owner: Any = None  # the executor that drains it, or None (its own thread does)
+        self._lock = threading.Lock()  # a drain against close
+        self._closed = False
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._start()
+
+    def _start(self) -> None:
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, args=(self._stop,), name=f"physpose-shm:{self.sub.topic}",
+                                        daemon=True)  # fmt: skip
         self._thread.start()
 
-    def _loop(self) -> None:
+    def _stop_thread(self) -> None:
+        thread, self._thread = self._thread, None
+        if thread is not None:
+            self._stop.set()
+            self.shm.wake()
+            thread.join(timeout=3.0)
+
+    def adopt(self, owner: Any) -> None:
+        """From now on `owner` (an executor) drains it: the thread stops."""
+        self._stop_thread()
+        self.owner = owner
+
+    def release(self) -> None:
+        """Its own thread drains it again (the executor let go of its node, or shut down)."""
+        self.owner = None
+        if not self._closed and self._thread is None:
+            self._start()
+
+    def _loop(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            try:
+                self.shm.wait(1.0)  # a publisher's notify (or close's wake) ends it sooner
+                if not stop.is_set():
+                    self.drain(events=False)
+            except Exception as err:
+                if not stop.is_set():
+                    self.sub._error(f"shared memory on {self.sub.topic}: {err}")
+                    stop.wait(0.1)
+
+    def drain(self, events: bool = True) -> int:
+        """Moves every sample there is into the subscription's queue; returns how many (`events`: also takes the
+        publishers' pending wake-ups, which a wait set only reported)."""
         from physpose.bus.bus import SerializedMessage
 
         local = self.sub.node.bus
         same_host = local.same_host
-        assert same_host is not None
-        while not self._stop.is_set():
-            try:
-                self.shm.wait(1.0)  # a publisher's notify (or close's wake) ends it sooner
-                while not self._stop.is_set() and (sample := self.shm.receive()) is not None:
-                    if sample.session not in same_host.session_ids or sample.gid in local._local_gids:
-                        continue  # another graph on this host; this process's own publisher (got in-process)
-                    if not self.sub._fresh(sample.gid, sample.sequence):
-                        continue  # already here by Zenoh
-                    self.received += 1
-                    data = sample.data if not self.sub.raw else bytes(sample.data)  # raw: recorders keep them long
-                    self.sub.queue.push(SerializedMessage(data, self.sub.type_name, sample.stamp_ns, sample.sequence))
-            except Exception as err:
-                if not self._stop.is_set():
-                    self.sub._error(f"shared memory on {self.sub.topic}: {err}")
-                    self._stop.wait(0.1)
+        moved = 0
+        with self._lock:
+            if self._closed or same_host is None:
+                return 0
+            if events:
+                self.shm.consume_events()
+            while (sample := self.shm.receive()) is not None:
+                if sample.session not in same_host.session_ids or sample.gid in local._local_gids:
+                    continue  # another graph on this host; this process's own publisher (got in-process)
+                if not self.sub._fresh(sample.gid, sample.sequence):
+                    continue  # already here by Zenoh
+                self.received += 1
+                moved += 1
+                data = sample.data if not self.sub.raw else bytes(sample.data)  # raw: recorders keep them long
+                self.sub.queue.push(SerializedMessage(data, self.sub.type_name, sample.stamp_ns, sample.sequence))
+        return moved
 
     def close(self) -> None:
-        self._stop.set()
-        self.shm.wake()
-        self._thread.join(timeout=3.0)
-        self.shm.close()
+        owner = self.owner
+        if owner is not None:
+            owner._let_go(self)  # out of its wait set before the listener goes
+        self._stop_thread()
+        with self._lock:
+            self._closed = True
+            self.shm.close()

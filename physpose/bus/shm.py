@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import struct
 import sys
 import threading
 from collections.abc import Callable
@@ -32,8 +33,12 @@ from typing import Any
 
 from physpose.errors import PhysposeError
 
-__all__ = ["ShmContext", "ShmError", "ShmLimits", "ShmLoan", "ShmPublisher", "ShmSample", "ShmSubscriber", "available",
+__all__ = ["ShmContext", "ShmError", "ShmLimits", "ShmLoan", "ShmPublisher", "ShmSample", "ShmSubscriber", "ShmWaitSet",
+           "available",
            "host_key", "service_name", "session_bytes"]
+
+
+_HEADER = struct.Struct("<QQ16s16sII")  # _Header as bytes: sequence, stamp_ns, gid, session, offset, length
 
 
 class ShmError(PhysposeError):
@@ -227,7 +232,7 @@ class ShmLoan:
         self._publisher = publisher
         self._sample = sample
         self.nbytes = nbytes
-        memory = (ctypes.c_uint8 * nbytes).from_address(sample.payload().as_ptr())
+        memory = (ctypes.c_uint8 * nbytes).from_address(sample.payload_ptr)
         self.array: Any = np.frombuffer(memory, dtype=np.uint8)  # type: ignore[call-overload]  # base: `memory`
         self.array.flags.writeable = True
 
@@ -249,11 +254,8 @@ class ShmLoan:
             raise ShmError(f"loan on {self._publisher.name}: bytes {offset}..{offset + length} outside its "
                            f"{self.nbytes}")  # fmt: skip
         self._end()
-        header = self._sample.user_header().contents
-        header.sequence, header.stamp_ns = sequence, stamp_ns
-        ctypes.memmove(header.gid, gid[:16].ljust(16, b"\0"), 16)
-        ctypes.memmove(header.session, self._publisher.session, 16)
-        header.offset, header.length = offset, length
+        ctypes.memmove(self._sample.user_header_ptr, _HEADER.pack(sequence, stamp_ns, gid[:16].ljust(16, b"\0"),
+                       self._publisher.session, offset, length), _HEADER.size)  # fmt: skip
         sample, self._sample = self._sample, None
         sample.assume_init().send()
         self._publisher._notifier.notify()
@@ -323,6 +325,15 @@ class ShmSubscriber:
         """Until a publisher says it sent something, or `timeout_s`."""
         self._listener.timed_wait(self._iox.Duration.from_secs_f64(max(timeout_s, 0.0)))
 
+    @property
+    def listener(self) -> Any:
+        """The iceoryx2 listener that publishers notify (a ShmWaitSet waits on it)."""
+        return self._listener
+
+    def consume_events(self) -> None:
+        """Takes the publishers' pending wake-ups without waiting (a ShmWaitSet reported them)."""
+        self._listener.try_wait()
+
     def receive(self) -> ShmSample | None:
         """The next sample, or None. While `max_borrowed` - 1 are held, the next ones are copied out and given
         back at once: a subscriber that keeps many messages gets copies instead of blocking the pool."""
@@ -332,14 +343,14 @@ class ShmSubscriber:
             raise ShmError(f"shared-memory subscriber on {self.name}: {err}") from err
         if sample is None:
             return None
-        header = sample.user_header().contents
+        sequence, stamp_ns, gid, session, start, length = _HEADER.unpack(
+            ctypes.string_at(sample.user_header_ptr, _HEADER.size))
         total = int(sample.header.number_of_elements)
-        start, length = int(header.offset), int(header.length)
         if start + length > total:
             sample.delete()
             raise ShmError(f"shared-memory subscriber on {self.name}: a sample claims bytes {start}..{start + length} "
                            f"of {total}")  # fmt: skip
-        array = (ctypes.c_uint8 * total).from_address(sample.payload().as_ptr())
+        array = (ctypes.c_uint8 * total).from_address(sample.payload_ptr)
         with self._lock:
             keep = self.borrowed < self.limits.max_borrowed - 1
             if keep:
@@ -352,7 +363,7 @@ class ShmSubscriber:
         else:
             view = memoryview(bytes(memoryview(array).cast("B")[start : start + length]))
             sample.delete()
-        return ShmSample(view, int(header.sequence), int(header.stamp_ns), bytes(header.gid), bytes(header.session))
+        return ShmSample(view, sequence, stamp_ns, gid, session)
 
     def wake(self) -> None:
         """Ends a `wait` under way now (the topic's other receivers wake too, and find nothing new)."""
@@ -379,3 +390,69 @@ def service_name(domain_id: int, topic: str, type_hash: str) -> str:
     """One service per topic and type: `physpose/<domain>/<topic>/<type hash>` (within one host)."""
     return f"physpose/{domain_id}{topic}/{type_hash.replace(':', '_')}"[:255]
 
+
+
+class ShmWaitSet:
+    """Waits on the listeners of several shared-memory subscribers and on a wake-up from any thread, in one call
+    that releases the GIL: an executor that waits here takes its samples itself, without a thread in between.
+
+    `attach`/`detach` a listener only while no `wait` is under way (`detach` wakes a waiting thread and takes
+    the wait's lock); `wake()` ends a `wait` at once, from any thread.
+    """
+
+    def __init__(self, context: ShmContext) -> None:
+        import os
+
+        iox = context.iox
+        self._iox = iox
+        try:
+            self._ws = iox.WaitSetBuilder.new().signal_handling_mode(iox.SignalHandlingMode.Disabled).create(
+                iox.ServiceType.Ipc
+            )
+            self._efd = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)
+            self._wake_guard = self._ws.attach_notification_fd(iox.FileDescriptor.non_owning_new(self._efd))
+        except Exception as err:
+            raise ShmError(f"cannot create an iceoryx2 wait set: {err}") from err
+        self.lock = threading.Lock()  # held for the whole of a wait: attach/detach take it
+        self._guards: dict[int, Any] = {}
+
+    def attach(self, key: int, listener: Any) -> None:
+        with self.lock:
+            try:
+                self._guards[key] = self._ws.attach_notification(listener)
+            except Exception as err:
+                raise ShmError(f"cannot wait on a shared-memory listener: {err}") from err
+
+    def detach(self, key: int) -> None:
+        self.wake()
+        with self.lock:
+            guard = self._guards.pop(key, None)
+            if guard is not None:
+                guard.delete()
+
+    def __len__(self) -> int:
+        return len(self._guards)
+
+    def wait(self, timeout_s: float) -> None:
+        """Until a publisher of an attached listener sends, `wake()` is called, a signal comes, or `timeout_s`."""
+        import os
+
+        with self.lock:
+            self._ws.wait_and_process_with_timeout(self._iox.Duration.from_secs_f64(max(timeout_s, 0.0)))
+        with contextlib.suppress(BlockingIOError):
+            os.eventfd_read(self._efd)
+
+    def wake(self) -> None:
+        import os
+
+        os.eventfd_write(self._efd, 1)
+
+    def close(self) -> None:
+        import os
+
+        with self.lock:
+            for guard in (*self._guards.values(), self._wake_guard):
+                guard.delete()
+            self._guards.clear()
+            self._ws.delete()
+            os.close(self._efd)

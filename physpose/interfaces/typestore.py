@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import ctypes
+import struct
+from collections.abc import Callable
 from functools import cache
 from struct import pack_into
 from typing import Any
@@ -170,10 +172,31 @@ def serialize_into(out: Any, msg: object, msg_type: str | None = None) -> int:
     return int(size)
 
 
+_flat: Callable[[str], Callable[[memoryview], Any] | None] | None = None
+
+
+def _flat_decoder(msg_type: str) -> Callable[[memoryview], Any] | None:
+    """physpose.interfaces.flatcdr's decoder of a flat loanable type (imported on first use: it is generated
+    from this module's type store)."""
+    global _flat
+    if _flat is None:
+        from physpose.interfaces.flatcdr import flat_decoder
+
+        _flat = flat_decoder
+    return _flat(msg_type)
+
+
 def deserialize(data: bytes | bytearray | memoryview, msg_type: str) -> Any:
     """A message from CDR bytes; raises InterfaceError on malformed data, never anything else."""
+    view = memoryview(data)
+    decoder = _flat_decoder(msg_type)
+    if decoder is not None and len(view) >= 4 and view[0] == 0 and view[1] == 1:  # little-endian CDR
+        try:
+            return decoder(view)
+        except (struct.error, ValueError, UnicodeDecodeError, IndexError) as err:
+            raise InterfaceError(f"malformed {msg_type} ({len(data)} bytes): {err}") from err
     try:
         # a memoryview makes rosbags return numpy views onto `data` instead of copies
-        return typestore().deserialize_cdr(memoryview(data), msg_type)
+        return typestore().deserialize_cdr(view, msg_type)
     except Exception as err:  # truncated or garbage bytes surface as struct/index/value errors
         raise InterfaceError(f"malformed {msg_type} ({len(data)} bytes): {err}") from err

@@ -1,13 +1,16 @@
 """Executors: run nodes' callbacks as messages arrive and timers fall due.
 
 SingleThreadedExecutor runs every callback of its nodes on one thread, in arrival order, taking one
-message per subscription per round so that no topic starves another. MultiThreadedExecutor gives
+message per subscription per round so that no topic starves another. It takes its subscriptions' same-host
+shared-memory samples itself (physpose.bus.shm): it waits on their iceoryx2 listeners, so a message from another
+process wakes the thread that runs its callback, with no receiving thread in between. MultiThreadedExecutor gives
 each node its own thread: cv2, onnxruntime and mujoco release the GIL, so heavy nodes overlap
 (benchmarks/executor.py measures the difference).
 """
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Callable
@@ -42,6 +45,9 @@ class SingleThreadedExecutor(Executor):
         self._cond = threading.Condition()
         self._pending = False
         self._stopped = False
+        self._receivers: dict[int, Any] = {}  # adopted shared-memory receivers (physpose.bus.same_host), by id
+        self._waitset: Any = None  # a ShmWaitSet once there is one
+        self._in_waitset = False  # waiting there now: a wake must go through its eventfd
 
     @property
     def nodes(self) -> list[Node]:
@@ -56,19 +62,63 @@ class SingleThreadedExecutor(Executor):
         if node in self._nodes:
             self._nodes.remove(node)
             node._wake = lambda: None
+            for receiver in [r for r in self._receivers.values() if r.sub.node is node]:
+                self._let_go(receiver)
+                receiver.release()
 
     def _wake(self) -> None:
         with self._cond:
             self._pending = True
             self._cond.notify()
+            if self._in_waitset:
+                self._waitset.wake()
+
+    # -- same-host shared memory: the executor drains its subscriptions' samples itself ------------------
+
+    def _adopt(self, receiver: Any) -> None:
+        from physpose.bus.shm import ShmWaitSet
+
+        if self._waitset is None:
+            self._waitset = ShmWaitSet(receiver.shm_context)
+        receiver.adopt(self)
+        self._receivers[id(receiver)] = receiver
+        self._waitset.attach(id(receiver), receiver.shm.listener)
+
+    def _let_go(self, receiver: Any) -> None:
+        """Takes `receiver`'s listener out of the wait set (its subscription closes, or its node goes)."""
+        waitset = self._waitset
+        if self._receivers.pop(id(receiver), None) is not None and waitset is not None:
+            with contextlib.suppress(Exception):  # a wait set closing as the spin ends
+                waitset.detach(id(receiver))
+
+    def _drain(self) -> None:
+        for receiver in list(self._receivers.values()):
+            try:
+                receiver.drain()
+            except Exception as err:
+                receiver.sub._error(f"shared memory on {receiver.sub.topic}: {err}")
+
+    def _release_all(self) -> None:
+        for receiver in list(self._receivers.values()):
+            self._let_go(receiver)
+            receiver.release()
+        if self._waitset is not None:
+            self._waitset.close()
+            self._waitset = None
 
     def _ready(self) -> tuple[list[tuple[Node, Subscription | Timer]], float | None]:
         """Work that can run now, and the seconds until the next wall-clock timer is due."""
         work: list[tuple[Node, Subscription | Timer]] = []
         wait: float | None = None
+        if self._receivers:
+            self._drain()
         for node in self._nodes:
             node.check_subscriptions()
             for sub in node.subscriptions:
+                receiver = sub._shm
+                if receiver is not None and receiver.owner is not self and not self._stopped:
+                    self._adopt(receiver)
+                    receiver.drain()
                 if len(sub.queue):
                     work.append((node, sub))
             for timer in node.timers:
@@ -115,17 +165,21 @@ class SingleThreadedExecutor(Executor):
                 wait = timeout_s if wait is None else min(wait, timeout_s)
             with self._cond:
                 if not self._pending and not self._stopped:
-                    self._cond.wait(wait)
+                    if self._receivers:
+                        self._in_waitset = True
+                    else:
+                        self._cond.wait(wait)
                 self._pending = False
+            if self._in_waitset:
+                try:  # the GIL is released; a publisher's notify, a wake or a signal ends it (a signal's
+                    self._waitset.wait(0.5 if wait is None else min(wait, 0.5))  # handler runs after)
+                finally:
+                    with self._cond:
+                        self._in_waitset = self._pending = False
             work, _ = self._ready()
         for node, entity in work:
             self._execute(node, entity)
         return bool(work)
-
-    def spin(self) -> None:
-        """Runs until shutdown()."""
-        while not self._stopped:
-            self.spin_once(None)
 
     def spin_until_idle(self, timeout_s: float = 30.0) -> None:
         """Runs until no message is queued and no timer is due: every node has finished its input."""
@@ -145,9 +199,20 @@ class SingleThreadedExecutor(Executor):
             self.spin_once(left)
 
     def shutdown(self) -> None:
+        """Stops spin(); the shared-memory subscriptions go back to their own threads once the spin has ended."""
         with self._cond:
             self._stopped = True
             self._cond.notify_all()
+            if self._in_waitset:
+                self._waitset.wake()
+
+    def spin(self) -> None:
+        """Runs until shutdown()."""
+        try:
+            while not self._stopped:
+                self.spin_once(None)
+        finally:
+            self._release_all()
 
 
 class MultiThreadedExecutor(Executor):

@@ -19,7 +19,7 @@ from bushelpers import wait_for
 from physpose.bus import BusError, ZenohSettings
 from physpose.bus.shm import ShmContext, ShmError, ShmPublisher, ShmSubscriber
 from physpose.interfaces import msg_class, time_from_ns
-from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
+from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor, Spinner
 from physpose.qos import QoS
 
 IMAGE = "sensor_msgs/msg/Image"
@@ -369,3 +369,60 @@ def test_a_ros2_node_on_rmw_zenoh_still_receives_every_message(
         assert ros_got == shm_got == [str(i) for i in range(20)]
     finally:
         sub.close()
+
+
+def test_the_executor_takes_shared_memory_samples_in_its_own_thread(shm_pair: tuple[Context, Context]) -> None:
+    """No receiving thread between a publisher's wake-up and the callback: the spinning executor adopts the
+    subscription, waits on its listener, and runs the callback in the thread that woke. Closing the subscription
+    while the executor waits, and stopping the executor, leave everything working (the receiver's own thread
+    takes over again)."""
+    import threading
+
+    a, b = shm_pair
+    pub = Node("camera", NodeOptions(context=a)).create_publisher(IMAGE, "/image")
+    other_pub = Node("camera2", NodeOptions(context=a)).create_publisher(IMAGE, "/image2")
+    node = Node("flow", NodeOptions(context=b))
+    threads: list[int] = []
+    got: list[Any] = []
+    sub = node.create_subscription(IMAGE, "/image", lambda m: (threads.append(threading.get_ident()), got.append(m)))
+    other: list[Any] = []
+    node.create_subscription(IMAGE, "/image2", other.append)
+    spinner = Spinner(node)
+    try:
+        linked(pub)
+        linked(other_pub)
+        assert wait_for(lambda: sub._shm.owner is spinner.executor)
+        assert sub._shm._thread is None  # its own thread stopped: the executor drains it
+        for i in range(5):
+            pub.publish(image(i))
+        assert wait_for(lambda: len(got) == 5)
+        assert set(threads) == {spinner.thread.ident} and [int(m.data[0]) for m in got] == list(range(5))
+        node.destroy_subscription(sub)  # from this thread, while the executor waits on its listener
+        for i in range(3):
+            other_pub.publish(image(i))
+        assert wait_for(lambda: len(other) == 3)  # the executor goes on with the other one
+    finally:
+        spinner.stop()
+    kept = node.subscriptions[-1]
+    assert kept._shm.owner is None and kept._shm._thread is not None  # back on its own thread
+    other_pub.publish(image(7))
+    assert wait_for(lambda: len(kept.queue) == 1)  # moved into the queue with nobody spinning
+
+
+def test_a_signal_stops_an_executor_waiting_on_shared_memory(shm_pair: tuple[Context, Context]) -> None:
+    """The wait releases the GIL and returns on a signal: a node process's SIGINT/SIGTERM handler still runs."""
+    a, b = shm_pair
+    pub = Node("camera", NodeOptions(context=a)).create_publisher(IMAGE, "/image")
+    node = Node("flow", NodeOptions(context=b))
+    node.create_subscription(IMAGE, "/image", lambda m: None)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    linked(pub, spin=executor)
+    previous = signal.signal(signal.SIGALRM, lambda *_: executor.shutdown())
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 1.0)
+        executor.spin()  # in the main thread, in the wait set (no messages come): the alarm ends it
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    assert node.subscriptions[0]._shm.owner is None

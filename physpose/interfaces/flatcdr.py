@@ -1,0 +1,229 @@
+"""Fast CDR for the loanable types (Image, CompressedImage, OpticalFlow, ...): a decoder and a prefix encoder
+generated once per type, as rosbags generates its own, but with the nested messages inlined and runs of
+numbers read by one struct call. They give the same messages and bytes as rosbags (tests/test_flatcdr.py
+checks both ways) in about a third of the time, which is most of a small message's cost on the bus.
+
+A type qualifies when it is "flat and loanable": its last field is a sequence of a primitive of at most 4
+bytes, and every other field is a number, a bool, a string or a nested message of such fields (no other
+sequences or arrays). Other types, and big-endian CDR, keep rosbags' code.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from physpose.interfaces.typestore import InterfaceError, msg_class, typestore
+
+__all__ = ["flat_decoder", "flat_prefix_encoder"]
+
+_FORMATS = {"bool": "?", "int8": "b", "uint8": "B", "int16": "h", "uint16": "H", "int32": "i", "uint32": "I",
+            "int64": "q", "uint64": "Q", "float32": "f", "float64": "d"}  # fmt: skip
+_SEQUENCE_DTYPES = {"uint8": "u1", "int8": "i1", "uint16": "<u2", "int16": "<i2", "uint32": "<u4", "int32": "<i4",
+                    "float32": "<f4"}  # fmt: skip
+
+# A flat type as a tree: ("msg", cls, [children]) | ("num", fmt) | ("str",) ; its last field apart
+_Tree = tuple[Any, ...]
+
+
+def _tree(type_name: str, fields: Any = None, depth: int = 0) -> _Tree | None:
+    """`type_name` (or just its `fields`) as a tree of numbers, strings and nested messages; None if not flat."""
+    if depth > 8:
+        return None
+    children: list[_Tree] = []
+    walk: Any = typestore().fielddefs[type_name][1] if fields is None else fields
+    for _name, (node, spec) in walk:
+        kind = getattr(node, "name", "")
+        if kind == "BASE" and spec[0] in _FORMATS:
+            children.append(("num", _FORMATS[spec[0]]))
+        elif kind == "BASE" and spec[0] == "string" and not spec[1]:
+            children.append(("str",))
+        elif kind == "NAME":
+            child = _tree(spec, None, depth + 1)
+            if child is None:
+                return None
+            children.append(child)
+        else:
+            return None
+    return ("msg", msg_class(type_name), children)
+
+
+def _split(type_name: str) -> tuple[_Tree, str, str] | None:
+    """The tree of every field but the last, the last field's name and its numpy dtype; None if not flat."""
+    try:
+        fields: Any = typestore().fielddefs[type_name][1]
+    except KeyError:
+        return None
+    if not fields:
+        return None
+    name, (node, spec) = fields[-1]
+    if getattr(node, "name", "") != "SEQUENCE":
+        return None
+    (inner_node, inner), _bound = spec
+    if getattr(inner_node, "name", "") != "BASE" or inner[0] not in _SEQUENCE_DTYPES:
+        return None
+    tree = _tree(type_name, fields[:-1])
+    return None if tree is None else (tree, name, _SEQUENCE_DTYPES[inner[0]])
+
+
+class _Writer:
+    """Python source, with a running alignment known at generation time (as rosbags tracks it)."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.known = 8  # pos is a multiple of this here
+        self.consts: dict[str, Any] = {}
+        self._n = 0
+
+    def name(self, prefix: str) -> str:
+        self._n += 1
+        return f"{prefix}{self._n}"
+
+    def align(self, size: int, indent: str = "    ") -> None:
+        if size > 1 and self.known < size:
+            self.lines.append(f"{indent}pos = (pos + {size - 1}) & -{size}")
+        self.known = size
+
+
+def _runs(children: list[_Tree]) -> list[list[_Tree] | _Tree]:
+    """Consecutive numbers of non-increasing size (no padding between them) grouped together."""
+    out: list[list[_Tree] | _Tree] = []
+    for child in children:
+        if child[0] == "num":
+            last = out[-1] if out and isinstance(out[-1], list) else None
+            if last is not None and struct.calcsize("<" + child[1]) <= struct.calcsize("<" + last[-1][1]):
+                last.append(child)
+                continue
+            out.append([child])
+        else:
+            out.append(child)
+    return out
+
+
+def _decode_tree(w: _Writer, tree: _Tree) -> str:
+    """Emits the reading of `tree` at `pos` of `b`; returns the expression that builds it."""
+    args = []
+    for item in _runs(tree[2]):
+        if isinstance(item, list):
+            fmt = "<" + "".join(c[1] for c in item)
+            w.align(struct.calcsize("<" + item[0][1]))
+            unpack = w.name("u")
+            w.consts[unpack] = struct.Struct(fmt).unpack_from
+            names = [w.name("v") for _ in item]
+            w.lines.append(f"    {', '.join(names)}{',' if len(names) == 1 else ''} = {unpack}(b, pos)")
+            w.lines.append(f"    pos += {struct.calcsize(fmt)}")
+            w.known = struct.calcsize("<" + item[-1][1])
+            args += names
+        elif item[0] == "str":
+            w.align(4)
+            var = w.name("s")
+            w.lines += [
+                "    n = U32(b, pos)[0]",
+                "    end = pos + 4 + n",
+                "    if n < 1 or end > len(b) or b[end - 1] != 0:",
+                "        raise ValueError(f'invalid string of {n} bytes at offset {pos}')",
+                f"    {var} = str(b[pos + 4 : end - 1], 'utf-8')",
+                "    pos = end",
+            ]
+            w.known = 1
+            args.append(var)
+        else:
+            args.append(_decode_tree(w, item))
+    cls = w.name("C")
+    w.consts[cls] = tree[1]
+    return f"{cls}({', '.join(args)})"
+
+
+@cache
+def flat_decoder(type_name: str) -> Callable[[memoryview], Any] | None:
+    """A function from little-endian CDR (with its encapsulation header, as a memoryview) to the message, its
+    last array a read-only numpy view of the buffer; raises ValueError/struct.error/UnicodeDecodeError on
+    malformed data. None when the type is not flat and loanable."""
+    split = _split(type_name)
+    if split is None:
+        return None
+    tree, _field, dtype = split
+    w = _Writer()
+    body = _decode_tree(w, tree)  # every field but the last: the message is built after the array
+    itemsize = np.dtype(dtype).itemsize
+    limit = int(getattr(typestore(), "max_sequence_length", 1 << 32))
+    w.align(4)
+    w.lines += [
+        "    count = U32(b, pos)[0]",
+        "    pos += 4",
+        f"    if pos + count * {itemsize} > len(b) or count > {limit}:",
+        "        raise ValueError(f'invalid sequence length {count} at offset {pos}')",
+        "    array = frombuffer(b, DTYPE, count, pos)",
+        f"    pos += count * {itemsize}",
+        "    if pos + 3 < len(b):  # as rosbags: at most 3 bytes of padding after the end",
+        "        raise ValueError('CDR message size mismatch')",
+    ]
+    # the constructor call takes the array as its last argument
+    assert body.endswith(")")
+    call = body[:-1] + (", array)" if not body.endswith("()") else "array)")
+    source = "def decode(data):\n    b = data[4:]\n    pos = 0\n" + "\n".join(w.lines) + f"\n    return {call}\n"
+    namespace: dict[str, Any] = {"U32": struct.Struct("<I").unpack_from, "frombuffer": np.frombuffer,
+                                 "DTYPE": np.dtype(dtype), **w.consts}  # fmt: skip
+    exec(compile(source, f"<flatcdr decode {type_name}>", "exec"), namespace)  # our own generated source
+    decode: Callable[[memoryview], Any] = namespace["decode"]
+    return decode
+
+
+def _encode_tree(w: _Writer, tree: _Tree, obj: str) -> None:
+    """Emits the writing of the fields of `tree` (the object in expression `obj`) at `pos` of `out`."""
+    fields = [f for f in tree[1].__dataclass_fields__]
+    for name, item in zip(fields, tree[2], strict=False):
+        ref = f"{obj}.{name}"
+        if item[0] == "num":
+            size = struct.calcsize("<" + item[1])
+            w.align(size)
+            pack = w.name("p")
+            w.consts[pack] = struct.Struct("<" + item[1]).pack_into
+            w.lines += [f"    {pack}(body, pos, {ref})", f"    pos += {size}"]
+            w.known = size
+        elif item[0] == "str":
+            w.align(4)
+            w.lines += [
+                f"    s = {ref}.encode()",
+                "    n = len(s)",
+                "    P32(body, pos, n + 1)",
+                "    body[pos + 4 : pos + 4 + n] = s",
+                "    pos += 5 + n",
+            ]
+            w.known = 1
+        else:
+            var = w.name("m")
+            w.lines.append(f"    {var} = {ref}")
+            _encode_tree(w, item, var)
+
+
+@cache
+def flat_prefix_encoder(type_name: str) -> Callable[[Any, int], bytearray] | None:
+    """A function (message, count) → the CDR of the message up to the first element of its last field (the
+    encapsulation header, the other fields, the padding as zeros, and `count` as the sequence's length): what
+    rosbags gives for the message with an empty last field, the length patched. None when not flat."""
+    split = _split(type_name)
+    if split is None:
+        return None
+    tree, _field, _dtype = split
+    w = _Writer()
+    _encode_tree(w, tree, "msg")
+    w.align(4)
+    w.lines += ["    P32(body, pos, count)", "    pos += 4"]
+    source = ("def encode(msg, count):\n    out = bytearray(SCRATCH)\n    body = memoryview(out)[4:]\n    pos = 0\n"
+              + "\n".join(w.lines) + "\n    out[1] = 1\n    body.release()\n    del out[pos + 4 :]\n    return out\n")
+    namespace: dict[str, Any] = {"P32": struct.Struct("<I").pack_into, "SCRATCH": 4096, **w.consts}
+    exec(compile(source, f"<flatcdr encode {type_name}>", "exec"), namespace)  # our own generated source
+    encode_raw: Callable[[Any, int], bytearray] = namespace["encode"]
+
+    def encode(msg: Any, count: int) -> bytearray:
+        try:
+            return encode_raw(msg, count)
+        except (struct.error, AttributeError, TypeError, ValueError, IndexError) as err:
+            raise InterfaceError(f"cannot serialize {type(msg).__name__} as {type_name}: {err}") from err
+
+    return encode
