@@ -18,6 +18,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import numpy as np
+
 from physpose.bus.keys import (
     LIVELINESS_PREFIX,
     EndpointToken,
@@ -30,6 +32,7 @@ from physpose.bus.keys import (
     type_name_from_dds,
 )
 from physpose.bus.queue import MessageQueue
+from physpose.bus.shm import ShmError
 from physpose.bus.zenoh_session import ZenohSettings, open_session
 from physpose.errors import PhysposeError
 from physpose.interfaces import (
@@ -272,8 +275,6 @@ class Publisher(_Endpoint):
             start = layout.array_offset()
             array = shm_loan.array[start : start + count * layout.dtype.itemsize].view(layout.dtype)
         else:
-            import numpy as np
-
             array = np.empty(count, dtype=layout.dtype)
         return LoanedMessage(self, layout.new_message(array), layout, count, shm_loan)
 
@@ -290,10 +291,6 @@ class Publisher(_Endpoint):
         bus = self.node.bus
         if bus.closed:
             raise BusError(f"publisher on {self.topic}: the bus is closed")
-        import numpy as np
-
-        from physpose.bus.shm import ShmError
-
         at = layout.array_offset()
         end = at + loan.count * layout.dtype.itemsize
         setattr(msg, layout.field, np.empty(0, dtype=layout.dtype))  # it lets go
@@ -396,8 +393,6 @@ class LoanedMessage:
     done: bool = False
 
     def shm_release(self, msg: Any) -> None:
-        import numpy as np
-
         setattr(msg, self.layout.field, np.empty(0, dtype=self.layout.dtype))
         if self.shm is not None:
             self.shm.release()
@@ -591,7 +586,6 @@ class Bus:
         self.zid = str(self.session.zid()) if self.session is not None else f"local{id(self):x}"
         if zenoh is not None and zenoh.shm:
             from physpose.bus.same_host import SameHost
-            from physpose.bus.shm import ShmError
 
             try:
                 self.same_host = SameHost(self)

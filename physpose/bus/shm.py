@@ -439,7 +439,7 @@ class ShmWaitSet:
 
         with self.lock:
             self._ws.wait_and_process_with_timeout(self._iox.Duration.from_secs_f64(max(timeout_s, 0.0)))
-        with contextlib.suppress(BlockingIOError):
+        with contextlib.suppress(BlockingIOError):  # the eventfd is level-triggered: always read it back
             os.eventfd_read(self._efd)
 
     def wake(self) -> None:

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from physpose.interfaces.flatcdr import flat_prefix_encoder
 from physpose.interfaces.typestore import InterfaceError, msg_class, typestore
 
 __all__ = ["RESERVE", "LoanLayout", "loan_layout", "write_prefix"]
@@ -106,8 +107,6 @@ def write_prefix(out: Any, msg: Any, layout: LoanLayout, count: int) -> int:
     """Writes the CDR of `msg` up to the first element of its last field (for `count` elements) into `out`, a
     writable uint8 array (a loan), so that it ends right where the array begins (`layout.array_offset()`);
     returns where it starts. `msg`'s last field must already be empty (the loan's array taken out of it)."""
-    from physpose.interfaces.flatcdr import flat_prefix_encoder
-
     encode = flat_prefix_encoder(layout.type_name)
     if encode is not None:  # the generated encoder: the same bytes, faster
         head = encode(msg, count)
