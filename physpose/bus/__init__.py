@@ -9,6 +9,7 @@ from physpose.bus.bus import (
     SerializedMessage,
     Subscription,
 )
+from physpose.bus.graph_watch import GraphWatcher
 from physpose.bus.queue import MessageQueue
 from physpose.bus.zenoh_session import DEFAULT_ENDPOINT, ZenohSettings
 
@@ -17,6 +18,7 @@ __all__ = [
     "Bus",
     "BusError",
     "EndpointInfo",
+    "GraphWatcher",
     "MessageQueue",
     "NodeHandle",
     "Publisher",

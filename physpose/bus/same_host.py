@@ -18,6 +18,7 @@ import os
 import threading
 from typing import TYPE_CHECKING, Any
 
+from physpose.bus.graph_watch import GraphWatcher
 from physpose.bus.keys import LIVELINESS_PREFIX, EndpointToken, parse_token
 from physpose.bus.shm import ShmContext, ShmPublisher, ShmSubscriber, host_key, service_name, session_bytes
 from physpose.interfaces import type_hash
@@ -41,20 +42,18 @@ class SameHost:
         self.sessions: set[str] = set()  # zids of this host's buses with shared memory in this graph (this one too)
         self.session_ids: frozenset[bytes] = frozenset()  # the same as sample-header bytes (read by receivers)
         self._publishers: list[Publisher] = []
-        self._closed = threading.Event()
-        self._changed = threading.Event()
+        with self._lock:
+            self.sessions.add(bus.zid)
+            self.session_ids = frozenset(session_bytes(z) for z in self.sessions)
+        # the routes are worked out on the watcher's thread: first, so that the session callbacks can poke it
+        self._routes = GraphWatcher(bus, self.update_routes, 1.0, "physpose-shm-routes",
+                                    lambda err: _log.debug("shared-memory routes not updated: %s", err))  # fmt: skip
         self._token = self._subscriber = None
         if bus.session is not None:
             self._token = bus.session.liveliness().declare_token(f"{self._prefix}/{bus.zid}")
             self._subscriber = bus.session.liveliness().declare_subscriber(
                 f"{self._prefix}/*", self._on_session, history=True
             )
-        with self._lock:
-            self.sessions.add(bus.zid)
-            self.session_ids = frozenset(session_bytes(z) for z in self.sessions)
-        self._stop_listening = bus.add_graph_listener(self._changed.set)
-        self._thread = threading.Thread(target=self._loop, name="physpose-shm-routes", daemon=True)
-        self._thread.start()
 
     # -- which remote subscriptions still need Zenoh -------------------------------------------------
 
@@ -66,18 +65,7 @@ class SameHost:
             else:
                 self.sessions.add(zid)
             self.session_ids = frozenset(session_bytes(z) for z in self.sessions)
-        self._changed.set()
-
-    def _loop(self) -> None:
-        while not self._closed.is_set():
-            self._changed.wait(1.0)
-            self._changed.clear()
-            if self._closed.is_set():
-                return
-            try:
-                self.update_routes()
-            except Exception as err:  # a closing session: the next change tries again
-                _log.debug("shared-memory routes not updated: %s", err)
+        self._routes.poke()
 
     def update_routes(self) -> None:
         """Per publisher: does any subscriber on the network need its messages through Zenoh?"""
@@ -108,7 +96,7 @@ class SameHost:
         route = ShmPublisher(self.context, name, session=session_bytes(self.bus.zid))
         with self._lock:
             self._publishers.append(pub)
-        self._changed.set()
+        self._routes.poke()
         return route
 
     def forget(self, pub: Publisher) -> None:
@@ -121,10 +109,7 @@ class SameHost:
         return ShmReceiver(ShmSubscriber(self.context, name, depth=sub.qos.depth), sub, self.context)
 
     def close(self) -> None:
-        self._closed.set()
-        self._changed.set()
-        self._stop_listening()
-        self._thread.join(timeout=3.0)
+        self._routes.close(timeout_s=3.0)
         for decl in (self._subscriber, self._token):
             if decl is not None:
                 decl.undeclare()

@@ -125,7 +125,8 @@ class ShmContext:
             return 0
         return sum(1 for state in states if type(state).__name__ == "Dead")
 
-    def service(self, name: str, *, max_subscribers: int, max_publishers: int, buffer: int, max_borrowed: int) -> Any:
+    def service(self, name: str, limits: ShmLimits) -> Any:
+        """The topic's publish-subscribe service, opened or created with `limits` (every opener passes the same)."""
         iox = self.iox
         try:
             builder = (
@@ -134,10 +135,10 @@ class ShmContext:
                 .user_header(_Header)
                 .enable_safe_overflow(True)
                 .history_size(0)
-                .max_publishers(max_publishers)
-                .max_subscribers(max_subscribers)
-                .subscriber_max_buffer_size(buffer)
-                .subscriber_max_borrowed_samples(max_borrowed)
+                .max_publishers(limits.max_publishers)
+                .max_subscribers(limits.max_subscribers)
+                .subscriber_max_buffer_size(limits.buffer)
+                .subscriber_max_borrowed_samples(limits.max_borrowed)
             )
             return builder.open_or_create()
         except Exception as err:
@@ -173,9 +174,7 @@ class ShmPublisher:
         iox = context.iox
         self.name = name
         self.limits = limits
-        self._service = context.service(name, max_subscribers=limits.max_subscribers,
-                                        max_publishers=limits.max_publishers, buffer=limits.buffer,
-                                        max_borrowed=limits.max_borrowed)  # fmt: skip
+        self._service = context.service(name, limits)
         try:
             self._pub = (
                 self._service.publisher_builder()
@@ -302,9 +301,7 @@ class ShmSubscriber:
         self.depth = max(1, min(depth, limits.buffer))  # unread samples kept: the subscription's QoS depth
         self.name = name
         self.limits = limits
-        self._service = context.service(name, max_subscribers=limits.max_subscribers,
-                                        max_publishers=limits.max_publishers, buffer=limits.buffer,
-                                        max_borrowed=limits.max_borrowed)  # fmt: skip
+        self._service = context.service(name, limits)
         try:
             self._sub = self._service.subscriber_builder().buffer_size(self.depth).create()
             event = context.event(name)

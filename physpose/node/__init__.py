@@ -1,9 +1,8 @@
 """Nodes and how they run: Context, Node, parameters, clock, executors, the node registry."""
 
-from physpose.bus import Publisher, SerializedMessage, Subscription, ZenohSettings
+from physpose.bus import GraphWatcher, Publisher, SerializedMessage, Subscription, ZenohSettings
 from physpose.node.clock import Clock
 from physpose.node.context import Context
-from physpose.node.discovery import GraphWatcher
 from physpose.node.executor import Executor, MultiThreadedExecutor, SingleThreadedExecutor, Spinner
 from physpose.node.node import Node, NodeOptions, SkipCounter, Timer, params_of, throttle
 from physpose.node.parameters import ParameterDescriptor, ParameterError, param

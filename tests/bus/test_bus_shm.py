@@ -321,22 +321,6 @@ def test_two_graphs_on_one_host_do_not_see_each_others_shared_memory(
         other.close()
 
 
-@pytest.fixture
-def sdk(tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
-    from bushelpers import close_sdk_session, install_sdk
-
-    monkeypatch.setenv(
-        "ZENOH_CONFIG_OVERRIDE",
-        'mode="peer";scouting/multicast/enabled=false;listen/endpoints=["tcp/127.0.0.1:0"]',
-    )
-    monkeypatch.setenv("ZENOH_ROS2_SDK_CACHE", str(tmp_path / "sdk-cache"))  # never cloned: messages are local
-    module = install_sdk(tmp_path)
-    try:
-        yield module
-    finally:
-        close_sdk_session(module)
-
-
 def test_a_ros2_node_on_rmw_zenoh_still_receives_every_message(
     sdk: Any, shm_pair: tuple[Context, Context], zenoh_endpoint: str
 ) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 import zenoh
 import zenoh.ext
-from bushelpers import close_sdk_session, install_sdk, open_peer, wait_for
+from bushelpers import open_peer, wait_for
 from rosbags.typesys import Stores, get_typestore
 
 from physpose.bus import BusError, ZenohSettings
@@ -131,20 +131,6 @@ def test_a_physpose_late_subscriber_gets_an_rmw_zenoh_publishers_cache(
         apub.undeclare()
     finally:
         peer.close()
-
-
-@pytest.fixture
-def sdk(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
-    monkeypatch.setenv(
-        "ZENOH_CONFIG_OVERRIDE",
-        'mode="peer";scouting/multicast/enabled=false;listen/endpoints=["tcp/127.0.0.1:0"]',
-    )
-    monkeypatch.setenv("ZENOH_ROS2_SDK_CACHE", str(tmp_path / "sdk-cache"))  # never cloned: messages are local
-    module = install_sdk(tmp_path)
-    try:
-        yield module
-    finally:
-        close_sdk_session(module)
 
 
 def test_the_independent_sdk_late_subscriber_gets_a_latched_message(sdk: Any, zenoh_endpoint: str) -> None:

@@ -1,13 +1,15 @@
-"""Watching the graph for topics: a thread that calls a node's `discover()` when a liveliness token comes or
-goes (the bus's graph listener) and every `period_s` anyway. The recorder, the Foxglove bridge and the
-Rerun view subscribe to what is published through it."""
+"""Watching the graph: a thread that calls a function when a liveliness token comes or goes (the bus's graph
+listener), when poked, and every `period_s` anyway. The recorder, the Foxglove bridge and the Rerun view find
+what is published through it; the bus's same-host shared memory works out its routes with it."""
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-from physpose.bus import Bus
+if TYPE_CHECKING:
+    from physpose.bus.bus import Bus
 
 __all__ = ["GraphWatcher"]
 
@@ -35,6 +37,10 @@ class GraphWatcher:
         self._stop_listening = bus.add_graph_listener(self._changed.set)
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
+
+    def poke(self) -> None:
+        """Polls again soon (something changed that the graph listener does not see)."""
+        self._changed.set()
 
     @property
     def stopping(self) -> bool:
