@@ -40,6 +40,10 @@ def sample(type_name: str, rng: random.Random, count: int) -> Any:
                                 flow=np.array([rng.uniform(-9, 9) for _ in range(count)], np.float32))  # fmt: skip
 
 
+def rosbags_encode(msg: Any, type_name: str) -> bytes:
+    return bytes(typestore().serialize_cdr(msg, type_name))
+
+
 def rosbags_decode(data: bytes, type_name: str) -> Any:
     return typestore().deserialize_cdr(memoryview(data), type_name)
 
@@ -62,13 +66,14 @@ def test_the_generated_code_agrees_with_rosbags(type_name: str) -> None:
         count = rng.choice([0, 1, 2, 3, 5, 64, 1001])
         msg = sample(type_name, rng, count)
         data = bytes(serialize(msg, type_name))
+        assert data == rosbags_encode(msg, type_name)
         ours = deserialize(data, type_name)
         assert same(ours, rosbags_decode(data, type_name)) and same(ours, msg)
         assert not getattr(ours, layout.field).flags.writeable  # a view of the bytes, as rosbags gives
         # the prefix, written into a loan-like buffer, ends where the array begins and is rosbags' bytes
         empty = type(msg)(**{f: getattr(msg, f) for f in msg.__dataclass_fields__ if f != layout.field},
                           **{layout.field: np.empty(0, layout.dtype)})  # fmt: skip
-        expected = bytes(serialize(empty, type_name))[:-4] + struct.pack("<I", count)
+        expected = rosbags_encode(empty, type_name)[:-4] + struct.pack("<I", count)
         out = np.zeros(layout.buffer_bytes(count), np.uint8)
         start = write_prefix(out, empty, layout, count)
         assert bytes(out[start : layout.reserve]) == expected
@@ -95,6 +100,25 @@ def test_malformed_bytes_are_refused_as_rosbags_refuses_them(type_name: str) -> 
                 deserialize(case, type_name)
         else:
             assert same(deserialize(case, type_name), expected)
+
+
+def test_serialize_takes_any_array_rosbags_takes() -> None:
+    """Not a 1-D array of the field's dtype (a strided view, another dtype): the same bytes as rosbags."""
+    rng = random.Random(5)
+    msg = sample(FLAT[0], rng, 16)
+    msg.data = np.arange(32, dtype=np.uint8)[::2]  # not contiguous
+    assert bytes(serialize(msg, FLAT[0])) == rosbags_encode(msg, FLAT[0])
+    flow = sample(FLAT[2], rng, 6)
+    flow.flow = np.arange(6, dtype=np.float64)  # rosbags casts, or refuses: both paths alike
+    try:
+        expected: Any = rosbags_encode(flow, FLAT[2])
+    except Exception:
+        expected = None
+    if expected is None:
+        with pytest.raises(InterfaceError):
+            serialize(flow, FLAT[2])
+    else:
+        assert bytes(serialize(flow, FLAT[2])) == expected
 
 
 def test_types_that_are_not_flat_keep_rosbags() -> None:

@@ -19,7 +19,7 @@ import numpy as np
 
 from physpose.interfaces.typestore import InterfaceError, msg_class, typestore
 
-__all__ = ["flat_decoder", "flat_prefix_encoder"]
+__all__ = ["flat_decoder", "flat_prefix_encoder", "flat_serializer"]
 
 _FORMATS = {"bool": "?", "int8": "b", "uint8": "B", "int16": "h", "uint16": "H", "int32": "i", "uint32": "I",
             "int64": "q", "uint64": "Q", "float32": "f", "float64": "d"}  # fmt: skip
@@ -227,3 +227,26 @@ def flat_prefix_encoder(type_name: str) -> Callable[[Any, int], bytearray] | Non
             raise InterfaceError(f"cannot serialize {type(msg).__name__} as {type_name}: {err}") from err
 
     return encode
+
+
+@cache
+def flat_serializer(type_name: str) -> Callable[[Any], bytes | None] | None:
+    """A function from a message to its whole CDR (rosbags' bytes: the prefix, then the array's, with no zeroing
+    pass over the array's bytes first), or to None when its last field is not a 1-D numpy array of the
+    field's dtype (rosbags then takes it). None when the type is not flat."""
+    split = _split(type_name)
+    encode = flat_prefix_encoder(type_name)
+    if split is None or encode is None:
+        return None
+    _, field, dtype_name = split
+    dtype = np.dtype(dtype_name)
+
+    def serialize(msg: Any) -> bytes | None:
+        array = getattr(msg, field, None)
+        if type(array) is not np.ndarray or array.dtype != dtype or array.ndim != 1:
+            return None
+        if not array.flags.c_contiguous:
+            array = np.ascontiguousarray(array)
+        return b"".join((encode(msg, len(array)), array.data))  # one copy of the array, no zeroing pass
+
+    return serialize

@@ -120,6 +120,9 @@ _bytes_address.argtypes = [ctypes.py_object]
 def serialize(msg: object, msg_type: str | None = None) -> bytes:
     """CDR bytes (little endian, with the encapsulation header) of a message."""
     name = msg_type or type_name_of(msg)
+    fast = _flat_serializer(name)
+    if fast is not None and (data := fast(msg)) is not None:  # a flat loanable type, its array a numpy array
+        return data
     store = typestore()
     try:
         msgdef = store.get_msgdef(name)
@@ -172,18 +175,28 @@ def serialize_into(out: Any, msg: object, msg_type: str | None = None) -> int:
     return int(size)
 
 
-_flat: Callable[[str], Callable[[memoryview], Any] | None] | None = None
+_flat: Any = None  # physpose.interfaces.flatcdr, imported on first use (it is generated from this type store)
+
+
+def _flatcdr() -> Any:
+    global _flat
+    if _flat is None:
+        from physpose.interfaces import flatcdr
+
+        _flat = flatcdr
+    return _flat
 
 
 def _flat_decoder(msg_type: str) -> Callable[[memoryview], Any] | None:
-    """physpose.interfaces.flatcdr's decoder of a flat loanable type (imported on first use: it is generated
-    from this module's type store)."""
-    global _flat
-    if _flat is None:
-        from physpose.interfaces.flatcdr import flat_decoder
+    """flatcdr's decoder of a flat loanable type, or None."""
+    decoder: Callable[[memoryview], Any] | None = _flatcdr().flat_decoder(msg_type)
+    return decoder
 
-        _flat = flat_decoder
-    return _flat(msg_type)
+
+def _flat_serializer(msg_type: str) -> Callable[[Any], bytes | None] | None:
+    """flatcdr's serializer of a flat loanable type, or None."""
+    serializer: Callable[[Any], bytes | None] | None = _flatcdr().flat_serializer(msg_type)
+    return serializer
 
 
 def deserialize(data: bytes | bytearray | memoryview, msg_type: str) -> Any:
