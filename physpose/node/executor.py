@@ -80,6 +80,9 @@ class SingleThreadedExecutor(Executor):
 
         if self._waitset is None:
             self._waitset = ShmWaitSet(receiver.shm_context)
+        previous = receiver.owner
+        if previous is not None:  # its node was added to another executor too: that one lets go first
+            previous._let_go(receiver)
         receiver.adopt(self)
         self._receivers[id(receiver)] = receiver
         self._waitset.attach(id(receiver), receiver.shm.listener)
