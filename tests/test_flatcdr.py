@@ -141,3 +141,18 @@ def test_a_bad_field_is_an_interface_error() -> None:
     msg.height, msg.encoding = 1, "e" * 600  # longer than a loan's reserve
     with pytest.raises(InterfaceError, match="more than a loan"):
         write_prefix(np.zeros(layout.buffer_bytes(4), np.uint8), msg, layout, 4)
+
+
+@pytest.mark.parametrize("type_name", ["physpose_msgs/msg/PoseForecast", "physpose_msgs/msg/AgentTrajectories",
+                                       "physpose_msgs/msg/SafetyDecision"])  # fmt: skip
+def test_loanable_types_that_are_not_flat_write_rosbags_prefix(type_name: str) -> None:
+    """write_prefix's rosbags branch: the loan of a type with sequences before its last array."""
+    layout = loan_layout(type_name)
+    assert layout is not None and flat_prefix_encoder(type_name) is None
+    msg = layout.new_message(np.empty(0, layout.dtype))
+    if hasattr(msg, "header"):
+        msg.header.frame_id = "odd_len"
+    expected = rosbags_encode(msg, type_name)[:-4] + struct.pack("<I", 7)
+    out = np.full(layout.buffer_bytes(7), 0xAB, np.uint8)  # garbage where the padding goes: zeroed
+    start = write_prefix(out, msg, layout, 7)
+    assert bytes(out[start : layout.reserve]) == expected

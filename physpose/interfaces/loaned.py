@@ -26,6 +26,7 @@ __all__ = ["RESERVE", "LoanLayout", "loan_layout", "write_prefix"]
 RESERVE = 512  # bytes kept for the prefix: the header's frame_id, an encoding or format string, a few numbers
 _PRIMITIVES = {"uint8": "u1", "int8": "i1", "byte": "u1", "char": "u1", "uint16": "<u2", "int16": "<i2",
                "uint32": "<u4", "int32": "<i4", "float32": "<f4"}  # fmt: skip
+_NUMPY = {**_PRIMITIVES, "bool": "?", "int64": "<i8", "uint64": "<u8", "float64": "<f8"}  # rosbags' array dtypes
 
 
 @dataclass(frozen=True)
@@ -95,9 +96,16 @@ def _zero_maker(node: Any, spec: Any) -> Any:
     if kind == "NAME":
         return _factory(spec)
     if kind == "SEQUENCE":
+        (inner_node, inner), _bound = spec
+        if getattr(inner_node, "name", "") == "BASE" and inner[0] in _NUMPY:  # rosbags wants numpy arrays
+            dtype = np.dtype(_NUMPY[inner[0]])
+            return lambda: np.empty(0, dtype)
         return list
     if kind == "ARRAY":
         (inner_node, inner), length = spec
+        if getattr(inner_node, "name", "") == "BASE" and inner[0] in _NUMPY:
+            dtype = np.dtype(_NUMPY[inner[0]])
+            return lambda: np.zeros(length, dtype)
         inner_maker = _zero_maker(inner_node, inner)
         return lambda: [inner_maker() for _ in range(length)]
     raise InterfaceError(f"cannot make a zero value of {kind} {spec}")
