@@ -43,8 +43,7 @@ class RerunView(Node):
         p = self.params
         self.recording, self.where = open_recording(p.sink)
         self.logger = RerunLogger(self.recording)
-        self.shown: dict[str, str] = {}
-        self._subscriptions: dict[str, Any] = {}
+        self._subscriptions: dict[str, Any] = {}  # by topic: what the view shows
         self._discover_lock = threading.Lock()
         self.errors = 0
         self._wanted = {self.resolve_topic(t) for t in p.topics}
@@ -75,17 +74,20 @@ class RerunView(Node):
         for topic, type_name in list(self.shown.items()):
             if type_name == RAW and camera_of(topic) in compressed:  # its compressed image came up later
                 self.destroy_subscription(self._subscriptions.pop(topic))
-                del self.shown[topic]
                 self.get_logger().info("%s: showing %s's compressed image instead", topic, camera_of(topic))
         for topic, types in sorted(found.items()):
-            if topic in self.shown or (types[0] == RAW and camera_of(topic) in compressed):
+            if topic in self._subscriptions or (types[0] == RAW and camera_of(topic) in compressed):
                 continue
-            self.shown[topic] = types[0]
             callback = partial(self._on_message, topic, types[0])
             self._subscriptions[topic] = self.create_subscription(types[0], topic, callback, QoS(depth=5), raw=True)
             new.append(topic)
             self.get_logger().info("showing %s [%s]", topic, types[0])
         return new
+
+    @property
+    def shown(self) -> dict[str, str]:
+        """The topics shown, with their types."""
+        return {topic: sub.type_name for topic, sub in self._subscriptions.items()}
 
     def _drawn(self, topic: str) -> bool:
         return topic not in self._excluded and (not self._wanted or topic in self._wanted)
@@ -95,11 +97,11 @@ class RerunView(Node):
             self.logger.log(topic, type_name, deserialize(msg.data, type_name))
         except Exception as err:  # one bad message: counted and said once per topic, the view goes on
             self.errors += 1
-            if self.errors <= len(self.shown):
+            if self.errors <= len(self._subscriptions):
                 self.get_logger().warning("cannot show a %s on %s: %s", type_name, topic, err)
 
     def diagnostic_values(self) -> dict[str, object]:
-        return {"sink": self.where, "topics": str(len(self.shown)), "undrawable": str(self.errors)}
+        return {"sink": self.where, "topics": str(len(self._subscriptions)), "undrawable": str(self.errors)}
 
     def destroy_node(self) -> None:
         self._discovery.close(timeout_s=3.0)

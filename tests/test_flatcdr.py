@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from physpose.interfaces import InterfaceError, deserialize, msg_class, serialize, time_from_ns
-from physpose.interfaces.flatcdr import flat_decoder, flat_prefix_encoder
-from physpose.interfaces.loaned import loan_layout, write_prefix
+from physpose.interfaces.flatcdr import flat_decoder, flat_prefix_encoder, write_prefix
+from physpose.interfaces.loaned import loan_layout
 from physpose.interfaces.typestore import typestore
 
 FLAT = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage", "physpose_msgs/msg/OpticalFlow")

@@ -44,7 +44,8 @@ from physpose.interfaces import (
     serialized_size,
     type_hash,
 )
-from physpose.interfaces.loaned import LoanLayout, loan_layout, write_prefix
+from physpose.interfaces.flatcdr import write_prefix
+from physpose.interfaces.loaned import LoanLayout, loan_layout
 from physpose.qos import Durability, QoS, Reliability
 
 if TYPE_CHECKING:
@@ -293,7 +294,7 @@ class Publisher(_Endpoint):
             raise BusError(f"publisher on {self.topic}: the bus is closed")
         at = layout.array_offset()
         end = at + loan.count * layout.dtype.itemsize
-        setattr(msg, layout.field, np.empty(0, dtype=layout.dtype))  # it lets go
+        setattr(msg, layout.field, np.empty(0, dtype=layout.dtype))  # the message lets go of shared memory
         try:
             loan.shm.check()
             start = write_prefix(loan.shm.array, msg, layout, loan.count)

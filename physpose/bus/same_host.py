@@ -18,6 +18,7 @@ import os
 import threading
 from typing import TYPE_CHECKING, Any
 
+from physpose.bus.bus import SerializedMessage
 from physpose.bus.graph_watch import GraphWatcher
 from physpose.bus.keys import LIVELINESS_PREFIX, EndpointToken, parse_token
 from physpose.bus.shm import ShmContext, ShmPublisher, ShmSubscriber, host_key, service_name, session_bytes
@@ -172,8 +173,6 @@ class ShmReceiver:
     def drain(self, events: bool = True) -> int:
         """Moves every sample there is into the subscription's queue; returns how many (`events`: also takes the
         publishers' pending wake-ups, which a wait set only reported)."""
-        from physpose.bus.bus import SerializedMessage
-
         local = self.sub.node.bus
         same_host = local.same_host
         moved = 0

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import os
 import struct
 import sys
 import threading
@@ -398,8 +399,6 @@ class ShmWaitSet:
     """
 
     def __init__(self, context: ShmContext) -> None:
-        import os
-
         iox = context.iox
         self._iox = iox
         try:
@@ -427,26 +426,17 @@ class ShmWaitSet:
             if guard is not None:
                 guard.delete()
 
-    def __len__(self) -> int:
-        return len(self._guards)
-
     def wait(self, timeout_s: float) -> None:
         """Until a publisher of an attached listener sends, `wake()` is called, a signal comes, or `timeout_s`."""
-        import os
-
         with self.lock:
             self._ws.wait_and_process_with_timeout(self._iox.Duration.from_secs_f64(max(timeout_s, 0.0)))
         with contextlib.suppress(BlockingIOError):  # the eventfd is level-triggered: always read it back
             os.eventfd_read(self._efd)
 
     def wake(self) -> None:
-        import os
-
         os.eventfd_write(self._efd, 1)
 
     def close(self) -> None:
-        import os
-
         with self.lock:
             for guard in (*self._guards.values(), self._wake_guard):
                 guard.delete()

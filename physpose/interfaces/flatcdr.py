@@ -17,14 +17,13 @@ from typing import Any
 
 import numpy as np
 
+from physpose.interfaces.loaned import LoanLayout, loan_layout
 from physpose.interfaces.typestore import InterfaceError, msg_class, typestore
 
-__all__ = ["flat_decoder", "flat_prefix_encoder", "flat_serializer"]
+__all__ = ["flat_decoder", "flat_prefix_encoder", "flat_serializer", "write_prefix"]
 
 _FORMATS = {"bool": "?", "int8": "b", "uint8": "B", "int16": "h", "uint16": "H", "int32": "i", "uint32": "I",
             "int64": "q", "uint64": "Q", "float32": "f", "float64": "d"}  # fmt: skip
-_SEQUENCE_DTYPES = {"uint8": "u1", "int8": "i1", "uint16": "<u2", "int16": "<i2", "uint32": "<u4", "int32": "<i4",
-                    "float32": "<f4"}  # fmt: skip
 
 # A flat type as a tree: ("msg", cls, [children]) | ("num", fmt) | ("str",) ; its last field apart
 _Tree = tuple[Any, ...]
@@ -54,20 +53,11 @@ def _tree(type_name: str, fields: Any = None, depth: int = 0) -> _Tree | None:
 
 def _split(type_name: str) -> tuple[_Tree, str, str] | None:
     """The tree of every field but the last, the last field's name and its numpy dtype; None if not flat."""
-    try:
-        fields: Any = typestore().fielddefs[type_name][1]
-    except KeyError:
+    layout = loan_layout(type_name)
+    if layout is None or layout.element == "byte":  # rosbags reads byte[] as int8, a loan fills uint8
         return None
-    if not fields:
-        return None
-    name, (node, spec) = fields[-1]
-    if getattr(node, "name", "") != "SEQUENCE":
-        return None
-    (inner_node, inner), _bound = spec
-    if getattr(inner_node, "name", "") != "BASE" or inner[0] not in _SEQUENCE_DTYPES:
-        return None
-    tree = _tree(type_name, fields[:-1])
-    return None if tree is None else (tree, name, _SEQUENCE_DTYPES[inner[0]])
+    tree = _tree(type_name, typestore().fielddefs[type_name][1][:-1])
+    return None if tree is None else (tree, layout.field, layout.dtype.str)
 
 
 class _Writer:
@@ -250,3 +240,44 @@ def flat_serializer(type_name: str) -> Callable[[Any], bytes | None] | None:
         return b"".join((encode(msg, len(array)), array.data))  # one copy of the array, no zeroing pass
 
     return serialize
+
+
+def write_prefix(out: Any, msg: Any, layout: LoanLayout, count: int) -> int:
+    """Writes the CDR of `msg` up to the first element of its last field (for `count` elements) into `out`, a
+    writable uint8 array (a loan), so that it ends right where the array begins (`layout.array_offset()`);
+    returns where it starts. `msg`'s last field must already be empty (the loan's array taken out of it).
+    Flat types go through the generated encoder, the others through rosbags: the same bytes."""
+    encode = flat_prefix_encoder(layout.type_name)
+    if encode is not None:
+        head = encode(msg, count)
+        _check_reserve(layout, len(head))
+        with memoryview(out) as whole:
+            whole[layout.reserve - len(head) : layout.reserve] = head
+        return layout.reserve - len(head)
+    store = typestore()
+    try:
+        msgdef = store.get_msgdef(layout.type_name)
+        size = 4 + msgdef.getsize_cdr(0, msg, store)
+    except Exception as err:  # rosbags raises several types for a malformed object
+        raise InterfaceError(f"cannot serialize {type(msg).__name__} as {layout.type_name}: {err}") from err
+    _check_reserve(layout, size)
+    start = layout.reserve - size
+    view = memoryview(out)[start : layout.reserve]
+    view[:] = bytes(size)  # padding must be zeros, as `serialize` makes it
+    view[1] = 1  # the encapsulation header: CDR little endian
+    try:
+        end = msgdef.serialize_cdr_le(view[4:], 0, msg, store)
+    except Exception as err:
+        raise InterfaceError(f"cannot serialize {type(msg).__name__} as {layout.type_name}: {err}") from err
+    finally:
+        view.release()
+    if end + 4 != size:
+        raise InterfaceError(f"serializing {layout.type_name} wrote {end + 4} of {size} bytes")
+    struct.pack_into("<I", out, layout.reserve - 4, count)
+    return start
+
+
+def _check_reserve(layout: LoanLayout, size: int) -> None:
+    if size > layout.reserve:
+        raise InterfaceError(f"{layout.type_name}: its fields before {layout.field} take {size} bytes of CDR, "
+                             f"more than a loan's {layout.reserve}")  # fmt: skip

@@ -4,24 +4,23 @@ A type is loanable when its last field is a sequence of a primitive of at most 4
 CompressedImage, physpose OpticalFlow): its CDR is then a small prefix (the encapsulation header, the other
 fields, the sequence's length) followed by the array's elements, with nothing after them. A loan reserves
 `reserve` bytes for the prefix and puts the array right after; at publish the prefix is serialised (the message
-with an empty array, its length patched) straight into the buffer, just before the array, so the whole CDR is
-one contiguous slice of the buffer and the array was never copied. CDR aligns relative to the message's start, and the
-elements follow a 4-byte length, so they are aligned whatever the prefix's length.
+with an empty array, its length patched) straight into the buffer, just before the array
+(physpose.interfaces.flatcdr.write_prefix), so the whole CDR is one contiguous slice of the buffer and the
+array was never copied. CDR aligns relative to the message's start, and the elements follow a 4-byte length,
+so they are aligned whatever the prefix's length.
 """
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
 import numpy as np
 
-from physpose.interfaces.flatcdr import flat_prefix_encoder
 from physpose.interfaces.typestore import InterfaceError, msg_class, typestore
 
-__all__ = ["RESERVE", "LoanLayout", "loan_layout", "write_prefix"]
+__all__ = ["RESERVE", "LoanLayout", "loan_layout"]
 
 RESERVE = 512  # bytes kept for the prefix: the header's frame_id, an encoding or format string, a few numbers
 _PRIMITIVES = {"uint8": "u1", "int8": "i1", "byte": "u1", "char": "u1", "uint16": "<u2", "int16": "<i2",
@@ -35,6 +34,7 @@ class LoanLayout:
     field: str  # the last field, the array written in place
     dtype: np.dtype[Any]
     reserve: int = RESERVE
+    element: str = ""  # the array's ROS type (uint8, float32, ...)
 
     def array_offset(self) -> int:
         return self.reserve
@@ -63,7 +63,7 @@ def loan_layout(type_name: str) -> LoanLayout | None:
     (inner_node, inner), _bound = spec_
     if getattr(inner_node, "name", "") != "BASE" or inner[0] not in _PRIMITIVES:
         return None
-    return LoanLayout(type_name, name, np.dtype(_PRIMITIVES[inner[0]]))
+    return LoanLayout(type_name, name, np.dtype(_PRIMITIVES[inner[0]]), element=inner[0])
 
 
 def _blank(type_name: str, field: str, array: Any) -> Any:
@@ -109,41 +109,3 @@ def _zero_maker(node: Any, spec: Any) -> Any:
         inner_maker = _zero_maker(inner_node, inner)
         return lambda: [inner_maker() for _ in range(length)]
     raise InterfaceError(f"cannot make a zero value of {kind} {spec}")
-
-
-def write_prefix(out: Any, msg: Any, layout: LoanLayout, count: int) -> int:
-    """Writes the CDR of `msg` up to the first element of its last field (for `count` elements) into `out`, a
-    writable uint8 array (a loan), so that it ends right where the array begins (`layout.array_offset()`);
-    returns where it starts. `msg`'s last field must already be empty (the loan's array taken out of it)."""
-    encode = flat_prefix_encoder(layout.type_name)
-    if encode is not None:  # the generated encoder: the same bytes, faster
-        head = encode(msg, count)
-        if len(head) > layout.reserve:
-            raise InterfaceError(f"{layout.type_name}: its fields before {layout.field} take {len(head)} bytes of "
-                                 f"CDR, more than a loan's {layout.reserve}")  # fmt: skip
-        with memoryview(out) as whole:
-            whole[layout.reserve - len(head) : layout.reserve] = head
-        return layout.reserve - len(head)
-    store = typestore()
-    try:
-        msgdef = store.get_msgdef(layout.type_name)
-        size = 4 + msgdef.getsize_cdr(0, msg, store)
-    except Exception as err:  # rosbags raises several types for a malformed object
-        raise InterfaceError(f"cannot serialize {type(msg).__name__} as {layout.type_name}: {err}") from err
-    if size > layout.reserve:
-        raise InterfaceError(f"{layout.type_name}: its fields before {layout.field} take {size} bytes of CDR, "
-                             f"more than a loan's {layout.reserve}")  # fmt: skip
-    start = layout.reserve - size
-    view = memoryview(out)[start : layout.reserve]
-    view[:] = bytes(size)  # padding must be zeros, as `serialize` makes it
-    view[1] = 1  # the encapsulation header: CDR little endian
-    try:
-        end = msgdef.serialize_cdr_le(view[4:], 0, msg, store)
-    except Exception as err:
-        raise InterfaceError(f"cannot serialize {type(msg).__name__} as {layout.type_name}: {err}") from err
-    finally:
-        view.release()
-    if end + 4 != size:
-        raise InterfaceError(f"serializing {layout.type_name} wrote {end + 4} of {size} bytes")
-    struct.pack_into("<I", out, layout.reserve - 4, count)
-    return start
