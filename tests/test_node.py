@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -249,3 +250,25 @@ def test_wall_timer_rate(context: Context) -> None:
     executor.add_node(node)
     executor.spin_for(0.5)
     assert 20 <= len(ticks) <= 26
+
+
+def test_the_node_registry_sees_a_package_installed_after_its_first_scan(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from physpose.node import available_nodes, load_node_class
+
+    before = available_nodes()
+    assert ("physpose", "talker") in before
+    assert available_nodes() == before  # the second scan is the cached one
+    site = tmp_path / "site"
+    site.mkdir()
+    monkeypatch.syspath_prepend(str(site))
+    assert ("extra_nodes", "my_talker") not in available_nodes()
+    info = site / "extra_nodes-1.0.dist-info"  # what pip writes on installing a package of nodes
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: extra_nodes\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[physpose.nodes]\nmy_talker = physpose.nodes.demo:Talker\n")
+    os.utime(site, ns=(1, 1))  # the folder's mtime changes with the install, however coarse the clock
+    found = available_nodes()
+    assert ("extra_nodes", "my_talker") in found and set(before) <= set(found)
+    assert load_node_class("extra_nodes", "my_talker").__name__ == "Talker"

@@ -15,6 +15,10 @@ One readable script in CleanRL's shape; PyTorch on the CPU, a few minutes for ev
      decoded samples (similarity Eq. 8.8 with scale k = 1 / the mean squared distance of prior samples,
      quality Eq. 8.9 with omega = 1 and R^2 = chi2.ppf(0.9, n_z)), plus lambda_r times MCL's loss (0: the
      thesis's pure diversity loss); kept: the best val multi-modal ADE;
+   and two references, bounds rather than methods: "fixed codes" (N codes shared by every context, on
+   MCL's loss: the best the decoder gives a sampler that ignores the context) and "best fixed set" (N
+   futures fitted to the training futures by k-medians: since the routes do not depend on the context, the
+   best any N samples can do);
 3. test, once: for each method N samples per example (cVAE: prior draws; MCL and DSF: their N codes, all of
    them: the sampling budget), ADE and FDE against each example's multi-modal ground truth (the futures of
    all test examples whose past lies within --mm-eps, §8.5 Metrics; L2 distances, physpose.forecasting.
@@ -44,9 +48,11 @@ from physpose.forecasting.crossroad import CrossroadData, crossroad_splits, make
 from physpose.forecasting.dpp import latent_radius
 from physpose.training.crossroad_config import CrossroadArgs, from_namespace, parser
 
-__all__ = ["METHODS", "main"]
+__all__ = ["METHODS", "REFERENCES", "best_fixed_set", "main"]
 
 METHODS = ("cVAE", "MCL", "DSF")
+# Bounds, not methods: what the shared decoder allows at best, and what any N futures allow at best.
+REFERENCES = ("fixed codes", "best fixed set")
 F64 = NDArray[np.float64]
 
 
@@ -132,6 +138,47 @@ def evaluate(samples: F64, split: Split, eps: float) -> dict[str, float]:
         "fsd": float(np.mean([metrics.fsd(x) for x in s])),
         "group_size": float(np.mean([len(g) for g in groups])),
     }
+
+
+def best_fixed_set(futures: F64, n: int, rng: np.random.Generator, restarts: int = 5, iters: int = 40) -> F64:
+    """The N futures (n, T, 2) that minimise the mean best-of-N ADE over `futures` (M, T, 2): k-medians.
+
+    The crossroad's futures do not depend on the context (the route is drawn apart from the past and the
+    map), so one fixed set fitted on the training futures is the best any sampler can give, up to the fit's
+    local optimum and the split's noise: the reference row "best fixed set" of the table. Lloyd iterations:
+    each future goes to its closest centre by ADE, then each centre's step t is the geometric median
+    (Weiszfeld) of its members' step t, which minimises the members' summed ADE since ADE is a sum over
+    steps. Restarts from k-means++ draws; the lowest training objective is kept.
+    """
+    x = np.asarray(futures, dtype=np.float64)
+    if x.ndim != 3 or len(x) < n:
+        raise ValueError(f"futures must be (M >= {n}, T, D), got {x.shape}")
+
+    def dist(c: F64) -> F64:  # (M, n) ADE of every future to every centre
+        out: F64 = np.linalg.norm(x[:, None] - c[None], axis=-1).mean(-1)
+        return out
+
+    best, best_cost = x[:n].copy(), math.inf
+    for _ in range(restarts):
+        c = x[[int(rng.integers(len(x)))]]
+        while len(c) < n:  # k-means++: the next centre drawn in proportion to the distance to the nearest
+            d = dist(c).min(1)
+            c = np.concatenate([c, x[[int(rng.choice(len(x), p=d / d.sum()))]]])
+        for _ in range(iters):
+            owner = dist(c).argmin(1)
+            for k in range(n):
+                members = x[owner == k]
+                if len(members) == 0:
+                    continue
+                g = c[k].copy()
+                for _ in range(20):  # Weiszfeld, per step
+                    w = 1.0 / np.maximum(np.linalg.norm(members - g, axis=-1), 1e-9)  # (m, T)
+                    g = (w[..., None] * members).sum(0) / w.sum(0)[:, None]
+                c[k] = g
+        cost = float(dist(c).min(1).mean())
+        if cost < best_cost:
+            best, best_cost = c.copy(), cost
+    return best
 
 
 # ----------------------------------------------------------------------------------------------
@@ -226,6 +273,26 @@ def run_one(a: CrossroadArgs, setting: str, seed: int) -> dict[str, Any]:
         log[method] = fit(f"{setting} s{seed} {method}", list(net.parameters()), a.sampler_steps, a.lr, step,
                           lambda net=net: val_ade(lambda c: net(c)), [net], a.val_every)  # fmt: skip
         samplers[method] = net
+    # References (after the methods, so that their draws and numbers do not depend on these):
+    # - "fixed codes": N codes shared by every context, trained on MCL's loss: the decoder's best fixed set;
+    # - "best fixed set": N futures fitted to the training futures outside any network (best_fixed_set).
+    codes = nn.Parameter(torch.randn(a.n, a.nz, generator=torch.Generator().manual_seed(seed)))
+    holder = nn.Module()
+    holder.codes = codes
+
+    def codes_for(c: Tensor) -> Tensor:
+        return codes.expand(c.shape[0], a.n, a.nz)
+
+    def codes_step() -> Tensor:
+        c_in, x = batch()
+        c = model.encoder(c_in)
+        loss: Tensor = ((model.decode(c, codes_for(c)) - x[:, None]) ** 2).sum(-1).min(-1).values.mean()
+        return loss
+
+    log["fixed codes"] = fit(f"{setting} s{seed} fixed codes", [codes], a.sampler_steps, 10 * a.lr, codes_step,
+                             lambda: val_ade(codes_for), [holder], a.val_every)  # fmt: skip
+    train_futures = sp.train.futures - sp.train.pasts[:, 1:2]
+    fixed = torch.tensor(best_fixed_set(train_futures, a.n, np.random.default_rng(seed)).reshape(a.n, 6))
     log["seconds"] = round(time.monotonic() - t0, 1)
     log["dsf"] = {"scale": scale, "radius": radius, "omega": 1.0}
     out: dict[str, Any] = {"train": log}
@@ -237,6 +304,8 @@ def run_one(a: CrossroadArgs, setting: str, seed: int) -> dict[str, Any]:
             "cVAE": model.decode(c, torch.randn(len(test.future), a.n, a.nz, generator=g)),
             "MCL": model.decode(c, samplers["MCL"](c)),
             "DSF": model.decode(c, samplers["DSF"](c)),
+            "fixed codes": model.decode(c, codes_for(c)),
+            "best fixed set": fixed[None].expand(len(test.future), a.n, 6).float(),
         }
     out["test"] = {m: evaluate(s.double().numpy(), test, a.mm_eps) for m, s in sets.items()}
     out["examples"] = {m: s[:6].numpy().tolist() for m, s in sets.items()}
@@ -255,13 +324,18 @@ def table(results: dict[str, dict[int, dict[str, Any]]], a: CrossroadArgs) -> st
              "ADE/FDE lower is better, ASD/FSD higher is more diverse:", ""]  # fmt: skip
     head = "| method | " + " | ".join(f"{s} {m}" for s in results for m in ("ADE", "FDE", "ASD", "FSD")) + " |"
     lines += [head, "|---" * (1 + 4 * len(results)) + "|"]
-    for method in METHODS:
+    for method in METHODS + REFERENCES:
         cells = []
         for setting in results:
             for m in ("ade", "fde", "asd", "fsd"):
                 v = np.array([r["test"][method][m] for r in results[setting].values()])
                 cells.append(f"{v.mean():.3f} ± {v.std():.3f}")
-        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+        name = method if method in METHODS else f"*{method}* (reference)"
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "References: *fixed codes* are N codes shared by every context, trained on MCL's loss (the best "
+              "the shared decoder gives any sampler that ignores the context); *best fixed set* is N futures fitted "
+              "to the training futures (the routes do not depend on the context, so this is the best any N "
+              "samples can do, up to the fit)."]  # fmt: skip
     return "\n".join(lines)
 
 

@@ -83,8 +83,8 @@ class Data:
 def load_data(a: EgoArgs) -> Data:
     specs = {"train": EGO_SEQUENCES["train"], "val": EGO_SEQUENCES["val"]}
     if a.quick:  # two short sequences: enough to run every stage, not to learn
-        specs = {"train": (dataclasses.replace(specs["train"][3], name="quick_walk", seconds=5.0),),
-                 "val": (dataclasses.replace(specs["val"][1], name="quick_turn", seconds=7.0),)}  # fmt: skip
+        specs = {"train": (dataclasses.replace(specs["train"][3], name="quick_walk", seconds=4.5),),
+                 "val": (dataclasses.replace(specs["val"][1], name="quick_turn", seconds=4.5),)}  # fmt: skip
     folder = Path(a.work) / "data"
 
     def progress(done: int, total: int, path: str) -> None:
@@ -159,6 +159,8 @@ def train_encoder(
             opt.step()
             curves.add("encoder", state_mse=loss.item())
             step += 1
+            if budget.over():
+                break
         enc.eval()
         with torch.no_grad():
             v = float(((reg.normalized(enc(vf)[1]) - vz)[:, burn:] ** 2).mean())
@@ -283,7 +285,7 @@ def stack(results: list[dict[str, Any]], key: str) -> Array:
 def validate(workers: Pools, policy: PolicyNet, data: Data, a: EgoArgs, **nets: Any) -> dict[str, float]:
     """The controller with the mean correction from ground-truth states on val (10 s episodes): pose error
     per frame, falls, reward per step. The same episodes every time (seeded)."""
-    horizon = 300 if not a.quick else 150
+    horizon = 300 if not a.quick else 90
     specs = episode_specs("eval", data.val, a.val_episodes * horizon, horizon, np.random.default_rng(123),
                           a.look_ahead)  # fmt: skip
     res = workers.run(specs, {"policy": numpy_policy(policy), **nets})

@@ -156,8 +156,8 @@ def test_a_small_file_fanning_out_to_729_processes_is_refused(tmp_path: Path) ->
         f"{DEFAULT_MAX_PROCESSES} processes (the limit; includes and groups multiply them; "
         "`physpose launch --max-processes N` raises it)"
     )
-    # the user may allow it (node checks off: 729 times the same talker, 20 s of checking it)
-    assert len(parse_launch_file(top, max_processes=729, check_nodes=False).processes) == 729
+    # the user may allow it; every node is checked (the installed nodes are scanned once, not per node)
+    assert len(parse_launch_file(top, max_processes=729).processes) == 729
 
 
 def test_the_process_limit_on_the_command_line(tmp_path: Path) -> None:
