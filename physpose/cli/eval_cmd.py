@@ -106,7 +106,8 @@ def add_parser(subparsers: Any) -> None:
         "--rows",
         nargs="+",
         default=None,
-        help="rows to run (cVAE, DSF, DLow, 'DLow w/o E_d', 'DLow w/o E_r'; default all)",
+        help="rows to run (cVAE, DSF, DLow, 'DLow w/o E_d', 'DLow w/o E_r', 'DLow w/o E_d, E_r', "
+             "'DLow, legs alike'; default all)",
     )
     m.add_argument("--tracked", type=int, default=0, help="also follow the DLow samples of this many windows (the "
                    "first model's) with the simulated humanoid: foot sliding and ground penetration, kinematic "

@@ -5,8 +5,8 @@ file given), every `stride`-th frame. Each model folder (`physpose train motion 
 
 * `cVAE` (random sampling: K codes from the prior), `DSF` (K of its N codes by greedy DPP MAP) and `DLow`
   (K mappings of one eps), from a folder trained with the full DLow objective;
-* `DLow w/o E_d` and `DLow w/o E_r` from folders trained with lambda_d = 0 or lambda_r = 0 (their card's
-  arguments say which): only their DLow row;
+* `DLow w/o E_d`, `DLow w/o E_r` and `DLow w/o E_d, E_r` (the KL term alone) from folders trained with
+  lambda_d = 0, lambda_r = 0 or both (their card's arguments say which): only their DLow row;
 * `DLow, legs alike` from a folder trained with lambda_s > 0 (controllable forecasts, §9.4.2): diverse upper
   bodies over similar legs; the APD of the legs' and of the upper body's coordinates show it.
 
@@ -62,6 +62,8 @@ def model_rows(folder: str | Path) -> list[str]:
     args = card.training.get("arguments", {})
     if float(args.get("lambda_s", 0.0)) > 0.0:
         return ["DLow, legs alike"]
+    if float(args.get("lambda_d", 1.0)) == 0.0 and float(args.get("lambda_r", 1.0)) == 0.0:
+        return ["DLow w/o E_d, E_r"]  # the KL term alone (Table 9.2's last row)
     if float(args.get("lambda_d", 1.0)) == 0.0:
         return ["DLow w/o E_d"]
     if float(args.get("lambda_r", 1.0)) == 0.0:
@@ -158,7 +160,7 @@ def _tracked(o: MotionEvalOptions, windows: MotionWindows) -> dict[str, Any]:
             "median_ms": {k: float(np.median(per[k])) for k in ("ik_ms", "track_ms")}}  # fmt: skip
 
 
-ORDER = ("cVAE", "DSF", "DLow", "DLow w/o E_d", "DLow w/o E_r", "DLow, legs alike")
+ORDER = ("cVAE", "DSF", "DLow", "DLow w/o E_d", "DLow w/o E_r", "DLow w/o E_d, E_r", "DLow, legs alike")
 
 
 def markdown(results: dict[str, Any]) -> str:

@@ -4,6 +4,7 @@ greedy MAP, seeded determinism, the world frame, the evaluation's batched sets, 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -82,3 +83,20 @@ def test_bad_pasts_and_settings_are_one_clear_error(past_world: tuple[np.ndarray
         MotionForecaster(sampler="dlow", k=f.card.k + 1)
     with pytest.raises(ForecastError, match="at most its N"):
         MotionForecaster(sampler="dsf", k=f.card.dsf_n + 1)
+
+
+@pytest.mark.parametrize(
+    ("changes", "rows"),
+    [({"lambda_d": 0.0}, ["DLow w/o E_d"]), ({"lambda_r": 0.0}, ["DLow w/o E_r"]),
+     ({"lambda_d": 0.0, "lambda_r": 0.0}, ["DLow w/o E_d, E_r"]), ({"lambda_s": 20.0}, ["DLow, legs alike"])],
+)  # fmt: skip
+def test_an_ablation_folder_gives_its_row(tmp_path: Path, changes: dict[str, float], rows: list[str]) -> None:
+    import json
+    import shutil
+
+    folder = tmp_path / "model"
+    shutil.copytree(default_model_dir(), folder)
+    card = json.loads((folder / "motion.json").read_text())
+    card["training"]["arguments"].update(changes)
+    (folder / "motion.json").write_text(json.dumps(card))
+    assert model_rows(folder) == rows
