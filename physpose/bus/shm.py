@@ -35,8 +35,7 @@ from typing import Any
 from physpose.errors import PhysposeError
 
 __all__ = ["ShmContext", "ShmError", "ShmLimits", "ShmLoan", "ShmPublisher", "ShmSample", "ShmSubscriber", "ShmWaitSet",
-           "available",
-           "host_key", "service_name", "session_bytes"]
+           "available", "host_key", "service_name", "session_bytes"]
 
 
 _HEADER = struct.Struct("<QQ16s16sII")  # _Header as bytes: sequence, stamp_ns, gid, session, offset, length
@@ -387,7 +386,6 @@ def session_bytes(zid: str) -> bytes:
 def service_name(domain_id: int, topic: str, type_hash: str) -> str:
     """One service per topic and type: `physpose/<domain>/<topic>/<type hash>` (within one host)."""
     return f"physpose/{domain_id}{topic}/{type_hash.replace(':', '_')}"[:255]
-
 
 
 class ShmWaitSet:

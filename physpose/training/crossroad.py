@@ -110,6 +110,17 @@ class Sampler(nn.Module):
         return out
 
 
+class FixedCodes(nn.Module):
+    """N codes shared by every context (the "fixed codes" reference): a sampler that ignores psi."""
+
+    def __init__(self, nz: int, n: int, seed: int) -> None:
+        super().__init__()
+        self.codes = nn.Parameter(torch.randn(n, nz, generator=torch.Generator().manual_seed(seed)))
+
+    def forward(self, c: Tensor) -> Tensor:
+        return self.codes.expand(c.shape[0], *self.codes.shape)
+
+
 def expected_cardinality(x: Tensor, z: Tensor, scale: float, radius: float) -> Tensor:
     """E[|Y|] = tr(I - (L + I)^-1) of L = Diag(r) S Diag(r) (Eq. 8.4, 8.8-8.10), omega = 1: (B,)."""
     d2 = ((x[:, :, None] - x[:, None, :]) ** 2).sum(-1)
@@ -255,42 +266,28 @@ def run_one(a: CrossroadArgs, setting: str, seed: int) -> dict[str, Any]:
         d2 = ((x[:, :, None] - x[:, None, :]) ** 2).sum(-1)
         scale = a.dsf_scale if a.dsf_scale > 0 else float(1.0 / d2[d2 > 0].mean())
     radius = latent_radius(a.nz, 0.9)
-    samplers: dict[str, Sampler] = {}
-    for method in ("MCL", "DSF"):
-        net = Sampler(a.hidden, a.nz, a.n)
+    # The references come after the methods, so that the methods' draws and numbers do not depend on them:
+    # - "fixed codes": N codes shared by every context, trained on MCL's loss: the decoder's best fixed set;
+    # - "best fixed set": N futures fitted to the training futures outside any network (best_fixed_set).
+    samplers: dict[str, nn.Module] = {}
+    for method in ("MCL", "DSF", "fixed codes"):
+        net: nn.Module = FixedCodes(a.nz, a.n, seed) if method == "fixed codes" else Sampler(a.hidden, a.nz, a.n)
 
-        def step(net: Sampler = net, method: str = method) -> Tensor:
+        def step(net: nn.Module = net, method: str = method) -> Tensor:
             c_in, x = batch()
             c = model.encoder(c_in)
             z = net(c)
             y = model.decode(c, z)
             mcl = ((y - x[:, None]) ** 2).sum(-1).min(-1).values.mean()
-            if method == "MCL":
+            if method != "DSF":
                 return mcl
             loss: Tensor = -expected_cardinality(y, z, scale, radius).mean() + a.lambda_r * mcl
             return loss
 
-        log[method] = fit(f"{setting} s{seed} {method}", list(net.parameters()), a.sampler_steps, a.lr, step,
+        lr = 10 * a.lr if method == "fixed codes" else a.lr  # free codes: no network between them and the loss
+        log[method] = fit(f"{setting} s{seed} {method}", list(net.parameters()), a.sampler_steps, lr, step,
                           lambda net=net: val_ade(lambda c: net(c)), [net], a.val_every)  # fmt: skip
         samplers[method] = net
-    # References (after the methods, so that their draws and numbers do not depend on these):
-    # - "fixed codes": N codes shared by every context, trained on MCL's loss: the decoder's best fixed set;
-    # - "best fixed set": N futures fitted to the training futures outside any network (best_fixed_set).
-    codes = nn.Parameter(torch.randn(a.n, a.nz, generator=torch.Generator().manual_seed(seed)))
-    holder = nn.Module()
-    holder.codes = codes
-
-    def codes_for(c: Tensor) -> Tensor:
-        return codes.expand(c.shape[0], a.n, a.nz)
-
-    def codes_step() -> Tensor:
-        c_in, x = batch()
-        c = model.encoder(c_in)
-        loss: Tensor = ((model.decode(c, codes_for(c)) - x[:, None]) ** 2).sum(-1).min(-1).values.mean()
-        return loss
-
-    log["fixed codes"] = fit(f"{setting} s{seed} fixed codes", [codes], a.sampler_steps, 10 * a.lr, codes_step,
-                             lambda: val_ade(codes_for), [holder], a.val_every)  # fmt: skip
     train_futures = sp.train.futures - sp.train.pasts[:, 1:2]
     fixed = torch.tensor(best_fixed_set(train_futures, a.n, np.random.default_rng(seed)).reshape(a.n, 6))
     log["seconds"] = round(time.monotonic() - t0, 1)
@@ -302,9 +299,7 @@ def run_one(a: CrossroadArgs, setting: str, seed: int) -> dict[str, Any]:
         c = model.encoder(test.context)
         sets = {
             "cVAE": model.decode(c, torch.randn(len(test.future), a.n, a.nz, generator=g)),
-            "MCL": model.decode(c, samplers["MCL"](c)),
-            "DSF": model.decode(c, samplers["DSF"](c)),
-            "fixed codes": model.decode(c, codes_for(c)),
+            **{m: model.decode(c, samplers[m](c)) for m in ("MCL", "DSF", "fixed codes")},
             "best fixed set": fixed[None].expand(len(test.future), a.n, 6).float(),
         }
     out["test"] = {m: evaluate(s.double().numpy(), test, a.mm_eps) for m, s in sets.items()}
