@@ -21,15 +21,15 @@ from typing import Any, BinaryIO
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk, get_chunk_data_stream, read_magic
+from mcap.records import Channel, ChunkIndex, Header, Message, Metadata, MetadataIndex, Schema, Statistics
+from mcap.stream_reader import read_magic
 from rosbags.typesys import Stores, get_typestore
 from zstandard import ZstdError
 
 from physpose.bag.definitions import definition_types
 from physpose.bag.errors import BagError
 from physpose.bag.model import Damage
+from physpose.bag.records import RecordError, chunk_records, parse_message, parse_record, read_record
 from physpose.bag.recovery import PayloadCheck, Salvage, decompress_prefix, parse_chunk_head, salvage_records
 
 __all__ = ["Block", "McapIndex", "index_mcap", "read_block", "verify"]
@@ -38,6 +38,18 @@ MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
 _FOOTER_LENGTH = 8 + 8 + 4
 _TAIL = 9 + _FOOTER_LENGTH + len(MAGIC)  # footer record + closing magic
+# What a summary section holds: schemas, channels, chunk, attachment and metadata indexes, statistics,
+# summary offsets, and records of the private range; any other record type there is damage.
+_IN_SUMMARY = (
+    Opcode.SCHEMA,
+    Opcode.CHANNEL,
+    Opcode.CHUNK_INDEX,
+    Opcode.ATTACHMENT_INDEX,
+    Opcode.STATISTICS,
+    Opcode.METADATA_INDEX,
+    Opcode.SUMMARY_OFFSET,
+    *range(0x80, 0x100),
+)
 # What damaged bytes raise inside mcap, struct, zstandard and lz4 (RuntimeError).
 _DAMAGE = (
     McapError,
@@ -62,6 +74,7 @@ class Block:
     chunk: bool = True
     cut: bool = False  # the end of the file cuts the chunk off: salvaged from what is there
     message_indexes: tuple[int, ...] = ()  # offsets of the chunk's MessageIndex records
+    length: int = 0  # bytes the record may take, header included (from its chunk index); 0: to the end
 
 
 @dataclass
@@ -86,6 +99,7 @@ class McapIndex:
     damage: list[Damage] = field(default_factory=list)  # damaged chunks and regions, with what was saved
     salvaged: set[int] = field(default_factory=set)  # offsets of chunks read by salvaging
     verified: bool = False  # every chunk's CRC has been checked (by a scan or `verify`)
+    summary_start: int = 0  # where the footer says the summary section starts (0: none)
     _check: PayloadCheck | None = None
 
     def payload_check(self) -> PayloadCheck:
@@ -133,17 +147,22 @@ def _read_header(f: BinaryIO, path: Path, size: int) -> Header:
     if len(body) < length:
         raise BagError(f"{path}: MCAP file ends inside its header record")
     try:
-        header: Header = Header.read(ReadDataStream(io.BytesIO(body)))
-        return header
-    except (McapError, struct.error, UnicodeDecodeError, ValueError) as err:
+        return parse_record(Header, body, "the header record at byte 8")
+    except RecordError as err:
         raise BagError(f"{path}: not a valid MCAP file (unreadable header record: {_why(err)})") from err
 
 
-def _from_summary(f: BinaryIO, index: McapIndex) -> str:
-    """Fills `index` from the summary; returns '' or the reason the summary cannot be used."""
+def _from_summary(f: BinaryIO, index: McapIndex, data_start: int) -> str:
+    """Fills `index` from the summary; returns '' or the reason the summary cannot be used.
+
+    Every record of the summary section must lie inside it, and every chunk and metadata index must
+    point inside the data section (after the header, before the summary); anything else is damage, and
+    the file is scanned instead.
+    """
     if index.size < len(MAGIC) + _TAIL:
         return "file is too short to hold a footer"
-    f.seek(index.size - _TAIL)
+    footer_at = index.size - _TAIL
+    f.seek(footer_at)
     tail = f.read(_TAIL)
     opcode, length = _RECORD_HEADER.unpack_from(tail)
     if tail[-len(MAGIC) :] != MAGIC or opcode != Opcode.FOOTER or length != _FOOTER_LENGTH:
@@ -151,22 +170,59 @@ def _from_summary(f: BinaryIO, index: McapIndex) -> str:
     summary_start = struct.unpack_from("<Q", tail, 9)[0]
     if summary_start == 0:
         return "the file has no summary section"
-    if summary_start >= index.size:
-        return "the footer points past the end of the file"
-    f.seek(0)
-    reader = SeekingReader(f, validate_crcs=True)
-    summary = reader.get_summary()
-    if summary is None:
-        return "the file has no summary section"
-    stats = summary.statistics
+    if not data_start <= summary_start <= footer_at:
+        raise RecordError(f"the footer points outside the file (summary at byte {summary_start})")
+    index.summary_start = summary_start
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    chunk_indexes: list[ChunkIndex] = []
+    metadata_indexes: list[MetadataIndex] = []
+    stats: Statistics | None = None
+    pos = summary_start
+    while pos < footer_at:
+        opcode, body = read_record(f, pos, footer_at, "the summary record")
+        what = f"the summary record at byte {pos}"
+        if opcode == Opcode.SCHEMA:
+            schema = parse_record(Schema, body, what)
+            schemas[schema.id] = schema
+        elif opcode == Opcode.CHANNEL:
+            channel = parse_record(Channel, body, what)
+            channels[channel.id] = channel
+        elif opcode == Opcode.CHUNK_INDEX:
+            ci = parse_record(ChunkIndex, body, what)
+            end = ci.chunk_start_offset + ci.chunk_length
+            if ci.chunk_start_offset < data_start or ci.chunk_length < _RECORD_HEADER.size or end > summary_start:
+                raise RecordError(
+                    f"{what}: its chunk (at byte {ci.chunk_start_offset}, {ci.chunk_length} bytes) is not "
+                    f"inside the data section (bytes {data_start}-{summary_start})"
+                )
+            if any(not end <= o < summary_start for o in ci.message_index_offsets.values()):
+                raise RecordError(f"{what}: a message index offset points outside the data section")
+            chunk_indexes.append(ci)
+        elif opcode == Opcode.METADATA_INDEX:
+            mi = parse_record(MetadataIndex, body, what)
+            if mi.offset < data_start or mi.offset + mi.length > summary_start:
+                raise RecordError(f"{what}: its metadata record (at byte {mi.offset}) is outside the data section")
+            metadata_indexes.append(mi)
+        elif opcode == Opcode.STATISTICS:
+            stats = parse_record(Statistics, body, what)
+        elif opcode not in _IN_SUMMARY:
+            raise RecordError(f"{what}: a record of type {opcode:#04x} does not belong in a summary")
+        pos += _RECORD_HEADER.size + len(body)
     if stats is None:
         return "the summary has no statistics"
-    if stats.message_count and not summary.chunk_indexes:
+    if stats.message_count and not chunk_indexes:
         return "the messages are not in indexed chunks"
-    if stats.channel_count and not summary.channels:
+    if stats.channel_count and not channels:
         return "the summary does not repeat the channels"
-    index.schemas = dict(summary.schemas)
-    index.channels = dict(summary.channels)
+    metadata = []
+    for mi in metadata_indexes:
+        opcode, body = read_record(f, mi.offset, mi.offset + mi.length, "the metadata record")
+        if opcode != Opcode.METADATA:
+            raise RecordError(f"no metadata record at byte {mi.offset} where the summary says one is")
+        metadata.append(parse_record(Metadata, body, f"the metadata record at byte {mi.offset}"))
+    index.schemas = schemas
+    index.channels = channels
     index.counts = {int(k): int(v) for k, v in stats.channel_message_counts.items()}
     index.blocks = [
         Block(
@@ -175,14 +231,14 @@ def _from_summary(f: BinaryIO, index: McapIndex) -> str:
             end_ns=ci.message_end_time,
             channel_ids=frozenset(ci.message_index_offsets) if ci.message_index_offsets else None,
             message_indexes=tuple(ci.message_index_offsets.values()),
+            length=ci.chunk_length,
         )
-        for ci in summary.chunk_indexes
+        for ci in chunk_indexes
     ]
-    index.compressions = {ci.compression for ci in summary.chunk_indexes}
+    index.compressions = {ci.compression for ci in chunk_indexes}
     if stats.message_count:
         index.start_ns, index.end_ns = stats.message_start_time, stats.message_end_time
-    if summary.metadata_indexes:
-        index.metadata = list(reader.iter_metadata())
+    index.metadata = metadata
     index.indexed = index.complete = True
     index.usable_bytes = index.size
     return ""
@@ -213,21 +269,22 @@ def _message_index_offsets(f: BinaryIO, pos: int, size: int) -> tuple[int, ...]:
     return tuple(found)
 
 
-def _expected_counts(f: BinaryIO, offsets: tuple[int, ...]) -> dict[int, int] | None:
+def _expected_counts(f: BinaryIO, offsets: tuple[int, ...], size: int) -> dict[int, int] | None:
     """channel id -> messages, from a chunk's MessageIndex records; None when they are unreadable."""
     if not offsets:
         return None
     counts: dict[int, int] = {}
-    try:
-        for offset in offsets:
-            f.seek(offset)
-            opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
-            channel_id, entries_length = struct.unpack("<HI", f.read(6))
-            if opcode != Opcode.MESSAGE_INDEX or entries_length % 16 or entries_length + 6 != length:
-                return None
-            counts[channel_id] = counts.get(channel_id, 0) + entries_length // 16
-    except struct.error:
-        return None
+    for offset in offsets:
+        try:
+            opcode, body = read_record(f, offset, size, "message index")
+        except RecordError:
+            return None
+        if opcode != Opcode.MESSAGE_INDEX or len(body) < 6:
+            return None
+        channel_id, entries_length = struct.unpack_from("<HI", body)
+        if entries_length % 16 or entries_length + 6 != len(body):
+            return None
+        counts[channel_id] = counts.get(channel_id, 0) + entries_length // 16
     return counts
 
 
@@ -330,9 +387,7 @@ def _scan(f: BinaryIO, index: McapIndex, pos: int) -> None:
             opcode = f.read(1)[0]
             if opcode in (Opcode.CHUNK, Opcode.MESSAGE):
                 kind = "chunk" if opcode == Opcode.CHUNK else "message record"
-                index.damage.append(
-                    Damage(str(index.path), pos, f"{kind} cut off by the end of the file", 0, 1, False)
-                )
+                index.damage.append(Damage(str(index.path), pos, f"{kind} cut off by the end of the file", 0, 1, False))
             return
         opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
         end = pos + _RECORD_HEADER.size + length
@@ -347,8 +402,29 @@ def _scan(f: BinaryIO, index: McapIndex, pos: int) -> None:
             pos = nxt
             continue
         if end > size:
+            nxt = _next_chunk(f, pos, size)
+            if nxt is not None:  # a damaged length field: go on with the next chunk
+                what = f"the record at byte {pos} (type {opcode:#04x}): its length ({length}) runs past the file"
+                if opcode == Opcode.CHUNK:
+                    f.seek(pos + _RECORD_HEADER.size)
+                    body = f.read(nxt - pos - _RECORD_HEADER.size)
+                    _scan_chunk(f, index, pos, body, cut=True, framing=f"chunk damaged: {what}", room=nxt - pos)
+                else:
+                    index.damage.append(
+                        Damage(
+                            str(index.path),
+                            pos,
+                            f"{what}: {nxt - pos} bytes skipped",
+                            0,
+                            int(opcode == Opcode.MESSAGE),
+                            opcode == Opcode.MESSAGE,
+                        )
+                    )
+                pos = nxt
+                continue
             index.problem = f"the record at byte {pos} is cut off by the end of the file ({size} bytes)"
             if opcode == Opcode.CHUNK:
+                f.seek(pos + _RECORD_HEADER.size)
                 _scan_chunk(f, index, pos, f.read(size - pos - _RECORD_HEADER.size), cut=True)
             elif opcode == Opcode.MESSAGE:
                 index.damage.append(
@@ -371,17 +447,17 @@ def _scan(f: BinaryIO, index: McapIndex, pos: int) -> None:
 
 
 def _scan_record(index: McapIndex, pos: int, opcode: int, body: bytes) -> None:
-    stream = ReadDataStream(io.BytesIO(body))
+    what = f"the record at byte {pos}"
     if opcode == Opcode.SCHEMA:
-        schema = Schema.read(stream)
+        schema = parse_record(Schema, body, what)
         index.schemas[schema.id] = schema
     elif opcode == Opcode.CHANNEL:
-        channel = Channel.read(stream)
+        channel = parse_record(Channel, body, what)
         index.channels[channel.id] = channel
     elif opcode == Opcode.METADATA:
-        index.metadata.append(Metadata.read(stream))
+        index.metadata.append(parse_record(Metadata, body, what))
     else:
-        message = Message.read(stream, len(body))
+        message = parse_message(body, what)
         _note_message(index, message)
         index.blocks.append(
             Block(pos, message.log_time, message.log_time, frozenset({message.channel_id}), chunk=False)
@@ -404,14 +480,18 @@ def _add_chunk_records(index: McapIndex, records: list[Schema | Channel | Messag
     return ids, start, end
 
 
-def _scan_chunk(f: BinaryIO, index: McapIndex, pos: int, body: bytes, *, cut: bool) -> None:
-    """Reads a chunk during a scan (CRC-checked); a damaged or cut-off one is salvaged."""
+def _scan_chunk(
+    f: BinaryIO, index: McapIndex, pos: int, body: bytes, *, cut: bool, framing: str = "", room: int = 0
+) -> None:
+    """Reads a chunk during a scan (CRC-checked); a damaged or cut-off one is salvaged. `framing`: what
+    is wrong with its record header (its length); `room`: the bytes it may take when that is not its length.
+    """
     records: list[Any] | None = None
     if not cut:
         try:
-            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
-            records = [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Schema | Channel | Message)]
-            index.compressions.add(chunk.compression)
+            compression, found = chunk_records(body, f"the chunk at byte {pos}")
+            records = list(found)
+            index.compressions.add(compression)
         except _DAMAGE:
             records = None
     indexes: tuple[int, ...] = ()
@@ -420,14 +500,14 @@ def _scan_chunk(f: BinaryIO, index: McapIndex, pos: int, body: bytes, *, cut: bo
         records = [*salvage.schemas, *salvage.channels, *salvage.messages]
         end = pos + _RECORD_HEADER.size + len(body)
         indexes = () if cut else _message_index_offsets(f, end, index.size)
-        _note_damage(index, pos, problem, salvage, _expected_counts(f, indexes))
+        _note_damage(index, pos, framing or problem, salvage, _expected_counts(f, indexes, index.size))
         with contextlib.suppress(ValueError):
             index.compressions.add(parse_chunk_head(body).compression)
         # schemas and channels first: a message is kept only when its channel is known
         records = sorted(records, key=lambda r: isinstance(r, Message))
     ids, start, end_ns = _add_chunk_records(index, records)
     if start >= 0:
-        index.blocks.append(Block(pos, start, end_ns, frozenset(ids), cut=cut, message_indexes=indexes))
+        index.blocks.append(Block(pos, start, end_ns, frozenset(ids), cut=cut, message_indexes=indexes, length=room))
 
 
 def index_mcap(f: BinaryIO, path: Path, *, scan: bool = False) -> McapIndex:
@@ -443,16 +523,41 @@ def index_mcap(f: BinaryIO, path: Path, *, scan: bool = False) -> McapIndex:
     if scan:
         _scan(f, index, after_header)
         return index
+    damaged = ""
     try:
-        reason = _from_summary(f, index)
+        reason = _from_summary(f, index, after_header)
     except _DAMAGE as err:
-        reason = f"the summary section is unreadable ({_why(err)})"
+        damaged = _why(err)
+        reason = f"the summary section is damaged ({damaged})"
     if reason:
         index.problem = reason
         _scan(f, index, after_header)
         if index.complete:  # all data is there; only the summary was missing or bad
             index.problem = f"{reason}; the data section is complete"
+        if damaged:  # a summary that is there but wrong is damage (nothing lost when the data is complete)
+            at = index.summary_start or index.size - _TAIL
+            index.damage.append(Damage(str(path), at, f"summary section damaged: {damaged}", 0, 0, index.complete))
     return index
+
+
+def _chunk_body(f: BinaryIO, index: McapIndex, block: Block) -> tuple[bytes, str]:
+    """The body of a block's chunk record, as far as the index (or the file) leaves room for it, and ''
+    or what is wrong with its length field."""
+    path, offset = index.path, block.offset
+    if not 0 <= offset <= index.size - _RECORD_HEADER.size:
+        raise BagError(f"{path}: the chunk at byte {offset} is outside the file ({index.size} bytes)")
+    f.seek(offset)
+    opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
+    if opcode != Opcode.CHUNK:
+        raise BagError(f"{path}: no chunk at byte {offset} where the index says one is")
+    room = index.size - offset
+    if block.length:
+        room = min(room, block.length)
+    room -= _RECORD_HEADER.size
+    if length <= room:
+        return f.read(length), ""
+    where = "the end of the file" if room == index.size - offset - _RECORD_HEADER.size else "its place in the index"
+    return f.read(room), f"chunk damaged: its length ({length}) at byte {offset} runs past {where}"
 
 
 def read_block(f: BinaryIO, index: McapIndex, block: Block) -> list[Message]:
@@ -461,37 +566,36 @@ def read_block(f: BinaryIO, index: McapIndex, block: Block) -> list[Message]:
     """
     path = index.path
     try:
-        f.seek(block.offset)
-        opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
         if not block.chunk:
+            opcode, body = read_record(f, block.offset, index.size, "the message record")
             if opcode != Opcode.MESSAGE:
                 raise BagError(f"{path}: no message at byte {block.offset} where the index says one is")
-            return [Message.read(ReadDataStream(f), length)]
-        if opcode != Opcode.CHUNK:
-            raise BagError(f"{path}: no chunk at byte {block.offset} where the index says one is")
-        body = f.read(length)
-        if block.offset not in index.salvaged and not block.cut:
+            return [parse_message(body, f"the message record at byte {block.offset}")]
+        body, framing = _chunk_body(f, index, block)
+        if not framing and block.offset not in index.salvaged and not block.cut:
             try:
-                chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
-                return [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)]
+                _, records = chunk_records(body, f"the chunk at byte {block.offset}")
+                return [r for r in records if isinstance(r, Message)]
             except _DAMAGE:
                 pass
         known = block.offset in index.salvaged
         salvage, problem = _salvage_chunk(index, body)
         if not known:
-            _damaged_while_reading(f, index, block, problem, salvage)
+            _damaged_while_reading(f, index, block, framing or problem, salvage)
         return salvage.messages
     except BagError:
         raise
     except OSError as err:
         raise BagError(f"{path}: cannot read: {err.strerror or err}") from err
+    except RecordError as err:
+        raise BagError(f"{path}: {err}") from err
     except (struct.error, EOFError) as err:
         raise BagError(f"{path}: cannot read the record at byte {block.offset}: {_why(err)}") from err
 
 
 def _damaged_while_reading(f: BinaryIO, index: McapIndex, block: Block, problem: str, salvage: Salvage) -> None:
     """Notes a damaged chunk of an indexed file and corrects the message counts by what it lost."""
-    expected = _expected_counts(f, block.message_indexes)
+    expected = _expected_counts(f, block.message_indexes, index.size)
     _note_damage(index, block.offset, problem, salvage, expected)
     if expected is not None:
         recovered: dict[int, int] = {}
@@ -502,14 +606,13 @@ def _damaged_while_reading(f: BinaryIO, index: McapIndex, block: Block, problem:
                 index.counts[channel_id] = max(index.counts[channel_id] - n + recovered.get(channel_id, 0), 0)
 
 
-def _chunk_sound(body: bytes) -> bool:
-    """The chunk decompresses (in one go) to its declared size and matches its CRC."""
+def _chunk_sound(body: bytes, offset: int) -> bool:
+    """The chunk decompresses to its declared size and matches its CRC."""
     try:
-        chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
-        _, length = get_chunk_data_stream(chunk, validate_crc=True)
+        chunk_records(body, f"the chunk at byte {offset}")
     except _DAMAGE:
         return False
-    return bool(length == chunk.uncompressed_size)
+    return True
 
 
 def verify(f: BinaryIO, index: McapIndex) -> None:
@@ -522,15 +625,11 @@ def verify(f: BinaryIO, index: McapIndex) -> None:
         for block in index.blocks:
             if not block.chunk or block.offset in index.salvaged:
                 continue
-            f.seek(block.offset)
-            opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
-            body = f.read(length)
-            if opcode == Opcode.CHUNK and _chunk_sound(body):
+            body, framing = _chunk_body(f, index, block)
+            if not framing and _chunk_sound(body, block.offset):
                 continue
-            if opcode != Opcode.CHUNK:
-                raise BagError(f"{index.path}: no chunk at byte {block.offset} where the index says one is")
             salvage, problem = _salvage_chunk(index, body)
-            _damaged_while_reading(f, index, block, problem, salvage)
+            _damaged_while_reading(f, index, block, framing or problem, salvage)
     except OSError as err:
         raise BagError(f"{index.path}: cannot read: {err.strerror or err}") from err
     except struct.error as err:

@@ -18,17 +18,15 @@ Nothing here raises on bad bytes: what cannot be used is counted instead.
 
 from __future__ import annotations
 
-import io
 import struct
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-import lz4.frame
-import zstandard
-from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Schema
+
+from physpose.bag.records import decompress_bounded, parse_message, parse_record
 
 __all__ = ["ChunkHead", "PayloadCheck", "Salvage", "decompress_prefix", "parse_chunk_head", "salvage_records"]
 
@@ -74,25 +72,9 @@ def parse_chunk_head(body: bytes) -> ChunkHead:
 
 
 def decompress_prefix(compression: str, data: bytes, size: int) -> tuple[bytes, str]:
-    """As many of a chunk's uncompressed bytes as decode (at most `size`), and '' or why it stopped."""
-    if compression == "":
-        return data[:size], ""
-    decoder: Any
-    if compression == "zstd":
-        decoder = zstandard.ZstdDecompressor().decompressobj()
-    elif compression == "lz4":
-        decoder = lz4.frame.LZ4FrameDecompressor()
-    else:
-        return b"", f"unknown compression {compression!r}"
-    out = bytearray()
-    for start in range(0, len(data), _PIECE):
-        try:
-            out += decoder.decompress(data[start : start + _PIECE])
-        except (zstandard.ZstdError, RuntimeError, ValueError, EOFError) as err:
-            return bytes(out[:size]), f"{compression} data undecodable after {len(out)} bytes ({err})"
-        if len(out) >= size:
-            break
-    return bytes(out[:size]), ""
+    """As many of a chunk's uncompressed bytes as decode (at most `size`, and at most the decompressed
+    size limit), and '' or why it stopped; output is produced a piece at a time, never sized by `size`."""
+    return decompress_bounded(compression, data, size, step=_PIECE)
 
 
 class PayloadCheck:
@@ -146,19 +128,11 @@ class Salvage:
 
 
 def _parse(opcode: int, body: bytes) -> Schema | Channel | Message:
-    stream = ReadDataStream(io.BytesIO(body))
-    record: Schema | Channel | Message
     if opcode == Opcode.MESSAGE:
-        if len(body) < _MESSAGE.size:
-            raise ValueError("message record too short")
-        record = Message.read(stream, len(body))
-    elif opcode == Opcode.SCHEMA:
-        record = Schema.read(stream)
-    else:
-        record = Channel.read(stream)
-    if stream.count != len(body):
-        raise ValueError("record length does not match its fields")
-    return record
+        return parse_message(body, "message record")
+    if opcode == Opcode.SCHEMA:
+        return parse_record(Schema, body, "record", exact=True)
+    return parse_record(Channel, body, "record", exact=True)
 
 
 class _Walk:
@@ -243,9 +217,7 @@ def salvage_records(
     checked (time range, payload) before they are kept. Schemas and channels found are used for the
     records after them.
     """
-    walk = _Walk(
-        data, suspect=suspect, channels=channels, schemas=schemas, time_range=time_range, check=check
-    )
+    walk = _Walk(data, suspect=suspect, channels=channels, schemas=schemas, time_range=time_range, check=check)
     out = Salvage()
     pos, n = 0, len(data)
     while pos < n:
