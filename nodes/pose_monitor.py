@@ -1,5 +1,6 @@
-"""A summary of an estimator's output, for people to read: rate, frame-to-pose latency, fail-safe resets,
-the residual it took, forecasts, and the error against ground truth when a bag carries it.
+"""A summary of an estimator's output, for people to read: rate, frame-to-pose latency, fail-safe resets
+and teleports per minute of the stream, the residual it took (mean and p95, body weights), forecasts, and
+the error against ground truth when a bag carries it.
 
 Latency is wall time from the arrival of a camera frame (on `frame`, any message with a header: the
 image the pipeline starts from) to the arrival of the pose with the same stamp; run it in the same
@@ -53,6 +54,8 @@ class PoseMonitor(Node):
         self.create_subscription("physpose_msgs/msg/HumanPose", "pose", self._on_pose, DEFAULT)
         self.create_subscription("physpose_msgs/msg/HumanPose", "ground_truth", self._on_truth, DEFAULT)
         self.create_subscription("physpose_msgs/msg/PoseForecast", "forecast", self._on_forecast, DEFAULT)
+        self._first: tuple[int, int] | None = None  # (stamp, resets) of the first pose
+        self._latest_stamp = 0
         self._reset_window()
         self.lines: list[str] = []
         self.figures: dict[str, object] = {"output": p.label}
@@ -91,6 +94,9 @@ class PoseMonitor(Node):
         stamp = ns_from_time(msg.header.stamp)
         self.poses += 1
         self.resets = int(msg.resets)
+        if self._first is None or self.resets < self._first[1] or stamp < self._first[0]:
+            self._first = (stamp, self.resets)  # the run's start (or a stream that started over)
+        self._latest_stamp = stamp
         self.force_bw.append(float(np.linalg.norm([msg.residual.force.x, msg.residual.force.y,
                                                    msg.residual.force.z])) / self._h.weight)  # fmt: skip
         if stamp in self._frames:
@@ -115,8 +121,11 @@ class PoseMonitor(Node):
         if lat.size:
             parts.append(f"latency p50 {np.percentile(lat, 50):.1f} ms p99 {np.percentile(lat, 99):.1f} ms")
         parts.append(f"fail-safe resets {self.resets}")
+        rate = self.teleports_per_min()
+        if rate is not None:
+            parts.append(f"teleports {rate:.1f}/min")
         if self.force_bw:
-            parts.append(f"residual {np.mean(self.force_bw):.3f} BW")
+            parts.append(f"residual {np.mean(self.force_bw):.3f} BW (p95 {np.percentile(self.force_bw, 95):.3f})")
         parts.append(f"forecasts {self.forecasts / span:.1f} Hz")
         if self.mpjpe_mm:
             parts.append(f"MPJPE {np.mean(self.mpjpe_mm):.0f} mm, E_pose {np.mean(self.pose_error):.3f}")
@@ -129,11 +138,22 @@ class PoseMonitor(Node):
         if lat.size:
             self.figures |= {"latency p50 ms": f"{np.percentile(lat, 50):.1f}",
                              "latency p99 ms": f"{np.percentile(lat, 99):.1f}"}  # fmt: skip
+        if rate is not None:
+            self.figures["teleports/min"] = f"{rate:.1f}"
         if self.force_bw:
             self.figures["residual BW"] = f"{np.mean(self.force_bw):.3f}"
+            self.figures["residual p95 BW"] = f"{np.percentile(self.force_bw, 95):.3f}"
         if self.mpjpe_mm:
             self.figures["MPJPE mm"] = f"{np.mean(self.mpjpe_mm):.0f}"
         self._reset_window()
+
+    def teleports_per_min(self) -> float | None:
+        """Resets (teleports onto the fit) per minute of the stream's own time since the first pose, once
+        it spans a second (None before)."""
+        if self._first is None:
+            return None
+        span_s = (self._latest_stamp - self._first[0]) / 1e9
+        return 60.0 * (self.resets - self._first[1]) / span_s if span_s >= 1.0 else None
 
     def diagnostic_values(self) -> dict[str, object]:
         return dict(self.figures)

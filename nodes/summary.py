@@ -2,9 +2,10 @@
 second, what `make demo` prints.
 
 Two tables: the outputs (pose monitors' figures: rate, frame-to-output latency, fail-safe resets,
-residual, error against the bag's ground truth; other nodes' output rates), and the processes (CPU % of
-each process, from its nodes' diagnostics). Then one line per node that is not OK. At the end (or when
-`json_out` is set) the medians over the run go to a JSON file, which benchmarks/pipeline.py reads.
+teleports per minute, residual mean and p95, error against the bag's ground truth; other nodes' output
+rates), and the processes (CPU % of each process, from its nodes' diagnostics). Then one line per node
+that is not OK. At the end (or when `json_out` is set) the medians over the run go to a JSON file, which
+benchmarks/pipeline.py reads.
 """
 
 from __future__ import annotations
@@ -23,7 +24,11 @@ from physpose.qos import QoS
 __all__ = ["Summary", "SummaryParams", "summary_table"]
 
 LEVELS = ("OK", "WARN", "ERROR", "STALE")
-CUMULATIVE = ("fail-safe resets",)  # counts since the start: the run's value is the last, not the median
+CUMULATIVE = ("fail-safe resets",)  # counts since the start: the run's value is the largest, not the median
+SINCE_START = ("teleports/min",)  # rates over the run so far: the run's value is the last
+# the output table's columns (a pose monitor's figures)
+OUTPUT_COLUMNS = ("rate Hz", "latency p50 ms", "latency p99 ms", "fail-safe resets", "teleports/min", "residual BW",
+                  "residual p95 BW", "MPJPE mm")  # fmt: skip
 # outputs worth a row when a node publishes them (topic suffixes), besides the pose monitors' rows
 OUTPUT_TOPICS = ("/pose_forecast", "/pose_forecasts", "/trajectories", "/decision", "/objects", "/people",
                  "/humans/bodies/tracked", "/ego/optical_flow", "/cam0/detections")  # fmt: skip
@@ -95,7 +100,12 @@ class Summary(Node):
     def medians(self) -> dict[str, dict[str, float]]:
         out: dict[str, dict[str, float]] = {}
         for (row, column), values in sorted(self.history.items()):
-            value = max(values) if column in CUMULATIVE else float(np.median(values))
+            if column in CUMULATIVE:
+                value = max(values)
+            elif column in SINCE_START:
+                value = values[-1]
+            else:
+                value = float(np.median(values))
             if row.startswith("pid "):  # a process by its nodes: the first of them by name, and how many
                 nodes = sorted(self.process_nodes.get(row.removeprefix("pid "), set()))
                 row = f"process {_process_label(nodes)}" if nodes else row
@@ -125,8 +135,7 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
     for name, entry in sorted(latest.items()):
         values = entry["values"]
         if "output" in values:  # a pose monitor
-            row = {k: v for k, v in values.items() if k in ("rate Hz", "latency p50 ms", "latency p99 ms",
-                                                            "fail-safe resets", "residual BW", "MPJPE mm")}  # fmt: skip
+            row = {k: v for k, v in values.items() if k in OUTPUT_COLUMNS}
             outputs[str(values["output"])] = row
         for key, value in values.items():
             topic = key.removesuffix(" published/s")
@@ -149,7 +158,7 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
 
 def summary_table(rows: dict[str, Any], seconds: float) -> str:
-    columns = ("rate Hz", "latency p50 ms", "latency p99 ms", "fail-safe resets", "residual BW", "MPJPE mm")
+    columns = OUTPUT_COLUMNS
     width = max([24, *(len(r) + 2 for r in rows["outputs"])])
     lines = [f"== physpose: {rows['nodes']} nodes, {seconds:.0f} s " + "=" * 40,
              "output".ljust(width) + "".join(c.rjust(17) for c in columns)]  # fmt: skip

@@ -63,7 +63,8 @@ def _track(args: argparse.Namespace) -> int:
     from physpose.humanoid.control import ResidualBound
     from physpose.humanoid.env import Physics
     from physpose.humanoid.expert import track
-    from physpose.humanoid.metrics import mean_joint_error_deg
+    from physpose.humanoid.kinematics import foot_corner_positions
+    from physpose.humanoid.metrics import foot_sliding, ground_penetration, mean_joint_error_deg, physics_report
     from physpose.humanoid.retarget import loop
 
     if args.force_bound <= 0 or args.torque_bound <= 0:
@@ -77,9 +78,10 @@ def _track(args: argparse.Namespace) -> int:
     if args.markdown:
         print(
             "| clip | type | s | joint error (deg) | residual force mean / p95 / max (BW) "
-            "| residual torque mean / p95 / max (N m) | bound cut (% steps) | resets (causes) | ms/step |"
+            "| residual torque mean / p95 / max (N m) | bound cut (% steps) | resets (causes) | teleports/min "
+            "| jump (m) | physically valid (%) | foot sliding (mm) | ground penetration (mm) | ms/step |"
         )
-        print("|---|---|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for info in infos:
         physics = Physics(bound=bound, mode=args.pd)
         h = physics.humanoid
@@ -94,19 +96,30 @@ def _track(args: argparse.Namespace) -> int:
         f = f"{force.mean():.3f} / {np.percentile(force, 95):.3f} / {force.max():.3f}"
         t = f"{torque.mean():.1f} / {np.percentile(torque, 95):.1f} / {torque.max():.1f}"
         cut = 100.0 * float(r.saturated.mean()) if r.saturated.size else 0.0
+        tele = np.zeros(len(r.qpos), dtype=bool)
+        tele[r.reset_frames] = True
+        per_frame = np.vstack([np.zeros((1, 6)), r.residuals])  # the step into each frame (none into the first)
+        rep = physics_report(per_frame, tele, fps=mo.fps, weight=h.weight, jumps_m=np.asarray(r.jumps_m))
+        corners = foot_corner_positions(h, r.qpos)
+        fs = foot_sliding(corners.reshape(len(r.qpos), -1, 3))
+        gp = ground_penetration(corners)
+        jump = "-" if not r.jumps_m else f"{rep['jump_mean_m']:.2f}"
         causes = ", ".join(f"{c} {r.reset_causes.count(c)}" for c in sorted(set(r.reset_causes)))
         seconds = (n - 1) / mo.fps
         if args.markdown:
             print(
                 f"| {info.key} | {info.type} | {seconds:.1f} | {joint_err:.2f} | {f} | {t} | {cut:.1f} | "
-                f"{r.falls}{f' ({causes})' if causes else ''} | {r.ms_per_step:.2f} |",
+                f"{r.falls}{f' ({causes})' if causes else ''} | {rep['teleports_per_min']:.1f} | {jump} "
+                f"| {100 * rep['valid_share']:.1f} | {fs:.1f} | {gp:.1f} | {r.ms_per_step:.2f} |",
                 flush=True,
             )
         else:
             print(
                 f"{info.key}: {seconds:.1f} s, joint error {joint_err:.2f} deg; residual force {f} BW, torque {t} "
                 f"N m (mean / p95 / max), bound cut {cut:.1f} % of steps; resets {r.falls}"
-                f"{f' ({causes})' if causes else ''}; {r.ms_per_step:.2f} ms per control step "
+                f"{f' ({causes})' if causes else ''}, {rep['teleports_per_min']:.1f} per minute (jump {jump} m); "
+                f"physically valid {100 * rep['valid_share']:.1f} % of frames; foot sliding {fs:.1f} mm, ground "
+                f"penetration {gp:.1f} mm; {r.ms_per_step:.2f} ms per control step "
                 f"({r.ms_per_step_sim:.2f} of it simulation)",
                 flush=True,
             )

@@ -26,6 +26,7 @@ sequences; then mean ± std over seeds.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import tempfile
@@ -278,6 +279,8 @@ class _Run:
     failing: NDArray[np.bool_]
     reprojection_px: Array
     ms: Array  # per frame
+    teleports: NDArray[np.bool_] | None = None  # (n,) the frame's humanoid was reset onto the fit
+    jumps_m: Array | None = None  # how far each of those resets moved the bodies (m)
 
 
 def _estimator_module() -> Any | None:
@@ -323,6 +326,8 @@ def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArra
                    names: list[str]) -> _Run:  # fmt: skip
     mod = _estimator_module()
     index, qpos, bodies, residual, failing, reproj, ms = [], [], [], [], [], [], []
+    teleports: list[bool] = []
+    jumps: list[float] = []
     resets = 0
     if mod is None:  # KinPose through the kinematic fit itself
         from physpose.humanoid.kinematics import body_positions
@@ -355,6 +360,10 @@ def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArra
         bodies.append(np.asarray(e.bodies, dtype=np.float64).reshape(-1, 3))
         residual.append(np.asarray(e.residual, dtype=np.float64).reshape(6))
         failing.append(bool(e.failing))
+        reset_now = bool(e.failing) or bool(getattr(e, "fail_safe", False))
+        teleports.append(reset_now)
+        if reset_now:
+            jumps.append(float(getattr(e, "teleport_m", math.nan)))
         reproj.append(float(e.reprojection_px))
         if isinstance(e.resets, (bool, np.bool_)):  # a flag per frame, or a running count
             resets += int(e.resets)
@@ -365,7 +374,7 @@ def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArra
     n = len(index)
     return _Run(np.array(index, dtype=np.int64), np.array(qpos).reshape(n, -1), np.array(bodies).reshape(n, -1, 3),
                 np.array(residual).reshape(n, 6), resets, np.array(failing, bool), np.array(reproj),
-                np.array(ms))  # fmt: skip
+                np.array(ms), np.array(teleports, bool), np.array(jumps))  # fmt: skip
 
 
 # ---- metrics ---------------------------------------------------------------------------------------------
@@ -422,7 +431,25 @@ def _metrics(run: _Run, arrays: dict[str, Any], physics: bool) -> dict[str, floa
         torque = np.linalg.norm(run.residual[keep, 3:], axis=1)
         out.update(force_mean=float(force.mean()), force_p95=float(np.percentile(force, 95)),
                    torque_mean=float(torque.mean()), torque_p95=float(np.percentile(torque, 95)))  # fmt: skip
+        # the honest physics figures over every frame the estimator gave (reset frames included), one
+        # definition for every command (physpose.humanoid.metrics.physics_report)
+        tele = run.teleports if run.teleports is not None else np.zeros(len(run.index), bool)
+        rep = M.physics_report(run.residual, tele, fps=_fps(arrays), weight=nominal_humanoid().weight,
+                               jumps_m=run.jumps_m)  # fmt: skip
+        out.update({k: rep[k] for k in ("teleports_per_min", "jump_mean_m", "force_mean_bw", "force_p95_bw",
+                                        "impulse_bw_s_per_s", "valid_share")})  # fmt: skip
+    # foot sliding and penetration over every estimated frame (the ground truth's failing ones and the
+    # estimate's resets included), what a user of the output sees
+    every = _corners(run.qpos)
+    out["foot_sliding_all"] = _over_stretches(M.foot_sliding, _stretches(run.index), 2,
+                                              every.reshape(len(run.index), -1, 3))  # fmt: skip
+    out["ground_penetration_all"] = M.ground_penetration(every)
     return out
+
+
+def _fps(arrays: dict[str, Any]) -> float:
+    stamps = np.asarray(arrays["stamps_ns"], dtype=np.float64)
+    return float(1e9 / np.median(np.diff(stamps))) if len(stamps) > 1 else 30.0
 
 
 def _ground_truth_metrics(arrays: dict[str, Any]) -> dict[str, float]:
@@ -554,6 +581,26 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {pair(name, 'torque_mean', 'torque_p95', '.1f')} | {cell(name, 'resets', '.1f')} "
             f"| {cell(name, 'ms_median', '.1f')} |"
         )
+    physical = [r for r in results["rows"] if cell.has(r, "teleports_per_min")]
+    if physical:
+        lines += ["", "What the physics cost, over every frame (resets included). The residual is the wrench applied, "
+                  "which the controller bounds (0.4 BW, 100 N m): a p95 of 0.400 BW is the bound hit, not met. "
+                  "Physically valid: residual force <= 0.05 BW and no teleport within 1 s:", "",
+                  "| method | teleports/min | jump (m) | residual force mean / p95 (BW) | impulse (BW s/s) "
+                  "| physically valid (%) | foot sliding, all frames (mm) | ground penetration, all frames (mm) |",
+                  "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        for name in results["rows"]:
+            if name in physical:
+                lines.append(
+                    f"| {name} | {cell(name, 'teleports_per_min', '.1f')} | {cell(name, 'jump_mean_m', '.2f')} "
+                    f"| {pair(name, 'force_mean_bw', 'force_p95_bw', '.3f')} "
+                    f"| {cell(name, 'impulse_bw_s_per_s', '.3f')} "
+                    f"| {cell(name, 'valid_share', '.1%')} | {cell(name, 'foot_sliding_all', '.2f')} "
+                    f"| {cell(name, 'ground_penetration_all', '.2f')} |"
+                )
+            elif cell.has(name, "foot_sliding_all"):
+                lines.append(f"| {name} | - | - | - | - | - | {cell(name, 'foot_sliding_all', '.2f')} "
+                             f"| {cell(name, 'ground_penetration_all', '.2f')} |")  # fmt: skip
     missing = [r for r in results.get("requested", ROWS) if r not in results["rows"]]
     if missing:
         lines += ["", f"Not run (no physpose.simpoe, or no SimPoE model): {', '.join(missing)}."]

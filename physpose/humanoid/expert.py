@@ -209,6 +209,7 @@ class TrackResult:
     reset_frames: list[int] = field(default_factory=list)
     reset_causes: list[str] = field(default_factory=list)
     failing: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+    jumps_m: list[float] = field(default_factory=list)  # how far each reset moved the bodies (mean, m)
 
     @property
     def falls(self) -> int:
@@ -258,6 +259,7 @@ def track(
     qpos[0], qvel[0], ref_qpos[0] = physics.qpos, physics.qvel, reference.qpos(0)
     resets: list[int] = []
     causes: list[str] = []
+    jumps: list[float] = []
     t_act = t_sim = 0.0
     for k in range(n - 1):
         t0 = time.perf_counter()
@@ -274,10 +276,12 @@ def track(
             resets.append(k + 1)
             causes.append(ts.failure)
             task.start = k + 1
+            before = physics.body_positions()
             env.reset()  # back onto the anchored reference of this frame, where the body is
+            jumps.append(float(np.linalg.norm(physics.body_positions() - before, axis=1).mean()))
         qpos[k + 1], qvel[k + 1], ref_qpos[k + 1] = physics.qpos, physics.qvel, ref_k
     steps = max(1, n - 1)
     return TrackResult(
         qpos, qvel, ref_qpos, targets, residuals, needed, saturated, 1e3 * (t_act + t_sim) / steps,
-        1e3 * t_sim / steps, resets, causes, failing_frames(n, resets, saturated, healthy),
+        1e3 * t_sim / steps, resets, causes, failing_frames(n, resets, saturated, healthy), jumps,
     )  # fmt: skip

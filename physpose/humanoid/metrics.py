@@ -3,14 +3,25 @@
 Positions in metres in, millimetres out where the thesis reports mm. Root-centred metrics subtract
 joint 0 (the pelvis). Foot sliding and ground penetration use the foot boxes' corners (the proxy's
 "mesh vertices").
+
+`physics_report` is the one definition of what a simulated estimate cost in non-physics, shared by
+`physpose eval body`, `physpose motion track` and the pose monitor (the summary `make demo` prints):
+teleports (resets that put the humanoid back on its reference) per minute and how far each jumped, the
+residual root force and torque (mean, p95, impulse per second), and the share of physically valid frames
+(residual force <= VALID_FORCE_BW and no teleport within VALID_CLEAR_S). None of them is clipped: a
+residual "within its bound" is not a result, so the p95 is reported against the bound, never as success.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "VALID_CLEAR_S",
+    "VALID_FORCE_BW",
     "acceleration_error",
     "average_acceleration",
     "foot_sliding",
@@ -20,11 +31,15 @@ __all__ = [
     "mpjpe",
     "number_of_resets",
     "pa_mpjpe",
+    "physics_report",
     "pose_error",
     "velocity_error",
 ]
 
 Array = NDArray[np.float64]
+
+VALID_FORCE_BW = 0.05  # a frame is physically valid with at most this residual root force (body weights) ...
+VALID_CLEAR_S = 1.0  # ... and no teleport within this many seconds of it (either side)
 
 
 def mean_joint_error_deg(angles: Array, ref: Array) -> float:
@@ -117,3 +132,52 @@ def ground_penetration(corners: Array) -> float:
     z = np.asarray(corners, dtype=float)[..., 2].ravel()
     below = z < 0
     return float(1000 * -z[below].mean()) if below.any() else 0.0
+
+
+def physics_report(
+    residual: Array,
+    teleports: NDArray[np.bool_],
+    *,
+    fps: float,
+    weight: float,
+    jumps_m: Array | None = None,
+) -> dict[str, float]:
+    """What a simulated stretch cost in non-physics, per frame (T frames at `fps`):
+
+    residual (T, 6): the root force (N) and torque (N m) the step into each frame applied (zeros where no
+    step was taken); teleports (T,): the frame's state was reset onto the reference (a teleport);
+    jumps_m: how far each teleport moved the body (mean over its bodies, m), one per True in teleports
+    (jump_mean_m is NaN without any).
+
+    Returns teleports_per_min, jump_mean_m, force_mean_bw / force_p95_bw (and _n), torque_mean_nm /
+    torque_p95_nm, impulse_bw_s_per_s (the residual force's impulse per second of motion, body weight
+    seconds per second: its mean over time, reset frames included) and valid_share."""
+    r = np.asarray(residual, dtype=np.float64).reshape(-1, 6)
+    tele = np.asarray(teleports, dtype=bool).reshape(-1)
+    n = len(r)
+    if len(tele) != n:
+        raise ValueError(f"residual has {n} frames and teleports {len(tele)}")
+    if n == 0 or fps <= 0 or weight <= 0:
+        raise ValueError(f"physics_report needs frames, a positive fps and weight (got {n}, {fps}, {weight})")
+    force = np.linalg.norm(r[:, :3], axis=1)
+    torque = np.linalg.norm(r[:, 3:], axis=1)
+    minutes = n / fps / 60.0
+    near = np.zeros(n, dtype=bool)
+    span = round(VALID_CLEAR_S * fps)
+    for i in np.flatnonzero(tele):
+        near[max(0, i - span) : i + span + 1] = True
+    valid = (force <= VALID_FORCE_BW * weight) & ~near
+    jumps = np.asarray(jumps_m if jumps_m is not None else [], dtype=np.float64)
+    return {
+        "teleports": float(tele.sum()),
+        "teleports_per_min": float(tele.sum() / minutes),
+        "jump_mean_m": float(np.nanmean(jumps)) if np.isfinite(jumps).any() else math.nan,
+        "force_mean_n": float(force.mean()),
+        "force_p95_n": float(np.percentile(force, 95)),
+        "force_mean_bw": float(force.mean() / weight),
+        "force_p95_bw": float(np.percentile(force, 95) / weight),
+        "torque_mean_nm": float(torque.mean()),
+        "torque_p95_nm": float(np.percentile(torque, 95)),
+        "impulse_bw_s_per_s": float(force.sum() / fps / weight / (n / fps)),
+        "valid_share": float(valid.mean()),
+    }

@@ -143,6 +143,7 @@ class BodyEstimate:
     value: float = math.nan  # the policy's value of the state (NaN without a policy)
     fail_safe: bool = False  # the value fail-safe reset the humanoid on this frame
     refined_qpos: Array | None = None  # the refinement unit's pose (None without one)
+    teleport_m: float = 0.0  # a reset on this frame moved the bodies this far (mean over the 15, m)
 
 
 @dataclass
@@ -305,6 +306,7 @@ class BodyEstimator:
         failing = False
         value = math.nan
         fail_safe = False
+        teleport_m = 0.0
         if person.physics is None or person.env is None or person.expert is None:
             qpos, qvel = q_fit.copy(), v_fit.copy()
             bodies = body_positions(person.fit.humanoid, q_fit[None])[0]
@@ -333,7 +335,10 @@ class BodyEstimator:
                 if person.fail_safe is not None and np.isfinite(value):
                     fail_safe = person.fail_safe.check(value, ph.head_height()) and not failing
                 if failing or fail_safe:
+                    before = ph.body_positions()
                     ph.reset(q_fit, v_fit)
+                    jump = np.linalg.norm(ph.body_positions() - before, axis=1).mean()
+                    teleport_m = float(jump) if np.isfinite(jump) else math.inf
                     person.resets += 1
                     person.fail_safes += int(fail_safe)
             qpos, qvel = ph.qpos.copy(), ph.qvel.copy()
@@ -344,7 +349,7 @@ class BodyEstimator:
             person.velocity = v_fit.copy()
         return BodyEstimate(person.id, qpos, qvel, q_kin.copy(), bodies, residual, person.resets, failing,
                             self._reprojection(person, qpos, keypoints), value, fail_safe,
-                            None if refined is None else refined.copy())  # fmt: skip
+                            None if refined is None else refined.copy(), teleport_m)  # fmt: skip
 
     def _control(self, person: Person, base: Action, q_ref: Array, v_ref: Array) -> tuple[Action, float]:
         """The policy's correction of the expert's action toward the (refined) fit, and its value."""

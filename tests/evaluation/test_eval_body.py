@@ -38,8 +38,15 @@ def test_eval_body_prints_the_table_and_writes_json(tmp_path: Path, capsys: pyte
     assert 0 < kin["PA_MPJPE"] <= kin["MPJPE"] < 200  # exact keypoints: a close fit
     assert math.isfinite(kin["accel"]) and kin["ground_penetration"] == pytest.approx(0.0, abs=1e-6)
     assert "force_mean" not in kin  # no physics, no residual
+    assert kin["foot_sliding_all"] >= 0 and "teleports_per_min" not in kin
     if "physics tracking" in rows:
-        assert row["physics tracking"]["force_mean"] > 0
+        phys = row["physics tracking"]
+        assert phys["force_mean"] > 0
+        # the honest figures, over every frame: resets as teleports per minute of the 3 s, residual in BW
+        assert phys["teleports_per_min"] == pytest.approx(phys["resets"] * 60 / (phys["frames"] / 30), rel=0.1)
+        assert phys["force_mean_bw"] == pytest.approx(phys["impulse_bw_s_per_s"])
+        assert 0 <= phys["valid_share"] <= 1 and phys["force_p95_bw"] <= 0.4 + 1e-6
+        assert "What the physics cost" in text
         assert row["physics, no residual force"]["force_p95"] == pytest.approx(0.0, abs=1e-9)
     assert row[GROUND_TRUTH]["force_mean"] > 0 and "MPJPE" not in row[GROUND_TRUTH]
     assert results["summary"]["mean"]["KinPose"]["MPJPE"] == pytest.approx(kin["MPJPE"])

@@ -114,7 +114,8 @@ def test_track_reports_causes_and_resets_in_place(dataset: MotionDataset) -> Non
     jog = loop(dataset.motion("deepmimic/humanoid3d_jog", h), h, 8).window(0, 150)
     r = track(physics, jog)
     assert r.falls > 0 and set(r.reset_causes) <= {"head", "unstable"}
-    assert len(r.reset_causes) == len(r.reset_frames)
+    assert len(r.reset_causes) == len(r.reset_frames) == len(r.jumps_m)
+    assert all(0 < j < 2.0 for j in r.jumps_m)  # each reset is a teleport of some distance
     for k in r.reset_frames:  # the reset puts the body on the anchored reference, where it was
         np.testing.assert_allclose(r.qpos[k, :2], r.ref_qpos[k, :2], atol=0.16)
         assert r.failing[k - 1]

@@ -30,6 +30,11 @@ def test_the_whole_mission_prints_every_output_rate(processes: Any, zenoh_endpoi
         assert medians.get(name, {}).get("rate Hz", 0) > 0, (name, medians)
         assert name in output
     assert medians["ego_pose"]["latency p50 ms"] > 0 and "MPJPE mm" in medians["ego_pose"]
+    simulated = [name for name, cols in medians.items() if "residual BW" in cols]
+    assert simulated, medians
+    for name in simulated:  # every simulated output shows its teleports per minute and the residual's p95
+        assert medians[name]["teleports/min"] >= 0 and medians[name]["residual p95 BW"] >= 0
+    assert "teleports/min" in last
     assert any(k.startswith("process ") for k in medians)
     assert medians["node /body_pose"]["callback cpu %"] > 0 and "busiest nodes" in last
     from physpose.viewer.rerun_log import recording_summary
