@@ -60,7 +60,7 @@ __all__ = [
 
 DEFAULT_MAX_PROCESSES = 64  # processes one launch may start (`physpose launch --max-processes N`)
 MAX_NESTING = 64  # groups and includes nested in each other, counted together across files
-MAX_ACTIONS = 10_000  # actions read in all, switched off or not
+MAX_ACTIONS = 10_000  # actions, parameters and parameter list items read in all, switched off or not
 
 T = TypeVar("T")
 
@@ -192,6 +192,16 @@ class _Resolver:
 
     def location(self, scope: _Scope, line: int) -> Location:
         return Location(scope.display, line)
+
+    def count_read(self, scope: _Scope, line: int, where: str, n: int = 1) -> None:
+        """Counts actions, parameters and parameter list items read; stops beyond MAX_ACTIONS in all."""
+        self.actions_read += n
+        if self.actions_read > MAX_ACTIONS:
+            message = (
+                f"more than {MAX_ACTIONS} actions and parameters to read (the limit; YAML aliases and "
+                "includes repeat what they refer to)"
+            )
+            raise _LimitReached(Diagnostic(message, scope.display, line, where))
 
     def nested(self, scope: _Scope, line: int, key: str) -> None:
         """Called entering a group or include; stops resolution beyond MAX_NESTING levels."""
@@ -356,13 +366,7 @@ class _Resolver:
     def actions(self, scope: _Scope, actions: MarkedList, path: str, record: _FileRecord) -> None:
         for index, (item, line) in enumerate(zip(actions, actions.item_lines, strict=True)):
             where = f"{path}[{index}]"
-            self.actions_read += 1
-            if self.actions_read > MAX_ACTIONS:
-                message = (
-                    f"more than {MAX_ACTIONS} actions to read (the limit; YAML aliases and includes "
-                    "repeat what they refer to)"
-                )
-                raise _LimitReached(Diagnostic(message, scope.display, line, where))
+            self.count_read(scope, line, where)
             if not isinstance(item, MarkedMap) or len(item) != 1:
                 got = _show(item)
                 if isinstance(item, MarkedMap) and item:
@@ -817,6 +821,7 @@ class _Resolver:
         files: list[str] = []
         for index, item in self.items(scope, m, "param", path):
             where = f"{path}.param[{index}]"
+            self.count_read(scope, item.line, where)
             if not self.check_keys(scope, item, "param", where):
                 continue
             if "from" in item:
@@ -912,6 +917,7 @@ class _Resolver:
     def param_value(self, scope: _Scope, raw: Any, line: int, key: str) -> ParamValue | None:
         """A typed parameter value; strings are read as YAML after substitution, like ROS 2 does."""
         if isinstance(raw, MarkedList):
+            self.count_read(scope, line, key, len(raw))
             items: list[Any] = []
             for item in raw:
                 if isinstance(item, str):
@@ -1048,6 +1054,13 @@ def declared_arguments(path: str | os.PathLike[str]) -> list[LaunchArgument]:
             body = item[kind]
             if kind == "arg" and isinstance(body, MarkedMap) and isinstance(body.get("name"), str):
                 default = body.get("default")
+                if default is not None and not isinstance(default, bool | int | float | str):
+                    raise LaunchError(
+                        f"wrong type: expected a string, number or boolean, got {_show(default)}",
+                        file=str(path),
+                        line=body.value_lines.get("default", body.line),
+                        key="arg.default",
+                    )
                 found.append(
                     LaunchArgument(
                         body["name"],
@@ -1150,8 +1163,8 @@ def _to_retries(value: Any) -> int:
 def _infer(text: str) -> ParamValue:
     """ROS 2 reads a parameter string as YAML; anything that is not a parameter type stays a string."""
     try:
-        loaded = yaml.safe_load(text)
-    except yaml.YAMLError:
+        loaded = yaml.load(text, Loader=_SCALAR_LOADER)
+    except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError):
         return text
     if isinstance(loaded, bool | int | float | str):
         return loaded
@@ -1161,6 +1174,9 @@ def _infer(text: str) -> ParamValue:
         except ValueError:
             return text
     return text
+
+
+_SCALAR_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def _typed_list(items: list[Any]) -> ParamValue:

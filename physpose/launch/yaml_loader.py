@@ -5,7 +5,13 @@ Launch file errors must name the line they are about, so mappings load as `Marke
 Only the safe tags are constructed: a launch file is data, and nothing in it can build a Python object.
 Duplicate keys, which plain YAML loaders resolve silently (last one wins), are errors.
 Nesting is bounded (`MAX_DEPTH` levels of mappings and lists, also through aliases, which cannot refer
-to themselves): deeper files are refused with their line instead of overflowing Python's stack.
+to themselves): deeper files are refused with their line instead of overflowing Python's stack. So is
+what aliases expand to (`MAX_ALIAS_EXPANSION` nodes beyond the file's own): whatever reads the result
+walks it as a tree, and 8 levels of 10 aliases would be 10**8 nodes from a file of 2 KB.
+
+Scanning and parsing are libyaml's (PyYAML's C parser) where it is installed, which keeps a file of a few
+MB under a second; composing (where the depth is checked) and constructing stay in Python. Any error
+of the YAML layers, of any kind, becomes one LaunchError with the file and, where known, the line.
 """
 
 from __future__ import annotations
@@ -14,12 +20,34 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from yaml.composer import Composer
+from yaml.constructor import SafeConstructor
+from yaml.resolver import Resolver
 
 from physpose.launch.errors import LaunchError
 
-__all__ = ["MAX_DEPTH", "MarkedList", "MarkedMap", "load_yaml_file", "load_yaml_text"]
+__all__ = ["MAX_ALIAS_EXPANSION", "MAX_DEPTH", "MarkedList", "MarkedMap", "load_yaml_file", "load_yaml_text"]
 
 MAX_DEPTH = 64  # levels of mappings and lists in one file
+MAX_ALIAS_EXPANSION = 20_000  # nodes that aliases add to a document, read as a tree
+
+_Parser: Any
+try:
+    from yaml.cyaml import CParser as _CParser  # type: ignore[attr-defined]
+
+    _Parser = _CParser
+except ImportError:  # PyYAML built without libyaml: the pure-Python scanner and parser
+    from yaml.parser import Parser as _PyParser
+    from yaml.reader import Reader
+    from yaml.scanner import Scanner
+
+    class _PurePythonParser(Reader, Scanner, _PyParser):
+        def __init__(self, stream: str) -> None:
+            Reader.__init__(self, stream)
+            Scanner.__init__(self)
+            _PyParser.__init__(self)
+
+    _Parser = _PurePythonParser
 
 
 class MarkedMap(dict[str, Any]):
@@ -41,19 +69,26 @@ class MarkedList(list[Any]):
         self.item_lines: list[int] = []
 
 
-class _MarkingLoader(yaml.SafeLoader):  # type: ignore[misc]
-    """SafeLoader whose mappings and sequences remember their lines."""
+class _MarkingLoader(_Parser, Composer, SafeConstructor, Resolver):  # type: ignore[misc]
+    """A safe loader (the parser, then PyYAML's own composer, safe constructor and resolver) whose
+    mappings and sequences remember their lines."""
+
+    get_single_node = Composer.get_single_node
+    compose_document = Composer.compose_document
 
     def __init__(self, stream: str, filename: str) -> None:
-        super().__init__(stream)
+        _Parser.__init__(self, stream)
+        Composer.__init__(self)
+        SafeConstructor.__init__(self)
+        Resolver.__init__(self)
         self.filename = filename
         self.depth = 0
 
     def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
         """PyYAML composes recursively: the depth is bounded here, before Python's stack is."""
-        if self.check_event(yaml.CollectionStartEvent):
+        if self.check_event(yaml.SequenceStartEvent, yaml.MappingStartEvent):  # libyaml: exact classes
             if self.depth >= MAX_DEPTH:
-                line = self.peek_event().start_mark.line + 1  # type: ignore[no-untyped-call]
+                line = self.peek_event().start_mark.line + 1  # type: ignore[no-untyped-call, union-attr]
                 raise LaunchError(_too_deep(), file=self.filename, line=line)
             self.depth += 1
             try:
@@ -78,6 +113,7 @@ def _children(node: yaml.Node) -> list[yaml.Node]:
 def _check_depth(root: yaml.Node, filename: str) -> None:
     """Nesting through aliases, computed without recursion: an alias can repeat a deep part in another."""
     height: dict[int, int] = {}  # id(node) -> levels of collections from it down
+    size: dict[int, int] = {}  # id(node) -> nodes from it down, read as a tree (aliases expanded)
     on_path: set[int] = set()  # the collections being walked: an alias to one of them is a cycle
     stack: list[tuple[yaml.Node, bool]] = [(root, False)]
     while stack:
@@ -88,6 +124,7 @@ def _check_depth(root: yaml.Node, filename: str) -> None:
             on_path.discard(key)
             inner = max((height[id(child)] for child in children), default=0)
             height[key] = 1 + inner if isinstance(node, yaml.CollectionNode) else 0
+            size[key] = 1 + sum(size[id(child)] for child in children)
             continue
         if key in height:
             continue
@@ -102,6 +139,18 @@ def _check_depth(root: yaml.Node, filename: str) -> None:
                 )
             if id(child) not in height:
                 stack.append((child, False))
+    if size[id(root)] > len(size) + MAX_ALIAS_EXPANSION:
+        node = root
+        while True:  # down to the first collection whose aliases alone go past the limit
+            big = [c for c in _children(node) if size[id(c)] > MAX_ALIAS_EXPANSION]
+            if not big:
+                break
+            node = big[0]
+        raise LaunchError(
+            f"YAML aliases expand to more than {MAX_ALIAS_EXPANSION} nodes beyond the file's own (the limit)",
+            file=filename,
+            line=node.start_mark.line + 1,
+        )
     if height[id(root)] <= MAX_DEPTH:
         return
     node = root
@@ -144,28 +193,43 @@ def _construct_sequence(loader: _MarkingLoader, node: yaml.SequenceNode) -> Mark
     return result
 
 
-_MarkingLoader.add_constructor("tag:yaml.org,2002:map", _construct_mapping)  # type: ignore[arg-type]
-_MarkingLoader.add_constructor("tag:yaml.org,2002:seq", _construct_sequence)  # type: ignore[arg-type]
+_MarkingLoader.add_constructor("tag:yaml.org,2002:map", _construct_mapping)  # type: ignore[arg-type, type-var]
+_MarkingLoader.add_constructor("tag:yaml.org,2002:seq", _construct_sequence)  # type: ignore[arg-type, type-var]
+
+
+def _line_of(text: str, position: int | None) -> int | None:
+    return None if position is None else text.count("\n", 0, max(position, 0)) + 1
 
 
 def load_yaml_text(text: str, filename: str) -> Any:
-    """Parses one YAML document; syntax errors become a LaunchError at their line."""
-    loader = _MarkingLoader(text, filename)
+    """Parses one YAML document; every error of the YAML layers becomes a LaunchError at its line."""
+    loader: _MarkingLoader | None = None
     try:
+        loader = _MarkingLoader(text, filename)
         node = loader.get_single_node()
         if node is None:
             return None
         _check_depth(node, filename)
         return loader.construct_document(node)
+    except LaunchError:
+        raise
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         line = mark.line + 1 if mark is not None else None
         problem = err.problem or err.context or "invalid YAML"
+        if "maximum nesting depth" in problem:  # libyaml's own bound (1000 levels), before ours is reached
+            raise LaunchError(_too_deep(), file=filename, line=line) from None
         raise LaunchError(f"invalid YAML: {problem}", file=filename, line=line) from None
-    except yaml.YAMLError as err:
+    except yaml.reader.ReaderError as err:  # a character YAML does not allow (a NUL, a control character)
+        code = ord(err.character) if isinstance(err.character, str) else int(err.character)
+        message = f"invalid YAML: character U+{code:04X} is not allowed ({err.reason})"
+        raise LaunchError(message, file=filename, line=_line_of(text, err.position)) from None
+    except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError) as err:
+        # what the safe constructors raise on a value they cannot build (a date like 2001-02-30, ...)
         raise LaunchError(f"invalid YAML: {err}", file=filename) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def load_yaml_file(path: Path, filename: str | None = None) -> Any:

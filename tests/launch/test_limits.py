@@ -16,7 +16,7 @@ from conftest import ROOT, write
 from physpose.launch import DEFAULT_MAX_PROCESSES, LaunchError, declared_arguments, parse_launch_file
 from physpose.launch.environment import loader_variable_reason
 from physpose.launch.parser import MAX_ACTIONS, MAX_NESTING
-from physpose.launch.yaml_loader import MAX_DEPTH
+from physpose.launch.yaml_loader import MAX_ALIAS_EXPANSION, MAX_DEPTH
 
 TOO_DEEP = f"mappings and lists nested more than {MAX_DEPTH} levels deep (the limit)"
 
@@ -182,8 +182,17 @@ def test_aliases_repeating_actions_are_bounded(tmp_path: Path) -> None:
     path = write(tmp_path, "laughs.launch.yaml", "\n".join(lines) + "\n")
     with pytest.raises(LaunchError) as caught:
         parse_launch_file(path)
-    assert f"more than {MAX_ACTIONS} actions to read (the limit" in only_error(caught)
-    assert declared_arguments(path) == []  # --show-args walks each aliased list once
+    assert f"YAML aliases expand to more than {MAX_ALIAS_EXPANSION} nodes" in only_error(caught)
+    with pytest.raises(LaunchError, match="YAML aliases expand"):  # --show-args reads the same YAML
+        declared_arguments(path)
+
+
+def test_repeated_actions_without_aliases_are_bounded(tmp_path: Path) -> None:
+    lines = ["launch:"] + ["  - let: {name: x, value: '1'}"] * (MAX_ACTIONS + 1)
+    path = write(tmp_path, "many.launch.yaml", "\n".join(lines) + "\n")
+    with pytest.raises(LaunchError) as caught:
+        parse_launch_file(path)
+    assert f"more than {MAX_ACTIONS} actions and parameters to read (the limit" in only_error(caught)
 
 
 def test_show_args_of_a_file_of_aliases_returns(tmp_path: Path) -> None:
@@ -191,7 +200,8 @@ def test_show_args_of_a_file_of_aliases_returns(tmp_path: Path) -> None:
     for i in range(1, 25):  # 2**24 groups if every alias were walked again
         lines.append(f"  - group: &a{i} [{{group: *a{i - 1}}}, {{group: *a{i - 1}}}]" if i > 1 else "  - group: &a1 []")
     path = write(tmp_path, "args.launch.yaml", "\n".join(lines) + "\n")
-    assert [a.name for a in declared_arguments(path)] == ["x"]
+    with pytest.raises(LaunchError, match=f"more than {MAX_ALIAS_EXPANSION} nodes beyond the file's own"):
+        declared_arguments(path)  # refused when read, before anything walks it
 
 
 # -- environment -----------------------------------------------------------------------------------
