@@ -13,7 +13,7 @@ import pytest
 from physpose.interfaces import InterfaceError, deserialize, msg_class, serialize, time_from_ns
 from physpose.interfaces.flatcdr import flat_decoder, flat_prefix_encoder, write_prefix
 from physpose.interfaces.loaned import loan_layout
-from physpose.interfaces.typestore import typestore
+from physpose.interfaces.typestore import decode_cdr, typestore
 
 FLAT = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage", "physpose_msgs/msg/OpticalFlow")
 WORDS = ["", "a", "ab", "abc", "cam0_optical_frame", "bgr8", "jpeg", "dis", "Zürich ✓", "x" * 37]
@@ -45,7 +45,8 @@ def rosbags_encode(msg: Any, type_name: str) -> bytes:
 
 
 def rosbags_decode(data: bytes, type_name: str) -> Any:
-    return typestore().deserialize_cdr(memoryview(data), type_name)
+    """rosbags' generated decoder; bytes after the message are ignored, as rclpy ignores them (issue 23)."""
+    return decode_cdr(typestore(), memoryview(data), type_name)
 
 
 def same(a: Any, b: Any) -> bool:

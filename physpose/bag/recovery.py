@@ -107,8 +107,10 @@ class PayloadCheck:
         if target is None:
             return True  # nothing to check it against
         store, name = target
+        from physpose.interfaces.typestore import decode_cdr  # trailing bytes allowed, as rclpy allows them
+
         try:
-            store.deserialize_cdr(memoryview(data), name)
+            decode_cdr(store, data, name)
         except Exception:  # rosbags raises struct, index, value and its own errors on bad bytes
             return False
         return True

@@ -148,9 +148,7 @@ def flat_decoder(type_name: str) -> Callable[[memoryview], Any] | None:
         f"    if pos + count * {itemsize} > len(b) or count > {limit}:",
         "        raise ValueError(f'invalid sequence length {count} at offset {pos}')",
         "    array = frombuffer(b, DTYPE, count, pos)",
-        f"    pos += count * {itemsize}",
-        "    if pos + 3 < len(b):  # as rosbags: at most 3 bytes of padding after the end",
-        "        raise ValueError('CDR message size mismatch')",
+        f"    pos += count * {itemsize}",  # bytes after the end are ignored, as rclpy ignores them
     ]
     # the constructor call takes the array as its last argument
     assert body.endswith(")")

@@ -4,12 +4,24 @@ from __future__ import annotations
 
 import ctypes
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from functools import cache
+from importlib import import_module
 from struct import pack_into
-from typing import Any
+from typing import Any, cast
 
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.interfaces import Msgdef, Nodetype
+from rosbags.serde import SerdeError
+from rosbags.serde.cdr import generate_deserialize_cdr, generate_getsize_cdr, generate_serialize_cdr
+from rosbags.serde.ros1 import (
+    generate_cdr_to_ros1,
+    generate_deserialize_ros1,
+    generate_getsize_ros1,
+    generate_ros1_to_cdr,
+    generate_serialize_ros1,
+)
+from rosbags.typesys import Stores, get_types_from_msg
+from rosbags.typesys.base import normalize_fieldname
 from rosbags.typesys.store import Typestore
 
 from physpose.errors import PhysposeError
@@ -18,7 +30,9 @@ from physpose.resources import share_dir
 __all__ = [
     "InterfaceError",
     "MessageType",
+    "Ros2Typestore",
     "dds_type_name",
+    "decode_cdr",
     "deserialize",
     "msg_class",
     "msgdef",
@@ -42,11 +56,101 @@ class InterfaceError(PhysposeError):
     """An unknown message type, or bytes that are not a valid message of the expected type."""
 
 
+def _retyped(desc: Any, old: str, new: str) -> Any:
+    """A field description with the primitive type `old` (also as array or sequence element) made `new`."""
+    kind, rest = desc
+    if kind == Nodetype.BASE:
+        return (kind, (new, rest[1])) if rest[0] == old else desc
+    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        return (kind, (_retyped(rest[0], old, new), rest[1]))
+    return desc
+
+
+class _CharAsUint8(Mapping[str, Any]):
+    """A type store's field definitions with `char` read as `uint8` (what ROS 2's type description says)."""
+
+    def __init__(self, fielddefs: Mapping[str, Any]) -> None:
+        self._fielddefs = fielddefs
+
+    def __getitem__(self, typename: str) -> Any:
+        consts, fields = self._fielddefs[typename]
+        return consts, [(name, _retyped(desc, "char", "uint8")) for name, desc in fields]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._fielddefs)
+
+    def __len__(self) -> int:
+        return len(self._fielddefs)
+
+
+class _HashView:
+    fielddefs: Mapping[str, Any]
+
+
+class Ros2Typestore(Typestore):
+    """rosbags' type store with ROS 2's meaning of two primitive types (the definitions stay as written):
+
+    - `byte` (an IDL octet) is 0-255 in CDR both ways, as in rclpy; rosbags reads and writes it as int8;
+    - `char` is hashed as uint8 in RIHS01 type hashes, as ROS 2's type descriptions have it; rosbags hashes it
+      as char, so that std_msgs/Char's hash was not ROS 2's.
+    """
+
+    def get_msgdef(self, typename: str) -> Msgdef[object]:
+        if typename in self.cache:
+            return self.cache[typename]
+        fields = self.fielddefs[typename][1]
+        entries = [(normalize_fieldname(name), _retyped(desc, "byte", "uint8")) for name, desc in fields]
+        getsize_cdr, size_cdr = generate_getsize_cdr(entries, self)
+        getsize_ros1, size_ros1 = generate_getsize_ros1(entries, self)
+        self.cache[typename] = Msgdef(
+            typename,
+            entries,
+            self.types[typename],
+            size_cdr,
+            getsize_cdr,
+            generate_serialize_cdr(entries, self, "le"),
+            generate_serialize_cdr(entries, self, "be"),
+            generate_deserialize_cdr(entries, self, "le"),
+            generate_deserialize_cdr(entries, self, "be"),
+            size_ros1,
+            getsize_ros1,
+            generate_serialize_ros1(entries, self),
+            generate_deserialize_ros1(entries, self),
+            cast(Any, generate_ros1_to_cdr(entries, typename, self, copy=False)),
+            cast(Any, generate_ros1_to_cdr(entries, typename, self, copy=True)),
+            cast(Any, generate_cdr_to_ros1(entries, typename, self, copy=False)),
+            cast(Any, generate_cdr_to_ros1(entries, typename, self, copy=True)),
+        )
+        return self.cache[typename]
+
+    def hash_rihs01(self, typ: str) -> str:
+        view = _HashView()
+        view.fielddefs = _CharAsUint8(self.fielddefs)
+        return str(Typestore.hash_rihs01(cast(Any, view), typ))
+
+
+def decode_cdr(store: Typestore, data: bytes | bytearray | memoryview, typename: str) -> Any:
+    """A message from CDR bytes (with the encapsulation header) through `store`. Bytes after the message's end
+    are ignored, as rclpy ignores them (its serializer pads an empty float64 sequence to 8 bytes and reports
+    a size up to 8 bytes past the content); rosbags refuses more than 3. Raises what rosbags raises."""
+    view = memoryview(data)
+    if len(view) < 4 or bytes(view[:2]) not in (b"\x00\x00", b"\x00\x01"):
+        raise SerdeError("invalid or unsupported CDR encapsulation")
+    msgdef = store.get_msgdef(typename)
+    func = msgdef.deserialize_cdr_le if view[1] else msgdef.deserialize_cdr_be
+    try:
+        message, _ = func(view[4:], 0, msgdef.cls, store)
+    except (struct.error, UnicodeDecodeError, ValueError) as exc:
+        raise SerdeError(f"could not deserialize {typename!r}: {exc}") from exc
+    return message
+
+
 @cache
 def typestore() -> Typestore:
     """ROS 2 Jazzy's standard types, the physpose_msgs types defined in msgs/, and the other packages' types
-    that physpose publishes for ROS 2 consumers (msgs/external/<package>/<Name>.msg, upstream verbatim)."""
-    store = get_typestore(Stores.ROS2_JAZZY)
+    that physpose publishes for ROS 2 consumers (msgs/external/<package>/<Name>.msg, upstream verbatim);
+    `byte` and `char` as ROS 2 has them (see Ros2Typestore)."""
+    store = Ros2Typestore(import_module(f"rosbags.typesys.stores.{Stores.ROS2_JAZZY.value}"))
     types: dict[str, Any] = {}
     folder = share_dir() / "msgs"
     for path in sorted(folder.glob("*.msg")):
@@ -210,6 +314,6 @@ def deserialize(data: bytes | bytearray | memoryview, msg_type: str) -> Any:
             raise InterfaceError(f"malformed {msg_type} ({len(data)} bytes): {err}") from err
     try:
         # a memoryview makes rosbags return numpy views onto `data` instead of copies
-        return typestore().deserialize_cdr(view, msg_type)
+        return decode_cdr(typestore(), view, msg_type)
     except Exception as err:  # truncated or garbage bytes surface as struct/index/value errors
         raise InterfaceError(f"malformed {msg_type} ({len(data)} bytes): {err}") from err
