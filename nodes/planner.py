@@ -107,6 +107,9 @@ class Planner(Node):
             return NO_RISK
         stamp = ns_from_time(msg.header.stamp)
         k, t, b = int(msg.num_samples), int(msg.num_steps), len(msg.body_names)
+        if stamp <= 0:  # its age is unknown, not `now` seconds
+            self._warn_once("unstamped", "ignoring a PoseForecast without a header.stamp")
+            return NO_RISK
         if (now - stamp) * 1e-9 > p.max_age_s or k == 0 or t == 0 or b == 0:
             self._warn_once("stale", f"ignoring a PoseForecast {(now - stamp) * 1e-9:.2f} s old or empty")
             return NO_RISK
@@ -123,14 +126,17 @@ class Planner(Node):
         p = self.params
         now = self.now_ns()
         fstamp = ns_from_time(msg.forecast_stamp)
+        n = int(msg.num_agents)
+        ids = np.asarray(msg.agent_ids).tolist()
+        if fstamp <= 0:  # no forecast_stamp: its age is unknown (not `now` seconds); a stop, never a go
+            self._publish(now, fstamp, STOP, "forecast has no forecast_stamp", ids, np.ones(n), -np.ones(n))
+            return
         if fstamp == self._last_forecast_ns:
             self.republished += 1
             return
         self._last_forecast_ns = fstamp
         age = (now - fstamp) * 1e-9
         if age > p.max_age_s:
-            n = int(msg.num_agents)
-            ids = np.asarray(msg.agent_ids).tolist()
             self._publish(
                 now, fstamp, STOP, f"forecast is {age:.2f} s old (max {p.max_age_s} s)", ids, np.ones(n), -np.ones(n)
             )  # unknown risk: every person counts as a conflict
@@ -141,6 +147,9 @@ class Planner(Node):
         self._pose = msg
         if self._last_forecast_ns is None:  # no people forecast: the body forecast decides alone
             now, stamp = self.now_ns(), ns_from_time(msg.header.stamp)
+            if stamp <= 0:
+                self._pose_risk(now, stamp, "")  # logs it once
+                return
             if stamp == self._decided_pose_ns:
                 self.republished += 1
                 return

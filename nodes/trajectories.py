@@ -75,6 +75,9 @@ class TrajectoriesNode(Node):
         steps = int(msg.history_steps) or 1
         hist = np.asarray(msg.history, dtype=np.float64).reshape(n, steps, 2)
         stamp = ns_from_time(msg.forecast_stamp) or ns_from_time(msg.header.stamp)
+        if not stamp:  # an unstamped message says nothing of when: no forecast is made of it
+            return
+        self.history.observe(stamp)
         for i, agent in enumerate(np.asarray(msg.agent_ids).tolist()):
             self.history.add(stamp, int(agent), float(hist[i, -1, 0]), float(hist[i, -1, 1]))
         self._frame_id = self.params.frame_id or msg.header.frame_id

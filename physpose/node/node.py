@@ -330,14 +330,19 @@ class Node:
     def check_subscriptions(self) -> None:
         """Logs and reports on /node_status what the subscriptions lost: messages dropped from a full queue
         (a callback slower than its input) and payloads that could not be decoded. Executors call it as
-        they look for work; like SkipCounter, the first loss and every 100th after it are reported."""
+        they look for work; like SkipCounter, the first loss and every 100th after it are reported.
+
+        A queue of depth 1 ("latest only": LATEST, SENSOR_DATA.with_depth(1), /clock) that drops its older
+        message is doing what it was asked, so its drops are only counted (`dropped` in /diagnostics);
+        its undecodable payloads are still reported."""
         for sub in self.subscriptions:
             counts = (sub.dropped, sub.decode_errors)
             before = self._lost.get(sub, (0, 0))
             if counts == before:
                 continue
             self._lost[sub] = counts
-            if not (throttle(before[0], counts[0]) or throttle(before[1], counts[1])):
+            drops_matter = sub.qos.depth > 1 and throttle(before[0], counts[0])
+            if not (drops_matter or throttle(before[1], counts[1])):
                 continue
             dropped, undecodable = counts
             text = (

@@ -42,6 +42,11 @@ class AgentHistory:
             h.popleft()
         self.latest_ns = max(self.latest_ns, stamp_ns)
 
+    def observe(self, stamp_ns: int) -> None:
+        """A frame of `stamp_ns` seen, with or without agents in it: the history's time moves on (an empty
+        frame's forecast is of that frame, not of the last one that held somebody, nor of 0)."""
+        self.latest_ns = max(self.latest_ns, stamp_ns)
+
     def resampled(self, end_ns: int | None = None, stale_s: float = 0.5) -> tuple[list[int], Array]:
         """Ids and (N, 8, 2) positions at end - 7·0.4 s … end (default: the newest observation)."""
         end = self.latest_ns if end_ns is None else end_ns

@@ -15,9 +15,9 @@ from bushelpers import open_client, wait_for
 from physpose.bag import BagWriter
 from physpose.bus import ZenohSettings
 from physpose.bus.keys import data_key
-from physpose.interfaces import image_from_array, msg_class, serialize
+from physpose.interfaces import image_from_array, msg_class, serialize, time_from_ns
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
-from physpose.qos import QoS
+from physpose.qos import LATEST, SENSOR_DATA, QoS
 from physpose.replay import Lockstep
 
 String = msg_class("std_msgs/msg/String")
@@ -64,6 +64,37 @@ def test_queue_drops_are_logged_and_reported(context: Context, caplog: pytest.Lo
         pub.publish(String(data=str(i)))
     ex.spin_until_idle()
     assert [f["dropped"] for f in statuses(reports, "/fast")] == ["8", "114"]  # 8 + 48 + 58
+
+
+def test_a_latest_only_queue_drops_without_a_warning(context: Context, caplog: pytest.LogCaptureFixture) -> None:
+    """Depth 1 (a camera_info or /clock subscription) keeps the newest message by design: its drops are
+    counted, not warned about or reported; a deeper queue's still are."""
+    node = Node("slow", NodeOptions(context=context, parameter_overrides={"use_sim_time": True}))
+    reports: list[Any] = []
+    monitor = Node("monitor", NodeOptions(context=context))
+    monitor.create_subscription("physpose_msgs/msg/NodeStatus", "/node_status", reports.append, QoS(depth=100))
+    latest = node.create_subscription("std_msgs/msg/String", "/info", lambda m: None, SENSOR_DATA.with_depth(1))
+    reliable = node.create_subscription("std_msgs/msg/String", "/latest", lambda m: None, LATEST)
+    deep = node.create_subscription("std_msgs/msg/String", "/deep", lambda m: None, QoS(depth=2))
+    talker = Node("talker", NodeOptions(context=context))
+    pubs = [talker.create_publisher("std_msgs/msg/String", t) for t in ("/info", "/latest", "/deep")]
+    clock = talker.create_publisher("rosgraph_msgs/msg/Clock", "/clock")
+    for i in range(10):
+        for pub in pubs:
+            pub.publish(String(data=str(i)))
+        clock.publish(msg_class("rosgraph_msgs/msg/Clock")(clock=time_from_ns((i + 1) * 10**9)))
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    ex.add_node(monitor)
+    with caplog.at_level(logging.WARNING):
+        ex.spin_until_idle()
+    assert latest.dropped == 9 and reliable.dropped == 9 and deep.dropped == 8
+    assert node.messages_lost[0] >= 26  # /clock's own drops count too
+    assert "/deep lost messages" in caplog.text
+    for topic in ("/info", "/latest", "/clock"):
+        assert f"{topic} lost" not in caplog.text
+        assert statuses(reports, topic) == []
+    assert len(statuses(reports, "/deep")) == 1
 
 
 def test_undecodable_local_payloads_are_reported(context: Context) -> None:
