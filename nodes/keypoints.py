@@ -57,14 +57,16 @@ class KeypointsParams:
 
 
 def resolve_model(path: str) -> Path:
-    """A model path as given, else under the package's models/ folder."""
+    """A model path as given, else under the package's models/ folder (or its share folder: models/...)."""
     if not path:
         raise KeypointsError("parameter model is required: the .onnx of a pose model with its card beside it")
     given = Path(path).expanduser()
     if given.exists() or given.with_suffix(".yaml").exists() or given.is_absolute():
         return given
-    packaged = share_dir() / "models" / path
-    return packaged if packaged.exists() or packaged.with_suffix(".yaml").exists() else given
+    for packaged in (share_dir() / "models" / path, share_dir() / path):
+        if packaged.exists() or packaged.with_suffix(".yaml").exists():
+            return packaged
+    return given
 
 
 def rgb_from_image(msg: Any) -> npt.NDArray[np.uint8]:
