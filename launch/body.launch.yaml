@@ -17,7 +17,7 @@ launch:
   - arg: {name: camera, default: cam0, description: "the bag's camera namespace"}
   - arg: {name: ground, default: $(find-pkg-share physpose)/calibration/demo_cam0_ground.yaml, description: "the camera's ground-plane YAML (physpose calibrate ground)"}
   - arg: {name: rate, default: "1.0", description: playback speed factor}
-  - arg: {name: model, default: models/blazepose/pose_landmark_full.yaml, description: "pose model card"}
+  - arg: {name: model, default: $(find-pkg-share physpose)/models/blazepose/pose_landmark_full.yaml, description: "pose model card"}
   - arg: {name: blazepose, default: "true", description: "run the pose model on the images (false: use the bag's keypoints, keypoints_topic:=/cam0/keypoints)"}
   - arg: {name: keypoints_topic, default: /body/keypoints, description: "keypoints body_pose reads (the model's; /cam0/keypoints: the bag's exact ones)"}
   - arg: {name: physics, default: "true", description: "false: the kinematic fit only (KinPose)"}

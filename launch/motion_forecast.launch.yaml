@@ -39,7 +39,7 @@ launch:
           name: keypoints
           if: $(var body)
           param:
-            - {name: model, value: models/blazepose/pose_landmark_full.yaml}
+            - {name: model, value: $(find-pkg-share physpose)/models/blazepose/pose_landmark_full.yaml}
             - {name: detect_every, value: 10}
             - {name: publish_bodies, value: false}
             - {name: report_s, value: 0.0}

@@ -11,7 +11,7 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["data_dir", "sha256_file", "share_dir"]
+__all__ = ["data_dir", "package_path", "sha256_file", "share_dir"]
 
 
 def share_dir() -> Path:
@@ -23,6 +23,17 @@ def share_dir() -> Path:
     if (installed / "package.xml").is_file():
         return installed
     raise FileNotFoundError(f"physpose share directory not found (looked in {source} and {installed})")
+
+
+def package_path(path: str | os.PathLike[str]) -> Path:
+    """A data path as a user gives it: relative to the working folder when it is there; else, when it is in
+    the share directory (`models/motion_k50`, as the READMEs write them), that one; else as given (so that
+    the error names what the user wrote)."""
+    given = Path(path).expanduser()
+    if given.is_absolute() or given.exists():
+        return given
+    packaged = share_dir() / given
+    return packaged if packaged.exists() else given
 
 
 def data_dir(explicit: str | os.PathLike[str] | None = None) -> Path:

@@ -32,7 +32,7 @@ from physpose.forecasting.dpp import select
 from physpose.forecasting.metrics import ForecastError
 from physpose.humanoid.model import BODY_NAMES
 from physpose.policies.onnx import OnnxNet, PolicyError
-from physpose.resources import share_dir
+from physpose.resources import package_path, share_dir
 
 __all__ = ["SAMPLERS", "Forecast", "MotionForecaster", "default_model_dir"]
 
@@ -63,7 +63,7 @@ class MotionForecaster:
                  threads: int = 1, velocity_frames: int = 5) -> None:  # fmt: skip
         if sampler not in SAMPLERS:
             raise ForecastError(f"unknown sampler {sampler!r} (one of {', '.join(SAMPLERS)})")
-        self.folder = Path(folder) if folder else default_model_dir()
+        self.folder = package_path(folder) if folder else default_model_dir()
         self.card: MotionCard = read_card(self.folder)
         c = self.card
         self.k = c.k if k is None else int(k)
