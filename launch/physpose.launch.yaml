@@ -21,15 +21,18 @@
 #
 #   physpose launch physpose.launch.yaml --duration 20
 #   physpose launch physpose.launch.yaml ego:=false          # the third-person half only
-#   physpose launch physpose.launch.yaml ego:=false cam0_live:=true video:=/dev/video0 use_sim_time:=false \
+#   physpose launch physpose.launch.yaml cam0_live:=true video:=/dev/video0 \
 #       camera_info:=cam0.yaml ground:=cam0_ground.yaml      # a live V4L2 camera (oak:=true: an OAK)
+#
+# cam0_live:=true is live input only: the demo bag is not played (no head camera, no /clock, no ground truth),
+# so the egocentric half, whose only source is a bag's head camera, does not run, and every node is on wall time.
 launch:
   - arg: {name: bag, default: $(find-pkg-share physpose)/recordings/demo_walk.mcap, description: "bag with /ego/image_raw/compressed, /cam0/image_raw/compressed, /cam0/camera_info (and /human_pose ground truth)"}
-  - arg: {name: ego, default: "true", description: "run the egocentric half (ego camera → EgoPose)"}
+  - arg: {name: ego, default: "true", description: "run the egocentric half (ego camera → EgoPose; not with cam0_live)"}
   - arg: {name: body, default: "true", description: "run the third-person half (cam0 → SimPoE → motion forecasts)"}
   - arg: {name: people, default: "true", description: "run the trajectories half (tracker → AgentFormer) and the planner"}
-  - arg: {name: cam0_live, default: "false", description: "cam0 from a live camera instead of the bag (then pass its camera_info and ground, and use_sim_time:=false)"}
-  - arg: {name: use_sim_time, default: "true", description: "the forecasters and the planner follow the bag's /clock (false: wall time, for live cameras)"}
+  - arg: {name: cam0_live, default: "false", description: "cam0 from a live camera instead of the bag (then pass its camera_info and ground): nothing is played from the bag, the ego half is off, wall time"}
+  - arg: {name: use_sim_time, default: "true", description: "the forecasters and the planner follow the bag's /clock (false: wall time; always with cam0_live)"}
   - arg: {name: video, default: "0", description: "with cam0_live: the OpenCV source (a V4L2 index or /dev/video path, a video file, a URL)"}
   - arg: {name: oak, default: "false", description: "with cam0_live: an OAK (depthai) instead of the OpenCV source"}
   - arg: {name: camera_info, default: $(find-pkg-share physpose)/calibration/demo_cam0.yaml, description: "cam0's camera_info YAML (the tracker)"}
@@ -47,6 +50,14 @@ launch:
   - arg: {name: rerun, default: "false", description: "show the graph in Rerun (the rerun_view node in a process of its own; needs physpose[view])"}
   - arg: {name: rerun_sink, default: serve, description: "with rerun: 'serve' (a gRPC server: rerun --connect with the logged URL), a viewer's rerun+http://HOST:PORT/relay, or FILE.rrd"}
   - arg: {name: summary_json, default: "", description: "write the run's medians (the summary's) to this JSON file"}
+  # what a live cam0 replaces: the bag, so also its head camera (the ego half's input) and its /clock
+  - let: {name: ego_half, value: $(var ego)}
+  - group:
+      if: $(var cam0_live)
+      scoped: false
+      children:
+        - let: {name: ego_half, value: "false"}
+        - let: {name: use_sim_time, value: "false"}
 
   - container:
       name: camera
@@ -224,14 +235,14 @@ launch:
           name: ego_decoder
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
-          if: $(var ego)
+          if: $(var ego_half)
           remap:
             - {from: image_raw/compressed, to: /ego/image_raw/compressed}
             - {from: image, to: /ego/image}
         - pkg: physpose
           exec: optical_flow
           name: optical_flow
-          if: $(var ego)
+          if: $(var ego_half)
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: report_s, value: 0.0}
@@ -242,7 +253,7 @@ launch:
         - pkg: physpose
           exec: ego_pose
           name: ego_pose
-          if: $(var ego)
+          if: $(var ego_half)
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: report_s, value: 0.0}
@@ -254,7 +265,7 @@ launch:
         - pkg: physpose
           exec: pose_monitor
           name: ego_monitor
-          if: $(var ego)
+          if: $(var ego_half)
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: frame_type, value: sensor_msgs/msg/CompressedImage}
@@ -283,17 +294,6 @@ launch:
             - {name: rate, value: $(var rate)}
             - {name: clock, value: 30.0}
             - {name: topics, value: [/ego/image_raw/compressed, /cam0/image_raw/compressed, /cam0/camera_info, /human_pose]}
-            - {name: wait_matching, value: 10.0}
-        - pkg: physpose
-          exec: player
-          name: player
-          if: $(var cam0_live)
-          param:
-            - {name: diagnostics_s, value: $(var diagnostics_s)}
-            - {name: bag, value: ["$(var bag)"]}
-            - {name: rate, value: $(var rate)}
-            - {name: clock, value: 30.0}
-            - {name: topics, value: [/ego/image_raw/compressed]}
             - {name: wait_matching, value: 10.0}
 
   - container:

@@ -38,12 +38,18 @@ def test_the_whole_graph_is_three_processes_and_its_halves_switch_off() -> None:
 
 
 def test_the_whole_graph_takes_cam0_from_a_live_camera_or_an_oak() -> None:
-    live = parse_launch_file(LAUNCH / "physpose.launch.yaml", {"cam0_live": "true", "use_sim_time": "false"})
+    """A live cam0 replaces the bag: nothing of the demo is played (not its head camera, not its /clock), the
+    ego half (the bag's head camera is its only source) is off, and every node is on wall time."""
+    live = parse_launch_file(LAUNCH / "physpose.launch.yaml", {"cam0_live": "true"})
     by_label = {p.label: {n.name: n for n in p.nodes} for p in live.processes}
     assert set(by_label["camera"]) == {"cam0"} and by_label["camera"]["cam0"].exec == "opencv_camera"
-    (player,) = [n for p in live.processes for n in p.nodes if n.name == "player"]
-    assert player.parameters["topics"] == ["/ego/image_raw/compressed"]
+    names = {n.name for p in live.processes for n in p.nodes}
+    assert "player" not in names and not names & {"ego_decoder", "optical_flow", "ego_pose", "ego_monitor"}
+    assert {"keypoints", "body_pose", "tracker", "planner", "summary"} <= names
     assert all(not n.parameters.get("use_sim_time", False) for p in live.processes for n in p.nodes)
+    (played,) = [n for p in parse_launch_file(LAUNCH / "physpose.launch.yaml").processes for n in p.nodes
+                 if n.name == "player"]  # fmt: skip
+    assert "/ego/image_raw/compressed" in played.parameters["topics"]
     oak = parse_launch_file(LAUNCH / "physpose.launch.yaml", {"cam0_live": "true", "oak": "true"})
     assert [n.exec for p in oak.processes if p.label == "camera" for n in p.nodes] == ["oak_camera"]
     bag = parse_launch_file(LAUNCH / "physpose.launch.yaml")
