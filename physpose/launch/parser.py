@@ -1107,8 +1107,10 @@ def _show(value: Any) -> str:
     if isinstance(value, bool):
         return f"boolean {str(value).lower()}"
     if isinstance(value, int | float):
-        return f"number {value!r}"
-    return repr(value)
+        text = repr(value)
+        return f"number {text if len(text) <= 40 else text[:40] + '...'}"
+    text = repr(value)
+    return text if len(text) <= 80 else f"{text[:60]}... ({len(str(value))} characters)"
 
 
 def _to_string(value: Any) -> str:
