@@ -71,7 +71,7 @@ def _worker(conn: multiprocessing.connection.Connection, memory: int, timeout: f
             except _Alarm:
                 answer = (fuzz.HANG, f"hang in {target}", f"ran past {timeout:g} s")
             except MemoryError as err:
-                answer = (fuzz.OVER_ALLOCATION, f"MemoryError in {target}", str(err)[:200])
+                answer = (fuzz.OVER_ALLOCATION, fuzz.signature_of(err), str(err)[:200])
             finally:
                 signal.setitimer(signal.ITIMER_REAL, 0)
             conn.send(answer)

@@ -51,6 +51,7 @@ __all__ = [
     "run_bag",
     "run_cdr",
     "run_launch",
+    "signature_of",
 ]
 
 ACCEPTED, PROJECT_ERROR, CRASH, HANG, OVER_ALLOCATION = "accepted", "project error", "crash", "hang", "over-allocation"
@@ -79,7 +80,8 @@ class Outcome:
     detail: str = ""
 
 
-def _signature(err: BaseException) -> str:
+def signature_of(err: BaseException) -> str:
+    """'TypeError in physpose/launch/parser.py:_scalar_text': the type and the innermost physpose frame."""
     frames = traceback.extract_tb(err.__traceback__)
     ours = [f for f in frames if "/physpose/" in f.filename.replace("\\", "/") and "/fuzz.py" not in f.filename]
     frame = ours[-1] if ours else (frames[-1] if frames else None)
@@ -100,7 +102,7 @@ def outcome(run: Callable[[], Any]) -> Outcome:
     except MemoryError:
         raise
     except Exception as err:
-        return Outcome(CRASH, _signature(err), f"{type(err).__name__}: {err}"[:300])
+        return Outcome(CRASH, signature_of(err), f"{type(err).__name__}: {err}"[:300])
     return Outcome(ACCEPTED)
 
 
