@@ -3,7 +3,12 @@ keypoints, the simulated bodies, the body forecasts and the predicted paths on o
 stamps, drawn by physpose.viewer.rerun_log (as `physpose view --rerun` draws a bag).
 
 Topics are found on the graph (when it changes, and every `discovery_s`): every published topic of a type the
-view draws, or those of `topics`. `sink` says where the recording goes: `serve` (a gRPC server on loopback;
+view draws, or those of `topics`; each body and forecast once (a single-person topic such as /body_pose gives
+way to its per-id /body_poses, as a camera's decoded image gives way to its compressed one). The view shows
+the latest of each (queues of depth 1: what it had no time for is counted in /diagnostics, not warned about);
+/tf_static is read as transient-local, so a frame placed before the view started is placed too.
+
+`sink` says where the recording goes: `serve` (a gRPC server on loopback;
 connect a viewer with `rerun --connect URL`, the URL is logged), a running viewer's URL
 (rerun+http://127.0.0.1:9876/relay, what `rerun` listens on), or a FILE.rrd.
 """
@@ -17,8 +22,13 @@ from typing import Any
 
 from physpose.interfaces import deserialize
 from physpose.node import GraphWatcher, Node, NodeOptions, param
-from physpose.qos import QoS
-from physpose.viewer.rerun_log import RerunLogger, camera_of, open_recording  # rerun-sdk only when one is opened
+from physpose.qos import LATEST, TRANSIENT_LOCAL
+from physpose.viewer.rerun_log import (  # rerun-sdk only when one is opened
+    RerunLogger,
+    camera_of,
+    duplicate_of,
+    open_recording,
+)
 
 __all__ = ["RerunView", "RerunViewParams"]
 
@@ -71,15 +81,22 @@ class RerunView(Node):
         # a compressed topic anyone publishes or subscribes to (a decoder's input, its player not up yet) counts
         compressed = {camera_of(e.topic) for e in endpoints if e.type_name == COMPRESSED}
         compressed |= {camera_of(t) for t, ty in self.shown.items() if ty == COMPRESSED}
+        graph = {t: types[0] for t, types in found.items()} | self.shown
         for topic, type_name in list(self.shown.items()):
             if type_name == RAW and camera_of(topic) in compressed:  # its compressed image came up later
                 self.destroy_subscription(self._subscriptions.pop(topic))
                 self.get_logger().info("%s: showing %s's compressed image instead", topic, camera_of(topic))
+            elif (plural := duplicate_of(topic, type_name, graph)) is not None:  # its per-id topic came up
+                self.destroy_subscription(self._subscriptions.pop(topic))
+                self.get_logger().info("%s: showing %s instead (each body once)", topic, plural)
         for topic, types in sorted(found.items()):
             if topic in self._subscriptions or (types[0] == RAW and camera_of(topic) in compressed):
                 continue
+            if duplicate_of(topic, types[0], graph) is not None:
+                continue
             callback = partial(self._on_message, topic, types[0])
-            self._subscriptions[topic] = self.create_subscription(types[0], topic, callback, QoS(depth=5), raw=True)
+            qos = TRANSIENT_LOCAL.with_depth(100) if topic.endswith("/tf_static") else LATEST
+            self._subscriptions[topic] = self.create_subscription(types[0], topic, callback, qos, raw=True)
             new.append(topic)
             self.get_logger().info("showing %s [%s]", topic, types[0])
         return new

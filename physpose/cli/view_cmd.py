@@ -98,6 +98,7 @@ def _check_sink(sink: str) -> None:
 
 def _view(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported
+    import physpose.viewer  # noqa: F401  (before mujoco: quiets PyOpenGL's OpenGL_accelerate line)
     from physpose.sim.render import RenderError
     from physpose.viewer.video import ViewError, ViewOptions, read_bag, write_mp4, write_sheet
 

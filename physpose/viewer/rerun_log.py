@@ -6,11 +6,26 @@ header stamps, so a bag and a live graph of the same run line up; a duration for
 - `<cam>/image`: a camera's image: CompressedImage as its own JPEG/PNG bytes, or Image decoded (a raw Image
   of a camera whose compressed image is shown as well is left out);
 - `<cam>/image/keypoints`: the 2D keypoints of a `/<cam>/...` Keypoints2D, coloured per person;
-- `world/<topic>/<id>/{lines,joints}`: each person's simulated body (HumanPoses, e.g. world/body_poses/3);
-  `world/<topic>/{lines,joints}` of a single HumanPose (`/ego_pose`, the ground truth `/human_pose`);
-- `world/<topic>/<id>/lines`: body forecasts (PoseForecasts; a PoseForecast without the id), each sample's
+- `<space>/<topic>/<id>/{lines,joints}`: each person's simulated body (HumanPoses, e.g. world/body_poses/3);
+  `<space>/<topic>/{lines,joints}` of a single HumanPose (`/ego_pose`, the ground truth `/human_pose`);
+- `<space>/<topic>/<id>/lines`: body forecasts (PoseForecasts; a PoseForecast without the id), each sample's
   skeleton at a few future instants, fading with time and weight;
-- `world/<topic>/lines`: predicted paths (AgentTrajectories), one strip per agent and sample, and the history.
+- `<space>/<topic>/lines`: predicted paths (AgentTrajectories), one strip per agent and sample, and the history.
+
+The 3D space is the message's frame: `world` for world, ground (the ground calibration's floor, the
+world's) and map; any other frame (ego_pose's `odom`: where the estimate started) is a space of its own,
+`odom/...`, in a 3D view of its own, until /tf or /tf_static places it: a transform world -> odom is logged
+at `world/odom` and the frame's things are drawn there, in the world view.
+
+Each body and forecast once: a single-person topic (HumanPose `/body_pose`, PoseForecast `/pose_forecast`)
+is left out when its per-id topic (the same name with an `s`: HumanPoses `/body_poses`, PoseForecasts
+`/pose_forecasts`) is there, and what it drew is cleared when that topic appears later (`duplicate_of`).
+Each source has its colour (`source_of`): the ground truth (`/human_pose`) green, ego_pose (the `ego`
+topics, frame odom) violet, the other bodies (SimPoE's) orange; forecasts a lighter shade of theirs.
+
+A blueprint goes with the recording (and again when a camera or a space appears): a 2D view per camera
+(its image with its keypoints on it), a 3D view of `world` whose eye starts a few metres back from and
+above the first body drawn, looking at it, and a 3D view per unplaced space.
 
 The 3D drawing is physpose.viewer.scene's, the same as the Foxglove and RViz scenes. What a HumanPoses or a
 PoseForecasts no longer carries (a person gone) is cleared. rerun-sdk is imported only here and only when
@@ -19,8 +34,9 @@ asked for: it is large and most uses of the viewer need none of it.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +46,10 @@ from physpose.interfaces import ns_from_time
 from physpose.viewer.errors import ViewError
 from physpose.viewer.scene import Layer, SceneStyle, body_layers, forecast_layers, path_layers
 
-__all__ = ["LOGGED_TYPES", "RerunLogger", "camera_of", "log_bag", "open_recording", "recording_summary", "rerun_module"]
+__all__ = [
+    "LOGGED_TYPES", "SOURCE_RGB", "RerunLogger", "camera_of", "duplicate_of", "log_bag", "open_recording",
+    "recording_blueprint", "recording_summary", "rerun_module", "source_of", "space_of",
+]  # fmt: skip
 
 LOGGED_TYPES = (
     "sensor_msgs/msg/CompressedImage",
@@ -41,7 +60,20 @@ LOGGED_TYPES = (
     "physpose_msgs/msg/PoseForecast",
     "physpose_msgs/msg/PoseForecasts",
     "physpose_msgs/msg/AgentTrajectories",
+    "tf2_msgs/msg/TFMessage",
 )
+SINGLE_OF = {  # a per-id type and its single-person one
+    "physpose_msgs/msg/HumanPoses": "physpose_msgs/msg/HumanPose",
+    "physpose_msgs/msg/PoseForecasts": "physpose_msgs/msg/PoseForecast",
+}
+WORLD_FRAMES = ("world", "ground", "map", "")
+# per source: (body, forecast) colours
+SOURCE_RGB = {
+    "truth": ((0.2, 0.8, 0.3), (0.55, 0.9, 0.6)),
+    "body": ((0.95, 0.55, 0.2), (0.3, 0.6, 1.0)),
+    "ego": ((0.6, 0.35, 0.95), (0.85, 0.6, 1.0)),
+}
+EYE_OFFSET_M = (-4.0, -4.0, 2.5)  # the 3D view's first eye from the first body drawn: back and up
 _SIM_TIME_BELOW_NS = 10**17  # stamps below about 3 years are sim time: a duration timeline, else dates
 _PERSON_RGB = ((230, 90, 40), (40, 150, 230), (60, 200, 90), (220, 60, 200), (240, 200, 40), (120, 90, 230))
 
@@ -88,6 +120,28 @@ def _entity(topic: str) -> str:
     return "/".join(p for p in topic.split("/") if p) or "root"
 
 
+def duplicate_of(topic: str, type_name: str, topics: Mapping[str, str]) -> str | None:
+    """The per-id topic that makes a single-person one a duplicate (`/body_pose` HumanPose when `/body_poses`
+    HumanPoses is in `topics`, {topic: type}), else None: each body and forecast is drawn once."""
+    plural = topic + "s"
+    single = SINGLE_OF.get(topics.get(plural, ""))
+    return plural if single is not None and single == type_name else None
+
+
+def source_of(topic: str, frame_id: str = "") -> str:
+    """Whose pose: 'truth' (the ground truth, `/human_pose`), 'ego' (ego_pose's topics, frame odom) or 'body'."""
+    name = topic.rsplit("/", 1)[-1]
+    if "ego" in topic or frame_id == "odom":
+        return "ego"
+    return "truth" if name in ("human_pose", "ground_truth") else "body"
+
+
+def space_of(frame_id: str) -> str:
+    """The Rerun space of a frame when nothing places it: `world` for the world's frames, else the frame."""
+    frame = frame_id.strip("/")
+    return "world" if frame in WORLD_FRAMES else _entity(frame)
+
+
 class RerunLogger:
     """Logs messages (deserialized, by type name) to one Rerun recording; thread-safe."""
 
@@ -100,6 +154,16 @@ class RerunLogger:
         self._lock = threading.Lock()
         self._sim_time: bool | None = None
         self._compressed_cameras: set[str] = set()
+        self._types: dict[str, str] = {}  # the topics seen, with their types
+        self._placed: set[str] = set()  # frames /tf places in world (world/<frame>)
+        self._cameras: list[str] = []
+        self._spaces: list[str] = []  # 3D spaces of their own (unplaced frames)
+        self._eye_target: tuple[float, float, float] | None = None
+        self._sent: tuple[Any, ...] | None = None  # what the last blueprint showed
+        self._styles = {
+            source: dataclasses.replace(self.style, body_rgb=body, forecast_rgb=forecast)
+            for source, (body, forecast) in SOURCE_RGB.items()
+        }
         self._handlers = {
             "sensor_msgs/msg/CompressedImage": self._compressed,
             "sensor_msgs/msg/Image": self._image,
@@ -109,7 +173,9 @@ class RerunLogger:
             "physpose_msgs/msg/PoseForecast": self._forecast,
             "physpose_msgs/msg/PoseForecasts": self._forecasts,
             "physpose_msgs/msg/AgentTrajectories": self._paths,
+            "tf2_msgs/msg/TFMessage": self._tf,
         }
+        self.send_blueprint()
 
     def knows(self, type_name: str) -> bool:
         return type_name in self._handlers
@@ -122,6 +188,15 @@ class RerunLogger:
         with self._lock:
             if type_name == "sensor_msgs/msg/Image" and camera_of(topic) in self._compressed_cameras:
                 return False
+            if self._types.get(topic) != type_name:
+                self._types[topic] = type_name
+                self._new_topic(topic, type_name)
+            if duplicate_of(topic, type_name, self._types) is not None:
+                return False
+            if type_name == "tf2_msgs/msg/TFMessage":
+                self._tf(topic, msg)
+                self.logged[topic] = self.logged.get(topic, 0) + 1
+                return True
             ns = ns_from_time(msg.header.stamp)
             if self._sim_time is None:  # the first stamp decides: a bag's sim time from 0, or wall time
                 self._sim_time = ns < _SIM_TIME_BELOW_NS
@@ -131,10 +206,80 @@ class RerunLogger:
                 self.rec.set_time("stamp", timestamp=np.datetime64(ns, "ns"))
             handler(topic, msg)
             self.logged[topic] = self.logged.get(topic, 0) + 1
+            self.send_blueprint()
         return True
 
     def flush(self) -> None:
         self.rec.flush()
+
+    def _new_topic(self, topic: str, type_name: str) -> None:
+        """A per-id topic came up: what its single-person topic drew goes."""
+        single = SINGLE_OF.get(type_name)
+        if single is not None and self._types.get(topic[:-1]) == single and topic.endswith("s"):
+            for path in self._shown.pop(topic[:-1], set()):
+                self.rec.log(path, self.rr.Clear(recursive=True))
+
+    # -- layout -------------------------------------------------------------------------------------
+
+    def blueprint(self) -> Any:
+        """The layout: a 2D view per camera (image and keypoints), the world in 3D, each unplaced space in 3D."""
+        rrb = self.rr.blueprint
+        target = self._eye_target or (0.0, 0.0, 1.0)
+        eye = tuple(t + o for t, o in zip(target, EYE_OFFSET_M, strict=True))
+        world = rrb.Spatial3DView(origin="/world", name="world", eye_controls=rrb.EyeControls3D(
+            position=eye, look_target=target, eye_up=(0.0, 0.0, 1.0)))  # fmt: skip
+        spaces = [rrb.Spatial3DView(origin=f"/{s}", name=f"{s} (not placed in world)") for s in self._spaces]
+        cameras = [rrb.Spatial2DView(origin=f"/{c}", name=c) for c in self._cameras]
+        column = [rrb.Vertical(*cameras)] if cameras else []
+        return rrb.Blueprint(rrb.Horizontal(*column, rrb.Vertical(world, *spaces)), collapse_panels=True)
+
+    def send_blueprint(self) -> None:
+        """Sends the layout when what it shows changed."""
+        key = (tuple(self._cameras), tuple(self._spaces), self._eye_target)
+        if key != self._sent:
+            self._sent = key
+            self.rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
+
+    def _camera(self, topic: str) -> str:
+        cam = camera_of(topic)
+        if cam not in self._cameras:
+            self._cameras = sorted([*self._cameras, cam])
+        return cam
+
+    def _space(self, frame_id: str) -> str:
+        """Where a frame's things go: world, world/<frame> (placed by /tf) or a space of its own."""
+        space = space_of(frame_id)
+        if space == "world":
+            return space
+        if space in self._placed:
+            return f"world/{space}"
+        if space not in self._spaces:
+            self._spaces.append(space)
+        return space
+
+    def _style(self, topic: str, frame_id: str) -> SceneStyle:
+        return self._styles[source_of(topic, frame_id)]
+
+    def _look_at(self, positions: Any) -> None:
+        if self._eye_target is None:
+            pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+            if len(pts) and np.isfinite(pts).all():
+                self._eye_target = tuple(float(v) for v in pts.mean(axis=0))  # type: ignore[assignment]
+
+    def _tf(self, topic: str, msg: Any) -> None:
+        """Places the frames /tf puts under a world frame: a Transform3D at world/<frame>."""
+        for t in msg.transforms:
+            parent, child = space_of(str(t.header.frame_id)), space_of(str(t.child_frame_id))
+            if parent != "world" or child == "world" or child.startswith("body_"):
+                continue  # a body's root (hri_bodies) places nothing drawn here
+            tr, q = t.transform.translation, t.transform.rotation
+            self.rec.log(f"world/{child}", self.rr.Transform3D(
+                translation=(tr.x, tr.y, tr.z), quaternion=(q.x, q.y, q.z, q.w)), static=True)  # fmt: skip
+            if child not in self._placed:
+                self._placed.add(child)
+                if child in self._spaces:  # drawn in a space of its own so far
+                    self._spaces.remove(child)
+                    self.rec.log(child, self.rr.Clear(recursive=True))
 
     # -- images --------------------------------------------------------------------------------
 
@@ -142,13 +287,13 @@ class RerunLogger:
         fmt = str(msg.format).lower()
         media = "image/png" if "png" in fmt else "image/jpeg"
         self._compressed_cameras.add(camera_of(topic))
-        self.rec.log(f"{camera_of(topic)}/image", self.rr.EncodedImage(contents=bytes(msg.data), media_type=media))
+        self.rec.log(f"{self._camera(topic)}/image", self.rr.EncodedImage(contents=bytes(msg.data), media_type=media))
 
     def _image(self, topic: str, msg: Any) -> None:
         from physpose.interfaces import to_cv
 
         rgb = np.asarray(to_cv(msg, "rgb8"), dtype=np.uint8)
-        self.rec.log(f"{camera_of(topic)}/image", self.rr.Image(rgb))
+        self.rec.log(f"{self._camera(topic)}/image", self.rr.Image(rgb))
 
     def _keypoints(self, topic: str, msg: Any) -> None:
         n, k = int(msg.num_people), len(msg.keypoint_names)
@@ -161,7 +306,7 @@ class RerunLogger:
             pts.append(seen[:, :2])
             colours += [_PERSON_RGB[int(person) % len(_PERSON_RGB)]] * len(seen)
         xy = np.concatenate(pts) if pts else np.zeros((0, 2), dtype=np.float32)
-        self.rec.log(f"{camera_of(topic)}/image/keypoints", self.rr.Points2D(xy, radii=2.5, colors=colours or None))
+        self.rec.log(f"{self._camera(topic)}/image/keypoints", self.rr.Points2D(xy, radii=2.5, colors=colours or None))
 
     # -- 3D -------------------------------------------------------------------------------------
 
@@ -197,22 +342,34 @@ class RerunLogger:
                                                             colors=np.array(point_rgba, dtype=np.float32)))  # fmt: skip
 
     def _pose(self, topic: str, msg: Any) -> None:
-        layers = body_layers(0, list(msg.body_names), msg.body_positions, self.style)
-        self._draw(topic, {f"world/{_entity(topic)}": layers})
+        frame = str(msg.header.frame_id)
+        space = self._space(frame)
+        if space == "world":
+            self._look_at(msg.body_positions)
+        layers = body_layers(0, list(msg.body_names), msg.body_positions, self._style(topic, frame))
+        self._draw(topic, {f"{space}/{_entity(topic)}": layers})
 
     def _poses(self, topic: str, msg: Any) -> None:
+        frame = str(msg.header.frame_id)
+        space, style = self._space(frame), self._style(topic, frame)
+        if space == "world" and len(msg.poses):
+            self._look_at(msg.poses[0].body_positions)
         entities = {
-            f"world/{_entity(topic)}/{int(i)}": body_layers(int(i), list(p.body_names), p.body_positions, self.style)
+            f"{space}/{_entity(topic)}/{int(i)}": body_layers(int(i), list(p.body_names), p.body_positions, style)
             for i, p in zip(msg.ids, msg.poses, strict=True)
         }
         self._draw(topic, entities)
 
     def _forecast(self, topic: str, msg: Any) -> None:
-        self._draw(topic, {f"world/{_entity(topic)}": forecast_layers(0, msg, self.style)})
+        frame = str(msg.header.frame_id)
+        style = self._style(topic, frame)
+        self._draw(topic, {f"{self._space(frame)}/{_entity(topic)}": forecast_layers(0, msg, style)})
 
     def _forecasts(self, topic: str, msg: Any) -> None:
+        frame = str(msg.header.frame_id)
+        space, style = self._space(frame), self._style(topic, frame)
         entities = {
-            f"world/{_entity(topic)}/{int(i)}": forecast_layers(int(i), f, self.style)
+            f"{space}/{_entity(topic)}/{int(i)}": forecast_layers(int(i), f, style)
             for i, f in zip(msg.ids, msg.forecasts, strict=True)
         }
         self._draw(topic, entities)
@@ -227,7 +384,7 @@ class RerunLogger:
         for a, agent in enumerate(msg.agent_ids):
             pts = np.column_stack([hist[a], np.full(len(hist[a]), 0.02)])
             layers.append(Layer(f"history/{int(agent)}", "strip", pts, (0.6, 0.6, 0.6, 1.0)))
-        self._draw(topic, {f"world/{_entity(topic)}": layers})
+        self._draw(topic, {f"{self._space(str(msg.header.frame_id))}/{_entity(topic)}": layers})
 
 
 def log_bag(path: str | Path, logger: RerunLogger, topics: Iterable[str] | None = None) -> dict[str, int]:
@@ -240,7 +397,8 @@ def log_bag(path: str | Path, logger: RerunLogger, topics: Iterable[str] | None 
     except Exception as err:
         raise ViewError(f"cannot open bag {path}: {err}") from err
     with reader:
-        known = {t for t, i in reader.topics.items() if logger.knows(i.type_name)}
+        types = {t: i.type_name for t, i in reader.topics.items() if logger.knows(i.type_name)}
+        known = {t for t, ty in types.items() if duplicate_of(t, ty, types) is None}  # each body once
         wanted = known if topics is None else known & set(topics)
         if not wanted:
             have = ", ".join(f"{t} [{i.type_name}]" for t, i in sorted(reader.topics.items())) or "none"
@@ -271,3 +429,51 @@ def recording_summary(path: str | Path) -> dict[str, dict[str, Any]]:
         names = chunk.to_record_batch().schema.names
         entry["archetypes"] |= {n.split(":", 1)[0] for n in names if ":" in n}
     return out
+
+
+def recording_blueprint(path: str | Path) -> list[dict[str, Any]]:
+    """The views of an .rrd's last blueprint, in layout order: per view its kind ('2D', '3D'), name, origin,
+    contents and, for 3D, the eye's position, look target and up ({} when none was sent)."""
+    from rerun.chunk import RrdReader
+
+    rerun_module()
+    reader = RrdReader(path)
+    stores = reader.blueprints()
+    if not stores:
+        return []
+    sent: list[tuple[Any, dict[str, dict[str, Any]]]] = []  # each blueprint sent: (its log time, its entities)
+    for store in stores:
+        entities: dict[str, dict[str, Any]] = {}  # per entity: each component's last value
+        when: Any = None
+        for chunk in reader.stream(store=store):
+            batch = chunk.to_record_batch()
+            for i, name in enumerate(batch.schema.names):
+                values = [v for v in batch.column(i).to_pylist() if v is not None]
+                if name == "log_time" and chunk.entity_path.strip("/") == "viewport" and values:
+                    when = values[-1]
+                elif ":" in name and values:
+                    entities.setdefault(chunk.entity_path.strip("/"), {})[name.split(":", 1)[1]] = values[-1]
+        if when is not None:
+            sent.append((when, entities))
+    if not sent:
+        return []
+    latest = max(sent, key=lambda s: s[0])[1]
+    views: list[dict[str, Any]] = []
+
+    def walk(entity: str) -> None:
+        parts = latest.get(entity, {})
+        if entity.startswith("view/"):
+            eye = latest.get(f"{entity}/EyeControls3D", {})
+            views.append({"kind": parts.get("class_identifier", [""])[0], "name": parts.get("display_name", [""])[0],
+                          "origin": parts.get("space_origin", [""])[0],
+                          "contents": latest.get(f"{entity}/ViewContents", {}).get("query", []),
+                          "eye": {k: tuple(v[0]) for k, v in eye.items() if v}})  # fmt: skip
+        for child in parts.get("contents", []):
+            walk(str(child))
+
+    root = latest.get("viewport", {}).get("root_container")
+    if root:
+        import uuid
+
+        walk(f"container/{uuid.UUID(bytes=bytes(root[0]))}")
+    return views

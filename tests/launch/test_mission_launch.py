@@ -41,7 +41,7 @@ def test_the_whole_mission_prints_every_output_rate(processes: Any, zenoh_endpoi
 
     held = recording_summary(rrd)
     kinds = {"/cam0/image", "/ego/image", "/cam0/image/keypoints", "/world/body_poses/", "/world/pose_forecasts/",
-             "/world/trajectories/lines", "/world/ego_pose/joints", "/world/ego_pose_forecast/lines",
+             "/world/trajectories/lines", "/odom/ego_pose/joints", "/odom/ego_pose_forecast/lines",
              "/world/human_pose/joints"}  # fmt: skip
     for kind in kinds:
         rows = [v["rows"] for e, v in held.items() if e == kind or (kind.endswith("/") and e.startswith(kind))]

@@ -71,3 +71,34 @@ def shown_settles(view: Any, expected: dict[str, str], timeout_s: float = 60.0) 
             return True
         time.sleep(0.05)
     return False
+
+
+def test_each_body_is_shown_once_and_the_view_keeps_only_the_latest(tmp_path: Path) -> None:
+    """A single-person topic gives way to its per-id one (/body_pose to /body_poses, /pose_forecast to
+    /pose_forecasts), whichever comes up first; the view's queues are depth 1 ("latest only": nothing to warn
+    about when it falls behind), and /tf_static is read transient-local."""
+    from nodes.rerun_view import RerunView
+
+    pose, poses = "physpose_msgs/msg/HumanPose", "physpose_msgs/msg/HumanPoses"
+    forecast, forecasts = "physpose_msgs/msg/PoseForecast", "physpose_msgs/msg/PoseForecasts"
+    context = Context()
+    try:
+        simpoe = Node("body_pose", NodeOptions(context=context))
+        simpoe.create_publisher(pose, "/body_pose")
+        simpoe.create_publisher(forecasts, "/pose_forecasts")
+        simpoe.create_publisher(forecast, "/pose_forecast")
+        simpoe.create_publisher("tf2_msgs/msg/TFMessage", "/tf_static")
+        view = RerunView(NodeOptions(context=context, parameter_overrides={"sink": str(tmp_path / "v.rrd")}))
+        try:
+            assert shown_settles(view, {"/body_pose": pose, "/pose_forecasts": forecasts,
+                                        "/tf_static": "tf2_msgs/msg/TFMessage"}), view.shown  # fmt: skip
+            simpoe.create_publisher(poses, "/body_poses")
+            assert shown_settles(view, {"/body_poses": poses, "/pose_forecasts": forecasts,
+                                        "/tf_static": "tf2_msgs/msg/TFMessage"}), view.shown  # fmt: skip
+            depth = {s.topic: (s.qos.depth, s.qos.durability.value) for s in view.subscriptions if s.topic != "/clock"}
+            assert depth == {"/body_poses": (1, "volatile"), "/pose_forecasts": (1, "volatile"),
+                             "/tf_static": (100, "transient_local")}, depth  # fmt: skip
+        finally:
+            view.destroy_node()
+    finally:
+        context.close()

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from physpose.bag import BagWriter
+from physpose.bag import BagReader, BagWriter
 from physpose.cli.main import main
 from physpose.interfaces import deserialize, msg_class, serialize, time_from_ns
 
@@ -146,3 +146,143 @@ def test_the_overlay_lands_on_the_keypoints_and_the_truth_panel_matches(tmp_path
         assert green.mean() < 0.05  # the overlay is a skeleton, not a green image
     assert hits > 0 and misses == 0, (hits, misses)
     assert OVERLAY_BGR == (0, 255, 0)
+
+
+def _viewer_bag(path: Path, *, odom_in_world: bool = False) -> None:
+    """A short bag of what the mission shows: the demo's two cameras with their keypoints and the ground truth
+    (world), SimPoE's bodies and forecasts both ways (/body_pose and /body_poses/<id>, /pose_forecast and
+    /pose_forecasts/<id>, frame ground), ego_pose and its forecast in odom (7 m off, as an estimate that
+    starts at its own origin), and with `odom_in_world` a /tf_static placing odom."""
+    from physpose.interfaces import human_poses
+    from physpose.interfaces.convert import header
+    from physpose.resources import share_dir
+
+    demo = share_dir() / "recordings" / "demo_walk.mcap"
+    wanted = ["/cam0/image_raw/compressed", "/cam0/keypoints", "/ego/image_raw/compressed", "/ego/keypoints",
+              "/human_pose"]  # fmt: skip
+    made = {"/body_pose": "physpose_msgs/msg/HumanPose", "/body_poses": "physpose_msgs/msg/HumanPoses",
+            "/pose_forecast": "physpose_msgs/msg/PoseForecast", "/pose_forecasts": "physpose_msgs/msg/PoseForecasts",
+            "/ego_pose": "physpose_msgs/msg/HumanPose", "/ego_pose_forecast": "physpose_msgs/msg/PoseForecast",
+            "/tf_static": "tf2_msgs/msg/TFMessage"}  # fmt: skip
+    with BagReader(demo) as reader, BagWriter(path) as writer:
+        for topic in wanted:
+            writer.add_channel(topic, reader.topics[topic].type_name)
+        for topic, type_name in made.items():
+            writer.add_channel(topic, type_name)
+        if odom_in_world:
+            from physpose.viewer.frames import static_transforms
+
+            writer.write("/tf_static", 0, serialize(static_transforms(0, ["world odom -7 0 0 0"])))
+        for m in reader.messages(wanted):
+            if m.log_time_ns > 1_000_000_000:
+                break
+            writer.write(m.topic, m.log_time_ns, bytes(m.data))
+            if m.topic != "/human_pose":
+                continue
+            truth = deserialize(bytes(m.data), m.type_name)
+            stamp = m.log_time_ns
+            body = deserialize(bytes(m.data), m.type_name)
+            body.header.frame_id = "ground"
+            writer.write("/body_pose", stamp, serialize(body))
+            writer.write("/body_poses", stamp, serialize(human_poses(stamp, "ground", [1], [body])))
+            ego = deserialize(bytes(m.data), m.type_name)
+            ego.header.frame_id = "odom"
+            ego.body_positions = (np.reshape(truth.body_positions, (-1, 3)) + np.array([7.0, 0.0, 0.0])).reshape(-1)
+            writer.write("/ego_pose", stamp, serialize(ego))
+            names, k, steps = list(truth.body_names), 2, 60
+            pos = np.tile(np.reshape(truth.body_positions, (1, 1, -1, 3)), (k, steps, 1, 1)).astype(np.float32)
+            forecast_cls = msg_class("physpose_msgs/msg/PoseForecast")
+            forecast = forecast_cls(header=header(stamp, "ground"), body_names=names, num_samples=k,
+                                    num_steps=steps, dt=1 / 30, positions=pos.reshape(-1),
+                                    weights=np.full(k, 0.5, np.float32))  # fmt: skip
+            writer.write("/pose_forecast", stamp, serialize(forecast))
+            forecasts_cls = msg_class("physpose_msgs/msg/PoseForecasts")
+            forecasts = forecasts_cls(header=header(stamp, "ground"), ids=np.array([1], np.uint32),
+                                      forecasts=[forecast])  # fmt: skip
+            writer.write("/pose_forecasts", stamp, serialize(forecasts))
+            forecast.header.frame_id = "odom"
+            forecast.positions = (pos + np.float32(7.0) * np.array([1, 0, 0], np.float32)).reshape(-1)
+            writer.write("/ego_pose_forecast", stamp, serialize(forecast))
+
+
+def _first_colour(path: Path, entity: str, column: str) -> int:
+    from rerun.chunk import RrdReader
+
+    chunk = next(c for c in RrdReader(path).stream() if c.entity_path == entity and not c.is_static)
+    batch = chunk.to_record_batch()
+    return int(batch.column(batch.schema.names.index(column))[0].as_py()[0])
+
+
+def test_a_rerun_recording_opens_on_one_view_per_camera_and_the_body_from_outside(tmp_path: Path) -> None:
+    """What a person sees opening the .rrd: the recording's blueprint has a 2D view per camera (cam0 and ego
+    apart, each with its keypoints: /ego/keypoints drawn too), a world 3D view whose eye is metres away from
+    the body looking at it, each body and forecast once (the per-id topics), one colour per source, and
+    ego_pose (frame odom, nothing placing it) in a space and view of its own, not walking about in world."""
+    from physpose.viewer.rerun_log import recording_blueprint, recording_summary
+
+    bag, out = tmp_path / "mission.mcap", tmp_path / "mission.rrd"
+    _viewer_bag(bag)
+    assert main(["view", str(bag), "--rerun", "-o", str(out)]) == 0
+    views = {v["origin"]: v for v in recording_blueprint(out)}
+    assert {o: v["kind"] for o, v in views.items()} == {"/cam0": "2D", "/ego": "2D", "/world": "3D", "/odom": "3D"}
+    held = recording_summary(out)
+    for cam in ("cam0", "ego"):  # each camera's view holds its image and its keypoints, and only those
+        assert views[f"/{cam}"]["contents"] == ["$origin/**"]
+        inside = {e for e in held if e.startswith(f"/{cam}/")}
+        assert inside == {f"/{cam}/image", f"/{cam}/image/keypoints"}, sorted(held)
+        assert held[f"/{cam}/image/keypoints"]["rows"] == held[f"/{cam}/image"]["rows"] > 20
+    with BagReader(bag) as reader:
+        first = next(deserialize(m.data, m.type_name) for m in reader.messages(["/human_pose"]))
+    body = np.reshape(first.body_positions, (-1, 3))
+    eye = views["/world"]["eye"]
+    position, target = np.array(eye["position"]), np.array(eye["look_target"])
+    assert eye["eye_up"] == (0.0, 0.0, 1.0)
+    assert np.linalg.norm(target - body.mean(axis=0)) < 0.5  # looking at the person
+    assert np.linalg.norm(position - target) > 3.0 and position[2] > body[:, 2].max()  # from back and above
+    assert not np.all((body.min(axis=0) - 0.5 <= position) & (position <= body.max(axis=0) + 0.5))
+    drawn = {e for e in held if e.startswith(("/world/", "/odom/"))}
+    assert not any(e.startswith(("/world/body_pose/", "/world/pose_forecast/")) for e in drawn), sorted(drawn)
+    assert {"/world/body_poses/1/joints", "/world/pose_forecasts/1/lines", "/world/human_pose/joints",
+            "/odom/ego_pose/joints", "/odom/ego_pose_forecast/lines"} <= drawn, sorted(drawn)  # fmt: skip
+    assert not any("ego" in e for e in drawn if e.startswith("/world/"))
+    joints = ("/world/human_pose/joints", "/world/body_poses/1/joints", "/odom/ego_pose/joints")
+    colours = {e: _first_colour(out, e, "Points3D:colors") for e in joints}
+    assert len(set(colours.values())) == 3, colours
+    lines = {e: _first_colour(out, e, "LineStrips3D:colors")
+             for e in ("/world/pose_forecasts/1/lines", "/odom/ego_pose_forecast/lines")}  # fmt: skip
+    assert len(set(lines.values())) == 2, lines
+
+
+def test_a_frame_that_tf_places_is_drawn_in_the_world(tmp_path: Path) -> None:
+    """With /tf_static world -> odom, ego_pose is drawn under world/odom (the transform logged there) in the
+    world view, and no view of its own."""
+    from rerun.chunk import RrdReader
+
+    from physpose.viewer.rerun_log import recording_blueprint, recording_summary
+
+    bag, out = tmp_path / "placed.mcap", tmp_path / "placed.rrd"
+    _viewer_bag(bag, odom_in_world=True)
+    assert main(["view", str(bag), "--rerun", "-o", str(out)]) == 0
+    assert {v["origin"] for v in recording_blueprint(out)} == {"/cam0", "/ego", "/world"}
+    held = recording_summary(out)
+    assert "/world/odom/ego_pose/joints" in held and not any(e.startswith("/odom/") for e in held), sorted(held)
+    tf = next(c for c in RrdReader(out).stream() if c.entity_path == "/world/odom" and c.is_static)
+    batch = tf.to_record_batch()
+    assert batch.column(batch.schema.names.index("Transform3D:translation"))[0].as_py() == [[-7.0, 0.0, 0.0]]
+
+
+def test_the_viewer_says_nothing_about_opengl_accelerate(tmp_path: Path) -> None:
+    """`physpose view` imports mujoco (its renderer), whose EGL backend loads PyOpenGL: PyOpenGL's INFO line
+    "No OpenGL_accelerate module loaded" is no news to a viewer's user, whatever the logging level."""
+    import subprocess
+    import sys
+
+    bag = tmp_path / "clock.mcap"
+    with BagWriter(bag) as w:
+        w.add_channel("/human_pose", "physpose_msgs/msg/HumanPose")
+    code = ("import logging, sys; logging.basicConfig(level=logging.DEBUG); from physpose.cli.main import main; "
+            f"main(['view', {str(bag)!r}, '-o', {str(tmp_path / 'x.png')!r}]); "
+            "import OpenGL; print('opengl loaded')")  # fmt: skip
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False)
+    assert "opengl loaded" in run.stdout, run.stdout + run.stderr
+    assert "OpenGL_accelerate" not in run.stdout + run.stderr
