@@ -117,7 +117,7 @@ def test_launch_reproducer_gives_one_error_with_its_line(
             assert declared.startswith(f"{path}:"), declared
     with caplog.at_level(logging.CRITICAL):
         code, err = _cli(["launch", str(path), "--print"], capsys)
-    assert code in (1, 2) and err.count("\n") >= 1 and str(path) in err.splitlines()[0]
+    assert code == 2 and len(err.strip().splitlines()) == 1 and err.startswith(f"physpose launch: error: {path}:")
     code, err = _cli(["launch", str(path), "--show-args"], capsys)
     assert code in (0, 1, 2) and (code == 0) == (declared == "ok")
 
