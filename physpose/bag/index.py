@@ -11,6 +11,7 @@ valid chunk. A damaged chunk met while reading an indexed file is salvaged the s
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import struct
 import zlib
@@ -109,7 +110,14 @@ class McapIndex:
 
 
 def _schema_store(schema: Schema) -> Any | None:
-    """A rosbags type store holding the type of a bag's schema, or None when it does not build."""
+    """A rosbags type store holding the type of a bag's schema, or None when it does not build (kept for
+    the schemas met again: each file of a split bag, each mutant of a fuzzing run, repeats them)."""
+    return _schema_store_of(schema.name, schema.encoding, bytes(schema.data))
+
+
+@functools.lru_cache(maxsize=64)
+def _schema_store_of(name: str, encoding: str, data: bytes) -> Any | None:
+    schema = Schema(id=0, name=name, encoding=encoding, data=data)
     try:
         text = schema.data.decode("utf-8")
         store = get_typestore(Stores.EMPTY)

@@ -14,6 +14,8 @@ import yaml
 
 from physpose.qos import DEFAULT, Durability, QoS, Reliability
 
+_SAFE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 __all__ = ["format_offered_qos", "parse_offered_qos"]
 
 # RMW_DURATION_INFINITE as rosbag2 serializes it.
@@ -64,10 +66,13 @@ def parse_offered_qos(text: str) -> tuple[QoS, ...]:
     """
     if not text.strip():
         return ()
+    loader = _SAFE_LOADER(text)  # libyaml's safe loader where installed: 10x PyYAML's own
     try:
-        items = yaml.safe_load(text)
+        items = loader.get_single_data()
     except yaml.YAMLError as err:
         raise ValueError(f"offered_qos_profiles is not YAML: {err}") from err
+    finally:
+        loader.dispose()
     if items is None:
         return ()
     if not isinstance(items, list):
