@@ -47,7 +47,7 @@ class Scene(Node):
         self._forecasts: Any = None
         self._paths: Any = None
         self.updates = 0
-        self._last_ns: int | None = None
+        self._last_ns: int | None = None  # with max_hz: when the next update is due
         if p.max_hz < 0:
             raise ValueError(f"max_hz must not be negative, got {p.max_hz}")
         self.create_subscription("physpose_msgs/msg/HumanPoses", "body_poses", self._on_poses, DEFAULT)
@@ -64,9 +64,13 @@ class Scene(Node):
     def _on_poses(self, msg: Any) -> None:
         stamp = ns_from_time(msg.header.stamp)
         hz = self.params.max_hz
-        if hz > 0 and self._last_ns is not None and 0 <= stamp - self._last_ns < 0.9e9 / hz:  # 10 %: stamps jitter
-            return
-        self._last_ns = stamp
+        if hz > 0:  # on a schedule of 1/max_hz by the stamps, not 1/max_hz after the last update: poses at 12 Hz
+            period = 1e9 / hz  # give 10 updates a second, not every second pose (6)
+            due = self._last_ns
+            if due is not None and due - period <= stamp < due - 0.1 * period:  # 10 %: jitter
+                return
+            late = due is None or not 0 <= stamp - due < period  # the first, a gap, or stamps going back
+            self._last_ns = round(stamp + period) if late or due is None else round(due + period)
         layers = [ground_layer(self.style)]
         for track, pose in zip(msg.ids, msg.poses, strict=True):
             layers += body_layers(int(track), list(pose.body_names), pose.body_positions, self.style)

@@ -16,7 +16,7 @@ from physpose.nodes.scene import Scene
 from physpose.humanoid.model import BODY_NAMES, Humanoid
 from physpose.interfaces import human_pose, human_poses, msg_class, serialize
 from physpose.interfaces.convert import header
-from physpose.node import Context, NodeOptions
+from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
 from physpose.testing import NodeRig
 from physpose.viewer.skeleton import bones
 
@@ -134,3 +134,129 @@ def test_foxglove_clients_receive_the_bus_topics_as_cdr(tcp_port: int) -> None:
             assert got[0] in sent
     finally:
         ctx.close()
+
+
+def test_the_scene_keeps_its_rate_when_poses_come_slower_than_twice_it() -> None:
+    """max_hz 10 on poses at 12 Hz (body_pose on a loaded machine) is 10 updates a second, not every second
+    pose (6 Hz: what a 'one period since the last update' rule gives); at 30 Hz still every third."""
+    ctx = Context()
+    try:
+        for rate, expected in ((12, 10), (15, 10), (30, 10), (8, 8)):
+            node = Scene(NodeOptions(context=ctx, parameter_overrides={"max_hz": 10.0}))
+            rig = NodeRig(node, {"/body_poses": "physpose_msgs/msg/HumanPoses"},
+                          {"/scene": "foxglove_msgs/msg/SceneUpdate"})  # fmt: skip
+            for i in range(3 * rate):  # three seconds of poses
+                rig.send(_poses(round(i * 1e9 / rate), [1]))
+            assert abs(len(rig.received["/scene"]) - 3 * expected) <= 1, (rate, len(rig.received["/scene"]))
+            node.destroy_node()
+    finally:
+        ctx.close()
+
+
+def _handshake(port: int, protocols: str) -> bytes:
+    import socket
+
+    with socket.create_connection(("127.0.0.1", port), timeout=20) as sock:
+        sock.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                      "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+                      f"Sec-WebSocket-Protocol: {protocols}\r\n\r\n").encode())  # fmt: skip
+        reply = b""
+        while b"\r\n\r\n" not in reply:
+            chunk = sock.recv(4096)
+            if not chunk:
+                break
+            reply += chunk
+        return reply
+
+
+def test_old_and_new_foxglove_clients_connect(tcp_port: int) -> None:
+    """Foxglove's two subprotocols are answered (Lichtblick and older Foxglove ask for foxglove.websocket.v1
+    only); a client offering neither gets a 400 that says what to ask for."""
+    from physpose.nodes.foxglove_bridge import FoxgloveBridge
+    from websockets.sync.client import connect
+
+    ctx = Context()
+    try:
+        bridge = FoxgloveBridge(NodeOptions(context=ctx, parameter_overrides={"port": tcp_port}))
+        try:
+            for protocol in ("foxglove.websocket.v1", "foxglove.sdk.v1"):
+                assert f"Sec-WebSocket-Protocol: {protocol}" in _handshake(tcp_port, protocol).decode()
+                with connect(f"ws://127.0.0.1:{tcp_port}", subprotocols=[protocol], open_timeout=20,  # type: ignore[list-item]
+                             close_timeout=2) as ws:  # fmt: skip
+                    assert ws.subprotocol == protocol
+                    assert json.loads(ws.recv(timeout=20))["op"] == "serverInfo"
+            refused = _handshake(tcp_port, "chat").decode()
+            assert refused.startswith("HTTP/1.1 400") and "foxglove.websocket.v1" in refused
+        finally:
+            bridge.destroy_node()
+    finally:
+        ctx.close()
+
+
+def test_a_subscription_right_after_an_advertisement_receives_data_and_frames_are_placed(tcp_port: int) -> None:
+    """A client connected while topics come up subscribes to each channel as soon as it is advertised: every
+    subscription holds (no "Unknown channel ID") and gets the topic's messages; /tf_static places ground in
+    world and, given a line for it, odom."""
+    from physpose.nodes.foxglove_bridge import FoxgloveBridge
+    from websockets.sync.client import connect
+
+    from physpose.interfaces import deserialize
+
+    ctx = Context()
+    topics = [f"/topic{i}" for i in range(12)]
+    try:
+        lines = ["world ground 0 0 0 0", "world odom 1.5 -2 0 90"]
+        bridge = FoxgloveBridge(NodeOptions(context=ctx, parameter_overrides={
+            "port": tcp_port, "discovery_s": 0.05, "static_transforms": lines}))  # fmt: skip
+        source = Node("source", NodeOptions(context=ctx))
+        string = msg_class("std_msgs/msg/String")
+        executor = SingleThreadedExecutor()
+        executor.add_node(bridge)
+        spinning = threading.Thread(target=executor.spin, daemon=True)
+        spinning.start()
+        with connect(f"ws://127.0.0.1:{tcp_port}", subprotocols=["foxglove.websocket.v1"],  # type: ignore[list-item]
+                     open_timeout=20, close_timeout=2) as ws:  # fmt: skip
+            pubs = []
+            for topic in topics:  # each comes up while the client is connected, the bridge finds it on its own
+                pubs.append((topic, source.create_publisher("std_msgs/msg/String", topic)))
+            subscribed: dict[int, str] = {}
+            got: dict[str, bytes] = {}
+            statuses: list[Any] = []
+            deadline = time.monotonic() + 60
+            sent_at = 0.0
+            while (len(got) < len(topics) + 1) and time.monotonic() < deadline:
+                if time.monotonic() - sent_at > 0.05:  # each topic at 20 Hz
+                    sent_at = time.monotonic()
+                    for topic, pub in pubs:
+                        pub.publish(string(data=topic))
+                try:
+                    frame = ws.recv(timeout=0.05)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, str):
+                    msg = json.loads(frame)
+                    if msg["op"] == "advertise":
+                        for channel in msg["channels"]:  # subscribed at once
+                            sub = len(subscribed) + 1
+                            subscribed[sub] = channel["topic"]
+                            request = {"op": "subscribe", "subscriptions": [{"id": sub, "channelId": channel["id"]}]}
+                            ws.send(json.dumps(request))
+                    elif msg["op"] == "status":
+                        statuses.append(msg)
+                elif frame[0] == 1:
+                    sub = struct.unpack_from("<I", frame, 1)[0]
+                    got.setdefault(subscribed[sub], frame[13:])
+        executor.shutdown()
+        spinning.join(timeout=10)
+        bridge.destroy_node()
+    finally:
+        ctx.close()
+    assert not statuses, statuses
+    assert set(got) >= {*topics, "/tf_static"}, (sorted(got), sorted(subscribed.values()))
+    assert all(deserialize(got[t], "std_msgs/msg/String").data == t for t in topics)
+    tf = deserialize(got["/tf_static"], "tf2_msgs/msg/TFMessage")
+    placed = {(t.header.frame_id, t.child_frame_id): t.transform for t in tf.transforms}
+    assert set(placed) == {("world", "ground"), ("world", "odom")}
+    odom = placed[("world", "odom")]
+    assert (odom.translation.x, odom.translation.y) == (1.5, -2.0)
+    assert abs(odom.rotation.z - np.sin(np.pi / 4)) < 1e-9
