@@ -108,7 +108,11 @@ launch:
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: model, value: $(find-pkg-share physpose)/models/blazepose/pose_landmark_full.yaml}
-            - {name: detect_every, value: 10}
+            # everyone in the picture: NanoDet's person boxes every 3rd frame (on a worker thread), tracked as
+            # boxes; BlazePose's landmarks on the max_people tallest (physpose.keypoints.crowd)
+            - {name: detector, value: $(find-pkg-share physpose)/models/nanodet/nanodet.yaml}
+            - {name: detect_every, value: 3}
+            - {name: score_threshold, value: 0.45}
             - {name: publish_bodies, value: false}
             - {name: report_s, value: 0.0}
           remap:

@@ -115,6 +115,29 @@ def add_parser(subparsers: Any) -> None:
     m.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
     m.add_argument("--json", default=None, help="also write every number as JSON to this file")
     m.set_defaults(func=_run_motion)
+    tr = sub.add_parser(
+        "tracking",
+        help="people on real video against MOT ground truth: IDF1, MOTA, ID switches, recall by box height",
+        description="Runs the keypoint node's estimator (as launch/physpose.launch.yaml configures it) over every "
+        "frame of a video and scores its people's boxes and track ids against a MOT gt.txt (motmetrics, IoU >= 0.5).",
+    )
+    tr.add_argument("--mot", nargs="+", required=True, help="MOT ground truth files (gt/gt.txt), one per --video")
+    tr.add_argument("--video", nargs="+", required=True, help="the videos (frame k of the file = MOT frame k)")
+    tr.add_argument("--detector", default="models/nanodet/nanodet.yaml",
+                    help="person detector card ('blazepose': BlazePose's own detector, as before)")  # fmt: skip
+    tr.add_argument("--json", default=None, help="also write every number as JSON to this file")
+    tr.set_defaults(func=_run_tracking)
+    kp = sub.add_parser(
+        "keypoints",
+        help="people and keypoints on COCO-annotated photos: recall by height, PCK@0.5 head, OKS AP",
+        description="Runs the keypoint node's estimator on each photo of a COCO keypoint annotation file.",
+    )
+    kp.add_argument("--coco", required=True, help="COCO keypoint annotations (JSON)")
+    kp.add_argument("--images", required=True, help="folder of the annotated photos")
+    kp.add_argument("--detector", default="models/nanodet/nanodet.yaml",
+                    help="person detector card ('blazepose': BlazePose's own detector)")  # fmt: skip
+    kp.add_argument("--json", default=None, help="also write every number as JSON to this file")
+    kp.set_defaults(func=_run_keypoints)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -192,6 +215,77 @@ def _run_body(args: argparse.Namespace) -> int:
     if args.json:
         write_json(results, args.json)
     return 0
+
+
+def _detector(name: str) -> str | None:
+    return None if name == "blazepose" else name
+
+
+def _run_tracking(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from physpose.evaluation.tables import write_json
+    from physpose.evaluation.tracking import TrackingOptions, evaluate_tracking, markdown
+    from physpose.keypoints import KeypointsError
+
+    if len(args.mot) != len(args.video):
+        raise CliError(f"--mot has {len(args.mot)} files, --video {len(args.video)}: give one ground truth per video")
+    for flag, paths in (("--mot", args.mot), ("--video", args.video)):
+        for path in paths:
+            if not Path(path).is_file():
+                raise CliError(f"{flag} {path}: no such file")
+    results = {}
+    for gt, video in zip(args.mot, args.video, strict=True):
+        name = Path(video).stem
+        try:
+            results[name] = evaluate_tracking(TrackingOptions(video, gt, detector=_detector(args.detector),
+                                                              progress=_progress(name)))  # fmt: skip
+        except (ValueError, KeypointsError) as err:
+            raise CliError(f"{video}: {err}") from err
+    print(markdown(results))
+    if args.json:
+        write_json(results, args.json)
+    return 0
+
+
+def _run_keypoints(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from physpose.evaluation.keypoints import KeypointEvalOptions, evaluate_keypoints, markdown
+    from physpose.evaluation.tables import write_json
+    from physpose.keypoints import KeypointsError
+
+    if not Path(args.coco).is_file():
+        raise CliError(f"--coco {args.coco}: no such file")
+    if not Path(args.images).is_dir():
+        raise CliError(f"--images {args.images}: no such folder")
+    try:
+        results = {args.detector: evaluate_keypoints(KeypointEvalOptions(args.coco, args.images,
+                                                                         detector=_detector(args.detector),
+                                                                         progress=_progress("photos")))}  # fmt: skip
+    except (ValueError, KeypointsError) as err:
+        raise CliError(str(err)) from err
+    print(markdown(results))
+    if args.json:
+        write_json(results, args.json)
+    return 0
+
+
+def _progress(label: str) -> Any:
+    """A progress bar on stderr (tqdm) that the evaluations call with (done, total)."""
+    from tqdm import tqdm
+
+    bar: list[Any] = []
+
+    def update(done: int, total: int) -> None:
+        if not bar:
+            bar.append(tqdm(total=total, desc=label, unit="frame", leave=False))
+        bar[0].n = done
+        bar[0].refresh()
+        if done >= total:
+            bar[0].close()
+
+    return update
 
 
 def _run_motion(args: argparse.Namespace) -> int:

@@ -37,13 +37,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from physpose.keypoints.decoders import check_finite, iou
+from physpose.keypoints.decoders import check_finite, decode_boxes, decode_nanodet, decode_yolo, iou
 from physpose.keypoints.errors import KeypointsError
 from physpose.keypoints.model import OnnxModel
 from physpose.keypoints.preprocess import letterbox, make_input
 
 __all__ = [
     "BLAZEPOSE_33",
+    "BOX_DETECTORS",
     "DETECTOR_INPUT",
     "NUM_ANCHORS",
     "BlazePose",
@@ -54,6 +55,7 @@ __all__ = [
     "Roi",
     "decode_detections",
     "decode_landmarks",
+    "roi_from_box",
     "roi_from_points",
     "ssd_anchors",
     "weighted_nms",
@@ -73,6 +75,7 @@ NUM_LANDMARKS = 39  # 33 body landmarks, then the next region's centre and size 
 DETECTOR_INPUT = 224
 NUM_ANCHORS = 2254
 DETECTION_ROI_SCALE = 1.25  # pose_detection_to_roi: RectTransformation scale_x, scale_y
+BOX_DETECTORS = ("nanodet", "yolo", "boxes")  # person-box detectors BlazePose can take newcomers from
 LANDMARK_ROI_SCALE = 1.25  # from landmarks: 1.25 follows the demo render far better than 1.5 (README there)
 
 
@@ -224,6 +227,14 @@ class Roi:
         return np.array([self.cx - half, self.cy - half, self.cx + half, self.cy + half], np.float32)
 
 
+def roi_from_box(box: npt.NDArray[np.floating]) -> Roi:
+    """The region of interest of an upright person's full-body box (u0, v0, u1, v1): centred on the box
+    (the hips are near its middle), its side DETECTION_ROI_SCALE times the box's longer side, as
+    `roi_from_points` makes from the detector's hip centre and full-body size point."""
+    u0, v0, u1, v1 = (float(x) for x in box)
+    return Roi((u0 + u1) / 2, (v0 + v1) / 2, DETECTION_ROI_SCALE * max(u1 - u0, v1 - v0, 1.0), 0.0)
+
+
 def roi_from_points(centre: F32, scale_point: F32, scale: float) -> Roi:
     """MediaPipe's AlignmentPointsRects (target angle 90 degrees) then RectTransformation (square_long):
     the square centred on `centre`, side 2 * |scale_point - centre| * `scale`, rotated so that the vector
@@ -322,6 +333,7 @@ class BlazePoseConfig:
     detect_every: int = 10  # run the detector every n-th frame for newcomers (and whenever nobody is followed)
     refine: bool = True  # heatmap refinement of the landmarks
     detect_async: bool = False  # newcomers' detection on a worker thread, merged on the next frame
+    box_threshold: float = 0.3  # a box detector's least person score
 
 
 @dataclass
@@ -355,10 +367,12 @@ class BlazePose:
     def __init__(self, landmarks: OnnxModel, detector: OnnxModel, config: BlazePoseConfig | None = None) -> None:
         if landmarks.card.decoder.type != "blazepose":
             raise KeypointsError(f"{landmarks.card.path} is a {landmarks.card.decoder.type} model, not blazepose")
-        if detector.card.decoder.type != "blazepose_detector":
+        if detector.card.decoder.type not in (*BOX_DETECTORS, "blazepose_detector"):
             raise KeypointsError(
-                f"{detector.card.path} is a {detector.card.decoder.type} model, not blazepose_detector"
+                f"{detector.card.path} is a {detector.card.decoder.type} model, not a person detector "
+                f"(blazepose_detector or one of {', '.join(BOX_DETECTORS)})"
             )
+        self.boxes_only = detector.card.decoder.type != "blazepose_detector"  # a detector of person boxes
         self.landmarks, self.detector = landmarks, detector
         self.config = config or BlazePoseConfig()
         if self.config.max_people < 1 or self.config.detect_every < 1:
@@ -370,11 +384,17 @@ class BlazePose:
         self._next_id = 1
         self._pool: ThreadPoolExecutor | None = None
         self._pending: Future[tuple[list[tuple[Roi, float]], BlazePoseTimes]] | None = None
+        self.last_boxes: tuple[F32, F32] | None = None  # a box detector's latest people (boxes, scores)
 
     def detect(self, image: npt.NDArray[np.uint8], times: BlazePoseTimes | None = None) -> list[tuple[Roi, float]]:
-        """Regions of interest (and detector scores) of the people the detector finds in the image."""
+        """Regions of interest (and detector scores) of the people the detector finds in the image, the
+        largest first."""
         times = times if times is not None else BlazePoseTimes()
         card = self.detector.card
+        if self.boxes_only:
+            boxes, scores = self.detect_boxes(image, times)
+            self.last_boxes = (boxes, scores)
+            return [(roi_from_box(b), float(sc)) for b, sc in zip(boxes, scores, strict=True)]
         start = time.perf_counter()
         t = letterbox(image.shape[1], image.shape[0], card.input.width, card.input.height)
         tensor = make_input(image, [t], card.input)
@@ -394,6 +414,36 @@ class BlazePose:
         times.detector_s += end - mid
         times.decode_s += time.perf_counter() - end
         return rois
+
+    def detect_boxes(
+        self, image: npt.NDArray[np.uint8], times: BlazePoseTimes | None = None
+    ) -> tuple[F32, F32]:
+        """A box detector's people: boxes (M, 4) in source pixels and scores (M,), the tallest first."""
+        times = times if times is not None else BlazePoseTimes()
+        card = self.detector.card
+        start = time.perf_counter()
+        t = letterbox(image.shape[1], image.shape[0], card.input.width, card.input.height)
+        tensor = make_input(image, [t], card.input)
+        mid = time.perf_counter()
+        outputs = self.detector.run(tensor)
+        end = time.perf_counter()
+        cfg, kind, names = self.config, card.decoder.type, tuple(self.detector.output_names)
+        cap = max(4 * cfg.max_people, 32)  # people beyond max_people are kept as boxes
+        if kind == "nanodet":
+            half = len(outputs) // 2
+            found = decode_nanodet(outputs[:half], outputs[half:], card.input.width, card.input.height,
+                                   card.decoder.person_class, cfg.box_threshold, 0.5, cap, names)  # fmt: skip
+        elif kind == "yolo":
+            found = decode_yolo(outputs[0], card.decoder.person_class, cfg.box_threshold, 0.5, cap, names[0])
+        else:
+            found = decode_boxes(outputs[0], outputs[1] if len(outputs) > 1 else None, card.decoder.person_class,
+                                 cfg.box_threshold, cap, names[0])  # fmt: skip
+        boxes = t.box_to_source(found.boxes)
+        order = np.argsort(-(boxes[:, 3] - boxes[:, 1]), kind="stable")
+        times.preprocess_s += mid - start
+        times.detector_s += end - mid
+        times.decode_s += time.perf_counter() - end
+        return np.ascontiguousarray(boxes[order]), np.ascontiguousarray(found.scores[order])
 
     def landmarks_in(
         self, image: npt.NDArray[np.uint8], roi: Roi, times: BlazePoseTimes | None = None
@@ -444,11 +494,18 @@ class BlazePose:
         return BlazePoseResult([t.frame for t in self.tracks if t.frame], [t.id for t in self.tracks], times, detected)
 
     def _add(self, rois: list[tuple[Roi, float]]) -> None:
-        """New tracks for the detections that nobody followed already covers."""
+        """New tracks for the detections that nobody followed already covers (a box detector's people are
+        compared by their boxes with the followed people's landmark extents: square regions of people
+        side by side overlap)."""
         for roi, _score in rois:
             if len(self.tracks) >= self.config.max_people:
                 break
-            if any(iou(roi.box(), t.roi.box()[None])[0] > self.config.iou_threshold for t in self.tracks):
+            if self.boxes_only:
+                box = _roi_person_box(roi)
+                known = [_extent(t.frame.landmarks) if t.frame else _roi_person_box(t.roi) for t in self.tracks]
+                if known and float(iou(box, np.stack(known)).max()) > self.config.iou_threshold:
+                    continue  # someone already followed
+            elif any(iou(roi.box(), t.roi.box()[None])[0] > self.config.iou_threshold for t in self.tracks):
                 continue  # someone already followed
             self.tracks.append(_Track(self._next_id, roi))
             self._next_id += 1
@@ -493,6 +550,13 @@ class BlazePose:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+
+
+def _roi_person_box(roi: Roi) -> F32:
+    """The upright person box a region of interest was made from (`roi_from_box`'s inverse, for a person
+    of a typical 0.4 width-to-height aspect)."""
+    h = roi.size / DETECTION_ROI_SCALE
+    return np.array([roi.cx - 0.2 * h, roi.cy - 0.5 * h, roi.cx + 0.2 * h, roi.cy + 0.5 * h], np.float32)
 
 
 def _extent(landmarks: F32) -> F32:

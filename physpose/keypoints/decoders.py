@@ -17,6 +17,7 @@ Non-finite outputs raise KeypointsError: a model that produced NaN says nothing 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -30,6 +31,7 @@ __all__ = [
     "check_finite",
     "decode_boxes",
     "decode_heatmap",
+    "decode_nanodet",
     "decode_simcc",
     "decode_yolo",
     "decode_yolo_pose",
@@ -187,6 +189,59 @@ def decode_yolo(
     boxes = _xyxy(rows[:, :4])
     keep = nms(boxes, scores, iou_threshold, max_people)
     return Detections(boxes[keep], np.ascontiguousarray(scores[keep]))
+
+
+def decode_nanodet(
+    scores: Sequence[F32],
+    regs: Sequence[F32],
+    input_width: int,
+    input_height: int,
+    person_class: int,
+    score_threshold: float,
+    iou_threshold: float,
+    max_people: int,
+    names: Sequence[str] = (),
+) -> Detections:
+    """NanoDet's GFL head (one class-score and one box output per stride) → person boxes in input pixels.
+
+    scores[i] (1, cells, classes): sigmoid class scores of level i; regs[i] (1, cells, 4 * bins): for each
+    side (left, top, right, bottom) a distribution over 0..bins-1 strides, read as its expectation after a
+    softmax; the cell (x, y) of a level of stride s has its centre at ((x + 0.5) s, (y + 0.5) s). The stride
+    of each level follows from its number of cells."""
+    if len(scores) != len(regs) or not scores:
+        raise KeypointsError(f"nanodet needs one score and one box output per level, got {len(scores)} and {len(regs)}")
+    label = list(names) or [f"output{i}" for i in range(2 * len(scores))]
+    boxes_all, scores_all = [], []
+    for level, (cls, reg) in enumerate(zip(scores, regs, strict=True)):
+        cname, rname = label[level], label[len(scores) + level]
+        if cls.ndim != 3 or cls.shape[0] != 1 or person_class >= cls.shape[2]:
+            raise _shape_error(cname, cls, f"(1, cells, classes) with class {person_class}")
+        if reg.ndim != 3 or reg.shape[:2] != cls.shape[:2] or reg.shape[2] % 4 or reg.shape[2] < 8:
+            raise _shape_error(rname, reg, f"(1, {cls.shape[1]}, 4 * bins)")
+        cells = cls.shape[1]
+        stride = math.sqrt(input_width * input_height / cells)
+        cols = round(input_width / stride)
+        if cols * round(input_height / stride) != cells:
+            raise _shape_error(cname, cls, f"a grid of the {input_width}x{input_height} input")
+        check_finite(cname, cls)
+        check_finite(rname, reg)
+        person = cls[0, :, person_class]
+        idx = np.flatnonzero(person >= score_threshold)
+        if not idx.size:
+            continue
+        bins = reg.shape[2] // 4
+        r = reg[0, idx].reshape(-1, 4, bins).astype(np.float64)
+        e = np.exp(r - r.max(axis=2, keepdims=True))
+        dist = (e / e.sum(axis=2, keepdims=True) * np.arange(bins)).sum(axis=2) * stride
+        cx, cy = (idx % cols + 0.5) * stride, (idx // cols + 0.5) * stride
+        boxes_all.append(np.column_stack([cx - dist[:, 0], cy - dist[:, 1], cx + dist[:, 2], cy + dist[:, 3]]))
+        scores_all.append(person[idx])
+    if not boxes_all:
+        return Detections(np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
+    boxes = np.concatenate(boxes_all).astype(np.float32)
+    found = np.concatenate(scores_all).astype(np.float32)
+    keep = nms(boxes, found, iou_threshold, max_people)
+    return Detections(np.ascontiguousarray(boxes[keep]), np.ascontiguousarray(found[keep]))
 
 
 def decode_boxes(

@@ -17,7 +17,9 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.keypoints.blazepose import BlazePose, BlazePoseConfig, BlazePoseResult
+from physpose.keypoints.boxtrack import BoxTrackerConfig
 from physpose.keypoints.card import ModelCard
+from physpose.keypoints.crowd import CrowdPose, CrowdResult
 from physpose.keypoints.decoders import (
     Detections,
     decode_boxes,
@@ -46,6 +48,7 @@ class EstimatorConfig:
     detect_every: int = 1  # top-down with a detector: run it every n-th frame (and when nobody is followed)
     presence_threshold: float = 0.5  # blazepose: least pose presence to keep following a person
     detect_async: bool = False  # blazepose: newcomers' detection on a worker thread, merged on the next frame
+    low_score: float = 0.2  # blazepose with a box detector: weaker detections that keep a tracked person
 
 
 @dataclass
@@ -91,6 +94,7 @@ class KeypointEstimator:
         if detector is not None and not detector.card.is_detector:
             raise KeypointsError(f"{detector.card.path} is a {detector.card.decoder.type} pose model, not a detector")
         self.blazepose: BlazePose | None = None
+        self.crowd: CrowdPose | None = None
         if pose.card.tracks_itself:
             if detector is None:
                 raise KeypointsError(f"{pose.card.path}: a blazepose model needs its blazepose_detector")
@@ -99,9 +103,12 @@ class KeypointEstimator:
                 pose, detector,
                 BlazePoseConfig(
                     c.score_threshold, c.presence_threshold, c.iou_threshold, c.max_people, c.detect_every,
-                    detect_async=c.detect_async,
+                    detect_async=c.detect_async, box_threshold=min(c.score_threshold, c.low_score),
                 ),
             )  # fmt: skip
+            if self.blazepose.boxes_only:  # a person-box detector: everyone, followed by the box tracker
+                boxes = BoxTrackerConfig(high_score=c.score_threshold, low_score=min(c.low_score, c.score_threshold))
+                self.crowd = CrowdPose(self.blazepose, boxes)
         elif detector is not None and detector.card.decoder.type == "blazepose_detector":
             raise KeypointsError(f"{detector.card.path}: the blazepose detector only works with a blazepose model")
         elif detector is not None and not pose.card.top_down:
@@ -120,6 +127,8 @@ class KeypointEstimator:
 
     def close(self) -> None:
         """Stops BlazePose's detector thread, if it started one."""
+        if self.crowd is not None:
+            self.crowd.close()
         if self.blazepose is not None:
             self.blazepose.close()
 
@@ -127,6 +136,8 @@ class KeypointEstimator:
         """People in an (H, W, 3) uint8 RGB image. KeypointsError for outputs that cannot be decoded."""
         times = StageTimes()
         self.frames += 1
+        if self.crowd is not None:
+            return self._crowd(self.crowd(image), times)
         if self.blazepose is not None:
             return self._blazepose(self.blazepose(image), times)
         if self.pose.card.top_down:
@@ -244,6 +255,33 @@ class KeypointEstimator:
             landmarks,
             np.stack([p.world for p in found.people]).astype(np.float32),
         )
+
+
+    def _crowd(self, found: CrowdResult, times: StageTimes) -> PoseResult:
+        """Everyone tracked; the people without landmarks have keypoints of confidence 0 (their box only)."""
+        t = found.times
+        times.preprocess_s += t.preprocess_s
+        times.inference_s += t.detector_s + t.landmarks_s
+        times.decode_s += t.decode_s
+        n, k = len(found.people), len(self.keypoint_names)
+        if not n:
+            return PoseResult.empty(k, times)
+        index = list(self.pose.card.decoder.landmarks)
+        keypoints = np.zeros((n, k, 3), np.float32)
+        landmarks = np.zeros((n, 33, 5), np.float32)
+        world = np.zeros((n, 33, 3), np.float32)
+        scores = np.zeros(n, np.float32)
+        for i, person in enumerate(found.people):
+            scores[i] = person.score
+            if person.frame is not None:
+                landmarks[i] = person.frame.landmarks
+                world[i] = person.frame.world
+                keypoints[i] = person.frame.landmarks[index][:, [0, 1, 3]]
+            else:  # the box only: keypoints where nothing is known, at the box's feet and top, confidence 0
+                keypoints[i, :, :2] = (person.box[:2] + person.box[2:]) / 2
+        boxes = np.stack([p.box for p in found.people]).astype(np.float32)
+        ids = np.array([p.track_id for p in found.people], np.int32)
+        return PoseResult(keypoints, boxes, scores, ids, times, landmarks, world)
 
 
 def describe(card: ModelCard) -> str:

@@ -1,0 +1,145 @@
+"""Everyone in the picture: a person detector's boxes followed by a box tracker, BlazePose's landmarks on the
+nearest of them.
+
+BlazePose alone (physpose.keypoints.blazepose) finds people with MediaPipe's detector, which looks for a
+face and a torso filling a good part of its 224x224 input, and follows each by its landmarks; in a street
+it finds the two or three nearest people. Here a general person detector (a box detector card: NanoDet in
+models/nanodet) runs every `detect_every` frames (on a worker thread with `detect_async`, its people
+merged on the next frame), physpose.keypoints.boxtrack keeps their ids, and BlazePose's landmark model
+runs on the `max_people` tallest tracked people (the nearest, for a camera over a floor), each from the
+region its previous landmarks give, or from its box when it has none. A frame without detections moves
+each person's box along its track and corrects it by the person's landmarks (their extent, widened by
+the offsets measured between that person's landmarks and detector box when both were last seen). People
+beyond `max_people` are reported with their box and no keypoints, for the ground-plane tracker.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from physpose.keypoints.blazepose import BlazePose, BlazePoseFrame, BlazePoseTimes, Roi, roi_from_box
+from physpose.keypoints.boxtrack import BoxTracker, BoxTrackerConfig
+from physpose.keypoints.decoders import iou
+
+__all__ = ["CrowdPerson", "CrowdPose", "CrowdResult"]
+
+F32 = npt.NDArray[np.float32]
+
+
+@dataclass
+class CrowdPerson:
+    track_id: int
+    box: F32  # (4,) full-body box, source pixels
+    score: float  # the detector's last score of the person
+    frame: BlazePoseFrame | None  # the landmarks, for the max_people nearest
+
+
+@dataclass
+class CrowdResult:
+    people: list[CrowdPerson]
+    times: BlazePoseTimes = field(default_factory=BlazePoseTimes)
+    detected: bool = False
+
+
+@dataclass
+class _Landmarked:
+    roi: Roi  # where to look next
+    offsets: F32 | None = None  # detector box - landmark extent, when both were last seen
+
+
+class CrowdPose:
+    """Frame after frame: `__call__(image)`; `close()` stops the detector's worker thread."""
+
+    def __init__(self, blazepose: BlazePose, tracker: BoxTrackerConfig | None = None) -> None:
+        if not blazepose.boxes_only:
+            raise ValueError("CrowdPose needs BlazePose with a person-box detector (a box detector card)")
+        self.blazepose = blazepose
+        self.tracker = BoxTracker(tracker)
+        self.frames = 0
+        self._landmarked: dict[int, _Landmarked] = {}
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: Future[tuple[F32, F32, BlazePoseTimes]] | None = None
+
+    def _detect(self, image: npt.NDArray[np.uint8]) -> tuple[F32, F32, BlazePoseTimes]:
+        t = BlazePoseTimes()
+        boxes, scores = self.blazepose.detect_boxes(image, t)
+        return boxes, scores, t
+
+    def __call__(self, image: npt.NDArray[np.uint8]) -> CrowdResult:
+        cfg = self.blazepose.config
+        times = BlazePoseTimes()
+        boxes: F32 | None = None
+        scores: F32 | None = None
+        if self._pending is not None:  # the previous frame's people
+            boxes, scores, waited = self._pending.result()
+            self._pending = None
+            times.detector_s += waited.detector_s
+        due = self.frames % cfg.detect_every == 0 or not self.tracker.tracks
+        if due and (not cfg.detect_async or not self.tracker.tracks):
+            found = self._detect(image)
+            boxes, scores = found[0], found[1]
+            times.detector_s += found[2].detector_s
+            times.preprocess_s += found[2].preprocess_s
+            times.decode_s += found[2].decode_s
+        elif due:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(1, thread_name_prefix="crowd-detector")
+            self._pending = self._pool.submit(self._detect, image.copy())
+        self.frames += 1
+        detected = boxes is not None
+        tracks = self.tracker.step(boxes, scores)
+        # landmarks for the tallest (nearest) people
+        chosen = sorted(tracks, key=lambda t: -float(t.state[3]))[: cfg.max_people]
+        frames: dict[int, BlazePoseFrame] = {}
+        for track in chosen:
+            box = track.box
+            known = self._landmarked.get(track.id)
+            roi = known.roi if known is not None and _roi_on(known.roi, box) else roi_from_box(box)
+            frame = self.blazepose.landmarks_in(image, roi, times)
+            if frame.presence < cfg.presence_threshold:
+                self._landmarked.pop(track.id, None)
+                continue
+            extent = _extent(frame.landmarks)
+            entry = self._landmarked.setdefault(track.id, _Landmarked(frame.next_roi))
+            entry.roi = frame.next_roi
+            if detected and track.age == 0:
+                entry.offsets = (box - extent).astype(np.float32)  # matched to a detection on this frame
+            elif entry.offsets is not None:
+                self.tracker.measure(track.id, extent + entry.offsets)
+            frames[track.id] = frame
+        alive = {t.id for t in self.tracker.tracks}
+        self._landmarked = {k: v for k, v in self._landmarked.items() if k in alive}
+        people = [CrowdPerson(t.id, t.box, t.score, frames.get(t.id)) for t in self.tracker.active()
+                  if t.age <= max(cfg.detect_every, 1) or t.id in frames]  # fmt: skip
+        return CrowdResult(people, times, detected)
+
+    def reset(self) -> None:
+        if self._pending is not None:
+            self._pending.result()
+        self._pending = None
+        self.tracker.reset()
+        self._landmarked = {}
+        self.frames = 0
+
+    def close(self) -> None:
+        self.reset()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+
+def _extent(landmarks: F32) -> F32:
+    return np.array([landmarks[:, 0].min(), landmarks[:, 1].min(), landmarks[:, 0].max(), landmarks[:, 1].max()],
+                    np.float32)  # fmt: skip
+
+
+def _roi_on(roi: Roi, box: F32) -> bool:
+    """The region still holds the person's box (else the landmarks have wandered off it)."""
+    centre_in = box[0] <= roi.cx <= box[2] and box[1] <= roi.cy <= box[3]
+    h = float(box[3] - box[1])
+    return bool(centre_in and 0.6 * h <= roi.size <= 2.5 * h and iou(roi.box(), box[None])[0] > 0.1)
+

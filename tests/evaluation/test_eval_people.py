@@ -1,0 +1,72 @@
+"""`physpose eval tracking` and `physpose eval keypoints`: bad input, and the real photos end to end."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from physpose.cli.main import main
+from physpose.evaluation.keypoints import oks
+from physpose.evaluation.tracking import iou_distances, read_mot
+from physpose.resources import share_dir
+
+REAL = Path(os.environ.get("PHYSPOSE_DATA", share_dir().parent / "shared" / "data")) / "real"
+
+
+def test_iou_distances_and_mot_reading(tmp_path: Path) -> None:
+    d = iou_distances(np.array([[0, 0, 10, 10]]), np.array([[0, 0, 10, 10], [5, 0, 10, 10], [50, 50, 5, 5]]), 0.3)
+    assert d[0, 0] == pytest.approx(0.0) and d[0, 1] == pytest.approx(1 - 50 / 150) and np.isnan(d[0, 2])
+    gt = tmp_path / "gt.txt"
+    gt.write_text("1,1,0,0,10,20,1,-1,-1,-1\n1,2,5,5,10,20,0,-1,-1,-1\n2,1,1,0,10,20,1,-1,-1,-1\n")
+    rows = read_mot(gt)
+    assert sorted(rows) == [1, 2] and rows[1].shape == (1, 5)  # the conf-0 row is an ignored region
+    bad = tmp_path / "bad.txt"
+    bad.write_text("1,2,3\n")
+    with pytest.raises(ValueError, match="at least 6 columns"):
+        read_mot(bad)
+
+
+def test_oks_is_one_on_the_truth_and_falls_with_error() -> None:
+    gt = np.zeros((17, 3))
+    gt[:, 0], gt[:, 1], gt[:, 2] = np.arange(17) * 10, 50, 2
+    assert oks(gt[:, :2], gt, 10000.0) == pytest.approx(1.0)
+    assert oks(gt[:, :2] + 5, gt, 10000.0) < oks(gt[:, :2] + 1, gt, 10000.0) < 1.0
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["tracking", "--mot", "nope.txt", "--video", "nope.mp4"], "--mot nope.txt: no such file"),
+        (["tracking", "--mot", "a", "b", "--video", "c"], "give one ground truth per video"),
+        (["keypoints", "--coco", "nope.json", "--images", "."], "--coco nope.json: no such file"),
+    ],
+)
+def test_bad_input_is_one_error_line(args: list[str], expected: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", *args]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err
+
+
+def test_a_video_that_is_not_one_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    gt, video = tmp_path / "gt.txt", tmp_path / "video.mp4"
+    gt.write_text("1,1,0,0,10,20,1,-1,-1,-1\n")
+    video.write_bytes(b"not a video")
+    assert main(["eval", "tracking", "--mot", str(gt), "--video", str(video)]) == 2
+    assert "cannot be opened" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not (REAL / "coco").is_dir(), reason="no real/ photos in PHYSPOSE_DATA (CI has it)")
+def test_eval_keypoints_on_the_coco_photos(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "kp.json"
+    coco = REAL / "coco"
+    assert main(["eval", "keypoints", "--coco", str(coco / "test_coco.json"), "--images", str(coco),
+                 "--json", str(out)]) == 0  # fmt: skip
+    assert "OKS AP" in capsys.readouterr().out
+    r = json.loads(out.read_text())["models/nanodet/nanodet.yaml"]
+    assert r["images"] == 4 and r["people"] == 14
+    assert r["recall_by_height"]["> 120 px"]["recall"] >= 0.6
+    assert 0.3 < r["pck_head_0.5"] <= 1 and 0.1 < r["ap"] <= 1
