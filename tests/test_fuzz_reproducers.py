@@ -68,7 +68,7 @@ def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]
 
 
 def test_every_reproducer_is_here() -> None:
-    assert len(BAGS) == 15 and len(LAUNCH) == 6
+    assert len(BAGS) == 16 and len(LAUNCH) == 6  # 15 of ../shared/fuzz, 1 found by benchmarks/fuzz.py
 
 
 @pytest.mark.parametrize("bag", BAGS, ids=lambda p: p.name.removeprefix("bag__").removesuffix(".mcap"))

@@ -410,7 +410,7 @@ def _scan(f: BinaryIO, index: McapIndex, pos: int) -> None:
             pos = nxt
             continue
         if end > size:
-            nxt = _next_chunk(f, pos, size)
+            nxt = _next_chunk(f, pos + _RECORD_HEADER.size - 1, size)  # after this record's header
             if nxt is not None:  # a damaged length field: go on with the next chunk
                 what = f"the record at byte {pos} (type {opcode:#04x}): its length ({length}) runs past the file"
                 if opcode == Opcode.CHUNK:
