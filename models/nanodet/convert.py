@@ -1,6 +1,6 @@
 """Convert a TF.js graph model (model.json + .bin shards) of plain convolutional ops to ONNX, without TensorFlow.
 
-python tfjs2onnx.py MODEL.json OUT.onnx
+python models/nanodet/convert.py MODEL.json OUT.onnx   (MODEL.bin beside MODEL.json)
 
 Covers the ops of NanoDet's TF.js graph (an onnx-tf export): Const, Placeholder, Identity, Transpose, Pad,
 PadV2, Conv2D, DepthwiseConv2dNative, MaxPool, LeakyRelu, Relu, Relu6, Sigmoid, Add, AddV2, Mul, ConcatV2,
@@ -236,9 +236,6 @@ def _fold(op: str, vals: list[np.ndarray], attr: dict) -> np.ndarray:
     raise NotImplementedError(op)
 
 
-if __name__ == "__main__":
-    convert(Path(sys.argv[1]), Path(sys.argv[2]))
-    print("wrote", sys.argv[2])
 
 
 def _compose(p: list[int], q: list[int]) -> list[int]:
@@ -308,3 +305,22 @@ def simplify_transposes(model: onnx.ModelProto) -> onnx.ModelProto:
                 changed = True
                 break
     return model
+
+
+def main(argv: list[str]) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(description="TF.js graph model -> ONNX (no TensorFlow), NCHW transposes folded")
+    p.add_argument("model_json", type=Path, help="the TF.js model.json (its weight shards beside it)")
+    p.add_argument("out", type=Path, help="the .onnx to write")
+    args = p.parse_args(argv)
+    convert(args.model_json, args.out)
+    model = simplify_transposes(onnx.load(args.out))
+    onnx.checker.check_model(model)
+    onnx.save(model, args.out)
+    print("wrote", args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
