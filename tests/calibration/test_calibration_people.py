@@ -54,7 +54,8 @@ def test_the_demo_cameras_height_and_pitch_from_the_walker() -> None:
     truth = read_ground(root / "calibration" / "demo_cam0_ground.yaml")
     models = root / "models"
     landmarks = OnnxModel(models / "blazepose" / "pose_landmark_full.yaml")
-    est = KeypointEstimator(landmarks, OnnxModel(models / "nanodet" / "nanodet.yaml"), EstimatorConfig(score_threshold=0.45))
+    detector = OnnxModel(models / "nanodet" / "nanodet.yaml")
+    est = KeypointEstimator(landmarks, detector, EstimatorConfig(score_threshold=0.45))
     feet, heads = [], []
     try:
         with BagReader(root / "recordings" / "demo_walk.mcap") as r:
