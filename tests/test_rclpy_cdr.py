@@ -1,7 +1,7 @@
 """physpose's CDR against real ROS 2's: what rclpy's `serialize_message` produced decodes to the same fields.
 
 tests/fixtures/rclpy/messages.jsonl was written by tests/fixtures/rclpy/rclpy_messages.py with the Kilted
-rclpy wheels from PyPI (Fast DDS): 20 messages of each of 21 types (the first of each all defaults, so empty
+rclpy wheels from PyPI (Fast DDS): 20 messages of each of 24 types (the first of each all defaults, so empty
 sequences, which rclpy pads to 8 bytes), and the RIHS01 hashes of ROS 2's type description files. The live
 test regenerates them with another seed where a Python with rclpy is given (PHYSPOSE_RCLPY_PYTHON, or rclpy
 importable here) and skips with a message otherwise.
@@ -26,6 +26,7 @@ from physpose.interfaces.dicts import message_to_dict
 
 FIXTURES = Path(__file__).parent / "fixtures" / "rclpy"
 GENERATOR = FIXTURES / "rclpy_messages.py"
+TYPES = 24  # message types the generator writes
 
 
 def _lines(path: Path) -> list[dict[str, Any]]:
@@ -72,7 +73,7 @@ def _check_hashes(lines: list[dict[str, Any]]) -> int:
 
 def test_every_message_rclpy_serialized_decodes_to_the_same_fields() -> None:
     lines = _lines(FIXTURES / "messages.jsonl")
-    assert _check_messages(lines) == 21 * 20
+    assert _check_messages(lines) == TYPES * 20
 
 
 def test_type_hashes_are_those_of_ros2_type_descriptions() -> None:
@@ -129,9 +130,9 @@ def test_fresh_rclpy_output_decodes_to_the_same_fields(tmp_path: Path) -> None:
         pytest.skip(
             "rclpy is not installed here: set PHYSPOSE_RCLPY_PYTHON to a Python with the ROS 2 wheels "
             "(pip install ros-kilted-rclpy ros-kilted-sensor-msgs ros-kilted-diagnostic-msgs "
-            "ros-kilted-rmw-fastrtps-cpp) to check against fresh rclpy output"
+            "ros-kilted-visualization-msgs ros-kilted-rmw-fastrtps-cpp) to check against fresh rclpy output"
         )
     out = tmp_path / "fresh.jsonl"
     subprocess.run([python, str(GENERATOR), str(out), "--seed", "7"], check=True, timeout=120)
     lines = _lines(out)
-    assert _check_messages(lines) == 21 * 20 and _check_hashes(lines) >= 100
+    assert _check_messages(lines) == TYPES * 20 and _check_hashes(lines) >= 100
