@@ -181,6 +181,17 @@ def _from_summary(f: BinaryIO, index: McapIndex, data_start: int) -> str:
     if not data_start <= summary_start <= footer_at:
         raise RecordError(f"the footer points outside the file (summary at byte {summary_start})")
     index.summary_start = summary_start
+    (summary_crc,) = struct.unpack_from("<I", tail, 9 + 16)
+    if summary_crc:  # over the summary section and the footer up to this field (the MCAP spec)
+        crc, pos = 0, summary_start
+        f.seek(pos)
+        while pos < footer_at + 9 + 16:
+            piece = f.read(min(1 << 20, footer_at + 9 + 16 - pos))
+            if not piece:
+                break
+            crc, pos = zlib.crc32(piece, crc), pos + len(piece)
+        if crc != summary_crc:
+            raise RecordError(f"the summary section (at byte {summary_start}) does not match its CRC")
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     chunk_indexes: list[ChunkIndex] = []
