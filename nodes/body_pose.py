@@ -145,11 +145,11 @@ class BodyPoseNode(Node):
             ids = np.arange(n, dtype=np.int64)  # untracked detections: the index in the frame
         people: dict[int, tuple[npt.NDArray[np.float64], list[str]]] = {}
         for pid, kp in zip(ids.tolist(), kps, strict=True):
-            if not (np.nan_to_num(kp[:, 2]) > 0).any():
-                continue  # a person the keypoint node reports by the box alone (beyond its landmark budget)
             if not np.isfinite(kp[:, :2]).all(axis=1).any():
                 self.skipped.count("non_finite_keypoints", f"person {pid}: no finite keypoint")
                 continue
+            if not (np.nan_to_num(kp[:, 2]) > 0).any():
+                continue  # a person the keypoint node reports by the box alone (beyond its landmark budget)
             people[int(pid)] = (kp, names)
         if n and not people:
             return

@@ -346,8 +346,11 @@ def _lockstep(args: argparse.Namespace) -> int:
                         print(f"lockstep: leaving out {launched.fully_qualified_name} (the replay plays the bag)")
                         continue
                     fixed: dict[str, object] = {"use_sim_time": True}
-                    if "background" in {d.name for d in params_of(load_node_class(launched.pkg, launched.exec))}:
+                    names = {d.name for d in params_of(load_node_class(launched.pkg, launched.exec))}
+                    if "background" in names:
                         fixed["background"] = False  # its work in the callback: outputs do not race a worker thread
+                    if "detect_async" in names:
+                        fixed["detect_async"] = False  # the keypoints node's detector in the frame, not when ready
                     spec = replace(launched, parameters={**launched.parameters, **fixed})
                     replay.add_node(build_node(spec, replay.context))
             result = replay.run()

@@ -96,10 +96,12 @@ def _estimator(o: TrackingOptions) -> Any:
     if o.detector and not Path(o.detector).is_absolute() and not Path(o.detector).exists():
         det_path = share_dir() / o.detector
     detector = OnnxModel(det_path) if det_path else None
-    # launch/physpose.launch.yaml's keypoints node (its detector every 3rd frame, on a worker thread)
-    settings: dict[str, Any] = {"detect_every": 3, "score_threshold": 0.45, "max_people": 8, "detect_async": True}
+    # launch/physpose.launch.yaml's keypoints node (its detector every 3rd frame), the detector in the frame:
+    # the node runs it on a worker thread and merges it when it is done, which offline (frames as fast as
+    # they go) would depend on timing; at 25-30 fps its 50 ms bring the people a frame or two later
+    settings: dict[str, Any] = {"detect_every": 3, "score_threshold": 0.45, "max_people": 8, "detect_async": False}
     if o.detector is None:  # BlazePose's own detector, as launched before the crowd detector
-        settings = {"detect_every": 10, "max_people": 8, "detect_async": True}
+        settings = {"detect_every": 10, "max_people": 8, "detect_async": False}
     settings |= dict(o.config)
     return KeypointEstimator(pose, detector, EstimatorConfig(**settings))
 

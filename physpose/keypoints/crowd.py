@@ -7,8 +7,10 @@ it finds the two or three nearest people. Here a general person detector (a box 
 models/nanodet) runs every `detect_every` frames (on a worker thread with `detect_async`, its people
 merged on the next frame), physpose.keypoints.boxtrack keeps their ids, and BlazePose's landmark model
 runs on the `max_people` tallest tracked people (the nearest, for a camera over a floor), each from the
-region its previous landmarks give, or from its box when it has none. A frame without detections moves
-each person's box along its track and corrects it by the person's landmarks (their extent, widened by
+region its previous landmarks give, or from its box when it has none. With `detect_async` the detector
+never holds a frame up: its people are merged into the first frame after it finishes (so the detections
+depend on timing; lockstep replay turns it off), and the next run starts then. A frame without
+detections moves each person's box along its track and corrects it by the person's landmarks (their extent, widened by
 the offsets measured between that person's landmarks and detector box when both were last seen). People
 beyond `max_people` are reported with their box and no keypoints, for the ground-plane tracker.
 """
@@ -74,11 +76,11 @@ class CrowdPose:
         times = BlazePoseTimes()
         boxes: F32 | None = None
         scores: F32 | None = None
-        if self._pending is not None:  # the previous frame's people
-            boxes, scores, waited = self._pending.result()
+        if self._pending is not None and (self._pending.done() or not self.tracker.tracks):
+            boxes, scores, waited = self._pending.result()  # people of an earlier frame, merged when ready
             self._pending = None
             times.detector_s += waited.detector_s
-        due = self.frames % cfg.detect_every == 0 or not self.tracker.tracks
+        due = (self.frames % cfg.detect_every == 0 or not self.tracker.tracks) and self._pending is None
         if due and (not cfg.detect_async or not self.tracker.tracks):
             found = self._detect(image)
             boxes, scores = found[0], found[1]
