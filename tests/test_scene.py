@@ -180,12 +180,13 @@ def test_old_and_new_foxglove_clients_connect(tcp_port: int) -> None:
         bridge = FoxgloveBridge(NodeOptions(context=ctx, parameter_overrides={"port": tcp_port}))
         try:
             for protocol in ("foxglove.websocket.v1", "foxglove.sdk.v1"):
-                assert f"Sec-WebSocket-Protocol: {protocol}" in _handshake(tcp_port, protocol).decode()
+                reply = _handshake(tcp_port, protocol).decode(errors="replace")
+                assert f"Sec-WebSocket-Protocol: {protocol}" in reply
                 with connect(f"ws://127.0.0.1:{tcp_port}", subprotocols=[protocol], open_timeout=20,  # type: ignore[list-item]
                              close_timeout=2) as ws:  # fmt: skip
                     assert ws.subprotocol == protocol
                     assert json.loads(ws.recv(timeout=20))["op"] == "serverInfo"
-            refused = _handshake(tcp_port, "chat").decode()
+            refused = _handshake(tcp_port, "chat").decode(errors="replace")
             assert refused.startswith("HTTP/1.1 400") and "foxglove.websocket.v1" in refused
         finally:
             bridge.destroy_node()

@@ -24,6 +24,8 @@ from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Schema
 
+from physpose.bag.errors import BagError
+
 __all__ = [
     "MAX_CHUNK_UNCOMPRESSED",
     "BoundedBytes",
@@ -47,8 +49,9 @@ _IN_CHUNK = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE)
 R = TypeVar("R")
 
 
-class RecordError(ValueError):
-    """A record whose length, offset or count does not fit what holds it."""
+class RecordError(BagError, ValueError):
+    """A record whose length, offset or count does not fit what holds it (a ValueError too, so the callers'
+    damage handling takes it)."""
 
 
 class BoundedBytes:
