@@ -55,6 +55,7 @@ __all__ = [
     "Roi",
     "decode_detections",
     "decode_landmarks",
+    "landmark_extent",
     "roi_from_box",
     "roi_from_points",
     "ssd_anchors",
@@ -502,7 +503,7 @@ class BlazePose:
                 break
             if self.boxes_only:
                 box = _roi_person_box(roi)
-                known = [_extent(t.frame.landmarks) if t.frame else _roi_person_box(t.roi) for t in self.tracks]
+                known = [landmark_extent(t.frame.landmarks) if t.frame else _roi_person_box(t.roi) for t in self.tracks]
                 if known and float(iou(box, np.stack(known)).max()) > self.config.iou_threshold:
                     continue  # someone already followed
             elif any(iou(roi.box(), t.roi.box()[None])[0] > self.config.iou_threshold for t in self.tracks):
@@ -519,8 +520,9 @@ class BlazePose:
             frame = self.landmarks_in(image, track.roi, times)
             if frame.presence < self.config.presence_threshold:
                 continue
-            box = _extent(frame.landmarks)
-            if any(iou(box, _extent(k.frame.landmarks)[None])[0] > self.config.iou_threshold for k in kept if k.frame):
+            box = landmark_extent(frame.landmarks)
+            others = [landmark_extent(k.frame.landmarks) for k in kept if k.frame]
+            if others and float(iou(box, np.stack(others)).max()) > self.config.iou_threshold:
                 continue  # two regions converged on one person: the older track keeps them
             track.frame, track.roi = frame, frame.next_roi
             kept.append(track)
@@ -559,7 +561,7 @@ def _roi_person_box(roi: Roi) -> F32:
     return np.array([roi.cx - 0.2 * h, roi.cy - 0.5 * h, roi.cx + 0.2 * h, roi.cy + 0.5 * h], np.float32)
 
 
-def _extent(landmarks: F32) -> F32:
+def landmark_extent(landmarks: F32) -> F32:
     """The bounding box (u0, v0, u1, v1) of a person's 33 landmarks."""
     return np.array(
         [landmarks[:, 0].min(), landmarks[:, 1].min(), landmarks[:, 0].max(), landmarks[:, 1].max()], np.float32

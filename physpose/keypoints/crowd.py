@@ -23,7 +23,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from physpose.keypoints.blazepose import BlazePose, BlazePoseFrame, BlazePoseTimes, Roi, roi_from_box
+from physpose.keypoints.blazepose import (
+    BlazePose,
+    BlazePoseFrame,
+    BlazePoseTimes,
+    Roi,
+    landmark_extent,
+    roi_from_box,
+)
 from physpose.keypoints.boxtrack import BoxTracker, BoxTrackerConfig
 from physpose.keypoints.decoders import iou
 
@@ -105,7 +112,7 @@ class CrowdPose:
             if frame.presence < cfg.presence_threshold:
                 self._landmarked.pop(track.id, None)
                 continue
-            extent = _extent(frame.landmarks)
+            extent = landmark_extent(frame.landmarks)
             entry = self._landmarked.setdefault(track.id, _Landmarked(frame.next_roi))
             entry.roi = frame.next_roi
             if detected and track.age == 0:
@@ -132,11 +139,6 @@ class CrowdPose:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
-
-
-def _extent(landmarks: F32) -> F32:
-    return np.array([landmarks[:, 0].min(), landmarks[:, 1].min(), landmarks[:, 0].max(), landmarks[:, 1].max()],
-                    np.float32)  # fmt: skip
 
 
 def _roi_on(roi: Roi, box: F32) -> bool:
