@@ -6,13 +6,17 @@ through the image_decoder and optical_flow nodes in a lockstep replay, and the f
 node once per variant (thesis Table 7.1's rows): this method (value fail-safe), without fail-safe, the
 naive fail-safe, and PoseReg (the state regressor with integrated root velocities, no physics). Each
 estimate is compared with the ground truth at the same stamp; frames of failing ground truth are left
-out. Forecasts (thesis Table 7.2) are those the node published in the main variant, against holding the
-current pose and against the kinematic recurrent baseline from the same estimated past.
+out. Beside them, the trivial baselines (`BASELINES`): the training set's mean pose and the standing pose,
+each held for the whole sequence. Forecasts (thesis Table 7.2) are those the node published in the main
+variant, against holding the current pose and against the kinematic recurrent baseline from the same
+estimated past.
 
 Metrics (units in the table): E_pose, E_vel and A_accl as in thesis §7.4.3 on the pose vector p = (root
 height, root orientation without heading, 28 joint angles) (physpose.humanoid.features.POSE_DIMS), with
-velocities and accelerations per second; N_reset the fail-safe's resets; falls, how often the head went
-below 0.9 m (the humanoid on the floor); MPJPE (mm) root-centred in each root's heading frame (an egocentric
+velocities and accelerations per second; N_reset the fail-safe's resets; "head below 0.9 m", how often
+the head went below the naive fail-safe's own trigger (so the naive rule never "falls" by construction);
+falls/min, judged apart from any fail-safe (the pelvis below 0.5 m or a body other than the feet and hands
+on the floor), per minute of sequence; MPJPE (mm) root-centred in each root's heading frame (an egocentric
 estimate starts in its own odometry frame, so its heading is not comparable); foot sliding and ground
 penetration of the foot boxes' corners (mm); the residual force (BW) and torque (N m) the estimate's
 simulation applied.
@@ -33,7 +37,7 @@ from numpy.typing import NDArray
 
 from physpose.evaluation.tables import MeanStd, nominal_humanoid, spread_over_seeds
 
-__all__ = ["HORIZONS_S", "VARIANTS", "EvalOptions", "evaluate", "markdown"]
+__all__ = ["BASELINES", "HORIZONS_S", "VARIANTS", "EvalOptions", "baseline_poses", "evaluate", "markdown"]
 
 Array = NDArray[np.float64]
 
@@ -44,7 +48,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "EgoPose, naive fail-safe": {"fail_safe": "naive"},
     "PoseReg": {"mode": "posereg"},
 }
+# trivial baselines: one pose held for the whole sequence (no video read at all)
+BASELINES = ("mean pose (training set)", "standing pose")
 HORIZONS_S = (1 / 3, 2 / 3, 1.0, 2.0, 3.0)
+FALL_PELVIS_M = 0.5  # a fall: the pelvis below this, or a body other than the feet and hands on the floor
+FALL_CONTACT_M = 0.05  # ... a body origin this close to the floor
 EGO_TOPICS = ("/ego/image_raw/compressed", "/human_pose", "/clock")
 
 
@@ -211,6 +219,8 @@ def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
     joints = est.qpos[ei][:, h.actuator_qpos]
     corners = _corners(est.qpos[ei])
     down = est.bodies[ei, 2, 2] < 0.9  # the head (body 2) below the naive fail-safe's height
+    fallen = _fallen(est.bodies[ei])
+    minutes = max(len(ei), 1) / fps / 60.0
     out = {
         "frames": float(len(ei)),
         "E_pose": M.pose_error(p, g),
@@ -218,6 +228,8 @@ def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
         "A_accl": M.average_acceleration(joints, 1 / fps),
         "N_reset": float(est.fail_safe.sum()),
         "falls": float(M.number_of_resets(down)),
+        # falls judged apart from any fail-safe's trigger, per minute of sequence
+        "falls_per_min": float(M.number_of_resets(fallen.astype(np.float64))) / minutes,
         "MPJPE": M.mpjpe(
             M.heading_centred(est.bodies[ei], est.qpos[ei, 3:7]), M.heading_centred(gt.bodies[gj], gt.qpos[gj, 3:7])
         ),
@@ -231,6 +243,48 @@ def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
                    force_max=float(force.max()), torque_mean=float(torque.mean()),
                    torque_p95=float(np.percentile(torque, 95)), torque_max=float(torque.max()))  # fmt: skip
     return out
+
+
+def _fallen(bodies: Array) -> NDArray[np.bool_]:
+    """Per frame: the body is on the floor, judged apart from any fail-safe's trigger: the pelvis below
+    FALL_PELVIS_M, or a body other than the feet and hands (their bodies and the shins') within
+    FALL_CONTACT_M of the floor."""
+    from physpose.interfaces.bodies import HUMANOID_BODIES
+
+    allowed = {"right_foot", "left_foot", "right_hand", "left_hand", "right_shin", "left_shin", "right_lower_arm",
+               "left_lower_arm"}  # fmt: skip
+    others = [i for i, n in enumerate(HUMANOID_BODIES) if n not in allowed]
+    pelvis = bodies[:, HUMANOID_BODIES.index("pelvis"), 2] < FALL_PELVIS_M
+    touching = (bodies[:, others, 2] < FALL_CONTACT_M).any(axis=1)
+    return np.asarray(pelvis | touching)
+
+
+def _constant(gt: _Run, qpos: Array) -> _Run:
+    """One pose held at every stamp of the ground truth."""
+    from physpose.humanoid.kinematics import body_positions
+
+    h = nominal_humanoid()
+    q = np.repeat(np.asarray(qpos, np.float64)[None], len(gt.stamps), axis=0)
+    bodies = np.repeat(body_positions(h, q[:1]), len(q), axis=0)
+    n = len(q)
+    return _Run(gt.stamps, q, np.zeros((n, h.nv)), bodies, np.zeros((n, 6)), np.zeros(n, bool), np.zeros(n, bool))
+
+
+def baseline_poses(models: Any) -> dict[str, Array]:
+    """The trivial baselines' poses: the mean of the training set's poses (the motion database of the
+    model, which holds the training split; hinges and root height averaged, the root upright at the mean
+    tilt) and the humanoid's standing pose (its model's qpos0)."""
+    from physpose.humanoid import quat
+
+    h = nominal_humanoid()
+    with np.load(models.folder / models.card.database, allow_pickle=False) as f:
+        q = np.asarray(f["qpos"], np.float64)
+    mean = q.mean(axis=0)
+    tilts = np.stack([quat.mul(quat.yaw_quat(-float(quat.yaw(r))), r) for r in q[:, 3:7]])  # headings removed
+    tilt = tilts.mean(axis=0)
+    mean[:2], mean[3:7] = 0.0, tilt / np.linalg.norm(tilt)
+    standing = np.asarray(h.model.qpos0, np.float64).copy()
+    return {BASELINES[0]: mean, BASELINES[1]: standing}
 
 
 def _forecast_metrics(est: _Run, gt: _Run, models: Any, every: int) -> dict[str, dict[str, float]]:
@@ -293,6 +347,8 @@ def evaluate(o: EvalOptions) -> dict[str, Any]:
                     row[name] = _metrics(est, gt, physics=params.get("mode") != "posereg")
                     if main:
                         row["forecast"] = _forecast_metrics(est, gt, models, o.forecast_every)
+                for name, pose in baseline_poses(models).items():
+                    row[name] = _metrics(_constant(gt, pose), gt, physics=False)
                 row["ground truth"] = _metrics(gt, gt, physics=False)
                 results["sequences"][run] = row
         results["summary"] = _summary(results["sequences"])
@@ -312,7 +368,9 @@ def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
     per_seed: dict[str, dict[str, dict[str, float]]] = {}
     for seed, rows in by_seed.items():
         agg: dict[str, dict[str, float]] = {}
-        for name in [*VARIANTS, "ground truth"]:
+        for name in [*VARIANTS, *BASELINES, "ground truth"]:
+            if name not in rows[0]:
+                continue
             w = np.array([r[name]["frames"] for r in rows])
             keys = [k for k in rows[0][name] if k != "frames"]
             agg[name] = {k: float(np.average([r[name][k] for r in rows], weights=w)) for k in keys}
@@ -335,16 +393,20 @@ def markdown(results: dict[str, Any]) -> str:
         f"Estimation ({len(results['sequences'])} sequence runs, {n} run(s) of model and render seed; "
         "mean ± std over runs):",
         "",
-        "| method | E_pose | E_vel (/s) | A_accl (rad/s²) | N_reset | falls | MPJPE (mm) | foot sliding (mm) "
-        "| ground penetration (mm) | residual force mean / p95 / max (BW) | residual torque mean / p95 / max (N m) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| method | E_pose | E_vel (/s) | A_accl (rad/s²) | N_reset | head below 0.9 m | falls/min | MPJPE (mm) "
+        "| foot sliding (mm) | ground penetration (mm) | residual force mean / p95 / max (BW) "
+        "| residual torque mean / p95 / max (N m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name in [*VARIANTS, "ground truth"]:
+    for name in [*VARIANTS, *BASELINES, "ground truth"]:
+        if not cell.has(name, "E_pose"):
+            continue
         forces = " / ".join(cell(name, k, ".3f") for k in ("force_mean", "force_p95", "force_max"))
         torques = " / ".join(cell(name, k, ".1f") for k in ("torque_mean", "torque_p95", "torque_max"))
         lines.append(
             f"| {name} | {cell(name, 'E_pose', '.3f')} | {cell(name, 'E_vel', '.3f')} | {cell(name, 'A_accl', '.2f')} "
-            f"| {cell(name, 'N_reset', '.1f')} | {cell(name, 'falls', '.1f')} | {cell(name, 'MPJPE', '.1f')} "
+            f"| {cell(name, 'N_reset', '.1f')} | {cell(name, 'falls', '.1f')} | {cell(name, 'falls_per_min', '.2f')} "
+            f"| {cell(name, 'MPJPE', '.1f')} "
             f"| {cell(name, 'foot_sliding', '.2f')} "
             f"| {cell(name, 'ground_penetration', '.2f')} | {forces if cell.has(name, 'force_mean') else '-'} "
             f"| {torques if cell.has(name, 'torque_mean') else '-'} |"

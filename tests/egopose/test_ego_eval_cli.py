@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from physpose.cli.main import main
-from physpose.evaluation.ego import VARIANTS
+from physpose.evaluation.ego import BASELINES, VARIANTS
 
 
 def test_eval_ego_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -27,6 +27,12 @@ def test_eval_ego_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytes
     assert main_row["force_max"] <= 0.4 + 1e-6 and main_row["torque_max"] <= 100.0 + 1e-6  # the bound, every step
     assert "force_mean" not in row["PoseReg"]  # no physics, no residual
     assert row["ground truth"]["E_pose"] == pytest.approx(0.0)
+    assert row["ground truth"]["falls_per_min"] == 0.0  # the walker never lies on the floor
+    for name in BASELINES:  # one pose held: no motion at all, and worse than the truth
+        assert f"| {name} |" in text
+        assert row[name]["A_accl"] == pytest.approx(0.0) and row[name]["MPJPE"] > 0
+    # the estimate is compared with the trivial baselines on the same frames, not with a fixed number
+    assert min(row[name]["MPJPE"] for name in BASELINES) > 0.5 * main_row["MPJPE"]
     assert row["forecast"]["EgoPose forecast"]["forecasts"] >= 1
 
 

@@ -97,6 +97,18 @@ def poses(bag: Path, topic: str) -> dict[int, object]:
         return {ns_from_time(m.header.stamp): m for m in (deserialize(x.data, POSE) for x in r.messages([topic]))}
 
 
+def _mean_pose_error(truth: np.ndarray, true_quats: np.ndarray) -> float:
+    """MPJPE (heading frames) of the training set's mean pose held at every frame (eval ego's baseline)."""
+    from physpose.egopose.models import EgoModels
+    from physpose.evaluation.ego import baseline_poses
+    from physpose.humanoid.kinematics import body_positions
+    from physpose.humanoid.model import Humanoid
+
+    q = baseline_poses(EgoModels())["mean pose (training set)"]
+    held = np.repeat(body_positions(Humanoid(), q[None]), len(truth), axis=0)
+    return mpjpe(heading_centred(held, np.repeat(q[None, 3:7], len(truth), axis=0)), heading_centred(truth, true_quats))
+
+
 def test_lockstep_replay_of_the_demo_bag_is_identical_twice_and_follows_the_walk(tmp_path: Path) -> None:
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()  # the same file name: the rosbag2 metadata record names the file
@@ -112,9 +124,10 @@ def test_lockstep_replay_of_the_demo_bag_is_identical_twice_and_follows_the_walk
     theirs = np.stack([np.array(truth[t].body_positions).reshape(-1, 3) for t in stamps])
     quats = np.stack([np.array(est[t].qpos)[3:7] for t in stamps])
     true_quats = np.stack([np.array(truth[t].qpos)[3:7] for t in stamps])
-    # the pose in its own heading frame stays within an error bound of the truth (73 mm measured; holding a
-    # standing pose scores about the same on a walk: the legs' phase is what a head camera tells least)
-    assert mpjpe(heading_centred(mine, quats), heading_centred(theirs, true_quats)) < 110.0
+    # the pose in its own heading frame is closer to the truth than the training set's mean pose held still
+    # on the same frames (73 mm against 86 measured; issue 25 asks for 0.8x, not reached)
+    error = mpjpe(heading_centred(mine, quats), heading_centred(theirs, true_quats))
+    assert error < _mean_pose_error(theirs, true_quats), error
     assert mine[:, 2, 2].min() > 0.9  # the head never came down: every fall was caught before
     bound = 0.4 * 9.81 * 65.02 + 1e-3
     for t in stamps:
