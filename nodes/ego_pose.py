@@ -49,7 +49,8 @@ class EgoPoseParams:
     mode: str = param("policy", f"estimator: {', '.join(ESTIMATOR_MODES)} (posereg: the kinematic baseline)")
     fail_safe: str = param("value", f"fail-safe: {', '.join(FAIL_SAFE_MODES)}")
     kappa: float = param(
-        0.0, "value fail-safe: reset when the value drops below kappa times its running mean (0: the card's)"
+        0.0, "value fail-safe: reset when the value drops below kappa times its running mean (0: the card's)",
+        low=0.0, high=1.0,
     )
     consecutive: int = param(0, "value fail-safe: low frames in a row that fire it (0: the card's)")
     naive_height: float = param(0.9, "naive fail-safe: reset when the head is below this height (m)")

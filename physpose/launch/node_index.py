@@ -63,10 +63,11 @@ def parameter_problems(
             continue
         try:
             coerce_parameter(descriptor, value)
-        except ParameterError:
-            message = (
-                f"wrong type: {pkg}/{executable} parameter {name} is {descriptor.type_name}, got {value!r}"
-            )
+        except ParameterError as err:
+            if "must be within" in str(err):
+                message = f"out of range: {pkg}/{executable} {err}"
+            else:
+                message = f"wrong type: {pkg}/{executable} parameter {name} is {descriptor.type_name}, got {value!r}"
             problems.append((name, "value", message))
     return problems
 

@@ -141,11 +141,14 @@ class Node:
 
     # -- parameters -------------------------------------------------------------------------------
 
-    def declare_parameter(self, name: str, default: Any, description: str = "") -> Any:
-        """Declares a parameter and returns its value: the override if one was given, else the default."""
+    def declare_parameter(
+        self, name: str, default: Any, description: str = "", *, low: float | None = None, high: float | None = None
+    ) -> Any:
+        """Declares a parameter and returns its value: the override if one was given, else the default
+        (a number checked against [low, high])."""
         if name in self._parameters:
             raise ParameterError(f"node {self.fully_qualified_name}: parameter {name} declared twice")
-        descriptor = ParameterDescriptor(name, default, description)
+        descriptor = ParameterDescriptor(name, default, description, low, high)
         self._parameters[name] = descriptor
         value = self._overrides.get(name, default)
         try:
@@ -157,7 +160,7 @@ class Node:
     def declare_parameters(self, params_class: type) -> Any:
         """Declares every field of a Params dataclass and returns an instance holding the values."""
         values = {
-            d.name: self.declare_parameter(d.name, d.default, d.description)
+            d.name: self.declare_parameter(d.name, d.default, d.description, low=d.low, high=d.high)
             for d in describe_parameters(params_class)
         }
         return params_class(**values)

@@ -37,6 +37,14 @@ class ParameterDescriptor:
     name: str
     default: Any
     description: str
+    low: float | None = None  # a number's (or each list item's) least value, checked with the type (rclpy's
+    high: float | None = None  # ... FloatingPointRange / IntegerRange); None: unbounded on that side
+
+    @property
+    def range_text(self) -> str:
+        lo = "-inf" if self.low is None else f"{self.low:g}"
+        hi = "inf" if self.high is None else f"{self.high:g}"
+        return f"[{lo}, {hi}]"
 
     @property
     def type_name(self) -> str:
@@ -46,11 +54,14 @@ class ParameterDescriptor:
         return type(self.default).__name__
 
 
-def param(default: Any, description: str) -> Any:
-    """A field of a node's Params dataclass: its default and what it means."""
+def param(default: Any, description: str, *, low: float | None = None, high: float | None = None) -> Any:
+    """A field of a node's Params dataclass: its default, what it means, and for a number the range it must
+    lie in (checked wherever a value comes from: a launch file before any process starts, `run -p`, a
+    params file, the node itself)."""
+    meta = {"description": description, "low": low, "high": high}
     if isinstance(default, list):
-        return dataclasses.field(default_factory=lambda: list(default), metadata={"description": description})
-    return dataclasses.field(default=default, metadata={"description": description})
+        return dataclasses.field(default_factory=lambda: list(default), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
 
 
 def describe_parameters(params_class: type) -> list[ParameterDescriptor]:
@@ -63,7 +74,8 @@ def describe_parameters(params_class: type) -> list[ParameterDescriptor]:
             default = f.default_factory()
         else:
             raise ParameterError(f"parameter {f.name} of {params_class.__name__} has no default")
-        found.append(ParameterDescriptor(f.name, default, str(f.metadata.get("description", ""))))
+        found.append(ParameterDescriptor(f.name, default, str(f.metadata.get("description", "")),
+                                         f.metadata.get("low"), f.metadata.get("high")))  # fmt: skip
     return found
 
 
@@ -90,15 +102,29 @@ def _check_scalar(name: str, value: Any, like: Any) -> Any:
 
 
 def coerce_parameter(descriptor: ParameterDescriptor, value: Any) -> Any:
-    """`value` converted to the descriptor's type (int → float allowed), or ParameterError."""
+    """`value` converted to the descriptor's type (int → float allowed) and within its range, or
+    ParameterError."""
     default = descriptor.default
     if isinstance(default, list):
         if not isinstance(value, list | tuple):
             raise ParameterError(f"parameter {descriptor.name} expects a list, got {value!r}")
         if not default:
             return list(value)
-        return [_check_scalar(f"{descriptor.name}[{i}]", v, default[0]) for i, v in enumerate(value)]
-    return _check_scalar(descriptor.name, value, default)
+        items = [_check_scalar(f"{descriptor.name}[{i}]", v, default[0]) for i, v in enumerate(value)]
+        for i, v in enumerate(items):
+            _check_range(descriptor, v, f"{descriptor.name}[{i}]")
+        return items
+    out = _check_scalar(descriptor.name, value, default)
+    _check_range(descriptor, out, descriptor.name)
+    return out
+
+
+def _check_range(descriptor: ParameterDescriptor, value: Any, label: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return
+    below = descriptor.low is not None and value < descriptor.low
+    if below or (descriptor.high is not None and value > descriptor.high):
+        raise ParameterError(f"parameter {label} must be within {descriptor.range_text}, got {value!r}")
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
