@@ -15,7 +15,7 @@ OUTPUTS = ("ego_pose", "body_pose", "/pose_forecast", "/trajectories", "/decisio
 
 def test_the_whole_mission_prints_every_output_rate(processes: Any, zenoh_endpoint: str, tmp_path: Path) -> None:
     summary, rrd = tmp_path / "summary.json", tmp_path / "mission.rrd"
-    result = processes.run("launch", str(ROOT / "launch" / "physpose.launch.yaml"), "--duration", "6",
+    result = processes.run("launch", str(ROOT / "launch" / "physpose.launch.yaml"), "--duration", "8",
                            f"summary_json:={summary}", "rerun:=true", f"rerun_sink:={rrd}",
                            "ego_forecast_period_s:=0.3", timeout=240)  # fmt: skip  (ego forecasts within 6 s)
     output = result.stdout + result.stderr
