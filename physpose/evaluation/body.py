@@ -411,7 +411,8 @@ def _metrics(run: _Run, arrays: dict[str, Any], physics: bool) -> dict[str, floa
     index = run.index[keep]
     bodies, gt = run.bodies[keep], np.asarray(arrays["body_positions"])[index]
     parts = _stretches(index)
-    corners = _corners(run.qpos[keep])
+    every = _corners(run.qpos)  # every estimated frame's foot corners (one kinematics pass)
+    corners = every[keep]
     out = {
         "frames": float(len(index)),
         "MPJPE": M.mpjpe(bodies, gt),
@@ -440,7 +441,6 @@ def _metrics(run: _Run, arrays: dict[str, Any], physics: bool) -> dict[str, floa
                                         "impulse_bw_s_per_s", "valid_share")})  # fmt: skip
     # foot sliding and penetration over every estimated frame (the ground truth's failing ones and the
     # estimate's resets included), what a user of the output sees
-    every = _corners(run.qpos)
     out["foot_sliding_all"] = _over_stretches(M.foot_sliding, _stretches(run.index), 2,
                                               every.reshape(len(run.index), -1, 3))  # fmt: skip
     out["ground_penetration_all"] = M.ground_penetration(every)

@@ -121,54 +121,56 @@ def evaluate_keypoints(o: KeypointEvalOptions) -> dict[str, Any]:
     n_gt_kp = 0
     spent: list[float] = []
     per_image_gt: dict[int, list[tuple[F64, float]]] = {}
-    for k, (image_id, im) in enumerate(sorted(images.items())):
-        path = Path(o.images) / im["file_name"]
-        bgr = cv2.imread(str(path))
-        if bgr is None:
-            raise ValueError(f"{path}: cannot be read as an image")
-        est = _estimator(o)
-        try:
+    est = _estimator(o)  # the models loaded once, not per photo
+    full = est.crowd is not None  # a box detector's tracks: full-body boxes already
+    names = list(est.keypoint_names)
+    order = [names.index(n) for n in COCO_KEYPOINTS]
+    try:
+        for k, (image_id, im) in enumerate(sorted(images.items())):
+            path = Path(o.images) / im["file_name"]
+            bgr = cv2.imread(str(path))
+            if bgr is None:
+                raise ValueError(f"{path}: cannot be read as an image")
+            est.reset()  # a photo is its own first frame: nobody followed
             t0 = time.perf_counter()
             found = est(np.ascontiguousarray(bgr[:, :, ::-1]))
             spent.append(time.perf_counter() - t0)
-            full = getattr(est, "crowd", None) is not None
-        finally:
-            est.close()
-        names = list(est.keypoint_names)
-        order = [names.index(n) for n in COCO_KEYPOINTS]
-        pred_kp = np.asarray(found.keypoints, np.float64)[:, order] if len(found.keypoints) else np.zeros((0, 17, 3))
-        boxes = np.array([b if full else person_box(b) for b in found.boxes], np.float64).reshape(-1, 4)
-        people = [a for a in by_image.get(image_id, []) if not a.get("iscrowd") and a["bbox"][2] * a["bbox"][3] > 0]
-        gt_box = np.array([a["bbox"] for a in people], np.float64).reshape(-1, 4)
-        d = iou_distances(gt_box, np.column_stack([boxes[:, :2], boxes[:, 2:] - boxes[:, :2]]), 0.5)
-        match: dict[int, int] = {}
-        if d.size:
-            cost = np.where(np.isnan(d), 9.0, d)
-            r, c = linear_sum_assignment(cost)
-            match = {int(i): int(j) for i, j in zip(r, c, strict=True) if cost[i, j] < 9.0}
-        for i, a in enumerate(people):
-            h = float(a["bbox"][3])
-            for name, lo, hi in HEIGHT_BINS:
-                if lo <= h < hi:
-                    hits[name][1] += 1
-                    hits[name][0] += int(i in match)
-            gt_kp = np.asarray(a["keypoints"], np.float64).reshape(17, 3)
-            if a.get("num_keypoints", 0) > 0:
-                n_gt_kp += 1
-                per_image_gt.setdefault(image_id, []).append((gt_kp, float(a["area"])))
-                if i in match:
-                    p = pred_kp[match[i]]
-                    vis = gt_kp[:, 2] > 0
-                    head = _head_size(gt_kp, h)
-                    dist = np.linalg.norm(p[:, :2] - gt_kp[:, :2], axis=1)
-                    ok = vis & (p[:, 2] > 0)
-                    pck_hit += int((dist[ok] <= 0.5 * head).sum())
-                    pck_n += int(vis.sum())
-        for j in range(len(pred_kp)):
-            if (pred_kp[j, :, 2] > 0).any():
-                dets.append((float(found.scores[j]), image_id, pred_kp[j, :, :2]))
-        if o.progress is not None:
-            o.progress(k + 1, len(images))
+            pred_kp = np.asarray(found.keypoints, np.float64).reshape(-1, len(names), 3)[:, order]
+            boxes = np.array([b if full else person_box(b) for b in found.boxes], np.float64).reshape(-1, 4)
+            people = [a for a in by_image.get(image_id, [])
+                      if not a.get("iscrowd") and a["bbox"][2] * a["bbox"][3] > 0]  # fmt: skip
+            gt_box = np.array([a["bbox"] for a in people], np.float64).reshape(-1, 4)
+            d = iou_distances(gt_box, np.column_stack([boxes[:, :2], boxes[:, 2:] - boxes[:, :2]]), 0.5)
+            match: dict[int, int] = {}
+            if d.size:
+                cost = np.where(np.isnan(d), 9.0, d)
+                r, c = linear_sum_assignment(cost)
+                match = {int(i): int(j) for i, j in zip(r, c, strict=True) if cost[i, j] < 9.0}
+            for i, a in enumerate(people):
+                h = float(a["bbox"][3])
+                for name, lo, hi in HEIGHT_BINS:
+                    if lo <= h < hi:
+                        hits[name][1] += 1
+                        hits[name][0] += int(i in match)
+                gt_kp = np.asarray(a["keypoints"], np.float64).reshape(17, 3)
+                if a.get("num_keypoints", 0) > 0:
+                    n_gt_kp += 1
+                    per_image_gt.setdefault(image_id, []).append((gt_kp, float(a["area"])))
+                    if i in match:
+                        p = pred_kp[match[i]]
+                        vis = gt_kp[:, 2] > 0
+                        head = _head_size(gt_kp, h)
+                        dist = np.linalg.norm(p[:, :2] - gt_kp[:, :2], axis=1)
+                        ok = vis & (p[:, 2] > 0)
+                        pck_hit += int((dist[ok] <= 0.5 * head).sum())
+                        pck_n += int(vis.sum())
+            for j in range(len(pred_kp)):
+                if (pred_kp[j, :, 2] > 0).any():
+                    dets.append((float(found.scores[j]), image_id, pred_kp[j, :, :2]))
+            if o.progress is not None:
+                o.progress(k + 1, len(images))
+    finally:
+        est.close()
     aps = []
     for t in OKS_THRESHOLDS:
         scores, matched = [], []

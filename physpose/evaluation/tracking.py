@@ -160,11 +160,12 @@ def _recall_by_height(acc: Any, gt: dict[int, F64]) -> dict[str, dict[str, float
     events = acc.mot_events
     matched = events[events["Type"].isin(["MATCH", "SWITCH"])]
     hit = {(int(f), int(o)) for (f, _), o in zip(matched.index, matched["OId"], strict=True)}
+    last = int(events.index.get_level_values(0).max())  # the last frame evaluated
     out: dict[str, dict[str, float]] = {}
     for name, lo, hi in HEIGHT_BINS:
         n = found = 0
         for frame, rows in gt.items():
-            if frame > int(events.index.get_level_values(0).max()):
+            if frame > last:
                 continue
             for row in rows:
                 if lo <= row[4] < hi:

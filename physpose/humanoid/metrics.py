@@ -178,6 +178,6 @@ def physics_report(
         "force_p95_bw": float(np.percentile(force, 95) / weight),
         "torque_mean_nm": float(torque.mean()),
         "torque_p95_nm": float(np.percentile(torque, 95)),
-        "impulse_bw_s_per_s": float(force.sum() / fps / weight / (n / fps)),
+        "impulse_bw_s_per_s": float(force.mean() / weight),  # sum(|F| dt) / (n dt): the time-mean force
         "valid_share": float(valid.mean()),
     }

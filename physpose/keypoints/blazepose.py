@@ -385,17 +385,14 @@ class BlazePose:
         self._next_id = 1
         self._pool: ThreadPoolExecutor | None = None
         self._pending: Future[tuple[list[tuple[Roi, float]], BlazePoseTimes]] | None = None
-        self.last_boxes: tuple[F32, F32] | None = None  # a box detector's latest people (boxes, scores)
 
     def detect(self, image: npt.NDArray[np.uint8], times: BlazePoseTimes | None = None) -> list[tuple[Roi, float]]:
-        """Regions of interest (and detector scores) of the people the detector finds in the image, the
-        largest first."""
+        """Regions of interest (and detector scores) of the people MediaPipe's detector finds in the image (a
+        box detector's people are followed by physpose.keypoints.crowd, from `detect_boxes`)."""
+        if self.boxes_only:
+            raise KeypointsError(f"{self.detector.card.path} is a box detector: its people go through CrowdPose")
         times = times if times is not None else BlazePoseTimes()
         card = self.detector.card
-        if self.boxes_only:
-            boxes, scores = self.detect_boxes(image, times)
-            self.last_boxes = (boxes, scores)
-            return [(roi_from_box(b), float(sc)) for b, sc in zip(boxes, scores, strict=True)]
         start = time.perf_counter()
         t = letterbox(image.shape[1], image.shape[0], card.input.width, card.input.height)
         tensor = make_input(image, [t], card.input)
@@ -495,18 +492,11 @@ class BlazePose:
         return BlazePoseResult([t.frame for t in self.tracks if t.frame], [t.id for t in self.tracks], times, detected)
 
     def _add(self, rois: list[tuple[Roi, float]]) -> None:
-        """New tracks for the detections that nobody followed already covers (a box detector's people are
-        compared by their boxes with the followed people's landmark extents: square regions of people
-        side by side overlap)."""
+        """New tracks for the detections that nobody followed already covers."""
         for roi, _score in rois:
             if len(self.tracks) >= self.config.max_people:
                 break
-            if self.boxes_only:
-                box = _roi_person_box(roi)
-                known = [landmark_extent(t.frame.landmarks) if t.frame else _roi_person_box(t.roi) for t in self.tracks]
-                if known and float(iou(box, np.stack(known)).max()) > self.config.iou_threshold:
-                    continue  # someone already followed
-            elif any(iou(roi.box(), t.roi.box()[None])[0] > self.config.iou_threshold for t in self.tracks):
+            if any(iou(roi.box(), t.roi.box()[None])[0] > self.config.iou_threshold for t in self.tracks):
                 continue  # someone already followed
             self.tracks.append(_Track(self._next_id, roi))
             self._next_id += 1
@@ -552,13 +542,6 @@ class BlazePose:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
-
-
-def _roi_person_box(roi: Roi) -> F32:
-    """The upright person box a region of interest was made from (`roi_from_box`'s inverse, for a person
-    of a typical 0.4 width-to-height aspect)."""
-    h = roi.size / DETECTION_ROI_SCALE
-    return np.array([roi.cx - 0.2 * h, roi.cy - 0.5 * h, roi.cx + 0.2 * h, roi.cy + 0.5 * h], np.float32)
 
 
 def landmark_extent(landmarks: F32) -> F32:

@@ -122,8 +122,8 @@ class CrowdPose:
             frames[track.id] = frame
         alive = {t.id for t in self.tracker.tracks}
         self._landmarked = {k: v for k, v in self._landmarked.items() if k in alive}
-        people = [CrowdPerson(t.id, t.box, t.score, frames.get(t.id)) for t in self.tracker.active()
-                  if t.age <= max(cfg.detect_every, 1) or t.id in frames]  # fmt: skip
+        people = [CrowdPerson(t.id, t.box, t.score, frames.get(t.id)) for t in tracks  # (measured in place)
+                  if t.age <= cfg.detect_every or t.id in frames]  # fmt: skip
         return CrowdResult(people, times, detected)
 
     def reset(self) -> None:

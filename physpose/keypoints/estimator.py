@@ -99,16 +99,16 @@ class KeypointEstimator:
             if detector is None:
                 raise KeypointsError(f"{pose.card.path}: a blazepose model needs its blazepose_detector")
             c = config or EstimatorConfig()
+            low = min(c.low_score, c.score_threshold)  # a box detector's weakest people kept
             self.blazepose = BlazePose(
                 pose, detector,
                 BlazePoseConfig(
                     c.score_threshold, c.presence_threshold, c.iou_threshold, c.max_people, c.detect_every,
-                    detect_async=c.detect_async, box_threshold=min(c.score_threshold, c.low_score),
+                    detect_async=c.detect_async, box_threshold=low,
                 ),
             )  # fmt: skip
             if self.blazepose.boxes_only:  # a person-box detector: everyone, followed by the box tracker
-                boxes = BoxTrackerConfig(high_score=c.score_threshold, low_score=min(c.low_score, c.score_threshold))
-                self.crowd = CrowdPose(self.blazepose, boxes)
+                self.crowd = CrowdPose(self.blazepose, BoxTrackerConfig(high_score=c.score_threshold, low_score=low))
         elif detector is not None and detector.card.decoder.type == "blazepose_detector":
             raise KeypointsError(f"{detector.card.path}: the blazepose detector only works with a blazepose model")
         elif detector is not None and not pose.card.top_down:
@@ -124,6 +124,15 @@ class KeypointEstimator:
     @property
     def keypoint_names(self) -> tuple[str, ...]:
         return self.pose.card.keypoints
+
+    def reset(self) -> None:
+        """Forget everyone followed (the next image is a new scene); the models stay loaded."""
+        if self.crowd is not None:
+            self.crowd.reset()
+        if self.blazepose is not None:
+            self.blazepose.reset()
+        self.tracker.tracks = []
+        self.frames = 0
 
     def close(self) -> None:
         """Stops BlazePose's detector thread, if it started one."""
@@ -277,7 +286,7 @@ class KeypointEstimator:
                 landmarks[i] = person.frame.landmarks
                 world[i] = person.frame.world
                 keypoints[i] = person.frame.landmarks[index][:, [0, 1, 3]]
-            else:  # the box only: keypoints where nothing is known, at the box's feet and top, confidence 0
+            else:  # the box only: every keypoint at the box's centre, confidence 0
                 keypoints[i, :, :2] = (person.box[:2] + person.box[2:]) / 2
         boxes = np.stack([p.box for p in found.people]).astype(np.float32)
         ids = np.array([p.track_id for p in found.people], np.int32)
