@@ -1,6 +1,7 @@
-"""The demo graph: a synthetic camera, a transform, and a listener that reports rates and latency.
+"""The toy graph (`make demo-bus`): a synthetic camera, a transform, and a listener that reports rates and latency.
 
-It is the main job until the perception pipeline replaces it, and the smallest example of nodes.
+It checks the runtime (bus, timers, launch) without any model; the main job is the mission
+(launch/physpose.launch.yaml). A user's own node lives in a package of its own: see examples/.
 """
 
 from __future__ import annotations

@@ -1,4 +1,11 @@
-"""`physpose train trajectories`: train AgentFormer on one ETH/UCY fold on the CPU (needs torch)."""
+"""`physpose train WHAT`: the five trainers, each on the CPU on wall-clock budgets (needs torch, the [train] extra).
+
+- `trajectories`: AgentFormer (CVAE and trajectory sampler) on one ETH/UCY fold;
+- `ego`: EgoPose (flow encoder, state regressor, policy by DAgger then PPO, value, forecasting policy);
+- `simpoe`: SimPoE (refinement unit, control generation unit by DAgger then PPO, value);
+- `motion`: the body-motion forecasting CVAE with its DLow and DSF samplers;
+- `crossroad`: cVAE, MCL and DSF on the synthetic crossroad (prints the test table).
+"""
 
 from __future__ import annotations
 
