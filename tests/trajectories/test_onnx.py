@@ -11,9 +11,17 @@ import numpy as np
 import pytest
 
 from physpose.trajectories.card import read_card
+from physpose.trajectories.data import FOLDS
 from physpose.trajectories.forecaster import AgentFormerForecaster, model_path
 
 MODELS = Path(__file__).resolve().parents[2] / "models" / "agentformer"
+
+
+def committed_models() -> list[Path]:
+    """The five folds' models, committed with the code: a missing one is a failure, not a skip."""
+    models = sorted(MODELS.glob("*.onnx"))
+    assert [p.stem for p in models] == sorted(FOLDS), f"models/agentformer holds {[p.name for p in models]}"
+    return models
 
 
 def test_tiny_random_model_exports_within_1e_4(tmp_path: Path) -> None:
@@ -76,9 +84,7 @@ def test_untrained_decoder_is_constant_velocity_and_batched_scenes_are_apart() -
 
 
 def test_committed_models_match_their_cards(tmp_path: Path) -> None:
-    models = sorted(MODELS.glob("*.onnx"))
-    if not models:
-        pytest.skip("no trained model committed yet")
+    models = committed_models()
     for path in models:
         card = read_card(path)
         assert card["fold"] == path.stem and card["future_steps"] == 12
@@ -107,9 +113,7 @@ def test_large_scenes_are_forecast_in_groups_of_nearby_agents() -> None:
     assert all(len(g) <= 16 for g in many) and sorted(np.concatenate(many).tolist()) == list(range(50))
     assert [g.tolist() for g in spatial_groups(a, 16)] == [list(range(12))]
 
-    models = sorted(MODELS.glob("*.onnx"))
-    if not models:
-        pytest.skip("no trained model committed yet")
+    models = committed_models()
     walk = np.arange(8)[None, :, None] * np.array([0.4, 0.1])
     past = np.concatenate([a, b])[:, None] + walk
     grouped = AgentFormerForecaster(models[0], max_group=16)
