@@ -1,7 +1,8 @@
 """Where the package's data folders (msgs/, launch/, models/, calibration/) are.
 
 From a source checkout or editable install they sit beside the `physpose` package; a wheel install
-puts them under `<prefix>/share/physpose` (what `$(find-pkg-share physpose)` resolves to).
+puts them under `<prefix>/share/physpose` (what `$(find-pkg-share physpose)` resolves to). A folder that
+is not there is a ResourceNotFound (a PhysposeError, and a FileNotFoundError for callers that catch that).
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ import hashlib
 import os
 import sys
 from pathlib import Path
+
+from physpose.errors import ResourceNotFound
 
 __all__ = ["data_dir", "package_path", "sha256_file", "share_dir"]
 
@@ -22,7 +25,7 @@ def share_dir() -> Path:
     installed = Path(sys.prefix) / "share" / "physpose"
     if (installed / "package.xml").is_file():
         return installed
-    raise FileNotFoundError(f"physpose share directory not found (looked in {source} and {installed})")
+    raise ResourceNotFound(f"physpose share directory not found (looked in {source} and {installed})")
 
 
 def package_path(path: str | os.PathLike[str]) -> Path:
@@ -45,7 +48,7 @@ def data_dir(explicit: str | os.PathLike[str] | None = None) -> Path:
     else:
         path = share_dir().parent / "shared" / "data"
     if not path.is_dir():
-        raise FileNotFoundError(
+        raise ResourceNotFound(
             f"data directory {path} does not exist (pass --data DIR or set PHYSPOSE_DATA)"
         )
     return path

@@ -41,7 +41,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from physpose.errors import PhysposeError
+from physpose.errors import ForecastError
 
 __all__ = [
     "ForecastError",
@@ -58,10 +58,6 @@ __all__ = [
 ]
 
 Array = npt.NDArray[np.float64]
-
-
-class ForecastError(PhysposeError, ValueError):
-    """An array of the wrong shape or an argument the forecasting code cannot use."""
 
 
 def _samples(samples: npt.ArrayLike, name: str = "samples", min_k: int = 1) -> Array:

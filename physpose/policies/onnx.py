@@ -8,16 +8,10 @@ import numpy as np
 import onnxruntime as ort
 from numpy.typing import NDArray
 
-from physpose.errors import PhysposeError
+from physpose.errors import PolicyError
 from physpose.resources import sha256_file
 
 __all__ = ["OnnxNet", "PolicyError"]
-
-
-class PolicyError(PhysposeError):
-    """A missing or mismatched model file or card, or an input the networks cannot take."""
-
-
 
 
 class OnnxNet:
