@@ -43,7 +43,7 @@ __all__ = ["BodyPoseNode", "BodyPoseParams"]
 
 
 def _default_model() -> str:
-    from physpose.simpoe.policy import default_model_dir
+    from physpose.simpoe.card import default_model_dir
 
     return str(default_model_dir())
 
@@ -79,7 +79,7 @@ class BodyPoseNode(Node):
                                 max_people=p.max_people,
                                 policy=None if p.policy in ("", "none") or not p.physics else p.policy)  # fmt: skip
         if self.settings.policy is not None and self.settings.physics:  # a missing model fails at start
-            from physpose.simpoe.policy import read_card
+            from physpose.simpoe.card import read_card
 
             folder = self.settings.policy
             read_card(folder if folder != "default" else _default_model())

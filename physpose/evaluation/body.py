@@ -305,7 +305,7 @@ def _estimator_version() -> dict[str, str] | None:
 
 def _model_version(folder: str) -> dict[str, Any]:
     from physpose.resources import sha256_file
-    from physpose.simpoe.policy import CARD_NAME
+    from physpose.simpoe.card import CARD_NAME
 
     card = Path(folder) / CARD_NAME
     return {"folder": str(folder), "card_sha256": sha256_file(card) if card.is_file() else None}
@@ -316,7 +316,7 @@ def available_rows(rows: Sequence[str], models: Sequence[str] = ()) -> list[str]
     when a model is given or models/simpoe holds a card."""
     if _estimator_module() is None:
         return [r for r in rows if not ROWS[r].get("physics", True)]
-    from physpose.simpoe.policy import CARD_NAME, default_model_dir
+    from physpose.simpoe.card import CARD_NAME, default_model_dir
 
     have_model = bool(models) or (default_model_dir() / CARD_NAME).is_file()
     return [r for r in rows if have_model or "policy" not in ROWS[r]]
