@@ -34,6 +34,22 @@ def add_parser(subparsers: Any) -> None:
     )
     t.add_argument("--json", default=None, help="also write every number as JSON to this file")
     t.set_defaults(func=_run)
+    c = sub.add_parser(
+        "cvm",
+        help="CVM-S (sampled constant velocity, Schöller et al. 2020) over angle noises, on either protocol",
+        description="Best-of-20 ADE/FDE of CVM-S per fold for each --sigmas value: under AgentFormer's protocol "
+        "(agents present in all 20 frames; choose sigma on val) or under Schöller et al.'s own (each "
+        "pedestrian's sliding windows, partial futures of 2-11 steps scored too), which their published "
+        "figure used.",
+    )
+    c.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
+    c.add_argument("--fold", default="all", help="eth, hotel, univ, zara1, zara2 or all")
+    c.add_argument("--split", default="val", choices=["val", "test"], help="choose sigma on val; report test once")
+    c.add_argument("--sigmas", type=float, nargs="+", default=[10.0, 15.0, 20.0, 25.0, 30.0],
+                   help="angle noise standard deviations, degrees")  # fmt: skip
+    c.add_argument("--protocol", default="agentformer", choices=["agentformer", "schoeller"], help="which protocol")
+    c.add_argument("--seed-offset", type=int, default=0, help="sampling seed offset (sample i: offset*n + i)")
+    c.set_defaults(func=_run_cvm)
     e = sub.add_parser(
         "ego",
         help="EgoPose on rendered egocentric sequences: thesis Table 7.1 rows and forecasting horizons",
@@ -341,4 +357,24 @@ def _run(args: argparse.Namespace) -> int:
     print(table(results))
     if args.json:
         write_json(results, args.json)
+    return 0
+
+
+def _run_cvm(args: argparse.Namespace) -> int:
+    from physpose.trajectories.data import FOLDS
+    from physpose.trajectories.errors import TrajectoryError
+    from physpose.trajectories.protocols import sweep, sweep_table
+
+    folds = list(FOLDS) if args.fold == "all" else [args.fold]
+    if any(f not in FOLDS for f in folds):
+        raise CliError(f"unknown fold {args.fold!r} (folds: {', '.join(FOLDS)}, all)")
+    if any(not (0.0 <= s <= 180.0) for s in args.sigmas):
+        raise CliError(f"--sigmas {' '.join(map(str, args.sigmas))}: each must lie in [0, 180] degrees")
+    if args.seed_offset < 0:
+        raise CliError(f"--seed-offset {args.seed_offset}: must not be negative")
+    try:
+        result = sweep(folds, args.split, args.sigmas, args.protocol, args.data, args.seed_offset)
+    except (TrajectoryError, FileNotFoundError) as err:
+        raise CliError(str(err)) from err
+    print(sweep_table(result, args.split, args.protocol))
     return 0

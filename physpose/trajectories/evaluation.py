@@ -16,15 +16,16 @@ from typing import Any
 
 import numpy as np
 
+from physpose.trajectories.baselines import CVM_S_SIGMA_DEG
 from physpose.trajectories.card import read_card
 from physpose.trajectories.data import FOLDS, Sample, load_fold
-from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, Forecaster, model_path
+from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, CvmS, Forecaster, model_path
 from physpose.trajectories.metrics import Errors, agent_errors, summarize
 
-__all__ = ["METHODS", "PUBLISHED", "EvalResults", "evaluate", "model_rows", "run", "table", "write_json"]
+__all__ = ["CVM_S", "METHODS", "PUBLISHED", "EvalResults", "evaluate", "model_rows", "run", "table", "write_json"]
 
 # ADE/FDE (m), best of 20, from /work/shared/data/README.md (AgentFormer's README, Trajectron++'s paper)
-PUBLISHED: dict[str, dict[str, tuple[float, float]]] = {
+PUBLISHED: dict[str, dict[str, tuple[float, float]]] = {  # fold (or "mean") -> (ADE, FDE)
     "AgentFormer (published, corrected code)": {
         "eth": (0.45, 0.75),
         "hotel": (0.14, 0.22),
@@ -33,6 +34,9 @@ PUBLISHED: dict[str, dict[str, tuple[float, float]]] = {
         "zara2": (0.14, 0.24),
         "mean": (0.23, 0.39),
     },
+    # the mean as issue 27 quotes it (per-fold figures not at hand here); on their own protocol, not
+    # AgentFormer's: partial futures of 2-11 steps scored too (physpose.trajectories.protocols)
+    "CVM-S (published mean, Schöller et al. 2020, own protocol)": {"mean": (0.28, 0.56)},
     "Trajectron++ (published)": {
         "eth": (0.39, 0.83),
         "hotel": (0.12, 0.21),
@@ -45,7 +49,8 @@ PUBLISHED: dict[str, dict[str, tuple[float, float]]] = {
 MODEL = "AgentFormer, this model"
 CV = "constant velocity (K=1)"
 CV_NOISE = "constant velocity + heading noise (K=20)"
-METHODS = (MODEL, CV, CV_NOISE)
+CVM_S = f"CVM-S (Schöller et al. 2020, K=20, sigma {CVM_S_SIGMA_DEG:g} deg chosen on val)"
+METHODS = (MODEL, CV, CV_NOISE, CVM_S)
 
 
 def evaluate(forecaster: Forecaster, samples: Sequence[Sample], seed_offset: int = 0) -> Errors:
@@ -100,15 +105,16 @@ def run(
             card = read_card(path)
             res.models[fold] = {
                 "path": str(path),
-                "sha256": card["sha256"],
-                "parameters": card.get("parameters"),
+                "sha256": card.sha256["model"],
+                "parameters": card.facts.get("parameters"),
                 "size_mb": round(path.stat().st_size / 1e6, 2),
-                "train_seconds": card.get("train_seconds"),
-                "val_ade": card.get("val_ade"),
-                "val_fde": card.get("val_fde"),
+                "train_seconds": card.facts.get("train_seconds"),
+                "val_ade": card.facts.get("val_ade"),
+                "val_fde": card.facts.get("val_fde"),
             }
         res.errors[CV][fold] = [evaluate(ConstantVelocity(1), samples)]  # deterministic: one draw
         res.errors[CV_NOISE][fold] = [evaluate(ConstantVelocity(20), samples, k) for k in seed_offsets]
+        res.errors[CVM_S][fold] = [evaluate(CvmS(20), samples, k) for k in seed_offsets]
     return res
 
 
@@ -137,7 +143,9 @@ def table(res: EvalResults) -> str:
         for name, pub in PUBLISHED.items():
             mean_pub = f"{pub['mean'][0]:.2f}/{pub['mean'][1]:.2f}" if list(folds) == list(FOLDS) else "–"
             lines.append(
-                f"| {name} | " + " | ".join(f"{pub[f][0]:.2f}/{pub[f][1]:.2f}" for f in folds) + f" | {mean_pub} |"
+                f"| {name} | "
+                + " | ".join(f"{pub[f][0]:.2f}/{pub[f][1]:.2f}" if f in pub else "–" for f in folds)
+                + f" | {mean_pub} |"
             )
     lines.append("")
     lines.extend(model_rows(res))

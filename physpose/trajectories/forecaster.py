@@ -8,18 +8,26 @@ protocol the model was trained with) happens here, so callers pass world coordin
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
 
 from physpose.resources import share_dir
-from physpose.trajectories.baselines import constant_velocity, constant_velocity_heading_noise
-from physpose.trajectories.card import read_card
+from physpose.trajectories.baselines import CVM_S_SIGMA_DEG, constant_velocity, constant_velocity_heading_noise, cvm_s
+from physpose.trajectories.card import TrajectoryCard, read_card
 from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS
 from physpose.trajectories.errors import TrajectoryError
 
-__all__ = ["AgentFormerForecaster", "ConstantVelocity", "Forecaster", "make_forecaster", "model_path", "spatial_groups"]
+__all__ = [
+    "AgentFormerForecaster",
+    "ConstantVelocity",
+    "CvmS",
+    "Forecaster",
+    "make_forecaster",
+    "model_path",
+    "spatial_groups",
+]
 
 Array = npt.NDArray[np.float64]
 
@@ -51,6 +59,18 @@ class ConstantVelocity:
             out = constant_velocity(p)
         else:
             out = constant_velocity_heading_noise(p, self.num_samples, self.sigma_deg, seed)
+        return out, np.full(self.num_samples, 1.0 / self.num_samples)
+
+
+class CvmS:
+    """CVM-S (Schöller et al. 2020): K samples of the last velocity, each turned by an N(0, sigma) angle."""
+
+    def __init__(self, samples: int = 20, sigma_deg: float = CVM_S_SIGMA_DEG) -> None:
+        self.num_samples, self.sigma_deg = samples, sigma_deg
+        self.name = f"CVM-S (K={samples}, sigma {sigma_deg:g} deg)"
+
+    def forecast(self, past: npt.ArrayLike, seed: int = 0) -> tuple[Array, Array]:
+        out = cvm_s(_check(past), self.num_samples, self.sigma_deg, seed)
         return out, np.full(self.num_samples, 1.0 / self.num_samples)
 
 
@@ -91,14 +111,14 @@ class AgentFormerForecaster:
         import onnxruntime as ort
 
         self.path = Path(path)
-        self.card: dict[str, Any] = read_card(self.path)
+        self.card: TrajectoryCard = read_card(self.path)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
-        self.num_samples = int(self.card["samples"])
-        self.dz = int(self.card["dz"])
-        self.name = f"AgentFormer ({self.card['fold']})"
+        self.num_samples = self.card.samples
+        self.dz = int(self.card.dz or 0)
+        self.name = f"AgentFormer ({self.card.fold})"
         self.max_group = max_group
 
     def forecast(self, past: npt.ArrayLike, seed: int = 0) -> tuple[Array, Array]:
@@ -117,11 +137,13 @@ class AgentFormerForecaster:
 def make_forecaster(
     kind: str, fold: str = "eth", models: str | Path | None = None, threads: int = 1, max_group: int = 16
 ) -> Forecaster:
-    """`agentformer` (the fold's ONNX model), `cv` (K = 1) or `cv_noise` (K = 20)."""
+    """`agentformer` (the fold's ONNX model), `cv` (K = 1), `cv_noise` or `cvm_s` (K = 20)."""
     if kind == "agentformer":
         return AgentFormerForecaster(model_path(fold, models), threads, max_group)
     if kind == "cv":
         return ConstantVelocity(1)
     if kind == "cv_noise":
         return ConstantVelocity(20)
-    raise TrajectoryError(f"unknown forecaster {kind!r} (agentformer, cv, cv_noise)")
+    if kind == "cvm_s":
+        return CvmS(20)
+    raise TrajectoryError(f"unknown forecaster {kind!r} (agentformer, cv, cv_noise, cvm_s)")
