@@ -10,23 +10,25 @@ Control (physpose.egopose.matching): the reference is matched from the training 
 humanoid's state and the state regressor's reading of the video, the inverse-dynamics controller tracks
 it within the bound, and the policy network corrects that action (PD target offsets, residual wrench,
 meta-PD gains: physpose.policies.action), fine-tuned by PPO.
+
+EgoCard is a physpose.cards.ModelCard: reading, writing, the files' hashes and EgoCardError come from there.
 """
 
 from __future__ import annotations
 
-import json
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
+from physpose.cards import ModelCard
 from physpose.egopose.matching import MatchSettings
+from physpose.errors import ModelCardError, PolicyError
 from physpose.flow import FlowSettings
 from physpose.humanoid.control import ResidualBound
 from physpose.policies.action import ActionSpace
-from physpose.policies.onnx import PolicyError
-from physpose.resources import sha256_file, share_dir
 
-__all__ = ["CARD_NAME", "NETWORKS", "EgoCard", "default_model_dir", "read_card", "write_card"]
+__all__ = ["CARD_NAME", "NETWORKS", "EgoCard", "EgoCardError", "default_model_dir", "read_card", "write_card"]
 
 CARD_NAME = "egopose.json"
 # network -> (inputs, outputs); shapes in the card's "networks" entry
@@ -38,14 +40,24 @@ NETWORKS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "kinematic_encoder": (("states",), ("h",)),
     "kinematic_step": (("state", "h"), ("next_state", "h_out")),
 }
+LICENCE = (
+    "weights trained by physpose on the shared motion clips (MIT / zlib) rendered in physpose's "
+    "own scenes; code written from the thesis text"
+)
 
 
-def default_model_dir() -> Path:
-    return share_dir() / "models" / "egopose"
+class EgoCardError(ModelCardError, PolicyError):
+    """A missing or mismatched EgoPose card or network file (a PolicyError, as the networks' own errors)."""
 
 
 @dataclass
-class EgoCard:
+class EgoCard(ModelCard, kind="egopose"):
+    title: ClassVar[str] = "EgoPose"
+    card_name: ClassVar[str] = CARD_NAME
+    hint: ClassVar[str] = "train one with `physpose train ego`"
+    required: ClassVar[tuple[str, ...]] = tuple(NETWORKS)
+    error: ClassVar[type[ModelCardError]] = EgoCardError
+
     flow: FlowSettings
     action: ActionSpace
     match: MatchSettings = field(default_factory=MatchSettings)
@@ -58,17 +70,18 @@ class EgoCard:
     forecast_steps: int = 90
     fail_safe_kappa: float = 0.6  # the value fail-safe's threshold and the low frames in a row that fire it,
     fail_safe_consecutive: int = 1  # calibrated on val by training
-    files: dict[str, str] = field(default_factory=dict)  # network -> file name
+    licence: str = field(default=LICENCE, kw_only=True)
+    training: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, Any] = field(default_factory=dict)
 
     @property
     def bound(self) -> ResidualBound:
         return self.action.bound
 
-    sha256: dict[str, str] = field(default_factory=dict)
-    training: dict[str, Any] = field(default_factory=dict)
-    metrics: dict[str, Any] = field(default_factory=dict)
+    def named_files(self) -> dict[str, str]:
+        return {**self.files, "database": self.database}
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "model": "EgoPose (thesis ch. 4 and 7): causal flow encoder, state regressor, policy, value, "
             "forecasting policy; reimplemented from the thesis text",
@@ -89,31 +102,14 @@ class EgoCard:
             "networks": {k: {"inputs": list(v[0]), "outputs": list(v[1])} for k, v in NETWORKS.items()},
             "files": self.files,
             "sha256": self.sha256,
-            "licence": "weights trained by physpose on the shared motion clips (MIT / zlib) rendered in physpose's "
-            "own scenes; code written from the thesis text",
+            "licence": self.licence,
             "training": self.training,
             "metrics": self.metrics,
         }
 
-
-def write_card(card: EgoCard, folder: str | Path) -> Path:
-    folder = Path(folder)
-    card.sha256 = {k: sha256_file(folder / f) for k, f in card.files.items()}
-    card.sha256["database"] = sha256_file(folder / card.database)
-    path = folder / CARD_NAME
-    path.write_text(json.dumps(card.to_json(), indent=1) + "\n")
-    return path
-
-
-def read_card(folder: str | Path) -> EgoCard:
-    """The card in `folder`, refusing a missing file, a missing key or a file whose hash is not the card's."""
-    folder = Path(folder)
-    path = folder / CARD_NAME
-    if not path.is_file():
-        raise PolicyError(f"no EgoPose model card {path} (train one with `physpose train ego`)")
-    try:
-        d = json.loads(path.read_text())
-        card = EgoCard(
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], path: Path) -> EgoCard:
+        return cls(
             flow=FlowSettings(**d["flow"]),
             action=ActionSpace.from_dict(d["action"]),
             match=MatchSettings(**d["match"]),
@@ -128,12 +124,20 @@ def read_card(folder: str | Path) -> EgoCard:
             fail_safe_consecutive=int(d.get("fail_safe", {}).get("consecutive", 1)),
             files=dict(d["files"]),
             sha256=dict(d["sha256"]),
+            licence=str(d.get("licence", LICENCE)),
             training=dict(d.get("training", {})),
             metrics=dict(d.get("metrics", {})),
         )
-    except (KeyError, TypeError, ValueError) as err:
-        raise PolicyError(f"{path}: not a valid EgoPose card ({err!r})") from err
-    missing = [n for n in NETWORKS if n not in card.files]
-    if missing:
-        raise PolicyError(f"{path}: no file for {', '.join(missing)}")
-    return card
+
+
+default_model_dir = EgoCard.default_dir
+
+
+def write_card(card: EgoCard, folder: str | Path) -> Path:
+    """Hashes the networks and the database in `folder` and writes `egopose.json` there."""
+    return card.save(folder)
+
+
+def read_card(folder: str | Path) -> EgoCard:
+    """The card in `folder`, refusing a missing file, a missing key or a file whose hash is not the card's."""
+    return EgoCard.from_file(folder)

@@ -11,19 +11,21 @@ how the networks were trained. The networks (all float32, batch dimension free):
 Random CVAE sampling is ``decoder(past_encoder(past), past[:, -1], z)`` with z ~ N(0, I). Poses are the
 root-relative joint positions of physpose.forecasting.data (V = 3 * len(joints)), in metres, heading-
 normalised; the networks normalise internally (the card's `normaliser` is what they use).
+
+MotionCard is a physpose.cards.ModelCard: reading, writing, the files' hashes and the error come from there.
 """
 
 from __future__ import annotations
 
-import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
-from physpose.errors import PhysposeError
-from physpose.resources import sha256_file
+from physpose.cards import ModelCard
+from physpose.errors import ModelCardError
 
-__all__ = ["CARD_NAME", "NETWORKS", "MotionCard", "MotionCardError", "read_card", "write_card"]
+__all__ = ["CARD_NAME", "NETWORKS", "MotionCard", "MotionCardError", "default_model_dir", "read_card", "write_card"]
 
 CARD_NAME = "motion.json"
 # network -> (inputs, outputs)
@@ -33,14 +35,21 @@ NETWORKS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "dlow": (("past", "eps"), ("z",)),
     "dsf": (("past",), ("z",)),
 }
+LICENCE = "weights trained by physpose on the shared motion clips (MIT / zlib); code written from the thesis text"
 
 
-class MotionCardError(PhysposeError):
+class MotionCardError(ModelCardError):
     """A missing or mismatched motion model card or network file."""
 
 
 @dataclass
-class MotionCard:
+class MotionCard(ModelCard, kind="motion"):
+    title: ClassVar[str] = "motion"
+    card_name: ClassVar[str] = CARD_NAME
+    hint: ClassVar[str] = "train one with `physpose train motion`"
+    required: ClassVar[tuple[str, ...]] = tuple(NETWORKS)
+    error: ClassVar[type[ModelCardError]] = MotionCardError
+
     joints: list[str]
     fps: float = 30.0
     past_frames: int = 15
@@ -51,8 +60,7 @@ class MotionCard:
     dsf_n: int = 20  # DSF's ground set size
     dsf: dict[str, float] = field(default_factory=dict)  # similarity scale k, quality omega, radius R
     normaliser: dict[str, list[float]] = field(default_factory=dict)  # mean, std (V,)
-    files: dict[str, str] = field(default_factory=dict)  # network -> file name
-    sha256: dict[str, str] = field(default_factory=dict)
+    licence: str = field(default=LICENCE, kw_only=True)
     clips: dict[str, list[dict[str, Any]]] = field(default_factory=dict)  # split -> ClipEntry.to_json rows
     training: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
@@ -72,7 +80,7 @@ class MotionCard:
             "dsf": {"past": past, "z": ["B", self.dsf_n, nz]},
         }
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "model": "CVAE of future root-relative joint positions given the past (thesis §9.4) with the DLow "
             "(§9.3-9.4.1) and DSF (ch. 8) samplers; reimplemented from the thesis text",
@@ -94,31 +102,14 @@ class MotionCard:
             "files": self.files,
             "sha256": self.sha256,
             "clips": self.clips,
-            "licence": "weights trained by physpose on the shared motion clips (MIT / zlib); code written from the "
-            "thesis text",
+            "licence": self.licence,
             "training": self.training,
             "metrics": self.metrics,
         }
 
-
-def write_card(card: MotionCard, folder: str | Path) -> Path:
-    folder = Path(folder)
-    card.sha256 = {k: sha256_file(folder / f) for k, f in card.files.items()}
-    path = folder / CARD_NAME
-    path.write_text(json.dumps(card.to_json(), indent=1) + "\n")
-    return path
-
-
-def read_card(folder: str | Path) -> MotionCard:
-    """The card in `folder`, refusing a missing card or key, a missing network file, or one whose sha256 is not
-    the card's."""
-    folder = Path(folder)
-    path = folder / CARD_NAME
-    if not path.is_file():
-        raise MotionCardError(f"no motion model card {path} (train one with `physpose train motion`)")
-    try:
-        d = json.loads(path.read_text())
-        card = MotionCard(
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], path: Path) -> MotionCard:
+        return cls(
             joints=[str(j) for j in d["joints"]],
             fps=float(d["fps"]),
             past_frames=int(d["past_frames"]),
@@ -131,22 +122,27 @@ def read_card(folder: str | Path) -> MotionCard:
             normaliser={str(k): [float(x) for x in v] for k, v in d["normaliser"].items()},
             files={str(k): str(v) for k, v in d["files"].items()},
             sha256={str(k): str(v) for k, v in d["sha256"].items()},
+            licence=str(d.get("licence", LICENCE)),
             clips=dict(d.get("clips", {})),
             training=dict(d.get("training", {})),
             metrics=dict(d.get("metrics", {})),
         )
-    except (KeyError, TypeError, ValueError, AttributeError) as err:
-        raise MotionCardError(f"{path}: not a valid motion model card ({err!r})") from err
-    missing = [n for n in NETWORKS if n not in card.files]
-    if missing:
-        raise MotionCardError(f"{path}: no file for {', '.join(missing)}")
-    for name, file in card.files.items():
-        f = folder / file
-        if not f.is_file():
-            raise MotionCardError(f"{path}: network file {f} not found")
-        if sha256_file(f) != card.sha256.get(name):
-            raise MotionCardError(f"{f}: sha256 does not match its model card {path}")
-    for key in ("mean", "std"):
-        if len(card.normaliser.get(key, [])) != card.pose_dim:
-            raise MotionCardError(f"{path}: normaliser {key!r} must have {card.pose_dim} values")
-    return card
+
+    def check(self) -> None:
+        for key in ("mean", "std"):
+            if len(self.normaliser.get(key, [])) != self.pose_dim:
+                self.fail(f"normaliser {key!r} must have {self.pose_dim} values")
+
+
+default_model_dir = MotionCard.default_dir
+
+
+def write_card(card: MotionCard, folder: str | Path) -> Path:
+    """Hashes the networks in `folder` and writes `motion.json` there."""
+    return card.save(folder)
+
+
+def read_card(folder: str | Path) -> MotionCard:
+    """The card in `folder`, refusing a missing card or key, a missing network file, or one whose sha256 is not
+    the card's."""
+    return MotionCard.from_file(folder)

@@ -26,23 +26,19 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from physpose.forecasting.card import MotionCard, read_card
+from physpose.forecasting.card import MotionCard, default_model_dir, read_card
 from physpose.forecasting.data import normalise_window
 from physpose.forecasting.dpp import select
 from physpose.forecasting.metrics import ForecastError
 from physpose.humanoid.model import BODY_NAMES
 from physpose.policies.onnx import OnnxNet, PolicyError
-from physpose.resources import package_path, share_dir
+from physpose.resources import package_path
 
 __all__ = ["SAMPLERS", "Forecast", "MotionForecaster", "default_model_dir"]
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
 SAMPLERS = ("cvae", "dlow", "dsf")
-
-
-def default_model_dir() -> Path:
-    return share_dir() / "models" / "motion"
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@
 `BodyMap` maps COCO-style keypoints onto the humanoid's 15 bodies.
 """
 
-from physpose.keypoints.card import DECODERS, DecoderSpec, InputSpec, ModelCard, card_path_for, load_card
+from physpose.keypoints.card import DECODERS, DecoderSpec, InputSpec, KeypointsCard, card_path_for, load_card
 from physpose.keypoints.decoders import (
     Detections,
     decode_boxes,
@@ -35,8 +35,8 @@ __all__ = [
     "EstimatorConfig",
     "InputSpec",
     "KeypointEstimator",
+    "KeypointsCard",
     "KeypointsError",
-    "ModelCard",
     "OnnxModel",
     "PoseResult",
     "StageTimes",

@@ -2,23 +2,24 @@
 
 A card is checked before a session is built: every key known (a typo is an error, not a default),
 the model file present and matching the card's sha256. `check_session` then compares the graph's
-input and outputs with the card. Whatever is wrong, the user gets one KeypointsError naming the file,
-the field and what was expected. The format is documented in models/README.md.
+input and outputs with the card. Whatever is wrong, the user gets one KeypointsCardError (a KeypointsError)
+naming the file, the field and what was expected. The format is documented in models/README.md.
+KeypointsCard is a physpose.cards.ModelCard: reading, the model file's hash and the error come from there.
 """
 
 from __future__ import annotations
 
 import difflib
+import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, NoReturn
 
-import yaml
-
+from physpose.cards import ModelCard
+from physpose.errors import ModelCardError
 from physpose.keypoints.errors import KeypointsError
 from physpose.keypoints.skeleton import KEYPOINT_SETS
-from physpose.resources import sha256_file
 
 __all__ = [
     "CARD_VERSION",
@@ -27,7 +28,8 @@ __all__ = [
     "POSE_DECODERS",
     "DecoderSpec",
     "InputSpec",
-    "ModelCard",
+    "KeypointsCard",
+    "KeypointsCardError",
     "card_path_for",
     "load_card",
 ]
@@ -76,18 +78,30 @@ class DecoderSpec:
     landmarks: tuple[int, ...] = ()  # blazepose: the landmark index of each of the card's keypoints
 
 
-@dataclass(frozen=True)
-class ModelCard:
-    path: Path  # the card file
-    model_path: Path  # the .onnx it describes
-    sha256: str
+class KeypointsCardError(ModelCardError, KeypointsError):
+    """A keypoints model card, or the model file it names, that cannot be used."""
+
+
+@dataclass
+class KeypointsCard(ModelCard, kind="keypoints"):
+    """A pose model's or person detector's card: the YAML beside its `.onnx` (files: {"model": name})."""
+
+    title: ClassVar[str] = "keypoints"
+    missing: ClassVar[str] = "model card {path} not found: every model needs a card beside it (see models/README.md)"
+    required: ClassVar[tuple[str, ...]] = ("model",)
+    error: ClassVar[type[ModelCardError]] = KeypointsCardError
+
     origin: str
-    licence: str
     input: InputSpec
     decoder: DecoderSpec
     name: str = ""
     keypoints: tuple[str, ...] = field(default=())  # pose models: names in output order
     crop_padding: float = 1.25  # top-down: how much a person box is enlarged before cropping
+
+    @property
+    def model_path(self) -> Path:
+        """The .onnx it describes."""
+        return self.file_path("model").resolve()
 
     @property
     def is_detector(self) -> bool:
@@ -106,7 +120,43 @@ class ModelCard:
     def output_count(self) -> tuple[int, int]:
         return _OUTPUT_COUNTS[self.decoder.type]
 
+    @classmethod
+    def locate(cls, where: str | os.PathLike[str]) -> Path:
+        return card_path_for(Path(where))
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], path: Path) -> KeypointsCard:
+        return _parse(path, data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The card as its YAML holds it (written as JSON, which YAML reads)."""
+        folder = self.path.parent if self.path is not None else Path()
+        decoder: dict[str, Any] = {"type": self.decoder.type}
+        if self.decoder.outputs:
+            decoder["outputs"] = list(self.decoder.outputs)
+        if self.decoder.type == "simcc":
+            decoder["split_ratio"] = self.decoder.split_ratio
+        if self.decoder.type in ("yolo", "boxes"):
+            decoder["person_class"] = self.decoder.person_class
+        if self.decoder.detector is not None:
+            decoder["detector"] = os.path.relpath(self.decoder.detector, folder.resolve())
+            decoder["landmarks"] = list(self.decoder.landmarks)
+        spec = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self.input).items() if v is not None}
+        out: dict[str, Any] = {
+            "card": CARD_VERSION,
+            "name": self.name,
+            "model": self.files["model"],
+            "sha256": self.sha256.get("model", ""),
+            "origin": self.origin,
+            "licence": self.licence,
+            "input": spec,
+            "decoder": decoder,
+        }
+        if self.keypoints:
+            out["keypoints"] = list(self.keypoints)
+        if self.top_down:
+            out["crop_padding"] = self.crop_padding
+        return out
 
 
 def card_path_for(path: str | Path) -> Path:
@@ -136,8 +186,8 @@ class _Reader:
     def at(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
 
-    def fail(self, where: str, message: str) -> None:
-        raise KeypointsError(f"model card {self.card}: {where}: {message}")
+    def fail(self, where: str, message: str) -> NoReturn:
+        raise KeypointsCardError(f"model card {self.card}: {where}: {message}")
 
     def get(self, key: str, kind: type | tuple[type, ...], default: Any = None, required: bool = False) -> Any:
         if key not in self.data:
@@ -165,17 +215,12 @@ class _Reader:
         return (float(value[0]), float(value[1]), float(value[2]))
 
 
-def load_card(path: str | Path) -> ModelCard:
+def load_card(path: str | Path) -> KeypointsCard:
     """Reads and checks the card of a model (`path`: the .onnx or its card) and the model file it names."""
-    card_path = card_path_for(path)
-    if not card_path.is_file():
-        raise KeypointsError(
-            f"model card {card_path} not found: every model needs a card beside it (see models/README.md)"
-        )
-    try:
-        data = yaml.safe_load(card_path.read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise KeypointsError(f"model card {card_path} cannot be read: {err}") from err
+    return KeypointsCard.from_file(path)
+
+
+def _parse(card_path: Path, data: Mapping[str, Any]) -> KeypointsCard:
     top = _Reader(card_path, "", data, _TOP_KEYS)
     for key in _REQUIRED:
         top.get(key, object, required=True)
@@ -250,28 +295,17 @@ def load_card(path: str | Path) -> ModelCard:
     sha = top.get("sha256", str, required=True).lower()
     if len(sha) != 64 or any(c not in "0123456789abcdef" for c in sha):
         top.fail("sha256", f"must be 64 hex digits, not {sha!r}")
-    model_name = top.get("model", str, card_path.with_suffix(".onnx").name)
-    model_path = (card_path.parent / model_name).resolve()
-    card = ModelCard(
-        path=card_path,
-        model_path=model_path,
-        sha256=sha,
+    crop_padding = top.get("crop_padding", float, 1.25)
+    if crop_padding < 1.0:
+        top.fail("crop_padding", f"must be at least 1, not {crop_padding}")
+    return KeypointsCard(
+        files={"model": top.get("model", str, card_path.with_suffix(".onnx").name)},
+        sha256={"model": sha},
         origin=top.get("origin", str, required=True),
         licence=top.get("licence", str, required=True),
         input=spec,
         decoder=decoder,
         name=top.get("name", str, card_path.stem),
         keypoints=keypoints,
-        crop_padding=top.get("crop_padding", float, 1.25),
+        crop_padding=crop_padding,
     )
-    if card.crop_padding < 1.0:
-        top.fail("crop_padding", f"must be at least 1, not {card.crop_padding}")
-    if not model_path.is_file():
-        raise KeypointsError(f"model file {model_path} (named by model card {card_path}) not found")
-    actual = sha256_file(model_path)
-    if actual != sha:
-        raise KeypointsError(
-            f"model file {model_path} has sha256 {actual}, but its card {card_path} says {sha}: "
-            "a different or damaged file (update the card only if you trust the new file)"
-        )
-    return card

@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from physpose.keypoints.blazepose import BlazePose, BlazePoseConfig, BlazePoseResult
 from physpose.keypoints.boxtrack import BoxTrackerConfig
-from physpose.keypoints.card import ModelCard
+from physpose.keypoints.card import KeypointsCard
 from physpose.keypoints.crowd import CrowdPose, CrowdResult
 from physpose.keypoints.decoders import (
     Detections,
@@ -293,6 +293,6 @@ class KeypointEstimator:
         return PoseResult(keypoints, boxes, scores, ids, times, landmarks, world)
 
 
-def describe(card: ModelCard) -> str:
+def describe(card: KeypointsCard) -> str:
     """One line about a model for logs."""
     return f"{card.name} ({card.decoder.type}, {card.input.width}x{card.input.height}, {card.licence})"

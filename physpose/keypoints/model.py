@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 import onnxruntime as ort
 
-from physpose.keypoints.card import ModelCard, load_card
+from physpose.keypoints.card import KeypointsCard, load_card
 from physpose.keypoints.errors import KeypointsError
 
 __all__ = ["OnnxModel"]
@@ -33,7 +33,7 @@ class OnnxModel:
     """A model card's ONNX graph in an onnxruntime CPU session (threads: intra-op threads; 0: ORT's default)."""
 
     def __init__(self, path: str | Path, threads: int = 1) -> None:
-        self.card: ModelCard = load_card(path)
+        self.card: KeypointsCard = load_card(path)
         options = ort.SessionOptions()
         options.intra_op_num_threads = max(threads, 0)
         options.inter_op_num_threads = 1

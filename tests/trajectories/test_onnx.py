@@ -87,17 +87,17 @@ def test_committed_models_match_their_cards(tmp_path: Path) -> None:
     models = committed_models()
     for path in models:
         card = read_card(path)
-        assert card["fold"] == path.stem and card["future_steps"] == 12
+        assert card.fold == path.stem and card.future_steps == 12
         forecaster = AgentFormerForecaster(path)
         samples, _ = forecaster.forecast(np.cumsum(np.full((3, 8, 2), 0.4), axis=1), seed=0)
-        assert samples.shape == (card["samples"], 3, 12, 2) and np.isfinite(samples).all()
+        assert samples.shape == (card.samples, 3, 12, 2) and np.isfinite(samples).all()
     assert model_path(models[0].stem) == models[0]
     copy = tmp_path / "m.onnx"
     shutil.copy(models[0], copy)
     card = json.loads(models[0].with_suffix(".json").read_text())
     card["sha256"] = "0" * 64
     copy.with_suffix(".json").write_text(json.dumps(card))
-    with pytest.raises(ValueError, match="sha256 does not match"):
+    with pytest.raises(ValueError, match=r"has sha256 [0-9a-f]{64}, but its card .* says 0{64}"):
         read_card(copy)
 
 

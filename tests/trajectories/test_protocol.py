@@ -106,6 +106,6 @@ def test_eval_cli_writes_json_with_the_spread_over_sampling_seed_offsets(process
     # offset 0 is the draw of a plain run (the committed table)
     single = evaluate(AgentFormerForecaster(model_path("eth"), threads=2), load_fold("eth", "test"))
     assert model["ade"][0] == pytest.approx(single.ade, abs=1e-5)
-    assert got["models"]["eth"]["sha256"] == read_card(model_path("eth"))["sha256"]
+    assert got["models"]["eth"]["sha256"] == read_card(model_path("eth")).sha256["model"]
     bad = processes.run("eval", "trajectories", "--fold", "eth", "--json", str(tmp_path / "nowhere" / "x.json"))
     assert bad.returncode == 2 and "does not exist" in bad.stderr and "Traceback" not in bad.stderr
