@@ -29,7 +29,8 @@ from physpose.bag import (
 )
 from physpose.bus import Publisher, SerializedMessage, Subscription
 from physpose.interfaces import msg_class, time_from_ns, typestore
-from physpose.node import GraphWatcher, Node, NodeOptions, param
+from physpose.node import GraphWatcher, Node, NodeOptions, ParameterError, param
+from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT, Durability, QoS, Reliability
 
 __all__ = ["Player", "PlayerParams", "Recorder", "RecorderParams", "RecorderStats", "TickSchedule"]
@@ -46,13 +47,16 @@ class RecorderParams:
     all_topics: bool = param(False, "record every topic that has a publisher")
     exclude: list[str] = param([], "topics never recorded")
     compression: str = param("none", "MCAP chunk compression: none, zstd or lz4")
-    chunk_size: int = param(1024 * 1024, "bytes per MCAP chunk")
-    max_bag_size: int = param(0, "start a new file after this many bytes (0: one file)")
-    max_bag_duration: float = param(0.0, "start a new file after this many seconds (0: one file)")
-    queue_mb: int = param(512, "MiB of messages waiting for the disk; beyond that messages are dropped")
-    depth: int = param(100, "subscription queue depth per topic")
+    chunk_size: int = param(1024 * 1024, "bytes per MCAP chunk", low=1)
+    max_bag_size: int = param(0, "start a new file after this many bytes", low=1, special={0: f"{OFF}: one file"})
+    max_bag_duration: float = param(
+        0.0, "start a new file after this many seconds", above=0.0, special={0.0: f"{OFF}: one file"}
+    )
+    queue_mb: int = param(512, "MiB of messages waiting for the disk; beyond that messages are dropped", low=1)
+    depth: int = param(100, "subscription queue depth per topic", low=1)
     discovery_period: float = param(
-        2.0, "seconds between looks at the graph when nothing announced a change (changes are looked at at once)"
+        2.0, "seconds between looks at the graph when nothing announced a change (changes are looked at at once)",
+        above=0.0,
     )
 
 
@@ -77,9 +81,7 @@ class Recorder(Node):
         super().__init__("recorder", options)
         p = self.params
         if not p.all_topics and not p.topics:
-            raise ValueError("give the topics to record, or all_topics:=true")
-        if p.chunk_size < 1 or p.max_bag_size < 0 or p.max_bag_duration < 0 or p.queue_mb < 1 or p.depth < 1:
-            raise ValueError("chunk_size, queue_mb and depth must be positive; split limits not negative")
+            raise ParameterError("parameter topics: give the topics to record, or all_topics:=true")
         split = SplitPolicy(
             max_bytes=p.max_bag_size or None,
             max_duration_ns=round(p.max_bag_duration * 1e9) or None,
@@ -228,13 +230,15 @@ class TickSchedule:
 @dataclass
 class PlayerParams:
     bag: list[str] = param([], "the bag: MCAP file(s) of one recording, a .db3 file or a rosbag2 directory")
-    rate: float = param(1.0, "playback speed factor (2.0: twice as fast)")
+    rate: float = param(1.0, "playback speed factor (2.0: twice as fast)", above=0.0)
     loop: bool = param(False, "start over when the end is reached")
-    start_offset: float = param(0.0, "seconds of the bag to skip")
+    start_offset: float = param(0.0, "seconds of the bag to skip", low=0.0)
     topics: list[str] = param([], "topics to play (empty: every topic)")
-    clock: float = param(0.0, "publish /clock at this rate in Hz, following the bag's time (0: off)")
-    delay: float = param(0.0, "seconds to wait before the first message")
-    wait_matching: float = param(0.0, "wait up to this many seconds for every topic to have a subscriber")
+    clock: float = param(
+        0.0, "publish /clock at this rate in Hz, following the bag's time", above=0.0, special={0.0: OFF}
+    )
+    delay: float = param(0.0, "seconds to wait before the first message", low=0.0)
+    wait_matching: float = param(0.0, "wait up to this many seconds for every topic to have a subscriber", low=0.0)
 
 
 class Player(Node):
@@ -247,11 +251,7 @@ class Player(Node):
         super().__init__("player", options)
         p = self.params
         if not p.bag:
-            raise ValueError("give the bag to play (parameter bag)")
-        if not math.isfinite(p.rate) or p.rate <= 0 or p.start_offset < 0 or p.clock < 0 or p.delay < 0:
-            raise ValueError("rate must be positive and finite; start_offset, clock and delay not negative")
-        if not math.isfinite(p.clock):
-            raise ValueError(f"clock must be a finite rate in Hz (0: off), not {p.clock}")
+            raise ParameterError("parameter bag: give the bag to play")
         self.reader = BagReader(p.bag)
         log = self.get_logger()
         for warning in self.reader.warnings:

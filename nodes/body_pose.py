@@ -34,12 +34,15 @@ from physpose.calibration import (
 from physpose.calibration.ground import read_ground
 from physpose.humanoid.model import BODY_NAMES, Humanoid
 from physpose.interfaces import human_pose, human_poses, ns_from_time
-from physpose.node import Node, NodeOptions, SkipCounter, param
+from physpose.node import Node, NodeOptions, ParameterError, SkipCounter, param
+from physpose.node.parameters import OFF
 from physpose.policies.kinfit import KinematicFitError
 from physpose.qos import DEFAULT, SENSOR_DATA
 from physpose.simpoe import BodyEstimate, BodyEstimator, BodySettings
 
 __all__ = ["BodyPoseNode", "BodyPoseParams"]
+
+_DEFAULT = BodySettings()  # the one home of the estimator's defaults
 
 
 def _default_model() -> str:
@@ -55,12 +58,16 @@ class BodyPoseParams:
     frame_id: str = param("ground", "frame of the published poses (the ground YAML's frame)")
     physics: bool = param(True, "simulate each person (false: the kinematic fit only, KinPose)")
     residual: bool = param(True, "allow the bounded residual root wrench (false: an ablation)")
-    policy: str = param("default", "SimPoE model folder (default: models/simpoe; none: the expert alone, no "
-                        "learned policy)")
-    timeout_s: float = param(1.0, "a person unseen this long is dropped")
-    max_people: int = param(5, "most people followed at once")
+    policy: str = param(
+        "default", "SimPoE model folder",
+        special={"default": "the package's models/simpoe", "none": "no learned policy: the expert alone"},
+    )
+    timeout_s: float = param(_DEFAULT.timeout_s, "a person unseen this long is dropped", above=0.0)
+    max_people: int = param(_DEFAULT.max_people, "most people followed at once", low=1)
     publish_first: bool = param(True, "also publish the lowest track id's pose as HumanPose on body_pose")
-    report_s: float = param(10.0, "seconds between log lines with rates and per-stage ms (0: none)")
+    report_s: float = param(
+        10.0, "seconds between log lines with rates and per-stage ms", above=0.0, special={0.0: OFF}
+    )
 
 
 class BodyPoseNode(Node):
@@ -71,9 +78,9 @@ class BodyPoseNode(Node):
         super().__init__("body_pose", options)
         p = self.params
         if not p.ground:
-            raise ValueError("body_pose needs ground: the camera's ground-plane YAML (physpose calibrate ground)")
-        if p.timeout_s <= 0 or p.max_people < 1:
-            raise ValueError("timeout_s must be positive and max_people at least 1")
+            raise ParameterError(
+                "parameter ground: body_pose needs the camera's ground-plane YAML (physpose calibrate ground)"
+            )
         self.ground = read_ground(p.ground)  # CalibrationError names the file
         self.settings = replace(BodySettings(), physics=p.physics, residual=p.residual, timeout_s=p.timeout_s,
                                 max_people=p.max_people,

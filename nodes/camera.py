@@ -51,7 +51,7 @@ from physpose.interfaces import (
 )
 from physpose.interfaces.images import CV_ENCODINGS
 from physpose.interfaces.status import ERROR, OK, WARN
-from physpose.node import Node, NodeOptions, param, throttle
+from physpose.node import Node, NodeOptions, ParameterError, param, throttle
 from physpose.qos import DEFAULT, SENSOR_DATA
 
 __all__ = ["ImageDecoder", "ImageFolder", "OakCamera", "OpenCVCamera"]
@@ -63,12 +63,12 @@ class OutputParams:
     """What every camera node publishes, and how."""
 
     frame_id: str = param("camera", "frame_id of the images and camera_info (the camera's optical frame)")
-    encoding: str = param("bgr8", "encoding of image_raw: bgr8, rgb8 or mono8")
+    encoding: str = param("bgr8", "encoding of image_raw", choices=CV_ENCODINGS)
     camera_info_url: str = param(
         "", "camera_info YAML: a path, file:///path or package://physpose/calibration/x.yaml ('' = uncalibrated)"
     )
     compressed: bool = param(False, "also publish image_raw/compressed (sensor_msgs/CompressedImage, JPEG)")
-    jpeg_quality: int = param(90, "JPEG quality of image_raw/compressed, 1-100")
+    jpeg_quality: int = param(90, "JPEG quality of image_raw/compressed", low=1, high=100)
     publish_raw: bool = param(True, "publish image_raw (false: only the compressed stream, to save bandwidth)")
     best_effort: bool = param(True, "publish best effort (sensor data QoS: drop rather than block) or reliable")
 
@@ -77,12 +77,8 @@ class ImageOutputs:
     """The publishers of one camera: image_raw, image_raw/compressed and camera_info, all stamped alike."""
 
     def __init__(self, node: Node, p: OutputParams, calibration: CameraCalibration | None = None) -> None:
-        if p.encoding not in CV_ENCODINGS:
-            raise ValueError(f"encoding must be one of {', '.join(CV_ENCODINGS)}, not {p.encoding!r}")
-        if not 1 <= p.jpeg_quality <= 100:
-            raise ValueError(f"jpeg_quality must be within 1-100, not {p.jpeg_quality}")
         if not (p.publish_raw or p.compressed):
-            raise ValueError("publish_raw:=false needs compressed:=true, or nothing would be published")
+            raise ParameterError("parameter publish_raw:=false needs compressed:=true, or nothing would be published")
         self.node, self.p = node, p
         qos = SENSOR_DATA if p.best_effort else DEFAULT
         if calibration is None and p.camera_info_url:
@@ -157,14 +153,24 @@ class CaptureThread:
 @dataclass
 class _OpenCVCameraSource:
     source: str = param("0", "V4L2 device index or /dev/video path, a video file, or an rtsp:// or http:// URL")
-    width: int = param(0, "image width: asked of a device, frames of another size are resized (0: as delivered)")
-    height: int = param(0, "image height (0: as delivered; give both or neither)")
-    fps: float = param(0.0, "frame rate asked of a device; for a video file, plays at this rate (0: the file's own)")
+    width: int = param(
+        0, "image width: asked of a device, frames of another size are resized (give both or neither)",
+        low=1, special={0: "as delivered"},
+    )
+    height: int = param(0, "image height (give both or neither)", low=1, special={0: "as delivered"})
+    fps: float = param(
+        0.0, "frame rate asked of a device; for a video file, plays at this rate",
+        above=0.0, special={0.0: "the device's or the file's own"},
+    )
     fourcc: str = param("", "pixel format asked of a V4L2 device, e.g. MJPG or YUYV ('' = the device's default)")
     loop: bool = param(False, "video files: start over at the end (the stamps keep increasing)")
-    timeout_s: float = param(5.0, "live sources: seconds without a frame (or to connect) before it counts as lost")
-    reconnect_min_s: float = param(0.5, "first wait before reopening a lost live source; doubles each failure")
-    reconnect_max_s: float = param(10.0, "longest wait between reopening attempts")
+    timeout_s: float = param(
+        5.0, "live sources: seconds without a frame (or to connect) before it counts as lost", above=0.0
+    )
+    reconnect_min_s: float = param(
+        0.5, "first wait before reopening a lost live source; doubles each failure", above=0.0
+    )
+    reconnect_max_s: float = param(10.0, "longest wait between reopening attempts", above=0.0)
 
 
 @dataclass
@@ -277,11 +283,13 @@ class OpenCVCamera(Node):
 @dataclass
 class _OakCameraSource:
     device_id: str = param("", "OAK device id (MX id) or IP address ('' = the first device found)")
-    width: int = param(640, "RGB image width")
-    height: int = param(480, "RGB image height")
-    fps: float = param(30.0, "frame rate")
+    width: int = param(640, "RGB image width", low=1)
+    height: int = param(480, "RGB image height", low=1)
+    fps: float = param(30.0, "frame rate", above=0.0)
     depth: bool = param(False, "also publish depth/image_raw (16UC1, millimetres) aligned to the RGB image")
-    search_timeout_s: float = param(1.0, "seconds depthai may search for devices (DEPTHAI_SEARCH_TIMEOUT overrides)")
+    search_timeout_s: float = param(
+        1.0, "seconds depthai may search for devices (DEPTHAI_SEARCH_TIMEOUT overrides)", above=0.0
+    )
 
 
 @dataclass
@@ -299,8 +307,6 @@ class OakCamera(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("oak", options)
         p = self.params
-        if p.encoding not in CV_ENCODINGS:  # checked before minutes of device start-up
-            raise ValueError(f"encoding must be one of {', '.join(CV_ENCODINGS)}, not {p.encoding!r}")
         self.source = OakSource(OakSettings(p.device_id, p.width, p.height, p.fps, p.depth, p.search_timeout_s))
         self.source.open()  # no device: CameraError within a few seconds
         try:
@@ -345,10 +351,14 @@ class OakCamera(Node):
 class _ImageFolderSource:
     path: str = param("", "folder of images, played in natural name order (frame_2 before frame_10)")
     patterns: list[str] = param(list(IMAGE_PATTERNS), "file name patterns to play (case-insensitive)")
-    rate_hz: float = param(10.0, "images published per second (on the node clock: follows /clock in sim time)")
+    rate_hz: float = param(
+        10.0, "images published per second (on the node clock: follows /clock in sim time)", above=0.0
+    )
     loop: bool = param(False, "start over after the last image")
-    width: int = param(0, "resize every image to this width (0: as stored; give both or neither)")
-    height: int = param(0, "resize every image to this height")
+    width: int = param(
+        0, "resize every image to this width (give both or neither)", low=1, special={0: "as stored"}
+    )
+    height: int = param(0, "resize every image to this height", low=1, special={0: "as stored"})
 
 
 @dataclass
@@ -366,11 +376,11 @@ class ImageFolder(Node):
         super().__init__("image_folder", options)
         p = self.params
         if not p.path:
-            raise ValueError("give the folder to play (parameter path)")
-        if p.rate_hz <= 0:
-            raise ValueError(f"rate_hz must be positive, not {p.rate_hz}")
-        if p.width < 0 or p.height < 0 or (p.width == 0) != (p.height == 0):
-            raise ValueError(f"width and height must both be 0 or both positive (got {p.width}x{p.height})")
+            raise ParameterError("parameter path: give the folder to play")
+        if (p.width == 0) != (p.height == 0):
+            raise ParameterError(
+                f"parameters width and height must both be 0 or both positive (got {p.width}x{p.height})"
+            )
         self.files = list_images(p.path, p.patterns)
         self.outputs = ImageOutputs(self, p)
         self.position = 0
@@ -404,7 +414,9 @@ class ImageFolder(Node):
 
 @dataclass
 class ImageDecoderParams:
-    encoding: str = param("", "output encoding: bgr8, rgb8 or mono8 ('' = the sender's, from the format string)")
+    encoding: str = param(
+        "", "output encoding", choices=CV_ENCODINGS, special={"": "the sender's, from the format string"}
+    )
     best_effort: bool = param(True, "publish best effort (sensor data QoS) or reliable")
 
 
@@ -419,8 +431,6 @@ class ImageDecoder(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("image_decoder", options)
         p = self.params
-        if p.encoding and p.encoding not in CV_ENCODINGS:
-            raise ValueError(f"encoding must be '' or one of {', '.join(CV_ENCODINGS)}, not {p.encoding!r}")
         self.decoded = 0
         self.loaned = 0  # of them, published as loans in shared memory
         self.failed = 0

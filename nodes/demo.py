@@ -18,9 +18,9 @@ from physpose.qos import DEFAULT, SENSOR_DATA
 
 @dataclass
 class TalkerParams:
-    rate_hz: float = param(30.0, "frames published per second")
-    width: int = param(320, "image width in pixels")
-    height: int = param(240, "image height in pixels")
+    rate_hz: float = param(30.0, "frames published per second", above=0.0)
+    width: int = param(320, "image width in pixels", low=1)
+    height: int = param(240, "image height in pixels", low=1)
     frame_id: str = param("camera", "frame_id of the images")
     best_effort: bool = param(False, "publish best effort instead of reliable")
 
@@ -34,10 +34,6 @@ class Talker(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("talker", options)
         p = self.params
-        if p.rate_hz <= 0 or p.width <= 0 or p.height <= 0:
-            raise ValueError(
-                f"rate_hz, width and height must be positive (got {p.rate_hz}, {p.width}, {p.height})"
-            )
         self._pub = self.create_publisher(
             "sensor_msgs/msg/Image", "image", SENSOR_DATA if p.best_effort else DEFAULT
         )
@@ -54,7 +50,7 @@ class Talker(Node):
 
 @dataclass
 class RelayParams:
-    scale: int = param(2, "downsampling factor applied to each image")
+    scale: int = param(2, "downsampling factor applied to each image", low=1)
 
 
 class Relay(Node):
@@ -65,8 +61,6 @@ class Relay(Node):
 
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("relay", options)
-        if self.params.scale < 1:
-            raise ValueError(f"scale must be at least 1, not {self.params.scale}")
         self._pub = self.create_publisher("sensor_msgs/msg/Image", "image_small", SENSOR_DATA)
         self.create_subscription("sensor_msgs/msg/Image", "image", self._on_image, SENSOR_DATA)
 
@@ -82,7 +76,7 @@ class Relay(Node):
 @dataclass
 class ListenerParams:
     topic: str = param("image_small", "topic to listen to (sensor_msgs/Image)")
-    report_s: float = param(1.0, "seconds between reports")
+    report_s: float = param(1.0, "seconds between reports", above=0.0)
 
 
 class Listener(Node):

@@ -35,6 +35,7 @@ from physpose.flow import FlowError, GridFlow
 from physpose.humanoid.model import BODY_NAMES
 from physpose.interfaces import InterfaceError, header, human_pose, ns_from_time
 from physpose.node import Node, NodeOptions, SkipCounter, param
+from physpose.node.parameters import CARD, OFF
 from physpose.policies.failsafe import FAIL_SAFE_MODES, FailSafe
 from physpose.qos import DEFAULT, SENSOR_DATA
 
@@ -45,24 +46,30 @@ __all__ = ["EgoPoseNode", "EgoPoseParams"]
 @dataclass
 class EgoPoseParams:
     models: str = param("", "folder of the EgoPose networks and card (empty: the package's models/egopose)")
-    input: str = param("flow", "flow: OpticalFlow on optical_flow; image: compute the flow here from image")
-    mode: str = param("policy", f"estimator: {', '.join(ESTIMATOR_MODES)} (posereg: the kinematic baseline)")
-    fail_safe: str = param("value", f"fail-safe: {', '.join(FAIL_SAFE_MODES)}")
-    kappa: float = param(
-        0.0, "value fail-safe: reset when the value drops below kappa times its running mean (0: the card's)",
-        low=0.0, high=1.0,
+    input: str = param(
+        "flow", "flow: OpticalFlow on optical_flow; image: compute the flow here from image", choices=("flow", "image")
     )
-    consecutive: int = param(0, "value fail-safe: low frames in a row that fire it (0: the card's)")
-    naive_height: float = param(0.9, "naive fail-safe: reset when the head is below this height (m)")
+    mode: str = param("policy", "estimator (posereg: the kinematic baseline)", choices=ESTIMATOR_MODES)
+    fail_safe: str = param("value", "fail-safe", choices=FAIL_SAFE_MODES)
+    kappa: float = param(
+        0.0, "value fail-safe: reset when the value drops below kappa times its running mean",
+        above=0.0, below=1.0, special={0.0: CARD},
+    )
+    consecutive: int = param(0, "value fail-safe: low frames in a row that fire it", low=1, special={0: CARD})
+    naive_height: float = param(0.9, "naive fail-safe: reset when the head is below this height (m)", above=0.0)
     forecast: bool = param(True, "publish forecasts on ego_pose_forecast")
-    forecast_period_s: float = param(0.3, "seconds of stream between forecasts")
-    forecast_horizon_s: float = param(3.0, "seconds forecast (at most the model's horizon)")
+    forecast_period_s: float = param(0.3, "seconds of stream between forecasts", above=0.0)
+    forecast_horizon_s: float = param(3.0, "seconds forecast (at most the model's horizon)", above=0.0)
     background: bool = param(True, "forecast in the background (false: in the callback; deterministic)")
     forecast_process: bool = param(False, "forecast in a process of its own (measured slower on 2 cores than a thread)")
-    max_gap_s: float = param(0.5, "a longer gap between frames starts the estimate over from the regressor")
+    max_gap_s: float = param(
+        0.5, "a longer gap between frames starts the estimate over from the regressor", above=0.0
+    )
     frame_id: str = param("odom", "frame of the published poses")
-    threads: int = param(1, "onnxruntime intra-op threads per network")
-    report_s: float = param(10.0, "seconds between log lines with rates and per-stage ms (0: none)")
+    threads: int = param(1, "onnxruntime intra-op threads per network", low=1)
+    report_s: float = param(
+        10.0, "seconds between log lines with rates and per-stage ms", above=0.0, special={0.0: OFF}
+    )
 
 
 class EgoPoseNode(Node):
@@ -72,10 +79,6 @@ class EgoPoseNode(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("ego_pose", options)
         p = self.params
-        if p.input not in ("flow", "image"):
-            raise ValueError(f"input must be flow or image, not {p.input!r}")
-        if p.forecast_period_s <= 0 or p.forecast_horizon_s <= 0:
-            raise ValueError("forecast_period_s and forecast_horizon_s must be positive")
         self.models = EgoModels(p.models or None, p.threads)  # PolicyError names a missing model or card
         card = self.models.card
         fail_safe = FailSafe(

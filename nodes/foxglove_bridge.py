@@ -20,7 +20,7 @@ from typing import Any
 
 from physpose.bus import SerializedMessage
 from physpose.interfaces import msgdef, serialize, typestore
-from physpose.node import GraphWatcher, Node, NodeOptions, param
+from physpose.node import GraphWatcher, Node, NodeOptions, ParameterError, param
 from physpose.qos import TRANSIENT_LOCAL, QoS
 from physpose.viewer.foxglove_ws import FoxgloveServer
 from physpose.viewer.frames import parse_transform, static_transforms
@@ -31,13 +31,13 @@ __all__ = ["FoxgloveBridge", "FoxgloveBridgeParams"]
 @dataclass
 class FoxgloveBridgeParams:
     host: str = param("127.0.0.1", "address the WebSocket server listens on")
-    port: int = param(8765, "its port (Foxglove's default; 0: any free one)")
+    port: int = param(8765, "its port (Foxglove's default)", low=1, high=65535, special={0: "any free one"})
     topics: list[str] = param([], "topics to serve (empty: every published topic)")
     exclude: list[str] = param(["/clock"], "topics never served")
-    discovery_s: float = param(1.0, "seconds between looks at the graph for new topics")
+    discovery_s: float = param(1.0, "seconds between looks at the graph for new topics", above=0.0)
     static_transforms: list[str] = param(["world ground 0 0 0 0"], "transforms published on /tf_static, each "
                                          "'parent child x y z yaw_deg' (empty: none)")  # fmt: skip
-    backlog: int = param(1024, "messages queued per client before its oldest are dropped")
+    backlog: int = param(1024, "messages queued per client before its oldest are dropped", low=1)
 
 
 class FoxgloveBridge(Node):
@@ -48,7 +48,10 @@ class FoxgloveBridge(Node):
         super().__init__("foxglove_bridge", options)
         p = self.params
         for line in p.static_transforms:
-            parse_transform(line)  # a bad line is a ValueError before anything starts
+            try:
+                parse_transform(line)  # a bad line is refused before anything starts
+            except ValueError as err:
+                raise ParameterError(f"parameter static_transforms: {err}") from err
         self.server = FoxgloveServer(name="physpose", host=p.host, port=p.port, backlog=p.backlog)
         self.channels: dict[str, int] = {}  # topic -> channel id
         self.served = 0

@@ -26,6 +26,7 @@ from physpose.keypoints import (
     describe,
 )
 from physpose.node import Node, NodeOptions, SkipCounter, param
+from physpose.node.parameters import OFF
 from physpose.qos import SENSOR_DATA
 from physpose.resources import share_dir
 
@@ -41,19 +42,31 @@ class KeypointsParams:
     detector: str = param(
         "", "person detector for a top-down pose model (empty: the crop tracker alone; blazepose: its card's)"
     )
-    detect_every: int = param(1, "run the detector every n-th frame, and whenever nobody is being followed")
-    presence_threshold: float = param(0.5, "blazepose: least pose presence to keep following a person")
+    detect_every: int = param(1, "run the detector every n-th frame, and whenever nobody is being followed", low=1)
+    presence_threshold: float = param(
+        0.5, "blazepose: least pose presence to keep following a person", low=0.0, high=1.0
+    )
     detect_async: bool = param(
         True, "blazepose: detect newcomers on a worker thread while the frame is followed (added a frame later)"
     )
-    score_threshold: float = param(0.3, "least person score (detector score, or mean keypoint confidence)")
-    keypoint_threshold: float = param(0.3, "least confidence of the keypoints a person's box is made from")
-    iou_threshold: float = param(0.45, "overlap above which detections are suppressed and tracks merged")
-    track_iou: float = param(0.3, "least overlap of a person's boxes in consecutive frames to keep its track id")
-    max_people: int = param(8, "most people per image")
-    threads: int = param(1, "onnxruntime intra-op threads per model (0: onnxruntime's default)")
+    score_threshold: float = param(
+        0.3, "least person score (detector score, or mean keypoint confidence)", low=0.0, high=1.0
+    )
+    keypoint_threshold: float = param(
+        0.3, "least confidence of the keypoints a person's box is made from", low=0.0, high=1.0
+    )
+    iou_threshold: float = param(
+        0.45, "overlap above which detections are suppressed and tracks merged", low=0.0, high=1.0
+    )
+    track_iou: float = param(
+        0.3, "least overlap of a person's boxes in consecutive frames to keep its track id", low=0.0, high=1.0
+    )
+    max_people: int = param(8, "most people per image", low=1)
+    threads: int = param(1, "onnxruntime intra-op threads per model", low=1, special={0: "onnxruntime's default"})
     publish_bodies: bool = param(True, "also publish the humanoid's 15 body points on keypoints/bodies")
-    report_s: float = param(10.0, "seconds between log lines with rate and per-stage ms (0: none)")
+    report_s: float = param(
+        10.0, "seconds between log lines with rate and per-stage ms", above=0.0, special={0.0: OFF}
+    )
 
 
 def resolve_model(path: str) -> Path:

@@ -42,6 +42,7 @@ from physpose.humanoid.model import BODY_NAMES, Humanoid
 from physpose.humanoid.quat import yaw
 from physpose.interfaces import header, ns_from_time
 from physpose.node import Node, NodeOptions, SkipCounter, param
+from physpose.node.parameters import CARD, OFF
 from physpose.qos import DEFAULT
 
 __all__ = ["MotionForecastNode", "MotionForecastParams"]
@@ -52,18 +53,22 @@ F64 = npt.NDArray[np.float64]
 @dataclass
 class MotionForecastParams:
     model: str = param("", "motion model folder (physpose train motion; empty: the package's models/motion)")
-    sampler: str = param("dlow", f"sampler: {', '.join(SAMPLERS)}")
-    k: int = param(0, "samples per forecast (0: the model's K)")
-    period_s: float = param(0.1, "stream seconds between a person's forecasts")
+    sampler: str = param("dlow", "sampler", choices=SAMPLERS)
+    k: int = param(0, "samples per forecast", low=1, special={0: CARD})
+    period_s: float = param(0.1, "stream seconds between a person's forecasts", above=0.0)
     background: bool = param(True, "forecast on a worker thread (false: in the callback; deterministic)")
-    stale_s: float = param(0.5, "a person whose last pose is this much older than the newest is dropped")
-    max_gap_s: float = param(0.2, "a longer gap between a person's poses starts their past over")
-    ego_id: int = param(0, "the id under which the ego_pose input's person is forecast")
-    seed: int = param(0, "seed of the samplers' noise (with the person's id and the pose stamp)")
+    stale_s: float = param(
+        0.5, "a person whose last pose is this much older than the newest is dropped", above=0.0
+    )
+    max_gap_s: float = param(0.2, "a longer gap between a person's poses starts their past over", above=0.0)
+    ego_id: int = param(0, "the id under which the ego_pose input's person is forecast", low=0)
+    seed: int = param(0, "seed of the samplers' noise (with the person's id and the pose stamp)", low=0)
     track: bool = param(False, "follow each sample with the simulated humanoid from the person's qpos, so it obeys "
                         "contact (physpose.forecasting.tracked; about 0.3 s per sample here: raise period_s)")
-    threads: int = param(1, "onnxruntime intra-op threads per network")
-    report_s: float = param(10.0, "seconds between log lines with rates and ms per forecast (0: none)")
+    threads: int = param(1, "onnxruntime intra-op threads per network", low=1)
+    report_s: float = param(
+        10.0, "seconds between log lines with rates and ms per forecast", above=0.0, special={0.0: OFF}
+    )
 
 
 @dataclass
@@ -83,8 +88,6 @@ class MotionForecastNode(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("motion_forecast", options)
         p = self.params
-        if p.period_s <= 0 or p.stale_s <= 0 or p.max_gap_s <= 0:
-            raise ValueError("period_s, stale_s and max_gap_s must be positive")
         # ForecastError names a missing model, card or network
         self.forecaster = MotionForecaster(p.model or None, p.sampler, k=p.k or None, threads=p.threads)
         self._humanoid = Humanoid() if p.track else None  # the tracked samples' humanoid

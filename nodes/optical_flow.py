@@ -25,6 +25,7 @@ from physpose.interfaces import (
     time_from_ns,
 )
 from physpose.node import Node, NodeOptions, SkipCounter, param
+from physpose.node.parameters import OFF
 from physpose.qos import SENSOR_DATA
 
 __all__ = ["OpticalFlowNode", "OpticalFlowParams"]
@@ -33,17 +34,26 @@ __all__ = ["OpticalFlowNode", "OpticalFlowParams"]
 
 @dataclass
 class OpticalFlowParams:
-    method: str = param(DEFAULT_FLOW.method, f"flow method: {', '.join(METHODS)}")
-    grid_width: int = param(DEFAULT_FLOW.grid_width, "columns of the published flow grid")
-    grid_height: int = param(DEFAULT_FLOW.grid_height, "rows of the published flow grid")
+    method: str = param(DEFAULT_FLOW.method, "flow method", choices=METHODS)
+    grid_width: int = param(DEFAULT_FLOW.grid_width, "columns of the published flow grid", low=1)
+    grid_height: int = param(DEFAULT_FLOW.grid_height, "rows of the published flow grid", low=1)
     scale: float = param(
-        DEFAULT_FLOW.scale, "resize factor applied to frames before the flow (0.5: half resolution, ~4x cheaper)"
+        DEFAULT_FLOW.scale, "resize factor applied to frames before the flow (0.5: half resolution, ~4x cheaper)",
+        above=0.0, high=1.0,
     )
     publish_image: bool = param(False, "also publish a colour-coded flow image (rgb8) on optical_flow/image")
-    image_max_flow: float = param(0.0, "flow (pixels) drawn at full brightness in the image; 0 scales each frame")
-    max_gap_s: float = param(0.5, "start over instead of comparing frames further apart than this (0: never)")
-    opencv_threads: int = param(0, "cv2.setNumThreads for the whole process (0 leaves OpenCV's default)")
-    report_s: float = param(10.0, "seconds between log lines with rate and ms per frame (0: none)")
+    image_max_flow: float = param(
+        0.0, "flow (pixels) drawn at full brightness in the image", above=0.0, special={0.0: "scaled to each frame"}
+    )
+    max_gap_s: float = param(
+        0.5, "start over instead of comparing frames further apart than this", above=0.0, special={0.0: OFF}
+    )
+    opencv_threads: int = param(
+        0, "cv2.setNumThreads for the whole process", low=1, special={0: "OpenCV's default"}
+    )
+    report_s: float = param(
+        10.0, "seconds between log lines with rate and ms per frame", above=0.0, special={0.0: OFF}
+    )
 
 
 class OpticalFlowNode(Node):
@@ -56,8 +66,6 @@ class OpticalFlowNode(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("optical_flow", options)
         p = self.params
-        if p.grid_width < 1 or p.grid_height < 1:
-            raise ValueError(f"grid_width and grid_height must be at least 1 (got {p.grid_width}x{p.grid_height})")
         if p.opencv_threads > 0:
             cv2.setNumThreads(p.opencv_threads)
         # FlowError names the methods on a typo

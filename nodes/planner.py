@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from physpose.interfaces import ns_from_time, time_from_ns
-from physpose.node import Node, NodeOptions, param
+from physpose.node import Node, NodeOptions, ParameterError, param
 from physpose.qos import DEFAULT
 from physpose.trajectories.risk import STOP, closest_body_points, collision_probabilities, decide, path_positions
 
@@ -33,17 +33,22 @@ NO_RISK: Risk = ((), np.zeros(0), np.zeros(0))
 
 @dataclass
 class PlannerParams:
-    path: list[float] = param([0.0, 0.0, 5.0, 0.0], "planned path x0, y0, x1, y1, ... in metres (forecast frame)")
-    speed: float = param(1.0, "robot speed along the path (m/s)")
-    path_start_s: float = param(0.0, "sim/wall time (s) at which the robot is at the path's start (0: each forecast)")
-    safety_radius: float = param(0.8, "metres between robot and person counted as a conflict")
-    horizon_s: float = param(4.8, "seconds of forecast considered")
-    p_stop: float = param(0.3, "collision probability for a stop (when also within stop_within_s)")
-    p_slow: float = param(0.1, "collision probability for slowing down")
-    stop_within_s: float = param(2.4, "a likely conflict sooner than this is a stop")
-    max_age_s: float = param(1.0, "a forecast older than this (by forecast_stamp) is a stop")
-    check_hz: float = param(10.0, "staleness checks per second when no forecast arrives")
-    pose_agent_id: int = param(1_000_000, "id under which the PoseForecast's person is reported")
+    path: list[float] = param(
+        [0.0, 0.0, 5.0, 0.0], "planned path x0, y0, x1, y1, ... in metres (forecast frame)", low=-1e4, high=1e4
+    )
+    speed: float = param(1.0, "robot speed along the path (m/s)", low=0.0)
+    path_start_s: float = param(
+        0.0, "sim/wall time (s) at which the robot is at the path's start", above=0.0,
+        special={0.0: "each forecast's own stamp"},
+    )
+    safety_radius: float = param(0.8, "metres between robot and person counted as a conflict", above=0.0)
+    horizon_s: float = param(4.8, "seconds of forecast considered", above=0.0)
+    p_stop: float = param(0.3, "collision probability for a stop (when also within stop_within_s)", low=0.0, high=1.0)
+    p_slow: float = param(0.1, "collision probability for slowing down", low=0.0, high=1.0)
+    stop_within_s: float = param(2.4, "a likely conflict sooner than this is a stop", low=0.0)
+    max_age_s: float = param(1.0, "a forecast older than this (by forecast_stamp) is a stop", above=0.0)
+    check_hz: float = param(10.0, "staleness checks per second when no forecast arrives", above=0.0)
+    pose_agent_id: int = param(1_000_000, "id under which the PoseForecast's person is reported", low=0)
 
 
 class Planner(Node):
@@ -61,7 +66,7 @@ class Planner(Node):
         super().__init__("planner", options)
         p = self.params
         if len(p.path) < 2 or len(p.path) % 2:
-            raise ValueError(f"path must be x, y pairs, got {len(p.path)} numbers")
+            raise ParameterError(f"parameter path must be x, y pairs, got {len(p.path)} numbers")
         self._pub = self.create_publisher("physpose_msgs/msg/SafetyDecision", "decision", DEFAULT)
         self.create_subscription("physpose_msgs/msg/AgentTrajectories", "trajectories", self._on_forecast, DEFAULT)
         self.create_subscription("physpose_msgs/msg/PoseForecast", "pose_forecast", self._on_pose, DEFAULT)

@@ -32,7 +32,7 @@ __all__ = ["PoseMonitor", "PoseMonitorParams"]
 @dataclass
 class PoseMonitorParams:
     frame_type: str = param("sensor_msgs/msg/CompressedImage", "message type on `frame` (any with a header)")
-    report_s: float = param(1.0, "seconds between summary lines")
+    report_s: float = param(1.0, "seconds between summary lines", above=0.0)
     label: str = param("ego_pose", "name printed at the start of each line")
     print_lines: bool = param(True, "print the summary line (false: only in diagnostic_values, for /diagnostics)")
 
@@ -44,8 +44,6 @@ class PoseMonitor(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("pose_monitor", options)
         p = self.params
-        if p.report_s <= 0:
-            raise ValueError(f"report_s must be positive, not {p.report_s}")
         self._h = Humanoid()
         self._frames: dict[int, float] = {}
         self._truth: dict[int, Any] = {}

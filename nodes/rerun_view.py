@@ -41,7 +41,7 @@ class RerunViewParams:
                       "rerun+http:// URL, or FILE.rrd")  # fmt: skip
     topics: list[str] = param([], "topics to show (empty: every published topic of a type the view draws)")
     exclude: list[str] = param([], "topics never shown")
-    discovery_s: float = param(1.0, "seconds between looks at the graph for new topics")
+    discovery_s: float = param(1.0, "seconds between looks at the graph for new topics", above=0.0)
 
 
 class RerunView(Node):

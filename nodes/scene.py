@@ -11,6 +11,7 @@ from typing import Any
 
 from physpose.interfaces import ns_from_time
 from physpose.node import Node, NodeOptions, param
+from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT
 from physpose.viewer.scene import (
     SceneStyle,
@@ -29,8 +30,11 @@ __all__ = ["Scene", "SceneParams"]
 class SceneParams:
     foxglove: bool = param(True, "publish foxglove_msgs/SceneUpdate on `scene`")
     rviz: bool = param(True, "publish visualization_msgs/MarkerArray on `markers`")
-    lifetime_s: float = param(0.5, "seconds a drawn thing stays when no update replaces it")
-    max_hz: float = param(0.0, "at most this many updates a second, by the poses' stamps (0: one per HumanPoses)")
+    lifetime_s: float = param(0.5, "seconds a drawn thing stays when no update replaces it", above=0.0)
+    max_hz: float = param(
+        0.0, "at most this many updates a second, by the poses' stamps", above=0.0,
+        special={0.0: f"{OFF}: one update per HumanPoses"},
+    )
 
 
 class Scene(Node):
@@ -48,8 +52,6 @@ class Scene(Node):
         self._paths: Any = None
         self.updates = 0
         self._last_ns: int | None = None  # with max_hz: when the next update is due
-        if p.max_hz < 0:
-            raise ValueError(f"max_hz must not be negative, got {p.max_hz}")
         self.create_subscription("physpose_msgs/msg/HumanPoses", "body_poses", self._on_poses, DEFAULT)
         self.create_subscription("physpose_msgs/msg/PoseForecasts", "pose_forecasts", self._on_forecasts, DEFAULT)
         self.create_subscription("physpose_msgs/msg/AgentTrajectories", "trajectories", self._on_paths, DEFAULT)

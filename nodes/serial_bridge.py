@@ -19,7 +19,8 @@ import numpy as np
 
 from physpose.interfaces import header, msg_class, serialize
 from physpose.interfaces.status import OK, STALE, WARN
-from physpose.node import Node, NodeOptions, SkipCounter, param, throttle
+from physpose.node import Node, NodeOptions, ParameterError, SkipCounter, param, throttle
+from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT, LATEST, SENSOR_DATA
 from physpose.serial_bridge import (
     MAX_PAYLOAD,
@@ -51,7 +52,7 @@ _LOG_LEVELS = {0: logging.DEBUG, 1: logging.INFO, 2: logging.WARNING, 3: logging
 @dataclass
 class SerialBridgeParams:
     port: str = param("/dev/ttyACM0", "serial device, or a pyserial URL (loop://, socket://host:port, rfc2217://)")
-    baudrate: int = param(921600, "baud rate (ignored by USB CDC-ACM devices)")
+    baudrate: int = param(921600, "baud rate (ignored by USB CDC-ACM devices)", low=1)
     forward_topics: list[str] = param(["forecast"], "topics sent to the device; a frame's channel is the index here")
     forward_types: list[str] = param(
         [POSE_FORECAST], "their types: PoseForecast and AgentTrajectories go compact (PROTOCOL.md), others as CDR"
@@ -60,18 +61,27 @@ class SerialBridgeParams:
         ["pelvis", "head", "right_hand", "left_hand", "right_foot", "left_foot"],
         "humanoid bodies of a PoseForecast that are sent",
     )
-    max_steps: int = param(10, "most forecast steps sent per message")
-    max_agents: int = param(8, "most agents of an AgentTrajectories sent per message")
-    forward_rate_hz: float = param(0.0, "most frames per second per forwarded topic, the newest kept (0: every one)")
+    max_steps: int = param(10, "most forecast steps sent per message", low=1)
+    max_agents: int = param(8, "most agents of an AgentTrajectories sent per message", low=1)
+    forward_rate_hz: float = param(
+        0.0, "most frames per second per forwarded topic, the newest kept", above=0.0,
+        special={0.0: f"{OFF}: every frame"},
+    )
     imu_topic: str = param("imu", "topic of the device's IMU samples (sensor_msgs/Imu)")
     imu_frame_id: str = param("imu_link", "frame_id of the IMU messages")
     log_topic: str = param("serial/log", "topic of the device's log lines (std_msgs/String)")
-    stamp_source: str = param("device", "device: the device clock mapped onto the host's; host: arrival time")
-    poll_hz: float = param(200.0, "how often the port is read (and frames sent at forward_rate_hz are flushed)")
-    reopen_s: float = param(1.0, "seconds between attempts to open a missing or failed port")
-    write_timeout_s: float = param(0.02, "longest a write may block before the frame is dropped")
-    heartbeat_s: float = param(1.0, "seconds between heartbeats sent to the device (0: none)")
-    stale_s: float = param(3.0, "report STALE when a connected device has sent nothing for this long (0: never)")
+    stamp_source: str = param(
+        "device", "device: the device clock mapped onto the host's; host: arrival time", choices=("device", "host")
+    )
+    poll_hz: float = param(
+        200.0, "how often the port is read (and frames sent at forward_rate_hz are flushed)", above=0.0
+    )
+    reopen_s: float = param(1.0, "seconds between attempts to open a missing or failed port", above=0.0)
+    write_timeout_s: float = param(0.02, "longest a write may block before the frame is dropped", above=0.0)
+    heartbeat_s: float = param(1.0, "seconds between heartbeats sent to the device", above=0.0, special={0.0: OFF})
+    stale_s: float = param(
+        3.0, "report STALE when a connected device has sent nothing for this long", above=0.0, special={0.0: OFF}
+    )
 
 
 class SerialBridge(Node):
@@ -85,18 +95,17 @@ class SerialBridge(Node):
         super().__init__("serial_bridge", options)
         p = self.params
         if len(p.forward_topics) != len(p.forward_types):
-            raise ValueError(
-                f"forward_topics ({len(p.forward_topics)}) and forward_types ({len(p.forward_types)}) differ in length"
+            raise ParameterError(
+                f"parameters forward_topics ({len(p.forward_topics)}) and forward_types ({len(p.forward_types)}) "
+                "differ in length"
             )
         if len(p.forward_topics) > 256:
-            raise ValueError("at most 256 forwarded topics (a frame's channel is one byte)")
+            raise ParameterError("parameter forward_topics: at most 256 topics (a frame's channel is one byte)")
         unknown = [b for b in p.forward_bodies if b not in HUMANOID_BODIES]
         if unknown:
-            raise ValueError(f"forward_bodies: no body {', '.join(unknown)} (bodies: {', '.join(HUMANOID_BODIES)})")
-        if p.stamp_source not in ("device", "host"):
-            raise ValueError(f"stamp_source must be device or host, not {p.stamp_source!r}")
-        if p.poll_hz <= 0:
-            raise ValueError(f"poll_hz must be positive, not {p.poll_hz}")
+            raise ParameterError(
+                f"parameter forward_bodies: no body {', '.join(unknown)} (bodies: {', '.join(HUMANOID_BODIES)})"
+            )
         self.link = SerialLink(p.port, p.baudrate, p.reopen_s, p.write_timeout_s)
         self.decoder = FrameDecoder()
         self.device_clock = DeviceClock()

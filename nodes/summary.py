@@ -36,7 +36,9 @@ OUTPUT_TOPICS = ("/pose_forecast", "/pose_forecasts", "/trajectories", "/decisio
 
 @dataclass
 class SummaryParams:
-    report_s: float = param(1.0, "seconds between summaries (of the node's clock: wall time unless use_sim_time)")
+    report_s: float = param(
+        1.0, "seconds between summaries (of the node's clock: wall time unless use_sim_time)", above=0.0
+    )
     json_out: str = param("", "write the run's medians here at the end (empty: do not)")
     print_summary: bool = param(True, "print the summary block")
 
@@ -54,8 +56,6 @@ class Summary(Node):
 
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("summary", options)
-        if self.params.report_s <= 0:
-            raise ValueError(f"report_s must be positive, not {self.params.report_s}")
         self.latest: dict[str, dict[str, Any]] = {}  # node -> level, message, values
         self.history: dict[tuple[str, str], list[float]] = {}  # (row, column) -> values over the run
         self.started: set[str] = set()  # outputs that have had a message

@@ -19,12 +19,13 @@ import numpy as np
 from physpose.calibration import read_camera_info, resolve_camera_info_url
 from physpose.calibration.ground import pixel_to_ground, read_ground
 from physpose.interfaces import ns_from_time
-from physpose.node import Node, NodeOptions, param
+from physpose.node import Node, NodeOptions, ParameterError, param
 from physpose.qos import DEFAULT, SENSOR_DATA
 from physpose.trajectories.bags import agents_msg
-from physpose.trajectories.tracking import GroundTracker, TrackerConfig, ground_covariances
+from physpose.trajectories.tracking import GATINGS, GroundTracker, TrackerConfig, ground_covariances
 
 ANKLES = ("left_ankle", "right_ankle")
+_DEFAULT = TrackerConfig()  # the one home of the tracker's defaults
 
 
 @dataclass
@@ -32,17 +33,35 @@ class TrackerParams:
     camera_info_url: str = param("", "camera_info YAML of the detections' image (file path, file:// or package://)")
     ground: str = param("", "ground-plane extrinsics YAML (physpose calibrate ground)")
     frame_id: str = param("ground", "frame of the published positions")
-    high_score: float = param(0.5, "detections at or above this score are matched first")
-    low_score: float = param(0.1, "detections below this score are ignored")
-    gate_m: float = param(1.5, "largest distance (m) between a track's prediction and its detection")
-    gating: str = param("mahalanobis", "mahalanobis (prediction + detection covariance) or euclidean (gate_m only)")
-    gate_chi2: float = param(9.21, "Mahalanobis gate (squared; 9.21: 99 % of a 2-D Gaussian)")
-    pixel_noise_px: float = param(2.0, "feet pixel noise (px) that gives each detection's floor covariance")
-    meas_noise_m: float = param(0.05, "floor noise (m) added to every detection's covariance")
-    accel_noise: float = param(2.0, "process noise (m/s²) of the constant-velocity model")
-    max_missed_s: float = param(1.0, "a confirmed track unseen for this long is dropped")
-    min_hits: int = param(2, "detections before a track is published (a tentative track missed once is dropped)")
-    ankle_confidence: float = param(0.3, "ankle keypoints above this confidence give the feet")
+    high_score: float = param(
+        _DEFAULT.high_score, "detections at or above this score are matched first", low=0.0, high=1.0
+    )
+    low_score: float = param(_DEFAULT.low_score, "detections below this score are ignored", low=0.0, high=1.0)
+    gate_m: float = param(
+        _DEFAULT.gate_m, "largest distance (m) between a track's prediction and its detection", above=0.0
+    )
+    gating: str = param(
+        _DEFAULT.gating, "mahalanobis (prediction + detection covariance) or euclidean (gate_m only)", choices=GATINGS
+    )
+    gate_chi2: float = param(
+        _DEFAULT.gate_chi2, "Mahalanobis gate (squared; 9.21: 99 % of a 2-D Gaussian)", above=0.0
+    )
+    pixel_noise_px: float = param(
+        _DEFAULT.pixel_noise_px, "feet pixel noise (px) that gives each detection's floor covariance", low=0.0
+    )
+    meas_noise_m: float = param(
+        _DEFAULT.meas_noise_m, "floor noise (m) added to every detection's covariance", above=0.0
+    )
+    accel_noise: float = param(
+        _DEFAULT.accel_noise, "process noise (m/s²) of the constant-velocity model", low=0.0
+    )
+    max_missed_s: float = param(_DEFAULT.max_missed_s, "a confirmed track unseen for this long is dropped", above=0.0)
+    min_hits: int = param(
+        _DEFAULT.min_hits, "detections before a track is published (a tentative track missed once is dropped)", low=1
+    )
+    ankle_confidence: float = param(
+        0.3, "ankle keypoints above this confidence give the feet", low=0.0, high=1.0
+    )
 
 
 def feet_pixels(msg: Any, min_conf: float) -> np.ndarray:
@@ -71,7 +90,9 @@ class Tracker(Node):
         super().__init__("tracker", options)
         p = self.params
         if not p.camera_info_url or not p.ground:
-            raise ValueError("tracker needs camera_info_url and ground (the calibration of the detections' camera)")
+            raise ParameterError(
+                "parameters camera_info_url and ground: the tracker needs the calibration of the detections' camera"
+            )
         self.calibration = read_camera_info(resolve_camera_info_url(p.camera_info_url))
         self.ground = read_ground(p.ground)
         self.tracker = GroundTracker(

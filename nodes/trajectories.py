@@ -19,6 +19,7 @@ import numpy as np
 
 from physpose.interfaces import ns_from_time, time_from_ns
 from physpose.node import Node, NodeOptions, param
+from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT
 from physpose.trajectories.data import DT, FUTURE_STEPS, PAST_STEPS
 from physpose.trajectories.forecaster import Forecaster, make_forecaster
@@ -27,18 +28,25 @@ from physpose.trajectories.history import AgentHistory
 
 @dataclass
 class TrajectoriesParams:
-    forecaster: str = param("agentformer", "agentformer (models/agentformer/<fold>.onnx), cv or cv_noise")
+    forecaster: str = param(
+        "agentformer", "agentformer (models/agentformer/<fold>.onnx), cv or cv_noise",
+        choices=("agentformer", "cv", "cv_noise"),
+    )
     fold: str = param("eth", "which fold's AgentFormer model to load")
     models: str = param("", "folder of <fold>.onnx (empty: the package's models/agentformer)")
-    rate_hz: float = param(30.0, "AgentTrajectories published per second")
+    rate_hz: float = param(30.0, "AgentTrajectories published per second", above=0.0)
     recompute_hz: float = param(
-        3.0, "forecasts recomputed per second while new positions come in (if compute keeps up)"
+        3.0, "forecasts recomputed per second while new positions come in (if compute keeps up)", above=0.0
     )
-    min_history_steps: int = param(2, "0.4 s steps an agent needs to be forecast (8: only full histories)")
-    stale_s: float = param(0.5, "agents not seen for this long are not forecast")
-    reset_gap_s: float = param(1.0, "an agent unseen for longer starts a new history")
-    threads: int = param(1, "onnxruntime intra-op threads")
-    max_group: int = param(16, "more agents than this are forecast as groups of nearby agents (0: one group)")
+    min_history_steps: int = param(
+        2, "0.4 s steps an agent needs to be forecast (8: only full histories)", low=1, high=PAST_STEPS
+    )
+    stale_s: float = param(0.5, "agents not seen for this long are not forecast", above=0.0)
+    reset_gap_s: float = param(1.0, "an agent unseen for longer starts a new history", above=0.0)
+    threads: int = param(1, "onnxruntime intra-op threads", low=1, special={0: "onnxruntime's default"})
+    max_group: int = param(
+        16, "more agents than this are forecast as groups of nearby agents", low=1, special={0: f"{OFF}: one group"}
+    )
     frame_id: str = param("", "frame of the output (empty: the input's)")
     background: bool = param(
         True, "forecast on a worker thread so the output keeps its rate (false: inside the tick, deterministic)"
@@ -54,8 +62,6 @@ class TrajectoriesNode(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("trajectories", options)
         p = self.params
-        if p.rate_hz <= 0 or p.recompute_hz <= 0:
-            raise ValueError(f"rate_hz and recompute_hz must be positive (got {p.rate_hz}, {p.recompute_hz})")
         self.forecaster: Forecaster = make_forecaster(p.forecaster, p.fold, p.models or None, p.threads, p.max_group)
         self.history = AgentHistory(p.reset_gap_s, p.min_history_steps)
         self._pub = self.create_publisher("physpose_msgs/msg/AgentTrajectories", "trajectories", DEFAULT)

@@ -130,9 +130,9 @@ def test_a_params_file_of_run_is_checked_like_p(tmp_path: Path) -> None:
 
 
 def test_a_node_that_cannot_start_exits_nonzero() -> None:
-    result = physpose("run", "talker", "-p", "rate_hz:=-1.0", "--zenoh-endpoint", "tcp/127.0.0.1:9")
+    result = physpose("run", "image_folder", "--zenoh-endpoint", "tcp/127.0.0.1:9")
     assert result.returncode == 1
     assert (
-        "node talker (physpose/talker) could not start: rate_hz, width and height must be positive"
+        "node image_folder (physpose/image_folder) could not start: parameter path: give the folder to play"
         in result.stderr
     )

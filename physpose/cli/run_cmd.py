@@ -40,6 +40,8 @@ def node_help(pkg: str, executable: str) -> str:
         lines.append(f"  {d.name} ({d.type_name}, default {d.default!r})")
         if d.description:
             lines.append(f"      {d.description}")
+        if d.constraint_text:
+            lines.append(f"      {d.constraint_text}")
     return "\n".join(lines)
 
 

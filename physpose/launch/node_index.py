@@ -64,7 +64,7 @@ def parameter_problems(
         try:
             coerce_parameter(descriptor, value)
         except ParameterError as err:
-            if "must be within" in str(err):
+            if "must be" in str(err):  # a range or a choice: the descriptor says which
                 message = f"out of range: {pkg}/{executable} {err}"
             else:
                 message = f"wrong type: {pkg}/{executable} parameter {name} is {descriptor.type_name}, got {value!r}"

@@ -29,6 +29,7 @@ from physpose.names import (
 from physpose.node.clock import Clock
 from physpose.node.context import Context
 from physpose.node.parameters import (
+    OFF,
     ParameterDescriptor,
     ParameterError,
     coerce_parameter,
@@ -43,7 +44,11 @@ _PID = os.getpid()
 
 STATUS_TOPIC = "/node_status"
 DIAGNOSTICS_TOPIC = "/diagnostics"  # diagnostic_msgs/DiagnosticArray, as ROS 2's diagnostic_updater publishes
-DIAGNOSTICS_PARAM = ("diagnostics_s", 0.0, "seconds between DiagnosticArrays on /diagnostics (0: off)")
+DIAGNOSTICS_PARAM = ParameterDescriptor(
+    "diagnostics_s", 0.0, "seconds between DiagnosticArrays on /diagnostics", low=0.0, low_open=True,
+    special=((0.0, OFF),),
+)
+USE_SIM_TIME_PARAM = ParameterDescriptor("use_sim_time", False, "follow /clock instead of wall time")
 
 
 @dataclass
@@ -120,7 +125,7 @@ class Node:
         self._lost: dict[Subscription, tuple[int, int]] = {}  # (dropped, undecodable) last checked
         self._status_pub: Publisher | None = None
         self._clock = Clock(
-            sim=self.declare_parameter("use_sim_time", False, "follow /clock instead of wall time")
+            sim=self._declare(USE_SIM_TIME_PARAM)
         )
         if self._clock.sim:
             self.create_subscription("rosgraph_msgs/msg/Clock", "/clock", self._on_clock, LATEST)
@@ -130,9 +135,7 @@ class Node:
         self._diag_pub: Publisher | None = None
         self._diag_cpu = (time.monotonic(), time.process_time())
         self._diag_callbacks = (0, 0)  # callback CPU and wall ns at the last diagnostics
-        period = float(self.declare_parameter(*DIAGNOSTICS_PARAM))
-        if period < 0:
-            raise ParameterError(f"node {self.fully_qualified_name}: diagnostics_s must not be negative")
+        period = float(self._declare(DIAGNOSTICS_PARAM))
         if self.Params is not None:
             self.params = self.declare_parameters(self.Params)
         self._diag_last_ns = self.now_ns() or None  # None: simulated time that has not started yet
@@ -146,11 +149,14 @@ class Node:
     ) -> Any:
         """Declares a parameter and returns its value: the override if one was given, else the default
         (a number checked against [low, high])."""
+        return self._declare(ParameterDescriptor(name, default, description, low, high))
+
+    def _declare(self, descriptor: ParameterDescriptor) -> Any:
+        name = descriptor.name
         if name in self._parameters:
             raise ParameterError(f"node {self.fully_qualified_name}: parameter {name} declared twice")
-        descriptor = ParameterDescriptor(name, default, description, low, high)
         self._parameters[name] = descriptor
-        value = self._overrides.get(name, default)
+        value = self._overrides.get(name, descriptor.default)
         try:
             self._values[name] = coerce_parameter(descriptor, value)
         except ParameterError as err:
@@ -158,11 +164,9 @@ class Node:
         return self._values[name]
 
     def declare_parameters(self, params_class: type) -> Any:
-        """Declares every field of a Params dataclass and returns an instance holding the values."""
-        values = {
-            d.name: self.declare_parameter(d.name, d.default, d.description, low=d.low, high=d.high)
-            for d in describe_parameters(params_class)
-        }
+        """Declares every field of a Params dataclass (its range, choices and special values with it) and
+        returns an instance holding the values."""
+        values = {d.name: self._declare(d) for d in describe_parameters(params_class)}
         return params_class(**values)
 
     def get_parameter(self, name: str) -> Any:
@@ -395,8 +399,7 @@ class Node:
 
 def params_of(node_class: type[Node]) -> list[ParameterDescriptor]:
     """What `physpose run <node> --help` lists: use_sim_time and the node's Params fields."""
-    found = [ParameterDescriptor("use_sim_time", False, "follow /clock instead of wall time"),
-             ParameterDescriptor(*DIAGNOSTICS_PARAM)]
+    found = [USE_SIM_TIME_PARAM, DIAGNOSTICS_PARAM]
     if node_class.Params is not None and dataclasses.is_dataclass(node_class.Params):
         found += describe_parameters(node_class.Params)
     return found

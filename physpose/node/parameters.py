@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import fnmatch
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +16,8 @@ import yaml
 from physpose.errors import PhysposeError
 
 __all__ = [
+    "CARD",
+    "OFF",
     "ParameterDescriptor",
     "ParameterError",
     "coerce_parameter",
@@ -32,19 +35,51 @@ class ParameterError(PhysposeError, ValueError):
     """A parameter override of the wrong type, an unknown parameter, or an unreadable params file."""
 
 
+OFF = "off"  # the meaning of a special value that turns a feature off (a period, a limit, a rate)
+CARD = "the model card's value"  # ... that stands for the value the model (its card) was made with
+
+Special = tuple[tuple[Any, str], ...]
+
+
 @dataclass(frozen=True)
 class ParameterDescriptor:
+    """A parameter: its default (which gives its type), what it means, and for a number the range it must
+    lie in (rclpy's FloatingPointRange / IntegerRange, with open ends as well), or for a string the values
+    it may take. A special value (`0: off`, `0: the model card's value`) is allowed outside the range and
+    carries its own meaning, stated here, so that no node gives 0 a meaning nobody wrote down."""
+
     name: str
     default: Any
     description: str
-    low: float | None = None  # a number's (or each list item's) least value, checked with the type (rclpy's
-    high: float | None = None  # ... FloatingPointRange / IntegerRange); None: unbounded on that side
+    low: float | None = None  # a number's (or each list item's) least value; None: unbounded below
+    high: float | None = None  # its greatest; None: unbounded above
+    low_open: bool = False  # low itself is outside the range (a rate > 0)
+    high_open: bool = False
+    special: Special = ()  # (value, meaning) pairs allowed whatever the range
+    choices: tuple[str, ...] = ()  # a string's allowed values (empty: any string)
 
     @property
     def range_text(self) -> str:
         lo = "-inf" if self.low is None else f"{self.low:g}"
         hi = "inf" if self.high is None else f"{self.high:g}"
-        return f"[{lo}, {hi}]"
+        left = "(" if self.low is None or self.low_open else "["
+        right = ")" if self.high is None or self.high_open else "]"
+        return f"{left}{lo}, {hi}{right}"
+
+    @property
+    def has_range(self) -> bool:
+        return self.low is not None or self.high is not None
+
+    @property
+    def constraint_text(self) -> str:
+        """The range, the choices and each special value's meaning, as `run --help` shows them."""
+        parts = []
+        if self.choices:
+            parts.append(f"one of {', '.join(self.choices)}")
+        if self.has_range:
+            parts.append(f"within {self.range_text}")
+        parts += [f"{value!r}: {meaning}" for value, meaning in self.special]
+        return "; ".join(parts)
 
     @property
     def type_name(self) -> str:
@@ -53,12 +88,41 @@ class ParameterDescriptor:
             return f"list[{inner}]"
         return type(self.default).__name__
 
+    def meaning(self, value: Any) -> str | None:
+        """The meaning of a special value (None: an ordinary one)."""
+        for special, meaning in self.special:
+            if value == special and type(value) is type(special):
+                return meaning
+        return None
 
-def param(default: Any, description: str, *, low: float | None = None, high: float | None = None) -> Any:
+
+def param(
+    default: Any,
+    description: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    above: float | None = None,
+    below: float | None = None,
+    special: Mapping[Any, str] | None = None,
+    choices: Iterable[str] | None = None,
+) -> Any:
     """A field of a node's Params dataclass: its default, what it means, and for a number the range it must
-    lie in (checked wherever a value comes from: a launch file before any process starts, `run -p`, a
-    params file, the node itself)."""
-    meta = {"description": description, "low": low, "high": high}
+    lie in: low/high inclusive, above/below exclusive (`above=0`: a rate); `special` maps values allowed
+    outside the range to their meaning (`{0: OFF}`); `choices` lists a string's allowed values. Checked
+    wherever a value comes from: a launch file before any process starts, `run -p`, a params file, the
+    node itself."""
+    if (low is not None and above is not None) or (high is not None and below is not None):
+        raise TypeError("give low or above, high or below, not both")
+    meta = {
+        "description": description,
+        "low": above if above is not None else low,
+        "high": below if below is not None else high,
+        "low_open": above is not None,
+        "high_open": below is not None,
+        "special": tuple((special or {}).items()),
+        "choices": tuple(choices or ()),
+    }
     if isinstance(default, list):
         return dataclasses.field(default_factory=lambda: list(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -74,8 +138,14 @@ def describe_parameters(params_class: type) -> list[ParameterDescriptor]:
             default = f.default_factory()
         else:
             raise ParameterError(f"parameter {f.name} of {params_class.__name__} has no default")
-        found.append(ParameterDescriptor(f.name, default, str(f.metadata.get("description", "")),
-                                         f.metadata.get("low"), f.metadata.get("high")))  # fmt: skip
+        meta = f.metadata
+        found.append(
+            ParameterDescriptor(
+                f.name, default, str(meta.get("description", "")), meta.get("low"), meta.get("high"),
+                bool(meta.get("low_open", False)), bool(meta.get("high_open", False)),
+                tuple(meta.get("special", ())), tuple(meta.get("choices", ())),
+            )
+        )
     return found
 
 
@@ -116,15 +186,26 @@ def coerce_parameter(descriptor: ParameterDescriptor, value: Any) -> Any:
         return items
     out = _check_scalar(descriptor.name, value, default)
     _check_range(descriptor, out, descriptor.name)
+    if descriptor.choices and out not in descriptor.choices and descriptor.meaning(out) is None:
+        raise ParameterError(
+            f"parameter {descriptor.name} must be one of {', '.join(descriptor.choices)}"
+            + "".join(f" or {v!r} ({m})" for v, m in descriptor.special)
+            + f", got {out!r}"
+        )
     return out
 
 
 def _check_range(descriptor: ParameterDescriptor, value: Any, label: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, int | float) or descriptor.meaning(value) is not None:
         return
-    below = descriptor.low is not None and value < descriptor.low
-    if below or (descriptor.high is not None and value > descriptor.high):
-        raise ParameterError(f"parameter {label} must be within {descriptor.range_text}, got {value!r}")
+    lo, hi = descriptor.low, descriptor.high
+    below = lo is not None and (value <= lo if descriptor.low_open else value < lo)
+    above = hi is not None and (value >= hi if descriptor.high_open else value > hi)
+    if below or above or (descriptor.has_range and not math.isfinite(value)):  # NaN and ±inf lie in none
+        specials = "".join(f" or {v!r} ({m})" for v, m in descriptor.special)
+        raise ParameterError(
+            f"parameter {label} must be within {descriptor.range_text}{specials}, got {value!r}"
+        )
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:

@@ -593,7 +593,7 @@ def main(args: SimpoeArgs | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     nets_t = {"refine": refine_net, "control": control, "value": value}
     card = SimpoeCard(space, refine_norm, control_norm, a.iterations, update_scale, 1.0, kappa, consecutive,
-                      export(out, nets_t))  # fmt: skip
+                      files=export(out, nets_t))  # fmt: skip
     card.training = {
         "args": dataclasses.asdict(a),
         "train_sequences": [{"name": s.name, "frames": s.num_frames, "views": [v.camera for v in s.views],

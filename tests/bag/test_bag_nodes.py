@@ -264,5 +264,5 @@ def test_nodes_refuse_bad_parameters(tmp_path: Path, context: Context) -> None:
                 },
             )
         )
-    with pytest.raises(ValueError, match="rate must be positive"):
+    with pytest.raises(ValueError, match=r"parameter rate must be within \(0, inf\)"):
         _player(context, bag=["whatever.mcap"], rate=0.0)

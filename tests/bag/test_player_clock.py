@@ -74,6 +74,6 @@ def test_the_player_refuses_a_clock_rate_that_is_not_a_finite_number(tmp_path: P
     write_samples(tmp_path / "c.mcap", samples(2))
     with Context() as context:
         for bad in (float("inf"), float("nan")):
-            with pytest.raises(ValueError, match="clock must be a finite rate"):
+            with pytest.raises(ValueError, match=r"parameter clock must be within \(0, inf\) or 0.0 \(off\)"):
                 Player(NodeOptions(context=context, parameter_overrides={"bag": [str(tmp_path / "c.mcap")],
                                                                          "clock": bad}))  # fmt: skip

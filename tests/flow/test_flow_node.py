@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from physpose.nodes.optical_flow import OpticalFlowNode
 
-from physpose.flow import FlowError, pool_flow
+from physpose.flow import pool_flow
 from physpose.flow.synthetic import affine_motion, texture, true_flow, warp
 from physpose.interfaces import array_from_image, image_from_array, msg_class, ns_from_time
-from physpose.node import Context, NodeOptions
+from physpose.node import Context, NodeOptions, ParameterError
 from physpose.testing import NodeRig
 
 H, W = 240, 320
@@ -159,7 +159,7 @@ def test_a_non_finite_flow_is_skipped_not_published(context: Context) -> None:
 
 
 def test_bad_parameters_are_one_clear_error(context: Context) -> None:
-    with pytest.raises(FlowError, match="unknown flow method 'farnback'"):
+    with pytest.raises(ParameterError, match=r"parameter method must be one of .*, got 'farnback'"):
         OpticalFlowNode(NodeOptions(context=context, parameter_overrides={"method": "farnback"}))
-    with pytest.raises(ValueError, match="grid_width and grid_height must be at least 1"):
+    with pytest.raises(ParameterError, match=r"parameter grid_width must be within \[1, inf\), got 0"):
         OpticalFlowNode(NodeOptions(context=context, parameter_overrides={"grid_width": 0}))

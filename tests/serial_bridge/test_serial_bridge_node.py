@@ -269,7 +269,7 @@ def test_bad_parameters_are_one_clear_error(context: Context) -> None:
         SerialBridge(NodeOptions(context=context, parameter_overrides={"forward_topics": ["a", "b"]}))
     with pytest.raises(ValueError, match="forward_bodies: no body left_elbow"):
         SerialBridge(NodeOptions(context=context, parameter_overrides={"forward_bodies": ["left_elbow"]}))
-    with pytest.raises(ValueError, match="stamp_source must be device or host"):
+    with pytest.raises(ValueError, match="parameter stamp_source must be one of device, host"):
         SerialBridge(NodeOptions(context=context, parameter_overrides={"stamp_source": "gps"}))
 
 
