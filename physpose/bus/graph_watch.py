@@ -6,12 +6,15 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-if TYPE_CHECKING:
-    from physpose.bus.bus import Bus
+__all__ = ["GraphSource", "GraphWatcher"]
 
-__all__ = ["GraphWatcher"]
+
+class GraphSource(Protocol):
+    """What tells of graph changes (a Bus): `add_graph_listener` returns the function that removes the listener."""
+
+    def add_graph_listener(self, callback: Callable[[], None]) -> Callable[[], None]: ...
 
 
 class GraphWatcher:
@@ -23,7 +26,7 @@ class GraphWatcher:
 
     def __init__(
         self,
-        bus: Bus,
+        bus: GraphSource,
         poll: Callable[[], object],
         period_s: float,
         name: str,

@@ -16,25 +16,67 @@ from __future__ import annotations
 import logging
 import os
 import threading
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any, Protocol
 
-from physpose.bus.bus import SerializedMessage
 from physpose.bus.graph_watch import GraphWatcher
 from physpose.bus.keys import LIVELINESS_PREFIX, EndpointToken, parse_token
+from physpose.bus.messages import SerializedMessage
+from physpose.bus.queue import MessageQueue
 from physpose.bus.shm import ShmContext, ShmPublisher, ShmSubscriber, host_key, service_name, session_bytes
 from physpose.interfaces import type_hash
+from physpose.qos import QoS
 
-if TYPE_CHECKING:
-    from physpose.bus.bus import Bus, Publisher, Subscription
-
-__all__ = ["SHM_PREFIX", "SameHost"]
+__all__ = ["SHM_PREFIX", "HostBus", "RoutedPublisher", "SameHost", "ShmReceiver", "ShmSubscription"]
 
 SHM_PREFIX = "@physpose_shm"
 _log = logging.getLogger("physpose.bus.shm")
 
 
+class HostBus(Protocol):
+    """What shared memory needs of its Bus: its Zenoh session and ids, its graph, its own publishers' GIDs."""
+
+    @property
+    def domain_id(self) -> int: ...
+    @property
+    def zid(self) -> str: ...
+    @property
+    def session(self) -> Any: ...
+    @property
+    def _local_gids(self) -> frozenset[bytes]: ...
+    def add_graph_listener(self, callback: Callable[[], None]) -> Callable[[], None]: ...
+
+
+class RoutedPublisher(Protocol):
+    """A publisher as its routes see it: told whether Zenoh must still carry its messages."""
+
+    @property
+    def topic(self) -> str: ...
+    @property
+    def type_name(self) -> str: ...
+
+    _zenoh_needed: bool
+
+
+class ShmSubscription(Protocol):
+    """A subscription as its shared-memory receiver fills it."""
+
+    @property
+    def topic(self) -> str: ...
+    @property
+    def type_name(self) -> str: ...
+    @property
+    def qos(self) -> QoS: ...
+    @property
+    def raw(self) -> bool: ...
+    @property
+    def queue(self) -> MessageQueue[Any]: ...
+    def _fresh(self, gid: bytes, sequence: int) -> bool: ...
+    def _error(self, text: str) -> None: ...
+
+
 class SameHost:
-    def __init__(self, bus: Bus) -> None:
+    def __init__(self, bus: HostBus) -> None:
         self.bus = bus
         self.context = ShmContext(f"physpose-{os.getpid()}")
         self.host = host_key()
@@ -42,7 +84,7 @@ class SameHost:
         self._lock = threading.Lock()
         self.sessions: set[str] = set()  # zids of this host's buses with shared memory in this graph (this one too)
         self.session_ids: frozenset[bytes] = frozenset()  # the same as sample-header bytes (read by receivers)
-        self._publishers: list[Publisher] = []
+        self._publishers: list[RoutedPublisher] = []
         with self._lock:
             self.sessions.add(bus.zid)
             self.session_ids = frozenset(session_bytes(z) for z in self.sessions)
@@ -92,7 +134,7 @@ class SameHost:
 
     # -- endpoints ----------------------------------------------------------------------------------
 
-    def publisher(self, pub: Publisher) -> ShmPublisher:
+    def publisher(self, pub: RoutedPublisher) -> ShmPublisher:
         name = service_name(self.bus.domain_id, pub.topic, type_hash(pub.type_name))
         route = ShmPublisher(self.context, name, session=session_bytes(self.bus.zid))
         with self._lock:
@@ -100,14 +142,14 @@ class SameHost:
         self._routes.poke()
         return route
 
-    def forget(self, pub: Publisher) -> None:
+    def forget(self, pub: RoutedPublisher) -> None:
         with self._lock:
             if pub in self._publishers:
                 self._publishers.remove(pub)
 
-    def subscription(self, sub: Subscription) -> ShmReceiver:
+    def subscription(self, sub: ShmSubscription) -> ShmReceiver:
         name = service_name(self.bus.domain_id, sub.topic, type_hash(sub.type_name))
-        return ShmReceiver(ShmSubscriber(self.context, name, depth=sub.qos.depth), sub, self.context)
+        return ShmReceiver(ShmSubscriber(self.context, name, depth=sub.qos.depth), sub, self)
 
     def close(self) -> None:
         self._routes.close(timeout_s=3.0)
@@ -123,9 +165,10 @@ class ShmReceiver:
     has adopted it, in the executor's thread as it waits (a ShmWaitSet): then no thread hop between the
     publisher's wake-up and the callback."""
 
-    def __init__(self, shm: ShmSubscriber, sub: Subscription, context: ShmContext) -> None:
+    def __init__(self, shm: ShmSubscriber, sub: ShmSubscription, same_host: SameHost) -> None:
         self.shm = shm
-        self.shm_context = context
+        self.shm_context = same_host.context
+        self.same_host = same_host
         self.sub = sub
         self.received = 0
         self.owner: Any = None  # the executor that drains it, or None (its own thread does)
@@ -173,11 +216,11 @@ class ShmReceiver:
     def drain(self, events: bool = True) -> int:
         """Moves every sample there is into the subscription's queue; returns how many (`events`: also takes the
         publishers' pending wake-ups, which a wait set only reported)."""
-        local = self.sub.node.bus
-        same_host = local.same_host
+        same_host = self.same_host
+        local = same_host.bus
         moved = 0
         with self._lock:
-            if self._closed or same_host is None:
+            if self._closed:
                 return 0
             if events:
                 self.shm.consume_events()
