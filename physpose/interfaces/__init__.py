@@ -5,6 +5,7 @@ encapsulation header. Large primitive arrays decode as numpy views onto the rece
 """
 
 from physpose.interfaces.bodies import HUMANOID_BODIES
+from physpose.interfaces.cdr import deserialize, serialize, serialize_into, serialized_size
 from physpose.interfaces.convert import header, human_pose, human_poses, ns_from_time, time_from_ns
 from physpose.interfaces.dicts import message_from_dict, message_to_dict
 from physpose.interfaces.images import (
@@ -22,12 +23,8 @@ from physpose.interfaces.typestore import (
     InterfaceError,
     MessageType,
     dds_type_name,
-    deserialize,
     msg_class,
     msgdef,
-    serialize,
-    serialize_into,
-    serialized_size,
     type_hash,
     type_name,
     type_name_of,
