@@ -1,6 +1,6 @@
 """Camera intrinsics (ChArUco), the ROS camera_info YAML format, and ground-plane extrinsics."""
 
-from physpose.calibration.board import DICTIONARIES, BoardSpec
+from physpose.calibration.board import DICTIONARIES, BoardSpec, Rect, board_rectangles
 from physpose.calibration.camera_info import (
     DISTORTION_MODELS,
     CameraCalibration,
@@ -19,7 +19,7 @@ from physpose.calibration.intrinsics import (
     ViewSelector,
     calibrate_intrinsics,
 )
-from physpose.calibration.printable import PAPER_SIZES_MM, Rect, board_pdf, board_png, board_rectangles, write_board
+from physpose.calibration.printable import PAPER_SIZES_MM, board_pdf, board_png, write_board
 
 __all__ = [
     "DICTIONARIES",

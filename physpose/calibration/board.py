@@ -17,7 +17,7 @@ import numpy.typing as npt
 
 from physpose.calibration.errors import CalibrationError
 
-__all__ = ["DICTIONARIES", "BoardSpec"]
+__all__ = ["DICTIONARIES", "BoardSpec", "Rect", "board_rectangles"]
 
 DICTIONARIES = {name: getattr(cv2.aruco, name) for name in dir(cv2.aruco) if name.startswith("DICT_")}
 
@@ -90,12 +90,10 @@ class BoardSpec:
     def image(self, pixels_per_square: int, border_squares: float = 0.0) -> npt.NDArray[np.uint8]:
         """The ideal board as a mono8 image, each square exactly `pixels_per_square` pixels wide.
 
-        Drawn from the board's geometry (`printable.board_rectangles`), the same rectangles the PDF
+        Drawn from the board's geometry (`board_rectangles`), the same rectangles the PDF
         holds; OpenCV's own `generateImage` asserts on some sizes (80 or 150 pixels a square, say).
         A white `border_squares` margin (the quiet zone marker detection needs) surrounds it.
         """
-        from physpose.calibration.printable import board_rectangles
-
         if pixels_per_square < 8:
             raise CalibrationError("pixels_per_square must be at least 8 for the markers to be drawn")
         scale = pixels_per_square / self.square_mm
@@ -108,3 +106,44 @@ class BoardSpec:
         if pad:
             return np.asarray(cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255), np.uint8)
         return img
+
+
+@dataclass(frozen=True)
+class Rect:
+    """A black rectangle in board millimetres (origin at the board's top-left, y down)."""
+
+    x: float
+    y: float
+    w: float
+    h: float
+
+
+def board_rectangles(spec: BoardSpec) -> list[Rect]:
+    """The board as black rectangles: the chessboard squares, then each marker's cells row by row."""
+    board = spec.board
+    corners = [np.asarray(c, dtype=np.float64).reshape(4, 3)[:, :2] * 1000.0 for c in board.getObjPoints()]
+    ids = np.asarray(board.getIds()).reshape(-1)
+    with_marker = {(int(c[:, 0].mean() // spec.square_mm), int(c[:, 1].mean() // spec.square_mm)) for c in corners}
+    rects = [
+        Rect(col * spec.square_mm, row * spec.square_mm, spec.square_mm, spec.square_mm)
+        for row in range(spec.squares_y)
+        for col in range(spec.squares_x)
+        if (col, row) not in with_marker
+    ]
+    dictionary = cv2.aruco.getPredefinedDictionary(DICTIONARIES[spec.dictionary])
+    cells = int(dictionary.markerSize) + 2  # one cell of black border on each side
+    for marker_id, quad in zip(ids, corners, strict=True):
+        bits = cv2.aruco.generateImageMarker(dictionary, int(marker_id), cells, borderBits=1)
+        x0, y0 = quad[0]
+        cell = (quad[1, 0] - quad[0, 0]) / cells
+        for r in range(cells):
+            c = 0
+            while c < cells:  # merge runs of black cells in a row into one rectangle
+                if bits[r, c] >= 128:
+                    c += 1
+                    continue
+                start = c
+                while c < cells and bits[r, c] < 128:
+                    c += 1
+                rects.append(Rect(x0 + start * cell, y0 + r * cell, (c - start) * cell, cell))
+    return rects

@@ -10,60 +10,18 @@ from __future__ import annotations
 
 import struct
 import zlib
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from physpose.calibration.board import DICTIONARIES, BoardSpec
+from physpose.calibration.board import BoardSpec, Rect, board_rectangles
 from physpose.calibration.errors import CalibrationError
 
 __all__ = ["PAPER_SIZES_MM", "Rect", "board_pdf", "board_png", "board_rectangles", "write_board"]
 
 PAPER_SIZES_MM = {"a4": (210.0, 297.0), "a3": (297.0, 420.0), "letter": (215.9, 279.4)}
 _PT_PER_MM = 72.0 / 25.4
-
-
-@dataclass(frozen=True)
-class Rect:
-    """A black rectangle in board millimetres (origin at the board's top-left, y down)."""
-
-    x: float
-    y: float
-    w: float
-    h: float
-
-
-def board_rectangles(spec: BoardSpec) -> list[Rect]:
-    """The board as black rectangles: the chessboard squares, then each marker's cells row by row."""
-    board = spec.board
-    corners = [np.asarray(c, dtype=np.float64).reshape(4, 3)[:, :2] * 1000.0 for c in board.getObjPoints()]
-    ids = np.asarray(board.getIds()).reshape(-1)
-    with_marker = {(int(c[:, 0].mean() // spec.square_mm), int(c[:, 1].mean() // spec.square_mm)) for c in corners}
-    rects = [
-        Rect(col * spec.square_mm, row * spec.square_mm, spec.square_mm, spec.square_mm)
-        for row in range(spec.squares_y)
-        for col in range(spec.squares_x)
-        if (col, row) not in with_marker
-    ]
-    dictionary = cv2.aruco.getPredefinedDictionary(DICTIONARIES[spec.dictionary])
-    cells = int(dictionary.markerSize) + 2  # one cell of black border on each side
-    for marker_id, quad in zip(ids, corners, strict=True):
-        bits = cv2.aruco.generateImageMarker(dictionary, int(marker_id), cells, borderBits=1)
-        x0, y0 = quad[0]
-        cell = (quad[1, 0] - quad[0, 0]) / cells
-        for r in range(cells):
-            c = 0
-            while c < cells:  # merge runs of black cells in a row into one rectangle
-                if bits[r, c] >= 128:
-                    c += 1
-                    continue
-                start = c
-                while c < cells and bits[r, c] < 128:
-                    c += 1
-                rects.append(Rect(x0 + start * cell, y0 + r * cell, (c - start) * cell, cell))
-    return rects
 
 
 def _caption(spec: BoardSpec) -> str:
