@@ -38,7 +38,6 @@ def _payload(data: bytes | bytearray | memoryview) -> bytes | bytearray:
     return data
 
 
-
 class Publisher(Endpoint):
     """Sends a topic's messages: objects to this process's subscriptions, CDR bytes over Zenoh.
 
@@ -206,9 +205,7 @@ class Publisher(Endpoint):
                 self._shm.send_bytes(data, self.published, stamp, self.gid)
         self._deliver(msg, data, stamp, zenoh=zenoh)
 
-    def _deliver(
-        self, msg: Any, data: bytes | bytearray | memoryview | None, stamp: int, *, zenoh: bool
-    ) -> None:
+    def _deliver(self, msg: Any, data: bytes | bytearray | memoryview | None, stamp: int, *, zenoh: bool) -> None:
         """This process's subscriptions, the transient-local cache, and Zenoh."""
         bus = self.node.bus
         for sub in bus._local_subscriptions.get(self.topic, ()):

@@ -166,9 +166,7 @@ def parse_cli_arguments(tokens: Sequence[str]) -> dict[str, str]:
     for token in tokens:
         name, sep, value = token.partition(":=")
         if not sep or not ARG_NAME.fullmatch(name):
-            problems.append(
-                Diagnostic(f"launch arguments have the form name:=value, got {token!r}", key=token)
-            )
+            problems.append(Diagnostic(f"launch arguments have the form name:=value, got {token!r}", key=token))
             continue
         out[name] = value
     if problems:
