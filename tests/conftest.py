@@ -1,4 +1,5 @@
-"""Fixtures shared by the suite: free loopback Zenoh endpoints and child processes that never outlive a test."""
+"""Fixtures shared by the suite: an in-process context, free loopback Zenoh endpoints and child processes that
+never outlive a test. Waiting on a condition is physpose.testing.wait_for (with NodeRig, for nodes in-process)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from physpose.node import Context
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -19,6 +22,13 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
+
+
+@pytest.fixture
+def context() -> Iterator[Context]:
+    """An in-process context (the bus without Zenoh), closed after the test."""
+    with Context() as ctx:
+        yield ctx
 
 
 @pytest.fixture

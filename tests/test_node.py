@@ -20,12 +20,6 @@ from physpose.qos import LATEST, TRANSIENT_LOCAL, QoS
 String = msg_class("std_msgs/msg/String")
 
 
-@pytest.fixture
-def context() -> Any:
-    with Context() as ctx:
-        yield ctx
-
-
 def make(context: Context, name: str = "n", **kwargs: Any) -> Node:
     return Node(name, NodeOptions(context=context, **kwargs))
 

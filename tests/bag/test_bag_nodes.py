@@ -8,7 +8,6 @@ import subprocess
 import sys
 import textwrap
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -22,12 +21,6 @@ from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor, Sp
 from physpose.qos import DEFAULT, SENSOR_DATA, TRANSIENT_LOCAL, QoS
 
 String = msg_class("std_msgs/msg/String")
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    with Context() as ctx:
-        yield ctx
 
 
 def _wait(predicate: Any, timeout: float = 30.0) -> None:

@@ -1,4 +1,4 @@
-"""Helpers of the bus tests: waiting on conditions, Zenoh sessions configured as rmw_zenoh configures
+"""Helpers of the bus tests: Zenoh sessions configured as rmw_zenoh configures
 them, and the independent rmw_zenoh implementation (ROBOTIS zenoh_ros2_sdk) copied to a temporary folder."""
 
 from __future__ import annotations
@@ -7,29 +7,13 @@ import json
 import os
 import shutil
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
 import zenoh
 
-from physpose.node import SingleThreadedExecutor
-
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def wait_for(predicate: Callable[[], bool], timeout: float = 15.0, spin: SingleThreadedExecutor | None = None) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if spin is not None:
-            spin.spin_once(0.05)
-        else:
-            time.sleep(0.05)
-        if predicate():
-            return True
-    return False
 
 
 def rmw_zenoh_peer_config(router: str) -> dict[str, Any]:

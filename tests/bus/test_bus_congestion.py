@@ -9,12 +9,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bushelpers import open_client, wait_for
+from bushelpers import open_client
 
 from physpose.bus import ZenohSettings
 from physpose.interfaces import msg_class
 from physpose.node import Context, Node, NodeOptions
 from physpose.qos import DEFAULT, Durability, QoS
+from physpose.testing import wait_for
 
 String = msg_class("std_msgs/msg/String")
 MESSAGES = 20_000  # 2 KB each (under the shared-memory threshold): far more than socket buffers and Zenoh's queues hold

@@ -4,13 +4,12 @@ subscription on /node_status, and counted in lockstep replay summaries."""
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from bushelpers import open_client, wait_for
+from bushelpers import open_client
 
 from physpose.bag import BagWriter
 from physpose.bus import ZenohSettings
@@ -19,15 +18,10 @@ from physpose.interfaces import image_from_array, msg_class, serialize, time_fro
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
 from physpose.qos import LATEST, SENSOR_DATA, QoS
 from physpose.replay import Lockstep
+from physpose.testing import wait_for
 
 String = msg_class("std_msgs/msg/String")
 GARBAGE = b"\x00\x01\x00\x00\xff\xff\xff\x7f"  # a CDR header, then a string length far past the end
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    with Context() as ctx:
-        yield ctx
 
 
 def statuses(got: list[Any], topic: str) -> list[dict[str, str]]:

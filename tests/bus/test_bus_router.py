@@ -7,10 +7,11 @@ import signal
 import threading
 from typing import Any
 
-from bushelpers import open_peer, wait_for
+from bushelpers import open_peer
 
 from physpose.bus import ZenohSettings
 from physpose.node import Context
+from physpose.testing import wait_for
 
 
 def peers_meet(router: str) -> None:

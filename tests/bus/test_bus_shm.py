@@ -14,13 +14,13 @@ from typing import Any
 
 import numpy as np
 import pytest
-from bushelpers import wait_for
 
 from physpose.bus import BusError, ZenohSettings
 from physpose.bus.shm import ShmContext, ShmError, ShmPublisher, ShmSubscriber
 from physpose.interfaces import msg_class, time_from_ns
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor, Spinner
 from physpose.qos import QoS
+from physpose.testing import wait_for
 
 IMAGE = "sensor_msgs/msg/Image"
 

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 import zenoh
 import zenoh.ext
-from bushelpers import open_peer, wait_for
+from bushelpers import open_peer
 from rosbags.typesys import Stores, get_typestore
 
 from physpose.bus import BusError, ZenohSettings
@@ -24,6 +24,7 @@ from physpose.bus.keys import attachment, data_key, parse_attachment
 from physpose.interfaces import deserialize, msg_class, serialize
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
 from physpose.qos import Durability, QoS, Reliability
+from physpose.testing import wait_for
 
 String = msg_class("std_msgs/msg/String")
 LATCHED = QoS(depth=5, durability=Durability.TRANSIENT_LOCAL)

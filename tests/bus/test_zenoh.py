@@ -6,7 +6,7 @@ import functools
 import json
 import signal
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -18,20 +18,9 @@ from physpose.bus.keys import data_key, parse_attachment
 from physpose.interfaces import array_from_image, msg_class, serialize
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
 from physpose.qos import TRANSIENT_LOCAL, QoS
+from physpose.testing import wait_for
 
 String = msg_class("std_msgs/msg/String")
-
-
-def wait_for(predicate: Callable[[], bool], timeout: float = 30.0, spin: SingleThreadedExecutor | None = None) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if spin is not None:
-            spin.spin_once(0.05)
-        else:
-            time.sleep(0.05)
-        if predicate():
-            return True
-    return False
 
 
 @pytest.fixture
@@ -265,11 +254,23 @@ def test_graph_listeners_hear_remote_and_local_changes(pair: tuple[Context, Cont
 
     a, b = pair
     changed = threading.Event()
-    remove = b.bus.add_graph_listener(changed.set)
-    time.sleep(0.3)
-    changed.clear()
+    calls: list[None] = []
+    remove = b.bus.add_graph_listener(lambda: (calls.append(None), changed.set()))
+    probes = Node("probes", NodeOptions(context=a))
+    probe_topics = iter(range(1000))
+
+    def heard_a_probe() -> bool:  # b's liveliness subscriber reaches the router some time after it is declared
+        probes.create_publisher("std_msgs/msg/String", f"probe_{next(probe_topics)}")
+        return changed.wait(0.1)
+
+    assert wait_for(heard_a_probe, 10.0), "b never heard a remote publisher appear"
+    before = len(calls)
     Node("cam", NodeOptions(context=a)).create_publisher("sensor_msgs/msg/Image", "image")
-    assert changed.wait(5.0), "no notification for a remote publisher"
+
+    def heard_the_camera() -> bool:
+        return len(calls) > before and "/image" in b.bus.publishers(timeout_s=0.2)
+
+    assert wait_for(heard_the_camera, 5.0), "no notification for a remote publisher"
     changed.clear()
     Node("local", NodeOptions(context=b)).create_subscription("std_msgs/msg/String", "x", lambda m: None)
     assert changed.wait(1.0), "no notification for a local subscription"

@@ -1,5 +1,5 @@
 """Helpers of the camera tests: a demo video made with cv2.VideoWriter, a node that collects messages,
-and an executor spinning on a thread."""
+and an executor spinning on a thread (conditions are waited for with physpose.testing.wait_for)."""
 
 from __future__ import annotations
 
@@ -69,10 +69,3 @@ class Collector(Node):
     def count(self, topic: str) -> int:
         with self._lock:
             return len(self.messages[topic])
-
-
-def wait_for(predicate: Callable[[], bool], timeout: float = 30.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.01)

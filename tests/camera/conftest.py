@@ -1,8 +1,7 @@
-"""Fixtures of the camera tests: a demo video generated once per session, a calibration file, a context."""
+"""Fixtures of the camera tests: a demo video generated once per session, a calibration file."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +9,6 @@ import pytest
 from camhelpers import write_video
 
 from physpose.calibration import CameraCalibration, write_camera_info
-from physpose.node import Context
 
 
 @pytest.fixture(scope="session")
@@ -29,9 +27,3 @@ def camera_yaml(tmp_path_factory: pytest.TempPathFactory) -> Path:
         camera_name="demo",
     )
     return write_camera_info(calibration, tmp_path_factory.mktemp("calibration") / "demo.yaml")
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    with Context() as ctx:
-        yield ctx

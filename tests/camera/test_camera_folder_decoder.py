@@ -7,13 +7,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from camhelpers import Collector, Spinner, frame_index, frame_pattern, wait_for
+from camhelpers import Collector, Spinner, frame_index, frame_pattern
 from physpose.nodes.camera import ImageDecoder, ImageFolder
 
 from physpose.camera import CameraError
 from physpose.interfaces import array_from_image, compress, msg_class, ns_from_time
 from physpose.node import Context, Node, NodeOptions
 from physpose.qos import SENSOR_DATA
+from physpose.testing import wait_for
 
 STATUS = "physpose_msgs/msg/NodeStatus"
 
@@ -48,7 +49,7 @@ def test_a_folder_plays_in_natural_order_at_the_rate_skipping_broken_files(conte
     spinner = Spinner(node, got)
     try:
         assert node.finished.wait(3.0)
-        wait_for(lambda: got.count("/f/image_raw") == 10, what="10 images")
+        assert wait_for(lambda: got.count("/f/image_raw") == 10), "10 images"
     finally:
         spinner.stop()
         node.destroy_node()
@@ -87,8 +88,8 @@ def test_the_decoder_decodes_and_survives_garbage(context: Context) -> None:
         pub.publish(cls(header=good.header, format="jpeg", data=np.frombuffer(b"garbage" * 50, np.uint8)))
         pub.publish(cls(header=good.header, format="bgr8; jpeg compressed bgr8", data=good.data[: good.data.size // 3]))
         pub.publish(good)
-        wait_for(lambda: decoder.decoded + decoder.failed == 5, what="five messages handled")
-        wait_for(lambda: got.count("/d/image") >= 2, what="two decoded images")
+        assert wait_for(lambda: decoder.decoded + decoder.failed == 5), "five messages handled"
+        assert wait_for(lambda: got.count("/d/image") >= 2), "two decoded images"
     finally:
         spinner.stop()
         decoder.destroy_node()

@@ -6,12 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from camhelpers import FPS, Collector, Spinner, frame_index, wait_for
+from camhelpers import FPS, Collector, Spinner, frame_index
 from physpose.nodes.camera import OpenCVCamera
 
 from physpose.camera import CameraError, CaptureSettings, OpenCVSource, parse_source
 from physpose.interfaces import array_from_image, ns_from_time
 from physpose.node import Context, NodeOptions
+from physpose.testing import wait_for
 
 TOPICS = {
     "/cam/image_raw": "sensor_msgs/msg/Image",
@@ -34,7 +35,7 @@ def test_a_video_file_plays_at_its_own_pace_with_stamps_from_its_timeline(
     )
     try:
         assert camera.finished.wait(5.0), "45 frames at 30 Hz should end within 5 s"
-        wait_for(lambda: got.count("/cam/camera_info") == 45, what="all camera_info")
+        assert wait_for(lambda: got.count("/cam/camera_info") == 45), "all camera_info"
     finally:
         spinner.stop()
         camera.destroy_node()
@@ -69,7 +70,7 @@ def test_loop_continues_the_timeline_and_resize_scales_camera_info(
         encoding="rgb8",
     )
     try:
-        wait_for(lambda: got.count("/cam/image_raw") >= 100, timeout=5.0, what="100 frames")
+        assert wait_for(lambda: got.count("/cam/image_raw") >= 100, timeout=5.0), "100 frames"
     finally:
         spinner.stop()
         camera.destroy_node()
@@ -90,7 +91,7 @@ def test_loop_continues_the_timeline_and_resize_scales_camera_info(
 def test_without_calibration_camera_info_is_the_uncalibrated_all_zero_one(context: Context, demo_video: Path) -> None:
     camera, got, spinner = start(context, source=str(demo_video), fps=200.0, encoding="mono8")
     try:
-        wait_for(lambda: got.count("/cam/camera_info") >= 3, what="camera_info")
+        assert wait_for(lambda: got.count("/cam/camera_info") >= 3), "camera_info"
     finally:
         spinner.stop()
         camera.destroy_node()

@@ -10,11 +10,12 @@ import time
 from pathlib import Path
 
 import pytest
-from camhelpers import Collector, Spinner, frame_index, wait_for
+from camhelpers import Collector, Spinner, frame_index
 
 from physpose.camera import CameraError, OakSettings, OakSource
 from physpose.interfaces import array_from_image, ns_from_time
 from physpose.node import Context, ZenohSettings
+from physpose.testing import wait_for
 
 
 @pytest.mark.parametrize(
@@ -100,11 +101,10 @@ def test_camera_launch_file_publishes_raw_compressed_and_decoded_images(
             "30",
         )
         try:
-            wait_for(
+            assert wait_for(
                 lambda: got.count("/camera/image_decoded") >= 10 and got.count("/camera/camera_info") >= 10,
                 timeout=15,
-                what="decoded images and camera_info over Zenoh",
-            )
+            ), "decoded images and camera_info over Zenoh"
         finally:
             spinner.stop()
             launch.send_signal(signal.SIGINT)  # Ctrl-C: an orderly shutdown of both processes

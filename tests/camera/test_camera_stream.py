@@ -16,11 +16,12 @@ from collections.abc import Iterator
 import cv2
 import numpy as np
 import pytest
-from camhelpers import Collector, Spinner, frame_index, frame_pattern, wait_for
+from camhelpers import Collector, Spinner, frame_index, frame_pattern
 from physpose.nodes.camera import OpenCVCamera
 
 from physpose.interfaces import array_from_image, ns_from_time
 from physpose.node import Context, NodeOptions
+from physpose.testing import wait_for
 
 
 class MjpegServer:
@@ -100,20 +101,19 @@ def test_a_dropped_stream_is_reported_and_reopened_with_backoff(context: Context
     )
     spinner = Spinner(camera, got)
     try:
-        wait_for(lambda: got.count("/ip/image_raw") >= 20, timeout=5, what="the first connection's frames")
+        assert wait_for(lambda: got.count("/ip/image_raw") >= 20, timeout=5), "the first connection's frames"
         server.stop()  # the camera goes away: the open connection has ended, new ones are refused
         statuses = got.messages["/node_status"]
-        wait_for(
+        assert wait_for(
             lambda: any(m.level == 2 and "still lost" in m.message for m in statuses),
             timeout=5,
-            what="an ERROR status after repeated failures",
-        )
+        ), "an ERROR status after repeated failures"
         before = got.count("/ip/image_raw")
         assert camera.capture.finished.is_set() is False, "the node keeps trying instead of dying"
         assert not any(m.message == "reconnected" for m in statuses)
         server.start()
-        wait_for(lambda: any(m.message == "reconnected" for m in statuses), timeout=5, what="reconnected")
-        wait_for(lambda: got.count("/ip/image_raw") >= before + 10, timeout=5, what="frames after the outage")
+        assert wait_for(lambda: any(m.message == "reconnected" for m in statuses), timeout=5), "reconnected"
+        assert wait_for(lambda: got.count("/ip/image_raw") >= before + 10, timeout=5), "frames after the outage"
     finally:
         spinner.stop()
         camera.destroy_node()

@@ -303,12 +303,6 @@ def test_the_rendered_humanoid_is_followed_within_a_few_pixels(models: tuple[Onn
 # -- the node -----------------------------------------------------------------------------------------------
 
 
-@pytest.fixture
-def context() -> Iterator[Context]:
-    with Context() as ctx:
-        yield ctx
-
-
 def test_node_runs_blazepose_from_its_card_alone(context: Context, tmp_path: Path) -> None:
     # the card names its detector: `model:=` is all the node needs (here a copy of the folder elsewhere)
     folder = tmp_path / "bp"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -27,46 +26,30 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return save(heatmap_model(), folder, "pose", pose_card({"type": "heatmap"}))
 
 
-@pytest.fixture
-def context() -> Iterator[Context]:
-    with Context() as ctx:
-        yield ctx
+PEOPLE, BODIES = "/keypoints", "/keypoints/bodies"
+OUTPUTS = {PEOPLE: "physpose_msgs/msg/Keypoints2D", BODIES: "physpose_msgs/msg/Keypoints2D"}
 
 
-class Rig(NodeRig):
-    def __init__(self, context: Context, model: Path, **params: Any) -> None:
-        overrides = {"model": str(model), "report_s": 0.0, **params}
-        node = KeypointsNode(NodeOptions(context=context, parameter_overrides=overrides))
-        node.check_overrides()
-        super().__init__(
-            node,
-            inputs={"/image": "sensor_msgs/msg/Image"},
-            outputs={
-                "/keypoints": "physpose_msgs/msg/Keypoints2D",
-                "/keypoints/bodies": "physpose_msgs/msg/Keypoints2D",
-                "/node_status": "physpose_msgs/msg/NodeStatus",
-            },
-        )
-        self.people = self.received["/keypoints"]
-        self.bodies = self.received["/keypoints/bodies"]
-        self.statuses = self.received["/node_status"]
+def keypoints_rig(context: Context, model: Path, **params: Any) -> NodeRig:
+    overrides = {"model": str(model), "report_s": 0.0, **params}
+    return NodeRig.of(KeypointsNode, context, {"/image": "sensor_msgs/msg/Image"}, OUTPUTS, **overrides)
 
 
 @pytest.mark.parametrize("encoding", ["rgb8", "bgr8", "mono8", "rgba8"])
 def test_keypoints_and_bodies_are_published(context: Context, model: Path, encoding: str) -> None:
-    rig = Rig(context, model)
+    rig = keypoints_rig(context, model)
     truth = person_at(100, 15)
     rgb = draw_people(240, 320, [truth])  # grey dots: every channel order reads the same
     frame = {"mono8": rgb[..., 0], "rgba8": np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)])}.get(encoding, rgb)
     rig.send(image_from_array(frame, encoding, 5_000_000, "cam"))
-    (msg,) = rig.people
+    (msg,) = rig.received[PEOPLE]
     assert msg.keypoint_names == list(COCO_17) and msg.num_people == 1
     assert ns_from_time(msg.header.stamp) == 5_000_000 and msg.header.frame_id == "cam"
     assert (msg.image_width, msg.image_height) == (320, 240)
     points = np.asarray(msg.keypoints).reshape(1, COCO_K, 3)
     assert np.linalg.norm(points[0, :, :2] - truth, axis=1).max() < 4.0
     assert list(msg.track_ids) == [1] and len(msg.boxes) == 4 and len(msg.scores) == 1
-    (bodies,) = rig.bodies
+    (bodies,) = rig.received[BODIES]
     assert bodies.keypoint_names == list(HUMANOID_BODIES) and bodies.num_people == 1
     body = np.asarray(bodies.keypoints).reshape(1, 15, 3)
     pelvis = (truth[11] + truth[12]) / 2  # between the hips
@@ -75,11 +58,11 @@ def test_keypoints_and_bodies_are_published(context: Context, model: Path, encod
 
 
 def test_nobody_is_an_empty_message(context: Context, model: Path) -> None:
-    rig = Rig(context, model, publish_bodies=False)
+    rig = keypoints_rig(context, model, publish_bodies=False)
     rig.send(image_from_array(np.zeros((240, 320, 3), np.uint8), "rgb8", 1))
-    (msg,) = rig.people
+    (msg,) = rig.received[PEOPLE]
     assert msg.num_people == 0 and len(msg.keypoints) == 0 and len(msg.track_ids) == 0
-    assert rig.bodies == []
+    assert rig.received[BODIES] == []
 
 
 def bad_images() -> dict[str, tuple[Any, str]]:
@@ -98,24 +81,24 @@ def bad_images() -> dict[str, tuple[Any, str]]:
 def test_bad_images_are_counted_logged_and_reported(
     context: Context, model: Path, case: str, caplog: pytest.LogCaptureFixture
 ) -> None:
-    rig = Rig(context, model)
+    rig = keypoints_rig(context, model)
     msg, message = bad_images()[case]
     with caplog.at_level(logging.WARNING):
         for _ in range(3):
             rig.send(msg)
     rig.send(image_from_array(draw_people(240, 320, [person_at(100, 15)]), "rgb8", 1))
     assert rig.node.skipped == {"bad_image": 3} and rig.node.callback_errors == 0
-    assert [m.num_people for m in rig.people] == [1]
+    assert [m.num_people for m in rig.received[PEOPLE]] == [1]
     assert caplog.text.count("skipped frame (bad_image") == 1 and message in caplog.text
     assert rig.statuses[-1].level == 1 and message in rig.statuses[-1].message
 
 
 def test_nan_model_output_is_counted_not_raised(context: Context, tmp_path: Path) -> None:
     path = save(heatmap_model(nan=True), tmp_path, "nan", pose_card({"type": "heatmap"}))
-    rig = Rig(context, path)
+    rig = keypoints_rig(context, path)
     for stamp in (1, 2):
         rig.send(image_from_array(draw_people(240, 320, [person_at(100, 15)]), "rgb8", stamp))
-    assert rig.people == [] and rig.node.skipped == {"bad_output": 2} and rig.node.callback_errors == 0
+    assert rig.received[PEOPLE] == [] and rig.node.skipped == {"bad_output": 2} and rig.node.callback_errors == 0
     assert "non-finite values" in rig.statuses[-1].message
 
 

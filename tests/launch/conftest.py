@@ -56,15 +56,6 @@ def processes_with_token(token: str) -> list[int]:
     return found
 
 
-def wait_until(predicate: Callable[[], bool], timeout: float, interval: float = 0.05) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(interval)
-    return predicate()
-
-
 class LaunchRun:
     """`python -m physpose launch ...` in its own session, its output collected line by line."""
 

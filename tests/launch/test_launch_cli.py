@@ -13,7 +13,9 @@ import sys
 import time
 from pathlib import Path
 
-from conftest import ROOT, LaunchRun, alive, processes_with_token, wait_until, write
+from conftest import ROOT, LaunchRun, alive, processes_with_token, write
+
+from physpose.testing import wait_for
 
 FLOW = """
 launch:
@@ -59,7 +61,7 @@ def listens_on(pid: int, port: int) -> bool:
 
 
 def assert_nothing_left(token: str) -> None:
-    assert wait_until(lambda: processes_with_token(token) == [], 5.0), processes_with_token(token)
+    assert wait_for(lambda: processes_with_token(token) == [], 5.0), processes_with_token(token)
 
 
 def test_topics_flow_between_processes_and_through_a_container(
@@ -166,7 +168,7 @@ def test_sigkilling_the_launch_takes_its_children_along(start_launch, token: str
     pids = [run.pid_of(name) for name in ("camera", "raw", "perception")]
     run.send(signal.SIGKILL)  # no handler runs: the children's parent-death signal must do it
     run.wait()
-    assert wait_until(lambda: not any(alive(pid) for pid in pids), 5.0)
+    assert wait_for(lambda: not any(alive(pid) for pid in pids), 5.0)
     assert_nothing_left(token)
 
 
@@ -311,7 +313,7 @@ def test_pythonpath_in_a_launch_file_needs_the_flag(start_launch, token: str, tm
     ]
     assert not marker.exists()
     allowed: LaunchRun = start_launch(str(path), "--allow-loader-env")
-    assert wait_until(marker.exists, 60.0), allowed.output  # the user allowed it: the child ran that code
+    assert wait_for(marker.exists, 60.0), allowed.output  # the user allowed it: the child ran that code
     allowed.send(signal.SIGINT)
     assert allowed.wait() == 0, allowed.output
     assert_nothing_left(token)

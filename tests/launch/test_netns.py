@@ -151,8 +151,9 @@ def test_three_namespaces_survive_a_cut_link(tmp_path: Path) -> None:
             launches[x] = _Child(names[x], ["launch", launch, f"bag:={bag}", *parts[x], "--duration", "40"], envs[x])
             children.append(launches[x])
         # forecasts reach the planning side: cut the forecasting side's link for 3 s
-        recorders["c"].wait_for(r"recorded ([3-9]\d|\d{3,}) messages", timeout=120)
-        time.sleep(1.0)
+        count = int(recorders["c"].wait_for(r"recorded ([3-9]\d|\d{3,}) messages", timeout=120).group(1))
+        while int(recorders["c"].wait_for(r"recorded (\d+) messages", timeout=60).group(1)) < count + 20:
+            pass  # until the forecasts flow steadily (20 more recorded), then the cut
         t_down = time.time()
         _ip("-n", names["r"], "link", "set", f"{p}rb", "down")
         time.sleep(CUT_S)  # the outage itself, not a wait for a condition

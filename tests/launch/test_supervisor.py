@@ -14,9 +14,10 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import TOKEN_VAR, alive, processes_with_token, wait_until
+from conftest import TOKEN_VAR, alive, processes_with_token
 
 from physpose.launch import ProcessConfig, Respawn, Supervisor
+from physpose.testing import wait_for
 
 
 def py(code: str) -> tuple[str, ...]:
@@ -45,7 +46,7 @@ class Sink(io.StringIO):
     """A text sink that can be waited on from the test thread."""
 
     def wait_for(self, text: str, timeout: float = 30.0, count: int = 1) -> bool:
-        return wait_until(lambda: self.getvalue().count(text) >= count, timeout)
+        return wait_for(lambda: self.getvalue().count(text) >= count, timeout)
 
 
 def supervisor(processes: list[ProcessConfig], token: str, **kwargs: object) -> tuple[Supervisor, Sink, Sink]:
@@ -224,18 +225,19 @@ def test_process_ignoring_sigterm_is_killed_after_its_timeout(token: str) -> Non
     assert processes_with_token(token) == []
 
 
-def test_a_second_stop_kills_at_once(token: str) -> None:
+def test_a_second_stop_kills_at_once(token: str, caplog: pytest.LogCaptureFixture) -> None:
     sup, out, _ = supervisor([ProcessConfig("stubborn", STUBBORN)], token, sigterm_timeout=30.0)
 
     def stop_twice() -> None:
         out.wait_for("[stubborn] ready")
         sup.stop("first")
-        time.sleep(0.3)
+        wait_for(lambda: "shutting down: first" in caplog.text, 10.0)  # the orderly shutdown is under way
         sup.stop("second")
 
     threading.Thread(target=stop_twice, daemon=True).start()
     start = time.monotonic()
-    assert sup.run() == 1
+    with caplog.at_level(logging.INFO, logger="physpose.launch"):
+        assert sup.run() == 1
     assert time.monotonic() - start < 5.0
     assert sup.failures == ["stubborn was still running and killed (a second stop request)"]
     assert processes_with_token(token) == []
@@ -251,7 +253,7 @@ def test_grandchildren_die_with_their_process(token: str) -> None:
     sup, out, _ = supervisor([ProcessConfig("parent", py(code))], token)
     assert sup.run() == 0
     grandchild = int(re.search(r"grandchild (\d+)", out.getvalue()).group(1))  # type: ignore[union-attr]
-    assert wait_until(lambda: not alive(grandchild), 3.0)
+    assert wait_for(lambda: not alive(grandchild), 3.0)
     assert processes_with_token(token) == []
 
 
@@ -298,8 +300,8 @@ def test_children_die_when_the_supervisor_is_sigkilled(token: str) -> None:
     assert all(alive(pid) for pid in pids)
     proc.kill()  # SIGKILL: no handler runs, only the kernel's parent-death signal can clean up
     proc.wait(timeout=10)
-    assert wait_until(lambda: not any(alive(pid) for pid in pids), 5.0)
-    assert wait_until(lambda: processes_with_token(token) == [], 5.0)
+    assert wait_for(lambda: not any(alive(pid) for pid in pids), 5.0)
+    assert wait_for(lambda: processes_with_token(token) == [], 5.0)
 
 
 def test_supervisor_rejects_duplicate_names() -> None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -67,33 +66,13 @@ class FakeDevice:
         os.close(self.master)
 
 
-@pytest.fixture
-def context() -> Iterator[Context]:
-    with Context() as ctx:
-        yield ctx
+FORECAST, IMU, LOG = "/forecast", "/imu", "/serial/log"
+OUTPUTS = {IMU: "sensor_msgs/msg/Imu", LOG: "std_msgs/msg/String"}
 
 
-class Rig(NodeRig):
-    def __init__(self, context: Context, port: str, **params: Any) -> None:
-        overrides = {"port": port, "reopen_s": 0.05, "poll_hz": 500.0, **params}
-        node = SerialBridge(NodeOptions(context=context, parameter_overrides=overrides))
-        node.check_overrides()
-        super().__init__(
-            node,
-            inputs={"/forecast": "physpose_msgs/msg/PoseForecast"},
-            outputs={
-                "/imu": "sensor_msgs/msg/Imu",
-                "/serial/log": "std_msgs/msg/String",
-                "/node_status": "physpose_msgs/msg/NodeStatus",
-            },
-        )
-        self.forecasts = self.publishers["/forecast"]
-        self.imu = self.received["/imu"]
-        self.logs = self.received["/serial/log"]
-        self.statuses = self.received["/node_status"]
-
-    def close(self) -> None:
-        self.node.destroy_node()
+def bridge_rig(context: Context, port: str, **params: Any) -> NodeRig:
+    overrides = {"port": port, "reopen_s": 0.05, "poll_hz": 500.0, **params}
+    return NodeRig.of(SerialBridge, context, {FORECAST: "physpose_msgs/msg/PoseForecast"}, OUTPUTS, **overrides)
 
 
 def forecast(stamp_ns: int, value: float = 0.5) -> Any:
@@ -111,22 +90,23 @@ def imu(time_us: int, az: float = 9.81) -> bytes:
 
 def test_pty_device_both_directions(context: Context, tmp_path: Path) -> None:
     device = FakeDevice(tmp_path / "ttyBRIDGE")
-    rig = Rig(context, str(tmp_path / "ttyBRIDGE"), stamp_source="host")
+    rig = bridge_rig(context, str(tmp_path / "ttyBRIDGE"), stamp_source="host")
     try:
         rig.spin_until(lambda: rig.node.link.connected)
         device.send(FrameType.IMU, imu(1_000))
         os.write(device.master, b"\x42\x42 line noise \x00")  # damaged bytes between frames
         device.send(FrameType.IMU, imu(2_000, az=9.5))
         device.send(FrameType.LOG, pack_log(LogLine(1, "hello from the board")))
-        rig.spin_until(lambda: len(rig.imu) == 2 and len(rig.logs) == 1)
-        first = rig.imu[0]
+        rig.spin_until(lambda: len(rig.received[IMU]) == 2 and len(rig.received[LOG]) == 1)
+        first = rig.received[IMU][0]
         assert first.header.frame_id == "imu_link" and first.linear_acceleration.z == pytest.approx(9.81)
         assert first.angular_velocity.y == pytest.approx(-0.02)
         assert (first.orientation.x, first.orientation.w) == (0.0, 0.0) and first.orientation.z == 1.0  # w x y z
         assert first.orientation_covariance[0] == 0.0
-        assert rig.imu[1].linear_acceleration.z == pytest.approx(9.5) and rig.logs[0].data == "hello from the board"
+        assert rig.received[IMU][1].linear_acceleration.z == pytest.approx(9.5)
+        assert rig.received[LOG][0].data == "hello from the board"
         assert rig.node.decoder.errors["cobs"] + rig.node.decoder.errors["crc"] == 1
-        rig.forecasts.publish(forecast(42_000_000_000))
+        rig.publishers[FORECAST].publish(forecast(42_000_000_000))
         rig.spin_until(lambda: any(f[0] == FrameType.POSE_FORECAST for f in device.frames()))
         (_, _, payload), *_ = [f for f in device.frames() if f[0] == FrameType.POSE_FORECAST]
         compact = unpack_pose_forecast(payload)
@@ -144,7 +124,7 @@ def test_pty_device_both_directions(context: Context, tmp_path: Path) -> None:
 
 def test_unplugged_at_start_then_plugged_then_pulled_and_back(context: Context, tmp_path: Path) -> None:
     link = tmp_path / "ttyUSB-by-id"
-    rig = Rig(context, str(link))
+    rig = bridge_rig(context, str(link))
     try:
         rig.spin_until(lambda: rig.node.link.state.open_failures >= 3)  # retrying, quietly
         assert rig.node.callback_errors == 0
@@ -154,18 +134,18 @@ def test_unplugged_at_start_then_plugged_then_pulled_and_back(context: Context, 
         rig.spin_until(lambda: rig.statuses[-1].level == 0)
         assert "connected to" in rig.statuses[-1].message
         device.send(FrameType.IMU, imu(5_000))
-        rig.spin_until(lambda: len(rig.imu) == 1)
+        rig.spin_until(lambda: len(rig.received[IMU]) == 1)
         device.unplug()  # the cable is pulled
         link.unlink()
         rig.spin_until(lambda: "lost" in rig.statuses[-1].message)
         assert rig.node.link.state.losses == 1 and not rig.node.link.connected and rig.statuses[-1].level == 1
-        rig.forecasts.publish(forecast(1))  # nowhere to send it: counted, not raised
+        rig.publishers[FORECAST].publish(forecast(1))  # nowhere to send it: counted, not raised
         rig.spin_until(lambda: rig.node.skipped["not_connected"] >= 1)
         device = FakeDevice(link)  # plugged back in: a new pty behind the same name
         rig.spin_until(lambda: rig.node.link.connected)
         assert rig.node.link.state.opens == 2
         device.send(FrameType.IMU, imu(6_000))
-        rig.spin_until(lambda: len(rig.imu) == 2)
+        rig.spin_until(lambda: len(rig.received[IMU]) == 2)
         assert rig.node.callback_errors == 0
         device.unplug()
     finally:
@@ -174,18 +154,18 @@ def test_unplugged_at_start_then_plugged_then_pulled_and_back(context: Context, 
 
 def test_stamps_follow_the_device_clock(context: Context, tmp_path: Path) -> None:
     device = FakeDevice(tmp_path / "tty")
-    rig = Rig(context, str(tmp_path / "tty"))
+    rig = bridge_rig(context, str(tmp_path / "tty"))
     boot_ns = time.time_ns() - 3_000_000_000  # the device booted 3 s ago; its clock counts from then
     try:
         rig.spin_until(lambda: rig.node.link.connected)
         first_us = (time.time_ns() - boot_ns) // 1000
         device.send(FrameType.IMU, imu(first_us))  # one sample, sent at once
-        rig.spin_until(lambda: len(rig.imu) == 1)
-        time.sleep(0.06)
+        rig.spin_until(lambda: len(rig.received[IMU]) == 1)
+        rig.spin_until(lambda: time.time_ns() - boot_ns > (first_us + 60_000) * 1000)  # the device holds 60 ms
         for i in range(5):  # then 400 Hz samples taken 10..20 ms after it, held back and delivered in one burst
             device.send(FrameType.IMU, imu(first_us + 10_000 + 2_500 * i))
-        rig.spin_until(lambda: len(rig.imu) == 6)
-        stamps = [ns_from_time(m.header.stamp) for m in rig.imu]
+        rig.spin_until(lambda: len(rig.received[IMU]) == 6)
+        stamps = [ns_from_time(m.header.stamp) for m in rig.received[IMU]]
         assert np.abs(np.diff(stamps[1:]) - 2_500_000).max() < 10_000  # the device's spacing, not the burst's
         assert stamps[1] - stamps[0] == pytest.approx(10_000_000, abs=10_000)
         taken = boot_ns + (first_us + 20_000) * 1000
@@ -197,21 +177,22 @@ def test_stamps_follow_the_device_clock(context: Context, tmp_path: Path) -> Non
 
 def test_bad_outgoing_messages_are_counted(context: Context, tmp_path: Path) -> None:
     device = FakeDevice(tmp_path / "tty")
-    rig = Rig(context, str(tmp_path / "tty"), heartbeat_s=0.0, forward_bodies=list(HUMANOID_BODIES), max_steps=200)
+    bodies = list(HUMANOID_BODIES)
+    rig = bridge_rig(context, str(tmp_path / "tty"), heartbeat_s=0.0, forward_bodies=bodies, max_steps=200)
     try:
         rig.spin_until(lambda: rig.node.link.connected)
-        rig.forecasts.publish(forecast(1, value=float("nan")))  # NaN only in the sample that is not sent
+        rig.publishers[FORECAST].publish(forecast(1, value=float("nan")))  # NaN only in the sample that is not sent
         rig.spin_until(lambda: rig.node.sent["POSE_FORECAST"] == 1)
         bad = forecast(2)
         bad.positions[:] = np.nan
-        rig.forecasts.publish(bad)
+        rig.publishers[FORECAST].publish(bad)
         rig.spin_until(lambda: rig.node.skipped["nonfinite"] == 1)
         steps = 12
         many = msg_class("physpose_msgs/msg/PoseForecast")(
             header=header(3, "world"), body_names=list(HUMANOID_BODIES), num_samples=1, num_steps=steps, dt=0.1,
             positions=np.zeros(steps * 15 * 3, np.float32), weights=np.ones(1, np.float32),
         )  # fmt: skip
-        rig.forecasts.publish(many)  # 12 steps x 15 bodies x 6 bytes: over the payload limit
+        rig.publishers[FORECAST].publish(many)  # 12 steps x 15 bodies x 6 bytes: over the payload limit
         rig.spin_until(lambda: rig.node.skipped["too_large"] == 1)
         rig.spin_until(lambda: len([s for s in rig.statuses if "dropped" in s.message]) == 2)
         assert [f[0] for f in device.frames()] == [FrameType.POSE_FORECAST]
@@ -224,14 +205,14 @@ def test_bad_outgoing_messages_are_counted(context: Context, tmp_path: Path) -> 
 
 def test_device_frames_of_the_wrong_kind_are_counted(context: Context, tmp_path: Path) -> None:
     device = FakeDevice(tmp_path / "tty")
-    rig = Rig(context, str(tmp_path / "tty"))
+    rig = bridge_rig(context, str(tmp_path / "tty"))
     try:
         rig.spin_until(lambda: rig.node.link.connected)
         device.send(0x7E, b"future")  # a type this host does not know
         device.send(FrameType.POSE_FORECAST, b"")  # a type that only goes to the device
         device.send(FrameType.IMU, b"short")
         device.send(FrameType.IMU, imu(1))
-        rig.spin_until(lambda: len(rig.imu) == 1)
+        rig.spin_until(lambda: len(rig.received[IMU]) == 1)
         assert rig.node.skipped == {"unknown_type": 1, "unexpected_type": 1, "payload": 1}
     finally:
         rig.close()
@@ -254,10 +235,10 @@ def test_loop_url_link_round_trip() -> None:
 
 
 def test_loop_url_bridge_hears_itself(context: Context) -> None:
-    rig = Rig(context, "loop://")
+    rig = bridge_rig(context, "loop://")
     try:
         rig.spin_until(lambda: rig.node.link.connected)
-        rig.forecasts.publish(forecast(7))
+        rig.publishers[FORECAST].publish(forecast(7))
         rig.spin_until(lambda: rig.node.received["HEARTBEAT"] >= 1 and rig.node.skipped["unexpected_type"] == 1)
         assert rig.node.sent["POSE_FORECAST"] == 1 and rig.node.decoder.errors == {}
     finally:
