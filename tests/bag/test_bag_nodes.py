@@ -19,15 +19,9 @@ from physpose.bag import BagReader, BagWriter, Compression, ThreadedWriter, Writ
 from physpose.interfaces import deserialize, msg_class, ns_from_time
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor, Spinner
 from physpose.qos import DEFAULT, SENSOR_DATA, TRANSIENT_LOCAL, QoS
+from physpose.testing import wait_for
 
 String = msg_class("std_msgs/msg/String")
-
-
-def _wait(predicate: Any, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < deadline, "timed out"
-        time.sleep(0.01)
 
 
 def test_rmw_zenoh_qos_strings_parse_back(context: Context) -> None:
@@ -50,14 +44,14 @@ def test_recorder_records_the_chosen_topics_with_their_qos_and_finishes_the_file
         )
     )
     spinner = Spinner(recorder)
-    _wait(lambda: "/chatter" in recorder.stats().topics)
+    assert wait_for(lambda: "/chatter" in recorder.stats().topics)
     late = source.create_publisher("std_msgs/msg/String", "/late", TRANSIENT_LOCAL)  # appears later
-    _wait(lambda: "/late" in recorder.stats().topics)
+    assert wait_for(lambda: "/late" in recorder.stats().topics)
     for i in range(50):
         chatter.publish(String(data=f"c{i}"))
         other.publish(String(data=f"o{i}"))
     late.publish(String(data="late"))
-    _wait(lambda: recorder.stats().writer.received == 51)
+    assert wait_for(lambda: recorder.stats().writer.received == 51)
     spinner.stop()
     recorder.destroy_node()
     stats = recorder.stats()
@@ -82,7 +76,7 @@ def test_recorder_drains_queued_messages_on_shutdown(tmp_path: Path, context: Co
     recorder = Recorder(
         NodeOptions(context=context, parameter_overrides={"output": str(out), "all_topics": True})
     )
-    _wait(lambda: "/x" in recorder.stats().topics)
+    assert wait_for(lambda: "/x" in recorder.stats().topics)
     for i in range(30):  # nobody spins: the messages wait in the subscription queue
         pub.publish(String(data=str(i)))
     recorder.destroy_node()
@@ -100,7 +94,7 @@ def test_threaded_writer_drops_and_counts_what_does_not_fit(tmp_path: Path) -> N
     big = b"\x00\x01\x00\x00\xc9\x00\x00\x00" + b"b" * 200 + b"\x00"
     results = [writer.write("/big", i, big) for i in range(5)]
     for i in range(5):
-        _wait(lambda: writer.stats().queued_bytes == 0)
+        assert wait_for(lambda: writer.stats().queued_bytes == 0)
         assert writer.write("/small", 10 + i, small)
     stats = writer.close()
     assert results == [False] * 5
@@ -179,7 +173,7 @@ def test_player_loops_and_publishes_clock(tmp_path: Path, context: Context) -> N
         "rosgraph_msgs/msg/Clock", "/clock", lambda m: clock.append(ns_from_time(m.clock)), QoS(depth=10000)
     )
     player = _player(context, bag=[str(tmp_path / "l.mcap")], loop=True, clock=200.0, topics=["/chatter"])
-    _wait(lambda: player.loops >= 3)
+    assert wait_for(lambda: player.loops >= 3)
     assert not player.wait(0.01)
     player.destroy_node()
     spin = SingleThreadedExecutor()
