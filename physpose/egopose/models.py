@@ -9,8 +9,7 @@ from numpy.typing import NDArray
 
 from physpose.egopose.card import NETWORKS, EgoCard, default_model_dir, read_card
 from physpose.egopose.matching import MotionDatabase
-from physpose.policies.onnx import OnnxNet, PolicyError
-from physpose.resources import sha256_file
+from physpose.policies.onnx import OnnxNet
 
 __all__ = ["EgoModels"]
 
@@ -26,10 +25,7 @@ class EgoModels:
         self.nets = {
             name: OnnxNet(self.folder / self.card.files[name], self.card.sha256.get(name), threads) for name in NETWORKS
         }
-        db = self.folder / self.card.database
-        if not db.is_file() or sha256_file(db) != self.card.sha256.get("database"):
-            raise PolicyError(f"{db}: missing, or its sha256 is not the card's")
-        self.database = MotionDatabase.load(db)
+        self.database = MotionDatabase.load(self.card.file_path("database"))  # its hash checked by read_card
         self.hidden = self.card.hidden
 
     def zero_state(self) -> tuple[F32, F32]:
