@@ -50,6 +50,27 @@ def add_parser(subparsers: Any) -> None:
     c.add_argument("--protocol", default="agentformer", choices=["agentformer", "schoeller"], help="which protocol")
     c.add_argument("--seed-offset", type=int, default=0, help="sampling seed offset (sample i: offset*n + i)")
     c.set_defaults(func=_run_cvm)
+    v = sub.add_parser(
+        "body-video",
+        help="the body graph on a real video with a guessed camera: teleports and residual force per person",
+        description="Runs the main launch's keypoints (NanoDet + BlazePose) and the body_pose node's estimator "
+        "(kinematic fit, SimPoE refinement and control, one simulated humanoid per person) on every frame of "
+        "VIDEO, with a pinhole camera of the given horizontal field of view and a ground plane from --height "
+        "and --pitch (or --ground YAML); prints per person followed for 2 s or more: seconds, teleports "
+        "(resets onto the fit) in all and per 20 s, and the residual root force's median / mean / p95 in body "
+        "weights.",
+    )
+    v.add_argument("video", help="a video file (anything OpenCV opens)")
+    v.add_argument("--hfov", type=float, default=60.0, help="horizontal field of view, degrees (a guess)")
+    v.add_argument("--height", type=float, default=1.8, help="camera height above the floor, m (a guess)")
+    v.add_argument("--pitch", type=float, default=10.0, help="camera pitch below the horizon, degrees (a guess)")
+    v.add_argument("--ground", default=None, help="a ground-plane YAML (physpose calibrate ground) instead")
+    v.add_argument("--fps", type=float, default=None, help="the video's frame rate (default: its own)")
+    v.add_argument("--policy", default="default", help="SimPoE model folder (default: models/simpoe; none: the "
+                   "expert alone)")  # fmt: skip
+    v.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
+    v.add_argument("--json", default=None, help="also write every number as JSON to this file")
+    v.set_defaults(func=_run_body_video)
     e = sub.add_parser(
         "ego",
         help="EgoPose on rendered egocentric sequences: thesis Table 7.1 rows and forecasting horizons",
@@ -377,4 +398,41 @@ def _run_cvm(args: argparse.Namespace) -> int:
     except (TrajectoryError, FileNotFoundError) as err:
         raise CliError(str(err)) from err
     print(sweep_table(result, args.split, args.protocol))
+    return 0
+
+
+def _run_body_video(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from physpose.errors import PhysposeError
+    from physpose.evaluation.body_video import BodyVideoOptions, evaluate_body_video, markdown
+
+    if not Path(args.video).is_file():
+        raise CliError(f"{args.video}: no such video file")
+    if args.ground is not None and not Path(args.ground).is_file():
+        raise CliError(f"--ground {args.ground}: no such file")
+    if not 10.0 <= args.hfov <= 170.0:
+        raise CliError(f"--hfov {args.hfov}: must lie in [10, 170] degrees")
+    if not 0.1 <= args.height <= 50.0:
+        raise CliError(f"--height {args.height}: must lie in [0.1, 50] m")
+    if not -90.0 <= args.pitch <= 90.0:
+        raise CliError(f"--pitch {args.pitch}: must lie in [-90, 90] degrees")
+    if args.fps is not None and args.fps <= 0:
+        raise CliError(f"--fps {args.fps}: must be positive")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise CliError(f"--max-frames {args.max_frames}: must be at least 1")
+    if args.json and not Path(args.json).resolve().parent.is_dir():
+        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    opts = BodyVideoOptions(args.video, args.hfov, args.height, args.pitch, args.ground, args.fps,
+                            None if args.policy == "none" else args.policy, args.max_frames,
+                            progress=_progress(Path(args.video).name))  # fmt: skip
+    try:
+        results = evaluate_body_video(opts)
+    except (PhysposeError, ValueError, FileNotFoundError) as err:
+        raise CliError(str(err)) from err
+    print(markdown(results))
+    if args.json:
+        import json
+
+        Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
     return 0

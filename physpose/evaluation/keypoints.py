@@ -96,7 +96,7 @@ def _ap(scores: list[float], matched: list[bool], n_gt: int) -> float:
 
 def _estimator(o: KeypointEvalOptions) -> Any:
     from physpose.evaluation.tracking import TrackingOptions
-    from physpose.evaluation.tracking import _estimator as tracking_estimator
+    from physpose.evaluation.tracking import main_launch_estimator as tracking_estimator
 
     # the same model, detector and settings as the tracking evaluation (the main launch's), synchronous:
     # a photo is seen once

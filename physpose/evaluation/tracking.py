@@ -22,7 +22,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["HEIGHT_BINS", "TrackingOptions", "evaluate_tracking", "iou_distances", "markdown", "person_box", "read_mot"]
+__all__ = [
+    "HEIGHT_BINS",
+    "TrackingOptions",
+    "evaluate_tracking",
+    "iou_distances",
+    "main_launch_estimator",
+    "markdown",
+    "person_box",
+    "read_mot",
+]
 
 F64 = NDArray[np.float64]
 
@@ -84,7 +93,8 @@ class TrackingOptions:
     progress: Callable[[int, int], None] | None = field(default=None, repr=False)
 
 
-def _estimator(o: TrackingOptions) -> Any:
+def main_launch_estimator(o: TrackingOptions) -> Any:
+    """The keypoint estimator as launch/physpose.launch.yaml configures it (the detector in the frame)."""
     from physpose.keypoints import EstimatorConfig, KeypointEstimator, OnnxModel
     from physpose.resources import share_dir
 
@@ -118,7 +128,7 @@ def evaluate_tracking(o: TrackingOptions) -> dict[str, Any]:
     if not cap.isOpened():
         raise ValueError(f"{o.video}: cannot be opened as a video")
     total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or max(gt)
-    est = _estimator(o)
+    est = main_launch_estimator(o)
     acc = mm.MOTAccumulator(auto_id=False)
     spent: list[float] = []
     frame = 0
