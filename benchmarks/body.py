@@ -7,7 +7,9 @@ N people per frame:
   thread merged on the next: --detect), and the landmark model run
   once per person (N regions: the followed person's, N times): detector ms on the frames it runs,
   landmark ms per frame for all N;
-- fit, refinement, policy and simulation: physpose.simpoe.estimator.BodyEstimator (physics on, the
+- fit, refinement, policy and simulation, and the tracker's cost per person (policy + expert + simulation
+  over N; issue 22's budget: 5 ms per person per 30 Hz frame on one core):
+  physpose.simpoe.estimator.BodyEstimator (physics on, the
   SimPoE policy of --policy: the refinement unit's n iterations and the control generation unit in
   onnxruntime, one thread; `--policy none`: the expert alone) with N people, the first
   person's BlazePose keypoints copied and shifted sideways in the image (N different places in the room):
@@ -79,7 +81,7 @@ def _run(n: int, images: list[np.ndarray], cal: CameraCalibration, ground: Any, 
     index = list(landmarks.card.decoder.landmarks)
     names = list(landmarks.card.keypoints)
     est = BodyEstimator(cal, ground, BodySettings(max_people=n, policy=policy))
-    det, lmk, fit, ref, pol, sim, step, latency = [], [], [], [], [], [], [], []
+    det, lmk, fit, ref, pol, sim, tracker, step, latency = [], [], [], [], [], [], [], [], []
     found = 0
     for image, stamp in zip(images, stamps, strict=True):
         t0 = time.perf_counter()
@@ -109,13 +111,15 @@ def _run(n: int, images: list[np.ndarray], cal: CameraCalibration, ground: Any, 
         ref.append(1e3 * (est.times.refine - r0))
         pol.append(1e3 * (est.times.policy - q0))
         sim.append(1e3 * (est.times.physics - p0 - (est.times.policy - q0)))
+        tracker.append(1e3 * (est.times.physics - p0) / n)  # policy + expert + simulation, per person
         step.append(1e3 * (t3 - t2))
         latency.append(1e3 * ((t1 - t0) + (t3 - t2)))
     bp.close()
     return {
         "detector (detect frames)": _stats(det), "landmarks": _stats(lmk), "fit": _stats(fit),
         "refinement (n iterations)": _stats(ref), "policy (features, network)": _stats(pol),
-        "expert and simulation": _stats(sim), "estimator step": _stats(step), "frame to pose": _stats(latency),
+        "expert and simulation": _stats(sim), "tracker per person (policy + expert + simulation)": _stats(tracker),
+        "estimator step": _stats(step), "frame to pose": _stats(latency),
         "frames with the person found": (found / max(len(images), 1), found / max(len(images), 1)),
     }  # fmt: skip
 
