@@ -23,7 +23,7 @@ from physpose.launch.resolution import (
     Scope,
     boolean,
     check_keys,
-    condition,
+    conditioned,
     items,
     join_namespace,
     scalar,
@@ -193,8 +193,7 @@ def node(ctx: LaunchContext, scope: Scope, m: MarkedMap, record: FileRecord) -> 
     if not check_keys(ctx, scope, m, "node", "node"):
         return
     before = ctx.problems
-    active = condition(ctx, scope, m, "node") and scope.active
-    inner = scope if active else scope.copy(active=False)
+    inner = conditioned(ctx, scope, m, "node")
     options = process_options(ctx, inner, m, "node")
     spec = node_spec(ctx, inner, m, "node")
     if spec is None or ctx.problems > before:
@@ -209,8 +208,7 @@ def container(ctx: LaunchContext, scope: Scope, m: MarkedMap, record: FileRecord
     if not check_keys(ctx, scope, m, "container", "container"):
         return
     before = ctx.problems
-    active = condition(ctx, scope, m, "container") and scope.active
-    inner = scope if active else scope.copy(active=False)
+    inner = conditioned(ctx, scope, m, "container")
     options = process_options(ctx, inner, m, "container")
     name = string(ctx, inner, m, "name", "container")
     if inner.active and name:
@@ -232,8 +230,7 @@ def container(ctx: LaunchContext, scope: Scope, m: MarkedMap, record: FileRecord
         where = f"container.composable_node[{index}]"
         if not check_keys(ctx, inner, item, "composable_node", where):
             continue
-        node_active = condition(ctx, inner, item, where) and inner.active
-        spec = node_spec(ctx, inner if node_active else inner.copy(active=False), item, where)
+        spec = node_spec(ctx, conditioned(ctx, inner, item, where), item, where)
         if spec is not None:
             nodes.append(spec)
     if not inner.active or ctx.problems > before or not nodes:
@@ -249,8 +246,7 @@ def group(ctx: LaunchContext, scope: Scope, m: MarkedMap, record: FileRecord) ->
     """Scoped groups (the default) keep their lets and pushed namespaces to themselves."""
     if not check_keys(ctx, scope, m, "group", "group"):
         return
-    active = condition(ctx, scope, m, "group") and scope.active
-    inner = scope.copy(active=False) if not active else scope
+    inner = conditioned(ctx, scope, m, "group")
     scoped = boolean(ctx, inner, m, "scoped", "group", True)
     forwarding = boolean(ctx, inner, m, "forwarding", "group", True)
     keep: dict[str, str] = {}
@@ -292,8 +288,7 @@ def group(ctx: LaunchContext, scope: Scope, m: MarkedMap, record: FileRecord) ->
 def include(ctx: LaunchContext, scope: Scope, m: MarkedMap, record: FileRecord) -> None:
     if not check_keys(ctx, scope, m, "include", "include"):
         return
-    active = condition(ctx, scope, m, "include") and scope.active
-    inner = scope if active else scope.copy(active=False)
+    inner = conditioned(ctx, scope, m, "include")
     before = ctx.problems
     raw_file = string(ctx, inner, m, "file", "include")
     given: dict[str, tuple[str, int]] = {}

@@ -45,7 +45,7 @@ __all__ = [
     "Scope",
     "boolean",
     "check_keys",
-    "condition",
+    "conditioned",
     "items",
     "join_namespace",
     "scalar",
@@ -248,7 +248,7 @@ def items(ctx: LaunchContext, scope: Scope, m: MarkedMap, key: str, path: str) -
     return out
 
 
-def condition(ctx: LaunchContext, scope: Scope, m: MarkedMap, path: str) -> bool:
+def _condition(ctx: LaunchContext, scope: Scope, m: MarkedMap, path: str) -> bool:
     """Evaluates `if`/`unless`: whether the action takes part."""
     if "if" in m and "unless" in m:
         ctx.error(scope, m.key_lines["unless"], f"{path}.unless", "'if' and 'unless' cannot both be given")
@@ -258,6 +258,13 @@ def condition(ctx: LaunchContext, scope: Scope, m: MarkedMap, path: str) -> bool
     if "unless" in m:
         return not boolean(ctx, scope, m, "unless", path, False)
     return True
+
+
+def conditioned(ctx: LaunchContext, scope: Scope, m: MarkedMap, path: str) -> Scope:
+    """The scope an action with `if`/`unless` runs in: `scope`, or a switched-off copy of it when the
+    condition is false or `scope` is off (the condition is read either way, so its errors are reported)."""
+    active = _condition(ctx, scope, m, path) and scope.active
+    return scope if active else scope.copy(active=False)
 
 
 def join_namespace(ctx: LaunchContext, scope: Scope, base: str, namespace: str, m: MarkedMap, key: str) -> str:
