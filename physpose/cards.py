@@ -58,12 +58,15 @@ class ModelCard:
     card_name: ClassVar[str] = ""  # the card's file name in a model folder; "" : the card sits beside one model
     hint: ClassVar[str] = "see models/README.md"  # how to get a card, when there is none
     missing: ClassVar[str] = "no {title} model card {path} ({hint})"  # the message when there is none
-    required: ClassVar[tuple[str, ...]] = ()  # roles that must be in `files`
+    networks: ClassVar[Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]]] = {}  # name -> (inputs, outputs)
+    required: ClassVar[tuple[str, ...]] = ()  # roles that must be in `files` (besides the networks)
     error: ClassVar[type[ModelCardError]] = ModelCardError
 
     files: dict[str, str] = field(default_factory=dict)  # role -> file name, relative to the card's folder
     sha256: dict[str, str] = field(default_factory=dict)  # role -> hex sha256 of that file
     licence: str = ""
+    training: dict[str, Any] = field(default_factory=dict)  # what it was trained on, how, for how long
+    metrics: dict[str, Any] = field(default_factory=dict)  # how it scored (val)
     path: Path | None = field(default=None, compare=False, repr=False)  # the card file, once read or saved
 
     def __init_subclass__(cls, kind: str = "", **kwargs: Any) -> None:
@@ -92,6 +95,29 @@ class ModelCard:
         return dict(self.files)
 
     # ---- the base ------------------------------------------------------------------------------------------
+
+    @classmethod
+    def shared_fields(cls, d: Mapping[str, Any]) -> dict[str, Any]:
+        """The base's fields as a card file holds them (`files`, `sha256`, `licence`, `training`, `metrics`),
+        for a family's `from_dict`; an absent licence keeps the family's default."""
+        out: dict[str, Any] = {
+            "files": {str(k): str(v) for k, v in d["files"].items()},
+            "sha256": {str(k): str(v) for k, v in d["sha256"].items()},
+            "training": dict(d.get("training", {})),
+            "metrics": dict(d.get("metrics", {})),
+        }
+        if "licence" in d:
+            out["licence"] = str(d["licence"])
+        return out
+
+    def shared_entries(self) -> dict[str, Any]:
+        """The base's fields as a card file holds them, in this order (what `shared_fields` reads back)."""
+        return {"files": self.files, "sha256": self.sha256, "licence": self.licence, "training": self.training,
+                "metrics": self.metrics}  # fmt: skip
+
+    def networks_entry(self) -> dict[str, dict[str, list[str]]]:
+        """The card's `networks` entry: each network's input and output names."""
+        return {k: {"inputs": list(v[0]), "outputs": list(v[1])} for k, v in self.networks.items()}
 
     @classmethod
     def locate(cls, where: str | os.PathLike[str]) -> Path:
@@ -124,7 +150,7 @@ class ModelCard:
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise cls.error(f"model card {path}: not a valid {cls.title} card ({err!r})") from err
         card.path = path
-        missing = [n for n in cls.required if n not in card.files]
+        missing = [n for n in (*cls.networks, *cls.required) if n not in card.files]
         if missing:
             card.fail(f"no file for {', '.join(missing)}")
         card.check()

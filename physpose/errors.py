@@ -9,7 +9,14 @@ every model family's card error specialises), a policy's networks (PolicyError),
 
 from __future__ import annotations
 
-__all__ = ["ForecastError", "ModelCardError", "PhysposeError", "PolicyError", "ResourceNotFound"]
+__all__ = [
+    "ForecastError",
+    "ModelCardError",
+    "PhysposeError",
+    "PolicyCardError",
+    "PolicyError",
+    "ResourceNotFound",
+]
 
 
 class PhysposeError(Exception):
@@ -22,6 +29,10 @@ class ModelCardError(PhysposeError):
 
 class PolicyError(PhysposeError):
     """A missing or mismatched model file or card, or an input the networks cannot take."""
+
+
+class PolicyCardError(ModelCardError, PolicyError):
+    """A missing or mismatched card or network file of a policy (EgoPose, SimPoE): a PolicyError too."""
 
 
 class ForecastError(PhysposeError, ValueError):

@@ -11,7 +11,8 @@ humanoid's state and the state regressor's reading of the video, the inverse-dyn
 it within the bound, and the policy network corrects that action (PD target offsets, residual wrench,
 meta-PD gains: physpose.policies.action), fine-tuned by PPO.
 
-EgoCard is a physpose.cards.ModelCard: reading, writing, the files' hashes and EgoCardError come from there.
+EgoCard is a physpose.cards.ModelCard: reading, writing, the files' hashes and the error
+(PolicyCardError: a ModelCardError and a PolicyError) come from there.
 """
 
 from __future__ import annotations
@@ -23,12 +24,12 @@ from typing import Any, ClassVar
 
 from physpose.cards import ModelCard
 from physpose.egopose.matching import MatchSettings
-from physpose.errors import ModelCardError, PolicyError
+from physpose.errors import PolicyCardError
 from physpose.flow import FlowSettings
 from physpose.humanoid.control import ResidualBound
 from physpose.policies.action import ActionSpace
 
-__all__ = ["CARD_NAME", "NETWORKS", "EgoCard", "EgoCardError", "default_model_dir", "read_card", "write_card"]
+__all__ = ["CARD_NAME", "NETWORKS", "EgoCard", "default_model_dir", "read_card", "write_card"]
 
 CARD_NAME = "egopose.json"
 # network -> (inputs, outputs); shapes in the card's "networks" entry
@@ -46,17 +47,13 @@ LICENCE = (
 )
 
 
-class EgoCardError(ModelCardError, PolicyError):
-    """A missing or mismatched EgoPose card or network file (a PolicyError, as the networks' own errors)."""
-
-
 @dataclass
 class EgoCard(ModelCard, kind="egopose"):
     title: ClassVar[str] = "EgoPose"
     card_name: ClassVar[str] = CARD_NAME
     hint: ClassVar[str] = "train one with `physpose train ego`"
-    required: ClassVar[tuple[str, ...]] = tuple(NETWORKS)
-    error: ClassVar[type[ModelCardError]] = EgoCardError
+    networks = NETWORKS
+    error = PolicyCardError
 
     flow: FlowSettings
     action: ActionSpace
@@ -71,8 +68,6 @@ class EgoCard(ModelCard, kind="egopose"):
     fail_safe_kappa: float = 0.6  # the value fail-safe's threshold and the low frames in a row that fire it,
     fail_safe_consecutive: int = 1  # calibrated on val by training
     licence: str = field(default=LICENCE, kw_only=True)
-    training: dict[str, Any] = field(default_factory=dict)
-    metrics: dict[str, Any] = field(default_factory=dict)
 
     @property
     def bound(self) -> ResidualBound:
@@ -99,12 +94,8 @@ class EgoCard(ModelCard, kind="egopose"):
             "forecast_context_frames": self.forecast_context_frames,
             "forecast_steps": self.forecast_steps,
             "fail_safe": {"kappa": self.fail_safe_kappa, "consecutive": self.fail_safe_consecutive},
-            "networks": {k: {"inputs": list(v[0]), "outputs": list(v[1])} for k, v in NETWORKS.items()},
-            "files": self.files,
-            "sha256": self.sha256,
-            "licence": self.licence,
-            "training": self.training,
-            "metrics": self.metrics,
+            "networks": self.networks_entry(),
+            **self.shared_entries(),
         }
 
     @classmethod
@@ -122,11 +113,7 @@ class EgoCard(ModelCard, kind="egopose"):
             forecast_steps=int(d["forecast_steps"]),
             fail_safe_kappa=float(d.get("fail_safe", {}).get("kappa", 0.6)),
             fail_safe_consecutive=int(d.get("fail_safe", {}).get("consecutive", 1)),
-            files=dict(d["files"]),
-            sha256=dict(d["sha256"]),
-            licence=str(d.get("licence", LICENCE)),
-            training=dict(d.get("training", {})),
-            metrics=dict(d.get("metrics", {})),
+            **cls.shared_fields(d),
         )
 
 

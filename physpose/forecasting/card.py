@@ -47,7 +47,7 @@ class MotionCard(ModelCard, kind="motion"):
     title: ClassVar[str] = "motion"
     card_name: ClassVar[str] = CARD_NAME
     hint: ClassVar[str] = "train one with `physpose train motion`"
-    required: ClassVar[tuple[str, ...]] = tuple(NETWORKS)
+    networks = NETWORKS
     error: ClassVar[type[ModelCardError]] = MotionCardError
 
     joints: list[str]
@@ -62,8 +62,6 @@ class MotionCard(ModelCard, kind="motion"):
     normaliser: dict[str, list[float]] = field(default_factory=dict)  # mean, std (V,)
     licence: str = field(default=LICENCE, kw_only=True)
     clips: dict[str, list[dict[str, Any]]] = field(default_factory=dict)  # split -> ClipEntry.to_json rows
-    training: dict[str, Any] = field(default_factory=dict)
-    metrics: dict[str, Any] = field(default_factory=dict)
 
     @property
     def pose_dim(self) -> int:
@@ -97,7 +95,7 @@ class MotionCard(ModelCard, kind="motion"):
             "dsf_n": self.dsf_n,
             "dsf": self.dsf,
             "normaliser": self.normaliser,
-            "networks": {k: {"inputs": list(v[0]), "outputs": list(v[1])} for k, v in NETWORKS.items()},
+            "networks": self.networks_entry(),
             "shapes": self.shapes(),  # per network: tensor -> shape
             "files": self.files,
             "sha256": self.sha256,
@@ -120,12 +118,8 @@ class MotionCard(ModelCard, kind="motion"):
             dsf_n=int(d["dsf_n"]),
             dsf={str(k): float(v) for k, v in d["dsf"].items()},
             normaliser={str(k): [float(x) for x in v] for k, v in d["normaliser"].items()},
-            files={str(k): str(v) for k, v in d["files"].items()},
-            sha256={str(k): str(v) for k, v in d["sha256"].items()},
-            licence=str(d.get("licence", LICENCE)),
             clips=dict(d.get("clips", {})),
-            training=dict(d.get("training", {})),
-            metrics=dict(d.get("metrics", {})),
+            **cls.shared_fields(d),
         )
 
     def check(self) -> None:

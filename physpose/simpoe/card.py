@@ -1,7 +1,7 @@
 """The model card of a SimPoE policy folder (simpoe.json): the action space, the two input normalisers,
 the refinement's iterations and scales, the fail-safe's calibration, the network files and their hashes.
 
-SimpoeCard is a physpose.cards.ModelCard: reading, writing, the files' hashes and SimpoeCardError (a
+SimpoeCard is a physpose.cards.ModelCard: reading, writing, the files' hashes and PolicyCardError (a
 PolicyError) come from there."""
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.cards import ModelCard
-from physpose.errors import ModelCardError, PolicyError
+from physpose.errors import PolicyCardError
 from physpose.policies.action import ActionSpace
 from physpose.policies.normalizer import Normalizer
 from physpose.simpoe.features import CONTROL_FEATURES, REFINE_FEATURES, REFINE_OUTPUT
 
-__all__ = ["CARD_NAME", "NETWORKS", "SimpoeCard", "SimpoeCardError", "default_model_dir", "read_card", "write_card"]
+__all__ = ["CARD_NAME", "NETWORKS", "SimpoeCard", "default_model_dir", "read_card", "write_card"]
 
 Array = NDArray[np.float64]
 
@@ -36,17 +36,13 @@ LICENCE = (
 )
 
 
-class SimpoeCardError(ModelCardError, PolicyError):
-    """A missing or mismatched SimPoE card or network file (a PolicyError, as the networks' own errors)."""
-
-
 @dataclass
 class SimpoeCard(ModelCard, kind="simpoe"):
     title: ClassVar[str] = "SimPoE"
     card_name: ClassVar[str] = CARD_NAME
     hint: ClassVar[str] = "train one with `physpose train simpoe`"
-    required: ClassVar[tuple[str, ...]] = tuple(NETWORKS)
-    error: ClassVar[type[ModelCardError]] = SimpoeCardError
+    networks = NETWORKS
+    error = PolicyCardError
 
     action: ActionSpace
     refine_norm: Normalizer
@@ -57,8 +53,6 @@ class SimpoeCard(ModelCard, kind="simpoe"):
     fail_safe_kappa: float = 0.0  # value below this for `consecutive` frames resets; 0: off
     fail_safe_consecutive: int = 2
     licence: str = field(default=LICENCE, kw_only=True)
-    training: dict[str, Any] = field(default_factory=dict)
-    metrics: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -70,12 +64,8 @@ class SimpoeCard(ModelCard, kind="simpoe"):
             "control": {"features": "physpose.simpoe.policy.control_features",
                         "normalizer": self.control_norm.to_dict(), "value_scale": self.value_scale},
             "fail_safe": {"kappa": self.fail_safe_kappa, "consecutive": self.fail_safe_consecutive},
-            "networks": {k: {"inputs": list(v[0]), "outputs": list(v[1])} for k, v in NETWORKS.items()},
-            "files": self.files,
-            "sha256": self.sha256,
-            "licence": self.licence,
-            "training": self.training,
-            "metrics": self.metrics,
+            "networks": self.networks_entry(),
+            **self.shared_entries(),
         }  # fmt: skip
 
     @classmethod
@@ -89,11 +79,7 @@ class SimpoeCard(ModelCard, kind="simpoe"):
             value_scale=float(d["control"]["value_scale"]),
             fail_safe_kappa=float(d["fail_safe"]["kappa"]),
             fail_safe_consecutive=int(d["fail_safe"]["consecutive"]),
-            files=dict(d["files"]),
-            sha256=dict(d["sha256"]),
-            licence=str(d.get("licence", LICENCE)),
-            training=dict(d.get("training", {})),
-            metrics=dict(d.get("metrics", {})),
+            **cls.shared_fields(d),
         )
 
     def check(self) -> None:
@@ -110,5 +96,5 @@ def write_card(card: SimpoeCard, folder: str | Path) -> Path:
 
 
 def read_card(folder: str | Path) -> SimpoeCard:
-    """The card in `folder`; a missing file, a missing key or a file of another hash is a SimpoeCardError."""
+    """The card in `folder`; a missing file, a missing key or a file of another hash is a PolicyCardError."""
     return SimpoeCard.from_file(folder)
