@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import queue
 import signal
@@ -19,6 +20,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from physpose.bag import BagReader, Compression, WriterOptions
 from physpose.interfaces import deserialize, typestore
 from physpose.qos import QoS
+from physpose.testing import wait_for
 
 
 class Output:
@@ -129,6 +131,10 @@ def test_record_then_play_reproduces_the_bag(
     assert _by_topic(out) == _by_topic(source)
 
 
+def _larger_than(path: Path, size: int) -> bool:
+    return path.exists() and path.stat().st_size > size
+
+
 def test_sigterm_finishes_the_bag_and_sigkill_leaves_a_readable_repairable_one(
     tmp_path: Path, zenoh_endpoint: str, processes: Any
 ) -> None:
@@ -140,11 +146,9 @@ def test_sigterm_finishes_the_bag_and_sigkill_leaves_a_readable_repairable_one(
     out_clean, out_killed = Output(rec_clean), Output(rec_killed)
     out_clean.wait_for("recording /image")
     out_killed.wait_for("recording /image")
-    deadline = time.monotonic() + 120  # a loaded CI machine records slowly; the condition, not the time, matters
     for path, size in ((killed, 6_000_000), (clean, 6_000_000)):  # mid-recording, well into it
-        while not (path.exists() and path.stat().st_size > size):
-            assert time.monotonic() < deadline, f"{path} stays small"
-            time.sleep(0.02)
+        # a loaded CI machine records slowly; the condition, not the time, matters
+        assert wait_for(functools.partial(_larger_than, path, size), timeout=120.0), f"{path} stays small"
         if path is killed:
             assert _stop(rec_killed, signal.SIGKILL) == -signal.SIGKILL
     assert _stop(rec_clean, signal.SIGTERM) == 0

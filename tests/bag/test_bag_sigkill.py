@@ -7,12 +7,12 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 from bagsamples import image_msg, string_msg
 
 from physpose.bag import BagReader, reindex
+from physpose.testing import wait_for
 
 # The child records through the same path as `physpose bag record`: a ThreadedWriter fed from a loop,
 # as subscription callbacks would, with zstd chunks. It never finishes on its own.
@@ -49,11 +49,8 @@ def test_sigkilled_recording_is_readable_and_repairable(tmp_path: Path) -> None:
         text=True,
     )
     try:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and proc.poll() is None:
-            if out.exists() and out.stat().st_size > 400_000:  # dozens of chunks on disk
-                break
-            time.sleep(0.02)
+        # dozens of chunks on disk (or the child died: said below)
+        wait_for(lambda: proc.poll() is not None or (out.exists() and out.stat().st_size > 400_000), 30.0)
         assert proc.poll() is None, proc.communicate()[1]
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)

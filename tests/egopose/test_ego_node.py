@@ -19,7 +19,7 @@ from physpose.node import Context, NodeOptions
 from physpose.policies import PolicyError
 from physpose.replay import Lockstep
 from physpose.resources import share_dir
-from physpose.testing import NodeRig
+from physpose.testing import NodeRig, wait_for
 
 FLOW = "physpose_msgs/msg/OpticalFlow"
 POSE = "physpose_msgs/msg/HumanPose"
@@ -168,7 +168,6 @@ def test_input_image_computes_the_flow_itself_like_the_flow_node(walk_bag: Path)
 def test_forecasts_from_the_forecast_process_equal_those_made_in_the_callback(walk: EgoSequence) -> None:
     """The default forecasts in a spawned process of its own; the same stream forecast in the callback
     (background: false) gives the same forecasts, and the estimates do not depend on where it ran."""
-    import time
 
     frames = flows(walk)[:45]
     inline = rig()
@@ -180,10 +179,9 @@ def test_forecasts_from_the_forecast_process_equal_those_made_in_the_callback(wa
     try:
         for grid, stamp in frames:
             spawned.send(flow_msg(grid, stamp))
-            deadline = time.monotonic() + 120  # the process starts and loads the models on a loaded machine
-            while node._pending is not None and not node._pending.done():
-                assert time.monotonic() < deadline, "forecast process never answered"
-                time.sleep(0.01)
+            # the process starts and loads the models on a loaded machine
+            answered = wait_for(lambda: node._pending is None or node._pending.done(), 120.0)
+            assert answered, "forecast process never answered"
         node._maybe_forecast(frames[-1][1])  # collects the last one
     finally:
         node.destroy_node()

@@ -4,13 +4,13 @@
 from __future__ import annotations
 
 import signal
-import time
 from pathlib import Path
 from typing import Any
 
 from physpose.bag import BagReader
 from physpose.node import Context, Node, NodeOptions
 from physpose.resources import share_dir
+from physpose.testing import wait_for
 
 
 def test_the_live_view_shows_what_the_graph_publishes(processes: Any, tmp_path: Path) -> None:
@@ -64,13 +64,11 @@ def test_a_cameras_decoded_image_gives_way_to_its_compressed_one(tmp_path: Path)
 
 
 def shown_settles(view: Any, expected: dict[str, str], timeout_s: float = 60.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    def settled() -> bool:
         view.discover()
-        if view.shown == expected:
-            return True
-        time.sleep(0.05)
-    return False
+        return bool(view.shown == expected)
+
+    return wait_for(settled, timeout_s, interval=0.05)
 
 
 def test_each_body_is_shown_once_and_the_view_keeps_only_the_latest(tmp_path: Path) -> None:
