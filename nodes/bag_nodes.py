@@ -28,7 +28,8 @@ from physpose.bag import (
     register_definitions,
 )
 from physpose.bus import Publisher, SerializedMessage, Subscription
-from physpose.interfaces import msg_class, time_from_ns, typestore
+from physpose.interfaces import time_from_ns, typestore
+from physpose.interfaces.messages import Clock
 from physpose.node import GraphWatcher, Node, NodeOptions, ParameterError, param
 from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT, Durability, QoS, Reliability
@@ -272,8 +273,8 @@ class Player(Node):
                 continue
             qos = info.offered_qos[0] if info.offered_qos else DEFAULT
             self._publishers[info.topic] = self.create_publisher(info.type_name, info.topic, qos)
-        self._clock_pub = self.create_publisher("rosgraph_msgs/msg/Clock", "/clock") if p.clock > 0 else None
-        self._clock_cls = msg_class("rosgraph_msgs/msg/Clock")
+        self._clock_pub = self.create_publisher(Clock, "/clock") if p.clock > 0 else None
+        self._clock_cls = Clock
         self.published: dict[str, int] = dict.fromkeys(self._publishers, 0)
         self.loops = 0
         self.error: BaseException | None = None

@@ -34,6 +34,7 @@ from physpose.calibration import (
 from physpose.calibration.ground import read_ground
 from physpose.humanoid.model import BODY_NAMES, Humanoid
 from physpose.interfaces import human_pose, human_poses, ns_from_time
+from physpose.interfaces.messages import CameraInfo, HumanPose, HumanPoses, Keypoints2D
 from physpose.node import Node, NodeOptions, ParameterError, SkipCounter, param
 from physpose.node.parameters import OFF
 from physpose.policies.kinfit import KinematicFitError
@@ -96,14 +97,14 @@ class BodyPoseNode(Node):
         if p.camera_info_url:
             self._use_calibration(read_camera_info(resolve_camera_info_url(p.camera_info_url)))
         else:
-            self.create_subscription("sensor_msgs/msg/CameraInfo", "camera_info", self._on_info,
+            self.create_subscription(CameraInfo, "camera_info", self._on_info,
                                      SENSOR_DATA.with_depth(1))  # fmt: skip
-        self._poses_pub = self.create_publisher("physpose_msgs/msg/HumanPoses", "body_poses", DEFAULT)
+        self._poses_pub = self.create_publisher(HumanPoses, "body_poses", DEFAULT)
         self._pose_pub = (
-            self.create_publisher("physpose_msgs/msg/HumanPose", "body_pose", DEFAULT) if p.publish_first else None
+            self.create_publisher(HumanPose, "body_pose", DEFAULT) if p.publish_first else None
         )
         # the newest frame only: slower than the camera, it skips frames instead of falling behind
-        self.create_subscription("physpose_msgs/msg/Keypoints2D", "keypoints", self._on_keypoints,
+        self.create_subscription(Keypoints2D, "keypoints", self._on_keypoints,
                                  SENSOR_DATA.with_depth(1))  # fmt: skip
         self.skipped = SkipCounter(self)
         self.frames = 0
@@ -120,7 +121,7 @@ class BodyPoseNode(Node):
         self.estimator = BodyEstimator(calibration, self.ground, self.settings)  # KinematicFitError if unusable
         self.calibration = calibration
 
-    def _on_info(self, msg: Any) -> None:
+    def _on_info(self, msg: CameraInfo) -> None:
         cal = calibration_from_camera_info(msg)
         old = self.calibration
         if old is not None and (old.width, old.height) == (cal.width, cal.height) and np.array_equal(old.k, cal.k) \
@@ -136,7 +137,7 @@ class BodyPoseNode(Node):
         if old is not None:
             self.get_logger().info("camera_info changed: everyone starts over")
 
-    def _on_keypoints(self, msg: Any) -> None:
+    def _on_keypoints(self, msg: Keypoints2D) -> None:
         if self.estimator is None:
             self.skipped.count("no_camera_info", self._bad_info or "no camera_info received yet")
             return

@@ -50,6 +50,7 @@ from physpose.interfaces import (
     ns_from_time,
 )
 from physpose.interfaces.images import CV_ENCODINGS
+from physpose.interfaces.messages import CameraInfo, CompressedImage, Image
 from physpose.interfaces.status import ERROR, OK, WARN
 from physpose.node import Node, NodeOptions, ParameterError, param, throttle
 from physpose.qos import DEFAULT, SENSOR_DATA
@@ -85,13 +86,13 @@ class ImageOutputs:
             path = _resolve_url(p.camera_info_url)
             calibration = read_camera_info(path)
         self.calibration = calibration
-        self._raw = node.create_publisher("sensor_msgs/msg/Image", "image_raw", qos) if p.publish_raw else None
+        self._raw = node.create_publisher(Image, "image_raw", qos) if p.publish_raw else None
         self._jpeg = (
-            node.create_publisher("sensor_msgs/msg/CompressedImage", "image_raw/compressed", qos)
+            node.create_publisher(CompressedImage, "image_raw/compressed", qos)
             if p.compressed
             else None
         )
-        self._info = node.create_publisher("sensor_msgs/msg/CameraInfo", "camera_info", qos)
+        self._info = node.create_publisher(CameraInfo, "camera_info", qos)
         self._info_size: tuple[int, int] | None = None
         self._info_ok = True
         self.published = 0
@@ -313,9 +314,9 @@ class OakCamera(Node):
             calibration = None if p.camera_info_url else self.source.calibration()
             self.outputs = ImageOutputs(self, p, calibration)
             qos = SENSOR_DATA if p.best_effort else DEFAULT
-            self._depth = self.create_publisher("sensor_msgs/msg/Image", "depth/image_raw", qos) if p.depth else None
+            self._depth = self.create_publisher(Image, "depth/image_raw", qos) if p.depth else None
             self._depth_info = (
-                self.create_publisher("sensor_msgs/msg/CameraInfo", "depth/camera_info", qos) if p.depth else None
+                self.create_publisher(CameraInfo, "depth/camera_info", qos) if p.depth else None
             )
         except Exception:
             self.source.close()
@@ -435,11 +436,11 @@ class ImageDecoder(Node):
         self.loaned = 0  # of them, published as loans in shared memory
         self.failed = 0
         # its input first: a graph that shows `image` also shows that it comes from a compressed topic
-        self.create_subscription("sensor_msgs/msg/CompressedImage", "image_raw/compressed", self._on_image, SENSOR_DATA)
+        self.create_subscription(CompressedImage, "image_raw/compressed", self._on_image, SENSOR_DATA)
         qos = SENSOR_DATA if p.best_effort else DEFAULT
-        self._pub = self.create_publisher("sensor_msgs/msg/Image", "image", qos)
+        self._pub = self.create_publisher(Image, "image", qos)
 
-    def _on_image(self, msg: Any) -> None:
+    def _on_image(self, msg: CompressedImage) -> None:
         try:
             image, encoding = decompress(msg, self.params.encoding)
             stamp = ns_from_time(msg.header.stamp)

@@ -7,11 +7,11 @@ It checks the runtime (bus, timers, launch) without any model; the main job is t
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from physpose.interfaces import array_from_image, image_from_array, ns_from_time
+from physpose.interfaces.messages import Image
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import DEFAULT, SENSOR_DATA
 
@@ -35,7 +35,7 @@ class Talker(Node):
         super().__init__("talker", options)
         p = self.params
         self._pub = self.create_publisher(
-            "sensor_msgs/msg/Image", "image", SENSOR_DATA if p.best_effort else DEFAULT
+            Image, "image", SENSOR_DATA if p.best_effort else DEFAULT
         )
         self._pattern = np.add.outer(np.arange(p.height), np.arange(p.width)).astype(np.uint8)
         self._count = 0
@@ -61,10 +61,10 @@ class Relay(Node):
 
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("relay", options)
-        self._pub = self.create_publisher("sensor_msgs/msg/Image", "image_small", SENSOR_DATA)
-        self.create_subscription("sensor_msgs/msg/Image", "image", self._on_image, SENSOR_DATA)
+        self._pub = self.create_publisher(Image, "image_small", SENSOR_DATA)
+        self.create_subscription(Image, "image", self._on_image, SENSOR_DATA)
 
-    def _on_image(self, msg: Any) -> None:
+    def _on_image(self, msg: Image) -> None:
         s = self.params.scale
         rgb = array_from_image(msg)
         grey = rgb[::s, ::s].mean(axis=-1).astype(np.uint8) if rgb.ndim == 3 else rgb[::s, ::s]
@@ -87,12 +87,12 @@ class Listener(Node):
 
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("listener", options)
-        self.create_subscription("sensor_msgs/msg/Image", self.params.topic, self._on_image, SENSOR_DATA)
+        self.create_subscription(Image, self.params.topic, self._on_image, SENSOR_DATA)
         self.create_timer(self.params.report_s, self._report)
         self.received = 0
         self._window: list[int] = []
 
-    def _on_image(self, msg: Any) -> None:
+    def _on_image(self, msg: Image) -> None:
         self.received += 1
         self._window.append(self.now_ns() - ns_from_time(msg.header.stamp))
 

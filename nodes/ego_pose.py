@@ -34,6 +34,7 @@ from physpose.egopose.models import EgoModels
 from physpose.flow import FlowError, GridFlow
 from physpose.humanoid.model import BODY_NAMES
 from physpose.interfaces import InterfaceError, header, human_pose, ns_from_time
+from physpose.interfaces.messages import HumanPose, Image, OpticalFlow, PoseForecast
 from physpose.node import Node, NodeOptions, SkipCounter, param
 from physpose.node.parameters import CARD, OFF
 from physpose.policies.failsafe import FAIL_SAFE_MODES, FailSafe
@@ -90,14 +91,14 @@ class EgoPoseNode(Node):
         self.estimator = EgoEstimator(self.models, fail_safe, mode=p.mode)
         steps = min(card.forecast_steps, max(1, round(p.forecast_horizon_s * card.fps)))
         self.forecaster = EgoForecaster(self.models, steps) if p.forecast and p.mode == "policy" else None
-        self._pose_pub = self.create_publisher("physpose_msgs/msg/HumanPose", "ego_pose", DEFAULT)
-        self._forecast_pub = self.create_publisher("physpose_msgs/msg/PoseForecast", "ego_pose_forecast", DEFAULT)
-        self._forecast_cls = self.msg("physpose_msgs/msg/PoseForecast")
+        self._pose_pub = self.create_publisher(HumanPose, "ego_pose", DEFAULT)
+        self._forecast_pub = self.create_publisher(PoseForecast, "ego_pose_forecast", DEFAULT)
+        self._forecast_cls = PoseForecast
         self._grid = GridFlow(card.flow) if p.input == "image" else None
         if p.input == "image":
-            self.create_subscription("sensor_msgs/msg/Image", "image", self._on_image, SENSOR_DATA)
+            self.create_subscription(Image, "image", self._on_image, SENSOR_DATA)
         else:
-            self.create_subscription("physpose_msgs/msg/OpticalFlow", "optical_flow", self._on_flow, SENSOR_DATA)
+            self.create_subscription(OpticalFlow, "optical_flow", self._on_flow, SENSOR_DATA)
         self._prev_image: tuple[npt.NDArray[np.uint8], int] | None = None
         self._last_stamp: int | None = None
         self._last_forecast: int | None = None
@@ -121,7 +122,7 @@ class EgoPoseNode(Node):
 
     # ------------------------------------------------------------------ inputs
 
-    def _on_flow(self, msg: Any) -> None:
+    def _on_flow(self, msg: OpticalFlow) -> None:
         card = self.models.card
         gh, gw = int(msg.grid_height), int(msg.grid_width)
         if msg.method != card.flow.method or (gh, gw) != (card.flow.grid_height, card.flow.grid_width):
@@ -134,7 +135,7 @@ class EgoPoseNode(Node):
             return
         self._frame(flow.reshape(gh, gw, 2), ns_from_time(msg.header.stamp), ns_from_time(msg.previous_stamp))
 
-    def _on_image(self, msg: Any) -> None:
+    def _on_image(self, msg: Image) -> None:
         assert self._grid is not None
         try:
             frame = self._grid.prepare(msg)

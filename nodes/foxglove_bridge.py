@@ -20,6 +20,7 @@ from typing import Any
 
 from physpose.bus import SerializedMessage
 from physpose.interfaces import msgdef, serialize, typestore
+from physpose.interfaces.messages import TFMessage
 from physpose.node import GraphWatcher, Node, NodeOptions, ParameterError, param
 from physpose.qos import TRANSIENT_LOCAL, QoS
 from physpose.viewer.foxglove_ws import FoxgloveServer
@@ -59,7 +60,7 @@ class FoxgloveBridge(Node):
         self._tf_static = None
         self._static: bytes | None = None  # the CDR of what it publishes on /tf_static
         if p.static_transforms:
-            self._tf_static = self.create_publisher("tf2_msgs/msg/TFMessage", "/tf_static",
+            self._tf_static = self.create_publisher(TFMessage, "/tf_static",
                                                     TRANSIENT_LOCAL.with_depth(100))  # fmt: skip
             message = static_transforms(self.now_ns(), p.static_transforms)
             self._static = serialize(message)
@@ -81,7 +82,7 @@ class FoxgloveBridge(Node):
         for topic, endpoints in sorted(publishers.items()):
             types = [e.type_name for e in endpoints if e.type_name in known]
             if topic == "/tf_static" and not types:
-                types = ["tf2_msgs/msg/TFMessage"]
+                types = [TFMessage.__msgtype__]
             if not types or topic in self.channels or topic in p.exclude or (p.topics and topic not in p.topics):
                 continue
             self.serve(topic, types[0])

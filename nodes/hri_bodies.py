@@ -20,8 +20,9 @@ import numpy as np
 
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.urdf import urdf
-from physpose.interfaces import msg_class, ns_from_time
+from physpose.interfaces import ns_from_time
 from physpose.interfaces.hri import body_id, body_topic, ids_list, joint_state, root_transform, skeleton2d
+from physpose.interfaces.messages import HumanPoses, IdsList, JointState, Keypoints2D, Skeleton2D, String, TFMessage
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import DEFAULT, TRANSIENT_LOCAL, QoS
 
@@ -47,24 +48,24 @@ class HriBodies(Node):
         super().__init__("hri_bodies", options)
         p = self.params
         self._model = Humanoid().model
-        self._tracked = self.create_publisher("hri_msgs/msg/IdsList", TRACKED_TOPIC, DEFAULT)
-        self._tf = self.create_publisher("tf2_msgs/msg/TFMessage", TF_TOPIC, TF_QOS) if p.tf else None
+        self._tracked = self.create_publisher(IdsList, TRACKED_TOPIC, DEFAULT)
+        self._tf = self.create_publisher(TFMessage, TF_TOPIC, TF_QOS) if p.tf else None
         self._per_id: dict[tuple[int, str], Any] = {}
-        self._string = msg_class("std_msgs/msg/String")
-        self._tf_cls = msg_class("tf2_msgs/msg/TFMessage")
-        self.create_subscription("physpose_msgs/msg/HumanPoses", "body_poses", self._on_poses, DEFAULT)
+        self._string = String
+        self._tf_cls = TFMessage
+        self.create_subscription(HumanPoses, "body_poses", self._on_poses, DEFAULT)
         if p.skeletons:
-            self.create_subscription("physpose_msgs/msg/Keypoints2D", "keypoints", self._on_keypoints, DEFAULT)
+            self.create_subscription(Keypoints2D, "keypoints", self._on_keypoints, DEFAULT)
         self.bodies_seen: set[int] = set()
 
-    def _publisher(self, track: int, leaf: str, type_name: str, qos: QoS = DEFAULT) -> Any:
+    def _publisher(self, track: int, leaf: str, msg_type: type, qos: QoS = DEFAULT) -> Any:
         key = (track, leaf)
         pub = self._per_id.get(key)
         if pub is None:
-            pub = self._per_id[key] = self.create_publisher(type_name, body_topic(track, leaf), qos)
+            pub = self._per_id[key] = self.create_publisher(msg_type, body_topic(track, leaf), qos)
         return pub
 
-    def _on_poses(self, msg: Any) -> None:
+    def _on_poses(self, msg: HumanPoses) -> None:
         ids = [int(i) for i in msg.ids]
         stamp = ns_from_time(msg.header.stamp)
         self._tracked.publish(ids_list(stamp, msg.header.frame_id, ids))
@@ -74,14 +75,14 @@ class HriBodies(Node):
                 self.bodies_seen.add(track)
                 if self.params.urdf:
                     text = urdf(self._model, body_id(track))
-                    pub = self._publisher(track, "urdf", "std_msgs/msg/String", TRANSIENT_LOCAL)
+                    pub = self._publisher(track, "urdf", String, TRANSIENT_LOCAL)
                     pub.publish(self._string(data=text))
-            self._publisher(track, "joint_states", "sensor_msgs/msg/JointState").publish(joint_state(pose, track))
+            self._publisher(track, "joint_states", JointState).publish(joint_state(pose, track))
             transforms.append(root_transform(pose, track))
         if self._tf is not None and transforms:
             self._tf.publish(self._tf_cls(transforms=transforms))
 
-    def _on_keypoints(self, msg: Any) -> None:
+    def _on_keypoints(self, msg: Keypoints2D) -> None:
         names = list(msg.keypoint_names)
         people = int(msg.num_people)
         if people == 0 or not names:
@@ -92,4 +93,4 @@ class HriBodies(Node):
             if track < 0:
                 continue  # not (yet) a track: REP-155 ids are stable ones
             out = skeleton2d(stamp, msg.header.frame_id, names, kps[i], int(msg.image_width), int(msg.image_height))
-            self._publisher(int(track), "skeleton2d", "hri_msgs/msg/Skeleton2D").publish(out)
+            self._publisher(int(track), "skeleton2d", Skeleton2D).publish(out)

@@ -16,6 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.interfaces import ENCODINGS, InterfaceError, header, ns_from_time, to_cv
+from physpose.interfaces.messages import Image, Keypoints2D
 from physpose.keypoints import (
     BodyMap,
     EstimatorConfig,
@@ -82,7 +83,7 @@ def resolve_model(path: str) -> Path:
     return given
 
 
-def rgb_from_image(msg: Any) -> npt.NDArray[np.uint8]:
+def rgb_from_image(msg: Image) -> npt.NDArray[np.uint8]:
     """An (H, W, 3) uint8 RGB array of a colour or grey image, or KeypointsError/InterfaceError."""
     if msg.encoding in ENCODINGS and msg.encoding not in READS:
         raise KeypointsError(
@@ -117,10 +118,10 @@ class KeypointsNode(Node):
         )
         self.estimator = KeypointEstimator(pose, detector, config)
         self.bodies = BodyMap.for_keypoints(pose.card.keypoints) if p.publish_bodies else None
-        self._cls = self.msg("physpose_msgs/msg/Keypoints2D")
+        self._cls = Keypoints2D
         self._pub = self.create_publisher(self._cls, "keypoints", SENSOR_DATA)
         self._bodies_pub = self.create_publisher(self._cls, "keypoints/bodies", SENSOR_DATA) if self.bodies else None
-        self.create_subscription("sensor_msgs/msg/Image", "image", self._on_image, SENSOR_DATA.with_depth(1))
+        self.create_subscription(Image, "image", self._on_image, SENSOR_DATA.with_depth(1))
         self.frames = 0
         self.published = 0
         self.skipped = SkipCounter(self)
@@ -134,7 +135,7 @@ class KeypointsNode(Node):
         self.estimator.close()
         super().destroy_node()
 
-    def _on_image(self, msg: Any) -> None:
+    def _on_image(self, msg: Image) -> None:
         self.frames += 1
         try:
             image = rgb_from_image(msg)

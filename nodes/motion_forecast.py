@@ -41,6 +41,7 @@ from physpose.forecasting.tracked import track_sample
 from physpose.humanoid.model import BODY_NAMES, Humanoid
 from physpose.humanoid.quat import yaw
 from physpose.interfaces import header, ns_from_time
+from physpose.interfaces.messages import HumanPose, HumanPoses, PoseForecast, PoseForecasts
 from physpose.node import Node, NodeOptions, SkipCounter, param
 from physpose.node.parameters import CARD, OFF
 from physpose.qos import DEFAULT
@@ -93,12 +94,12 @@ class MotionForecastNode(Node):
         self._humanoid = Humanoid() if p.track else None  # the tracked samples' humanoid
         self.span_ns = round((self.forecaster.past_frames - 1) * self.forecaster.dt * 1e9)
         self.people: dict[int, _Person] = {}
-        self._one = self.msg("physpose_msgs/msg/PoseForecast")
-        self._all = self.msg("physpose_msgs/msg/PoseForecasts")
-        self._pub_one = self.create_publisher("physpose_msgs/msg/PoseForecast", "pose_forecast", DEFAULT)
-        self._pub_all = self.create_publisher("physpose_msgs/msg/PoseForecasts", "pose_forecasts", DEFAULT)
-        self.create_subscription("physpose_msgs/msg/HumanPoses", "body_poses", self._on_poses, DEFAULT)
-        self.create_subscription("physpose_msgs/msg/HumanPose", "ego_pose", self._on_pose, DEFAULT)
+        self._one = PoseForecast
+        self._all = PoseForecasts
+        self._pub_one = self.create_publisher(PoseForecast, "pose_forecast", DEFAULT)
+        self._pub_all = self.create_publisher(PoseForecasts, "pose_forecasts", DEFAULT)
+        self.create_subscription(HumanPoses, "body_poses", self._on_poses, DEFAULT)
+        self.create_subscription(HumanPose, "ego_pose", self._on_pose, DEFAULT)
         self._worker = ThreadPoolExecutor(1, thread_name_prefix="motion_forecast") if p.background else None
         self._pending: dict[int, Future[tuple[int, Forecast, float]]] = {}
         self.skipped = SkipCounter(self, "skipped pose")
@@ -118,12 +119,12 @@ class MotionForecastNode(Node):
 
     # ------------------------------------------------------------------ inputs
 
-    def _on_poses(self, msg: Any) -> None:
+    def _on_poses(self, msg: HumanPoses) -> None:
         stamp = ns_from_time(msg.header.stamp)
         poses = {int(i): pose for i, pose in zip(msg.ids, msg.poses, strict=False)}
         self._frame(stamp, msg.header.frame_id, poses)
 
-    def _on_pose(self, msg: Any) -> None:
+    def _on_pose(self, msg: HumanPose) -> None:
         self._frame(ns_from_time(msg.header.stamp), msg.header.frame_id, {int(self.params.ego_id): msg})
 
     def _frame(self, stamp: int, frame_id: str, poses: dict[int, Any]) -> None:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
 
 import cv2
 import numpy as np
@@ -24,6 +23,7 @@ from physpose.interfaces import (
     ns_from_time,
     time_from_ns,
 )
+from physpose.interfaces.messages import Image, OpticalFlow
 from physpose.node import Node, NodeOptions, SkipCounter, param
 from physpose.node.parameters import OFF
 from physpose.qos import SENSOR_DATA
@@ -70,14 +70,14 @@ class OpticalFlowNode(Node):
             cv2.setNumThreads(p.opencv_threads)
         # FlowError names the methods on a typo
         self.flow = GridFlow(FlowSettings(p.method, p.grid_width, p.grid_height, p.scale))
-        self._flow_cls = self.msg("physpose_msgs/msg/OpticalFlow")
+        self._flow_cls = OpticalFlow
         self._pub = self.create_publisher(self._flow_cls, "optical_flow", SENSOR_DATA)
         self._image_pub = (
-            self.create_publisher("sensor_msgs/msg/Image", "optical_flow/image", SENSOR_DATA)
+            self.create_publisher(Image, "optical_flow/image", SENSOR_DATA)
             if p.publish_image
             else None
         )
-        self.create_subscription("sensor_msgs/msg/Image", "image", self._on_image, SENSOR_DATA)
+        self.create_subscription(Image, "image", self._on_image, SENSOR_DATA)
         self._prev: tuple[npt.NDArray[np.uint8], int, tuple[int, int]] | None = None
         self.frames = 0
         self.published = 0
@@ -93,7 +93,7 @@ class OpticalFlowNode(Node):
         self.restarts += 1
         self.get_logger().info("starting the flow over: %s", why)
 
-    def _on_image(self, msg: Any) -> None:
+    def _on_image(self, msg: Image) -> None:
         self.frames += 1
         start = time.perf_counter()
         try:

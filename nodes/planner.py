@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from physpose.interfaces import ns_from_time, time_from_ns
+from physpose.interfaces.messages import AgentTrajectories, Header, PoseForecast, SafetyDecision
 from physpose.node import Node, NodeOptions, ParameterError, param
 from physpose.qos import DEFAULT
 from physpose.trajectories.risk import STOP, closest_body_points, collision_probabilities, decide, path_positions
@@ -67,9 +68,9 @@ class Planner(Node):
         p = self.params
         if len(p.path) < 2 or len(p.path) % 2:
             raise ParameterError(f"parameter path must be x, y pairs, got {len(p.path)} numbers")
-        self._pub = self.create_publisher("physpose_msgs/msg/SafetyDecision", "decision", DEFAULT)
-        self.create_subscription("physpose_msgs/msg/AgentTrajectories", "trajectories", self._on_forecast, DEFAULT)
-        self.create_subscription("physpose_msgs/msg/PoseForecast", "pose_forecast", self._on_pose, DEFAULT)
+        self._pub = self.create_publisher(SafetyDecision, "decision", DEFAULT)
+        self.create_subscription(AgentTrajectories, "trajectories", self._on_forecast, DEFAULT)
+        self.create_subscription(PoseForecast, "pose_forecast", self._on_pose, DEFAULT)
         self.create_timer(1.0 / p.check_hz, self._check_stale)
         self._last_forecast_ns: int | None = None
         self._decided_pose_ns: int | None = None
@@ -94,7 +95,7 @@ class Planner(Node):
         prob, first = collision_probabilities(samples, np.asarray(weights), robot, p.safety_radius, horizon)
         return ids, prob, np.where(first >= 0, (first + 1) * dt, -1.0)
 
-    def _agent_risk(self, msg: Any) -> Risk:
+    def _agent_risk(self, msg: AgentTrajectories) -> Risk:
         """The people forecast's risk; samples are steps of dt after forecast_stamp."""
         n, k, t = int(msg.num_agents), int(msg.num_samples), int(msg.num_steps)
         if n == 0 or k == 0:
@@ -127,7 +128,7 @@ class Planner(Node):
         bodies = closest_body_points(np.asarray(msg.positions, dtype=np.float64).reshape(k, t, b, 3), robot)
         return self._risk([p.pose_agent_id], bodies, msg.weights, robot, msg.dt)
 
-    def _on_forecast(self, msg: Any) -> None:
+    def _on_forecast(self, msg: AgentTrajectories) -> None:
         p = self.params
         now = self.now_ns()
         fstamp = ns_from_time(msg.forecast_stamp)
@@ -148,7 +149,7 @@ class Planner(Node):
             return
         self._decide(now, fstamp, [self._agent_risk(msg), self._pose_risk(now, fstamp, msg.header.frame_id)])
 
-    def _on_pose(self, msg: Any) -> None:
+    def _on_pose(self, msg: PoseForecast) -> None:
         self._pose = msg
         if self._last_forecast_ns is None:  # no people forecast: the body forecast decides alone
             now, stamp = self.now_ns(), ns_from_time(msg.header.stamp)
@@ -186,9 +187,9 @@ class Planner(Node):
         self, now: int, fstamp: int, level: int, reason: str, ids: list[int], prob: np.ndarray, first_s: np.ndarray
     ) -> None:
         p = self.params
-        header = self.msg("std_msgs/msg/Header")(stamp=time_from_ns(now), frame_id="")
+        header = Header(stamp=time_from_ns(now), frame_id="")
         self._pub.publish(
-            self.msg("physpose_msgs/msg/SafetyDecision")(
+            SafetyDecision(
                 header=header,
                 forecast_stamp=time_from_ns(fstamp),
                 decision=level,

@@ -23,6 +23,7 @@ from physpose.humanoid.features import POSE_DIMS, state_features
 from physpose.humanoid.metrics import heading_centred, mpjpe
 from physpose.humanoid.model import Humanoid
 from physpose.interfaces import ns_from_time
+from physpose.interfaces.messages import CompressedImage, HumanPose, PoseForecast
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import DEFAULT, SENSOR_DATA
 
@@ -31,7 +32,7 @@ __all__ = ["PoseMonitor", "PoseMonitorParams"]
 
 @dataclass
 class PoseMonitorParams:
-    frame_type: str = param("sensor_msgs/msg/CompressedImage", "message type on `frame` (any with a header)")
+    frame_type: str = param(CompressedImage.__msgtype__, "message type on `frame` (any with a header)")
     report_s: float = param(1.0, "seconds between summary lines", above=0.0)
     label: str = param("ego_pose", "name printed at the start of each line")
     print_lines: bool = param(True, "print the summary line (false: only in diagnostic_values, for /diagnostics)")
@@ -49,9 +50,9 @@ class PoseMonitor(Node):
         self._truth: dict[int, Any] = {}
         self._order: deque[int] = deque()
         self.create_subscription(p.frame_type, "frame", self._on_frame, SENSOR_DATA)
-        self.create_subscription("physpose_msgs/msg/HumanPose", "pose", self._on_pose, DEFAULT)
-        self.create_subscription("physpose_msgs/msg/HumanPose", "ground_truth", self._on_truth, DEFAULT)
-        self.create_subscription("physpose_msgs/msg/PoseForecast", "forecast", self._on_forecast, DEFAULT)
+        self.create_subscription(HumanPose, "pose", self._on_pose, DEFAULT)
+        self.create_subscription(HumanPose, "ground_truth", self._on_truth, DEFAULT)
+        self.create_subscription(PoseForecast, "forecast", self._on_forecast, DEFAULT)
         self._first: tuple[int, int] | None = None  # (stamp, resets) of the first pose
         self._latest_stamp = 0
         self._reset_window()
@@ -81,13 +82,13 @@ class PoseMonitor(Node):
     def _on_frame(self, msg: Any) -> None:
         self._remember(self._frames, ns_from_time(msg.header.stamp), time.perf_counter())
 
-    def _on_truth(self, msg: Any) -> None:
+    def _on_truth(self, msg: HumanPose) -> None:
         self._remember(self._truth, ns_from_time(msg.header.stamp), msg)
 
-    def _on_forecast(self, msg: Any) -> None:
+    def _on_forecast(self, msg: PoseForecast) -> None:
         self.forecasts += 1
 
-    def _on_pose(self, msg: Any) -> None:
+    def _on_pose(self, msg: HumanPose) -> None:
         now = time.perf_counter()
         stamp = ns_from_time(msg.header.stamp)
         self.poses += 1

@@ -9,9 +9,9 @@ physpose.interfaces.prediction.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 from physpose.interfaces import ns_from_time
+from physpose.interfaces.messages import AgentTrajectories, People, PredictedObjects
 from physpose.interfaces.prediction import people, predicted_objects
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import DEFAULT
@@ -32,14 +32,14 @@ class PredictedPaths(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("predicted_paths", options)
         p = self.params
-        self._objects = (self.create_publisher("autoware_perception_msgs/msg/PredictedObjects", "objects", DEFAULT)
+        self._objects = (self.create_publisher(PredictedObjects, "objects", DEFAULT)
                          if p.autoware else None)  # fmt: skip
-        self._people = self.create_publisher("people_msgs/msg/People", "people", DEFAULT) if p.people else None
+        self._people = self.create_publisher(People, "people", DEFAULT) if p.people else None
         self._last: int | None = None
         self.forecasts = 0
-        self.create_subscription("physpose_msgs/msg/AgentTrajectories", "trajectories", self._on_forecast, DEFAULT)
+        self.create_subscription(AgentTrajectories, "trajectories", self._on_forecast, DEFAULT)
 
-    def _on_forecast(self, msg: Any) -> None:
+    def _on_forecast(self, msg: AgentTrajectories) -> None:
         stamp = ns_from_time(msg.forecast_stamp)
         if stamp == self._last or int(msg.num_samples) == 0:
             return  # a republished copy, or tracks without a forecast

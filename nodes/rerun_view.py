@@ -21,6 +21,7 @@ from functools import partial
 from typing import Any
 
 from physpose.interfaces import deserialize
+from physpose.interfaces.messages import CompressedImage, Image
 from physpose.node import GraphWatcher, Node, NodeOptions, param
 from physpose.qos import LATEST, TRANSIENT_LOCAL
 from physpose.viewer.rerun_log import (  # rerun-sdk only when one is opened
@@ -32,7 +33,7 @@ from physpose.viewer.rerun_log import (  # rerun-sdk only when one is opened
 
 __all__ = ["RerunView", "RerunViewParams"]
 
-COMPRESSED, RAW = "sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image"
+COMPRESSED, RAW = CompressedImage.__msgtype__, Image.__msgtype__
 
 
 @dataclass

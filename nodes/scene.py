@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from physpose.interfaces import ns_from_time
+from physpose.interfaces.messages import AgentTrajectories, HumanPoses, MarkerArray, PoseForecasts, SceneUpdate
 from physpose.node import Node, NodeOptions, param
 from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT
@@ -45,25 +46,24 @@ class Scene(Node):
         super().__init__("scene", options)
         p = self.params
         self.style = SceneStyle(lifetime_s=p.lifetime_s)
-        self._scene = self.create_publisher("foxglove_msgs/msg/SceneUpdate", "scene", DEFAULT) if p.foxglove else None
-        marker_type = "visualization_msgs/msg/MarkerArray"
-        self._markers = self.create_publisher(marker_type, "markers", DEFAULT) if p.rviz else None
+        self._scene = self.create_publisher(SceneUpdate, "scene", DEFAULT) if p.foxglove else None
+        self._markers = self.create_publisher(MarkerArray, "markers", DEFAULT) if p.rviz else None
         self._forecasts: Any = None
         self._paths: Any = None
         self.updates = 0
         self._last_ns: int | None = None  # with max_hz: when the next update is due
-        self.create_subscription("physpose_msgs/msg/HumanPoses", "body_poses", self._on_poses, DEFAULT)
-        self.create_subscription("physpose_msgs/msg/PoseForecasts", "pose_forecasts", self._on_forecasts, DEFAULT)
-        self.create_subscription("physpose_msgs/msg/AgentTrajectories", "trajectories", self._on_paths, DEFAULT)
+        self.create_subscription(HumanPoses, "body_poses", self._on_poses, DEFAULT)
+        self.create_subscription(PoseForecasts, "pose_forecasts", self._on_forecasts, DEFAULT)
+        self.create_subscription(AgentTrajectories, "trajectories", self._on_paths, DEFAULT)
 
-    def _on_forecasts(self, msg: Any) -> None:
+    def _on_forecasts(self, msg: PoseForecasts) -> None:
         self._forecasts = msg
 
-    def _on_paths(self, msg: Any) -> None:
+    def _on_paths(self, msg: AgentTrajectories) -> None:
         if int(msg.num_samples) > 0:
             self._paths = msg
 
-    def _on_poses(self, msg: Any) -> None:
+    def _on_poses(self, msg: HumanPoses) -> None:
         stamp = ns_from_time(msg.header.stamp)
         hz = self.params.max_hz
         if hz > 0:  # on a schedule of 1/max_hz by the stamps, not 1/max_hz after the last update: poses at 12 Hz

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from physpose.interfaces import header, msg_class, serialize
+from physpose.interfaces.messages import AgentTrajectories, Imu, PoseForecast, Quaternion, String, Vector3
 from physpose.interfaces.status import OK, STALE, WARN
 from physpose.node import Node, NodeOptions, ParameterError, SkipCounter, param, throttle
 from physpose.node.parameters import OFF
@@ -44,8 +45,8 @@ from physpose.serial_bridge.protocol import HUMANOID_BODIES
 
 __all__ = ["SerialBridge", "SerialBridgeParams"]
 
-POSE_FORECAST = "physpose_msgs/msg/PoseForecast"
-TRAJECTORIES = "physpose_msgs/msg/AgentTrajectories"
+POSE_FORECAST = PoseForecast.__msgtype__
+TRAJECTORIES = AgentTrajectories.__msgtype__
 _LOG_LEVELS = {0: logging.DEBUG, 1: logging.INFO, 2: logging.WARNING, 3: logging.ERROR}
 
 
@@ -109,11 +110,11 @@ class SerialBridge(Node):
         self.link = SerialLink(p.port, p.baudrate, p.reopen_s, p.write_timeout_s)
         self.decoder = FrameDecoder()
         self.device_clock = DeviceClock()
-        self._imu_cls = msg_class("sensor_msgs/msg/Imu")
-        self._quaternion_cls = msg_class("geometry_msgs/msg/Quaternion")
-        self._vector_cls = msg_class("geometry_msgs/msg/Vector3")
+        self._imu_cls = Imu
+        self._quaternion_cls = Quaternion
+        self._vector_cls = Vector3
         self._imu_pub = self.create_publisher(self._imu_cls, p.imu_topic, SENSOR_DATA)
-        self._log_cls = msg_class("std_msgs/msg/String")
+        self._log_cls = String
         self._log_pub = self.create_publisher(self._log_cls, p.log_topic, DEFAULT)
         self._types: list[str] = []
         for channel, (topic, type_name) in enumerate(zip(p.forward_topics, p.forward_types, strict=True)):
@@ -220,7 +221,7 @@ class SerialBridge(Node):
 
     # -- host to device ---------------------------------------------------------------------------
 
-    def _on_forward(self, channel: int, msg: Any) -> None:
+    def _on_forward(self, channel: int, msg: Any) -> None:  # any forward_types type
         rate = self.params.forward_rate_hz
         if rate > 0 and self.now_ns() - self._last_sent_ns.get(channel, -(10**18)) < 1e9 / rate:
             self._pending[channel] = msg  # the newest waits for its turn; older ones are replaced

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from physpose.interfaces.messages import DiagnosticArray
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import QoS
 
@@ -62,11 +63,11 @@ class Summary(Node):
         self.process_nodes: dict[str, set[str]] = {}  # pid -> every node seen in that process
         self.blocks: list[str] = []
         self._start = time.monotonic()
-        self.create_subscription("diagnostic_msgs/msg/DiagnosticArray", "/diagnostics", self._on_diagnostics,
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                  QoS(depth=100))  # fmt: skip
         self.create_timer(self.params.report_s, self._tick)
 
-    def _on_diagnostics(self, msg: Any) -> None:
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             self.latest[status.name] = {"level": int(status.level), "message": status.message, "values": values}

@@ -12,13 +12,13 @@ history step per agent and no samples: positions in metres in the ground frame, 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from physpose.calibration import read_camera_info, resolve_camera_info_url
 from physpose.calibration.ground import pixel_to_ground, read_ground
 from physpose.interfaces import ns_from_time
+from physpose.interfaces.messages import AgentTrajectories, Keypoints2D
 from physpose.node import Node, NodeOptions, ParameterError, param
 from physpose.qos import DEFAULT, SENSOR_DATA
 from physpose.trajectories.bags import agents_msg
@@ -64,7 +64,7 @@ class TrackerParams:
     )
 
 
-def feet_pixels(msg: Any, min_conf: float) -> np.ndarray:
+def feet_pixels(msg: Keypoints2D, min_conf: float) -> np.ndarray:
     """(M, 2) feet pixel of each person: mean of the confident ankles, else the box's bottom centre."""
     n = int(msg.num_people)
     boxes = np.asarray(msg.boxes, dtype=np.float64).reshape(n, 4) if len(msg.boxes) else np.full((n, 4), np.nan)
@@ -109,10 +109,10 @@ class Tracker(Node):
                 pixel_noise_px=p.pixel_noise_px,
             )
         )
-        self._pub = self.create_publisher("physpose_msgs/msg/AgentTrajectories", "agents", DEFAULT)
-        self.create_subscription("physpose_msgs/msg/Keypoints2D", "keypoints", self._on_detections, SENSOR_DATA)
+        self._pub = self.create_publisher(AgentTrajectories, "agents", DEFAULT)
+        self.create_subscription(Keypoints2D, "keypoints", self._on_detections, SENSOR_DATA)
 
-    def _on_detections(self, msg: Any) -> None:
+    def _on_detections(self, msg: Keypoints2D) -> None:
         stamp = ns_from_time(msg.header.stamp)
         n = int(msg.num_people)
         if n:

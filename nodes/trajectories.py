@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from physpose.interfaces import ns_from_time, time_from_ns
+from physpose.interfaces.messages import AgentTrajectories, Header
 from physpose.node import Node, NodeOptions, param
 from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT
@@ -64,8 +65,8 @@ class TrajectoriesNode(Node):
         p = self.params
         self.forecaster: Forecaster = make_forecaster(p.forecaster, p.fold, p.models or None, p.threads, p.max_group)
         self.history = AgentHistory(p.reset_gap_s, p.min_history_steps)
-        self._pub = self.create_publisher("physpose_msgs/msg/AgentTrajectories", "trajectories", DEFAULT)
-        self.create_subscription("physpose_msgs/msg/AgentTrajectories", "agents", self._on_agents, DEFAULT)
+        self._pub = self.create_publisher(AgentTrajectories, "trajectories", DEFAULT)
+        self.create_subscription(AgentTrajectories, "agents", self._on_agents, DEFAULT)
         self.create_timer(1.0 / p.rate_hz, self._tick)
         self._latest: Any = None
         self._fresh = False
@@ -76,7 +77,7 @@ class TrajectoriesNode(Node):
         self._worker = ThreadPoolExecutor(1, thread_name_prefix="forecast") if p.background else None
         self._pending: Future[Any] | None = None
 
-    def _on_agents(self, msg: Any) -> None:
+    def _on_agents(self, msg: AgentTrajectories) -> None:
         n = int(msg.num_agents)
         steps = int(msg.history_steps) or 1
         hist = np.asarray(msg.history, dtype=np.float64).reshape(n, steps, 2)
@@ -108,7 +109,7 @@ class TrajectoriesNode(Node):
                 self._pending = self._worker.submit(self._compute, now, end, ids, past)
         if self._latest is not None:
             # a new message each tick: a published message is shared in-process and never mutated
-            header = self.msg("std_msgs/msg/Header")(stamp=time_from_ns(now), frame_id=self._latest.header.frame_id)
+            header = Header(stamp=time_from_ns(now), frame_id=self._latest.header.frame_id)
             self._pub.publish(dataclasses.replace(self._latest, header=header))
 
     def _compute(self, now: int, end: int, ids: list[int], past: np.ndarray) -> Any:
@@ -139,8 +140,8 @@ def trajectories_msg(
     weights: np.ndarray,
     frame_id: str,
 ) -> Any:
-    cls = node.msg("physpose_msgs/msg/AgentTrajectories")
-    header = node.msg("std_msgs/msg/Header")(stamp=time_from_ns(now), frame_id=frame_id)
+    cls = AgentTrajectories
+    header = Header(stamp=time_from_ns(now), frame_id=frame_id)
     k = int(samples.shape[0]) if len(ids) else 0
     return cls(
         header=header,

@@ -22,6 +22,7 @@ from rosbags.typesys import Stores, get_types_from_msg
 from rosbags.typesys.base import normalize_fieldname
 from rosbags.typesys.store import Typestore
 
+import physpose.interfaces.messages as generated
 from physpose.errors import PhysposeError
 from physpose.resources import share_dir
 
@@ -152,7 +153,20 @@ def typestore() -> Typestore:
     for path in sorted(folder.glob(f"{EXTERNAL_FOLDER}/*/*.msg")):
         types.update(get_types_from_msg(path.read_text(), f"{path.parent.name}/msg/{path.stem}"))
     store.register(types)
+    _use_generated_classes(store)
     return store
+
+
+def _use_generated_classes(store: Typestore) -> None:
+    """The store decodes into physpose.interfaces.messages' typed classes (generated from the same msgs/);
+    a definition that differs from the generated one is an InterfaceError naming the command that fixes it."""
+    for name, fielddefs in generated.FIELDDEFS.items():
+        if tuple(store.fielddefs.get(name, ())) != tuple(fielddefs):
+            raise InterfaceError(
+                f"physpose/interfaces/messages.py is stale for {name} (msgs/ changed): "
+                "run python -m physpose.interfaces.generate"
+            )
+        store.types[name] = getattr(generated, name.replace("/", "__"))
 
 
 def type_name(msg_type: MessageType) -> str:

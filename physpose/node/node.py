@@ -13,7 +13,7 @@ import socket
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal, TypeVar, overload
 
 from physpose.bus import Publisher, Subscription
 from physpose.interfaces import MessageType, header, msg_class, ns_from_time, type_name
@@ -38,6 +38,8 @@ from physpose.node.parameters import (
 from physpose.qos import DEFAULT, LATEST, QoS
 
 __all__ = ["Node", "NodeOptions", "Timer"]
+
+M = TypeVar("M")  # a message class of physpose.interfaces.messages
 
 _HOSTNAME = socket.gethostname()
 _PID = os.getpid()
@@ -218,6 +220,28 @@ class Node:
         self.publishers.append(pub)
         return pub
 
+    @overload
+    def create_subscription(
+        self,
+        msg_type: type[M],
+        topic: str,
+        callback: Callable[[M], None],
+        qos: QoS = DEFAULT,
+        *,
+        raw: Literal[False] = False,
+    ) -> Subscription: ...
+
+    @overload
+    def create_subscription(
+        self,
+        msg_type: MessageType,
+        topic: str,
+        callback: Callable[[Any], None],
+        qos: QoS = DEFAULT,
+        *,
+        raw: bool = False,
+    ) -> Subscription: ...
+
     def create_subscription(
         self,
         msg_type: MessageType,
@@ -227,7 +251,9 @@ class Node:
         *,
         raw: bool = False,
     ) -> Subscription:
-        """`raw=True` delivers `SerializedMessage`s (CDR bytes) instead of message objects."""
+        """A message class (physpose.interfaces.messages: `create_subscription(Image, "image", cb)`) types
+        the callback (`cb(msg: Image)`); a type name is accepted too. `raw=True` delivers
+        `SerializedMessage`s (CDR bytes) instead of message objects."""
         sub = Subscription(
             self._handle,
             self.resolve_topic(topic),
