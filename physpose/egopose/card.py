@@ -28,6 +28,7 @@ from physpose.errors import PolicyCardError
 from physpose.flow import FlowSettings
 from physpose.humanoid.control import ResidualBound
 from physpose.policies.action import ActionSpace
+from physpose.policies.failsafe import THESIS_CONSECUTIVE, THESIS_KAPPA
 
 __all__ = ["CARD_NAME", "NETWORKS", "EgoCard", "default_model_dir", "read_card", "write_card"]
 
@@ -65,8 +66,8 @@ class EgoCard(ModelCard, kind="egopose"):
     fps: float = 30.0
     forecast_context_frames: int = 30  # past states the kinematic baseline reads
     forecast_steps: int = 90
-    fail_safe_kappa: float = 0.6  # the value fail-safe's threshold and the low frames in a row that fire it,
-    fail_safe_consecutive: int = 1  # calibrated on val by training
+    fail_safe_kappa: float = THESIS_KAPPA  # the value fail-safe's threshold and the low frames in a row that
+    fail_safe_consecutive: int = THESIS_CONSECUTIVE  # fire it, calibrated on val by training
     licence: str = field(default=LICENCE, kw_only=True)
 
     @property
@@ -111,8 +112,8 @@ class EgoCard(ModelCard, kind="egopose"):
             fps=float(d["fps"]),
             forecast_context_frames=int(d["forecast_context_frames"]),
             forecast_steps=int(d["forecast_steps"]),
-            fail_safe_kappa=float(d.get("fail_safe", {}).get("kappa", 0.6)),
-            fail_safe_consecutive=int(d.get("fail_safe", {}).get("consecutive", 1)),
+            fail_safe_kappa=float(d.get("fail_safe", {}).get("kappa", THESIS_KAPPA)),
+            fail_safe_consecutive=int(d.get("fail_safe", {}).get("consecutive", THESIS_CONSECUTIVE)),
             **cls.shared_fields(d),
         )
 

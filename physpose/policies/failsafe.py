@@ -13,18 +13,20 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["FAIL_SAFE_MODES", "FailSafe", "calibrate"]
+__all__ = ["FAIL_SAFE_MODES", "THESIS_CONSECUTIVE", "THESIS_KAPPA", "FailSafe", "calibrate"]
 
 FAIL_SAFE_MODES = ("value", "naive", "off")
+THESIS_KAPPA = 0.6  # the thesis's threshold and low frames in a row: the defaults wherever a card names none
+THESIS_CONSECUTIVE = 1
 
 
 @dataclass
 class FailSafe:
     mode: str = "value"
-    kappa: float = 0.6
+    kappa: float = THESIS_KAPPA
     head_height: float = 0.9  # m, the naive rule
     warmup: int = 15  # states averaged before the value rule may fire
-    consecutive: int = 1  # low frames in a row that fire the value rule
+    consecutive: int = THESIS_CONSECUTIVE  # low frames in a row that fire the value rule
     mean: float = field(default=0.0, init=False)
     count: int = field(default=0, init=False)
     lows: int = field(default=0, init=False)
@@ -69,7 +71,7 @@ def calibrate(
     the best candidate and all of them ({kappa, consecutive, detected, false_alarms})."""
     rows = []
     for consecutive in (1, 2, 3):
-        for kappa in (0.6, 0.5, 0.4, 0.7, 0.3):
+        for kappa in (THESIS_KAPPA, 0.5, 0.4, 0.7, 0.3):
             hits = false = 0
             for values, fell in episodes:
                 fs = FailSafe("value", kappa, consecutive=consecutive)
@@ -81,5 +83,5 @@ def calibrate(
                         break
                     false += 1
             rows.append({"kappa": kappa, "consecutive": consecutive, "detected": hits, "false_alarms": false})
-    best = max(rows, key=lambda r: (r["detected"] - r["false_alarms"], r["kappa"] == 0.6, -r["consecutive"]))
+    best = max(rows, key=lambda r: (r["detected"] - r["false_alarms"], r["kappa"] == THESIS_KAPPA, -r["consecutive"]))
     return best, rows
