@@ -16,6 +16,7 @@ import numpy.typing as npt
 import yaml
 
 from physpose.calibration.errors import CalibrationError
+from physpose.interfaces.messages import CameraInfo, RegionOfInterest
 
 __all__ = [
     "DISTORTION_MODELS",
@@ -214,10 +215,10 @@ def camera_info_message(
 ) -> Any:
     """sensor_msgs/CameraInfo for a `width`x`height` stream; None gives the all-zero 'uncalibrated' info
     that camera_info_manager publishes for a camera without a calibration file."""
-    from physpose.interfaces import header, msg_class
+    from physpose.interfaces import header
 
-    cls = msg_class("sensor_msgs/msg/CameraInfo")
-    roi = msg_class("sensor_msgs/msg/RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+    cls = CameraInfo
+    roi = RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
     if calibration is None:
         return cls(
             header=header(stamp_ns, frame_id),

@@ -9,14 +9,14 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from physpose.interfaces.typestore import msg_class
+from physpose.interfaces.messages import Header, HumanPose, HumanPoses, Point, Pose, Quaternion, Time, Vector3, Wrench
 
 __all__ = ["header", "human_pose", "human_poses", "ns_from_time", "time_from_ns"]
 
 def time_from_ns(ns: int) -> Any:
     """builtin_interfaces/Time from integer nanoseconds."""
     sec, nanosec = divmod(int(ns), 1_000_000_000)
-    return msg_class("builtin_interfaces/msg/Time")(sec=sec, nanosec=nanosec)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def ns_from_time(stamp: Any) -> int:
@@ -26,7 +26,7 @@ def ns_from_time(stamp: Any) -> int:
 
 def header(stamp_ns: int, frame_id: str = "") -> Any:
     """std_msgs/Header."""
-    return msg_class("std_msgs/msg/Header")(stamp=time_from_ns(stamp_ns), frame_id=frame_id)
+    return Header(stamp=time_from_ns(stamp_ns), frame_id=frame_id)
 
 
 def human_pose(
@@ -50,24 +50,24 @@ def human_pose(
     """
     q = np.asarray(qpos, dtype=np.float64)
     w = np.zeros(6) if residual is None else np.asarray(residual, dtype=np.float64)
-    vec = msg_class("geometry_msgs/msg/Vector3")
-    return msg_class("physpose_msgs/msg/HumanPose")(
+    vec = Vector3
+    return HumanPose(
         header=header(stamp_ns, frame_id),
         joint_names=list(joint_names),
         qpos=np.array(q, dtype=np.float64),
         qvel=np.array(qvel, dtype=np.float64),
         body_names=list(body_names),
         body_positions=np.array(body_positions, dtype=np.float64).reshape(-1),
-        root_pose=msg_class("geometry_msgs/msg/Pose")(
-            position=msg_class("geometry_msgs/msg/Point")(x=float(q[0]), y=float(q[1]), z=float(q[2])),
-            orientation=msg_class("geometry_msgs/msg/Quaternion")(
+        root_pose=Pose(
+            position=Point(x=float(q[0]), y=float(q[1]), z=float(q[2])),
+            orientation=Quaternion(
                 x=float(q[4]), y=float(q[5]), z=float(q[6]), w=float(q[3])
             ),
         ),
         value=float(value),
         fail_safe=bool(fail_safe),
         resets=int(resets),
-        residual=msg_class("geometry_msgs/msg/Wrench")(
+        residual=Wrench(
             force=vec(x=float(w[0]), y=float(w[1]), z=float(w[2])),
             torque=vec(x=float(w[3]), y=float(w[4]), z=float(w[5])),
         ),
@@ -79,6 +79,6 @@ def human_poses(stamp_ns: int, frame_id: str, ids: list[int], poses: list[Any]) 
     """physpose_msgs/HumanPoses: several people's HumanPose (built with `human_pose`) by track id."""
     if len(ids) != len(poses):
         raise ValueError(f"human_poses: {len(ids)} ids for {len(poses)} poses")
-    return msg_class("physpose_msgs/msg/HumanPoses")(
+    return HumanPoses(
         header=header(stamp_ns, frame_id), ids=np.array(ids, dtype=np.uint32), poses=list(poses)
     )

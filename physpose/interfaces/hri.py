@@ -14,7 +14,17 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.interfaces.convert import header
-from physpose.interfaces.typestore import InterfaceError, msg_class
+from physpose.interfaces.messages import (
+    IdsList,
+    JointState,
+    NormalizedPointOfInterest2D,
+    Quaternion,
+    Skeleton2D,
+    Transform,
+    TransformStamped,
+    Vector3,
+)
+from physpose.interfaces.typestore import InterfaceError
 
 __all__ = [
     "OPENPOSE_18",
@@ -46,7 +56,7 @@ def body_topic(track_id: int, leaf: str) -> str:
 
 def ids_list(stamp_ns: int, frame_id: str, track_ids: Sequence[int]) -> Any:
     """hri_msgs/IdsList of the bodies followed now (/humans/bodies/tracked)."""
-    return msg_class("hri_msgs/msg/IdsList")(header=header(stamp_ns, frame_id), ids=[body_id(i) for i in track_ids])
+    return IdsList(header=header(stamp_ns, frame_id), ids=[body_id(i) for i in track_ids])
 
 
 def skeleton2d(stamp_ns: int, frame_id: str, names: Sequence[str], keypoints: npt.NDArray[Any], width: int,
@@ -58,7 +68,7 @@ def skeleton2d(stamp_ns: int, frame_id: str, names: Sequence[str], keypoints: np
         raise InterfaceError(f"skeleton2d: image size {width}x{height} is not positive")
     kp = np.asarray(keypoints, dtype=np.float64).reshape(len(names), 3)
     index = {n: i for i, n in enumerate(names)}
-    point = msg_class("hri_msgs/msg/NormalizedPointOfInterest2D")
+    point = NormalizedPointOfInterest2D
 
     def get(name: str) -> tuple[float, float, float]:
         if name == "neck" and "neck" not in index and {"left_shoulder", "right_shoulder"} <= set(index):
@@ -76,7 +86,7 @@ def skeleton2d(stamp_ns: int, frame_id: str, names: Sequence[str], keypoints: np
         inside = np.isfinite([x, y, c]).all() and 0.0 <= x <= 1.0 and 0.0 <= y <= 1.0
         points.append(point(x=float(np.clip(x, 0, 1)) if inside else 0.0, y=float(np.clip(y, 0, 1)) if inside else 0.0,
                             c=float(np.clip(c, 0, 1)) if inside else 0.0))  # fmt: skip
-    return msg_class("hri_msgs/msg/Skeleton2D")(header=header(stamp_ns, frame_id), skeleton=points)
+    return Skeleton2D(header=header(stamp_ns, frame_id), skeleton=points)
 
 
 def joint_state(pose: Any, track_id: int) -> Any:
@@ -88,7 +98,7 @@ def joint_state(pose: Any, track_id: int) -> Any:
         raise InterfaceError(f"joint_state: {len(names)} joint names for {len(q)} qpos and {len(dq)} qvel "
                              "(expected a free root and one value per hinge)")  # fmt: skip
     suffix = body_id(track_id)
-    return msg_class("sensor_msgs/msg/JointState")(
+    return JointState(
         header=pose.header, name=[f"{n}_{suffix}" for n in names], position=q[7:].copy(), velocity=dq[6:].copy(),
         effort=np.zeros(0, dtype=np.float64),
     )  # fmt: skip
@@ -97,9 +107,9 @@ def joint_state(pose: Any, track_id: int) -> Any:
 def root_transform(pose: Any, track_id: int) -> Any:
     """geometry_msgs/TransformStamped header.frame_id -> body_<id> of a HumanPose's root pose."""
     p, o = pose.root_pose.position, pose.root_pose.orientation
-    vec, quat = msg_class("geometry_msgs/msg/Vector3"), msg_class("geometry_msgs/msg/Quaternion")
-    return msg_class("geometry_msgs/msg/TransformStamped")(
+    vec, quat = Vector3, Quaternion
+    return TransformStamped(
         header=pose.header, child_frame_id=f"body_{body_id(track_id)}",
-        transform=msg_class("geometry_msgs/msg/Transform")(translation=vec(x=p.x, y=p.y, z=p.z),
+        transform=Transform(translation=vec(x=p.x, y=p.y, z=p.z),
                                                            rotation=quat(x=o.x, y=o.y, z=o.z, w=o.w)),
     )  # fmt: skip

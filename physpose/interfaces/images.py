@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+import physpose.interfaces.messages as messages
 from physpose.interfaces.convert import header
-from physpose.interfaces.typestore import InterfaceError, msg_class
+from physpose.interfaces.typestore import InterfaceError
 
 __all__ = [
     "ENCODINGS",
@@ -79,7 +80,7 @@ def image_from_array(array: npt.NDArray[Any], encoding: str, stamp_ns: int, fram
         raise InterfaceError(f"array of shape {array.shape} does not fit encoding {encoding}")
     array = np.ascontiguousarray(array, dtype=np.dtype(enc.dtype))
     height, width = array.shape[:2]
-    return msg_class("sensor_msgs/msg/Image")(
+    return messages.Image(
         header=header(stamp_ns, frame_id),
         height=height,
         width=width,
@@ -219,7 +220,7 @@ def compress(image: Image, encoding: str, stamp_ns: int, frame_id: str, *, fmt: 
     ok, data = cv2.imencode(".jpg" if fmt == "jpeg" else ".png", bgr, params)
     if not ok:
         raise InterfaceError(f"{fmt} encoding of a {image.shape} image failed")
-    return msg_class("sensor_msgs/msg/CompressedImage")(
+    return messages.CompressedImage(
         header=header(stamp_ns, frame_id),
         format=f"{encoding}; {fmt} compressed {'mono8' if mono else 'bgr8'}",
         data=data.reshape(-1),

@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.interfaces.convert import header, time_from_ns
+from physpose.interfaces.messages import UUID, Duration, People, Person, Point, Pose, Quaternion
 from physpose.interfaces.typestore import InterfaceError, msg_class
 
 __all__ = ["PEDESTRIAN_SIZE", "object_uuid", "people", "predicted_objects", "trajectory_arrays"]
@@ -42,12 +43,12 @@ def trajectory_arrays(msg: Any) -> tuple[npt.NDArray[np.float64], npt.NDArray[np
 
 
 def _yaw_quat(yaw: float) -> Any:
-    return msg_class("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=float(np.sin(yaw / 2)), w=float(np.cos(yaw / 2)))
+    return Quaternion(x=0.0, y=0.0, z=float(np.sin(yaw / 2)), w=float(np.cos(yaw / 2)))
 
 
 def _pose(xy: npt.NDArray[np.float64], yaw: float) -> Any:
-    point = msg_class("geometry_msgs/msg/Point")(x=float(xy[0]), y=float(xy[1]), z=0.0)
-    return msg_class("geometry_msgs/msg/Pose")(position=point, orientation=_yaw_quat(yaw))
+    point = Point(x=float(xy[0]), y=float(xy[1]), z=0.0)
+    return Pose(position=point, orientation=_yaw_quat(yaw))
 
 
 def _headings(points: npt.NDArray[np.float64], start_yaw: float) -> list[float]:
@@ -86,7 +87,7 @@ def predicted_objects(msg: Any) -> Any:
           "Polygon")}  # fmt: skip
     zero = g["Vector3"](x=0.0, y=0.0, z=0.0)
     cov = np.zeros(36, dtype=np.float64)
-    duration = msg_class("builtin_interfaces/msg/Duration")
+    duration = Duration
     step = time_from_ns(round(dt * 1e9))
     objects = []
     for a, agent in enumerate(msg.agent_ids):
@@ -110,7 +111,7 @@ def predicted_objects(msg: Any) -> Any:
         shape = cls["Shape"](type=cls["Shape"].CYLINDER, footprint=g["Polygon"](points=[]), dimensions=size)
         label = cls["ObjectClassification"](label=cls["ObjectClassification"].PEDESTRIAN, probability=1.0)
         objects.append(cls["PredictedObject"](
-            object_id=msg_class("unique_identifier_msgs/msg/UUID")(uuid=object_uuid(int(agent))),
+            object_id=UUID(uuid=object_uuid(int(agent))),
             existence_probability=1.0, classification=[label], kinematics=kin, shape=shape))  # fmt: skip
     return cls["PredictedObjects"](header=_forecast_header(msg), objects=objects)
 
@@ -125,12 +126,12 @@ def people(msg: Any) -> Any:
     forecast; reliability 1; name the track id), what Nav2's social layers read."""
     hist, _, _ = trajectory_arrays(msg)
     dt = float(msg.dt)
-    point = msg_class("geometry_msgs/msg/Point")
-    person = msg_class("people_msgs/msg/Person")
+    point = Point
+    person = Person
     out = []
     for a, agent in enumerate(msg.agent_ids):
         pos, vel = hist[a, -1], _velocity(hist[a], dt)
         out.append(person(name=str(int(agent)), position=point(x=float(pos[0]), y=float(pos[1]), z=0.0),
                           velocity=point(x=float(vel[0]), y=float(vel[1]), z=0.0), reliability=1.0,
                           tagnames=[], tags=[]))  # fmt: skip
-    return msg_class("people_msgs/msg/People")(header=_forecast_header(msg), people=out)
+    return People(header=_forecast_header(msg), people=out)

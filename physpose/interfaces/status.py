@@ -5,11 +5,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from physpose.interfaces.typestore import msg_class
+from physpose.interfaces.messages import NodeStatus
 
 __all__ = ["ERROR", "OK", "STALE", "WARN"]
 
-_STATUS: Any = msg_class("physpose_msgs/msg/NodeStatus")
+_STATUS: Any = NodeStatus
 
 OK: int = int(_STATUS.OK)
 WARN: int = int(_STATUS.WARN)

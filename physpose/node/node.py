@@ -15,8 +15,10 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal, TypeVar, overload
 
+import physpose.interfaces.messages as messages
 from physpose.bus import Publisher, Subscription
 from physpose.interfaces import MessageType, header, msg_class, ns_from_time, type_name
+from physpose.interfaces.messages import DiagnosticArray, DiagnosticStatus, KeyValue, NodeStatus
 from physpose.names import (
     Remapping,
     expand_topic_name,
@@ -130,7 +132,7 @@ class Node:
             sim=self._declare(USE_SIM_TIME_PARAM)
         )
         if self._clock.sim:
-            self.create_subscription("rosgraph_msgs/msg/Clock", "/clock", self._on_clock, LATEST)
+            self.create_subscription(messages.Clock, "/clock", self._on_clock, LATEST)
         self._worst: tuple[int, str] | None = None  # the most severe status reported since the last diagnostics
         self._diag_counts: dict[int, int] = {}
         self._diag_last_ns: int | None = None
@@ -210,7 +212,8 @@ class Node:
 
     @staticmethod
     def msg(msg_type: MessageType) -> type:
-        """The message class of a type name, e.g. `self.msg("sensor_msgs/msg/Image")`."""
+        """The message class of a type name, e.g. `self.msg("sensor_msgs/msg/Image")` (or import it from
+        physpose.interfaces.messages: `Image`)."""
         return msg_class(msg_type)
 
     # -- entities ---------------------------------------------------------------------------------
@@ -289,10 +292,10 @@ class Node:
     def report_status(self, level: int, message: str, **values: object) -> None:
         """Publishes a physpose_msgs/NodeStatus on /node_status (levels: NodeStatus.OK, WARN, ERROR, STALE)."""
         if self._status_pub is None:
-            self._status_pub = self.create_publisher("physpose_msgs/msg/NodeStatus", STATUS_TOPIC)
+            self._status_pub = self.create_publisher(NodeStatus, STATUS_TOPIC)
         if self._worst is None or level >= self._worst[0]:
             self._worst = (level, message)
-        cls = msg_class("physpose_msgs/msg/NodeStatus")
+        cls = NodeStatus
         self._status_pub.publish(
             cls(
                 header=header(self.now_ns()),
@@ -315,7 +318,7 @@ class Node:
         messages its subscriptions lost (dropped from full queues, undecodable), its callback errors and
         the node's own values (`diagnostic_values`)."""
         if self._diag_pub is None:
-            self._diag_pub = self.create_publisher("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_TOPIC)
+            self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC)
         now = self.now_ns()
         seconds = (now - self._diag_last_ns) / 1e9 if self._diag_last_ns is not None else 0.0
         values: dict[str, object] = {}
@@ -355,10 +358,10 @@ class Node:
             values["diagnostic values"] = f"failed: {type(err).__name__}: {err}"
         level, message = self._worst or (0, "ok")
         self._worst, self._diag_last_ns = None, now
-        kv, status = msg_class("diagnostic_msgs/msg/KeyValue"), msg_class("diagnostic_msgs/msg/DiagnosticStatus")
+        kv, status = KeyValue, DiagnosticStatus
         entry = status(level=int(level), name=self.fully_qualified_name, message=message, hardware_id=_HOSTNAME,
                        values=[kv(key=k, value=str(v)) for k, v in values.items()])  # fmt: skip
-        self._diag_pub.publish(msg_class("diagnostic_msgs/msg/DiagnosticArray")(header=header(now), status=[entry]))
+        self._diag_pub.publish(DiagnosticArray(header=header(now), status=[entry]))
 
     def check_subscriptions(self) -> None:
         """Logs and reports on /node_status what the subscriptions lost: messages dropped from a full queue

@@ -25,7 +25,8 @@ from physpose.bag.model import Compression
 from physpose.bag.reader import BagReader, PathArg
 from physpose.bag.writer import BagWriter, WriterOptions
 from physpose.bus import Publisher, SerializedMessage
-from physpose.interfaces import msg_class, time_from_ns
+from physpose.interfaces import time_from_ns
+from physpose.interfaces.messages import Clock
 from physpose.names import expand_topic_name
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
 from physpose.qos import LATEST, QoS
@@ -85,8 +86,8 @@ class Lockstep:
         self._player = Node("lockstep_player", NodeOptions(context=self.context))
         self._recorder = Node("lockstep_recorder", NodeOptions(context=self.context))
         self._publishers: dict[str, Publisher] = {}
-        self._clock: Publisher = self._player.create_publisher("rosgraph_msgs/msg/Clock", CLOCK_TOPIC, LATEST)
-        self._clock_msg = msg_class("rosgraph_msgs/msg/Clock")
+        self._clock: Publisher = self._player.create_publisher(Clock, CLOCK_TOPIC, LATEST)
+        self._clock_msg = Clock
         self._nodes: list[Node] = []
         self._now_ns = 0
         self._writer: BagWriter | None = None

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from physpose.bag import BagError, BagWriter
-from physpose.interfaces import msg_class, serialize, time_from_ns
+from physpose.interfaces import serialize, time_from_ns
+from physpose.interfaces.messages import AgentTrajectories, Header
 from physpose.trajectories.data import DT, FRAME_STEP, PAST_STEPS, Sample, read_table
 
 __all__ = ["agents_msg", "frames_to_bag", "sample_frames", "scene_frames"]
@@ -27,8 +28,8 @@ Frame = tuple[int, list[int], np.ndarray]  # stamp ns, ids, positions (N, 2)
 
 def agents_msg(stamp_ns: int, ids: Sequence[int], positions: np.ndarray, frame_id: str = "world") -> Any:
     """Agent positions as an AgentTrajectories message: history_steps 1, no samples."""
-    cls = msg_class("physpose_msgs/msg/AgentTrajectories")
-    header = msg_class("std_msgs/msg/Header")(stamp=time_from_ns(stamp_ns), frame_id=frame_id)
+    cls = AgentTrajectories
+    header = Header(stamp=time_from_ns(stamp_ns), frame_id=frame_id)
     return cls(
         header=header,
         forecast_stamp=time_from_ns(stamp_ns),

@@ -18,7 +18,8 @@ import numpy.typing as npt
 from physpose.bag import BagWriter
 from physpose.calibration import CameraCalibration, write_camera_info
 from physpose.calibration.ground import GroundPlane, ground_from_height_pitch, ground_to_pixel, write_ground
-from physpose.interfaces import msg_class, serialize, time_from_ns
+from physpose.interfaces import serialize, time_from_ns
+from physpose.interfaces.messages import Header, Keypoints2D
 from physpose.trajectories.data import DT, FRAME_STEP, read_table
 
 __all__ = ["VirtualCamera", "Walkers", "detections_bag", "walkers", "write_scene"]
@@ -77,7 +78,7 @@ def detections_bag(
     stamps = sorted({int(s) for st, _ in truth.values() for s in st})
     hide_from = truth[hidden][0][len(truth[hidden][0]) // 2] if hidden is not None else -1
     hide_until = hide_from + round(hidden_s * 1e9)
-    header_cls, msg_cls = msg_class("std_msgs/msg/Header"), msg_class("physpose_msgs/msg/Keypoints2D")
+    header_cls, msg_cls = Header, Keypoints2D
     path = Path(path)
     with BagWriter(path) as writer:
         writer.add_channel(topic, "physpose_msgs/msg/Keypoints2D")

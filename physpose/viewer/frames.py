@@ -7,8 +7,8 @@ import math
 from collections.abc import Iterable
 from typing import Any
 
-from physpose.interfaces import msg_class
 from physpose.interfaces.convert import header
+from physpose.interfaces.messages import Quaternion, TFMessage, Transform, TransformStamped, Vector3
 
 __all__ = ["parse_transform", "static_transforms"]
 
@@ -29,14 +29,14 @@ def parse_transform(line: str) -> tuple[str, str, float, float, float, float]:
 
 def static_transforms(stamp_ns: int, lines: Iterable[str]) -> Any:
     """A TFMessage of the transforms parent -> child of `lines` ('parent child x y z yaw_deg')."""
-    vec, quat = msg_class("geometry_msgs/msg/Vector3"), msg_class("geometry_msgs/msg/Quaternion")
+    vec, quat = Vector3, Quaternion
     out = []
     for line in lines:
         parent, child, x, y, z, yaw = parse_transform(line)
         half = math.radians(yaw) / 2
-        out.append(msg_class("geometry_msgs/msg/TransformStamped")(
+        out.append(TransformStamped(
             header=header(stamp_ns, parent), child_frame_id=child,
-            transform=msg_class("geometry_msgs/msg/Transform")(
+            transform=Transform(
                 translation=vec(x=x, y=y, z=z), rotation=quat(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))),
         ))  # fmt: skip
-    return msg_class("tf2_msgs/msg/TFMessage")(transforms=out)
+    return TFMessage(transforms=out)

@@ -17,6 +17,18 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.interfaces import header, msg_class, time_from_ns
+from physpose.interfaces.messages import (
+    ColorRGBA,
+    CompressedImage,
+    Duration,
+    Marker,
+    MarkerArray,
+    MeshFile,
+    Point,
+    Pose,
+    Quaternion,
+    Vector3,
+)
 from physpose.interfaces.prediction import trajectory_arrays
 from physpose.viewer.skeleton import bones
 
@@ -95,18 +107,18 @@ def ground_layer(style: SceneStyle) -> Layer:
 
 
 def _point(p: Points) -> Any:
-    return msg_class("geometry_msgs/msg/Point")(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+    return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
 def _identity() -> Any:
-    return msg_class("geometry_msgs/msg/Pose")(
-        position=_point(np.zeros(3)), orientation=msg_class("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=0.0, w=1.0)
+    return Pose(
+        position=_point(np.zeros(3)), orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
     )  # fmt: skip
 
 
 def _lifetime(layer: Layer, life: Any) -> Any:
     """The layer's lifetime: the ground stays (0: forever), the rest goes after `life`."""
-    duration = msg_class("builtin_interfaces/msg/Duration")
+    duration = Duration
     return duration(sec=0, nanosec=0) if layer.kind == "ground" else duration(sec=life.sec, nanosec=life.nanosec)
 
 
@@ -114,7 +126,7 @@ def scene_update(stamp_ns: int, frame_id: str, layers: Sequence[Layer], style: S
     """foxglove_msgs/SceneUpdate: one entity per layer (its id), lines, spheres or a cube for the ground."""
     f: dict[str, Any] = {n: msg_class(f"foxglove_msgs/msg/{n}") for n in
          ("SceneUpdate", "SceneEntity", "LinePrimitive", "SpherePrimitive", "CubePrimitive", "Color")}  # fmt: skip
-    vec = msg_class("geometry_msgs/msg/Vector3")
+    vec = Vector3
     life = time_from_ns(round(style.lifetime_s * 1e9))
     entities = []
     for layer in layers:
@@ -146,9 +158,9 @@ def scene_update(stamp_ns: int, frame_id: str, layers: Sequence[Layer], style: S
 
 def markers(stamp_ns: int, frame_id: str, layers: Sequence[Layer], style: SceneStyle) -> Any:
     """visualization_msgs/MarkerArray of the same layers (namespace = the layer id's first part)."""
-    marker: Any = msg_class("visualization_msgs/msg/Marker")
-    rgba = msg_class("std_msgs/msg/ColorRGBA")
-    vec = msg_class("geometry_msgs/msg/Vector3")
+    marker: Any = Marker
+    rgba = ColorRGBA
+    vec = Vector3
     life = time_from_ns(round(style.lifetime_s * 1e9))
     head = header(stamp_ns, frame_id)
     out = []
@@ -166,10 +178,10 @@ def markers(stamp_ns: int, frame_id: str, layers: Sequence[Layer], style: SceneS
             color=rgba(r=layer.rgba[0], g=layer.rgba[1], b=layer.rgba[2], a=layer.rgba[3]),
             lifetime=_lifetime(layer, life),
             frame_locked=False, points=[] if layer.kind == "ground" else [_point(p) for p in layer.points], colors=[],
-            texture_resource="", texture=msg_class("sensor_msgs/msg/CompressedImage")(
+            texture_resource="", texture=CompressedImage(
                 header=header(0), format="",
                 data=np.zeros(0, dtype=np.uint8)),
             uv_coordinates=[], text="", mesh_resource="",
-            mesh_file=msg_class("visualization_msgs/msg/MeshFile")(filename="", data=np.zeros(0, dtype=np.uint8)),
+            mesh_file=MeshFile(filename="", data=np.zeros(0, dtype=np.uint8)),
             mesh_use_embedded_materials=False))  # fmt: skip
-    return msg_class("visualization_msgs/msg/MarkerArray")(markers=out)
+    return MarkerArray(markers=out)
