@@ -8,10 +8,10 @@ bag holds) and publishes on `people` (std_msgs/msg/UInt32) how many of the frame
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
+from physpose.interfaces.messages import Keypoints2D
 from physpose.node import Node, NodeOptions, param
 from physpose.qos import SENSOR_DATA
 
@@ -22,7 +22,7 @@ class PersonCounterParams:
     min_keypoints: int = param(5, "a person counts when at least this many of their keypoints count", low=1)
 
 
-def count_people(msg: Any, min_confidence: float, min_keypoints: int) -> int:
+def count_people(msg: Keypoints2D, min_confidence: float, min_keypoints: int) -> int:
     """The people of one Keypoints2D with enough confident keypoints."""
     n, names = int(msg.num_people), len(msg.keypoint_names)
     if n == 0 or names == 0:
@@ -41,9 +41,9 @@ class PersonCounter(Node):
         super().__init__("person_counter", options)
         self.last: int | None = None
         self.pub = self.create_publisher("std_msgs/msg/UInt32", "people")
-        self.create_subscription("physpose_msgs/msg/Keypoints2D", "keypoints", self.on_keypoints, SENSOR_DATA)
+        self.create_subscription(Keypoints2D, "keypoints", self.on_keypoints, SENSOR_DATA)  # a typed callback
 
-    def on_keypoints(self, msg: Any) -> None:
+    def on_keypoints(self, msg: Keypoints2D) -> None:
         count = count_people(msg, self.params.min_confidence, self.params.min_keypoints)
         self.pub.publish(self.msg("std_msgs/msg/UInt32")(data=count))
         if count != self.last:
