@@ -7,7 +7,11 @@ Environment: its own MuJoCo world) one 30 Hz control step toward the fit, within
 physics is what makes the estimate physically plausible (feet that do not slide or sink, no jitter); the
 fit is what keeps it on the image.
 
-The step from frame k-1 to k drives the humanoid toward fit k with the fits' velocity over that interval
+The simulation keeps the camera's time: between frames k-1 and k it takes as many 30 Hz control steps as
+fit into the interval (the simulated time of each person is kept and stepped while it is more than half a
+control step behind the frame's stamp: one step per frame at 30 fps, 6 per 5 frames at 25 fps, 3 per frame
+at 10 fps; at most `max_steps` per frame, a longer gap starts the person over at the fit). Each step of
+the interval from frame k-1 to k drives the humanoid toward fit k with the fits' velocity over that interval
 (finite differences, smoothed exponentially: `smoothing`; `lead`), plus `feedforward` times the change of
 that velocity as feed-forward acceleration; PD feedback on the whole state takes up the simulation's
 drift. (`lead=False` tracks the fits as the expert tracks a clip: fit k-1 and its velocity as the
@@ -95,6 +99,7 @@ class BodySettings:
     head_drop_m: float = 0.4  # a step fails when the simulated head is this far below the fit's head
     max_drift_m: float = 0.5  # ... or when the bodies are this far (mean) from the fit's
     max_dt_s: float = 0.2  # frames further apart than this restart the finite differences (no velocity)
+    max_steps: int = 6  # most control steps per frame (the simulated time catches up with the stamps)
     policy: str | None = None  # a SimPoE model folder ("default": models/simpoe); None: the expert alone
     refine: bool = True  # with a policy: the refinement unit refines the fit (False: "w/o Refine")
     meta_pd: bool = True  # with a policy: its meta-PD gains (False: unit gains, "w/o Meta-PD")
@@ -165,6 +170,7 @@ class Person:
     steps: int = 0
     fail_safe: FailSafe | None = None  # the value fail-safe (with a policy whose card calibrated one)
     fail_safes: int = 0
+    sim_ns: int = 0  # the simulated time of the humanoid, on the stamps' clock
 
 
 @dataclass
@@ -191,8 +197,8 @@ class BodyEstimator:
         policy: ControlPolicy | None = None,
         hook: ControlHook | None = None,
     ) -> None:
-        if settings.timeout_s <= 0 or settings.max_people < 1:
-            raise ValueError(f"timeout_s must be positive and max_people at least 1 ({settings})")
+        if settings.timeout_s <= 0 or settings.max_people < 1 or settings.max_steps < 1:
+            raise ValueError(f"timeout_s must be positive, max_people and max_steps at least 1 ({settings})")
         self.settings = settings
         self.calibration = calibration
         self.ground = ground
@@ -312,31 +318,41 @@ class BodyEstimator:
             bodies = body_positions(person.fit.humanoid, q_fit[None])[0]
         else:
             ph = person.physics
-            if not person.started or not person.fits:
-                ph.reset(q_fit, v_fit)
+            step_ns = round(ph.humanoid.control_dt * 1e9)
+            steps = (stamp_ns - person.sim_ns + step_ns // 2) // step_ns if person.started else 0
+            if not person.started or not person.fits or steps > s.max_steps:
+                ph.reset(q_fit, v_fit)  # a start, or a gap the simulation would not catch up with: start over
                 person.started = True
-            else:
+                person.sim_ns = stamp_ns
+            elif steps > 0:
                 _, q_prev = person.fits[-1]
                 v_ref = v_prev if v_prev is not None else v_fit
                 a_ff = s.feedforward * (v_fit - v_ref) / ph.humanoid.control_dt
-                if s.lead:
-                    expert = person.expert.act_to(q_fit, v_fit, a_ff)
-                else:
-                    expert = person.expert.act_to(q_prev, v_ref, a_ff)
-                action = expert.action
-                if self.policy is not None:
-                    tp = time.perf_counter()
-                    action, value = self._control(person, action, q_fit, v_fit)
-                    self.times.policy += time.perf_counter() - tp
-                ts = person.env.step(action)
-                person.steps += 1
-                residual = ts.report.residual.copy() if ts.report is not None else residual
-                failing = ts.failure is not None or self._off(person, q_fit)
-                if person.fail_safe is not None and np.isfinite(value):
-                    fail_safe = person.fail_safe.check(value, ph.head_height()) and not failing
+                applied = []
+                for _ in range(steps):
+                    if s.lead:
+                        expert = person.expert.act_to(q_fit, v_fit, a_ff)
+                    else:
+                        expert = person.expert.act_to(q_prev, v_ref, a_ff)
+                    action = expert.action
+                    if self.policy is not None:
+                        tp = time.perf_counter()
+                        action, value = self._control(person, action, q_fit, v_fit)
+                        self.times.policy += time.perf_counter() - tp
+                    ts = person.env.step(action)
+                    person.steps += 1
+                    person.sim_ns += step_ns
+                    applied.append(ts.report.residual if ts.report is not None else np.zeros(6))
+                    failing = ts.failure is not None or self._off(person, q_fit)
+                    if person.fail_safe is not None and np.isfinite(value):
+                        fail_safe = person.fail_safe.check(value, ph.head_height()) and not failing
+                    if failing or fail_safe:
+                        break
+                residual = np.mean(applied, axis=0)  # the mean wrench over the interval's steps
                 if failing or fail_safe:
                     before = ph.body_positions()
                     ph.reset(q_fit, v_fit)
+                    person.sim_ns = stamp_ns
                     jump = np.linalg.norm(ph.body_positions() - before, axis=1).mean()
                     teleport_m = float(jump) if np.isfinite(jump) else math.inf
                     person.resets += 1

@@ -175,3 +175,37 @@ def test_a_camera_without_calibration_is_one_clear_error(seq: Sequence) -> None:
         BodyEstimator(zero, seq.ground)
     with pytest.raises(KinematicFitError, match="no ground plane"):
         BodyEstimator(seq.calibration, None)
+
+
+@pytest.mark.parametrize(("every", "steps"), [(1, [1] * 10), (3, [3] * 10)])
+def test_the_simulation_keeps_the_cameras_time(seq: Sequence, every: int, steps: list[int]) -> None:
+    """At 10 fps (every 3rd frame of the 30 Hz sequence) each frame takes three 30 Hz control steps, so the
+    simulated body moves as fast as the person; at 30 fps one."""
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None))
+    frames = list(range(0, 11 * every, every))
+    taken = []
+    for i in frames:
+        est.step(int(seq.stamps[i]), {3: (seq.keypoints[i], seq.names)})
+        taken.append(est.people[3].steps)
+    assert np.diff(taken).tolist() == steps
+    person = est.people[3]
+    assert abs(person.sim_ns - int(seq.stamps[frames[-1]])) <= person.physics.humanoid.control_dt * 1e9 / 2
+
+
+def test_25_fps_takes_six_control_steps_per_five_frames(seq: Sequence) -> None:
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None))
+    t0 = int(seq.stamps[0])
+    for k in range(11):  # 25 fps stamps over the 30 Hz keypoints (the pose barely moves in 40 ms)
+        est.step(t0 + k * 40_000_000, {3: (seq.keypoints[k], seq.names)})
+    assert est.people[3].steps == 12  # 400 ms: twelve 33 ms steps
+
+
+def test_a_gap_the_simulation_cannot_catch_up_with_starts_over(seq: Sequence) -> None:
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None, max_steps=2))
+    est.step(int(seq.stamps[0]), {3: (seq.keypoints[0], seq.names)})
+    est.step(int(seq.stamps[1]), {3: (seq.keypoints[1], seq.names)})
+    est.step(int(seq.stamps[5]), {3: (seq.keypoints[5], seq.names)})  # 4 steps behind: more than 2
+    person = est.people[3]
+    assert person.steps == 1 and person.resets == 0 and person.sim_ns == int(seq.stamps[5])
+    with pytest.raises(ValueError, match="max_steps"):
+        BodyEstimator(seq.calibration, seq.ground, BodySettings(max_steps=0))
