@@ -249,7 +249,7 @@ def camera_info_message(
     )
 
 
-def calibration_from_camera_info(msg: Any) -> CameraCalibration:
+def calibration_from_camera_info(msg: CameraInfo) -> CameraCalibration:
     """The CameraCalibration a sensor_msgs/CameraInfo stands for (the inverse of camera_info_message)."""
     return CameraCalibration(
         int(msg.width), int(msg.height), np.asarray(msg.k, dtype=np.float64).reshape(3, 3),

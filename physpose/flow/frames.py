@@ -6,7 +6,6 @@ on generated flow sees what the node will publish.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -16,6 +15,7 @@ from physpose.flow.grid import pool_flow
 from physpose.flow.methods import FlowEstimator
 from physpose.interfaces import ENCODINGS as IMAGE_ENCODINGS
 from physpose.interfaces import to_cv
+from physpose.interfaces.messages import Image
 
 __all__ = ["DEFAULT_FLOW", "ENCODINGS", "FlowSettings", "GridFlow", "frame_for_flow"]
 
@@ -36,7 +36,7 @@ class FlowSettings:
 DEFAULT_FLOW = FlowSettings()
 
 
-def frame_for_flow(msg: Any, colour: bool) -> npt.NDArray[np.uint8]:
+def frame_for_flow(msg: Image, colour: bool) -> npt.NDArray[np.uint8]:
     """An 8-bit grey (or BGR when `colour`) frame from a sensor_msgs/Image, or FlowError/InterfaceError.
 
     mono16/16UC1 keep their high byte; 32FC1 is read as intensity in [0, 1] and must be finite
@@ -57,7 +57,7 @@ class GridFlow:
         self.settings = settings
         self.estimator = FlowEstimator(settings.method, settings.scale)
 
-    def prepare(self, msg: Any) -> npt.NDArray[np.uint8]:
+    def prepare(self, msg: Image) -> npt.NDArray[np.uint8]:
         """A sensor_msgs/Image as the estimator's input frame."""
         return self.estimator.prepare(frame_for_flow(msg, self.estimator.method.colour))
 

@@ -13,7 +13,7 @@ from physpose.interfaces.messages import Header, HumanPose, HumanPoses, Point, P
 
 __all__ = ["header", "human_pose", "human_poses", "ns_from_time", "time_from_ns"]
 
-def time_from_ns(ns: int) -> Any:
+def time_from_ns(ns: int) -> Time:
     """builtin_interfaces/Time from integer nanoseconds."""
     sec, nanosec = divmod(int(ns), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
@@ -24,7 +24,7 @@ def ns_from_time(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def header(stamp_ns: int, frame_id: str = "") -> Any:
+def header(stamp_ns: int, frame_id: str = "") -> Header:
     """std_msgs/Header."""
     return Header(stamp=time_from_ns(stamp_ns), frame_id=frame_id)
 

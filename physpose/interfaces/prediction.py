@@ -18,7 +18,17 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.interfaces.convert import header, time_from_ns
-from physpose.interfaces.messages import UUID, Duration, People, Person, Point, Pose, Quaternion
+from physpose.interfaces.messages import (
+    UUID,
+    AgentTrajectories,
+    Duration,
+    Header,
+    People,
+    Person,
+    Point,
+    Pose,
+    Quaternion,
+)
 from physpose.interfaces.typestore import InterfaceError, msg_class
 
 __all__ = ["PEDESTRIAN_SIZE", "object_uuid", "people", "predicted_objects", "trajectory_arrays"]
@@ -32,7 +42,9 @@ def object_uuid(agent_id: int) -> npt.NDArray[np.uint8]:
     return np.frombuffer(uuid.uuid5(_NAMESPACE, f"agent/{int(agent_id)}").bytes, dtype=np.uint8).copy()
 
 
-def trajectory_arrays(msg: Any) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+def trajectory_arrays(
+    msg: AgentTrajectories,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """history (N, H, 2), samples (K, N, T, 2) and weights (K,) of an AgentTrajectories, checked."""
     n, h, k, t = int(msg.num_agents), int(msg.history_steps), int(msg.num_samples), int(msg.num_steps)
     hist, samples, weights = (np.asarray(a, dtype=np.float64) for a in (msg.history, msg.samples, msg.weights))
@@ -74,7 +86,7 @@ def _state(hist: npt.NDArray[np.float64], dt: float) -> tuple[npt.NDArray[np.flo
     return hist[-1], (float(np.arctan2(vel[1], vel[0])) if speed > 1e-6 else 0.0), speed
 
 
-def predicted_objects(msg: Any) -> Any:
+def predicted_objects(msg: AgentTrajectories) -> Any:
     """autoware_perception_msgs/PredictedObjects of an AgentTrajectories (header: the forecast's frame and
     forecast_stamp, the time the initial poses hold for)."""
     hist, samples, weights = trajectory_arrays(msg)
@@ -116,12 +128,12 @@ def predicted_objects(msg: Any) -> Any:
     return cls["PredictedObjects"](header=_forecast_header(msg), objects=objects)
 
 
-def _forecast_header(msg: Any) -> Any:
+def _forecast_header(msg: AgentTrajectories) -> Header:
     stamp = msg.forecast_stamp
     return header(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec), msg.header.frame_id)
 
 
-def people(msg: Any) -> Any:
+def people(msg: AgentTrajectories) -> People:
     """people_msgs/People of an AgentTrajectories: each agent's last position and velocity (frame of the
     forecast; reliability 1; name the track id), what Nav2's social layers read."""
     hist, _, _ = trajectory_arrays(msg)

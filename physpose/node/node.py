@@ -207,7 +207,7 @@ class Node:
     def get_logger(self) -> logging.Logger:
         return self._logger
 
-    def _on_clock(self, msg: Any) -> None:
+    def _on_clock(self, msg: messages.Clock) -> None:
         self._clock.set_sim_time(ns_from_time(msg.clock))
 
     @staticmethod

@@ -15,6 +15,7 @@ import numpy.typing as npt
 
 from physpose.interfaces import ns_from_time
 from physpose.interfaces.bodies import HUMANOID_BODIES
+from physpose.interfaces.messages import AgentTrajectories, PoseForecast
 from physpose.serial_bridge.errors import SerialBridgeError
 
 __all__ = [
@@ -155,7 +156,7 @@ class CompactForecast:
     positions_mm: npt.NDArray[np.int16]
 
 
-def compact_pose_forecast(msg: Any, channel: int, bodies: Sequence[str], max_steps: int) -> CompactForecast:
+def compact_pose_forecast(msg: PoseForecast, channel: int, bodies: Sequence[str], max_steps: int) -> CompactForecast:
     """The highest-weight sample of a physpose_msgs/PoseForecast, for the named bodies, first max_steps steps."""
     s, t, names = int(msg.num_samples), int(msg.num_steps), list(msg.body_names)
     positions = np.asarray(msg.positions, np.float32)
@@ -209,7 +210,7 @@ class CompactTrajectories:
     positions_mm: npt.NDArray[np.int16]
 
 
-def compact_trajectories(msg: Any, channel: int, max_agents: int, max_steps: int) -> CompactTrajectories:
+def compact_trajectories(msg: AgentTrajectories, channel: int, max_agents: int, max_steps: int) -> CompactTrajectories:
     """The highest-weight joint sample of a physpose_msgs/AgentTrajectories (first max_agents, max_steps)."""
     s, a, t = int(msg.num_samples), int(msg.num_agents), int(msg.num_steps)
     samples = np.asarray(msg.samples, np.float32)

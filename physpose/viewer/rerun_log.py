@@ -36,13 +36,24 @@ from __future__ import annotations
 
 import dataclasses
 import threading
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from physpose.interfaces import ns_from_time
+from physpose.interfaces.messages import (
+    AgentTrajectories,
+    CompressedImage,
+    HumanPose,
+    HumanPoses,
+    Image,
+    Keypoints2D,
+    PoseForecast,
+    PoseForecasts,
+    TFMessage,
+)
 from physpose.viewer.errors import ViewError
 from physpose.viewer.scene import Layer, SceneStyle, body_layers, forecast_layers, path_layers
 
@@ -164,7 +175,7 @@ class RerunLogger:
             source: dataclasses.replace(self.style, body_rgb=body, forecast_rgb=forecast)
             for source, (body, forecast) in SOURCE_RGB.items()
         }
-        self._handlers = {
+        self._handlers: dict[str, Callable[[str, Any], None]] = {
             "sensor_msgs/msg/CompressedImage": self._compressed,
             "sensor_msgs/msg/Image": self._image,
             "physpose_msgs/msg/Keypoints2D": self._keypoints,
@@ -266,7 +277,7 @@ class RerunLogger:
             if len(pts) and np.isfinite(pts).all():
                 self._eye_target = tuple(float(v) for v in pts.mean(axis=0))  # type: ignore[assignment]
 
-    def _tf(self, topic: str, msg: Any) -> None:
+    def _tf(self, topic: str, msg: TFMessage) -> None:
         """Places the frames /tf puts under a world frame: a Transform3D at world/<frame>."""
         for t in msg.transforms:
             parent, child = space_of(str(t.header.frame_id)), space_of(str(t.child_frame_id))
@@ -283,19 +294,19 @@ class RerunLogger:
 
     # -- images --------------------------------------------------------------------------------
 
-    def _compressed(self, topic: str, msg: Any) -> None:
+    def _compressed(self, topic: str, msg: CompressedImage) -> None:
         fmt = str(msg.format).lower()
         media = "image/png" if "png" in fmt else "image/jpeg"
         self._compressed_cameras.add(camera_of(topic))
         self.rec.log(f"{self._camera(topic)}/image", self.rr.EncodedImage(contents=bytes(msg.data), media_type=media))
 
-    def _image(self, topic: str, msg: Any) -> None:
+    def _image(self, topic: str, msg: Image) -> None:
         from physpose.interfaces import to_cv
 
         rgb = np.asarray(to_cv(msg, "rgb8"), dtype=np.uint8)
         self.rec.log(f"{self._camera(topic)}/image", self.rr.Image(rgb))
 
-    def _keypoints(self, topic: str, msg: Any) -> None:
+    def _keypoints(self, topic: str, msg: Keypoints2D) -> None:
         n, k = int(msg.num_people), len(msg.keypoint_names)
         kps = np.asarray(msg.keypoints, dtype=np.float32).reshape(n, k, 3) if n and k else np.zeros((0, 0, 3))
         ids = list(msg.track_ids) if len(msg.track_ids) == n else list(range(n))
@@ -341,7 +352,7 @@ class RerunLogger:
             self.rec.log(f"{path}/joints", self.rr.Points3D(np.concatenate(points), radii=self.style.sphere_m / 2,
                                                             colors=np.array(point_rgba, dtype=np.float32)))  # fmt: skip
 
-    def _pose(self, topic: str, msg: Any) -> None:
+    def _pose(self, topic: str, msg: HumanPose) -> None:
         frame = str(msg.header.frame_id)
         space = self._space(frame)
         if space == "world":
@@ -349,7 +360,7 @@ class RerunLogger:
         layers = body_layers(0, list(msg.body_names), msg.body_positions, self._style(topic, frame))
         self._draw(topic, {f"{space}/{_entity(topic)}": layers})
 
-    def _poses(self, topic: str, msg: Any) -> None:
+    def _poses(self, topic: str, msg: HumanPoses) -> None:
         frame = str(msg.header.frame_id)
         space, style = self._space(frame), self._style(topic, frame)
         if space == "world" and len(msg.poses):
@@ -360,12 +371,12 @@ class RerunLogger:
         }
         self._draw(topic, entities)
 
-    def _forecast(self, topic: str, msg: Any) -> None:
+    def _forecast(self, topic: str, msg: PoseForecast) -> None:
         frame = str(msg.header.frame_id)
         style = self._style(topic, frame)
         self._draw(topic, {f"{self._space(frame)}/{_entity(topic)}": forecast_layers(0, msg, style)})
 
-    def _forecasts(self, topic: str, msg: Any) -> None:
+    def _forecasts(self, topic: str, msg: PoseForecasts) -> None:
         frame = str(msg.header.frame_id)
         space, style = self._space(frame), self._style(topic, frame)
         entities = {
@@ -374,7 +385,7 @@ class RerunLogger:
         }
         self._draw(topic, entities)
 
-    def _paths(self, topic: str, msg: Any) -> None:
+    def _paths(self, topic: str, msg: AgentTrajectories) -> None:
         if int(msg.num_samples) == 0:
             return
         from physpose.interfaces.prediction import trajectory_arrays
