@@ -10,6 +10,7 @@ every model family's card error specialises), a policy's networks (PolicyError),
 from __future__ import annotations
 
 __all__ = [
+    "ExportError",
     "ForecastError",
     "ModelCardError",
     "PhysposeError",
@@ -37,6 +38,10 @@ class PolicyCardError(ModelCardError, PolicyError):
 
 class ForecastError(PhysposeError, ValueError):
     """An array of the wrong shape or an argument the forecasting code cannot use."""
+
+
+class ExportError(PhysposeError, RuntimeError):
+    """An exported (ONNX) network that does not compute what the trained one does (physpose.training)."""
 
 
 class ResourceNotFound(PhysposeError, FileNotFoundError):

@@ -1,4 +1,5 @@
-"""State features in the humanoid's heading frame (EgoPose) and a running normalizer (online z-filter).
+"""State features in the humanoid's heading frame (EgoPose); the running normaliser that z-scores them for a
+policy is physpose.policies.normalizer.
 
 Features are computed in the frame that shares the root's position and heading but not its roll and
 pitch, so they do not change when the person walks elsewhere or turns: a policy trained on them sees
@@ -16,7 +17,6 @@ from physpose.humanoid.quat import de_heading, heading_rotation, mat, mul, rotat
 __all__ = [
     "FEATURE_LAYOUT",
     "POSE_DIMS",
-    "RunningNormalizer",
     "de_heading",
     "mirror_features",
     "state_features",
@@ -94,43 +94,3 @@ def mirror_features(humanoid: Humanoid) -> tuple[NDArray[np.int64], Array]:
     sign = np.concatenate([[1.0], [1.0, -1.0, 1.0, -1.0], jsign, [1.0, -1.0, 1.0], [-1.0, 1.0, -1.0], jsign])
     assert perm.shape == (6 + 2 * nu + 5,)
     return perm.astype(np.int64), sign
-
-
-class RunningNormalizer:
-    """Online mean and variance (Welford / Chan merge) that z-scores features; clipped to +-clip."""
-
-    def __init__(self, size: int, clip: float = 5.0, eps: float = 1e-8) -> None:
-        self.count = 0.0
-        self.mean = np.zeros(size)
-        self.m2 = np.zeros(size)
-        self.clip = clip
-        self.eps = eps
-
-    def update(self, x: Array) -> None:
-        batch = np.atleast_2d(np.asarray(x, dtype=float))
-        n = batch.shape[0]
-        if n == 0:
-            return
-        b_mean = batch.mean(0)
-        b_m2 = ((batch - b_mean) ** 2).sum(0)
-        total = self.count + n
-        delta = b_mean - self.mean
-        self.mean = self.mean + delta * n / total
-        self.m2 = self.m2 + b_m2 + delta**2 * self.count * n / total
-        self.count = total
-
-    @property
-    def var(self) -> Array:
-        return self.m2 / self.count if self.count > 1 else np.ones_like(self.mean)
-
-    def __call__(self, x: Array) -> Array:
-        z = (np.asarray(x, dtype=float) - self.mean) / np.sqrt(self.var + self.eps)
-        return np.asarray(np.clip(z, -self.clip, self.clip))
-
-    def state_dict(self) -> dict[str, Array]:
-        return {"count": np.array([self.count]), "mean": self.mean.copy(), "m2": self.m2.copy()}
-
-    def load_state_dict(self, state: dict[str, Array]) -> None:
-        self.count = float(state["count"][0])
-        self.mean = np.asarray(state["mean"], dtype=float).copy()
-        self.m2 = np.asarray(state["m2"], dtype=float).copy()

@@ -68,7 +68,11 @@ def calibrate(
     whether the episode ended in a fall): the rule runs over each episode's values; a firing within
     `within` steps before the fall detects it (once per episode), any other firing is a false alarm. The
     best of detections - false alarms wins (ties: the thesis's kappa = 0.6, then fewer frames). Returns
-    the best candidate and all of them ({kappa, consecutive, detected, false_alarms})."""
+    the best candidate and all of them ({kappa, consecutive, detected, false_alarms}); the best also says
+    whether it is `accepted`: only a rule that detects more falls than it raises false alarms is worth
+    turning on (each firing resets the humanoid; one that is more often wrong than right does more harm
+    than none). Every trainer applies this one rule (EgoPose's trainer used to keep the best candidate
+    whatever its score)."""
     rows = []
     for consecutive in (1, 2, 3):
         for kappa in (THESIS_KAPPA, 0.5, 0.4, 0.7, 0.3):
@@ -84,4 +88,4 @@ def calibrate(
                     false += 1
             rows.append({"kappa": kappa, "consecutive": consecutive, "detected": hits, "false_alarms": false})
     best = max(rows, key=lambda r: (r["detected"] - r["false_alarms"], r["kappa"] == THESIS_KAPPA, -r["consecutive"]))
-    return best, rows
+    return best | {"accepted": best["detected"] > best["false_alarms"]}, rows

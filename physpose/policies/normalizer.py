@@ -36,7 +36,14 @@ class Normalizer:
 
 
 class RunningNormalizer:
-    """Running mean and variance (Chan's parallel update) of feature batches; `frozen()` for use."""
+    """Running mean and variance of feature batches (Chan et al.'s parallel update, exact for any split of
+    the data into batches); `frozen()` for use.
+
+    The variance is the sample variance (m2 / (n - 1), numpy's ddof=1): the unbiased estimate, and the one
+    the committed SimPoE card's standard deviations were frozen from. (The other copy, in
+    physpose.humanoid.features, divided by n and was used by no trainer; with thousands of frames the two
+    differ in the fourth digit.) A frozen Normalizer stores the standard deviation itself, so the run time
+    never re-derives it: what a card holds is applied as it is."""
 
     def __init__(self, size: int) -> None:
         self.count = 0.0
@@ -55,6 +62,11 @@ class RunningNormalizer:
         self.m2 = self.m2 + m2 + delta**2 * self.count * n / total
         self.count = total
 
-    def frozen(self, floor: float = 1e-3) -> Normalizer:
-        std = np.sqrt(self.m2 / max(self.count - 1.0, 1.0))
-        return Normalizer(self.mean.copy(), np.maximum(std, floor))
+    @property
+    def var(self) -> Array:
+        """The sample variance of everything seen (ones before two samples)."""
+        return self.m2 / (self.count - 1.0) if self.count > 1 else np.ones_like(self.mean)
+
+    def frozen(self, floor: float = 1e-3, clip: float = 5.0) -> Normalizer:
+        """The z-score of the estimates so far, the standard deviation floored at `floor`."""
+        return Normalizer(self.mean.copy(), np.maximum(np.sqrt(self.var), floor), clip)

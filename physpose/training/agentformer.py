@@ -32,8 +32,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from physpose.training.common import Budget, Curves, Progress, loss_curve_png
+from physpose.training import toolkit
 from physpose.training.config import Args, add_arguments
+from physpose.training.toolkit import Budget, Curves, Progress, loss_curve_png, mlp
 from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS, Sample, load_fold, random_rotation
 from physpose.trajectories.metrics import agent_errors, summarize
 
@@ -136,10 +137,6 @@ class DecoderLayer(nn.Module):
         return result
 
 
-def mlp(d_in: int, hidden: int, d_out: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(d_in, hidden), nn.ReLU(), nn.Linear(hidden, d_out))
-
-
 def seq_index(scene: Tensor, steps: int) -> tuple[Tensor, Tensor, Tensor]:
     """Agent, timestep and scene of each element of a time-major sequence of N agents × `steps`."""
     n = scene.shape[0]
@@ -169,18 +166,18 @@ class AgentFormer(nn.Module):
         d = a.d_model
         self.past_in = TimeEncoder(4, d)
         self.enc = nn.ModuleList([EncoderLayer(d, a.heads, a.ff, a.dropout) for _ in range(a.enc_layers)])
-        self.prior = mlp(d, a.mlp, 2 * a.dz)
+        self.prior = mlp(d, 2 * a.dz, (a.mlp,))
         self.fut_in = TimeEncoder(4, d)
         self.fut = nn.ModuleList([DecoderLayer(d, a.heads, a.ff, a.dropout) for _ in range(a.dec_layers)])
-        self.post = mlp(d, a.mlp, 2 * a.dz)
+        self.post = mlp(d, 2 * a.dz, (a.mlp,))
         self.dec_in = TimeEncoder(4 + a.dz, d)
         self.dec = nn.ModuleList([DecoderLayer(d, a.heads, a.ff, a.dropout) for _ in range(a.dec_layers)])
-        self.out = mlp(d, a.mlp, 2)
+        self.out = mlp(d, 2, (a.mlp,))
         head = self.out[-1]
         assert isinstance(head, nn.Linear)
         nn.init.zeros_(head.weight)  # start as constant velocity (see decode)
         nn.init.zeros_(head.bias)
-        self.sampler = mlp(d, a.mlp, 2 * a.k * a.dz)
+        self.sampler = mlp(d, 2 * a.k * a.dz, (a.mlp,))
 
     @staticmethod
     def pool(x: Tensor, n: int) -> Tensor:
@@ -338,17 +335,8 @@ def export_onnx(model: AgentFormer, path: Path, agents: int = 4) -> None:
     model.eval()
     past = torch.randn(agents, PAST_STEPS, 2)
     eps = torch.randn(model.a.k, agents, model.a.dz)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.onnx.export(
-        model,
-        (past, eps),
-        str(path),
-        input_names=["past", "eps"],
-        output_names=["samples"],
-        dynamic_axes={"past": {0: "agents"}, "eps": {1: "agents"}, "samples": {1: "agents"}},
-        opset_version=17,
-        dynamo=False,
-    )
+    toolkit.export_onnx(model, (past, eps), path, ["past", "eps"], ["samples"],
+                        {"past": {0: "agents"}, "eps": {1: "agents"}, "samples": {1: "agents"}})
 
 
 @torch.no_grad()

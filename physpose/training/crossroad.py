@@ -47,6 +47,7 @@ from physpose.forecasting import metrics
 from physpose.forecasting.crossroad import CrossroadData, crossroad_splits, make_crossroad
 from physpose.forecasting.dpp import latent_radius
 from physpose.training.crossroad_config import CrossroadArgs, from_namespace, parser
+from physpose.training.toolkit import mlp
 
 __all__ = ["METHODS", "REFERENCES", "best_fixed_set", "main"]
 
@@ -78,17 +79,13 @@ def tensors(d: CrossroadData) -> Split:
 # 2. Networks
 
 
-def mlp(i: int, h: int, o: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(i, h), nn.ReLU(), nn.Linear(h, h), nn.ReLU(), nn.Linear(h, o))
-
-
 class CVAE(nn.Module):
     def __init__(self, context: int, hidden: int, nz: int) -> None:
         super().__init__()
         self.nz = nz
-        self.encoder = mlp(context, hidden, hidden)
-        self.posterior = mlp(hidden + 6, hidden, 2 * nz)
-        self.decoder = mlp(hidden + nz, hidden, 6)
+        self.encoder = mlp(context, hidden, (hidden, hidden))
+        self.posterior = mlp(hidden + 6, 2 * nz, (hidden, hidden))
+        self.decoder = mlp(hidden + nz, 6, (hidden, hidden))
 
     def decode(self, c: Tensor, z: Tensor) -> Tensor:
         """Futures (B, N, 6) of codes z (B, N, nz) for contexts c (B, hidden)."""
@@ -103,7 +100,7 @@ class Sampler(nn.Module):
     def __init__(self, hidden: int, nz: int, n: int) -> None:
         super().__init__()
         self.n, self.nz = n, nz
-        self.net = mlp(hidden, hidden, n * nz)
+        self.net = mlp(hidden, n * nz, (hidden, hidden))
 
     def forward(self, c: Tensor) -> Tensor:
         out: Tensor = self.net(c).reshape(-1, self.n, self.nz)

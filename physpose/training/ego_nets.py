@@ -18,17 +18,18 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-from physpose.egopose.card import NETWORKS
+from physpose.egopose.card import NETWORKS, EgoCard
+from physpose.training.toolkit import Standardize, export_onnx, mlp, onnx_error
 
 __all__ = [
     "FlowEncoder",
     "KinematicBaseline",
-    "Normalizer",
     "PolicyNet",
     "StateRegressor",
     "ValueNet",
+    "check_exports",
     "export_all",
-    "mlp",
+    "state_normalizer",
 ]
 
 
@@ -38,32 +39,13 @@ def last_linear(net: nn.Sequential) -> nn.Linear:
     return layer
 
 
-def mlp(d_in: int, d_out: int, hidden: tuple[int, ...] = (300, 200)) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for h in hidden:
-        layers += [nn.Linear(d_in, h), nn.ReLU()]
-        d_in = h
-    layers.append(nn.Linear(d_in, d_out))
-    return nn.Sequential(*layers)
+HIDDEN = (300, 200)  # the thesis's MLP widths (regressor, policy, value)
 
 
-class Normalizer(nn.Module):
-    """z-scores inputs with fixed statistics (the online z-filter frozen after the demonstrations)."""
-
-    mean: Tensor
-    std: Tensor
-
-    def __init__(self, mean: NDArray[np.floating], std: NDArray[np.floating], clip: float = 5.0) -> None:
-        super().__init__()
-        self.register_buffer("mean", torch.tensor(np.asarray(mean), dtype=torch.float32))
-        self.register_buffer("std", torch.tensor(np.maximum(np.asarray(std), 1e-3), dtype=torch.float32))
-        self.clip = clip
-
-    def forward(self, x: Tensor) -> Tensor:
-        return torch.clamp((x - self.mean) / self.std, -self.clip, self.clip)
-
-    def inverse(self, z: Tensor) -> Tensor:
-        return z * self.std + self.mean
+def state_normalizer(mean: NDArray[np.floating], std: NDArray[np.floating]) -> Standardize:
+    """z-scores state features with fixed statistics, clipped to +-5 (the online z-filter frozen after the
+    demonstrations)."""
+    return Standardize(mean, std, clip=5.0)
 
 
 class FlowEncoder(nn.Module):
@@ -111,10 +93,10 @@ class FlowEncoder(nn.Module):
 class StateRegressor(nn.Module):
     """phi -> state features (raw units); trained on the normalized features."""
 
-    def __init__(self, norm: Normalizer, hidden: int = 128, state: int = 67) -> None:
+    def __init__(self, norm: Standardize, hidden: int = 128, state: int = 67) -> None:
         super().__init__()
         self.norm = norm
-        self.net = mlp(hidden, state)
+        self.net = mlp(hidden, state, HIDDEN)
 
     def normalized(self, phi: Tensor) -> Tensor:
         out: Tensor = self.net(phi)
@@ -132,12 +114,10 @@ class PolicyNet(nn.Module):
     """(state features, phi) -> the correction of the controller's action (physpose.policies.action
     layout); the last layer starts at zero, so training starts from the controller itself."""
 
-    def __init__(self, norm: Normalizer, action: int, hidden: int = 128, state: int = 67) -> None:
+    def __init__(self, norm: Standardize, action: int, hidden: int = 128, state: int = 67) -> None:
         super().__init__()
         self.norm = norm
-        self.net = mlp(state + hidden, action)
-        nn.init.zeros_(last_linear(self.net).weight)
-        nn.init.zeros_(last_linear(self.net).bias)
+        self.net = mlp(state + hidden, action, HIDDEN, zero_last=True)
         self.action_size = action
 
     def forward(self, state: Tensor, phi: Tensor) -> Tensor:
@@ -146,10 +126,10 @@ class PolicyNet(nn.Module):
 
 
 class ValueNet(nn.Module):
-    def __init__(self, norm: Normalizer, hidden: int = 128, state: int = 67) -> None:
+    def __init__(self, norm: Standardize, hidden: int = 128, state: int = 67) -> None:
         super().__init__()
         self.norm = norm
-        self.net = mlp(state + hidden, 1)
+        self.net = mlp(state + hidden, 1, HIDDEN)
 
     def forward(self, state: Tensor, phi: Tensor) -> Tensor:
         out: Tensor = self.net(torch.cat([self.norm(state), phi], dim=-1))
@@ -160,7 +140,7 @@ class KinematicBaseline(nn.Module):
     """ERD-like kinematic forecaster: a GRU encodes the past states, a GRU cell rolls the future out,
     each step a residual on the last (normalized) state. No physics."""
 
-    def __init__(self, norm: Normalizer, hidden: int = 128, state: int = 67) -> None:
+    def __init__(self, norm: Standardize, hidden: int = 128, state: int = 67) -> None:
         super().__init__()
         self.norm = norm
         self.encoder = nn.GRU(state, hidden, batch_first=True)
@@ -233,15 +213,37 @@ def export_all(
         "kinematic_encoder": (_Graph(kinematic, "kinematic_encoder"), (torch.randn(1, context_frames, st),)),
         "kinematic_step": (_Graph(kinematic, "kinematic_step"), (torch.randn(1, st), torch.randn(1, 1, hd))),
     }
-    files = {}
-    for name, (module, args) in examples.items():
-        module.eval()
-        inputs, outputs = NETWORKS[name]
-        path = folder / f"{name}.onnx"
-        dynamic = {"states": {1: "frames"}} if name == "kinematic_encoder" else None
-        torch.onnx.export(
-            module, args, str(path), input_names=list(inputs), output_names=list(outputs), opset_version=17,
-            dynamic_axes=dynamic, dynamo=False,
-        )  # fmt: skip
-        files[name] = path.name
-    return files
+    return {name: export_onnx(module, args, folder / f"{name}.onnx", *NETWORKS[name],
+                              dynamic_axes={"states": {1: "frames"}} if name == "kinematic_encoder" else None)
+            for name, (module, args) in examples.items()}  # fmt: skip
+
+
+@torch.no_grad()
+def check_exports(folder: Path, nets: dict[str, nn.Module], card: EgoCard) -> dict[str, float]:
+    """Largest |ONNX - PyTorch| of each network on random inputs (physpose.training.toolkit.onnx_error)."""
+    from physpose.egopose.models import EgoModels
+
+    onnx = EgoModels(folder).nets
+    g = torch.Generator().manual_seed(0)
+    hd, st = card.hidden, card.state_size
+    gh, gw = card.flow.grid_height, card.flow.grid_width
+    enc, reg, pol, val, kin = (nets[k] for k in ("encoder", "regressor", "policy", "value", "kinematic"))
+    assert isinstance(enc, FlowEncoder) and isinstance(kin, KinematicBaseline)
+    flow = torch.randn(1, gh, gw, 2, generator=g) * 5
+    h0, c0 = torch.randn(1, 1, hd, generator=g) * 0.5, torch.randn(1, 1, hd, generator=g) * 0.5
+    state = torch.tensor(card.training["state_mean"], dtype=torch.float32)[None] + 0.1 * torch.randn(1, st, generator=g)
+    phi = torch.randn(1, hd, generator=g) * 0.3
+    states = state[:, None].expand(1, card.forecast_context_frames, st).contiguous()
+    hk = kin.encode(states)
+    z2, h2 = kin.step_normalized(kin.norm(state), hk)
+    psi, phi1, h1, c1 = enc.step(flow, h0, c0)
+    return {
+        "encoder": onnx_error(onnx["encoder"], {"flow": flow, "h": h0, "c": c0},
+                              {"psi": psi, "phi": phi1, "h_out": h1, "c_out": c1}),
+        "regressor": onnx_error(onnx["regressor"], {"phi": phi}, {"state": reg(phi)}),
+        "policy": onnx_error(onnx["policy"], {"state": state, "phi": phi}, {"action": pol(state, phi)}),
+        "value": onnx_error(onnx["value"], {"state": state, "phi": phi}, {"value": val(state, phi)}),
+        "kinematic_encoder": onnx_error(onnx["kinematic_encoder"], {"states": states}, {"h": hk[None]}),
+        "kinematic_step": onnx_error(onnx["kinematic_step"], {"state": state, "h": hk[None]},
+                                     {"next_state": kin.norm.inverse(z2), "h_out": h2[None]}),
+    }  # fmt: skip

@@ -15,14 +15,19 @@ regressor's estimate of frame g + 1.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["EpisodeSpec", "NumpyMLP", "init_worker", "run_episodes"]
+from physpose.egopose.card import EgoCard
+from physpose.training.numpy_toolkit import NumpyMlp, spread
+
+__all__ = ["EpisodeSpec", "NumpyMLP", "Pools", "Workers", "init_worker", "run_episodes"]
 
 Array = NDArray[np.float64]
 
@@ -40,19 +45,15 @@ class EpisodeSpec:
 
 
 class NumpyMLP:
-    """ReLU MLP from torch state-dict arrays (weight (out, in), bias) with a z-score input normalizer."""
+    """The policy's MLP in numpy (physpose.training.numpy_toolkit.NumpyMlp) after the state's z-score,
+    clipped to +-5, and phi."""
 
     def __init__(self, layers: list[tuple[Array, Array]], mean: Array, std: Array) -> None:
-        self.layers = [(np.asarray(w, np.float64).T.copy(), np.asarray(b, np.float64)) for w, b in layers]
+        self.mlp = NumpyMlp(layers)
         self.mean, self.std = mean, std
 
     def __call__(self, state: Array, phi: Array) -> Array:
-        x = np.concatenate([np.clip((state - self.mean) / self.std, -5.0, 5.0), phi])
-        for i, (w, b) in enumerate(self.layers):
-            x = x @ w + b
-            if i < len(self.layers) - 1:
-                x = np.maximum(x, 0.0)
-        return x
+        return self.mlp(np.concatenate([np.clip((state - self.mean) / self.std, -5.0, 5.0), phi]))
 
 
 _W: dict[str, Any] = {}
@@ -155,3 +156,28 @@ def run_episodes(args: tuple[list[EpisodeSpec], dict[str, Any]]) -> list[dict[st
     finally:
         _W["controller"].matcher.settings = saved
 
+
+class Workers:
+    """A process pool holding sequences and the database; `run(specs, nets)` spreads episodes over it."""
+
+    def __init__(self, paths: list[str], phi_dir: Path, database: Path, card: EgoCard, jobs: int) -> None:
+        ctx = mp.get_context("spawn")
+        self.jobs = max(1, jobs)
+        self.pool = ctx.Pool(self.jobs, initializer=init_worker, initargs=(paths, str(phi_dir), str(database), card))
+
+    def run(self, specs: list[EpisodeSpec], nets: dict[str, Any]) -> list[dict[str, Any]]:
+        return spread(self.pool, run_episodes, specs, nets, self.jobs * 4)
+
+    def close(self) -> None:
+        self.pool.close()
+        self.pool.join()
+
+
+class Pools:
+    """Rollouts on the training sequences' pool; `eval` episodes (validation) on the val sequences' pool."""
+
+    def __init__(self, train: Workers, val: Workers) -> None:
+        self.train, self.val = train, val
+
+    def run(self, specs: list[EpisodeSpec], nets: dict[str, Any]) -> list[dict[str, Any]]:
+        return (self.val if specs and specs[0].kind == "eval" else self.train).run(specs, nets)

@@ -27,17 +27,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import multiprocessing as mp
 import sys
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 from numpy.typing import NDArray
-from torch import Tensor, nn
+from torch import Tensor
 
 from physpose.egopose.card import EgoCard, write_card
 from physpose.egopose.data import EGO_SEQUENCES, EgoSequence, generate_sequences, load_sequence
@@ -47,18 +47,30 @@ from physpose.humanoid.control import DEFAULT_BOUND
 from physpose.humanoid.features import mirror_features
 from physpose.humanoid.model import Humanoid
 from physpose.policies.action import ActionSpace
-from physpose.training.common import Budget, Curves, loss_curve_png
 from physpose.training.ego_config import EgoArgs, add_arguments, from_namespace
 from physpose.training.ego_nets import (
     FlowEncoder,
     KinematicBaseline,
-    Normalizer,
     PolicyNet,
     StateRegressor,
     ValueNet,
+    check_exports,
     export_all,
+    state_normalizer,
 )
-from physpose.training.ego_rollouts import EpisodeSpec, NumpyMLP, init_worker, run_episodes
+from physpose.training.ego_rollouts import EpisodeSpec, NumpyMLP, Pools, Workers
+from physpose.training.toolkit import (
+    Budget,
+    Curves,
+    Stages,
+    gae,
+    gaussian_log_prob,
+    linear_layers,
+    loss_curve_png,
+    minibatches,
+    ppo_update,
+    require_close,
+)
 
 Array = NDArray[np.float64]
 
@@ -122,7 +134,7 @@ def windows(seqs: list[EgoSequence], length: int, count: int, rng: np.random.Gen
 def train_encoder(
     a: EgoArgs, data: Data, curves: Curves, rng: np.random.Generator
 ) -> tuple[FlowEncoder, StateRegressor, dict[str, Any]]:
-    norm = Normalizer(data.state_mean, data.state_std)
+    norm = state_normalizer(data.state_mean, data.state_std)
     enc = FlowEncoder(data.flow_std, grid=(DEFAULT_FLOW.grid_height, DEFAULT_FLOW.grid_width))
     reg = StateRegressor(norm)
     params = list(enc.parameters()) + list(reg.net.parameters())
@@ -227,40 +239,9 @@ def build_database(data: Data, path: Path) -> MotionDatabase:
 # 4. Rollouts
 
 
-class Workers:
-    """A process pool holding sequences and the database; `run(specs, nets)` spreads episodes over it."""
-
-    def __init__(self, paths: list[str], phi_dir: Path, database: Path, card: EgoCard, jobs: int) -> None:
-        ctx = mp.get_context("spawn")
-        self.jobs = max(1, jobs)
-        self.pool = ctx.Pool(self.jobs, initializer=init_worker, initargs=(paths, str(phi_dir), str(database), card))
-
-    def run(self, specs: list[EpisodeSpec], nets: dict[str, Any]) -> list[dict[str, Any]]:
-        chunks = [specs[i :: self.jobs * 4] for i in range(self.jobs * 4)]
-        out: list[dict[str, Any]] = []
-        for part in self.pool.imap_unordered(run_episodes, [(c, nets) for c in chunks if c]):
-            out.extend(part)
-        return out
-
-    def close(self) -> None:
-        self.pool.close()
-        self.pool.join()
-
-
-class Pools:
-    """Rollouts on the training sequences' pool; `eval` episodes (validation) on the val sequences' pool."""
-
-    def __init__(self, train: Workers, val: Workers) -> None:
-        self.train, self.val = train, val
-
-    def run(self, specs: list[EpisodeSpec], nets: dict[str, Any]) -> list[dict[str, Any]]:
-        return (self.val if specs and specs[0].kind == "eval" else self.train).run(specs, nets)
-
-
 def numpy_policy(net: PolicyNet) -> NumpyMLP:
-    sd = {k: v.detach().numpy() for k, v in net.state_dict().items()}
-    layers = [(sd[f"net.{i}.weight"], sd[f"net.{i}.bias"]) for i in (0, 2, 4)]
-    return NumpyMLP(layers, sd["norm.mean"].astype(np.float64), sd["norm.std"].astype(np.float64))
+    return NumpyMLP(linear_layers(net.net), net.norm.mean.numpy().astype(np.float64),
+                    net.norm.std.numpy().astype(np.float64))  # fmt: skip
 
 
 def episode_specs(
@@ -321,22 +302,13 @@ def choose_matching(a: EgoArgs, data: Data, workers: Pools, policy: PolicyNet) -
 # 5. PPO on the correction, with the value function; the fail-safe's value
 
 
-def returns_and_advantages(res: list[dict[str, Any]], values: list[Array], finals: Array, gamma: float,
-                           lam: float) -> tuple[Array, Array]:  # fmt: skip
-    ret, adv = [], []
-    for r, v, vf in zip(res, values, finals, strict=True):
-        rew = r["reward"]
-        terminal = r["failure"] is not None
-        nxt = np.append(v[1:], 0.0 if terminal else vf)
-        delta = rew + gamma * nxt - v
-        gae = np.zeros_like(delta)
-        acc = 0.0
-        for t in range(len(delta) - 1, -1, -1):
-            acc = delta[t] + gamma * lam * acc
-            gae[t] = acc
-        adv.append(gae)
-        ret.append(gae + v)
-    return np.concatenate(ret), np.concatenate(adv)
+def advantages(res: list[dict[str, Any]], values: list[Array], finals: Array, gamma: float,
+               lam: float) -> tuple[Array, Array]:  # fmt: skip
+    """(advantages, returns) by GAE per episode (physpose.training.toolkit.gae): a fall is terminal, an
+    episode cut at its horizon bootstraps from the value of its final state."""
+    out = [gae(r["reward"], v, 0.0 if r["failure"] is not None else float(vf), gamma, lam)
+           for r, v, vf in zip(res, values, finals, strict=True)]  # fmt: skip
+    return np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out])
 
 
 @torch.no_grad()
@@ -348,9 +320,7 @@ def value_of(value: ValueNet, states: Array, phi: NDArray[np.float32]) -> Array:
 def fit_value(value: ValueNet, opt: torch.optim.Optimizer, x: Tensor, p: Tensor, ret: Tensor, epochs: int) -> float:
     loss = torch.zeros(())
     for _ in range(epochs):
-        perm = torch.randperm(x.shape[0])
-        for i in range(0, x.shape[0], 1024):
-            idx = perm[i : i + 1024]
+        for idx in minibatches(x.shape[0], 1024):
             loss = ((value(x[idx], p[idx])[:, 0] - ret[idx]) ** 2).mean()
             opt.zero_grad()
             loss.backward()  # type: ignore[no-untyped-call]
@@ -368,12 +338,16 @@ def rollout_arrays(res: list[dict[str, Any]], phi: list[NDArray[np.float32]], la
     return ph, values, finals
 
 
+def _log_prob(policy: PolicyNet, x: Tensor, p: Tensor, act: Tensor, std: Tensor, idx: Tensor) -> Tensor:
+    return gaussian_log_prob(act[idx], policy(x[idx], p[idx]), std)
+
+
 PPO_STD = 0.05  # std of the Gaussian correction (normalized action units: 0.05 rad-scale target offsets)
 
 
 def ppo(a: EgoArgs, data: Data, workers: Pools, phi: list[NDArray[np.float32]], policy: PolicyNet,
         curves: Curves, rng: np.random.Generator) -> tuple[PolicyNet, ValueNet, dict[str, Any]]:  # fmt: skip
-    value = ValueNet(Normalizer(data.state_mean, data.state_std))
+    value = ValueNet(state_normalizer(data.state_mean, data.state_std))
     vopt = torch.optim.Adam(value.net.parameters(), lr=a.value_lr)
     popt = torch.optim.Adam(policy.net.parameters(), lr=a.ppo_lr)
     std = np.full(policy.action_size, PPO_STD)
@@ -389,26 +363,16 @@ def ppo(a: EgoArgs, data: Data, workers: Pools, phi: list[NDArray[np.float32]], 
         specs = episode_specs("ppo", data.train, a.ppo_steps, a.horizon, rng, a.look_ahead)
         res = workers.run(specs, {"policy": numpy_policy(policy), "std": std})
         ph, values, finals = rollout_arrays(res, phi, a.look_ahead, value)
-        ret, adv = returns_and_advantages(res, values, finals, a.gamma, a.gae_lambda)
+        adv, ret = advantages(res, values, finals, a.gamma, a.gae_lambda)
         x = torch.tensor(np.concatenate([r["state"] for r in res]), dtype=torch.float32)
         p = torch.tensor(np.concatenate(ph))
         act = torch.tensor(np.concatenate([r["action"] for r in res]), dtype=torch.float32)
         ret_t = torch.tensor(ret, dtype=torch.float32)
-        adv_t = torch.tensor((adv - adv.mean()) / (adv.std() + 1e-8), dtype=torch.float32)
         with torch.no_grad():
-            old = -0.5 * (((act - policy(x, p)) / std_t) ** 2).sum(-1)
+            old = gaussian_log_prob(act, policy(x, p), std_t)
         vloss = fit_value(value, vopt, x, p, ret_t, 3 if it > 2 else 10)
         if it > 2:  # the value first (a warm start), then the policy
-            for _ in range(4):
-                perm = torch.randperm(x.shape[0])
-                for i in range(0, x.shape[0], 2048):
-                    idx = perm[i : i + 2048]
-                    logp = -0.5 * (((act[idx] - policy(x[idx], p[idx])) / std_t) ** 2).sum(-1)
-                    ratio = torch.exp(logp - old[idx])
-                    surr = torch.min(ratio * adv_t[idx], torch.clamp(ratio, 0.8, 1.2) * adv_t[idx])
-                    popt.zero_grad()
-                    (-surr.mean()).backward()  # type: ignore[no-untyped-call]
-                    popt.step()
+            ppo_update(partial(_log_prob, policy, x, p, act, std_t), old, adv, popt, batch=2048)
         rew = float(np.concatenate([r["reward"] for r in res]).mean())
         falls = sum(r["failure"] is not None for r in res)
         curves.point("ppo", "reward_per_step", rew)
@@ -444,7 +408,7 @@ def fit_failsafe_value(a: EgoArgs, data: Data, workers: Pools, phi: list[NDArray
         specs = episode_specs("value", data.train, a.ppo_steps, a.horizon, rng, a.look_ahead, push_prob=0.5)
         res = workers.run(specs, {"policy": numpy_policy(policy)})
         ph, values, finals = rollout_arrays(res, phi, a.look_ahead, value)
-        ret, _ = returns_and_advantages(res, values, finals, a.gamma, 1.0)
+        _, ret = advantages(res, values, finals, a.gamma, 1.0)
         x = torch.tensor(np.concatenate([r["state"] for r in res]), dtype=torch.float32)
         loss = fit_value(value, opt, x, torch.tensor(np.concatenate(ph)), torch.tensor(ret, dtype=torch.float32), 4)
         falls = sum(r["failure"] is not None for r in res)
@@ -456,10 +420,11 @@ def fit_failsafe_value(a: EgoArgs, data: Data, workers: Pools, phi: list[NDArray
 
 def calibrate_fail_safe(a: EgoArgs, data: Data, val_pool: Workers, val_phi: list[NDArray[np.float32]],
                         policy: PolicyNet, value: ValueNet) -> tuple[float, int, dict[str, Any]]:  # fmt: skip
-    """kappa and the low frames in a row of the value fail-safe, on val: the rule (physpose.policies.failsafe,
-    the same class) is run over the values of pushed and unpushed val episodes; a firing within 1.5 s before
-    a fall detects it, any other is a false alarm; the best of detections - false alarms wins (ties: the
-    thesis's kappa = 0.6 first)."""
+    """kappa and the low frames in a row of the value fail-safe, on val (physpose.policies.failsafe.calibrate,
+    SimPoE's too): the rule runs over the values of pushed and unpushed val episodes; a firing within 1.5 s
+    before a fall detects it, any other is a false alarm; the best of detections - false alarms wins. The
+    card cannot say "off" (EgoPose's kappa is in (0, 1)): a rule that is not accepted (no more detections
+    than false alarms) is still written, with a warning, and the calibration records `accepted`."""
     from physpose.policies.failsafe import calibrate
 
     specs = episode_specs("value", data.val, a.val_episodes * 2 * a.horizon, a.horizon,
@@ -469,8 +434,11 @@ def calibrate_fail_safe(a: EgoArgs, data: Data, val_pool: Workers, val_phi: list
     falls = sum(r["failure"] is not None for r in res)
     best, rows = calibrate([(list(v), r["failure"] is not None) for r, v in zip(res, values, strict=True)])
     print(f"fail-safe: {falls} of {len(res)} val episodes fell; kappa {best['kappa']}, {best['consecutive']} "
-          f"frame(s): {best['detected']} detected, {best['false_alarms']} false alarms", flush=True)  # fmt: skip
-    return float(best["kappa"]), int(best["consecutive"]), {"episodes": len(res), "falls": falls, "candidates": rows}
+          f"frame(s): {best['detected']} detected, {best['false_alarms']} false alarms"
+          + ("" if best["accepted"] else " (not better than none: run ego_pose with fail_safe: off)"),
+          flush=True)  # fmt: skip
+    info = {"episodes": len(res), "falls": falls, "accepted": best["accepted"], "candidates": rows}
+    return float(best["kappa"]), int(best["consecutive"]), info
 
 
 # ----------------------------------------------------------------------------------------------
@@ -479,7 +447,7 @@ def calibrate_fail_safe(a: EgoArgs, data: Data, val_pool: Workers, val_phi: list
 
 def train_kinematic(a: EgoArgs, data: Data, card: EgoCard, curves: Curves,
                     rng: np.random.Generator) -> KinematicBaseline:  # fmt: skip
-    norm = Normalizer(data.state_mean, data.state_std)
+    norm = state_normalizer(data.state_mean, data.state_std)
     net = KinematicBaseline(norm)
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     past, fut = card.forecast_context_frames, card.forecast_steps
@@ -504,41 +472,6 @@ def train_kinematic(a: EgoArgs, data: Data, card: EgoCard, curves: Curves,
 # 7. Export, checks, card
 
 
-@torch.no_grad()
-def check_exports(folder: Path, nets: dict[str, nn.Module], card: EgoCard) -> dict[str, float]:
-    """Largest |ONNX - PyTorch| of each network on random inputs; must stay within 1e-4."""
-    from physpose.egopose.models import EgoModels
-
-    models = EgoModels(folder)
-    g = torch.Generator().manual_seed(0)
-    hd, st = card.hidden, card.state_size
-    gh, gw = card.flow.grid_height, card.flow.grid_width
-    enc, reg, pol, val, kin = (nets[k] for k in ("encoder", "regressor", "policy", "value", "kinematic"))
-    assert isinstance(enc, FlowEncoder) and isinstance(kin, KinematicBaseline)
-    flow = torch.randn(1, gh, gw, 2, generator=g) * 5
-    h0, c0 = torch.randn(1, 1, hd, generator=g) * 0.5, torch.randn(1, 1, hd, generator=g) * 0.5
-    state = torch.tensor(card.training["state_mean"], dtype=torch.float32)[None] + 0.1 * torch.randn(1, st, generator=g)
-    phi = torch.randn(1, hd, generator=g) * 0.3
-
-    def diff(a: Any, b: Tensor) -> float:
-        return float(np.abs(np.asarray(a) - b.numpy()).max())
-
-    out: dict[str, float] = {}
-    t = enc.step(flow, h0, c0)
-    o = models.nets["encoder"].run(flow=flow.numpy(), h=h0.numpy(), c=c0.numpy())
-    out["encoder"] = max(diff(o["psi"], t[0]), diff(o["phi"], t[1]), diff(o["h_out"], t[2]), diff(o["c_out"], t[3]))
-    out["regressor"] = diff(models.nets["regressor"].run(phi=phi.numpy())["state"], reg(phi))
-    out["policy"] = diff(models.nets["policy"].run(state=state.numpy(), phi=phi.numpy())["action"], pol(state, phi))
-    out["value"] = diff(models.nets["value"].run(state=state.numpy(), phi=phi.numpy())["value"], val(state, phi))
-    states = state[:, None].expand(1, card.forecast_context_frames, st).contiguous()
-    hk = kin.encode(states)
-    out["kinematic_encoder"] = diff(models.nets["kinematic_encoder"].run(states=states.numpy())["h"], hk[None])
-    z2, h2 = kin.step_normalized(kin.norm(state), hk)
-    o = models.nets["kinematic_step"].run(state=state.numpy(), h=hk[None].numpy())
-    out["kinematic_step"] = max(diff(o["next_state"], kin.norm.inverse(z2)), diff(o["h_out"], h2[None]))
-    return out
-
-
 def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str, Any]:
     a = args or parse(argv)
     if a.quick:
@@ -546,26 +479,16 @@ def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str
                                 ppo_minutes=min(a.ppo_minutes, 0.08), ppo_steps=600,
                                 value_minutes=min(a.value_minutes, 0.05), kinematic_minutes=0.03,
                                 val_episodes=2, window=40)  # fmt: skip
-    torch.manual_seed(a.seed)
-    torch.set_num_threads(a.threads)
-    rng = np.random.default_rng(a.seed)
-    started = time.monotonic()
-    timings: dict[str, float] = {}
+    stages = Stages(a.seed, a.threads)
+    rng = stages.rng
     out, work = Path(a.out), Path(a.work)
     curves = Curves(every=25)
-
-    def stage(name: str, t0: float) -> None:
-        timings[name] = round(time.monotonic() - t0, 1)
-        print(f"== {name}: {timings[name]} s (total {time.monotonic() - started:.0f} s)", flush=True)
-
-    t0 = time.monotonic()
     data = load_data(a)
     h = Humanoid()
     space = ActionSpace(np.zeros(h.model.nu), np.full(h.model.nu, 0.05), DEFAULT_BOUND, h.weight, h.substeps)
     card = EgoCard(flow=DEFAULT_FLOW, action=space, look_ahead=a.look_ahead)
-    stage("data", t0)
+    stages.done("data")
 
-    t0 = time.monotonic()
     enc, reg, encoder_log = train_encoder(a, data, curves, rng)
     run_dir = work / f"run-{a.seed}"
     precompute(enc, reg, data.train, run_dir)
@@ -573,35 +496,32 @@ def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str
     out.mkdir(parents=True, exist_ok=True)
     db_path = out / card.database
     build_database(data, db_path)
-    stage("encoder", t0)
+    stages.done("encoder")
 
     phi = [np.load(run_dir / f"{s.name}.phi.npy") for s in data.train]
     train_pool = Workers(data.train_paths, run_dir, db_path, card, a.jobs)
     val_pool = Workers(data.val_paths, run_dir / "val", db_path, card, a.jobs)
     workers = Pools(train_pool, val_pool)
-    policy = PolicyNet(Normalizer(data.state_mean, data.state_std), space.size)
+    policy = PolicyNet(state_normalizer(data.state_mean, data.state_std), space.size)
     try:
-        t0 = time.monotonic()
+        stages.restart()
         card.match, match_log = choose_matching(a, data, workers, policy)
         train_pool.close()
         val_pool.close()
         train_pool = Workers(data.train_paths, run_dir, db_path, card, a.jobs)  # the workers' card: the chosen match
         val_pool = Workers(data.val_paths, run_dir / "val", db_path, card, a.jobs)
         workers = Pools(train_pool, val_pool)
-        stage("matching", t0)
-        t0 = time.monotonic()
+        stages.done("matching")
         policy, value, ppo_log = ppo(a, data, workers, phi, policy, curves, rng)
-        stage("ppo", t0)
-        t0 = time.monotonic()
+        stages.done("ppo")
         value_log = fit_failsafe_value(a, data, workers, phi, policy, value, curves, rng)
         val_phi = [np.load(run_dir / "val" / f"{s.name}.phi.npy") for s in data.val]
         card.fail_safe_kappa, card.fail_safe_consecutive, value_log["calibration"] = calibrate_fail_safe(
             a, data, val_pool, val_phi, policy, value
         )
-        stage("value", t0)
-        t0 = time.monotonic()
+        stages.done("value")
         kinematic = train_kinematic(a, data, card, curves, rng)
-        stage("kinematic", t0)
+        stages.done("kinematic")
         final_val = validate(workers, policy, data, a)
     finally:
         train_pool.close()
@@ -622,7 +542,7 @@ def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str
         "matching": match_log,
         "ppo": ppo_log,
         "value": value_log,
-        "seconds": timings,
+        "seconds": stages.seconds,
         "curves": curves.series,
         "curve_every": curves.every,
     }
@@ -632,15 +552,13 @@ def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str
     errors = check_exports(out, nets, card)
     card.training["onnx_max_abs_error"] = errors
     card.training["seconds"]["export"] = round(time.monotonic() - t0, 1)
-    card.training["seconds"]["total"] = round(time.monotonic() - started, 1)
+    card.training["seconds"]["total"] = round(time.monotonic() - stages.started, 1)
     write_card(card, out)
-    bad = {k: v for k, v in errors.items() if not v <= 1e-4}
-    if bad:
-        raise RuntimeError(f"ONNX export differs from PyTorch by more than 1e-4: {bad}")
+    require_close(errors)
     loss_curve_png(out / "egopose_curves.png", curves.series, curves.every, f"seed {a.seed}", twin="val_pose_error",
                    twin_label="val pose error", ylabel="loss / reward / error", log=False)  # fmt: skip
     torch.save({k: n.state_dict() for k, n in nets.items()}, work / f"egopose-{a.seed}.pt")
-    print(f"egopose: wrote {out} in {time.monotonic() - started:.0f} s; val {json.dumps(final_val)}", flush=True)
+    print(f"egopose: wrote {out} in {time.monotonic() - stages.started:.0f} s; val {json.dumps(final_val)}", flush=True)
     return {"card": str(out / "egopose.json"), "val": final_val, "seconds": card.training["seconds"]}
 
 

@@ -37,13 +37,21 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from physpose.forecasting import metrics
-from physpose.forecasting.card import NETWORKS, MotionCard, write_card
-from physpose.forecasting.data import FUTURE_FRAMES, JOINTS, LEG_COLUMNS, PAST_FRAMES, MotionWindows, load_windows
+from physpose.forecasting.card import MotionCard, write_card
+from physpose.forecasting.data import FUTURE_FRAMES, JOINTS, LEG_COLUMNS, MotionWindows, load_windows
 from physpose.forecasting.dpp import latent_radius, select
 from physpose.forecasting.metrics import ForecastError
 from physpose.humanoid.model import Humanoid
-from physpose.training.common import Budget, Curves, loss_curve_png
 from physpose.training.motion_config import MotionArgs, add_arguments, from_namespace
+from physpose.training.motion_nets import CVAE, DLowNet, DSFNet, check_exports, export_all
+from physpose.training.toolkit import (
+    Budget,
+    Curves,
+    Stages,
+    Standardize,
+    loss_curve_png,
+    require_close,
+)
 
 F32 = NDArray[np.float32]
 
@@ -52,139 +60,7 @@ QUICK_VAL = ("walker/turn_left1",)
 SAMPLERS = ("cvae", "dlow", "dsf")  # random CVAE sampling, DLow, DSF
 
 # ----------------------------------------------------------------------------------------------
-# 1. Networks. Poses go in and come out in metres; each network normalises with fixed statistics.
-
-
-class Normalizer(nn.Module):
-    mean: Tensor
-    std: Tensor
-
-    def __init__(self, mean: NDArray[np.floating], std: NDArray[np.floating]) -> None:
-        super().__init__()
-        self.register_buffer("mean", torch.tensor(np.asarray(mean), dtype=torch.float32))
-        self.register_buffer("std", torch.tensor(np.maximum(np.asarray(std), 1e-3), dtype=torch.float32))
-
-    def forward(self, x: Tensor) -> Tensor:
-        return (x - self.mean) / self.std
-
-    def inverse(self, y: Tensor) -> Tensor:
-        return y * self.std + self.mean
-
-
-class SequenceEncoder(nn.Module):
-    """A GRU over normalised poses (B, L, V): its last hidden state (B, hidden)."""
-
-    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int) -> None:
-        super().__init__()
-        self.norm = norm
-        self.gru = nn.GRU(pose_dim, hidden, batch_first=True)
-
-    def forward(self, poses: Tensor) -> Tensor:
-        _, h = self.gru(self.norm(poses))
-        out: Tensor = h[0]
-        return out
-
-
-class Decoder(nn.Module):
-    """G(z, c): a GRU cell unrolled over the T future frames; each step reads the previous pose, z and the
-    context and adds a residual to the previous pose (normalised space)."""
-
-    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, frames: int) -> None:
-        super().__init__()
-        self.norm, self.frames = norm, frames
-        self.init = nn.Linear(hidden + nz, hidden)
-        self.cell = nn.GRUCell(pose_dim + nz + hidden, hidden)
-        self.out = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, pose_dim))
-
-    def forward(self, context: Tensor, last: Tensor, z: Tensor) -> Tensor:
-        y = self.norm(last)
-        h = torch.tanh(self.init(torch.cat([context, z], dim=-1)))
-        outs = []
-        for _ in range(self.frames):
-            h = self.cell(torch.cat([y, z, context], dim=-1), h)
-            y = y + self.out(h)
-            outs.append(y)
-        return self.norm.inverse(torch.stack(outs, dim=1))
-
-
-class CVAE(nn.Module):
-    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, frames: int) -> None:
-        super().__init__()
-        self.nz = nz
-        self.past_encoder = SequenceEncoder(norm, pose_dim, hidden)
-        self.future_encoder = SequenceEncoder(norm, pose_dim, hidden)
-        self.posterior = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.Tanh(), nn.Linear(hidden, 2 * nz))
-        self.decoder = Decoder(norm, pose_dim, hidden, nz, frames)
-
-    def encode(self, past: Tensor, future: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """The context c and the posterior's mean and log-variance of q(z | x, c)."""
-        c = self.past_encoder(past)
-        mu, logvar = self.posterior(torch.cat([self.future_encoder(future), c], dim=-1)).chunk(2, dim=-1)
-        return c, mu, logvar
-
-    def decode_many(self, c: Tensor, last: Tensor, z: Tensor) -> Tensor:
-        """Futures (B, K, T, V) of latent codes z (B, K, nz) for contexts c (B, C)."""
-        b, k, nz = z.shape
-        x: Tensor = self.decoder(c.repeat_interleave(k, 0), last.repeat_interleave(k, 0), z.reshape(b * k, nz))
-        return x.reshape(b, k, *x.shape[1:])
-
-
-class DLowNet(nn.Module):
-    """Q(c): its own GRU over the past, then K heads of a diagonal A_k and b_k; z_k = A_k eps + b_k."""
-
-    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, k: int) -> None:
-        super().__init__()
-        self.k, self.nz = k, nz
-        self.encoder = SequenceEncoder(norm, pose_dim, hidden)
-        self.head = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, 2 * k * nz))
-        last = self.head[-1]
-        assert isinstance(last, nn.Linear)
-        # Start from K different reflections (A_k diagonal of +-1, b_k = 0, the first the identity): each has
-        # zero KL to the prior and maps one eps to K different codes (the feasible set of §9.3's hard constraint).
-        signs = torch.where(torch.rand(k, nz) < 0.5, -1.0, 1.0)
-        signs[0] = 1.0
-        with torch.no_grad():
-            last.weight.mul_(0.1)
-            last.bias.zero_()
-            last.bias[: k * nz] = signs.flatten()
-
-    def mappings(self, past: Tensor) -> tuple[Tensor, Tensor]:
-        """The diagonals of A_k (B, K, nz) and b_k (B, K, nz)."""
-        a, b = self.head(self.encoder(past)).chunk(2, dim=-1)
-        return a.reshape(-1, self.k, self.nz), b.reshape(-1, self.k, self.nz)
-
-    def forward(self, past: Tensor, eps: Tensor) -> Tensor:
-        a, b = self.mappings(past)
-        return a * eps[:, None, :] + b
-
-
-class DSFNet(nn.Module):
-    """S(c): its own GRU over the past, then N latent codes."""
-
-    def __init__(self, norm: Normalizer, pose_dim: int, hidden: int, nz: int, n: int, init: str = "prior") -> None:
-        super().__init__()
-        self.n, self.nz = n, nz
-        self.encoder = SequenceEncoder(norm, pose_dim, hidden)
-        self.head = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, n * nz))
-        if init == "prior":
-            # Start from N fixed draws of the prior (weights scaled down): the first ground set is as diverse as
-            # random CVAE sampling. With PyTorch's default init all N codes lie near 0 and decode to nearly one
-            # future (E[|Y|] about 2 of N = 100), a collapse that a few hundred steps do not undo.
-            last = self.head[-1]
-            assert isinstance(last, nn.Linear)
-            with torch.no_grad():
-                last.weight.mul_(0.1)
-                last.bias.copy_(torch.randn(n * nz))
-        elif init != "small":
-            raise ForecastError(f"--dsf-init must be 'prior' or 'small', got {init!r}")
-
-    def forward(self, past: Tensor) -> Tensor:
-        out: Tensor = self.head(self.encoder(past)).reshape(-1, self.n, self.nz)
-        return out
-
-
-# ----------------------------------------------------------------------------------------------
-# 2. Losses
+# 1. Losses (the networks, their export and its check: physpose.training.motion_nets)
 
 
 def squared_error(samples: Tensor, gt: Tensor) -> Tensor:
@@ -236,7 +112,7 @@ def dsf_select(samples: NDArray[np.floating], z: NDArray[np.floating], count: in
 
 
 # ----------------------------------------------------------------------------------------------
-# 3. Data
+# 2. Data
 
 
 @dataclasses.dataclass
@@ -272,7 +148,7 @@ def batch(data: Data, size: int, rng: np.random.Generator) -> tuple[Tensor, Tens
 
 
 # ----------------------------------------------------------------------------------------------
-# 4. Training stages
+# 3. Training stages
 
 
 def train_loop(
@@ -341,7 +217,7 @@ def best_of_k_ade(samples: Tensor, gt: Tensor) -> Tensor:
 
 
 def train_cvae(a: MotionArgs, data: Data, curves: Curves, rng: np.random.Generator) -> tuple[CVAE, dict[str, Any]]:
-    norm = Normalizer(data.mean, data.std)
+    norm = Standardize(data.mean, data.std)
     v = data.val_past.shape[-1]
     model = CVAE(norm, v, a.hidden, a.nz, FUTURE_FRAMES)
     init: dict[str, Any] = {}
@@ -388,7 +264,7 @@ def train_cvae(a: MotionArgs, data: Data, curves: Curves, rng: np.random.Generat
 
 def train_dlow(a: MotionArgs, data: Data, cvae: CVAE, curves: Curves,
                rng: np.random.Generator) -> tuple[DLowNet, dict[str, Any]]:  # fmt: skip
-    net = DLowNet(Normalizer(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.k)
+    net = DLowNet(Standardize(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.k)
     vb = val_batches(data)
     g = torch.Generator().manual_seed(321)
     val_eps = [torch.randn(p.shape[0], a.nz, generator=g) for p, _ in vb]
@@ -446,7 +322,7 @@ def dsf_settings(a: MotionArgs, data: Data, cvae: CVAE, rng: np.random.Generator
 
 def train_dsf(a: MotionArgs, data: Data, cvae: CVAE, dsf: dict[str, float], curves: Curves,
               rng: np.random.Generator) -> tuple[DSFNet, dict[str, Any]]:  # fmt: skip
-    net = DSFNet(Normalizer(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.dsf_n, a.dsf_init)
+    net = DSFNet(Standardize(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.dsf_n, a.dsf_init)
     vb = val_batches(data)
     size = a.dsf_batch if a.dsf_batch > 0 else a.dlow_batch
     lambda_r = a.lambda_r if a.dsf_lambda_r < 0 else a.dsf_lambda_r
@@ -470,7 +346,7 @@ def train_dsf(a: MotionArgs, data: Data, cvae: CVAE, dsf: dict[str, float], curv
 
 
 # ----------------------------------------------------------------------------------------------
-# 5. Val metrics of the three samplers
+# 4. Val metrics of the three samplers
 
 
 @torch.no_grad()
@@ -509,77 +385,7 @@ def val_metrics(a: MotionArgs, data: Data, sets: dict[str, NDArray[np.float64]])
 
 
 # ----------------------------------------------------------------------------------------------
-# 6. Export and checks
-
-
-class _Head(nn.Module):
-    def __init__(self, cvae: CVAE, part: str) -> None:
-        super().__init__()
-        self.cvae, self.part = cvae, part
-
-    def forward(self, *args: Tensor) -> Tensor:
-        if self.part == "past_encoder":
-            out: Tensor = self.cvae.past_encoder(args[0])
-            return out
-        decoded: Tensor = self.cvae.decoder(*args)
-        return decoded
-
-
-def export_all(
-    folder: Path, cvae: CVAE, dlow: DLowNet, dsf_net: DSFNet, a: MotionArgs, pose_dim: int
-) -> dict[str, str]:
-    h, c = PAST_FRAMES, a.hidden
-    examples: dict[str, tuple[nn.Module, tuple[Tensor, ...]]] = {
-        "past_encoder": (_Head(cvae, "past_encoder"), (torch.randn(2, h, pose_dim),)),
-        "decoder": (_Head(cvae, "decoder"), (torch.randn(2, c), torch.randn(2, pose_dim), torch.randn(2, a.nz))),
-        "dlow": (dlow, (torch.randn(2, h, pose_dim), torch.randn(2, a.nz))),
-        "dsf": (dsf_net, (torch.randn(2, h, pose_dim),)),
-    }
-    files = {}
-    for name, (module, args) in examples.items():
-        module.eval()
-        inputs, outputs = NETWORKS[name]
-        path = folder / f"{name}.onnx"
-        dynamic = {n: {0: "B"} for n in (*inputs, *outputs)}
-        torch.onnx.export(module, args, str(path), input_names=list(inputs), output_names=list(outputs),
-                          opset_version=17, dynamic_axes=dynamic, dynamo=False)  # fmt: skip
-        files[name] = path.name
-    return files
-
-
-@torch.no_grad()
-def check_exports(folder: Path, card: MotionCard, cvae: CVAE, dlow: DLowNet, dsf_net: DSFNet) -> dict[str, float]:
-    """Largest |ONNX - PyTorch| of each network on random inputs (batches of 1 and 3); must stay within 1e-4."""
-    from physpose.policies.onnx import OnnxNet
-
-    g = torch.Generator().manual_seed(0)
-    mean = torch.tensor(card.normaliser["mean"], dtype=torch.float32)
-    std = torch.tensor(card.normaliser["std"], dtype=torch.float32)
-    nets = {n: OnnxNet(folder / f, card.sha256.get(n)) for n, f in card.files.items()}
-
-    def diff(o: NDArray[np.float32], t: Tensor) -> float:
-        return float(np.abs(o - t.numpy()).max())
-
-    out = dict.fromkeys(nets, 0.0)
-    for b in (1, 3):
-        past = mean + std * torch.randn(b, card.past_frames, card.pose_dim, generator=g)
-        eps = torch.randn(b, card.nz, generator=g)
-        context = cvae.past_encoder(past)
-        z = torch.randn(b, card.nz, generator=g)
-        last = past[:, -1]
-        errors = {
-            "past_encoder": diff(nets["past_encoder"].run(past=past.numpy())["context"], context),
-            "decoder": diff(nets["decoder"].run(context=context.numpy(), last=last.numpy(), z=z.numpy())["future"],
-                            cvae.decoder(context, last, z)),
-            "dlow": diff(nets["dlow"].run(past=past.numpy(), eps=eps.numpy())["z"], dlow(past, eps)),
-            "dsf": diff(nets["dsf"].run(past=past.numpy())["z"], dsf_net(past)),
-        }  # fmt: skip
-        out = {k: max(out[k], v) for k, v in errors.items()}
-    return out
-
-
-# ----------------------------------------------------------------------------------------------
-# 7. Main
+# 5. Main
 
 
 def quick(a: MotionArgs) -> MotionArgs:
@@ -594,37 +400,24 @@ def main(argv: list[str] | None = None, args: MotionArgs | None = None) -> dict[
         a = quick(a)
     if a.k < 2 or a.dsf_n < a.k:
         raise ForecastError(f"need --k >= 2 and --dsf-n >= --k, got k={a.k}, dsf_n={a.dsf_n}")
-    torch.manual_seed(a.seed)
-    torch.set_num_threads(a.threads)
-    rng = np.random.default_rng(a.seed)
-    started = time.monotonic()
-    timings: dict[str, float] = {}
+    stages = Stages(a.seed, a.threads)
+    rng = stages.rng
     out, work = Path(a.out), Path(a.work)
     curves = Curves(every=25)
-
-    def stage(name: str, t0: float) -> None:
-        timings[name] = round(time.monotonic() - t0, 1)
-        print(f"== {name}: {timings[name]} s (total {time.monotonic() - started:.0f} s)", flush=True)
-
-    t0 = time.monotonic()
     data = load_data(a)
-    stage("data", t0)
-    t0 = time.monotonic()
+    stages.done("data")
     cvae, cvae_log = train_cvae(a, data, curves, rng)
-    stage("cvae", t0)
-    t0 = time.monotonic()
+    stages.done("cvae")
     dlow, dlow_log = train_dlow(a, data, cvae, curves, rng)
-    stage("dlow", t0)
-    t0 = time.monotonic()
+    stages.done("dlow")
     dsf = dsf_settings(a, data, cvae, rng)
     dsf_net, dsf_log = train_dsf(a, data, cvae, dsf, curves, rng)
-    stage("dsf", t0)
+    stages.done("dsf")
 
-    t0 = time.monotonic()
     val = val_metrics(a, data, sample_sets(a, data, cvae, dlow, dsf_net, dsf))
     shown = [f"{m} APD {val[m]['apd']:.3f} ADE {val[m]['ade']:.3f} FDE {val[m]['fde']:.3f}" for m in SAMPLERS]
     print(f"val (K = {a.k}): " + ", ".join(shown), flush=True)
-    stage("val", t0)
+    stages.done("val")
     t0 = time.monotonic()
     out.mkdir(parents=True, exist_ok=True)
     work.mkdir(parents=True, exist_ok=True)
@@ -645,7 +438,7 @@ def main(argv: list[str] | None = None, args: MotionArgs | None = None) -> dict[
         "dsf": dsf_log,
         "epochs": {k: round(v["windows_seen"] / max(len(data.train), 1), 2)
                    for k, v in (("cvae", cvae_log), ("dlow", dlow_log), ("dsf", dsf_log))},
-        "seconds": timings,
+        "seconds": stages.seconds,
         "curves": curves.series,
         "curve_every": curves.every,
     }  # fmt: skip
@@ -654,16 +447,14 @@ def main(argv: list[str] | None = None, args: MotionArgs | None = None) -> dict[
     errors = check_exports(out, card, cvae, dlow, dsf_net)
     card.training["onnx_max_abs_error"] = errors
     card.training["seconds"]["export"] = round(time.monotonic() - t0, 1)
-    card.training["seconds"]["total"] = round(time.monotonic() - started, 1)
+    card.training["seconds"]["total"] = round(time.monotonic() - stages.started, 1)
     write_card(card, out)
-    bad = {k: v for k, v in errors.items() if not v <= 1e-4}
-    if bad:
-        raise RuntimeError(f"ONNX export differs from PyTorch by more than 1e-4: {bad}")
+    require_close(errors)
     loss_curve_png(out / "motion_curves.png", curves.series, curves.every, f"seed {a.seed}", twin="val",
                    twin_label="val (selection metric)", ylabel="loss terms", log=False)  # fmt: skip
     torch.save({"cvae": cvae.state_dict(), "dlow": dlow.state_dict(), "dsf": dsf_net.state_dict()},
                work / f"motion-{a.seed}.pt")  # fmt: skip
-    print(f"motion: wrote {out} in {time.monotonic() - started:.0f} s; val {json.dumps(val)}", flush=True)
+    print(f"motion: wrote {out} in {time.monotonic() - stages.started:.0f} s; val {json.dumps(val)}", flush=True)
     return {"card": str(out / "motion.json"), "val": val, "seconds": card.training["seconds"]}
 
 

@@ -45,70 +45,44 @@ from physpose.humanoid.metrics import mpjpe
 from physpose.humanoid.model import Humanoid
 from physpose.policies.action import ActionSpace
 from physpose.policies.kinfit import KinematicFit
+from physpose.policies.normalizer import Normalizer, RunningNormalizer
+from physpose.simpoe.card import NETWORKS, SimpoeCard, write_card
 from physpose.simpoe.data import BodySequence, generate_body_sequences, load_body_sequence
-from physpose.simpoe.policy import (
+from physpose.simpoe.features import (
     CONTROL_FEATURES,
-    NETWORKS,
     REFINE_FEATURES,
     REFINE_OUTPUT,
-    Normalizer,
-    RunningNormalizer,
-    SimpoeCard,
-    SimpoePolicy,
     apply_update,
     pose_update,
     refine_features,
-    write_card,
 )
-from physpose.training.common import Budget, Curves, loss_curve_png
+from physpose.simpoe.policy import SimpoePolicy
 from physpose.training.simpoe_config import SimpoeArgs, add_arguments, from_namespace
-from physpose.training.simpoe_rollouts import EpisodeSpec, Mlp, init_worker, kinpose_fits, run_episodes
+from physpose.training.simpoe_rollouts import EpisodeSpec, init_worker, kinpose_fits, run_episodes
+from physpose.training.toolkit import (
+    Budget,
+    Curves,
+    NumpyMlp,
+    export_onnx,
+    fit_mse,
+    gae,
+    gaussian_log_prob,
+    linear_layers,
+    loss_curve_png,
+    mlp,
+    onnx_error,
+    ppo_update,
+    require_close,
+    spread,
+)
 
 Array = NDArray[np.float64]
 
-# ----------------------------------------------------------------------------------------------
-# 1. Networks
-
-
-def mlp(inputs: int, outputs: int, hidden: int, zero_last: bool = False) -> nn.Sequential:
-    net = nn.Sequential(nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
-                        nn.Linear(hidden, outputs))  # fmt: skip
-    if zero_last:  # starts as "no correction": training starts from the expert
-        last = net[-1]
-        assert isinstance(last, nn.Linear)
-        nn.init.zeros_(last.weight)
-        nn.init.zeros_(last.bias)
-    return net
-
-
-def layers(net: nn.Sequential) -> list[tuple[Array, Array]]:
-    return [(m.weight.detach().numpy().astype(np.float64), m.bias.detach().numpy().astype(np.float64))
-            for m in net if isinstance(m, nn.Linear)]  # fmt: skip
-
-
-def fit_mse(net: nn.Sequential, x: Array, y: Array, epochs: int, lr: float, budget: Budget, curves: Curves,
-            stage: str, batch: int = 256) -> float:  # fmt: skip
-    """Minibatch Adam on the mean squared error; stops at `epochs` or when the budget is spent."""
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
-    xt, yt = torch.tensor(x, dtype=torch.float32), torch.tensor(y, dtype=torch.float32)
-    n = len(xt)
-    loss = torch.zeros(())
-    for _ in range(epochs):
-        perm = torch.randperm(n)
-        for i in range(0, n, batch):
-            idx = perm[i : i + batch]
-            loss = ((net(xt[idx]) - yt[idx]) ** 2).mean()
-            opt.zero_grad()
-            loss.backward()  # type: ignore[no-untyped-call]
-            opt.step()
-            curves.add(stage, mse=loss.item())
-        if budget.over():
-            break
-    return float(loss.item())
-
+# The networks: two hidden ReLU layers of `hidden` (physpose.training.toolkit.mlp); the refinement and the
+# correction start at zero (no update, no correction: training starts from KinPose and the expert).
 
 # ----------------------------------------------------------------------------------------------
-# 2. Data
+# 1. Data
 
 
 @dataclass
@@ -145,7 +119,7 @@ def load_data(a: SimpoeArgs) -> Data:
 
 
 # ----------------------------------------------------------------------------------------------
-# 3. KinPose and the refinement unit
+# 2. KinPose and the refinement unit
 
 View = tuple[str, int, int]  # split, sequence, view
 
@@ -199,7 +173,8 @@ class RefineTrainer:
         y = np.array([self.a.refine_alpha * pose_update(self.h, q[k], seq.qpos[k]) for k in idx])
         return z.reshape(-1, REFINE_FEATURES), y.reshape(-1, REFINE_OUTPUT)
 
-    def step(self, key: View, q: Array, idx: NDArray[np.int64], unit: Mlp, norm: Normalizer, scale: Array) -> Array:
+    def step(self, key: View, q: Array, idx: NDArray[np.int64], unit: NumpyMlp, norm: Normalizer,
+             scale: Array) -> Array:  # fmt: skip
         fit = self.fitters[key]
         out = q.copy()
         for k in idx:
@@ -222,7 +197,7 @@ def train_refinement(a: SimpoeArgs, data: Data, fits: dict[View, tuple[Array, Ar
                      ) -> tuple[nn.Sequential, Normalizer, Array, dict[str, Any]]:  # fmt: skip
     rt = RefineTrainer(a, data, fits)
     budget = Budget(60 * a.refine_minutes)
-    net = mlp(REFINE_FEATURES, REFINE_OUTPUT, a.hidden, zero_last=True)
+    net = mlp(REFINE_FEATURES, REFINE_OUTPUT, (a.hidden, a.hidden), zero_last=True)
     q = dict(rt.q0)
     idx = {k: rt.frames(k) for k in q}
     zs, ys = [], []
@@ -244,7 +219,7 @@ def train_refinement(a: SimpoeArgs, data: Data, fits: dict[View, tuple[Array, Ar
         ys.append(y / scale)
         left = Budget(max(budget.seconds - (time.monotonic() - budget.start), 1.0) / (a.iterations - r))
         mse = fit_mse(net, np.concatenate(zs), np.concatenate(ys), 30, 1e-3, left, curves, "refine")
-        unit = Mlp(layers(net))
+        unit = NumpyMlp(linear_layers(net))
         q = {k: rt.step(k, q[k], idx[k], unit, norm, scale) for k in q}
         v = rt.val_mpjpe(q)
         curves.point("refine", "val", v)
@@ -255,7 +230,7 @@ def train_refinement(a: SimpoeArgs, data: Data, fits: dict[View, tuple[Array, Ar
               f"{v:.1f} mm (KinPose {kin_val:.1f})", flush=True)  # fmt: skip
     assert norm is not None
     # what inference does: the final unit applied n times from KinPose
-    unit = Mlp(layers(net))
+    unit = NumpyMlp(linear_layers(net))
     qf = dict(rt.q0)
     for _ in range(a.iterations):
         qf = {k: rt.step(k, qf[k], idx[k], unit, norm, scale) for k in qf if k[0] == "val"}
@@ -266,7 +241,7 @@ def train_refinement(a: SimpoeArgs, data: Data, fits: dict[View, tuple[Array, Ar
 
 
 # ----------------------------------------------------------------------------------------------
-# 4. Rollouts, DAgger, PPO
+# 3. Rollouts, DAgger, PPO
 
 
 class Rollouts:
@@ -274,11 +249,7 @@ class Rollouts:
         self.pool, self.jobs = pool, max(1, jobs)
 
     def run(self, specs: list[EpisodeSpec], nets: dict[str, Any]) -> list[dict[str, Any]]:
-        chunks = [specs[i :: self.jobs * 2] for i in range(self.jobs * 2)]
-        out: list[dict[str, Any]] = []
-        for part in self.pool.imap_unordered(run_episodes, [(c, nets) for c in chunks if c]):
-            out.extend(part)
-        return out
+        return spread(self.pool, run_episodes, specs, nets, self.jobs * 2)
 
 
 def train_specs(a: SimpoeArgs, data: Data, steps: int, rng: np.random.Generator, std: float = 0.0,
@@ -325,9 +296,9 @@ def score(v: dict[str, float]) -> float:
 def nets_for(space: ActionSpace, refine: tuple[nn.Sequential, Normalizer, Array], control_norm: Normalizer,
              control: nn.Sequential | None, value: nn.Sequential | None,
              iterations: int) -> dict[str, Any]:  # fmt: skip
-    return {"space": space, "refine_norm": refine[1], "update_scale": refine[2], "refine": layers(refine[0]),
-            "control_norm": control_norm, "control": None if control is None else layers(control),
-            "value": None if value is None else layers(value), "iterations": iterations}  # fmt: skip
+    return {"space": space, "refine_norm": refine[1], "update_scale": refine[2], "refine": linear_layers(refine[0]),
+            "control_norm": control_norm, "control": None if control is None else linear_layers(control),
+            "value": None if value is None else linear_layers(value), "iterations": iterations}  # fmt: skip
 
 
 def imitation(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace,
@@ -335,7 +306,7 @@ def imitation(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace,
               ) -> tuple[nn.Sequential, Normalizer, dict[str, Any]]:  # fmt: skip
     budget = Budget(60 * a.imitation_minutes)
     dummy = Normalizer(np.zeros(CONTROL_FEATURES), np.ones(CONTROL_FEATURES))
-    net = mlp(CONTROL_FEATURES, space.size, a.hidden, zero_last=True)
+    net = mlp(CONTROL_FEATURES, space.size, (a.hidden, a.hidden), zero_last=True)
     norm: Normalizer | None = None
     feats, labels = [], []
     info: dict[str, Any] = {"rounds": []}
@@ -378,7 +349,7 @@ def imitation(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace,
         best = (score(v), {k: t.clone() for k, t in net.state_dict().items()}, v)
     if best[1] is None:
         print("imitation: no correction beat the expert on val: the correction is kept at zero", flush=True)
-        net = mlp(CONTROL_FEATURES, space.size, a.hidden, zero_last=True)
+        net = mlp(CONTROL_FEATURES, space.size, (a.hidden, a.hidden), zero_last=True)
     else:
         net.load_state_dict(best[1])
     info["kept_val"] = {k: round(x, 3) for k, x in best[2].items()}
@@ -386,28 +357,54 @@ def imitation(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace,
     return net, norm, info
 
 
-def advantages(res: list[dict[str, Any]], values: list[Array], gamma: float, lam: float) -> tuple[Array, Array]:
-    """GAE per episode; an episode that ends at its horizon bootstraps from its last value, a failure from 0."""
+def advantages(res: list[dict[str, Any]], value: nn.Sequential, norm: Normalizer, gamma: float,
+               lam: float) -> tuple[Array, Array]:  # fmt: skip
+    """(advantages, returns) by GAE per episode (physpose.training.toolkit.gae): a failure is terminal; an
+    episode cut at its horizon bootstraps from the value of the state it stopped in (the rollout's
+    `final_feature`), one that ran out of sequence from the value of its last state (the nearest there is)."""
     adv, ret = [], []
-    for r, v in zip(res, values, strict=True):
-        rew = r["reward"]
-        n = len(rew)
-        nxt = np.append(v[1:], 0.0 if r["failure"] else v[-1])
-        delta = rew + gamma * nxt - v
-        a = np.zeros(n)
-        acc = 0.0
-        for t in range(n - 1, -1, -1):
-            acc = delta[t] + gamma * lam * acc
-            a[t] = acc
-        adv.append(a)
-        ret.append(a + v)
+    with torch.no_grad():
+        for r in res:
+            v = value(torch.tensor(norm(r["feature"]), dtype=torch.float32))[:, 0].numpy().astype(np.float64)
+            if r["failure"]:
+                last = 0.0
+            elif "final_feature" in r:
+                last = float(value(torch.tensor(norm(r["final_feature"])[None], dtype=torch.float32))[0, 0])
+            else:
+                last = float(v[-1])
+            a_, r_ = gae(r["reward"], v, last, gamma, lam)
+            adv.append(a_)
+            ret.append(r_)
     return np.concatenate(adv), np.concatenate(ret)
+
+
+def ppo_epochs(a: SimpoeArgs, res: list[dict[str, Any]], norm: Normalizer, policy: nn.Sequential, value: nn.Sequential,
+               opts: tuple[torch.optim.Optimizer, torch.optim.Optimizer], curves: Curves) -> int:  # fmt: skip
+    """One rollout's PPO update (physpose.training.toolkit.ppo_update: 4 epochs of minibatches of 512, the
+    gradient norm clipped at 0.5), the value stepped on each of the policy's minibatches; returns the steps."""
+    adv, ret = advantages(res, value, norm, a.gamma, a.gae_lambda)
+    f = torch.tensor(np.concatenate([norm(r["feature"]) for r in res]), dtype=torch.float32)
+    act = torch.tensor(np.concatenate([r["applied"] for r in res]), dtype=torch.float32)
+    with torch.no_grad():
+        old_logp = gaussian_log_prob(act, policy(f), a.ppo_std)
+    ret_t = torch.tensor(ret, dtype=torch.float32)
+
+    def value_step(idx: torch.Tensor, pl: torch.Tensor) -> None:
+        vl = ((value(f[idx])[:, 0] - ret_t[idx]) ** 2).mean()
+        opts[1].zero_grad()
+        vl.backward()  # type: ignore[no-untyped-call]
+        opts[1].step()
+        curves.add("ppo", policy_loss=abs(pl.item()), value_loss=vl.item())
+
+    ppo_update(lambda idx: gaussian_log_prob(act[idx], policy(f[idx]), a.ppo_std), old_logp, adv, opts[0],
+               batch=512, max_grad_norm=0.5, after_step=value_step)  # fmt: skip
+    return len(f)
 
 
 def ppo(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace, refine: tuple[nn.Sequential, Normalizer, Array],
         norm: Normalizer, policy: nn.Sequential, curves: Curves, rng: np.random.Generator,
         ) -> tuple[nn.Sequential, nn.Sequential, dict[str, Any]]:  # fmt: skip
-    value = mlp(CONTROL_FEATURES, 1, a.hidden)
+    value = mlp(CONTROL_FEATURES, 1, (a.hidden, a.hidden))
     budget = Budget(60 * a.ppo_minutes)
     pi_opt = torch.optim.Adam(policy.parameters(), lr=a.ppo_lr)
     v_opt = torch.optim.Adam(value.parameters(), lr=a.value_lr)
@@ -415,38 +412,11 @@ def ppo(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace, refine: tup
     best = (score(start_val), {k: t.clone() for k, t in policy.state_dict().items()}, start_val, 0)
     info: dict[str, Any] = {"iterations": [], "start_val": {k: round(x, 3) for k, x in start_val.items()}}
     it = 0
-    var = a.ppo_std**2
     while a.ppo_minutes > 0 and not budget.over():
         t0 = time.monotonic()
-        specs = train_specs(a, data, a.ppo_steps, rng, std=a.ppo_std, label=False)
+        specs = train_specs(a, data, a.ppo_steps, rng, std=a.ppo_std, label=False, bootstrap=True)
         res = [r for r in ro.run(specs, nets_for(space, refine, norm, policy, None, a.iterations)) if "reward" in r]
-        with torch.no_grad():
-            vals = [value(torch.tensor(norm(r["feature"]), dtype=torch.float32))[:, 0].numpy().astype(np.float64)
-                    for r in res]  # fmt: skip
-        adv, ret = advantages(res, vals, a.gamma, a.gae_lambda)
-        f = torch.tensor(np.concatenate([norm(r["feature"]) for r in res]), dtype=torch.float32)
-        act = torch.tensor(np.concatenate([r["applied"] for r in res]), dtype=torch.float32)
-        with torch.no_grad():
-            old_logp = -((act - policy(f)) ** 2).sum(1) / (2 * var)
-        adv_t = torch.tensor((adv - adv.mean()) / (adv.std() + 1e-8), dtype=torch.float32)
-        ret_t = torch.tensor(ret, dtype=torch.float32)
-        n = len(f)
-        for _ in range(4):
-            perm = torch.randperm(n)
-            for i in range(0, n, 512):
-                idx = perm[i : i + 512]
-                logp = -((act[idx] - policy(f[idx])) ** 2).sum(1) / (2 * var)
-                ratio = torch.exp(torch.clamp(logp - old_logp[idx], -20, 20))
-                pl = -torch.min(ratio * adv_t[idx], torch.clamp(ratio, 0.8, 1.2) * adv_t[idx]).mean()
-                pi_opt.zero_grad()
-                pl.backward()  # type: ignore[no-untyped-call]
-                nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
-                pi_opt.step()
-                vl = ((value(f[idx])[:, 0] - ret_t[idx]) ** 2).mean()
-                v_opt.zero_grad()
-                vl.backward()  # type: ignore[no-untyped-call]
-                v_opt.step()
-                curves.add("ppo", policy_loss=abs(pl.item()), value_loss=vl.item())
+        n = ppo_epochs(a, res, norm, policy, value, (pi_opt, v_opt), curves)
         it += 1
         rew = float(np.concatenate([r["reward"] for r in res]).mean())
         terms = np.concatenate([r["terms"] for r in res]).mean(0)
@@ -468,12 +438,9 @@ def ppo(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace, refine: tup
     info["kept_iteration"] = best[3]
     info["kept_val"] = {k: round(x, 3) for k, x in best[2].items()}
     # the value of the kept policy: refitted on its own rollouts (mean actions), returns as targets
-    res = [r for r in ro.run(train_specs(a, data, a.ppo_steps, rng, label=False),
+    res = [r for r in ro.run(train_specs(a, data, a.ppo_steps, rng, label=False, bootstrap=True),
                              nets_for(space, refine, norm, policy, None, a.iterations)) if "reward" in r]  # fmt: skip
-    with torch.no_grad():
-        vals = [value(torch.tensor(norm(r["feature"]), dtype=torch.float32))[:, 0].numpy().astype(np.float64)
-                for r in res]  # fmt: skip
-    _, ret = advantages(res, vals, a.gamma, 1.0)
+    _, ret = advantages(res, value, norm, a.gamma, 1.0)
     f_all = np.concatenate([norm(r["feature"]) for r in res])
     fit_mse(value, f_all, ret[:, None], 20, a.value_lr, Budget(120.0), curves, "value")
     return policy, value, info
@@ -481,11 +448,10 @@ def ppo(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace, refine: tup
 
 def calibrate_fail_safe(a: SimpoeArgs, data: Data, ro: Rollouts, nets: dict[str, Any],
                         ) -> tuple[float, int, dict[str, Any]]:  # fmt: skip
-    """kappa and the low frames in a row of the value fail-safe, on val, as EgoPose's (physpose.policies
-    .failsafe, the same class): val episodes, half of them with a shove, run until their first failure; the
-    rule runs over each episode's values; a firing within 1.5 s before the failure detects it, any other
-    firing is a false alarm; the best of detections - false alarms wins (ties: the thesis's 0.6). None
-    better than zero: the fail-safe stays off (kappa 0)."""
+    """kappa and the low frames in a row of the value fail-safe, on val (physpose.policies.failsafe.calibrate,
+    EgoPose's too): val episodes, half of them with a shove, run until their first failure; a firing within
+    1.5 s before the failure detects it, any other is a false alarm; the best of detections - false alarms
+    wins; unless it is accepted (more detections than false alarms) the fail-safe stays off (kappa 0)."""
     from physpose.policies.failsafe import calibrate
 
     episodes = 12 if a.quick else 40
@@ -494,7 +460,7 @@ def calibrate_fail_safe(a: SimpoeArgs, data: Data, ro: Rollouts, nets: dict[str,
     res = [r for r in ro.run(specs, nets) if "value" in r]
     falls = sum(bool(r["failure"]) for r in res)
     best, rows = calibrate([(list(r["value"]), bool(r["failure"])) for r in res])
-    kappa = float(best["kappa"]) if best["detected"] > best["false_alarms"] else 0.0
+    kappa = float(best["kappa"]) if best["accepted"] else 0.0
     print(f"fail-safe: {falls} of {len(res)} val episodes failed; best kappa {best['kappa']}, "
           f"{best['consecutive']} frame(s): {best['detected']} detected, {best['false_alarms']} false alarms"
           + ("" if kappa > 0 else " (not better than none: off)"), flush=True)  # fmt: skip
@@ -503,7 +469,7 @@ def calibrate_fail_safe(a: SimpoeArgs, data: Data, ro: Rollouts, nets: dict[str,
 
 
 # ----------------------------------------------------------------------------------------------
-# 5. Export
+# 4. Export
 
 
 def _inputs(net: nn.Sequential) -> int:
@@ -513,35 +479,24 @@ def _inputs(net: nn.Sequential) -> int:
 
 
 def export(folder: Path, nets: dict[str, nn.Sequential]) -> dict[str, str]:
-    folder.mkdir(parents=True, exist_ok=True)
-    files = {}
-    for name, net in nets.items():
-        inputs, outputs = NETWORKS[name]
-        path = folder / f"{name}.onnx"
-        net.eval()
-        example = torch.zeros(1, _inputs(net))
-        torch.onnx.export(net, (example,), str(path), input_names=list(inputs), output_names=list(outputs),
-                          opset_version=17, dynamo=False)  # fmt: skip
-        files[name] = path.name
-    return files
+    return {name: export_onnx(net, (torch.zeros(1, _inputs(net)),), folder / f"{name}.onnx", *NETWORKS[name])
+            for name, net in nets.items()}  # fmt: skip
 
 
 def check_exports(folder: Path, nets: dict[str, nn.Sequential], rng: np.random.Generator) -> dict[str, float]:
+    """Largest |ONNX - numpy copy| of each network over 8 random inputs, one at a time (as the estimator runs
+    them), through the card's SimpoePolicy (which checks the files' hashes)."""
     policy = SimpoePolicy(folder)
-    out = {}
+    out = dict.fromkeys(nets, 0.0)
     for name, net in nets.items():
-        x = rng.normal(size=(8, _inputs(net)))
-        ref = Mlp(layers(net))(x)
-        got = np.concatenate([policy.nets[name].run(**{NETWORKS[name][0][0]: x[i : i + 1]})[NETWORKS[name][1][0]]
-                              for i in range(len(x))])  # fmt: skip
-        out[name] = float(np.abs(got.reshape(ref.shape) - ref).max())
-        if out[name] > 1e-4:
-            raise RuntimeError(f"ONNX export of {name} differs from the network by {out[name]:.2e}")
+        (inp,), (outp,) = NETWORKS[name]
+        for x in rng.normal(size=(8, 1, _inputs(net))):
+            out[name] = max(out[name], onnx_error(policy.nets[name], {inp: x}, {outp: NumpyMlp(linear_layers(net))(x)}))
     return out
 
 
 # ----------------------------------------------------------------------------------------------
-# 6. Main
+# 5. Main
 
 
 def main(args: SimpoeArgs | None = None) -> Path:
@@ -611,6 +566,7 @@ def main(args: SimpoeArgs | None = None) -> Path:
     diffs = check_exports(out, nets_t, rng)
     card.training["onnx_max_abs_diff"] = diffs
     write_card(card, out)
+    require_close(diffs)
     loss_curve_png(out / "simpoe_curves.png", curves.series, curves.every, "SimPoE",
                    stages=("refine", "imitation", "ppo", "value"), ylabel="loss", twin="val",
                    twin_label="val MPJPE (mm)")  # fmt: skip

@@ -20,23 +20,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["EpisodeSpec", "Mlp", "NumpyPolicy", "RewardWeights", "init_worker", "kinpose_fits", "run_episodes"]
+from physpose.training.numpy_toolkit import NumpyMlp
+
+__all__ = ["EpisodeSpec", "NumpyPolicy", "RewardWeights", "init_worker", "kinpose_fits", "run_episodes"]
 
 Array = NDArray[np.float64]
-
-
-class Mlp:
-    """ReLU MLP from torch state-dict arrays (weight (out, in), bias), linear output."""
-
-    def __init__(self, layers: list[tuple[Array, Array]]) -> None:
-        self.layers = [(np.asarray(w, np.float64).T.copy(), np.asarray(b, np.float64)) for w, b in layers]
-
-    def __call__(self, x: Array) -> Array:
-        for i, (w, b) in enumerate(self.layers):
-            x = x @ w + b
-            if i < len(self.layers) - 1:
-                x = np.maximum(x, 0.0)
-        return x
 
 
 @dataclass
@@ -47,9 +35,9 @@ class NumpyPolicy:
     refine_norm: Any  # Normalizer
     control_norm: Any
     update_scale: Array
-    refine_net: Mlp | None = None
-    control_net: Mlp | None = None
-    value_net: Mlp | None = None
+    refine_net: NumpyMlp | None = None
+    control_net: NumpyMlp | None = None
+    value_net: NumpyMlp | None = None
     iterations: int = 5
 
     @property
@@ -103,6 +91,7 @@ class EpisodeSpec:
     stop_on_failure: bool = True  # False (val): the estimator resets the humanoid and the episode goes on
     push_prob: float = 0.0  # probability of one shove in the episode (the fail-safe's calibration)
     values: bool = False  # record the value network's value of each control step
+    bootstrap: bool = False  # one more control step's feature after the horizon (`final_feature`: GAE's V(s_T))
 
 
 _W: dict[str, Any] = {}
@@ -148,8 +137,8 @@ def kinpose_fits(args: tuple[int, int, int]) -> tuple[int, int, Array, Array]:
 
 
 def _policy(nets: dict[str, Any]) -> NumpyPolicy:
-    def mlp(name: str) -> Mlp | None:
-        return Mlp(nets[name]) if nets.get(name) is not None else None
+    def mlp(name: str) -> NumpyMlp | None:
+        return NumpyMlp(nets[name]) if nets.get(name) is not None else None
 
     return NumpyPolicy(nets["space"], nets["refine_norm"], nets["control_norm"], nets["update_scale"],
                        mlp("refine"), mlp("control"), mlp("value"), int(nets.get("iterations", 5)))  # fmt: skip
@@ -205,12 +194,14 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
     failure = False
     failures = 0
     steps = 0
+    cut = True  # the episode ran to its horizon (or the sequence's end)
     for k in range(spec.start, min(spec.start + spec.horizon, seq.num_frames)):
         frame[0] = k
         n_before = len(rec["feature"])
         out = est.step(int(seq.stamps_ns[k]), {0: (kp[k], names)})
         e = out.get(0)
         if e is None:
+            cut = False
             break
         gt_b = seq.body_positions[k]
         root_c = (e.bodies - e.bodies[:1]) - (gt_b - gt_b[:1])
@@ -237,8 +228,14 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
             if spec.stop_on_failure:
                 failure = True
                 break
-    out_d: dict[str, Any] = {k: np.asarray(v) for k, v in rec.items() if v}
+    k_next = spec.start + spec.horizon
+    if spec.bootstrap and cut and not failure and steps and k_next < seq.num_frames:
+        frame[0] = k_next  # the state the horizon cut the episode in, as the policy would see it (no reward)
+        est.step(int(seq.stamps_ns[k_next]), {0: (kp[k_next], names)})
     n = len(rec["reward"])
+    out_d: dict[str, Any] = {k: np.asarray(v) for k, v in rec.items() if v}
+    if len(rec["feature"]) > n and not failure:
+        out_d["final_feature"] = np.asarray(rec["feature"][n])
     for name in ("feature", "mean", "applied", "label", "value"):  # the last control step may have no reward (ended)
         if name in out_d:
             out_d[name] = out_d[name][:n]

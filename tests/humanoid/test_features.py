@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from physpose.humanoid.dataset import MotionDataset
-from physpose.humanoid.features import RunningNormalizer, state_features
+from physpose.humanoid.features import state_features
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.rewards import egopose_reward
 
@@ -49,18 +49,3 @@ def test_reward_terms_hand_computed(dataset: MotionDataset) -> None:
     bent = q.copy()
     bent[h.actuator_qpos[list(h.hinge_names).index("right_elbow")]] -= 0.3  # one joint off by 0.3 rad
     assert egopose_reward(h, bent, v, q, v).pose == pytest.approx(np.exp(-2.0 * 0.09))
-
-
-def test_running_normalizer_matches_batch_statistics() -> None:
-    rng = np.random.default_rng(3)
-    data = rng.normal(loc=[1.0, -2.0], scale=[0.5, 3.0], size=(1000, 2))
-    norm = RunningNormalizer(2)
-    for chunk in np.array_split(data, 7):
-        norm.update(chunk)
-    np.testing.assert_allclose(norm.mean, data.mean(0))
-    np.testing.assert_allclose(norm.var, data.var(0))
-    z = norm(data)
-    np.testing.assert_allclose(z.mean(0), 0.0, atol=1e-9)
-    copy = RunningNormalizer(2)
-    copy.load_state_dict(norm.state_dict())
-    np.testing.assert_allclose(copy(data[:3]), z[:3])

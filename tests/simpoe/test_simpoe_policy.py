@@ -19,7 +19,6 @@ from physpose.policies.kinfit import KinematicFit
 from physpose.simpoe import BodyEstimator, BodySettings
 from physpose.simpoe.policy import (
     REFINE_FEATURES,
-    RunningNormalizer,
     SimpoePolicy,
     apply_update,
     control_features,
@@ -73,18 +72,6 @@ def test_pose_update_inverts_apply_update(seq: Sequence) -> None:
     np.testing.assert_allclose(back[7:], fit.limited(b)[7:], atol=1e-9)
     f = control_features(h, a, np.zeros(h.model.nv), b, np.zeros(h.model.nv))
     assert np.all(np.isfinite(f)) and f.shape == (67 + 67 + 28 + 6,)
-
-
-def test_running_normalizer_equals_batch_statistics() -> None:
-    rng = np.random.default_rng(0)
-    x = rng.normal(3.0, 2.0, size=(1000, 4)) * np.array([1, 10, 0.1, 1])
-    run = RunningNormalizer(4)
-    for part in np.array_split(x, 7):
-        run.update(part)
-    n = run.frozen()
-    np.testing.assert_allclose(n.mean, x.mean(0), rtol=1e-10)
-    np.testing.assert_allclose(n.std, x.std(0, ddof=1), rtol=1e-10)
-    assert np.abs(n(x)).max() <= n.clip
 
 
 def test_card_refusals(tmp_path: Path) -> None:
