@@ -11,7 +11,7 @@ import hashlib
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Generic
 
 import numpy as np
 
@@ -38,7 +38,17 @@ def _payload(data: bytes | bytearray | memoryview) -> bytes | bytearray:
     return data
 
 
-class Publisher(Endpoint):
+if TYPE_CHECKING:
+    from typing_extensions import TypeVar
+
+    M = TypeVar("M", default=Any)  # the message class it sends (Any: one given by name)
+else:
+    from typing import TypeVar
+
+    M = TypeVar("M")
+
+
+class Publisher(Endpoint, Generic[M]):
     """Sends a topic's messages: objects to this process's subscriptions, CDR bytes over Zenoh.
 
     Over Zenoh it is declared as rmw_zenoh declares its publishers: congestion control DROP (physpose
@@ -102,7 +112,7 @@ class Publisher(Endpoint):
             self._announce()
         self._register()
 
-    def publish(self, msg: Any) -> None:
+    def publish(self, msg: M) -> None:
         """Delivers `msg` itself to local subscriptions and its CDR bytes to remote ones."""
         if getattr(msg, "__msgtype__", None) != self.type_name:
             raise BusError(

@@ -218,7 +218,14 @@ class Node:
 
     # -- entities ---------------------------------------------------------------------------------
 
+    @overload
+    def create_publisher(self, msg_type: type[M], topic: str, qos: QoS = DEFAULT) -> Publisher[M]: ...
+
+    @overload
+    def create_publisher(self, msg_type: MessageType, topic: str, qos: QoS = DEFAULT) -> Publisher: ...
+
     def create_publisher(self, msg_type: MessageType, topic: str, qos: QoS = DEFAULT) -> Publisher:
+        """A message class (physpose.interfaces.messages) types what `publish` takes; a name is accepted too."""
         pub = Publisher(self._handle, self.resolve_topic(topic), type_name(msg_type), qos)
         self.publishers.append(pub)
         return pub
