@@ -1,5 +1,12 @@
 """Typed node parameters: declared with a default and a description, overridden from launch files,
-`-p key:=value` and ROS 2 parameter YAML files, and checked against the default's type."""
+`-p key:=value` and ROS 2 parameter YAML files, and checked against the default's type and range.
+
+Every number has a range (`param(30.0, "frames per second", above=0.0)`, `low=1`, `low=0.0, high=1.0`);
+NaN and infinity lie in none. A value with a meaning of its own is a special value, stated in the
+descriptor and allowed outside the range: `special={0.0: OFF}` (a period or limit of 0 turns the feature
+off) or `special={0: CARD}` (0 stands for the value the model card gives). `physpose run NODE --help`
+shows each parameter's range, choices and special values; tests/test_parameter_ranges.py holds every
+node to this."""
 
 from __future__ import annotations
 
@@ -32,7 +39,8 @@ ParameterValue = bool | int | float | str | list[bool] | list[int] | list[float]
 
 
 class ParameterError(PhysposeError, ValueError):
-    """A parameter override of the wrong type, an unknown parameter, or an unreadable params file."""
+    """A parameter value of the wrong type, outside its range or choices, an unknown parameter, parameters
+    that do not fit together (raised by a node naming them), or an unreadable params file."""
 
 
 OFF = "off"  # the meaning of a special value that turns a feature off (a period, a limit, a rate)
