@@ -86,11 +86,13 @@ def evaluate_body_video(o: BodyVideoOptions) -> dict[str, Any]:
             t_body += time.perf_counter() - t1
             t_kp += t1 - t0
             for pid, e in estimates.items():
-                t = tracks.setdefault(pid, {"frames": 0, "whole": 0, "teleports": 0, "force_bw": [], "jumps": []})
+                t = tracks.setdefault(pid, {"frames": 0, "whole": 0, "teleports": 0, "fail_safe": 0, "force_bw": [],
+                                             "jumps": []})  # fmt: skip
                 t["frames"] += 1
                 conf = np.nan_to_num(people[pid][0][:, 2])
                 t["whole"] += int((conf > min_conf).mean() >= WHOLE_SHARE)
                 t["teleports"] += int(e.failing or e.fail_safe)
+                t["fail_safe"] += int(e.fail_safe)
                 if e.failing or e.fail_safe:
                     t["jumps"].append(e.teleport_m)
                 t["force_bw"].append(float(np.linalg.norm(e.residual[:3])) / weight)
@@ -112,6 +114,7 @@ def evaluate_body_video(o: BodyVideoOptions) -> dict[str, Any]:
         people_out.append({
             "id": pid, "frames": t["frames"], "seconds": round(seconds, 2),
             "whole_share": round(t["whole"] / t["frames"], 3), "teleports": t["teleports"],
+            "by_fail_safe": t["fail_safe"],
             "teleports_per_20s": round(t["teleports"] * 20.0 / seconds, 2),
             "jump_mean_m": round(float(np.mean(t["jumps"])), 3) if t["jumps"] else None,
             "force_median_bw": round(float(np.median(f)), 3), "force_mean_bw": round(float(f.mean()), 3),
@@ -137,13 +140,15 @@ def markdown(results: dict[str, Any]) -> str:
         f"{results['ms_per_frame']['body']} ms/frame; {results['short_tracks']} tracks under {MIN_SECONDS:g} s "
         "left out",
         "",
-        "| person | s | seen whole | teleports | per 20 s | jump (m) | residual force median / mean / p95 (BW) |",
+        "| person | s | seen whole | teleports (by the value fail-safe) | per 20 s | jump (m) "
+        "| residual force median / mean / p95 (BW) |",
         "|---|---|---|---|---|---|---|",
     ]
     for p in results["people"]:
         jump = "-" if p["jump_mean_m"] is None else f"{p['jump_mean_m']:.2f}"
         lines.append(
-            f"| {p['id']} | {p['seconds']:.1f} | {100 * p['whole_share']:.0f} % | {p['teleports']} | "
+            f"| {p['id']} | {p['seconds']:.1f} | {100 * p['whole_share']:.0f} % | "
+            f"{p['teleports']} ({p['by_fail_safe']}) | "
             f"{p['teleports_per_20s']:.1f} | {jump} | {p['force_median_bw']:.3f} / {p['force_mean_bw']:.3f} / "
             f"{p['force_p95_bw']:.3f} |"
         )

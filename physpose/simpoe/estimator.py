@@ -65,9 +65,10 @@ from physpose.humanoid.tasks import FreeTask
 from physpose.policies.action import ActionSpace
 from physpose.policies.failsafe import FailSafe
 from physpose.policies.kinfit import KinematicFit, KinFitResult, KinFitSettings
-from physpose.simpoe.policy import SimpoePolicy, control_features
+from physpose.simpoe.features import control_features
+from physpose.simpoe.policy import SimpoePolicy
 
-__all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person"]
+__all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person", "RootFilter"]
 
 Array = NDArray[np.float64]
 
@@ -100,6 +101,14 @@ class BodySettings:
     max_drift_m: float = 0.5  # ... or when the bodies are this far (mean) from the fit's
     max_dt_s: float = 0.2  # frames further apart than this restart the finite differences (no velocity)
     max_steps: int = 6  # most control steps per frame (the simulated time catches up with the stamps)
+    # the reference's root, filtered before the physics follows it (`RootFilter`): a monocular fit's depth
+    # jumps by metres when a foot is lost; the humanoid follows a root that moves as a person can
+    root_gate_mps: float = 4.0  # a fit whose root is further from the prediction than this speed allows is an
+    # outlier (0: no filter)
+    root_gate_min_m: float = 0.25  # ... but never a gate tighter than this (m)
+    root_alpha: float = 0.6  # alpha-beta filter of the root position: share of the innovation taken
+    root_beta: float = 0.2  # ... and into the velocity
+    root_outliers: int = 6  # after this many outliers in a row the fit is believed again (the filter restarts)
     policy: str | None = None  # a SimPoE model folder ("default": models/simpoe); None: the expert alone
     refine: bool = True  # with a policy: the refinement unit refines the fit (False: "w/o Refine")
     meta_pd: bool = True  # with a policy: its meta-PD gains (False: unit gains, "w/o Meta-PD")
@@ -152,6 +161,44 @@ class BodyEstimate:
 
 
 @dataclass
+class RootFilter:
+    """An alpha-beta filter of the reference's root position with an innovation gate.
+
+    Each fit's root (x, y, z) is compared with the filter's prediction; within the gate (the distance a
+    person moving at `gate_mps` covers since the last fit, at least `gate_min_m`) the filter takes `alpha`
+    of the innovation into the position and `beta` / dt into the velocity; beyond it the fit is an outlier
+    and the prediction stands in for its root (the joints are the fit's), until `outliers` in a row restart
+    the filter on the fit (the person did move there).
+    """
+
+    pos: Array
+    vel: Array
+    stamp_ns: int
+    rejected: int = 0
+
+    def update(self, stamp_ns: int, root: Array, s: BodySettings) -> tuple[Array, Array, bool]:
+        """(position, velocity, outlier) for a fit whose root is `root` at `stamp_ns`."""
+        dt = (stamp_ns - self.stamp_ns) / 1e9
+        if not 0 < dt <= s.max_dt_s:
+            self.pos, self.vel, self.stamp_ns, self.rejected = root.copy(), np.zeros(3), stamp_ns, 0
+            return self.pos.copy(), self.vel.copy(), False
+        pred = self.pos + self.vel * dt
+        innovation = root - pred
+        self.stamp_ns = stamp_ns
+        if float(np.linalg.norm(innovation)) > max(s.root_gate_min_m, s.root_gate_mps * dt):
+            self.rejected += 1
+            if self.rejected > s.root_outliers:
+                self.pos, self.vel, self.rejected = root.copy(), np.zeros(3), 0
+                return self.pos.copy(), self.vel.copy(), False
+            self.pos = pred
+            return self.pos.copy(), self.vel.copy(), True
+        self.rejected = 0
+        self.pos = pred + s.root_alpha * innovation
+        self.vel = self.vel + s.root_beta * innovation / dt
+        return self.pos.copy(), self.vel.copy(), False
+
+
+@dataclass
 class Person:
     """What the estimator keeps per track id."""
 
@@ -171,6 +218,7 @@ class Person:
     fail_safe: FailSafe | None = None  # the value fail-safe (with a policy whose card calibrated one)
     fail_safes: int = 0
     sim_ns: int = 0  # the simulated time of the humanoid, on the stamps' clock
+    root: RootFilter | None = None  # the reference root's filter (physics on, root_gate_mps > 0)
 
 
 @dataclass
@@ -313,6 +361,14 @@ class BodyEstimator:
         value = math.nan
         fail_safe = False
         teleport_m = 0.0
+        if person.physics is not None and s.root_gate_mps > 0 and result.fitted:
+            if person.root is None:
+                person.root = RootFilter(q_fit[:3].copy(), np.zeros(3), stamp_ns)
+            else:
+                q_fit = q_fit.copy()
+                q_fit[:3], v_root, _ = person.root.update(stamp_ns, q_fit[:3], s)
+                v_fit = v_fit.copy()
+                v_fit[:3] = v_root
         if person.physics is None or person.env is None or person.expert is None:
             qpos, qvel = q_fit.copy(), v_fit.copy()
             bodies = body_positions(person.fit.humanoid, q_fit[None])[0]

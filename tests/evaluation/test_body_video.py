@@ -30,7 +30,7 @@ def test_real_video_reports_each_person_followed(video: Path, tmp_path: Path) ->
         capture_output=True, text=True, timeout=600, env=os.environ | {"MUJOCO_GL": "egl"},
     )  # fmt: skip
     assert run.returncode == 0, run.stderr[-2000:]
-    assert "| person | s | seen whole | teleports | per 20 s |" in run.stdout
+    assert "| person | s | seen whole | teleports (by the value fail-safe) | per 20 s |" in run.stdout
     r = json.loads(out.read_text())
     assert r["frames"] == 60 and r["size"] == [640, 480] and r["fps"] == pytest.approx(25.0)
     assert r["people"], "nobody followed for 2 s in TUD-Campus's first 60 frames"
