@@ -80,7 +80,7 @@ class BodyPoseNode(Node):
         p = self.params
         if not p.ground:
             raise ParameterError(
-                "parameter ground: body_pose needs the camera's ground-plane YAML (physpose calibrate ground)"
+                "parameter ground: body_pose needs ground, the camera's ground-plane YAML (physpose calibrate ground)"
             )
         self.ground = read_ground(p.ground)  # CalibrationError names the file
         self.settings = replace(BodySettings(), physics=p.physics, residual=p.residual, timeout_s=p.timeout_s,
