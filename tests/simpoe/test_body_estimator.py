@@ -215,7 +215,7 @@ def test_the_root_filter_holds_out_a_jumping_fit_and_believes_a_lasting_one() ->
     from physpose.simpoe.estimator import RootFilter
 
     s = BodySettings()
-    f = RootFilter(np.zeros(3), np.zeros(3), 0)
+    f = RootFilter(np.array([0.0, 0.0, 0.9]), np.zeros(3), 0)
     step = 33_333_333
     for k in range(1, 6):  # walking at 1.5 m/s along x: inside the gate, smoothed
         pos, vel, outlier = f.update(k * step, np.array([1.5 * k / 30, 0.0, 0.9]), s)
@@ -223,8 +223,8 @@ def test_the_root_filter_holds_out_a_jumping_fit_and_believes_a_lasting_one() ->
     assert vel[0] > 0.5 and abs(pos[0] - 1.5 * 5 / 30) < 0.1
     pos, _, outlier = f.update(6 * step, np.array([0.3, 2.0, 0.9]), s)  # a fit 2 m off: an outlier
     assert outlier and abs(pos[1]) < 0.05
-    for k in range(7, 7 + s.root_outliers):  # the fit stays there: outliers, until it is believed again
+    for k in range(7, 6 + s.root_outliers):  # the fit stays there: outliers, until it is believed again
         _, _, outlier = f.update(k * step, np.array([0.3, 2.0, 0.9]), s)
         assert outlier
-    pos, vel, outlier = f.update((7 + s.root_outliers) * step, np.array([0.3, 2.0, 0.9]), s)
+    pos, vel, outlier = f.update((6 + s.root_outliers) * step, np.array([0.3, 2.0, 0.9]), s)
     assert not outlier and np.allclose(pos, [0.3, 2.0, 0.9]) and not vel.any()
