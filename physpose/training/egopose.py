@@ -325,7 +325,7 @@ def fit_value(value: ValueNet, opt: torch.optim.Optimizer, x: Tensor, p: Tensor,
             opt.zero_grad()
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
-    return float(loss)
+    return float(loss.item())
 
 
 def rollout_arrays(res: list[dict[str, Any]], phi: list[NDArray[np.float32]], la: int,

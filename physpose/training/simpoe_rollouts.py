@@ -49,7 +49,7 @@ class NumpyPolicy:
         return self.refine_net(self.refine_norm(z)) * self.update_scale
 
     def refine(self, fit: Any, qpos: Array, keypoints: Array, iterations: int | None = None) -> Array:
-        from physpose.simpoe.policy import apply_update, refine_features
+        from physpose.simpoe.features import apply_update, refine_features
 
         q = np.asarray(qpos, dtype=np.float64)
         if self.refine_net is None:

@@ -17,15 +17,9 @@ from physpose.humanoid.model import Humanoid
 from physpose.policies import PolicyError
 from physpose.policies.kinfit import KinematicFit
 from physpose.simpoe import BodyEstimator, BodySettings
-from physpose.simpoe.policy import (
-    REFINE_FEATURES,
-    SimpoePolicy,
-    apply_update,
-    control_features,
-    pose_update,
-    read_card,
-    refine_features,
-)
+from physpose.simpoe.card import read_card
+from physpose.simpoe.features import REFINE_FEATURES, apply_update, control_features, pose_update, refine_features
+from physpose.simpoe.policy import SimpoePolicy
 
 
 def _loss(fit: KinematicFit, points: np.ndarray, kp: np.ndarray) -> float:
