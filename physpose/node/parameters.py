@@ -209,10 +209,12 @@ def _check_range(descriptor: ParameterDescriptor, value: Any, label: str) -> Non
     lo, hi = descriptor.low, descriptor.high
     below = lo is not None and (value <= lo if descriptor.low_open else value < lo)
     above = hi is not None and (value >= hi if descriptor.high_open else value > hi)
-    if below or above or (descriptor.has_range and not math.isfinite(value)):  # NaN and ±inf lie in none
+    infinite = descriptor.has_range and not math.isfinite(value)  # NaN and ±inf lie in no range
+    if below or above or infinite:
         specials = "".join(f" or {v!r} ({m})" for v, m in descriptor.special)
         raise ParameterError(
             f"parameter {label} must be within {descriptor.range_text}{specials}, got {value!r}"
+            + (" (not a finite number)" if infinite else "")
         )
 
 
