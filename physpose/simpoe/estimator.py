@@ -17,10 +17,14 @@ that velocity as feed-forward acceleration; PD feedback on the whole state takes
 drift. (`lead=False` tracks the fits as the expert tracks a clip: fit k-1 and its velocity as the
 reference, the change of velocity fed forward; on a generated turn that lags a frame and follows worse.)
 A person seen for the first time, or again after a reset, starts at its kinematic fit (with the fits'
-velocity when there is one). A step fails when MuJoCo's instability check fires, when the simulated head
-is more than `head_drop_m` below the fit's, or when the simulated body is more than `max_drift_m` (mean
-over the 15 bodies) from the fit; the humanoid is then reset to the current fit and the person's reset
-count goes up.
+velocity when there is one). Before the physics follows a fit, its root is filtered (`RootFilter`: an
+alpha-beta filter whose gate holds out a root that jumps further than a person moves) and held on a leash
+of `leash_m` around the simulated body's root: a fit that is far away (a monocular fit's depth) pulls the
+body with what the controller can give rather than teleporting it. A step fails when MuJoCo's instability
+check fires, when the simulated head is more than `head_drop_m` below the fit's, when the simulated pose
+is more than `max_drift_m` from the fit's root-relative (mean over the 15 bodies), or when the root is
+more than `max_root_drift_m` from the fit's (without a leash: the bodies `max_drift_m` from the fit's);
+the humanoid is then reset to the current fit and the person's reset count goes up.
 
 People come by track id. Each id keeps its KinematicFit and its humanoid until it has not been seen for
 `timeout_s`; at most `max_people` are followed at once (the ids already followed first, then the new
@@ -98,7 +102,11 @@ class BodySettings:
     # finite differences of fits to noisy keypoints jitter, and the humanoid would follow the jitter
     max_velocity: float = 30.0  # rad/s (and m/s) clamp of each finite-difference velocity: a jumping fit
     head_drop_m: float = 0.4  # a step fails when the simulated head is this far below the fit's head
-    max_drift_m: float = 0.5  # ... or when the bodies are this far (mean) from the fit's
+    max_drift_m: float = 0.5  # ... or when the bodies are this far (mean) from the fit's (leash_m 0), or, with
+    # a leash, when the pose is this far root-relative (mean over the bodies) or the root `max_root_drift_m`
+    leash_m: float = 0.25  # the reference's root is kept within this of the body's (horizontally): a fit
+    # further away pulls the body with what the controller can give instead of teleporting it (0: no leash)
+    max_root_drift_m: float = 2.0  # with a leash: the root this far from the fit's is a failure
     max_dt_s: float = 0.2  # frames further apart than this restart the finite differences (no velocity)
     max_steps: int = 6  # most control steps per frame (the simulated time catches up with the stamps)
     # the reference's root, filtered before the physics follows it (`RootFilter`): a monocular fit's depth
@@ -386,14 +394,15 @@ class BodyEstimator:
                 a_ff = s.feedforward * (v_fit - v_ref) / ph.humanoid.control_dt
                 applied = []
                 for _ in range(steps):
+                    q_goal = self._leashed(ph, q_fit)
                     if s.lead:
-                        expert = person.expert.act_to(q_fit, v_fit, a_ff)
+                        expert = person.expert.act_to(q_goal, v_fit, a_ff)
                     else:
                         expert = person.expert.act_to(q_prev, v_ref, a_ff)
                     action = expert.action
                     if self.policy is not None:
                         tp = time.perf_counter()
-                        action, value = self._control(person, action, q_fit, v_fit)
+                        action, value = self._control(person, action, q_goal, v_fit)
                         self.times.policy += time.perf_counter() - tp
                     ts = person.env.step(action)
                     person.steps += 1
@@ -442,6 +451,17 @@ class BodyEstimator:
         value = self.policy.value(feature) if self._kappa > 0 or self.hook is None else math.nan
         return space.correct(base, x), value
 
+    def _leashed(self, ph: Physics, q_fit: Array) -> Array:
+        """The fit with its root moved horizontally to within `leash_m` of the simulated body's root."""
+        lim = self.settings.leash_m
+        gap = q_fit[:2] - ph.qpos[:2]
+        dist = float(np.linalg.norm(gap))
+        if lim <= 0 or dist <= lim:
+            return q_fit
+        q = q_fit.copy()
+        q[:2] = ph.qpos[:2] + gap * (lim / dist)
+        return q
+
     def _off(self, person: Person, q_fit: Array) -> bool:
         """The simulated body has come apart from the fit: the head too low, or the body too far."""
         assert person.physics is not None
@@ -453,7 +473,13 @@ class BodyEstimator:
         head = ph.humanoid.body_ids.tolist().index(ph.model.body("head").id)
         if sim_bodies[head, 2] < fit_bodies[head, 2] - self.settings.head_drop_m:
             return True
-        return bool(np.linalg.norm(sim_bodies - fit_bodies, axis=1).mean() > self.settings.max_drift_m)
+        if self.settings.leash_m <= 0:
+            return bool(np.linalg.norm(sim_bodies - fit_bodies, axis=1).mean() > self.settings.max_drift_m)
+        root = 0  # the pelvis: the first of the 15 bodies (physpose.humanoid.model.BODY_NAMES)
+        rel = (sim_bodies - sim_bodies[root]) - (fit_bodies - fit_bodies[root])
+        if float(np.linalg.norm(rel, axis=1).mean()) > self.settings.max_drift_m:
+            return True
+        return bool(np.linalg.norm(sim_bodies[root] - fit_bodies[root]) > self.settings.max_root_drift_m)
 
     def _reprojection(self, person: Person, qpos: Array, keypoints: Array) -> float:
         """Mean pixel distance of qpos's keypoint points, projected, to the keypoints the fit could use."""
