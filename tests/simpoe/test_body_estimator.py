@@ -236,9 +236,9 @@ def test_a_far_fit_pulls_the_body_on_a_leash_instead_of_teleporting_it(seq: Sequ
     est = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None))
     ph = Physics()
     q = ph.qpos.copy()
-    q[:2] += [1.0, 0.0]  # the fit's root a metre off the body's
+    q[:2] += np.array([1.0, 0.0])  # the fit's root a metre off the body's
     near = est._leashed(ph, q)
     assert np.linalg.norm(near[:2] - ph.qpos[:2]) == pytest.approx(est.settings.leash_m)
     assert np.array_equal(near[2:], q[2:])  # height, orientation and joints are the fit's
-    q[:2] = ph.qpos[:2] + [0.1, 0.0]
+    q[:2] = ph.qpos[:2] + np.array([0.1, 0.0])
     assert np.array_equal(est._leashed(ph, q), q)  # within the leash: the fit itself
