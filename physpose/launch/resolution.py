@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-from physpose.launch.errors import Diagnostic
+from physpose.launch.errors import Diagnostic, LaunchError
 from physpose.launch.model import LaunchArgument, Location, ProcessSpec
 from physpose.launch.schema import (
     MAX_ACTIONS,
@@ -82,8 +82,9 @@ class FileRecord:
     declared: list[str] = field(default_factory=list)
 
 
-class LimitReached(Exception):
-    """Resolution stops at once: the launch is too large or too deeply nested to go on reading."""
+class LimitReached(LaunchError):
+    """Resolution stops at once: the launch is too large or too deeply nested to go on reading (caught by the
+    parser, which reports the diagnostic with the others)."""
 
     def __init__(self, diagnostic: Diagnostic) -> None:
         super().__init__(str(diagnostic))

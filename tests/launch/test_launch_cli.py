@@ -247,9 +247,9 @@ def test_a_node_failing_at_start_backs_off_and_is_given_up(start_launch, token: 
         """
         launch:
           - node:
-              exec: talker
+              exec: player
               name: camera
-              param: [{name: rate_hz, value: -1.0}]   # the talker refuses it when it starts
+              param: [{name: bag, value: [/nonexistent/no.mcap]}]   # the player cannot open it when it starts
               respawn: true
               respawn_delay: 0.05
               respawn_burst: 3
