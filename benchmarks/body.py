@@ -41,10 +41,10 @@ from physpose.calibration import CameraCalibration, calibration_from_camera_info
 from physpose.interfaces import decompress, deserialize
 from physpose.keypoints import OnnxModel
 from physpose.keypoints.blazepose import BlazePose, BlazePoseConfig
-from physpose.policies.kinfit import ground_from_extrinsics
 from physpose.resources import share_dir
 from physpose.sim.generate import GenerateOptions, generate
 from physpose.simpoe.estimator import BodyEstimator, BodySettings
+from physpose.simpoe.kinfit import ground_from_extrinsics
 
 SKIP = 5
 SHIFT_PX = 50.0  # sideways offset between copies of the person in the fitted image

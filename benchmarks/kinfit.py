@@ -1,4 +1,4 @@
-"""ms per frame of the kinematic fit (physpose.policies.kinfit) on a generated third-person sequence.
+"""ms per frame of the kinematic fit (physpose.simpoe.kinfit) on a generated third-person sequence.
 
 Generates a short bag (the humanoid walking a turn, one fixed camera), then fits its ground-truth 2D
 keypoints frame by frame, exact and with pixel noise, and prints median / p99 ms per frame, LM
@@ -25,8 +25,8 @@ from physpose.calibration import CameraCalibration
 from physpose.humanoid.kinematics import body_positions
 from physpose.humanoid.metrics import mpjpe, pa_mpjpe
 from physpose.humanoid.model import Humanoid
-from physpose.policies.kinfit import KinematicFit, KinFitSettings, ground_from_extrinsics
 from physpose.sim.generate import GenerateOptions, generate
+from physpose.simpoe.kinfit import KinematicFit, KinFitSettings, ground_from_extrinsics
 
 
 def _row(label: str, fit: KinematicFit, keypoints: np.ndarray, truth: np.ndarray, h: Humanoid) -> None:

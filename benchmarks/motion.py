@@ -19,8 +19,8 @@ import time
 import numpy as np
 
 from physpose.bag import BagReader
-from physpose.forecasting.data import load_windows
 from physpose.forecasting.forecaster import SAMPLERS, MotionForecaster
+from physpose.forecasting.windows import load_windows
 from physpose.interfaces import deserialize, header, msg_class, ns_from_time
 from physpose.node import Context, NodeOptions
 from physpose.resources import share_dir

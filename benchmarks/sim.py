@@ -28,7 +28,7 @@ def main() -> int:
     from physpose.humanoid.expert import track
     from physpose.sim.generate import load_motion
     from physpose.sim.render import SceneRenderer
-    from physpose.sim.scene import EGO_CAMERA, SceneOptions, build_scene
+    from physpose.sim.world import EGO_CAMERA, SceneOptions, build_scene
 
     sim = Physics()
     h = sim.humanoid

@@ -37,9 +37,9 @@ from physpose.interfaces import human_pose, human_poses, ns_from_time
 from physpose.interfaces.messages import CameraInfo, HumanPose, HumanPoses, Keypoints2D
 from physpose.node import Node, NodeOptions, ParameterError, SkipCounter, param
 from physpose.node.parameters import OFF
-from physpose.policies.kinfit import KinematicFitError
 from physpose.qos import DEFAULT, SENSOR_DATA
 from physpose.simpoe import BodyEstimate, BodyEstimator, BodySettings
+from physpose.simpoe.kinfit import KinematicFitError
 
 __all__ = ["BodyPoseNode", "BodyPoseParams"]
 

@@ -1,7 +1,7 @@
 """The estimates as a 3D scene for Foxglove (foxglove_msgs/SceneUpdate on `scene`) and RViz
 (visualization_msgs/MarkerArray on `markers`): the simulated skeletons of `body_poses`, the latest body
 forecasts of `pose_forecasts` (fading with time), the latest predicted paths of `trajectories`, and the
-ground plane; one update per HumanPoses. Drawing: physpose.viewer.scene. Recorded in a bag, Foxglove opens
+ground plane; one update per HumanPoses. Drawing: physpose.viewer.estimate_scene. Recorded in a bag, Foxglove opens
 them with the camera image (launch/foxglove_layout.json)."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from physpose.interfaces.messages import AgentTrajectories, HumanPoses, MarkerAr
 from physpose.node import Node, NodeOptions, param
 from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT
-from physpose.viewer.scene import (
+from physpose.viewer.estimate_scene import (
     SceneStyle,
     body_layers,
     forecast_layers,

@@ -22,7 +22,7 @@ from physpose.interfaces.messages import AgentTrajectories, Header
 from physpose.node import Node, NodeOptions, param
 from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT
-from physpose.trajectories.data import DT, FUTURE_STEPS, PAST_STEPS
+from physpose.trajectories.eth_ucy import DT, FUTURE_STEPS, PAST_STEPS
 from physpose.trajectories.forecaster import Forecaster, make_forecaster
 from physpose.trajectories.history import AgentHistory
 

@@ -359,7 +359,7 @@ def _run_motion(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from physpose.trajectories.data import FOLDS
+    from physpose.trajectories.eth_ucy import FOLDS
     from physpose.trajectories.evaluation import run, table, write_json
 
     folds = list(FOLDS) if args.fold == "all" else [args.fold]
@@ -382,8 +382,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _run_cvm(args: argparse.Namespace) -> int:
-    from physpose.trajectories.data import FOLDS
     from physpose.trajectories.errors import TrajectoryError
+    from physpose.trajectories.eth_ucy import FOLDS
     from physpose.trajectories.protocols import sweep, sweep_table
 
     folds = list(FOLDS) if args.fold == "all" else [args.fold]

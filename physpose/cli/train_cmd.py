@@ -16,7 +16,7 @@ from physpose.cli import CliError
 
 
 def add_parser(subparsers: Any) -> None:
-    from physpose.training.config import add_arguments
+    from physpose.training.agentformer_config import add_arguments
 
     p = subparsers.add_parser("train", help="train models (needs torch: pip install torch==2.13.0 -e .[train])")
     sub = p.add_subparsers(dest="what", metavar="WHAT")
@@ -107,7 +107,7 @@ def _run_crossroad(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from physpose.training.config import from_namespace
+    from physpose.training.agentformer_config import from_namespace
 
     try:
         from physpose.training import agentformer

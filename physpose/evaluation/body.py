@@ -9,7 +9,7 @@ physpose.simpoe.estimator.BodyEstimator once per row:
   physics tracking              BodySettings(): the fit tracked by the simulated humanoid
   physics, no residual force    BodySettings(residual=False): the residual-force ablation
 
-Without physpose.simpoe the KinPose row runs physpose.policies.kinfit.KinematicFit
+Without physpose.simpoe the KinPose row runs physpose.simpoe.kinfit.KinematicFit
 directly and the physics rows are left out. Keypoints are one of
 
   truth      the generator's ground-truth projection of the `kp_*` sites (visible where inside the image)
@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from physpose.egopose.data import SequenceSpec
+from physpose.egopose.sequences import SequenceSpec
 from physpose.evaluation.tables import MeanStd, nominal_humanoid, spread_over_seeds
 from physpose.simpoe.noise import BLAZEPOSE_ERRORS_PX, SITE_GROUPS, KeypointNoise, noisy_keypoints
 
@@ -83,7 +83,7 @@ def _spec(key: str, seconds: float, seed: int, mirror: bool = False) -> Sequence
 
 
 # Clips of the motion library's val and test splits (physpose.humanoid.dataset), none of them in the ego
-# training split (physpose.egopose.data): walking and turning, what the expert follows within the bound.
+# training split (physpose.egopose.sequences): walking and turning, what the expert follows within the bound.
 BODY_SEQUENCES: dict[str, tuple[SequenceSpec, ...]] = {
     "val": (
         _spec("deepmimic/long/humanoid3d_stealthy_walk1", 8.0, 61),
@@ -142,7 +142,7 @@ class _Sequence:
 
 
 def _specs(o: BodyEvalOptions) -> list[SequenceSpec]:
-    from physpose.egopose.data import motion_from_file
+    from physpose.egopose.sequences import motion_from_file
 
     if o.motions:
         return [motion_from_file(m, o.seconds) for m in o.motions]
@@ -154,7 +154,7 @@ def _specs(o: BodyEvalOptions) -> list[SequenceSpec]:
 def _sequences(o: BodyEvalOptions, work: Path) -> list[_Sequence]:
     """Every sequence x seed, generated where its bag and arrays are not in `work` yet."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from physpose.egopose.data import build_motion
+    from physpose.egopose.sequences import build_motion
     from physpose.sim.generate import GenerateOptions, arrays_path, generate
 
     specs = _specs(o)
@@ -332,7 +332,7 @@ def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArra
     if mod is None:  # KinPose through the kinematic fit itself
         from physpose.humanoid.kinematics import body_positions
         from physpose.humanoid.model import Humanoid
-        from physpose.policies.kinfit import KinematicFit
+        from physpose.simpoe.kinfit import KinematicFit
 
         h = Humanoid()
         fit = KinematicFit(h, names, cal, ground)
@@ -477,7 +477,7 @@ def _ground_truth_metrics(arrays: dict[str, Any]) -> dict[str, float]:
 def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
     """Per sequence and seed: every row's metrics (and the keypoints' error statistics); per seed, the
     frame-weighted means over the sequences; their mean and std over seeds."""
-    from physpose.policies.kinfit import ground_from_extrinsics
+    from physpose.simpoe.kinfit import ground_from_extrinsics
 
     if o.keypoints not in KEYPOINT_SOURCES:
         raise ValueError(f"unknown keypoints {o.keypoints!r} (one of {', '.join(KEYPOINT_SOURCES)})")

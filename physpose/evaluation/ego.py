@@ -1,6 +1,6 @@
 """`physpose eval ego`: EgoPose on synthetic egocentric sequences, through the nodes' own code in lockstep.
 
-For each motion (a test sequence of physpose.egopose.data, or any motion file) and each seed: the
+For each motion (a test sequence of physpose.egopose.sequences, or any motion file) and each seed: the
 sequence is rendered (`physpose sim generate`, the seed picks the room and its lights), its images go
 through the image_decoder and optical_flow nodes in a lockstep replay, and the flow through the ego_pose
 node once per variant (thesis Table 7.1's rows): this method (value fail-safe), without fail-safe, the
@@ -59,7 +59,7 @@ EGO_TOPICS = ("/ego/image_raw/compressed", "/human_pose", "/clock")
 @dataclass
 class EvalOptions:
     motions: Sequence[str] = ()  # motion files or clip names; empty: the test sequences
-    split: str = "test"  # the sequences of physpose.egopose.data when motions is empty
+    split: str = "test"  # the sequences of physpose.egopose.sequences when motions is empty
     bag: str | None = None  # evaluate this bag (ego images + /human_pose) instead of rendering
     seeds: Sequence[int] = (0, 1, 2)
     seconds: float = 20.0  # length of a sequence made from a motion file
@@ -91,7 +91,7 @@ def _say(o: EvalOptions, text: str) -> None:
 def _sequences(o: EvalOptions, work: Path) -> list[tuple[str, Path]]:
     """(label, bag) of every sequence x seed, rendering what is not there yet."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from physpose.egopose.data import EGO_SEQUENCES, build_motion, motion_from_file
+    from physpose.egopose.sequences import EGO_SEQUENCES, build_motion, motion_from_file
     from physpose.sim.generate import GenerateOptions, generate
 
     if o.bag:

@@ -1,6 +1,6 @@
 """`physpose eval motion`: diverse body-motion forecasts on held-out clips (thesis Tables 9.1/9.2's shape).
 
-Windows of 0.5 s past / 2 s future (physpose.forecasting.data) of the test split's clips (or of any motion
+Windows of 0.5 s past / 2 s future (physpose.forecasting.windows) of the test split's clips (or of any motion
 file given), every `stride`-th frame. Each model folder (`physpose train motion --out`) gives rows at its K:
 
 * `cVAE` (random sampling: K codes from the prior), `DSF` (K of its N codes by greedy DPP MAP) and `DLow`
@@ -30,10 +30,10 @@ from numpy.typing import NDArray
 
 from physpose.forecasting import metrics
 from physpose.forecasting.card import read_card
-from physpose.forecasting.data import LEG_COLUMNS, POSE_DIM, MotionWindows, load_windows
 from physpose.forecasting.forecaster import MotionForecaster
 from physpose.forecasting.metrics import ForecastError
 from physpose.forecasting.tracked import fit_positions, track_sample
+from physpose.forecasting.windows import LEG_COLUMNS, POSE_DIM, MotionWindows, load_windows
 from physpose.humanoid.model import Humanoid
 
 __all__ = ["MotionEvalOptions", "evaluate", "markdown", "model_rows"]

@@ -9,7 +9,7 @@ how the networks were trained. The networks (all float32, batch dimension free):
 * ``dsf``: past (B, H, V) -> z (B, N, n_z), the DSF's N latent codes (greedy DPP MAP picks fewer).
 
 Random CVAE sampling is ``decoder(past_encoder(past), past[:, -1], z)`` with z ~ N(0, I). Poses are the
-root-relative joint positions of physpose.forecasting.data (V = 3 * len(joints)), in metres, heading-
+root-relative joint positions of physpose.forecasting.windows (V = 3 * len(joints)), in metres, heading-
 normalised; the networks normalise internally (the card's `normaliser` is what they use).
 
 MotionCard is a physpose.cards.ModelCard: reading, writing, the files' hashes and the error come from there.
@@ -82,7 +82,7 @@ class MotionCard(ModelCard, kind="motion"):
         return {
             "model": "CVAE of future root-relative joint positions given the past (thesis §9.4) with the DLow "
             "(§9.3-9.4.1) and DSF (ch. 8) samplers; reimplemented from the thesis text",
-            "pose": "physpose.forecasting.data: joints relative to the pelvis, heading-normalised (the last past "
+            "pose": "physpose.forecasting.windows: joints relative to the pelvis, heading-normalised (the last past "
             "frame faces +x), metres",
             "joints": self.joints,
             "fps": self.fps,

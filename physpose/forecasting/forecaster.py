@@ -2,7 +2,7 @@
 person's body from the last 0.5 s of its joint positions.
 
 * The past: the 15 bodies' world positions (H = 15 frames at 30 Hz, physpose.humanoid.model.BODY_NAMES order)
-  and the root's heading at the last frame; normalised as in training (physpose.forecasting.data: the 14
+  and the root's heading at the last frame; normalised as in training (physpose.forecasting.windows: the 14
   joints relative to the pelvis, turned so the last frame faces +x).
 * The samplers (thesis ch. 8, 9): `cvae` K codes drawn from the prior; `dlow` one eps drawn, mapped by the
   K learned mappings (DLow); `dsf` the N codes of the DSF network, K of them picked by greedy DPP MAP
@@ -27,9 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.forecasting.card import MotionCard, default_model_dir, read_card
-from physpose.forecasting.data import normalise_window
 from physpose.forecasting.dpp import select
 from physpose.forecasting.metrics import ForecastError
+from physpose.forecasting.windows import normalise_window
 from physpose.humanoid.model import BODY_NAMES
 from physpose.policies.onnx import OnnxNet, PolicyError
 from physpose.resources import package_path

@@ -57,7 +57,7 @@ from physpose.interfaces import (
 )
 from physpose.sim.cameras import PinholeCamera, camera_extrinsics, project
 from physpose.sim.render import SceneRenderer
-from physpose.sim.scene import EGO_CAMERA, Scene, SceneOptions, build_scene
+from physpose.sim.world import EGO_CAMERA, Scene, SceneOptions, build_scene
 
 __all__ = [
     "ARRAYS_DOC",

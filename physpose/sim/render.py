@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.errors import PhysposeError
-from physpose.sim.scene import Scene
+from physpose.sim.world import Scene
 
 __all__ = ["RenderError", "SceneRenderer", "ensure_gl", "make_renderer"]
 

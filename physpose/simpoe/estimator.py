@@ -1,7 +1,7 @@
 """Third-person body estimation: the kinematic fit to 2D keypoints, followed by a simulated humanoid.
 
 SimPoE (thesis ch. 5) without its learned correction: per camera frame and tracked person, KinPose
-(physpose.policies.kinfit) fits the humanoid's qpos to that person's keypoints, and the inverse-dynamics
+(physpose.simpoe.kinfit) fits the humanoid's qpos to that person's keypoints, and the inverse-dynamics
 expert (physpose.humanoid.expert, `act_to`) drives that person's own simulated humanoid (Physics +
 Environment: its own MuJoCo world) one 30 Hz control step toward the fit, within the residual bound. The
 physics is what makes the estimate physically plausible (feet that do not slide or sink, no jitter); the
@@ -68,8 +68,8 @@ from physpose.humanoid.model import Humanoid
 from physpose.humanoid.tasks import FreeTask
 from physpose.policies.action import ActionSpace
 from physpose.policies.failsafe import FailSafe
-from physpose.policies.kinfit import KinematicFit, KinFitResult, KinFitSettings
 from physpose.simpoe.features import control_features
+from physpose.simpoe.kinfit import KinematicFit, KinFitResult, KinFitSettings
 from physpose.simpoe.policy import SimpoePolicy
 
 __all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person", "RootFilter"]

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from physpose.humanoid import quat
 from physpose.humanoid.features import state_features, to_heading_frame
 from physpose.humanoid.model import Humanoid
-from physpose.policies.kinfit import KinematicFit
+from physpose.simpoe.kinfit import KinematicFit
 
 __all__ = [
     "CONTROL_FEATURES",

@@ -5,7 +5,7 @@ Refinement unit R (Eq. 5.11-5.13): n = `iterations` times, the feature z is the 
 confidence-weighted reprojection loss with respect to the 3D joints (the 15 bodies' origins: each keypoint
 point's gradient goes to the body it is fixed in, whatever the keypoint layout: the generator's 18 sites or
 BlazePose's COCO-17) of the current kinematic pose, in the root's frame
-(physpose.policies.kinfit.KinematicFit.reprojection_gradient, divided by the focal length), beside that
+(physpose.simpoe.kinfit.KinematicFit.reprojection_gradient, divided by the focal length), beside that
 pose's own joint angles, gravity in the root frame and root height; the MLP U
 maps it to a pose update (28 hinge angles, a root rotation vector in the root frame, a root translation in
 the heading frame) applied as q <- q (+) dq, inside the joint ranges.
@@ -34,7 +34,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.policies.action import ActionSpace
-from physpose.policies.kinfit import KinematicFit
 from physpose.policies.normalizer import Normalizer, RunningNormalizer
 from physpose.policies.onnx import OnnxNet
 from physpose.simpoe.card import CARD_NAME, NETWORKS, SimpoeCard, default_model_dir, read_card, write_card
@@ -47,6 +46,7 @@ from physpose.simpoe.features import (
     pose_update,
     refine_features,
 )
+from physpose.simpoe.kinfit import KinematicFit
 
 __all__ = [
     "CARD_NAME",

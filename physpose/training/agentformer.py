@@ -33,16 +33,16 @@ import torch
 from torch import Tensor, nn
 
 from physpose.training import toolkit
-from physpose.training.config import Args, add_arguments
+from physpose.training.agentformer_config import Args, add_arguments
 from physpose.training.toolkit import Budget, Curves, Progress, loss_curve_png, mlp
-from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS, Sample, load_fold, random_rotation
+from physpose.trajectories.eth_ucy import FUTURE_STEPS, PAST_STEPS, Sample, load_fold, random_rotation
 from physpose.trajectories.metrics import agent_errors, summarize
 
 # ----------------------------------------------------------------------------------------------
 # 1. Arguments
 
 
-# Args lives in physpose.training.config (no torch) so that the CLI can list the options.
+# Args lives in physpose.training.agentformer_config (no torch) so that the CLI can list the options.
 
 
 # ----------------------------------------------------------------------------------------------

@@ -62,8 +62,8 @@ _W: dict[str, Any] = {}
 def init_worker(paths: list[str], phi_dir: str, database: str, card: Any) -> None:
     """Loads the sequences, their phi and video estimates, and the database once per worker process."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from physpose.egopose.data import load_sequence
     from physpose.egopose.matching import MatchingController, MotionDatabase
+    from physpose.egopose.sequences import load_sequence
     from physpose.humanoid.env import Physics
 
     seqs = [load_sequence(p) for p in paths]

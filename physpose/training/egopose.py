@@ -3,7 +3,7 @@
 One readable script in CleanRL's shape. Stages, each on a wall-clock budget:
 0. data: egocentric sequences rendered by physpose.sim from the walking and turning clips of the
    training split (mirrored, faster and slower, and concatenations of them), with the optical_flow node's
-   own flow (physpose.egopose.data); fixed normalizers from them;
+   own flow (physpose.egopose.sequences); fixed normalizers from them;
 1. the visual encoder (CNN on the pooled flow + forward LSTM) trained with the state regressor head
    (MSE on the normalized heading-frame state, thesis §7.3.1 "initial state estimation"), with mirrored
    windows and flow gain as augmentation and early stopping on val; then frozen, and phi and the
@@ -40,8 +40,8 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from physpose.egopose.card import EgoCard, write_card
-from physpose.egopose.data import EGO_SEQUENCES, EgoSequence, generate_sequences, load_sequence
 from physpose.egopose.matching import MatchSettings, MotionDatabase
+from physpose.egopose.sequences import EGO_SEQUENCES, EgoSequence, generate_sequences, load_sequence
 from physpose.flow import DEFAULT_FLOW
 from physpose.humanoid.control import DEFAULT_BOUND
 from physpose.humanoid.features import mirror_features

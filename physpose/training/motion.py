@@ -2,7 +2,7 @@
 samplers (thesis ch. 8 and 9), reimplemented from the thesis text.
 
 One readable script in CleanRL's shape. Stages, each on a wall-clock budget:
-0. data: windows of 0.5 s past and 2 s future joint positions at 30 Hz (physpose.forecasting.data) from the
+0. data: windows of 0.5 s past and 2 s future joint positions at 30 Hz (physpose.forecasting.windows) from the
    motion library's training clips, mirrored and played at several speeds; val windows from the val clips;
 1. CVAE (§9.4, Eq. 9.15): a GRU encoder of the past (the context c), a GRU encoder of the future, the
    Gaussian posterior q(z | x, c), the prior N(0, I), a GRU decoder of the future given (c, z); loss = summed
@@ -38,9 +38,9 @@ from torch import Tensor, nn
 
 from physpose.forecasting import metrics
 from physpose.forecasting.card import MotionCard, write_card
-from physpose.forecasting.data import FUTURE_FRAMES, JOINTS, LEG_COLUMNS, MotionWindows, load_windows
 from physpose.forecasting.dpp import latent_radius, select
 from physpose.forecasting.metrics import ForecastError
+from physpose.forecasting.windows import FUTURE_FRAMES, JOINTS, LEG_COLUMNS, MotionWindows, load_windows
 from physpose.humanoid.model import Humanoid
 from physpose.training.motion_config import MotionArgs, add_arguments, from_namespace
 from physpose.training.motion_nets import CVAE, DLowNet, DSFNet, check_exports, export_all

@@ -13,8 +13,8 @@ import torch
 from torch import Tensor, nn
 
 from physpose.forecasting.card import NETWORKS, MotionCard
-from physpose.forecasting.data import PAST_FRAMES
 from physpose.forecasting.metrics import ForecastError
+from physpose.forecasting.windows import PAST_FRAMES
 from physpose.training.motion_config import MotionArgs
 from physpose.training.toolkit import Standardize, export_onnx, mlp, onnx_error
 

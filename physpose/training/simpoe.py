@@ -1,12 +1,12 @@
 """SimPoE (thesis ch. 5) on the CPU: the kinematic refinement unit and the control generation unit.
 
 One readable script in CleanRL's shape. Stages, each on a wall-clock budget:
-0. data: the training split's motions (physpose.egopose.data.EGO_SEQUENCES["train"]: clips, mirrors,
+0. data: the training split's motions (physpose.egopose.sequences.EGO_SEQUENCES["train"]: clips, mirrors,
    speed changes, concatenations) followed physically by the expert and seen by `cameras` randomised
-   third-person cameras each (physpose.simpoe.data; no images: only the keypoints' projection); val: the
+   third-person cameras each (physpose.simpoe.training_data; no images: only the keypoints' projection); val: the
    val split's sequences with one camera each. Keypoints: the exact projection plus the detector-like
    noise fitted to BlazePose's errors (physpose.simpoe.noise), a seed per view;
-1. KinPose (physpose.policies.kinfit) on every view: the refinement unit's input;
+1. KinPose (physpose.simpoe.kinfit) on every view: the refinement unit's input;
 2. the refinement unit, pretrained with supervised learning (thesis §5.4 "Other details": MSE on the
    refined pose): n rounds, each training on the features of the iterates that the unit produced so far
    (the gradient feature of every iterate depends on the unit before it), each update trained to remove
@@ -38,16 +38,14 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from physpose.egopose.data import EGO_SEQUENCES, SequenceSpec
+from physpose.egopose.sequences import EGO_SEQUENCES, SequenceSpec
 from physpose.humanoid.control import DEFAULT_BOUND
 from physpose.humanoid.kinematics import body_positions
 from physpose.humanoid.metrics import mpjpe
 from physpose.humanoid.model import Humanoid
 from physpose.policies.action import ActionSpace
-from physpose.policies.kinfit import KinematicFit
 from physpose.policies.normalizer import Normalizer, RunningNormalizer
 from physpose.simpoe.card import NETWORKS, SimpoeCard, write_card
-from physpose.simpoe.data import BodySequence, generate_body_sequences, load_body_sequence
 from physpose.simpoe.features import (
     CONTROL_FEATURES,
     REFINE_FEATURES,
@@ -56,7 +54,9 @@ from physpose.simpoe.features import (
     pose_update,
     refine_features,
 )
+from physpose.simpoe.kinfit import KinematicFit
 from physpose.simpoe.policy import SimpoePolicy
+from physpose.simpoe.training_data import BodySequence, generate_body_sequences, load_body_sequence
 from physpose.training.simpoe_config import SimpoeArgs, add_arguments, from_namespace
 from physpose.training.simpoe_rollouts import EpisodeSpec, init_worker, kinpose_fits, run_episodes
 from physpose.training.toolkit import (

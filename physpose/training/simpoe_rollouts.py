@@ -1,6 +1,6 @@
 """Rollout workers of SimPoE training (numpy only: no torch in the worker processes).
 
-Each worker loads the sequences once (physpose.simpoe.data) and runs episodes of the real estimator
+Each worker loads the sequences once (physpose.simpoe.training_data) and runs episodes of the real estimator
 (physpose.simpoe.estimator.BodyEstimator: KinPose, the refinement unit, the expert, the control
 generation unit, one simulated humanoid) over a stretch of one view, with detector-like noisy keypoints
 (physpose.simpoe.noise, a seed per episode), and a numpy copy of the networks (`NumpyPolicy`). A hook in
@@ -99,7 +99,7 @@ _W: dict[str, Any] = {}
 
 def init_worker(paths: list[str]) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from physpose.simpoe.data import load_body_sequence
+    from physpose.simpoe.training_data import load_body_sequence
 
     _W["seqs"] = [load_body_sequence(p) for p in paths]
     _W["noisy"] = {}
@@ -125,7 +125,7 @@ def _keypoints(seq_i: int, view_i: int, seed: int) -> Array:
 def kinpose_fits(args: tuple[int, int, int]) -> tuple[int, int, Array, Array]:
     """KinPose over a whole view with noise seed: (seq, view, fits (T, nq), the keypoints used)."""
     from physpose.humanoid.model import Humanoid
-    from physpose.policies.kinfit import KinematicFit
+    from physpose.simpoe.kinfit import KinematicFit
 
     seq_i, view_i, seed = args
     seq = _W["seqs"][seq_i]

@@ -19,7 +19,7 @@ import numpy as np
 from physpose.bag import BagError, BagWriter
 from physpose.interfaces import serialize, time_from_ns
 from physpose.interfaces.messages import AgentTrajectories, Header
-from physpose.trajectories.data import DT, FRAME_STEP, PAST_STEPS, Sample, read_table
+from physpose.trajectories.eth_ucy import DT, FRAME_STEP, PAST_STEPS, Sample, read_table
 
 __all__ = ["agents_msg", "frames_to_bag", "sample_frames", "scene_frames"]
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from physpose.trajectories.data import FUTURE_STEPS
+from physpose.trajectories.eth_ucy import FUTURE_STEPS
 
 __all__ = ["CVM_S_SIGMA_DEG", "constant_velocity", "constant_velocity_heading_noise", "cvm_s"]
 

@@ -18,8 +18,8 @@ from typing import Any, ClassVar
 from physpose.cards import ModelCard
 from physpose.errors import ModelCardError
 from physpose.resources import sha256_file
-from physpose.trajectories.data import fold_dir
 from physpose.trajectories.errors import TrajectoryError
+from physpose.trajectories.eth_ucy import fold_dir
 
 __all__ = ["CARD_KEYS", "TrajectoryCard", "TrajectoryCardError", "data_hashes", "read_card", "write_card"]
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from physpose.trajectories.baselines import CVM_S_SIGMA_DEG
 from physpose.trajectories.card import read_card
-from physpose.trajectories.data import FOLDS, Sample, load_fold
+from physpose.trajectories.eth_ucy import FOLDS, Sample, load_fold
 from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, CvmS, Forecaster, model_path
 from physpose.trajectories.metrics import Errors, agent_errors, summarize
 

@@ -16,8 +16,8 @@ import numpy.typing as npt
 from physpose.resources import share_dir
 from physpose.trajectories.baselines import CVM_S_SIGMA_DEG, constant_velocity, constant_velocity_heading_noise, cvm_s
 from physpose.trajectories.card import TrajectoryCard, read_card
-from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS
 from physpose.trajectories.errors import TrajectoryError
+from physpose.trajectories.eth_ucy import FUTURE_STEPS, PAST_STEPS
 
 __all__ = [
     "AgentFormerForecaster",

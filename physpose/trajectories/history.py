@@ -7,7 +7,7 @@ from collections import deque
 import numpy as np
 import numpy.typing as npt
 
-from physpose.trajectories.data import DT, PAST_STEPS
+from physpose.trajectories.eth_ucy import DT, PAST_STEPS
 
 __all__ = ["AgentHistory"]
 

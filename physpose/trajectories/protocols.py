@@ -1,6 +1,6 @@
 """The two ETH/UCY protocols behind the published numbers, and the CVM-S sweep that reads both.
 
-- **AgentFormer's** (physpose.trajectories.data, the table of `physpose eval trajectories`): a sample is a
+- **AgentFormer's** (physpose.trajectories.eth_ucy, the table of `physpose eval trajectories`): a sample is a
   scene window of 8 observed and 12 future steps; only the agents present in all 20 frames are scored;
   best-of-20 per agent, averaged over agents. Its code (github.com/Khrylx/AgentFormer, data/preprocessor.py
   `get_valid_id`, eval.py) does the same; its eth file is ours frame for frame (frames /10).
@@ -23,8 +23,8 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.trajectories.baselines import constant_velocity_heading_noise
-from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS, fold_dir, load_fold, read_table
 from physpose.trajectories.errors import TrajectoryDataNotFound, TrajectoryError
+from physpose.trajectories.eth_ucy import FUTURE_STEPS, PAST_STEPS, fold_dir, load_fold, read_table
 from physpose.trajectories.evaluation import evaluate
 from physpose.trajectories.forecaster import CvmS
 

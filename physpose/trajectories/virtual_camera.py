@@ -20,7 +20,7 @@ from physpose.calibration import CameraCalibration, write_camera_info
 from physpose.calibration.ground import GroundPlane, ground_from_height_pitch, ground_to_pixel, write_ground
 from physpose.interfaces import serialize, time_from_ns
 from physpose.interfaces.messages import Header, Keypoints2D
-from physpose.trajectories.data import DT, FRAME_STEP, read_table
+from physpose.trajectories.eth_ucy import DT, FRAME_STEP, read_table
 
 __all__ = ["VirtualCamera", "Walkers", "detections_bag", "walkers", "write_scene"]
 

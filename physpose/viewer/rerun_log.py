@@ -27,7 +27,7 @@ A blueprint goes with the recording (and again when a camera or a space appears)
 (its image with its keypoints on it), a 3D view of `world` whose eye starts a few metres back from and
 above the first body drawn, looking at it, and a 3D view per unplaced space.
 
-The 3D drawing is physpose.viewer.scene's, the same as the Foxglove and RViz scenes. What a HumanPoses or a
+The 3D drawing is physpose.viewer.estimate_scene's, the same as the Foxglove and RViz scenes. What a HumanPoses or a
 PoseForecasts no longer carries (a person gone) is cleared. rerun-sdk is imported only here and only when
 asked for: it is large and most uses of the viewer need none of it.
 """
@@ -55,7 +55,7 @@ from physpose.interfaces.messages import (
     TFMessage,
 )
 from physpose.viewer.errors import ViewError
-from physpose.viewer.scene import Layer, SceneStyle, body_layers, forecast_layers, path_layers
+from physpose.viewer.estimate_scene import Layer, SceneStyle, body_layers, forecast_layers, path_layers
 
 __all__ = [
     "LOGGED_TYPES", "SOURCE_RGB", "RerunLogger", "camera_of", "duplicate_of", "log_bag", "open_recording",

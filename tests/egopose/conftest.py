@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from physpose.egopose.data import EgoSequence, load_sequence
 from physpose.egopose.models import EgoModels
+from physpose.egopose.sequences import EgoSequence, load_sequence
 
 
 @pytest.fixture(scope="session")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from physpose.egopose.data import EgoSequence
+from physpose.egopose.sequences import EgoSequence
 
 
 def flows(seq: EgoSequence) -> list[tuple[np.ndarray, int]]:

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from egohelpers import flows
 
-from physpose.egopose.data import EgoSequence
 from physpose.egopose.estimator import EgoEstimator
 from physpose.egopose.forecast import EgoForecaster
 from physpose.egopose.models import EgoModels
+from physpose.egopose.sequences import EgoSequence
 from physpose.humanoid.kinematics import forward_kinematics
 from physpose.humanoid.metrics import average_acceleration, heading_centred, mpjpe
 from physpose.policies import FailSafe, PolicyError

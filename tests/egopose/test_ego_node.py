@@ -12,7 +12,7 @@ from physpose.nodes.ego_pose import EgoPoseNode
 from physpose.nodes.optical_flow import OpticalFlowNode
 
 from physpose.bag import BagReader
-from physpose.egopose.data import EgoSequence
+from physpose.egopose.sequences import EgoSequence
 from physpose.humanoid.metrics import heading_centred, mpjpe
 from physpose.interfaces import deserialize, header, msg_class, ns_from_time, time_from_ns
 from physpose.node import Context, NodeOptions

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from physpose.evaluation.motion import _sets, model_rows
-from physpose.forecasting.data import PAST_FRAMES, load_windows
 from physpose.forecasting.forecaster import MotionForecaster, default_model_dir
 from physpose.forecasting.metrics import ForecastError
+from physpose.forecasting.windows import PAST_FRAMES, load_windows
 from physpose.humanoid.model import BODY_NAMES
 
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from physpose.forecasting.card import NETWORKS, MotionCardError, read_card
-from physpose.forecasting.data import FUTURE_FRAMES, PAST_FRAMES, POSE_DIM, clip_motions, load_windows
 from physpose.forecasting.metrics import apd
+from physpose.forecasting.windows import FUTURE_FRAMES, PAST_FRAMES, POSE_DIM, clip_motions, load_windows
 from physpose.humanoid.model import BODY_NAMES, Humanoid
 from physpose.resources import sha256_file
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from physpose.forecasting.data import FUTURE_FRAMES, PAST_FRAMES, clip_motions
 from physpose.forecasting.tracked import fit_positions, track_sample
+from physpose.forecasting.windows import FUTURE_FRAMES, PAST_FRAMES, clip_motions
 from physpose.humanoid.kinematics import body_positions
 from physpose.humanoid.model import Humanoid
 

@@ -24,7 +24,7 @@ import pytest
 from physpose.bag import BagReader
 from physpose.interfaces import deserialize, ns_from_time
 from physpose.trajectories.bags import main as bags_main
-from physpose.trajectories.data import fold_dir
+from physpose.trajectories.eth_ucy import fold_dir
 
 ROOT = Path(__file__).resolve().parents[2]
 CUT_S = 3.0

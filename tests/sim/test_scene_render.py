@@ -8,7 +8,7 @@ import numpy as np
 from physpose.humanoid.motion import Motion
 from physpose.sim.cameras import PinholeCamera, camera_extrinsics, project
 from physpose.sim.render import SceneRenderer
-from physpose.sim.scene import EGO_CAMERA, build_scene
+from physpose.sim.world import EGO_CAMERA, build_scene
 
 GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
 

@@ -16,7 +16,7 @@ from physpose.bag import BagReader
 from physpose.calibration import CameraCalibration, calibration_from_camera_info
 from physpose.calibration.ground import GroundPlane
 from physpose.interfaces import deserialize, ns_from_time
-from physpose.policies.kinfit import ground_from_extrinsics
+from physpose.simpoe.kinfit import ground_from_extrinsics
 
 
 @dataclass

@@ -15,10 +15,10 @@ from conftest import Sequence
 from physpose.humanoid.control import DEFAULT_BOUND
 from physpose.humanoid.model import Humanoid
 from physpose.policies import PolicyError
-from physpose.policies.kinfit import KinematicFit
 from physpose.simpoe import BodyEstimator, BodySettings
 from physpose.simpoe.card import read_card
 from physpose.simpoe.features import REFINE_FEATURES, apply_update, control_features, pose_update, refine_features
+from physpose.simpoe.kinfit import KinematicFit
 from physpose.simpoe.policy import SimpoePolicy
 
 
@@ -199,7 +199,7 @@ def test_policy_takes_both_keypoint_layouts(seq: Sequence, quick_model: Path, tu
     """BlazePose gives COCO-17 keypoints, the generator 18 sites: the refinement feature is per joint, so
     one policy takes both (trained on both); the estimator runs on COCO-17 keypoints of the same turn."""
     from physpose.keypoints.skeleton import COCO_17
-    from physpose.simpoe.data import coco17_keypoints
+    from physpose.simpoe.training_data import coco17_keypoints
 
     arrays = np.load(turn_bag.with_suffix(".npz"), allow_pickle=False)
     coco = coco17_keypoints(seq.qpos, arrays["cam0_extrinsics"], seq.calibration.k, seq.calibration.width,

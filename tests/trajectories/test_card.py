@@ -8,7 +8,7 @@ import pytest
 
 from physpose.resources import sha256_file as sha256
 from physpose.trajectories.card import data_hashes, read_card, write_card
-from physpose.trajectories.data import FOLDS, fold_dir
+from physpose.trajectories.eth_ucy import FOLDS, fold_dir
 from physpose.trajectories.forecaster import model_path
 
 

@@ -77,7 +77,7 @@ def test_eval_cvm_cli_refuses_a_bad_sigma() -> None:
 
 
 def test_evaluate_takes_cvm_s() -> None:
-    from physpose.trajectories.data import Sample
+    from physpose.trajectories.eth_ucy import Sample
 
     past = straight(8)[:, 2:][None]
     future = straight(20)[8:, 2:][None]

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from physpose.trajectories.bags import main as bags_main
-from physpose.trajectories.data import fold_dir
+from physpose.trajectories.eth_ucy import fold_dir
 
 ROOT = Path(__file__).resolve().parents[2]
 

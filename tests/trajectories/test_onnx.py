@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from physpose.trajectories.card import read_card
-from physpose.trajectories.data import FOLDS
+from physpose.trajectories.eth_ucy import FOLDS
 from physpose.trajectories.forecaster import AgentFormerForecaster, model_path
 
 MODELS = Path(__file__).resolve().parents[2] / "models" / "agentformer"
@@ -27,7 +27,7 @@ def committed_models() -> list[Path]:
 def test_tiny_random_model_exports_within_1e_4(tmp_path: Path) -> None:
     torch = pytest.importorskip("torch", reason="torch is only in the [train] extra; CI checks the committed ONNX")
     from physpose.training.agentformer import AgentFormer
-    from physpose.training.config import Args
+    from physpose.training.agentformer_config import Args
 
     torch.manual_seed(0)
     args = Args(d_model=16, heads=2, ff=32, dz=4, mlp=16, k=5)
@@ -60,7 +60,7 @@ def test_untrained_decoder_is_constant_velocity_and_batched_scenes_are_apart() -
     """Each decoded step is the last observed step plus the decoder's offset, zero before training."""
     torch = pytest.importorskip("torch", reason="torch is only in the [train] extra")
     from physpose.training.agentformer import AgentFormer
-    from physpose.training.config import Args
+    from physpose.training.agentformer_config import Args
     from physpose.trajectories.baselines import constant_velocity
 
     torch.manual_seed(2)

@@ -19,7 +19,7 @@ from physpose.calibration import write_camera_info
 from physpose.calibration.ground import write_ground
 from physpose.interfaces import deserialize, ns_from_time
 from physpose.replay import Lockstep
-from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS, fold_dir
+from physpose.trajectories.eth_ucy import FUTURE_STEPS, PAST_STEPS, fold_dir
 from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, Forecaster, model_path
 from physpose.trajectories.mot import clear_mot, visible_truth
 from physpose.trajectories.virtual_camera import VirtualCamera, detections_bag, walkers

@@ -12,7 +12,7 @@ import pytest
 
 from physpose.trajectories.baselines import constant_velocity, constant_velocity_heading_noise
 from physpose.trajectories.card import read_card
-from physpose.trajectories.data import load_fold, load_scene, random_rotation
+from physpose.trajectories.eth_ucy import load_fold, load_scene, random_rotation
 from physpose.trajectories.evaluation import evaluate
 from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, model_path
 from physpose.trajectories.metrics import agent_errors, summarize

@@ -12,7 +12,7 @@ from physpose.bag import BagReader
 from physpose.interfaces import deserialize, ns_from_time
 from physpose.replay import Lockstep
 from physpose.trajectories.bags import frame_ns, frames_to_bag, sample_frames
-from physpose.trajectories.data import FUTURE_STEPS, PAST_STEPS, Sample, load_fold
+from physpose.trajectories.eth_ucy import FUTURE_STEPS, PAST_STEPS, Sample, load_fold
 from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, Forecaster, model_path
 from physpose.trajectories.metrics import agent_errors, summarize
 

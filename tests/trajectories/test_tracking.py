@@ -13,7 +13,7 @@ from physpose.calibration import write_camera_info
 from physpose.calibration.ground import ground_to_pixel, pixel_to_ground, write_ground
 from physpose.interfaces import deserialize, ns_from_time
 from physpose.replay import Lockstep
-from physpose.trajectories.data import fold_dir
+from physpose.trajectories.eth_ucy import fold_dir
 from physpose.trajectories.mot import HypFrame, clear_mot, visible_truth
 from physpose.trajectories.tracking import GroundTracker, TrackerConfig, ground_covariances
 from physpose.trajectories.virtual_camera import VirtualCamera, detections_bag, walkers

@@ -1,9 +1,9 @@
 """SimPoE's training and selection data: third-person views of the humanoid following motion clips.
 
-Each sequence is one motion (physpose.egopose.data.SequenceSpec: the training split's clips, mirrored,
+Each sequence is one motion (physpose.egopose.sequences.SequenceSpec: the training split's clips, mirrored,
 sped up and slowed down, concatenated) followed physically by the expert (`physpose sim generate` with
 `render=False`: the physics and the cameras, no images), seen by `cameras` third-person cameras whose
-placement the seed randomises (physpose.sim.scene). What a view holds is what the estimator gets at run
+placement the seed randomises (physpose.sim.world). What a view holds is what the estimator gets at run
 time: the camera's calibration and ground plane and the exact 2D projection of the keypoints (the
 training adds the detector-like noise of physpose.simpoe.noise), in two layouts per camera: the generator's
 18 `kp_*` sites, and COCO-17 (BlazePose's layout: the points of physpose.humanoid.keypoint_points.COCO_POINTS
@@ -25,8 +25,8 @@ from numpy.typing import NDArray
 
 from physpose.calibration import CameraCalibration
 from physpose.calibration.ground import GroundPlane
-from physpose.egopose.data import SequenceSpec, content_hash
-from physpose.policies.kinfit import ground_from_extrinsics
+from physpose.egopose.sequences import SequenceSpec, content_hash
+from physpose.simpoe.kinfit import ground_from_extrinsics
 
 __all__ = ["BodySequence", "BodyView", "coco17_keypoints", "generate_body_sequences", "load_body_sequence"]
 
@@ -73,7 +73,7 @@ class BodySequence:
 
 def _generate_one(args: tuple[SequenceSpec, str, str | None, int, int]) -> str:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from physpose.egopose.data import build_motion
+    from physpose.egopose.sequences import build_motion
     from physpose.sim.generate import GenerateOptions, generate
 
     spec, out_dir, data, cameras, seed = args

@@ -1,4 +1,4 @@
-"""KinPose (physpose.policies.kinfit): the kinematic fit to 2D keypoints of a generated third-person bag.
+"""KinPose (physpose.simpoe.kinfit): the kinematic fit to 2D keypoints of a generated third-person bag.
 
 The bag comes from the project's generator (the humanoid physically walking a turn, seen by a fixed
 third-person camera): its camera_info, its ground-truth 2D keypoints (the `kp_*` sites projected) and
@@ -29,9 +29,10 @@ from physpose.humanoid.metrics import mpjpe, pa_mpjpe
 from physpose.humanoid.model import BODY_NAMES, Humanoid
 from physpose.interfaces import deserialize
 from physpose.keypoints.skeleton import BODY_SOURCES, COCO_17
-from physpose.policies import KinematicFit, KinematicFitError, KinFitResult, KinFitSettings, PolicyError
-from physpose.policies.kinfit import ground_from_extrinsics
+from physpose.policies import PolicyError
 from physpose.sim.cameras import project
+from physpose.simpoe import KinematicFit, KinematicFitError, KinFitResult, KinFitSettings
+from physpose.simpoe.kinfit import ground_from_extrinsics
 
 NOISE_PX = 2.0
 DROPPED = "left_lower_arm"  # the elbow: occluded over frames 20-39 of the noisy sequence
