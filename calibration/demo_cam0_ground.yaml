@@ -1,6 +1,6 @@
 # Ground plane of recordings/demo_walk.mcap's cam0: the generator's world floor (z = 0, origin at the world
 # origin, x and y the simulation's), from cam0_extrinsics of the demo_walk.npz that `physpose sim generate`
-# writes beside the bag (the command in recordings/README.md), through physpose.policies.kinfit.ground_from_extrinsics.
+# writes beside the bag (the command in recordings/README.md), through physpose.simpoe.kinfit.ground_from_extrinsics.
 # With it, body_pose's poses are in the bag's ground-truth (/human_pose) world frame.
 camera_name: cam0_optical_frame
 frame: REP 103 ground frame (x forward, y left, z up); transform maps optical-frame points into it
