@@ -42,7 +42,8 @@ test: $(VENV)/.train
 
 # mypy checks the training modules too, so it needs torch's type information: the same venv as the tests.
 lint: $(VENV)/.train
-	$(BIN)/ruff check physpose nodes tests benchmarks
+	$(BIN)/ruff check physpose nodes tests benchmarks examples docs
+	$(BIN)/ruff format --check physpose nodes tests benchmarks examples docs
 	$(BIN)/mypy
 
 bench: $(BIN)/physpose

@@ -218,9 +218,7 @@ def write_path(compression: Compression, seconds: float, folder: Path) -> dict[s
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="shorter runs (a rough table in ~40 s)")
     parser.add_argument("--seconds", type=float, help="length of each live run (default 10, quick 4)")
     parser.add_argument("--dir", type=Path, help="where the bags are written (default: a temporary folder)")
@@ -243,9 +241,7 @@ def main() -> None:
             f"= {STREAMS * RATE_HZ * args.scale * frame_mb:.1f} MB/s; {os.cpu_count()} CPUs; bags in {folder}"
         )
         if not args.skip_live:
-            print(
-                f"\nlive: publisher process -> Zenoh -> `physpose bag record` process, {seconds:g} s per row"
-            )
+            print(f"\nlive: publisher process -> Zenoh -> `physpose bag record` process, {seconds:g} s per row")
             print(
                 f"{'compression':<12}{'published':>10}{'recorded':>10}{'dropped':>9}{'MB/s':>8}"
                 f"{'rec. CPU':>10}{'file MB':>9}{'ratio':>7}"

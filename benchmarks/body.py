@@ -51,8 +51,9 @@ SHIFT_PX = 50.0  # sideways offset between copies of the person in the fitted im
 
 
 def _sequence(motion: str, seconds: float, out: Path) -> tuple[list[np.ndarray], CameraCalibration, Any, list[int]]:
-    generate(GenerateOptions(motion, cameras=("third",), seconds=seconds, seed=2000, overwrite=True), out,
-             progress=None)  # fmt: skip
+    generate(
+        GenerateOptions(motion, cameras=("third",), seconds=seconds, seed=2000, overwrite=True), out, progress=None
+    )
     arrays = np.load(out.with_suffix(".npz"), allow_pickle=False)
     images, stamps, cal = [], [], None
     with BagReader(out) as r:
@@ -73,9 +74,16 @@ def _stats(values: list[float]) -> tuple[float, float]:
     return float(np.median(v)), float(np.percentile(v, 99))
 
 
-def _run(n: int, images: list[np.ndarray], cal: CameraCalibration, ground: Any, stamps: list[int],
-         models: tuple[OnnxModel, OnnxModel], policy: str | None,
-         detect_async: bool) -> dict[str, tuple[float, float]]:  # fmt: skip
+def _run(
+    n: int,
+    images: list[np.ndarray],
+    cal: CameraCalibration,
+    ground: Any,
+    stamps: list[int],
+    models: tuple[OnnxModel, OnnxModel],
+    policy: str | None,
+    detect_async: bool,
+) -> dict[str, tuple[float, float]]:
     landmarks, detector = models
     bp = BlazePose(landmarks, detector, BlazePoseConfig(max_people=n, detect_every=10, detect_async=detect_async))
     index = list(landmarks.card.decoder.landmarks)
@@ -116,12 +124,17 @@ def _run(n: int, images: list[np.ndarray], cal: CameraCalibration, ground: Any, 
         latency.append(1e3 * ((t1 - t0) + (t3 - t2)))
     bp.close()
     return {
-        "detector (detect frames)": _stats(det), "landmarks": _stats(lmk), "fit": _stats(fit),
-        "refinement (n iterations)": _stats(ref), "policy (features, network)": _stats(pol),
-        "expert and simulation": _stats(sim), "tracker per person (policy + expert + simulation)": _stats(tracker),
-        "estimator step": _stats(step), "frame to pose": _stats(latency),
+        "detector (detect frames)": _stats(det),
+        "landmarks": _stats(lmk),
+        "fit": _stats(fit),
+        "refinement (n iterations)": _stats(ref),
+        "policy (features, network)": _stats(pol),
+        "expert and simulation": _stats(sim),
+        "tracker per person (policy + expert + simulation)": _stats(tracker),
+        "estimator step": _stats(step),
+        "frame to pose": _stats(latency),
         "frames with the person found": (found / max(len(images), 1), found / max(len(images), 1)),
-    }  # fmt: skip
+    }
 
 
 def main() -> None:
@@ -160,16 +173,23 @@ def main() -> None:
         models = (landmarks, OnnxModel(landmarks.card.decoder.detector, threads))
         for mode in args.detect:
             print(f"\npolicy: {args.policy}; BlazePose onnxruntime threads: {threads}; newcomers' detector: {mode}\n")
-            _table(args.people, {n: _run(n, images, cal, ground, stamps, models, policy, mode == "async")
-                                 for n in args.people})  # fmt: skip
+            _table(
+                args.people,
+                {n: _run(n, images, cal, ground, stamps, models, policy, mode == "async") for n in args.people},
+            )
 
 
 def _table(people: list[int], results: dict[int, dict[str, tuple[float, float]]]) -> None:
     args = argparse.Namespace(people=people)
     base = results[args.people[0]]
     stages = list(base)
-    print("| stage (ms per frame, all people) | " + " | ".join(f"{n} p50 / p99" for n in args.people)
-          + " | " + " | ".join(f"{n}/{args.people[0]} p50" for n in args.people[1:]) + " |")  # fmt: skip
+    print(
+        "| stage (ms per frame, all people) | "
+        + " | ".join(f"{n} p50 / p99" for n in args.people)
+        + " | "
+        + " | ".join(f"{n}/{args.people[0]} p50" for n in args.people[1:])
+        + " |"
+    )
     print("|---" * (1 + 2 * len(args.people) - 1) + "|")
     for s in stages:
         cells = [f"{results[n][s][0]:.2f} / {results[n][s][1]:.2f}" for n in args.people]

@@ -304,8 +304,14 @@ def dora_sink(args: argparse.Namespace) -> None:
         del event  # releases the sample: dora's pool is otherwise held by the previous one
     burst = stamps[args.latency_n :]
     with open(args.out, "w") as f:
-        json.dump({"latencies": latencies[: args.latency_n], "received": len(stamps),
-                   "burst_s": (burst[-1] - burst[0]) / 1e9 if len(burst) > 1 else None}, f)  # fmt: skip
+        json.dump(
+            {
+                "latencies": latencies[: args.latency_n],
+                "received": len(stamps),
+                "burst_s": (burst[-1] - burst[0]) / 1e9 if len(burst) > 1 else None,
+            },
+            f,
+        )
 
 
 def dora_run(size: int, latency_n: int, burst_n: int) -> Result | None:
@@ -328,8 +334,9 @@ def dora_run(size: int, latency_n: int, burst_n: int) -> Result | None:
             f"    inputs:\n      data:\n        source: source/data\n        queue_size: {latency_n + burst_n + 10}\n"
             "    outputs: [ready]\n"
         )
-        proc = subprocess.run([cli, "run", str(flow), "--stop-after", "300s"], capture_output=True, text=True,
-                              timeout=400, cwd=tmp)  # fmt: skip
+        proc = subprocess.run(
+            [cli, "run", str(flow), "--stop-after", "300s"], capture_output=True, text=True, timeout=400, cwd=tmp
+        )
         if not out.is_file():
             print(f"  ! dora {size} B: no result ({proc.returncode}): {proc.stderr[-1500:]}", file=sys.stderr)
             return None
@@ -410,13 +417,26 @@ def in_fresh_process(mode: str, size: int, latency_n: int, burst_n: int) -> Resu
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer messages (a rough table in about a minute)")
-    parser.add_argument("--sizes", nargs="+", default=[k.replace(" ", "") for k in SIZES],
-                        help="payload sizes to measure: " + " ".join(k.replace(" ", "") for k in SIZES))  # fmt: skip
-    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES,
-                        help="between processes: physpose (Zenoh), shm (loans), raw (zenoh), dora")  # fmt: skip
+    parser.add_argument(
+        "--sizes",
+        nargs="+",
+        default=[k.replace(" ", "") for k in SIZES],
+        help="payload sizes to measure: " + " ".join(k.replace(" ", "") for k in SIZES),
+    )
+    parser.add_argument(
+        "--modes",
+        nargs="+",
+        default=list(MODES),
+        choices=MODES,
+        help="between processes: physpose (Zenoh), shm (loans), raw (zenoh), dora",
+    )
     parser.add_argument("--rounds", type=int, default=1, help="alternating rounds of every mode (medians are kept)")
-    parser.add_argument("--role", default="table", choices=["table", "send", "receive", "dora-source", "dora-sink"],
-                        help=argparse.SUPPRESS)  # fmt: skip
+    parser.add_argument(
+        "--role",
+        default="table",
+        choices=["table", "send", "receive", "dora-source", "dora-sink"],
+        help=argparse.SUPPRESS,
+    )
     parser.add_argument("--size", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--mode", default="physpose", help=argparse.SUPPRESS)
     parser.add_argument("--endpoint", help=argparse.SUPPRESS)
@@ -448,17 +468,25 @@ def main() -> None:
         runs: dict[str, list[Result]] = {m: [] for m in args.modes}
         for _ in range(args.rounds):
             for mode in args.modes:  # alternating, each in fresh processes
-                r = dora_run(size, latency_n, burst_n) if mode == "dora" else in_fresh_process(mode, size, latency_n,
-                                                                                                 burst_n)  # fmt: skip
+                r = (
+                    dora_run(size, latency_n, burst_n)
+                    if mode == "dora"
+                    else in_fresh_process(mode, size, latency_n, burst_n)
+                )
                 if r is not None:
                     runs[mode].append(r)
-        med = {m: Result(*(float(np.median([getattr(r, f) for r in rs])) for f in ("p50_ms", "p99_ms", "mb_s")))
-               for m, rs in runs.items() if rs}  # fmt: skip
+        med = {
+            m: Result(*(float(np.median([getattr(r, f) for r in rs])) for f in ("p50_ms", "p99_ms", "mb_s")))
+            for m, rs in runs.items()
+            if rs
+        }
         rows.append((label, local, med))
         print(f"  measured {label}", file=sys.stderr, flush=True)
     names = {"physpose": "physpose (Zenoh)", "shm": "physpose (loans, shm)", "raw": "raw zenoh", "dora": "dora-rs 1.1"}
-    print(f"\nbus benchmark ({os.cpu_count()} cores; latency = publish → subscriber callback, ms, median of "
-          f"{args.rounds} round(s); throughput = burst MB/s)\n")  # fmt: skip
+    print(
+        f"\nbus benchmark ({os.cpu_count()} cores; latency = publish → subscriber callback, ms, median of "
+        f"{args.rounds} round(s); throughput = burst MB/s)\n"
+    )
     head = ["size", "in-process p50 / p99"] + [f"{names[m]} p50 / p99" for m in args.modes]
     ratios = [m for m in ("shm", "physpose") if m in args.modes]
     for base in ("dora", "raw"):
@@ -472,8 +500,9 @@ def main() -> None:
         cells += [f"{med[m].p50_ms:.3f} / {med[m].p99_ms:.3f}" if m in med else "-" for m in args.modes]
         for base in ("dora", "raw"):
             if base in args.modes:
-                cells += [f"{med[m].p50_ms / med[base].p50_ms:.2f}" if m in med and base in med else "-"
-                          for m in ratios]  # fmt: skip
+                cells += [
+                    f"{med[m].p50_ms / med[base].p50_ms:.2f}" if m in med and base in med else "-" for m in ratios
+                ]
         cells += [f"{local.mb_s:,.0f}"] + [f"{med[m].mb_s:,.0f}" if m in med else "-" for m in args.modes]
         print("| " + " | ".join(cells) + " |")
 

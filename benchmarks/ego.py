@@ -126,9 +126,11 @@ def main() -> None:
     for name, r in results.items():
         ratio = np.percentile(r["latency"], 99) / np.percentile(base["latency"], 99) if len(r["latency"]) else np.nan
         fc = f"{r['forecast']:.0f}, {r['forecasts']:.1f}/s" if r["forecasts"] else "-"
-        print(f"| {name} | {r['rate']:.1f} | {fmt(r['flow'])} | {fmt(r['encoder'])} | {fmt(r['policy'])} "
-              f"| {fmt(r['simulation'])} | {fmt(r['value'])} | {fmt(r['publish'])} | {fc} | {fmt(r['latency'])} "
-              f"| {ratio:.2f} | {r['cpu']:.0f} |")  # fmt: skip
+        print(
+            f"| {name} | {r['rate']:.1f} | {fmt(r['flow'])} | {fmt(r['encoder'])} | {fmt(r['policy'])} "
+            f"| {fmt(r['simulation'])} | {fmt(r['value'])} | {fmt(r['publish'])} | {fc} | {fmt(r['latency'])} "
+            f"| {ratio:.2f} | {r['cpu']:.0f} |"
+        )
 
 
 if __name__ == "__main__":

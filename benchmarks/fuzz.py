@@ -219,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     findings: dict[str, Job] = {}
     finished = 0
     try:
+
         def done(job: Job, answer: tuple[str, str, str]) -> None:
             nonlocal finished
             finished += 1
@@ -244,8 +245,10 @@ def main(argv: list[str] | None = None) -> int:
         pool.close()
 
     elapsed = time.monotonic() - started
-    print(f"physpose fuzzing: seed {args.seed}, {args.memory_gib:g} GiB cap, {args.timeout:g} s timeout, "
-          f"{args.jobs} worker(s), {elapsed:.0f} s")  # fmt: skip
+    print(
+        f"physpose fuzzing: seed {args.seed}, {args.memory_gib:g} GiB cap, {args.timeout:g} s timeout, "
+        f"{args.jobs} worker(s), {elapsed:.0f} s"
+    )
     header = ["target", "mutants", *OUTCOMES]
     rows = [[t, str(sum(counts[t].values())), *(str(counts[t][o]) for o in OUTCOMES)] for t in TARGETS]
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]

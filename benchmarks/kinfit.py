@@ -75,8 +75,9 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "kinfit.mcap"
-        generate(GenerateOptions(args.motion, cameras=("third",), seconds=args.seconds, seed=args.seed), out,
-                 progress=None)  # fmt: skip
+        generate(
+            GenerateOptions(args.motion, cameras=("third",), seconds=args.seconds, seed=args.seed), out, progress=None
+        )
         a = np.load(out.with_suffix(".npz"), allow_pickle=False)
         names = [str(n) for n in a["keypoint_names"]]
         cal = CameraCalibration(320, 240, a["cam0_K"], np.zeros(5), camera_name="cam0")
@@ -88,8 +89,10 @@ def main() -> None:
     h = Humanoid()
     frames = exact.shape[0]
     print(f"{args.motion}, {frames} frames, {len(names)} keypoints, 320x240; ms per frame after the first")
-    print(f"| {'keypoints':22s} | {'median':>7s} | {'p99':>7s} | {'first ms':>8s} | {'iters':>5s} | "
-          f"{'MPJPE':>6s} | {'PA':>6s} | {'px':>6s} |")  # fmt: skip
+    print(
+        f"| {'keypoints':22s} | {'median':>7s} | {'p99':>7s} | {'first ms':>8s} | {'iters':>5s} | "
+        f"{'MPJPE':>6s} | {'PA':>6s} | {'px':>6s} |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     _row("exact", KinematicFit(h, names, cal, ground), exact, truth, h)
     _row(f"{args.noise:g} px noise", KinematicFit(h, names, cal, ground), noisy, truth, h)
@@ -98,8 +101,9 @@ def main() -> None:
     fit = KinematicFit(h, names, cal, ground)
     fit.fit(exact[0])
     analytic, fd = _jacobian_cost(fit, exact[1])
-    print(f"one Jacobian ({h.nv} dof, {len(names)} keypoints): analytic {analytic:.3f} ms, "
-          f"finite differences {fd:.3f} ms")  # fmt: skip
+    print(
+        f"one Jacobian ({h.nv} dof, {len(names)} keypoints): analytic {analytic:.3f} ms, finite differences {fd:.3f} ms"
+    )
 
 
 if __name__ == "__main__":

@@ -58,8 +58,11 @@ def node_rates(people: list[int], period_s: float, seconds: float) -> None:
     for n in people:
         params = {"period_s": period_s, "report_s": 0.0, "background": True}
         node = MotionForecastNode(NodeOptions(context=Context(), parameter_overrides=params))
-        rig = NodeRig(node, inputs={"/body_poses": "physpose_msgs/msg/HumanPoses"},
-                      outputs={"/pose_forecasts": "physpose_msgs/msg/PoseForecasts"})  # fmt: skip
+        rig = NodeRig(
+            node,
+            inputs={"/body_poses": "physpose_msgs/msg/HumanPoses"},
+            outputs={"/pose_forecasts": "physpose_msgs/msg/PoseForecasts"},
+        )
         frames = int(seconds * 30)
         callback = []
         start = time.perf_counter()
@@ -76,8 +79,10 @@ def node_rates(people: list[int], period_s: float, seconds: float) -> None:
         wall = time.perf_counter() - start
         c = np.asarray(callback[30:])
         ms = 1e3 * float(np.median(node.forecast_s)) if node.forecast_s else float("nan")
-        print(f"| {n} | {node.forecasts / n / wall:.1f} | {len(rig.received['/pose_forecasts']) / wall:.1f} | "
-              f"{np.median(c):.2f} | {np.percentile(c, 99):.2f} | {ms:.2f} |")  # fmt: skip
+        print(
+            f"| {n} | {node.forecasts / n / wall:.1f} | {len(rig.received['/pose_forecasts']) / wall:.1f} | "
+            f"{np.median(c):.2f} | {np.percentile(c, 99):.2f} | {ms:.2f} |"
+        )
         node.destroy_node()
 
 

@@ -66,8 +66,12 @@ def run(frames: list[np.ndarray], people: int, sync: bool, fps: float) -> dict[s
     finally:
         est.close()
     ms = 1e3 * np.asarray(spent[5:])
-    return {"p50": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "people": float(np.mean(reported)),
-            "landmarks": float(np.mean(landmarked))}  # fmt: skip
+    return {
+        "p50": float(np.median(ms)),
+        "p99": float(np.percentile(ms, 99)),
+        "people": float(np.mean(reported)),
+        "landmarks": float(np.mean(landmarked)),
+    }
 
 
 def main() -> None:
@@ -91,14 +95,19 @@ def main() -> None:
                 rows.append((size, n, r, r["p50"] / base))
                 bar.update()
     mode = "in the frame" if args.sync else "on its worker thread"
-    print(f"\nKeypoints on TUD-Stadtmitte (real, up to 8 people), detector every 3rd frame {mode}, one "
-          "onnxruntime thread per model, 2 cores; ms per frame after the first 5:\n")  # fmt: skip
-    print("| size | max_people | ms p50 | ms p99 | frames/s at p50 | people reported | with landmarks "
-          "| p50 / 1 person |")
+    print(
+        f"\nKeypoints on TUD-Stadtmitte (real, up to 8 people), detector every 3rd frame {mode}, one "
+        "onnxruntime thread per model, 2 cores; ms per frame after the first 5:\n"
+    )
+    print(
+        "| size | max_people | ms p50 | ms p99 | frames/s at p50 | people reported | with landmarks | p50 / 1 person |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for (w, h), n, r, ratio in rows:
-        print(f"| {w}x{h} | {n} | {r['p50']:.1f} | {r['p99']:.1f} | {1000 / r['p50']:.1f} | {r['people']:.1f} "
-              f"| {r['landmarks']:.1f} | {ratio:.2f} |")  # fmt: skip
+        print(
+            f"| {w}x{h} | {n} | {r['p50']:.1f} | {r['p99']:.1f} | {1000 / r['p50']:.1f} | {r['people']:.1f} "
+            f"| {r['landmarks']:.1f} | {ratio:.2f} |"
+        )
 
 
 if __name__ == "__main__":

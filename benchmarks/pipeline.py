@@ -27,15 +27,31 @@ CONFIGS = {
     "body": ["ego:=false", "people:=false"],
     "people": ["ego:=false"],  # body + people: trajectories need the third-person half
 }
-OUTPUTS = ("ego_pose", "body_pose", "/pose_forecast", "/trajectories", "/decision",
-           "/perception/object_recognition/objects", "/humans/bodies/tracked")  # fmt: skip
+OUTPUTS = (
+    "ego_pose",
+    "body_pose",
+    "/pose_forecast",
+    "/trajectories",
+    "/decision",
+    "/perception/object_recognition/objects",
+    "/humans/bodies/tracked",
+)
 
 
 def run(config: str, seconds: float) -> dict[str, dict[str, float]]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "summary.json"
-        cmd = [sys.executable, "-m", "physpose", "launch", str(share_dir() / "launch" / "physpose.launch.yaml"),
-               "--duration", str(seconds), f"summary_json:={out}", *CONFIGS[config]]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "physpose",
+            "launch",
+            str(share_dir() / "launch" / "physpose.launch.yaml"),
+            "--duration",
+            str(seconds),
+            f"summary_json:={out}",
+            *CONFIGS[config],
+        ]
         started = time.monotonic()
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 180)
         if proc.returncode != 0 or not out.is_file():
@@ -61,8 +77,9 @@ def main() -> None:
             if not row:
                 continue
             ratio = f"{row['rate Hz'] / alone:.2f}" if alone and config == "whole" and "rate Hz" in row else ""
-            cells = [row.get(k, "") for k in ("rate Hz", "latency p50 ms", "latency p99 ms", "fail-safe resets",
-                                               "MPJPE mm")]  # fmt: skip
+            cells = [
+                row.get(k, "") for k in ("rate Hz", "latency p50 ms", "latency p99 ms", "fail-safe resets", "MPJPE mm")
+            ]
             print(f"| {output} | {config} | " + " | ".join(str(c) for c in cells) + f" | {ratio} |")
     print("\n| graph | process | CPU % of one core |\n|---|---|---|")
     for config, r in results.items():
@@ -70,25 +87,41 @@ def main() -> None:
         for name, cpu in procs.items():
             print(f"| {config} | {name.removeprefix('process ')} | {cpu:.0f} |")
         print(f"| {config} | all | {sum(procs.values()):.0f} |")
-    print("\nWhere the time goes: each node's callbacks (CPU of the thread that runs them, median of the one-second"
-          "\nwindows); the rest of a process's CPU is Zenoh, (de)serialisation, and threads of its own.\n")
+    print(
+        "\nWhere the time goes: each node's callbacks (CPU of the thread that runs them, median of the one-second"
+        "\nwindows); the rest of a process's CPU is Zenoh, (de)serialisation, and threads of its own.\n"
+    )
     print("| graph | node | callback CPU % of one core |\n|---|---|---|")
     for config, r in results.items():
-        nodes = sorted(((k.removeprefix("node "), v["callback cpu %"]) for k, v in r.items()
-                        if k.startswith("node ") and "callback cpu %" in v), key=lambda kv: -kv[1])  # fmt: skip
+        nodes = sorted(
+            (
+                (k.removeprefix("node "), v["callback cpu %"])
+                for k, v in r.items()
+                if k.startswith("node ") and "callback cpu %" in v
+            ),
+            key=lambda kv: -kv[1],
+        )
         for name, cpu in nodes:
             if cpu >= 0.5:
                 print(f"| {config} | {name} | {cpu:.1f} |")
         print(f"| {config} | all callbacks | {sum(c for _, c in nodes):.0f} |")
-    print("\nEvery thread of each process (CPU % of one core, median; Python threads by name: physpose:<node> runs a"
-          "\nnode's callbacks; the others by their kernel names), where a process's CPU goes in all:\n")
+    print(
+        "\nEvery thread of each process (CPU % of one core, median; Python threads by name: physpose:<node> runs a"
+        "\nnode's callbacks; the others by their kernel names), where a process's CPU goes in all:\n"
+    )
     print("| graph | process | thread | CPU % of one core |\n|---|---|---|---|")
     for config, r in results.items():
         for process, values in r.items():
             if not process.startswith("process "):
                 continue
-            threads = sorted(((k.removeprefix("thread ").removesuffix(" cpu %"), v) for k, v in values.items()
-                              if k.startswith("thread ")), key=lambda kv: -kv[1])  # fmt: skip
+            threads = sorted(
+                (
+                    (k.removeprefix("thread ").removesuffix(" cpu %"), v)
+                    for k, v in values.items()
+                    if k.startswith("thread ")
+                ),
+                key=lambda kv: -kv[1],
+            )
             for name, cpu in threads:
                 if cpu >= 1.0:
                     print(f"| {config} | {process.removeprefix('process ')} | {name} | {cpu:.1f} |")

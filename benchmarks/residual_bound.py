@@ -26,10 +26,16 @@ from physpose.humanoid.tasks import TrackingTask
 from physpose.resources import data_dir
 
 CLIPS = (
-    "deepmimic/humanoid3d_walk", "deepmimic/humanoid3d_stealthy_walk", "deepmimic/long/humanoid3d_long_walk1",
-    "deepmimic/long/humanoid3d_long_walk2", "deepmimic/long/humanoid3d_stealthy_walk0", "walker/0walk_forward",
-    "walker/turn_left0", "walker/turn_left1", "walker/turn_right0",
-)  # fmt: skip
+    "deepmimic/humanoid3d_walk",
+    "deepmimic/humanoid3d_stealthy_walk",
+    "deepmimic/long/humanoid3d_long_walk1",
+    "deepmimic/long/humanoid3d_long_walk2",
+    "deepmimic/long/humanoid3d_stealthy_walk0",
+    "walker/0walk_forward",
+    "walker/turn_left0",
+    "walker/turn_left1",
+    "walker/turn_right0",
+)
 BOUNDS = ((0.15, 50.0), (0.25, 100.0), (0.3, 100.0), (0.4, 100.0), (0.5, 100.0), (np.inf, np.inf))
 
 
@@ -60,9 +66,11 @@ def main() -> None:
     args = parser.parse_args()
     ds = MotionDataset(data_dir(args.data))
     print(f"{len(CLIPS)} walking and turning clips, {args.seconds:.0f} s each")
-    print("| bound (BW / N m) | resets (clips with any) | bound cut, % of steps (worst clip) "
-          "| force p95 (BW), median / worst clip | torque p95 (N m), median / worst clip "
-          f"| restarts that fell (of {4 * len(CLIPS)}) |")  # fmt: skip
+    print(
+        "| bound (BW / N m) | resets (clips with any) | bound cut, % of steps (worst clip) "
+        "| force p95 (BW), median / worst clip | torque p95 (N m), median / worst clip "
+        f"| restarts that fell (of {4 * len(CLIPS)}) |"
+    )
     print("|---|---|---|---|---|---|")
     for f_bw, t_nm in BOUNDS:
         resets, clips_reset, cut, fp95, tp95, fell = 0, 0, [], [], [], 0
@@ -81,8 +89,11 @@ def main() -> None:
             fell += restarts(physics, r, 4, seed=len(cut))
         label = "none" if not np.isfinite(f_bw) else f"{f_bw:g} / {t_nm:g}"
         force, torque = f"{np.median(fp95):.3f} / {max(fp95):.3f}", f"{np.median(tp95):.1f} / {max(tp95):.1f}"
-        print(f"| {label} | {resets} ({clips_reset}) | {np.mean(cut):.1f} ({max(cut):.1f}) | {force} | {torque} "
-              f"| {fell} |", flush=True)  # fmt: skip
+        print(
+            f"| {label} | {resets} ({clips_reset}) | {np.mean(cut):.1f} ({max(cut):.1f}) | {force} | {torque} "
+            f"| {fell} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -34,8 +34,12 @@ from physpose.trajectories.mot import HypFrame, MotMetrics, clear_mot, visible_t
 from physpose.trajectories.tracking import GroundTracker, TrackerConfig, ground_covariances
 from physpose.trajectories.virtual_camera import VirtualCamera, detections_bag, walkers
 
-TEST = ["zara1/test/crowds_zara01.txt", "zara2/test/crowds_zara02.txt", "univ/test/students001.txt",
-        "eth/test/biwi_eth.txt"]  # fmt: skip
+TEST = [
+    "zara1/test/crowds_zara01.txt",
+    "zara2/test/crowds_zara02.txt",
+    "univ/test/students001.txt",
+    "eth/test/biwi_eth.txt",
+]
 TUNE = ["eth/val/crowds_zara03_val.txt", "eth/val/students003_val.txt", "eth/val/uni_examples_val.txt"]
 
 
@@ -105,9 +109,11 @@ def main() -> int:
 
     for scene, per in results.items():
         for name, ms in per.items():
-            print(f"| {scene} | {ms[0].walkers} | {name} | {cell(ms, 'mota', '.3f')} | {cell(ms, 'motp_m', '.3f')} | "
-                  f"{cell(ms, 'idf1', '.3f')} | {cell(ms, 'id_switches', '.1f')} | {cell(ms, 'fragmentations', '.1f')}"
-                  f" | {cell(ms, 'misses', '.0f')} | {cell(ms, 'false_positives', '.0f')} |")  # fmt: skip
+            print(
+                f"| {scene} | {ms[0].walkers} | {name} | {cell(ms, 'mota', '.3f')} | {cell(ms, 'motp_m', '.3f')} | "
+                f"{cell(ms, 'idf1', '.3f')} | {cell(ms, 'id_switches', '.1f')} | {cell(ms, 'fragmentations', '.1f')}"
+                f" | {cell(ms, 'misses', '.0f')} | {cell(ms, 'false_positives', '.0f')} |"
+            )
     for name in configs:
         sw = sum(m.id_switches for per in results.values() for m in per[name])
         print(f"\n{name}: {sw} ID switches in all ({', '.join(f'{k}={v}' for k, v in vars(configs[name]).items())})")

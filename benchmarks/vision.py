@@ -102,8 +102,10 @@ def keypoint_table(repeat: int, budget_s: float, threads: int) -> list[str]:
             image = tm.draw_people(H, W, shown)
             _, results = timed(functools.partial(estimator, image), repeat, budget_s)
             stages = [r.times for r in results]
-            pre, inf, dec = (1000 * statistics.median(getattr(t, f) for t in stages)
-                             for f in ("preprocess_s", "inference_s", "decode_s"))  # fmt: skip
+            pre, inf, dec = (
+                1000 * statistics.median(getattr(t, f) for t in stages)
+                for f in ("preprocess_s", "inference_s", "decode_s")
+            )
             count = len(results[-1].scores)
             rows.append(f"| {label} | {count} | {pre:.2f} | {inf:.2f} | {dec:.2f} | {pre + inf + dec:.2f} |")
     return rows

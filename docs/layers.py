@@ -42,16 +42,36 @@ def draw(table: dict[str, list[str]], out: Path) -> None:
         ax.text(0.15, y + height / 2, name, va="center", ha="left", fontsize=10, fontweight="bold")
         ax.text(2.4, y + height / 2, "  ·  ".join(packages), va="center", ha="left", fontsize=9, family="monospace")
         if row:
-            ax.annotate("", xy=(width + 0.35, y - 0.02), xytext=(width + 0.35, y - gap + 0.02),
-                        arrowprops={"arrowstyle": "<-", "color": "#555555"})  # fmt: skip
+            ax.annotate(
+                "",
+                xy=(width + 0.35, y - 0.02),
+                xytext=(width + 0.35, y - gap + 0.02),
+                arrowprops={"arrowstyle": "<-", "color": "#555555"},
+            )
     top = len(bands) * (height + gap) - gap
     start = min(row for row, (name, _) in enumerate(bands) if name in data_path) * (height + gap)
     flow = {"arrowstyle": "->", "color": "#c05000", "lw": 2}
     ax.annotate("", xy=(-0.45, top), xytext=(-0.45, start), arrowprops=flow)
-    ax.text(-0.65, (start + top) / 2, "data flows up: sensor → outputs", rotation=90, va="center",
-            ha="center", color="#c05000", fontsize=9)  # fmt: skip
-    ax.text(width + 0.6, top / 2, "imports point down, never up, never in a cycle", rotation=270, va="center",
-            ha="center", color="#555555", fontsize=9)  # fmt: skip
+    ax.text(
+        -0.65,
+        (start + top) / 2,
+        "data flows up: sensor → outputs",
+        rotation=90,
+        va="center",
+        ha="center",
+        color="#c05000",
+        fontsize=9,
+    )
+    ax.text(
+        width + 0.6,
+        top / 2,
+        "imports point down, never up, never in a cycle",
+        rotation=270,
+        va="center",
+        ha="center",
+        color="#555555",
+        fontsize=9,
+    )
     ax.set_xlim(-1.0, width + 1.0)
     ax.set_ylim(-0.2, top + 0.2)
     ax.axis("off")

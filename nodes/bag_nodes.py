@@ -56,7 +56,8 @@ class RecorderParams:
     queue_mb: int = param(512, "MiB of messages waiting for the disk; beyond that messages are dropped", low=1)
     depth: int = param(100, "subscription queue depth per topic", low=1)
     discovery_period: float = param(
-        2.0, "seconds between looks at the graph when nothing announced a change (changes are looked at at once)",
+        2.0,
+        "seconds between looks at the graph when nothing announced a change (changes are looked at at once)",
         above=0.0,
     )
 
@@ -100,9 +101,12 @@ class Recorder(Node):
         self._final: WriterStats | None = None
         # looks at the graph when a liveliness token comes or goes (and every discovery_period anyway)
         self._discovery = GraphWatcher(
-            self.context.bus, self.discover, self.params.discovery_period, "recorder-discovery",
+            self.context.bus,
+            self.discover,
+            self.params.discovery_period,
+            "recorder-discovery",
             lambda err: self._warn_once(f"discovery:{type(err).__name__}", f"graph query failed: {err}"),
-        )  # fmt: skip
+        )
 
     # -- discovery ---------------------------------------------------------------------------------
 

@@ -60,7 +60,8 @@ class BodyPoseParams:
     physics: bool = param(True, "simulate each person (false: the kinematic fit only, KinPose)")
     residual: bool = param(True, "allow the bounded residual root wrench (false: an ablation)")
     policy: str = param(
-        "default", "SimPoE model folder",
+        "default",
+        "SimPoE model folder",
         special={"default": "the package's models/simpoe", "none": "no learned policy: the expert alone"},
     )
     timeout_s: float = param(_DEFAULT.timeout_s, "a person unseen this long is dropped", above=0.0)
@@ -83,9 +84,14 @@ class BodyPoseNode(Node):
                 "parameter ground: body_pose needs ground, the camera's ground-plane YAML (physpose calibrate ground)"
             )
         self.ground = read_ground(p.ground)  # CalibrationError names the file
-        self.settings = replace(BodySettings(), physics=p.physics, residual=p.residual, timeout_s=p.timeout_s,
-                                max_people=p.max_people,
-                                policy=None if p.policy in ("", "none") or not p.physics else p.policy)  # fmt: skip
+        self.settings = replace(
+            BodySettings(),
+            physics=p.physics,
+            residual=p.residual,
+            timeout_s=p.timeout_s,
+            max_people=p.max_people,
+            policy=None if p.policy in ("", "none") or not p.physics else p.policy,
+        )
         if self.settings.policy is not None and self.settings.physics:  # a missing model fails at start
             from physpose.simpoe.card import read_card
 
@@ -97,15 +103,11 @@ class BodyPoseNode(Node):
         if p.camera_info_url:
             self._use_calibration(read_camera_info(resolve_camera_info_url(p.camera_info_url)))
         else:
-            self.create_subscription(CameraInfo, "camera_info", self._on_info,
-                                     SENSOR_DATA.with_depth(1))  # fmt: skip
+            self.create_subscription(CameraInfo, "camera_info", self._on_info, SENSOR_DATA.with_depth(1))
         self._poses_pub = self.create_publisher(HumanPoses, "body_poses", DEFAULT)
-        self._pose_pub = (
-            self.create_publisher(HumanPose, "body_pose", DEFAULT) if p.publish_first else None
-        )
+        self._pose_pub = self.create_publisher(HumanPose, "body_pose", DEFAULT) if p.publish_first else None
         # the newest frame only: slower than the camera, it skips frames instead of falling behind
-        self.create_subscription(Keypoints2D, "keypoints", self._on_keypoints,
-                                 SENSOR_DATA.with_depth(1))  # fmt: skip
+        self.create_subscription(Keypoints2D, "keypoints", self._on_keypoints, SENSOR_DATA.with_depth(1))
         self.skipped = SkipCounter(self)
         self.frames = 0
         self.poses = 0
@@ -124,8 +126,12 @@ class BodyPoseNode(Node):
     def _on_info(self, msg: CameraInfo) -> None:
         cal = calibration_from_camera_info(msg)
         old = self.calibration
-        if old is not None and (old.width, old.height) == (cal.width, cal.height) and np.array_equal(old.k, cal.k) \
-                and np.array_equal(old.d, cal.d):  # fmt: skip
+        if (
+            old is not None
+            and (old.width, old.height) == (cal.width, cal.height)
+            and np.array_equal(old.k, cal.k)
+            and np.array_equal(old.d, cal.d)
+        ):
             return
         try:
             self._use_calibration(cal)
@@ -177,9 +183,20 @@ class BodyPoseNode(Node):
     # ------------------------------------------------------------------ output
 
     def _pose(self, stamp: int, e: BodyEstimate) -> Any:
-        return human_pose(stamp, self.params.frame_id, self._joint_names, e.qpos, e.qvel, list(BODY_NAMES), e.bodies,
-                          value=0.0 if np.isnan(e.value) else e.value, fail_safe=e.failing or e.fail_safe,
-                          resets=e.resets, residual=e.residual, failing=e.failing)  # fmt: skip
+        return human_pose(
+            stamp,
+            self.params.frame_id,
+            self._joint_names,
+            e.qpos,
+            e.qvel,
+            list(BODY_NAMES),
+            e.bodies,
+            value=0.0 if np.isnan(e.value) else e.value,
+            fail_safe=e.failing or e.fail_safe,
+            resets=e.resets,
+            residual=e.residual,
+            failing=e.failing,
+        )
 
     def _publish(self, stamp: int, estimates: dict[int, BodyEstimate]) -> None:
         ids = sorted(estimates)
@@ -192,8 +209,13 @@ class BodyPoseNode(Node):
     def diagnostic_values(self) -> dict[str, object]:
         est = self.estimator
         people = est.people.values() if est is not None else ()
-        return {"frames": self.frames, "poses": self.poses, "people": len(people),
-                "fail-safe resets": sum(p.resets for p in people), "skipped": sum(self.skipped.values())}  # fmt: skip
+        return {
+            "frames": self.frames,
+            "poses": self.poses,
+            "people": len(people),
+            "fail-safe resets": sum(p.resets for p in people),
+            "skipped": sum(self.skipped.values()),
+        }
 
     def _report(self) -> None:
         frames, people, seconds = self._window
@@ -203,6 +225,10 @@ class BodyPoseNode(Node):
             resets = sum(p.resets for p in est.people.values()) if est is not None else 0
             self.get_logger().info(
                 "%.1f frames/s, %.1f poses/s, %.2f ms per frame, %d people, %d resets, %d skipped",
-                frames / self.params.report_s, people / self.params.report_s, 1000 * seconds / frames,
-                len(est.people) if est is not None else 0, resets, sum(self.skipped.values()),
-            )  # fmt: skip
+                frames / self.params.report_s,
+                people / self.params.report_s,
+                1000 * seconds / frames,
+                len(est.people) if est is not None else 0,
+                resets,
+                sum(self.skipped.values()),
+            )

@@ -58,7 +58,6 @@ from physpose.qos import DEFAULT, SENSOR_DATA
 __all__ = ["ImageDecoder", "ImageFolder", "OakCamera", "OpenCVCamera"]
 
 
-
 @dataclass
 class OutputParams:
     """What every camera node publishes, and how."""
@@ -87,11 +86,7 @@ class ImageOutputs:
             calibration = read_camera_info(path)
         self.calibration = calibration
         self._raw = node.create_publisher(Image, "image_raw", qos) if p.publish_raw else None
-        self._jpeg = (
-            node.create_publisher(CompressedImage, "image_raw/compressed", qos)
-            if p.compressed
-            else None
-        )
+        self._jpeg = node.create_publisher(CompressedImage, "image_raw/compressed", qos) if p.compressed else None
         self._info = node.create_publisher(CameraInfo, "camera_info", qos)
         self._info_size: tuple[int, int] | None = None
         self._info_ok = True
@@ -155,13 +150,17 @@ class CaptureThread:
 class _OpenCVCameraSource:
     source: str = param("0", "V4L2 device index or /dev/video path, a video file, or an rtsp:// or http:// URL")
     width: int = param(
-        0, "image width: asked of a device, frames of another size are resized (give both or neither)",
-        low=1, special={0: "as delivered"},
+        0,
+        "image width: asked of a device, frames of another size are resized (give both or neither)",
+        low=1,
+        special={0: "as delivered"},
     )
     height: int = param(0, "image height (give both or neither)", low=1, special={0: "as delivered"})
     fps: float = param(
-        0.0, "frame rate asked of a device; for a video file, plays at this rate",
-        above=0.0, special={0.0: "the device's or the file's own"},
+        0.0,
+        "frame rate asked of a device; for a video file, plays at this rate",
+        above=0.0,
+        special={0.0: "the device's or the file's own"},
     )
     fourcc: str = param("", "pixel format asked of a V4L2 device, e.g. MJPG or YUYV ('' = the device's default)")
     loop: bool = param(False, "video files: start over at the end (the stamps keep increasing)")
@@ -315,9 +314,7 @@ class OakCamera(Node):
             self.outputs = ImageOutputs(self, p, calibration)
             qos = SENSOR_DATA if p.best_effort else DEFAULT
             self._depth = self.create_publisher(Image, "depth/image_raw", qos) if p.depth else None
-            self._depth_info = (
-                self.create_publisher(CameraInfo, "depth/camera_info", qos) if p.depth else None
-            )
+            self._depth_info = self.create_publisher(CameraInfo, "depth/camera_info", qos) if p.depth else None
         except Exception:
             self.source.close()
             raise
@@ -356,9 +353,7 @@ class _ImageFolderSource:
         10.0, "images published per second (on the node clock: follows /clock in sim time)", above=0.0
     )
     loop: bool = param(False, "start over after the last image")
-    width: int = param(
-        0, "resize every image to this width (give both or neither)", low=1, special={0: "as stored"}
-    )
+    width: int = param(0, "resize every image to this width (give both or neither)", low=1, special={0: "as stored"})
     height: int = param(0, "resize every image to this height", low=1, special={0: "as stored"})
 
 

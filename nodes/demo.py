@@ -34,9 +34,7 @@ class Talker(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("talker", options)
         p = self.params
-        self._pub = self.create_publisher(
-            Image, "image", SENSOR_DATA if p.best_effort else DEFAULT
-        )
+        self._pub = self.create_publisher(Image, "image", SENSOR_DATA if p.best_effort else DEFAULT)
         self._pattern = np.add.outer(np.arange(p.height), np.arange(p.width)).astype(np.uint8)
         self._count = 0
         self.create_timer(1.0 / p.rate_hz, self._tick)
@@ -68,9 +66,7 @@ class Relay(Node):
         s = self.params.scale
         rgb = array_from_image(msg)
         grey = rgb[::s, ::s].mean(axis=-1).astype(np.uint8) if rgb.ndim == 3 else rgb[::s, ::s]
-        self._pub.publish(
-            image_from_array(grey, "mono8", ns_from_time(msg.header.stamp), msg.header.frame_id)
-        )
+        self._pub.publish(image_from_array(grey, "mono8", ns_from_time(msg.header.stamp), msg.header.frame_id))
 
 
 @dataclass

@@ -43,7 +43,6 @@ from physpose.qos import DEFAULT, SENSOR_DATA
 __all__ = ["EgoPoseNode", "EgoPoseParams"]
 
 
-
 @dataclass
 class EgoPoseParams:
     models: str = param("", "folder of the EgoPose networks and card (empty: the package's models/egopose)")
@@ -53,8 +52,11 @@ class EgoPoseParams:
     mode: str = param("policy", "estimator (posereg: the kinematic baseline)", choices=ESTIMATOR_MODES)
     fail_safe: str = param("value", "fail-safe", choices=FAIL_SAFE_MODES)
     kappa: float = param(
-        0.0, "value fail-safe: reset when the value drops below kappa times its running mean",
-        above=0.0, below=1.0, special={0.0: CARD},
+        0.0,
+        "value fail-safe: reset when the value drops below kappa times its running mean",
+        above=0.0,
+        below=1.0,
+        special={0.0: CARD},
     )
     consecutive: int = param(0, "value fail-safe: low frames in a row that fire it", low=1, special={0: CARD})
     naive_height: float = param(0.9, "naive fail-safe: reset when the head is below this height (m)", above=0.0)
@@ -63,9 +65,7 @@ class EgoPoseParams:
     forecast_horizon_s: float = param(3.0, "seconds forecast (at most the model's horizon)", above=0.0)
     background: bool = param(True, "forecast in the background (false: in the callback; deterministic)")
     forecast_process: bool = param(False, "forecast in a process of its own (measured slower on 2 cores than a thread)")
-    max_gap_s: float = param(
-        0.5, "a longer gap between frames starts the estimate over from the regressor", above=0.0
-    )
+    max_gap_s: float = param(0.5, "a longer gap between frames starts the estimate over from the regressor", above=0.0)
     frame_id: str = param("odom", "frame of the published poses")
     threads: int = param(1, "onnxruntime intra-op threads per network", low=1)
     report_s: float = param(
@@ -105,8 +105,9 @@ class EgoPoseNode(Node):
         self._worker = ThreadPoolExecutor(1, thread_name_prefix="ego_forecast") if p.background else None
         self._process = (
             ForecastProcess(self.models.folder, p.threads, steps)
-            if self.forecaster is not None and p.background and p.forecast_process else None
-        )  # fmt: skip
+            if self.forecaster is not None and p.background and p.forecast_process
+            else None
+        )
         self._pending: Future[tuple[EgoForecast, float]] | None = None
         self._pending_for: tuple[int, npt.NDArray[np.float64]] = (0, np.zeros((0, 0)))
         # when a list: every forecast published, with the estimated past it started from (evaluation)
@@ -126,8 +127,11 @@ class EgoPoseNode(Node):
         card = self.models.card
         gh, gw = int(msg.grid_height), int(msg.grid_width)
         if msg.method != card.flow.method or (gh, gw) != (card.flow.grid_height, card.flow.grid_width):
-            self.skipped.count("flow_settings", f"flow is {msg.method} on {gw}x{gh}; the model was trained on "
-                       f"{card.flow.method} on {card.flow.grid_width}x{card.flow.grid_height}")  # fmt: skip
+            self.skipped.count(
+                "flow_settings",
+                f"flow is {msg.method} on {gw}x{gh}; the model was trained on "
+                f"{card.flow.method} on {card.flow.grid_width}x{card.flow.grid_height}",
+            )
             return
         flow = np.asarray(msg.flow, dtype=np.float32)
         if flow.size != gh * gw * 2:
@@ -254,8 +258,12 @@ class EgoPoseNode(Node):
         self.forecasts += 1
 
     def diagnostic_values(self) -> dict[str, object]:
-        return {"poses": self.poses, "forecasts": self.forecasts, "fail-safe resets": self.estimator.resets,
-                "skipped": sum(self.skipped.values())}  # fmt: skip
+        return {
+            "poses": self.poses,
+            "forecasts": self.forecasts,
+            "fail-safe resets": self.estimator.resets,
+            "skipped": sum(self.skipped.values()),
+        }
 
     def _report(self) -> None:
         count, seconds = self._window
@@ -263,9 +271,12 @@ class EgoPoseNode(Node):
         if count:
             self.get_logger().info(
                 "%.1f poses/s, %.2f ms per frame, %d resets, %d forecasts, %d skipped",
-                count / self.params.report_s, 1000 * seconds / count, self.estimator.resets, self.forecasts,
+                count / self.params.report_s,
+                1000 * seconds / count,
+                self.estimator.resets,
+                self.forecasts,
                 sum(self.skipped.values()),
-            )  # fmt: skip
+            )
 
     def destroy_node(self) -> None:
         if self._worker is not None:

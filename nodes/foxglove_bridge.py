@@ -36,8 +36,9 @@ class FoxgloveBridgeParams:
     topics: list[str] = param([], "topics to serve (empty: every published topic)")
     exclude: list[str] = param(["/clock"], "topics never served")
     discovery_s: float = param(1.0, "seconds between looks at the graph for new topics", above=0.0)
-    static_transforms: list[str] = param(["world ground 0 0 0 0"], "transforms published on /tf_static, each "
-                                         "'parent child x y z yaw_deg' (empty: none)")  # fmt: skip
+    static_transforms: list[str] = param(
+        ["world ground 0 0 0 0"], "transforms published on /tf_static, each 'parent child x y z yaw_deg' (empty: none)"
+    )
     backlog: int = param(1024, "messages queued per client before its oldest are dropped", low=1)
 
 
@@ -60,15 +61,17 @@ class FoxgloveBridge(Node):
         self._tf_static = None
         self._static: bytes | None = None  # the CDR of what it publishes on /tf_static
         if p.static_transforms:
-            self._tf_static = self.create_publisher(TFMessage, "/tf_static",
-                                                    TRANSIENT_LOCAL.with_depth(100))  # fmt: skip
+            self._tf_static = self.create_publisher(TFMessage, "/tf_static", TRANSIENT_LOCAL.with_depth(100))
             message = static_transforms(self.now_ns(), p.static_transforms)
             self._static = serialize(message)
             self._tf_static.publish(message)
         self._discovery = GraphWatcher(
-            self.context.bus, self.discover, p.discovery_s, "foxglove-discovery",
+            self.context.bus,
+            self.discover,
+            p.discovery_s,
+            "foxglove-discovery",
             lambda err: self.get_logger().debug("graph query failed: %s", err),
-        )  # fmt: skip
+        )
         self.get_logger().info("Foxglove WebSocket server on ws://%s:%d", p.host, self.server.port)
 
     def discover(self) -> list[str]:
@@ -96,8 +99,9 @@ class FoxgloveBridge(Node):
                 return
             qos = TRANSIENT_LOCAL.with_depth(100) if topic == "/tf_static" else QoS(depth=10)
             latched = topic == "/tf_static"  # each new subscriber gets its messages, as a ROS 2 one would
-            self.channels[topic] = self.server.add_channel(topic, "cdr", type_name, msgdef(type_name), "ros2msg",
-                                                           latched=latched)  # fmt: skip
+            self.channels[topic] = self.server.add_channel(
+                topic, "cdr", type_name, msgdef(type_name), "ros2msg", latched=latched
+            )
             if latched and self._static is not None:
                 self.server.log(self.channels[topic], self._static, self.now_ns())
             self.create_subscription(type_name, topic, partial(self._forward, topic), qos, raw=True)

@@ -65,9 +65,7 @@ class KeypointsParams:
     max_people: int = param(8, "most people per image", low=1)
     threads: int = param(1, "onnxruntime intra-op threads per model", low=1, special={0: "onnxruntime's default"})
     publish_bodies: bool = param(True, "also publish the humanoid's 15 body points on keypoints/bodies")
-    report_s: float = param(
-        10.0, "seconds between log lines with rate and per-stage ms", above=0.0, special={0.0: OFF}
-    )
+    report_s: float = param(10.0, "seconds between log lines with rate and per-stage ms", above=0.0, special={0.0: OFF})
 
 
 def resolve_model(path: str) -> Path:
@@ -178,5 +176,10 @@ class KeypointsNode(Node):
         pre, infer, dec = (1000 * float(np.mean(c)) for c in zip(*window, strict=True))
         self.get_logger().info(
             "%.1f frames/s; ms per frame: preprocess %.2f, inference %.2f, decode %.2f (%d frames, %d skipped)",
-            len(window) / self.params.report_s, pre, infer, dec, self.frames, sum(self.skipped.values()),
-        )  # fmt: skip
+            len(window) / self.params.report_s,
+            pre,
+            infer,
+            dec,
+            self.frames,
+            sum(self.skipped.values()),
+        )

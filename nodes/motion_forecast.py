@@ -58,14 +58,15 @@ class MotionForecastParams:
     k: int = param(0, "samples per forecast", low=1, special={0: CARD})
     period_s: float = param(0.1, "stream seconds between a person's forecasts", above=0.0)
     background: bool = param(True, "forecast on a worker thread (false: in the callback; deterministic)")
-    stale_s: float = param(
-        0.5, "a person whose last pose is this much older than the newest is dropped", above=0.0
-    )
+    stale_s: float = param(0.5, "a person whose last pose is this much older than the newest is dropped", above=0.0)
     max_gap_s: float = param(0.2, "a longer gap between a person's poses starts their past over", above=0.0)
     ego_id: int = param(0, "the id under which the ego_pose input's person is forecast", low=0)
     seed: int = param(0, "seed of the samplers' noise (with the person's id and the pose stamp)", low=0)
-    track: bool = param(False, "follow each sample with the simulated humanoid from the person's qpos, so it obeys "
-                        "contact (physpose.forecasting.tracked; about 0.3 s per sample here: raise period_s)")
+    track: bool = param(
+        False,
+        "follow each sample with the simulated humanoid from the person's qpos, so it obeys "
+        "contact (physpose.forecasting.tracked; about 0.3 s per sample here: raise period_s)",
+    )
     threads: int = param(1, "onnxruntime intra-op threads per network", low=1)
     report_s: float = param(
         10.0, "seconds between log lines with rates and ms per forecast", above=0.0, special={0.0: OFF}
@@ -147,8 +148,11 @@ class MotionForecastNode(Node):
         names = list(pose.body_names)
         values = np.asarray(pose.body_positions, dtype=np.float64)
         if values.size != 3 * len(names) or any(n not in names for n in BODY_NAMES):
-            self.skipped.count("bodies", f"person {pid}: {len(names)} body names, {values.size} values; the "
-                               f"humanoid's {len(BODY_NAMES)} bodies are needed")  # fmt: skip
+            self.skipped.count(
+                "bodies",
+                f"person {pid}: {len(names)} body names, {values.size} values; the "
+                f"humanoid's {len(BODY_NAMES)} bodies are needed",
+            )
             return
         bodies = values.reshape(-1, 3)[[names.index(n) for n in BODY_NAMES]]
         qpos = np.asarray(pose.qpos, dtype=np.float64)
@@ -209,8 +213,9 @@ class MotionForecastNode(Node):
         else:
             self._pending[pid] = self._worker.submit(self._compute, pid, *past, q_now)
 
-    def _compute(self, pid: int, stamp: int, positions: F64, heading: float,
-                 q_now: F64 | None) -> tuple[int, Forecast, float]:  # fmt: skip
+    def _compute(
+        self, pid: int, stamp: int, positions: F64, heading: float, q_now: F64 | None
+    ) -> tuple[int, Forecast, float]:
         start = time.perf_counter()
         rng = np.random.default_rng([self.params.seed, pid, stamp])
         out = self.forecaster.forecast(positions, heading, rng)
@@ -271,8 +276,12 @@ class MotionForecastNode(Node):
             self.report_status(3, f"{what} for {self.params.stale_s:g} s: no forecasts")
 
     def diagnostic_values(self) -> dict[str, object]:
-        return {"frames": self.frames, "forecasts": self.forecasts, "stale": self._stale_reported,
-                "skipped": sum(self.skipped.values())}  # fmt: skip
+        return {
+            "frames": self.frames,
+            "forecasts": self.forecasts,
+            "stale": self._stale_reported,
+            "skipped": sum(self.skipped.values()),
+        }
 
     def _report(self) -> None:
         count, people = self._window
@@ -280,8 +289,12 @@ class MotionForecastNode(Node):
         ms = 1e3 * float(np.median(self.forecast_s)) if self.forecast_s else float("nan")
         self.get_logger().info(
             "%.1f outputs/s, %.1f people with a forecast per output, %d forecasts (%.1f ms median each), %d skipped",
-            count / self.params.report_s, people / max(count, 1), self.forecasts, ms, sum(self.skipped.values()),
-        )  # fmt: skip
+            count / self.params.report_s,
+            people / max(count, 1),
+            self.forecasts,
+            ms,
+            sum(self.skipped.values()),
+        )
 
     def destroy_node(self) -> None:
         if self._worker is not None:

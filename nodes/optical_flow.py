@@ -31,15 +31,16 @@ from physpose.qos import SENSOR_DATA
 __all__ = ["OpticalFlowNode", "OpticalFlowParams"]
 
 
-
 @dataclass
 class OpticalFlowParams:
     method: str = param(DEFAULT_FLOW.method, "flow method", choices=METHODS)
     grid_width: int = param(DEFAULT_FLOW.grid_width, "columns of the published flow grid", low=1)
     grid_height: int = param(DEFAULT_FLOW.grid_height, "rows of the published flow grid", low=1)
     scale: float = param(
-        DEFAULT_FLOW.scale, "resize factor applied to frames before the flow (0.5: half resolution, ~4x cheaper)",
-        above=0.0, high=1.0,
+        DEFAULT_FLOW.scale,
+        "resize factor applied to frames before the flow (0.5: half resolution, ~4x cheaper)",
+        above=0.0,
+        high=1.0,
     )
     publish_image: bool = param(False, "also publish a colour-coded flow image (rgb8) on optical_flow/image")
     image_max_flow: float = param(
@@ -48,12 +49,8 @@ class OpticalFlowParams:
     max_gap_s: float = param(
         0.5, "start over instead of comparing frames further apart than this", above=0.0, special={0.0: OFF}
     )
-    opencv_threads: int = param(
-        0, "cv2.setNumThreads for the whole process", low=1, special={0: "OpenCV's default"}
-    )
-    report_s: float = param(
-        10.0, "seconds between log lines with rate and ms per frame", above=0.0, special={0.0: OFF}
-    )
+    opencv_threads: int = param(0, "cv2.setNumThreads for the whole process", low=1, special={0: "OpenCV's default"})
+    report_s: float = param(10.0, "seconds between log lines with rate and ms per frame", above=0.0, special={0.0: OFF})
 
 
 class OpticalFlowNode(Node):
@@ -72,11 +69,7 @@ class OpticalFlowNode(Node):
         self.flow = GridFlow(FlowSettings(p.method, p.grid_width, p.grid_height, p.scale))
         self._flow_cls = OpticalFlow
         self._pub = self.create_publisher(self._flow_cls, "optical_flow", SENSOR_DATA)
-        self._image_pub = (
-            self.create_publisher(Image, "optical_flow/image", SENSOR_DATA)
-            if p.publish_image
-            else None
-        )
+        self._image_pub = self.create_publisher(Image, "optical_flow/image", SENSOR_DATA) if p.publish_image else None
         self.create_subscription(Image, "image", self._on_image, SENSOR_DATA)
         self._prev: tuple[npt.NDArray[np.uint8], int, tuple[int, int]] | None = None
         self.frames = 0

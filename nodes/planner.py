@@ -39,7 +39,9 @@ class PlannerParams:
     )
     speed: float = param(1.0, "robot speed along the path (m/s)", low=0.0)
     path_start_s: float = param(
-        0.0, "sim/wall time (s) at which the robot is at the path's start", above=0.0,
+        0.0,
+        "sim/wall time (s) at which the robot is at the path's start",
+        above=0.0,
         special={0.0: "each forecast's own stamp"},
     )
     safety_radius: float = param(0.8, "metres between robot and person counted as a conflict", above=0.0)

@@ -96,8 +96,9 @@ class PoseMonitor(Node):
         if self._first is None or self.resets < self._first[1] or stamp < self._first[0]:
             self._first = (stamp, self.resets)  # the run's start (or a stream that started over)
         self._latest_stamp = stamp
-        self.force_bw.append(float(np.linalg.norm([msg.residual.force.x, msg.residual.force.y,
-                                                   msg.residual.force.z])) / self._h.weight)  # fmt: skip
+        self.force_bw.append(
+            float(np.linalg.norm([msg.residual.force.x, msg.residual.force.y, msg.residual.force.z])) / self._h.weight
+        )
         if stamp in self._frames:
             self.latency_ms.append(1e3 * (now - self._frames[stamp]))
         truth = self._truth.get(stamp)
@@ -132,11 +133,17 @@ class PoseMonitor(Node):
         self.lines.append(line)
         if self.params.print_lines:
             print(line, flush=True)
-        self.figures = {"output": self.params.label, "rate Hz": f"{self.poses / span:.1f}",
-                        "fail-safe resets": self.resets, "forecasts Hz": f"{self.forecasts / span:.1f}"}  # fmt: skip
+        self.figures = {
+            "output": self.params.label,
+            "rate Hz": f"{self.poses / span:.1f}",
+            "fail-safe resets": self.resets,
+            "forecasts Hz": f"{self.forecasts / span:.1f}",
+        }
         if lat.size:
-            self.figures |= {"latency p50 ms": f"{np.percentile(lat, 50):.1f}",
-                             "latency p99 ms": f"{np.percentile(lat, 99):.1f}"}  # fmt: skip
+            self.figures |= {
+                "latency p50 ms": f"{np.percentile(lat, 50):.1f}",
+                "latency p99 ms": f"{np.percentile(lat, 99):.1f}",
+            }
         if rate is not None:
             self.figures["teleports/min"] = f"{rate:.1f}"
         if self.force_bw:

@@ -32,8 +32,7 @@ class PredictedPaths(Node):
     def __init__(self, options: NodeOptions | None = None) -> None:
         super().__init__("predicted_paths", options)
         p = self.params
-        self._objects = (self.create_publisher(PredictedObjects, "objects", DEFAULT)
-                         if p.autoware else None)  # fmt: skip
+        self._objects = self.create_publisher(PredictedObjects, "objects", DEFAULT) if p.autoware else None
         self._people = self.create_publisher(People, "people", DEFAULT) if p.people else None
         self._last: int | None = None
         self.forecasts = 0

@@ -38,8 +38,9 @@ COMPRESSED, RAW = CompressedImage.__msgtype__, Image.__msgtype__
 
 @dataclass
 class RerunViewParams:
-    sink: str = param("serve", "'serve' / 'serve:PORT' (a gRPC server viewers connect to), a viewer's "
-                      "rerun+http:// URL, or FILE.rrd")  # fmt: skip
+    sink: str = param(
+        "serve", "'serve' / 'serve:PORT' (a gRPC server viewers connect to), a viewer's rerun+http:// URL, or FILE.rrd"
+    )
     topics: list[str] = param([], "topics to show (empty: every published topic of a type the view draws)")
     exclude: list[str] = param([], "topics never shown")
     discovery_s: float = param(1.0, "seconds between looks at the graph for new topics", above=0.0)
@@ -60,9 +61,12 @@ class RerunView(Node):
         self._wanted = {self.resolve_topic(t) for t in p.topics}
         self._excluded = {self.resolve_topic(t) for t in p.exclude}
         self._discovery = GraphWatcher(
-            self.context.bus, self.discover, p.discovery_s, "rerun-discovery",
+            self.context.bus,
+            self.discover,
+            p.discovery_s,
+            "rerun-discovery",
             lambda err: self.get_logger().debug("graph query failed: %s", err),
-        )  # fmt: skip
+        )
         self.get_logger().info("Rerun recording to %s", self.where)
 
     def discover(self) -> list[str]:

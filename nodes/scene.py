@@ -33,7 +33,9 @@ class SceneParams:
     rviz: bool = param(True, "publish visualization_msgs/MarkerArray on `markers`")
     lifetime_s: float = param(0.5, "seconds a drawn thing stays when no update replaces it", above=0.0)
     max_hz: float = param(
-        0.0, "at most this many updates a second, by the poses' stamps", above=0.0,
+        0.0,
+        "at most this many updates a second, by the poses' stamps",
+        above=0.0,
         special={0.0: f"{OFF}: one update per HumanPoses"},
     )
 

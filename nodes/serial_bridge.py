@@ -65,7 +65,9 @@ class SerialBridgeParams:
     max_steps: int = param(10, "most forecast steps sent per message", low=1)
     max_agents: int = param(8, "most agents of an AgentTrajectories sent per message", low=1)
     forward_rate_hz: float = param(
-        0.0, "most frames per second per forwarded topic, the newest kept", above=0.0,
+        0.0,
+        "most frames per second per forwarded topic, the newest kept",
+        above=0.0,
         special={0.0: f"{OFF}: every frame"},
     )
     imu_topic: str = param("imu", "topic of the device's IMU samples (sensor_msgs/Imu)")

@@ -28,11 +28,28 @@ LEVELS = ("OK", "WARN", "ERROR", "STALE")
 CUMULATIVE = ("fail-safe resets",)  # counts since the start: the run's value is the largest, not the median
 SINCE_START = ("teleports/min",)  # rates over the run so far: the run's value is the last
 # the output table's columns (a pose monitor's figures)
-OUTPUT_COLUMNS = ("rate Hz", "latency p50 ms", "latency p99 ms", "fail-safe resets", "teleports/min", "residual BW",
-                  "residual p95 BW", "MPJPE mm")  # fmt: skip
+OUTPUT_COLUMNS = (
+    "rate Hz",
+    "latency p50 ms",
+    "latency p99 ms",
+    "fail-safe resets",
+    "teleports/min",
+    "residual BW",
+    "residual p95 BW",
+    "MPJPE mm",
+)
 # outputs worth a row when a node publishes them (topic suffixes), besides the pose monitors' rows
-OUTPUT_TOPICS = ("/pose_forecast", "/pose_forecasts", "/trajectories", "/decision", "/objects", "/people",
-                 "/humans/bodies/tracked", "/ego/optical_flow", "/cam0/detections")  # fmt: skip
+OUTPUT_TOPICS = (
+    "/pose_forecast",
+    "/pose_forecasts",
+    "/trajectories",
+    "/decision",
+    "/objects",
+    "/people",
+    "/humans/bodies/tracked",
+    "/ego/optical_flow",
+    "/cam0/detections",
+)
 
 
 @dataclass
@@ -63,8 +80,7 @@ class Summary(Node):
         self.process_nodes: dict[str, set[str]] = {}  # pid -> every node seen in that process
         self.blocks: list[str] = []
         self._start = time.monotonic()
-        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
-                                 QoS(depth=100))  # fmt: skip
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, QoS(depth=100))
         self.create_timer(self.params.report_s, self._tick)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -115,8 +131,11 @@ class Summary(Node):
 
     def destroy_node(self) -> None:
         if self.params.json_out:
-            data = {"medians": self.medians(), "seconds": round(time.monotonic() - self._start, 1),
-                    "nodes": sorted(self.latest)}  # fmt: skip
+            data = {
+                "medians": self.medians(),
+                "seconds": round(time.monotonic() - self._start, 1),
+                "nodes": sorted(self.latest),
+            }
             Path(self.params.json_out).write_text(json.dumps(data, indent=1) + "\n")
         super().destroy_node()
 
@@ -154,15 +173,23 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
                     threads.setdefault(str(pid), {})[key.removeprefix("thread ").removesuffix(" cpu %")] = v
         if entry["level"] != 0:
             problems.append(f"{LEVELS[min(entry['level'], 3)]} {name}: {entry['message']}")
-    return {"outputs": outputs, "processes": processes, "node_cpu": node_cpu, "threads": threads,
-            "problems": problems, "nodes": len(latest)}  # fmt: skip
+    return {
+        "outputs": outputs,
+        "processes": processes,
+        "node_cpu": node_cpu,
+        "threads": threads,
+        "problems": problems,
+        "nodes": len(latest),
+    }
 
 
 def summary_table(rows: dict[str, Any], seconds: float) -> str:
     columns = OUTPUT_COLUMNS
     width = max([24, *(len(r) + 2 for r in rows["outputs"])])
-    lines = [f"== physpose: {rows['nodes']} nodes, {seconds:.0f} s " + "=" * 40,
-             "output".ljust(width) + "".join(c.rjust(17) for c in columns)]  # fmt: skip
+    lines = [
+        f"== physpose: {rows['nodes']} nodes, {seconds:.0f} s " + "=" * 40,
+        "output".ljust(width) + "".join(c.rjust(17) for c in columns),
+    ]
     for row, values in rows["outputs"].items():
         lines.append(row.ljust(width) + "".join(str(values.get(c, "")).rjust(17) for c in columns))
     total = sum(p["cpu %"] for p in rows["processes"].values())

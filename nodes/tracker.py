@@ -43,25 +43,19 @@ class TrackerParams:
     gating: str = param(
         _DEFAULT.gating, "mahalanobis (prediction + detection covariance) or euclidean (gate_m only)", choices=GATINGS
     )
-    gate_chi2: float = param(
-        _DEFAULT.gate_chi2, "Mahalanobis gate (squared; 9.21: 99 % of a 2-D Gaussian)", above=0.0
-    )
+    gate_chi2: float = param(_DEFAULT.gate_chi2, "Mahalanobis gate (squared; 9.21: 99 % of a 2-D Gaussian)", above=0.0)
     pixel_noise_px: float = param(
         _DEFAULT.pixel_noise_px, "feet pixel noise (px) that gives each detection's floor covariance", low=0.0
     )
     meas_noise_m: float = param(
         _DEFAULT.meas_noise_m, "floor noise (m) added to every detection's covariance", above=0.0
     )
-    accel_noise: float = param(
-        _DEFAULT.accel_noise, "process noise (m/s²) of the constant-velocity model", low=0.0
-    )
+    accel_noise: float = param(_DEFAULT.accel_noise, "process noise (m/s²) of the constant-velocity model", low=0.0)
     max_missed_s: float = param(_DEFAULT.max_missed_s, "a confirmed track unseen for this long is dropped", above=0.0)
     min_hits: int = param(
         _DEFAULT.min_hits, "detections before a track is published (a tentative track missed once is dropped)", low=1
     )
-    ankle_confidence: float = param(
-        0.3, "ankle keypoints above this confidence give the feet", low=0.0, high=1.0
-    )
+    ankle_confidence: float = param(0.3, "ankle keypoints above this confidence give the feet", low=0.0, high=1.0)
 
 
 def feet_pixels(msg: Keypoints2D, min_conf: float) -> np.ndarray:

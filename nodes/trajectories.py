@@ -30,7 +30,8 @@ from physpose.trajectories.history import AgentHistory
 @dataclass
 class TrajectoriesParams:
     forecaster: str = param(
-        "agentformer", "agentformer (models/agentformer/<fold>.onnx), cv or cv_noise",
+        "agentformer",
+        "agentformer (models/agentformer/<fold>.onnx), cv or cv_noise",
         choices=("agentformer", "cv", "cv_noise"),
     )
     fold: str = param("eth", "which fold's AgentFormer model to load")

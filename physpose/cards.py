@@ -112,8 +112,13 @@ class ModelCard:
 
     def shared_entries(self) -> dict[str, Any]:
         """The base's fields as a card file holds them, in this order (what `shared_fields` reads back)."""
-        return {"files": self.files, "sha256": self.sha256, "licence": self.licence, "training": self.training,
-                "metrics": self.metrics}  # fmt: skip
+        return {
+            "files": self.files,
+            "sha256": self.sha256,
+            "licence": self.licence,
+            "training": self.training,
+            "metrics": self.metrics,
+        }
 
     def networks_entry(self) -> dict[str, dict[str, list[str]]]:
         """The card's `networks` entry: each network's input and output names."""

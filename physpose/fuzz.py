@@ -123,8 +123,10 @@ def random_message(type_name: str, rng: random.Random, items: int = 3) -> Any:
         if kind.startswith("float"):
             return rng.randint(-100, 100) / 4
         bits = int(kind.removeprefix("u").removeprefix("int")) if kind not in ("byte", "char") else 8
-        return rng.randint(0, (1 << bits) - 1) if kind.startswith("u") or kind in ("byte", "char") else rng.randint(
-            -(1 << (bits - 1)), (1 << (bits - 1)) - 1
+        return (
+            rng.randint(0, (1 << bits) - 1)
+            if kind.startswith("u") or kind in ("byte", "char")
+            else rng.randint(-(1 << (bits - 1)), (1 << (bits - 1)) - 1)
         )
 
     def value(desc: Any) -> Any:

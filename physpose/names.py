@@ -49,9 +49,7 @@ def _check_tokens(name: str, what: str, original: str) -> None:
 def validate_node_name(name: str) -> str:
     """A node name is one token: letters, digits, underscores, not starting with a digit."""
     if not _NODE_NAME.fullmatch(name):
-        raise InvalidNameError(
-            f"node name {name!r} must be letters, digits and '_' and not start with a digit"
-        )
+        raise InvalidNameError(f"node name {name!r} must be letters, digits and '_' and not start with a digit")
     return name
 
 
@@ -75,9 +73,7 @@ def validate_topic_name(name: str) -> str:
     if name == "/":
         raise InvalidNameError("topic name '/' names no topic")
     if re.search(r"\{(?!node\}|ns\}|namespace\})[^}]*\}", name) or name.count("{") != name.count("}"):
-        raise InvalidNameError(
-            f"topic name {name!r}: only {{node}}, {{ns}} and {{namespace}} may be substituted"
-        )
+        raise InvalidNameError(f"topic name {name!r}: only {{node}}, {{ns}} and {{namespace}} may be substituted")
     plain = re.sub(r"\{(node|ns|namespace)\}", "x", name)
     _check_tokens(plain.lstrip("~"), "topic name", name)
     return name
@@ -132,9 +128,7 @@ def parse_remapping(rule: str) -> Remapping:
     return Remapping(left, target, node)
 
 
-def remap_topic(
-    expanded: str, rules: Iterable[Remapping] | Mapping[str, str], node_name: str, namespace: str
-) -> str:
+def remap_topic(expanded: str, rules: Iterable[Remapping] | Mapping[str, str], node_name: str, namespace: str) -> str:
     """Applies the first matching rule to an already expanded topic name (ROS 2 semantics)."""
     if isinstance(rules, Mapping):
         rules = [Remapping(k, v) for k, v in rules.items()]

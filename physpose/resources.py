@@ -48,9 +48,7 @@ def data_dir(explicit: str | os.PathLike[str] | None = None) -> Path:
     else:
         path = share_dir().parent / "shared" / "data"
     if not path.is_dir():
-        raise ResourceNotFound(
-            f"data directory {path} does not exist (pass --data DIR or set PHYSPOSE_DATA)"
-        )
+        raise ResourceNotFound(f"data directory {path} does not exist (pass --data DIR or set PHYSPOSE_DATA)")
     return path
 
 

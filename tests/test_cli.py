@@ -12,9 +12,7 @@ from physpose.cli.main import build_parser
 
 
 def physpose(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "physpose", *args], capture_output=True, text=True, timeout=60
-    )
+    return subprocess.run([sys.executable, "-m", "physpose", *args], capture_output=True, text=True, timeout=60)
 
 
 def _command_paths() -> list[list[str]]:

@@ -22,9 +22,14 @@ _spec.loader.exec_module(_layers)
 layers = _layers.layers  # docs/layers.py reads the table it draws the picture from
 
 LAYER_NAMES = (  # LAYERS' order, bottom first, as architecture.md names them
-    "foundations", "messages", "transport, storage", "node runtime", "sensors, features", "policy/simulation",
+    "foundations",
+    "messages",
+    "transport, storage",
+    "node runtime",
+    "sensors, features",
+    "policy/simulation",
     "outputs and tools",
-)  # fmt: skip
+)
 
 
 def python_blocks(markdown: str) -> list[str]:

@@ -26,18 +26,29 @@ def header(rng: random.Random) -> Any:
 
 def sample(type_name: str, rng: random.Random, count: int) -> Any:
     if type_name == "sensor_msgs/msg/Image":
-        return msg_class(type_name)(header=header(rng), height=rng.randrange(2**32), width=rng.randrange(2**32),
-                                    encoding=rng.choice(WORDS), is_bigendian=rng.randrange(256),
-                                    step=rng.randrange(2**32),
-                                    data=np.frombuffer(rng.randbytes(count), np.uint8))  # fmt: skip
+        return msg_class(type_name)(
+            header=header(rng),
+            height=rng.randrange(2**32),
+            width=rng.randrange(2**32),
+            encoding=rng.choice(WORDS),
+            is_bigendian=rng.randrange(256),
+            step=rng.randrange(2**32),
+            data=np.frombuffer(rng.randbytes(count), np.uint8),
+        )
     if type_name == "sensor_msgs/msg/CompressedImage":
-        return msg_class(type_name)(header=header(rng), format=rng.choice(WORDS),
-                                    data=np.frombuffer(rng.randbytes(count), np.uint8))  # fmt: skip
-    return msg_class(type_name)(header=header(rng), previous_stamp=time_from_ns(rng.randrange(2**31 * 10**9)),
-                                image_width=rng.randrange(2**32), image_height=rng.randrange(2**32),
-                                grid_width=rng.randrange(2**32), grid_height=rng.randrange(2**32),
-                                method=rng.choice(WORDS),
-                                flow=np.array([rng.uniform(-9, 9) for _ in range(count)], np.float32))  # fmt: skip
+        return msg_class(type_name)(
+            header=header(rng), format=rng.choice(WORDS), data=np.frombuffer(rng.randbytes(count), np.uint8)
+        )
+    return msg_class(type_name)(
+        header=header(rng),
+        previous_stamp=time_from_ns(rng.randrange(2**31 * 10**9)),
+        image_width=rng.randrange(2**32),
+        image_height=rng.randrange(2**32),
+        grid_width=rng.randrange(2**32),
+        grid_height=rng.randrange(2**32),
+        method=rng.choice(WORDS),
+        flow=np.array([rng.uniform(-9, 9) for _ in range(count)], np.float32),
+    )
 
 
 def rosbags_encode(msg: Any, type_name: str) -> bytes:
@@ -72,8 +83,10 @@ def test_the_generated_code_agrees_with_rosbags(type_name: str) -> None:
         assert same(ours, rosbags_decode(data, type_name)) and same(ours, msg)
         assert not getattr(ours, layout.field).flags.writeable  # a view of the bytes, as rosbags gives
         # the prefix, written into a loan-like buffer, ends where the array begins and is rosbags' bytes
-        empty = type(msg)(**{f: getattr(msg, f) for f in msg.__dataclass_fields__ if f != layout.field},
-                          **{layout.field: np.empty(0, layout.dtype)})  # fmt: skip
+        empty = type(msg)(
+            **{f: getattr(msg, f) for f in msg.__dataclass_fields__ if f != layout.field},
+            **{layout.field: np.empty(0, layout.dtype)},
+        )
         expected = rosbags_encode(empty, type_name)[:-4] + struct.pack("<I", count)
         out = np.zeros(layout.buffer_bytes(count), np.uint8)
         start = write_prefix(out, empty, layout, count)
@@ -144,8 +157,10 @@ def test_a_bad_field_is_an_interface_error() -> None:
         write_prefix(np.zeros(layout.buffer_bytes(4), np.uint8), msg, layout, 4)
 
 
-@pytest.mark.parametrize("type_name", ["physpose_msgs/msg/PoseForecast", "physpose_msgs/msg/AgentTrajectories",
-                                       "physpose_msgs/msg/SafetyDecision"])  # fmt: skip
+@pytest.mark.parametrize(
+    "type_name",
+    ["physpose_msgs/msg/PoseForecast", "physpose_msgs/msg/AgentTrajectories", "physpose_msgs/msg/SafetyDecision"],
+)
 def test_loanable_types_that_are_not_flat_write_rosbags_prefix(type_name: str) -> None:
     """write_prefix's rosbags branch: the loan of a type with sequences before its last array."""
     layout = loan_layout(type_name)

@@ -108,9 +108,7 @@ def test_image_with_row_padding_and_16_bit() -> None:
     depth = np.arange(12, dtype=np.uint16).reshape(3, 4)
     msg = I.image_from_array(depth, "16UC1", 0)
     msg.step = 10
-    msg.data = np.concatenate([np.pad(r, (0, 2)) for r in depth.view(np.uint8).reshape(3, 8)]).astype(
-        np.uint8
-    )
+    msg.data = np.concatenate([np.pad(r, (0, 2)) for r in depth.view(np.uint8).reshape(3, 8)]).astype(np.uint8)
     assert np.array_equal(I.array_from_image(msg), depth)
 
 

@@ -27,9 +27,7 @@ def test_expansion(name: str, node: str, ns: str, expected: str) -> None:
     assert expand_topic_name(name, node, ns) == expected
 
 
-@pytest.mark.parametrize(
-    "bad", ["", "/", "a//b", "a/", "1abc", "a/2b", "~foo", "a b", "a-b", "{nope}/x", "{node"]
-)
+@pytest.mark.parametrize("bad", ["", "/", "a//b", "a/", "1abc", "a/2b", "~foo", "a b", "a-b", "{nope}/x", "{node"])
 def test_invalid_topic_names(bad: str) -> None:
     with pytest.raises(InvalidNameError):
         expand_topic_name(bad, "n", "/")

@@ -43,9 +43,7 @@ def test_publishing_the_wrong_type_is_refused(context: Context) -> None:
         pub.publish(msg_class("std_msgs/msg/Int32")(data=1))
 
 
-def test_subscription_of_another_type_counts_an_error(
-    context: Context, caplog: pytest.LogCaptureFixture
-) -> None:
+def test_subscription_of_another_type_counts_an_error(context: Context, caplog: pytest.LogCaptureFixture) -> None:
     node = make(context)
     wrong = node.create_subscription("std_msgs/msg/Int32", "x", lambda m: None)
     right: list[Any] = []

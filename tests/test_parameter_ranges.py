@@ -66,8 +66,9 @@ def test_every_numeric_parameter_has_a_range_its_default_lies_in(executable: str
         for value, _ in d.special:  # a special value lies outside the range (else it would need no meaning)
             if _numeric(d):
                 with pytest.raises(ParameterError):
-                    coerce_parameter(ParameterDescriptor(d.name, d.default, "", d.low, d.high,
-                                                         d.low_open, d.high_open), value)  # fmt: skip
+                    coerce_parameter(
+                        ParameterDescriptor(d.name, d.default, "", d.low, d.high, d.low_open, d.high_open), value
+                    )
 
 
 def test_no_node_gives_zero_a_meaning_only_its_description_states() -> None:
@@ -78,8 +79,10 @@ def test_no_node_gives_zero_a_meaning_only_its_description_states() -> None:
 
 def _launch_file(tmp_path: Path, executable: str, name: str, value: object) -> Path:
     launch = tmp_path / f"{executable}.launch.yaml"
-    launch.write_text(f"launch:\n  - node:\n      pkg: physpose\n      exec: {executable}\n      name: n\n"
-                      f"      param:\n        - {{name: {name}, value: {value}}}\n")  # fmt: skip
+    launch.write_text(
+        f"launch:\n  - node:\n      pkg: physpose\n      exec: {executable}\n      name: n\n"
+        f"      param:\n        - {{name: {name}, value: {value}}}\n"
+    )
     return launch
 
 

@@ -13,15 +13,25 @@ from physpose.errors import PhysposeError
 
 # the error each package raises on bad input
 PACKAGE_ERRORS = {
-    "physpose.bag": "BagError", "physpose.bus": "BusError", "physpose.calibration": "CalibrationError",
-    "physpose.camera": "CameraError", "physpose.cli": "CliError", "physpose.flow": "FlowError",
-    "physpose.interfaces": "InterfaceError", "physpose.keypoints": "KeypointsError",
-    "physpose.launch": "LaunchError", "physpose.policies": "PolicyError",
-    "physpose.serial_bridge": "SerialBridgeError", "physpose.names": "InvalidNameError",
-    "physpose.node": "ParameterError", "physpose.humanoid.loaders": "ClipFormatError",
-    "physpose.sim.render": "RenderError", "physpose.trajectories": "TrajectoryError",
-    "physpose.sim.generate": "SimError", "physpose.viewer.video": "ViewError",
-}  # fmt: skip
+    "physpose.bag": "BagError",
+    "physpose.bus": "BusError",
+    "physpose.calibration": "CalibrationError",
+    "physpose.camera": "CameraError",
+    "physpose.cli": "CliError",
+    "physpose.flow": "FlowError",
+    "physpose.interfaces": "InterfaceError",
+    "physpose.keypoints": "KeypointsError",
+    "physpose.launch": "LaunchError",
+    "physpose.policies": "PolicyError",
+    "physpose.serial_bridge": "SerialBridgeError",
+    "physpose.names": "InvalidNameError",
+    "physpose.node": "ParameterError",
+    "physpose.humanoid.loaders": "ClipFormatError",
+    "physpose.sim.render": "RenderError",
+    "physpose.trajectories": "TrajectoryError",
+    "physpose.sim.generate": "SimError",
+    "physpose.viewer.video": "ViewError",
+}
 
 
 @pytest.mark.parametrize(("module", "name"), sorted(PACKAGE_ERRORS.items()))
@@ -38,10 +48,12 @@ def test_no_package_defines_an_error_outside_the_base() -> None:
         module = importlib.import_module(info.name)
         for attr, value in vars(module).items():
             if (
-                isinstance(value, type) and issubclass(value, Exception) and value.__module__ == info.name
+                isinstance(value, type)
+                and issubclass(value, Exception)
+                and value.__module__ == info.name
                 and not attr.startswith("_")
                 and not issubclass(value, PhysposeError)
-            ):  # fmt: skip
+            ):
                 outside.append(f"{info.name}.{attr}")
     assert outside == []
 

@@ -83,15 +83,18 @@ def test_type_hashes_are_those_of_ros2_type_descriptions() -> None:
 
 def test_trailing_bytes_after_a_complete_message_are_ignored_as_rclpy_ignores_them() -> None:
     # what serialize_message gives for an empty Float64MultiArray: the empty sequence padded to 8 bytes
-    empty = bytes.fromhex("00010000" "00000000" "00000000" "00000000" "79000000")
+    empty = bytes.fromhex("0001000000000000000000000000000079000000")
     assert deserialize(empty, "std_msgs/msg/Float64MultiArray").data.size == 0
     # a JointState whose reported size runs 4-8 bytes past the content (the padding left as rclpy leaves it)
     state = msg_class("sensor_msgs/msg/JointState")(
-        header=msg_class("std_msgs/msg/Header")(stamp=msg_class("builtin_interfaces/msg/Time")(sec=1, nanosec=2),
-                                               frame_id="f"),
-        name=["a"], position=np.array([1.5]), velocity=np.array([], dtype=np.float64),
+        header=msg_class("std_msgs/msg/Header")(
+            stamp=msg_class("builtin_interfaces/msg/Time")(sec=1, nanosec=2), frame_id="f"
+        ),
+        name=["a"],
+        position=np.array([1.5]),
+        velocity=np.array([], dtype=np.float64),
         effort=np.array([], dtype=np.float64),
-    )  # fmt: skip
+    )
     data = serialize(state)
     for extra in range(1, 9):
         got = deserialize(data + bytes([0x6A]) * extra, "sensor_msgs/msg/JointState")

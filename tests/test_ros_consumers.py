@@ -58,8 +58,9 @@ def _independent_decoder(type_name: str) -> Any:
 
 def _pose(qpos: np.ndarray, stamp: int = 2_000_000_000) -> Any:
     h = Humanoid()
-    return human_pose(stamp, "ground", list(h.hinge_names), qpos, np.arange(h.nv, dtype=np.float64) * 0.01,
-                      [], np.zeros(0))  # fmt: skip
+    return human_pose(
+        stamp, "ground", list(h.hinge_names), qpos, np.arange(h.nv, dtype=np.float64) * 0.01, [], np.zeros(0)
+    )
 
 
 def _random_qpos(rng: np.random.Generator) -> np.ndarray:
@@ -83,10 +84,19 @@ def _trajectories(stamp_ns: int = 5_000_000_000) -> Any:
                 samples[s, a, step] = hist[a, -1] + (step + 1) * np.array([0.4, 0.1 * (s - 1)]) * (1 - 2 * a)
     cls = msg_class("physpose_msgs/msg/AgentTrajectories")
     stamp = header(stamp_ns, "ground").stamp
-    return cls(header=header(stamp_ns + 10_000_000, "ground"), forecast_stamp=stamp,
-               agent_ids=np.array([4, 9], np.uint32), num_agents=n, history_steps=hist_steps, num_samples=k,
-               num_steps=t, dt=0.4, history=hist.reshape(-1), samples=samples.reshape(-1),
-               weights=np.array([0.5, 0.3, 0.2], np.float32))  # fmt: skip
+    return cls(
+        header=header(stamp_ns + 10_000_000, "ground"),
+        forecast_stamp=stamp,
+        agent_ids=np.array([4, 9], np.uint32),
+        num_agents=n,
+        history_steps=hist_steps,
+        num_samples=k,
+        num_steps=t,
+        dt=0.4,
+        history=hist.reshape(-1),
+        samples=samples.reshape(-1),
+        weights=np.array([0.5, 0.3, 0.2], np.float32),
+    )
 
 
 def test_our_bytes_decode_with_an_independent_decoder() -> None:
@@ -199,11 +209,14 @@ def test_hri_bodies_publishes_rep155_topics_for_each_body() -> None:
     rng = np.random.default_rng(2)
     try:
         node = HriBodies(NodeOptions(context=ctx))
-        outs = {"/humans/bodies/tracked": "hri_msgs/msg/IdsList", "/tf": "tf2_msgs/msg/TFMessage",
-                "/humans/bodies/b3/joint_states": "sensor_msgs/msg/JointState",
-                "/humans/bodies/b5/joint_states": "sensor_msgs/msg/JointState",
-                "/humans/bodies/b3/urdf": "std_msgs/msg/String",
-                "/humans/bodies/b5/skeleton2d": "hri_msgs/msg/Skeleton2D"}  # fmt: skip
+        outs = {
+            "/humans/bodies/tracked": "hri_msgs/msg/IdsList",
+            "/tf": "tf2_msgs/msg/TFMessage",
+            "/humans/bodies/b3/joint_states": "sensor_msgs/msg/JointState",
+            "/humans/bodies/b5/joint_states": "sensor_msgs/msg/JointState",
+            "/humans/bodies/b3/urdf": "std_msgs/msg/String",
+            "/humans/bodies/b5/skeleton2d": "hri_msgs/msg/Skeleton2D",
+        }
         ins = {"/body_poses": "physpose_msgs/msg/HumanPoses", "/keypoints": "physpose_msgs/msg/Keypoints2D"}
         rig = NodeRig(node, ins, outs)
         for frame in range(2):
@@ -212,10 +225,16 @@ def test_hri_bodies_publishes_rep155_topics_for_each_body() -> None:
             rig.send(human_poses(stamp, "ground", [3, 5], poses), "/body_poses")
         names = ["nose", "left_shoulder", "right_shoulder"]
         kp = msg_class("physpose_msgs/msg/Keypoints2D")(
-            header=header(stamp, "cam0"), keypoint_names=names, num_people=2,
+            header=header(stamp, "cam0"),
+            keypoint_names=names,
+            num_people=2,
             keypoints=np.array([[10, 20, 0.9], [30, 40, 0.8], [50, 60, 0.7]] * 2, np.float32).reshape(-1),
-            boxes=np.zeros(8, np.float32), scores=np.ones(2, np.float32), track_ids=np.array([-1, 5], np.int32),
-            image_width=100, image_height=200)  # fmt: skip
+            boxes=np.zeros(8, np.float32),
+            scores=np.ones(2, np.float32),
+            track_ids=np.array([-1, 5], np.int32),
+            image_width=100,
+            image_height=200,
+        )
         rig.send(kp, "/keypoints")
         got = rig.received
         assert [m.ids for m in got["/humans/bodies/tracked"]] == [["b3", "b5"], ["b3", "b5"]]

@@ -36,11 +36,18 @@ def _forecasts(stamp: int) -> Any:
     k, t, b = 3, 60, len(BODY_NAMES)
     pos = np.random.default_rng(0).normal(size=(k, t, b, 3)).astype(np.float32)
     weights = np.full(k, 1 / 3, np.float32)
-    f = msg_class("physpose_msgs/msg/PoseForecast")(header=header(stamp, "ground"), body_names=list(BODY_NAMES),
-                                                    num_samples=k, num_steps=t, dt=1 / 30,
-                                                    positions=pos.reshape(-1), weights=weights)  # fmt: skip
-    return msg_class("physpose_msgs/msg/PoseForecasts")(header=header(stamp, "ground"), ids=np.array([4], np.uint32),
-                                                        forecasts=[f])  # fmt: skip
+    f = msg_class("physpose_msgs/msg/PoseForecast")(
+        header=header(stamp, "ground"),
+        body_names=list(BODY_NAMES),
+        num_samples=k,
+        num_steps=t,
+        dt=1 / 30,
+        positions=pos.reshape(-1),
+        weights=weights,
+    )
+    return msg_class("physpose_msgs/msg/PoseForecasts")(
+        header=header(stamp, "ground"), ids=np.array([4], np.uint32), forecasts=[f]
+    )
 
 
 def test_the_scene_draws_every_body_its_forecasts_and_the_ground() -> None:
@@ -93,12 +100,14 @@ def test_foxglove_clients_receive_the_bus_topics_as_cdr(tcp_port: int) -> None:
     try:
         scene = Scene(NodeOptions(context=ctx))
         bridge = FoxgloveBridge(NodeOptions(context=ctx, parameter_overrides={"port": port, "discovery_s": 0.1}))
-        rig = NodeRig(scene, {"/body_poses": "physpose_msgs/msg/HumanPoses"},
-                      {"/scene": "foxglove_msgs/msg/SceneUpdate"})  # fmt: skip
+        rig = NodeRig(
+            scene, {"/body_poses": "physpose_msgs/msg/HumanPoses"}, {"/scene": "foxglove_msgs/msg/SceneUpdate"}
+        )
         rig.executor.add_node(bridge)
         rig.spin_until(lambda: "/scene" in bridge.channels, timeout=20.0)
-        with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
-                     open_timeout=20) as ws:  # fmt: skip
+        with connect(
+            f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], open_timeout=20
+        ) as ws:
             channels: dict[str, Any] = {}
             deadline = time.monotonic() + 20
             while "/scene" not in channels and time.monotonic() < deadline:
@@ -143,8 +152,9 @@ def test_the_scene_keeps_its_rate_when_poses_come_slower_than_twice_it() -> None
     try:
         for rate, expected in ((12, 10), (15, 10), (30, 10), (8, 8)):
             node = Scene(NodeOptions(context=ctx, parameter_overrides={"max_hz": 10.0}))
-            rig = NodeRig(node, {"/body_poses": "physpose_msgs/msg/HumanPoses"},
-                          {"/scene": "foxglove_msgs/msg/SceneUpdate"})  # fmt: skip
+            rig = NodeRig(
+                node, {"/body_poses": "physpose_msgs/msg/HumanPoses"}, {"/scene": "foxglove_msgs/msg/SceneUpdate"}
+            )
             for i in range(3 * rate):  # three seconds of poses
                 rig.send(_poses(round(i * 1e9 / rate), [1]))
             assert abs(len(rig.received["/scene"]) - 3 * expected) <= 1, (rate, len(rig.received["/scene"]))
@@ -157,9 +167,13 @@ def _handshake(port: int, protocols: str) -> bytes:
     import socket
 
     with socket.create_connection(("127.0.0.1", port), timeout=20) as sock:
-        sock.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                      "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
-                      f"Sec-WebSocket-Protocol: {protocols}\r\n\r\n").encode())  # fmt: skip
+        sock.sendall(
+            (
+                f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+                f"Sec-WebSocket-Protocol: {protocols}\r\n\r\n"
+            ).encode()
+        )
         reply = b""
         while b"\r\n\r\n" not in reply:
             chunk = sock.recv(4096)
@@ -182,8 +196,12 @@ def test_old_and_new_foxglove_clients_connect(tcp_port: int) -> None:
             for protocol in ("foxglove.websocket.v1", "foxglove.sdk.v1"):
                 reply = _handshake(tcp_port, protocol).decode(errors="replace")
                 assert f"Sec-WebSocket-Protocol: {protocol}" in reply
-                with connect(f"ws://127.0.0.1:{tcp_port}", subprotocols=[protocol], open_timeout=20,  # type: ignore[list-item]
-                             close_timeout=2) as ws:  # fmt: skip
+                with connect(
+                    f"ws://127.0.0.1:{tcp_port}",
+                    subprotocols=[protocol],
+                    open_timeout=20,  # type: ignore[list-item]
+                    close_timeout=2,
+                ) as ws:
                     assert ws.subprotocol == protocol
                     assert json.loads(ws.recv(timeout=20))["op"] == "serverInfo"
             refused = _handshake(tcp_port, "chat").decode(errors="replace")
@@ -207,16 +225,23 @@ def test_a_subscription_right_after_an_advertisement_receives_data_and_frames_ar
     topics = [f"/topic{i}" for i in range(12)]
     try:
         lines = ["world ground 0 0 0 0", "world odom 1.5 -2 0 90"]
-        bridge = FoxgloveBridge(NodeOptions(context=ctx, parameter_overrides={
-            "port": tcp_port, "discovery_s": 0.05, "static_transforms": lines}))  # fmt: skip
+        bridge = FoxgloveBridge(
+            NodeOptions(
+                context=ctx, parameter_overrides={"port": tcp_port, "discovery_s": 0.05, "static_transforms": lines}
+            )
+        )
         source = Node("source", NodeOptions(context=ctx))
         string = msg_class("std_msgs/msg/String")
         executor = SingleThreadedExecutor()
         executor.add_node(bridge)
         spinning = threading.Thread(target=executor.spin, daemon=True)
         spinning.start()
-        with connect(f"ws://127.0.0.1:{tcp_port}", subprotocols=["foxglove.websocket.v1"],  # type: ignore[list-item]
-                     open_timeout=20, close_timeout=2) as ws:  # fmt: skip
+        with connect(
+            f"ws://127.0.0.1:{tcp_port}",
+            subprotocols=["foxglove.websocket.v1"],  # type: ignore[list-item]
+            open_timeout=20,
+            close_timeout=2,
+        ) as ws:
             pubs = []
             for topic in topics:  # each comes up while the client is connected, the bridge finds it on its own
                 pubs.append((topic, source.create_publisher("std_msgs/msg/String", topic)))

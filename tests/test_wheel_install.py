@@ -45,12 +45,39 @@ def fresh(tmp_path_factory: pytest.TempPathFactory) -> Path:
     base = tmp_path_factory.mktemp("wheel")
     source, wheels, venv = base / "source", base / "wheels", base / "fresh"
     shutil.copytree(ROOT, source, ignore=_ignore, symlinks=True)
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index", "-q",
-          "-w", str(wheels), str(source)], timeout=600)  # fmt: skip
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-q",
+            "-w",
+            str(wheels),
+            str(source),
+        ],
+        timeout=600,
+    )
     (wheel,) = wheels.glob("physpose-*.whl")
     _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], timeout=120)
-    _run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install", "--no-deps",
-          "--no-index", "-q", str(wheel)], timeout=600)  # fmt: skip
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--python",
+            str(venv / "bin" / "python"),
+            "install",
+            "--no-deps",
+            "--no-index",
+            "-q",
+            str(wheel),
+        ],
+        timeout=600,
+    )
     return venv
 
 
@@ -65,8 +92,7 @@ def fresh_env(venv: Path) -> dict[str, str]:
 
 
 def test_the_wheel_holds_every_model_folder_and_the_fresh_venv_imports_it(fresh: Path, tmp_path: Path) -> None:
-    probe = ("import json, physpose, physpose.resources as r; "
-             "print(json.dumps([physpose.__file__, str(r.share_dir())]))")  # fmt: skip
+    probe = "import json, physpose, physpose.resources as r; print(json.dumps([physpose.__file__, str(r.share_dir())]))"
     done = _run([str(fresh / "bin" / "python"), "-c", probe], timeout=120, env=fresh_env(fresh), cwd=tmp_path)
     module, share = json.loads(done.stdout.strip().splitlines()[-1])
     assert Path(module).is_relative_to(fresh), module  # the wheel's, not the checkout's
@@ -91,11 +117,24 @@ def test_the_main_launch_runs_from_the_wheel_in_any_folder(fresh: Path, tmp_path
 
     summary = tmp_path / "summary.json"
     proc = subprocess.Popen(
-        [physpose, "launch", "--log-dir", str(tmp_path / "logs"), "physpose.launch.yaml", "--duration", "6",
-         f"summary_json:={summary}"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, env=env, cwd=work,
+        [
+            physpose,
+            "launch",
+            "--log-dir",
+            str(tmp_path / "logs"),
+            "physpose.launch.yaml",
+            "--duration",
+            "6",
+            f"summary_json:={summary}",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        text=True,
+        env=env,
+        cwd=work,
         start_new_session=True,
-    )  # fmt: skip
+    )
     try:
         output, _ = proc.communicate(timeout=400)
     finally:

@@ -93,9 +93,7 @@ def parse_offered_qos(text: str) -> tuple[QoS, ...]:
             QoS(
                 depth=depth,
                 reliability=Reliability.BEST_EFFORT if reliability == "best_effort" else Reliability.RELIABLE,
-                durability=(
-                    Durability.TRANSIENT_LOCAL if durability == "transient_local" else Durability.VOLATILE
-                ),
+                durability=(Durability.TRANSIENT_LOCAL if durability == "transient_local" else Durability.VOLATILE),
             )
         )
     return tuple(profiles)

@@ -103,8 +103,7 @@ class _McapSource:
             )
         elif index.problem:
             self.warnings.append(
-                f"{path}: {index.problem}; read by a full scan. "
-                f"`physpose bag reindex {path}` writes an indexed copy."
+                f"{path}: {index.problem}; read by a full scan. `physpose bag reindex {path}` writes an indexed copy."
             )
         if index.skipped:
             self.warnings.append(
@@ -166,10 +165,7 @@ class _McapSource:
     def messages(self, topics: set[str] | None, start_ns: int | None) -> Iterator[BagMessage]:
         channels = self.index.channels
         wanted = {cid for cid, ch in channels.items() if topics is None or ch.topic in topics}
-        types = {
-            cid: (s.name if (s := self.index.schemas.get(ch.schema_id)) else "")
-            for cid, ch in channels.items()
-        }
+        types = {cid: (s.name if (s := self.index.schemas.get(ch.schema_id)) else "") for cid, ch in channels.items()}
         # A heap of blocks (by first log time) and loaded messages, keyed (time, offset, position):
         # a block is opened before any later message is yielded, so the output is in log-time order.
         heap: list[tuple[int, int, int, BagMessage | None]] = []
@@ -248,11 +244,7 @@ class _Rosbag2Source:
         count = reader.message_count
         self.start_ns = reader.start_time if count else None
         self.end_ns = reader.end_time - 1 if count else None
-        size = (
-            sum(f.stat().st_size for f in path.iterdir() if f.is_file())
-            if path.is_dir()
-            else path.stat().st_size
-        )
+        size = sum(f.stat().st_size for f in path.iterdir() if f.is_file()) if path.is_dir() else path.stat().st_size
         self._file = BagFile(
             path=str(path),
             storage="rosbag2" if path.is_dir() else "sqlite3",
@@ -286,20 +278,14 @@ def _qos_from_rosbags(profile: object) -> QoS | None:
 
     if not isinstance(profile, Qos):
         return None
-    depth = (
-        profile.depth if profile.history is not QosHistory.KEEP_ALL and profile.depth > 0 else DEFAULT.depth
-    )
+    depth = profile.depth if profile.history is not QosHistory.KEEP_ALL and profile.depth > 0 else DEFAULT.depth
     return QoS(
         depth=depth,
         reliability=(
-            Reliability.BEST_EFFORT
-            if profile.reliability is QosReliability.BEST_EFFORT
-            else Reliability.RELIABLE
+            Reliability.BEST_EFFORT if profile.reliability is QosReliability.BEST_EFFORT else Reliability.RELIABLE
         ),
         durability=(
-            Durability.TRANSIENT_LOCAL
-            if profile.durability is QosDurability.TRANSIENT_LOCAL
-            else Durability.VOLATILE
+            Durability.TRANSIENT_LOCAL if profile.durability is QosDurability.TRANSIENT_LOCAL else Durability.VOLATILE
         ),
     )
 
@@ -357,9 +343,7 @@ class BagReader:
     `damage` and the message counts are known before reading.
     """
 
-    def __init__(
-        self, paths: PathArg | Sequence[PathArg], *, scan: bool = False, check: bool = False
-    ) -> None:
+    def __init__(self, paths: PathArg | Sequence[PathArg], *, scan: bool = False, check: bool = False) -> None:
         items = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
         if not items:
             raise BagError("no bag files given")

@@ -232,9 +232,7 @@ class BagWriter:
         key = (channel.type_name, channel.msgdef_encoding, channel.msgdef)
         schema_id = self._schema_ids.get(key)
         if schema_id is None:
-            schema_id = self._mcap.register_schema(
-                channel.type_name, channel.msgdef_encoding, channel.msgdef.encode()
-            )
+            schema_id = self._mcap.register_schema(channel.type_name, channel.msgdef_encoding, channel.msgdef.encode())
             self._schema_ids[key] = schema_id
         self._ids[channel.topic] = self._mcap.register_channel(
             channel.topic, channel.message_encoding, schema_id, dict(channel.metadata)
@@ -353,9 +351,7 @@ class BagWriter:
         files = []
         for path, span in zip(self._paths, self._file_spans, strict=True):
             start, duration = span.times()
-            files.append(
-                {"path": path.name, "starting_time": start, "duration": duration, "message_count": span.count}
-            )
+            files.append({"path": path.name, "starting_time": start, "duration": duration, "message_count": span.count})
         start, duration = self._bag_span.times()
         metadata = {
             "version": ROSBAG2_VERSION,

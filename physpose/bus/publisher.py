@@ -128,8 +128,11 @@ class Publisher(Endpoint, Generic[M]):
         """Whether a subscription of another process has opened this publisher's shared-memory service."""
         if self._shm is None:
             return False
-        local = sum(1 for s in self.node.bus._local_subscriptions.get(self.topic, ())
-                    if s._shm is not None and s.type_name == self.type_name)  # fmt: skip
+        local = sum(
+            1
+            for s in self.node.bus._local_subscriptions.get(self.topic, ())
+            if s._shm is not None and s.type_name == self.type_name
+        )
         return self._shm.subscriber_count > local
 
     def _zenoh_wanted(self) -> bool:
@@ -148,8 +151,10 @@ class Publisher(Endpoint, Generic[M]):
         of a primitive of at most 4 bytes (Image, CompressedImage, OpticalFlow)."""
         layout = loan_layout(self.type_name)
         if layout is None:
-            raise BusError(f"publisher on {self.topic}: {self.type_name} is not loanable (its last field is not an "
-                           "array of a primitive of at most 4 bytes)")  # fmt: skip
+            raise BusError(
+                f"publisher on {self.topic}: {self.type_name} is not loanable (its last field is not an "
+                "array of a primitive of at most 4 bytes)"
+            )
         if count < 0:
             raise BusError(f"publisher on {self.topic}: cannot loan {count} elements")
         shm_loan = None

@@ -89,8 +89,13 @@ class SameHost:
             self.sessions.add(bus.zid)
             self.session_ids = frozenset(session_bytes(z) for z in self.sessions)
         # the routes are worked out on the watcher's thread: first, so that the session callbacks can poke it
-        self._routes = GraphWatcher(bus, self.update_routes, 1.0, "physpose-shm-routes",
-                                    lambda err: _log.debug("shared-memory routes not updated: %s", err))  # fmt: skip
+        self._routes = GraphWatcher(
+            bus,
+            self.update_routes,
+            1.0,
+            "physpose-shm-routes",
+            lambda err: _log.debug("shared-memory routes not updated: %s", err),
+        )
         self._token = self._subscriber = None
         if bus.session is not None:
             self._token = bus.session.liveliness().declare_token(f"{self._prefix}/{bus.zid}")
@@ -180,8 +185,9 @@ class ShmReceiver:
 
     def _start(self) -> None:
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, args=(self._stop,), name=f"physpose-shm:{self.sub.topic}",
-                                        daemon=True)  # fmt: skip
+        self._thread = threading.Thread(
+            target=self._loop, args=(self._stop,), name=f"physpose-shm:{self.sub.topic}", daemon=True
+        )
         self._thread.start()
 
     def _stop_thread(self) -> None:

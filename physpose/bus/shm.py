@@ -34,8 +34,20 @@ from typing import Any
 
 from physpose.errors import PhysposeError
 
-__all__ = ["ShmContext", "ShmError", "ShmLimits", "ShmLoan", "ShmPublisher", "ShmSample", "ShmSubscriber", "ShmWaitSet",
-           "available", "host_key", "service_name", "session_bytes"]
+__all__ = [
+    "ShmContext",
+    "ShmError",
+    "ShmLimits",
+    "ShmLoan",
+    "ShmPublisher",
+    "ShmSample",
+    "ShmSubscriber",
+    "ShmWaitSet",
+    "available",
+    "host_key",
+    "service_name",
+    "session_bytes",
+]
 
 
 _HEADER = struct.Struct("<QQ16s16sII")  # _Header as bytes: sequence, stamp_ns, gid, session, offset, length
@@ -167,8 +179,14 @@ class ShmLimits:
 class ShmPublisher:
     """Sends CDR byte slices of one service; `loan(n)` gives a writable view of n bytes in shared memory."""
 
-    def __init__(self, context: ShmContext, name: str, initial_bytes: int = 1 << 16, limits: ShmLimits | None = None,
-                 session: bytes = b"") -> None:  # fmt: skip
+    def __init__(
+        self,
+        context: ShmContext,
+        name: str,
+        initial_bytes: int = 1 << 16,
+        limits: ShmLimits | None = None,
+        session: bytes = b"",
+    ) -> None:
         limits = limits or ShmLimits()
         self.session = session[:16].ljust(16, b"\0")
         iox = context.iox
@@ -238,8 +256,10 @@ class ShmLoan:
     def check(self) -> None:
         """Raises ShmError while anything but the loan refers to its memory."""
         if self.array is not None and sys.getrefcount(self.array) > 2:  # the attribute and the argument
-            raise ShmError(f"a loan on {self._publisher.name} is still referenced (a view or array of its memory "
-                           "outside the loan): drop those before sending or returning it")  # fmt: skip
+            raise ShmError(
+                f"a loan on {self._publisher.name} is still referenced (a view or array of its memory "
+                "outside the loan): drop those before sending or returning it"
+            )
 
     def _end(self) -> None:
         self.check()
@@ -250,11 +270,15 @@ class ShmLoan:
         if self._sample is None:
             raise ShmError(f"a loan on {self._publisher.name} was already sent or returned")
         if offset < 0 or length < 0 or offset + length > self.nbytes:
-            raise ShmError(f"loan on {self._publisher.name}: bytes {offset}..{offset + length} outside its "
-                           f"{self.nbytes}")  # fmt: skip
+            raise ShmError(
+                f"loan on {self._publisher.name}: bytes {offset}..{offset + length} outside its {self.nbytes}"
+            )
         self._end()
-        ctypes.memmove(self._sample.user_header_ptr, _HEADER.pack(sequence, stamp_ns, gid[:16].ljust(16, b"\0"),
-                       self._publisher.session, offset, length), _HEADER.size)  # fmt: skip
+        ctypes.memmove(
+            self._sample.user_header_ptr,
+            _HEADER.pack(sequence, stamp_ns, gid[:16].ljust(16, b"\0"), self._publisher.session, offset, length),
+            _HEADER.size,
+        )
         sample, self._sample = self._sample, None
         sample.assume_init().send()
         self._publisher._notifier.notify()
@@ -341,12 +365,14 @@ class ShmSubscriber:
         if sample is None:
             return None
         sequence, stamp_ns, gid, session, start, length = _HEADER.unpack(
-            ctypes.string_at(sample.user_header_ptr, _HEADER.size))
+            ctypes.string_at(sample.user_header_ptr, _HEADER.size)
+        )
         total = int(sample.header.number_of_elements)
         if start + length > total:
             sample.delete()
-            raise ShmError(f"shared-memory subscriber on {self.name}: a sample claims bytes {start}..{start + length} "
-                           f"of {total}")  # fmt: skip
+            raise ShmError(
+                f"shared-memory subscriber on {self.name}: a sample claims bytes {start}..{start + length} of {total}"
+            )
         array = (ctypes.c_uint8 * total).from_address(sample.payload_ptr)
         with self._lock:
             keep = self.borrowed < self.limits.max_borrowed - 1
@@ -400,8 +426,10 @@ class ShmWaitSet:
         iox = context.iox
         self._iox = iox
         try:
-            self._ws = iox.WaitSetBuilder.new().signal_handling_mode(iox.SignalHandlingMode.Disabled).create(
-                iox.ServiceType.Ipc
+            self._ws = (
+                iox.WaitSetBuilder.new()
+                .signal_handling_mode(iox.SignalHandlingMode.Disabled)
+                .create(iox.ServiceType.Ipc)
             )
             self._efd = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)
             self._wake_guard = self._ws.attach_notification_fd(iox.FileDescriptor.non_owning_new(self._efd))

@@ -105,9 +105,7 @@ def open_session(settings: ZenohSettings) -> tuple[Any, str]:
     port = _loopback_port(settings.endpoint)
     if settings.host_router and port is not None and not _listening(port):
         try:
-            return zenoh.open(
-                zenoh.Config.from_json5(json.dumps(_config("router", [settings.endpoint], [])))
-            ), "router"
+            return zenoh.open(zenoh.Config.from_json5(json.dumps(_config("router", [settings.endpoint], [])))), "router"
         except zenoh.ZError:
             pass  # another process won the race for the port: join it instead
     errors = []

@@ -252,6 +252,10 @@ def camera_info_message(
 def calibration_from_camera_info(msg: CameraInfo) -> CameraCalibration:
     """The CameraCalibration a sensor_msgs/CameraInfo stands for (the inverse of camera_info_message)."""
     return CameraCalibration(
-        int(msg.width), int(msg.height), np.asarray(msg.k, dtype=np.float64).reshape(3, 3),
-        np.asarray(msg.d, dtype=np.float64), str(msg.distortion_model) or "plumb_bob", str(msg.header.frame_id),
-    )  # fmt: skip
+        int(msg.width),
+        int(msg.height),
+        np.asarray(msg.k, dtype=np.float64).reshape(3, 3),
+        np.asarray(msg.d, dtype=np.float64),
+        str(msg.distortion_model) or "plumb_bob",
+        str(msg.header.frame_id),
+    )

@@ -94,9 +94,16 @@ def ground_from_people(
     for h0 in (1.0, initial[0], 5.0):  # a few starts: the cost has a shallow valley along height x pitch
         for p0 in (5.0, initial[1], 40.0):
             x0 = np.array([math.log(h0), p0] + ([0.0] if fit_roll else []))
-            fit = least_squares(residual, x0, loss="soft_l1", f_scale=0.1,
-                                bounds=([math.log(0.2), -20.0] + ([-30.0] if fit_roll else []),
-                                        [math.log(30.0), 89.0] + ([30.0] if fit_roll else [])))  # fmt: skip
+            fit = least_squares(
+                residual,
+                x0,
+                loss="soft_l1",
+                f_scale=0.1,
+                bounds=(
+                    [math.log(0.2), -20.0] + ([-30.0] if fit_roll else []),
+                    [math.log(30.0), 89.0] + ([30.0] if fit_roll else []),
+                ),
+            )
             if best is None or fit.cost < best.cost:
                 best = fit
     assert best is not None

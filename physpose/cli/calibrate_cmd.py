@@ -80,8 +80,12 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     src.add_argument("--images", type=Path, metavar="DIR", help="a folder of photos of the board")
     src.add_argument("--video", type=Path, metavar="FILE", help="a video of the board moving")
     src.add_argument("--device", metavar="N", help="a live camera: V4L2 index, /dev/video path or stream URL")
-    src.add_argument("--fov", type=float, metavar="DEG",
-                     help="no board: a pinhole camera of this horizontal field of view (with --width, --height)")
+    src.add_argument(
+        "--fov",
+        type=float,
+        metavar="DEG",
+        help="no board: a pinhole camera of this horizontal field of view (with --width, --height)",
+    )
     i.add_argument("-o", "--output", type=Path, required=True, help="camera_info YAML to write")
     i.add_argument("--camera-name", default="camera", help="camera_name in the YAML")
     i.add_argument("--min-views", type=int, default=IntrinsicsOptions.min_views, help="refuse with fewer views")
@@ -99,13 +103,23 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     how = g.add_mutually_exclusive_group(required=True)
     how.add_argument("--board-image", type=Path, metavar="FILE", help="a photo with the board lying on the floor")
     how.add_argument("--height", type=float, metavar="M", help="camera height above the floor in metres")
-    how.add_argument("--people", type=Path, metavar="VIDEO",
-                     help="a video of people walking on the floor: height and pitch from their feet and heads")
-    g.add_argument("--person-height", type=float, default=1.70, metavar="M",
-                   help="with --people: the people's mean height (default 1.70 m; the camera height scales)")
+    how.add_argument(
+        "--people",
+        type=Path,
+        metavar="VIDEO",
+        help="a video of people walking on the floor: height and pitch from their feet and heads",
+    )
+    g.add_argument(
+        "--person-height",
+        type=float,
+        default=1.70,
+        metavar="M",
+        help="with --people: the people's mean height (default 1.70 m; the camera height scales)",
+    )
     g.add_argument("--frames", type=int, default=300, help="with --people: most frames read (default 300)")
-    g.add_argument("--intrinsics", type=Path, metavar="YAML",
-                   help="camera_info YAML (needed with --board-image and --people)")  # fmt: skip
+    g.add_argument(
+        "--intrinsics", type=Path, metavar="YAML", help="camera_info YAML (needed with --board-image and --people)"
+    )
     g.add_argument("--pitch", type=float, metavar="DEG", help="degrees below the horizon (with --height)")
     g.add_argument("--roll", type=float, default=0.0, metavar="DEG", help="roll about the optical axis")
     g.add_argument("--board-height", type=float, default=0.0, metavar="M", help="board surface above the floor")
@@ -196,8 +210,10 @@ def _intrinsics(args: argparse.Namespace) -> int:
         if args.width <= 0 or args.height <= 0:
             raise CliError("--fov needs --width and --height (the image size in pixels)")
         cal = _guard(lambda: intrinsics_from_fov(args.width, args.height, args.fov, args.camera_name))
-        text = (f"pinhole from a {args.fov:g} degree horizontal field of view at {args.width}x{args.height}: "
-                f"f = {cal.k[0, 0]:.1f} px, no distortion (not calibrated: a board does better)")  # fmt: skip
+        text = (
+            f"pinhole from a {args.fov:g} degree horizontal field of view at {args.width}x{args.height}: "
+            f"f = {cal.k[0, 0]:.1f} px, no distortion (not calibrated: a board does better)"
+        )
         _guard(lambda: write_camera_info(cal, args.output, comment=text))
         print(text)
         print(f"wrote {args.output}")
@@ -231,9 +247,11 @@ def _people_ground(args: argparse.Namespace) -> Any:
     calibration = _guard(lambda: read_camera_info(args.intrinsics))
     models = share_dir() / "models"
     try:
-        est = KeypointEstimator(OnnxModel(models / "blazepose" / "pose_landmark_full.yaml"),
-                                OnnxModel(models / "nanodet" / "nanodet.yaml"),
-                                EstimatorConfig(detect_every=1, score_threshold=0.45))  # fmt: skip
+        est = KeypointEstimator(
+            OnnxModel(models / "blazepose" / "pose_landmark_full.yaml"),
+            OnnxModel(models / "nanodet" / "nanodet.yaml"),
+            EstimatorConfig(detect_every=1, score_threshold=0.45),
+        )
     except KeypointsError as err:
         raise CliError(str(err)) from err
     cap = cv2.VideoCapture(str(args.people))
@@ -246,8 +264,10 @@ def _people_ground(args: argparse.Namespace) -> Any:
             if not ok:
                 break
             if (bgr.shape[1], bgr.shape[0]) != (calibration.width, calibration.height):
-                raise CliError(f"--people {args.people} is {bgr.shape[1]}x{bgr.shape[0]}, --intrinsics "
-                               f"{calibration.width}x{calibration.height}")  # fmt: skip
+                raise CliError(
+                    f"--people {args.people} is {bgr.shape[1]}x{bgr.shape[0]}, --intrinsics "
+                    f"{calibration.width}x{calibration.height}"
+                )
             found = est(np.ascontiguousarray(bgr[:, :, ::-1]))
             for b in found.boxes:  # people seen whole: not cut by the image's top or bottom
                 if b[1] > 2 and b[3] < bgr.shape[0] - 2:
@@ -257,8 +277,10 @@ def _people_ground(args: argparse.Namespace) -> Any:
         cap.release()
         est.close()
     fit = _guard(lambda: ground_from_people(calibration, feet, heads, person_height_m=args.person_height))
-    print(f"{fit.people} people seen whole ({fit.inliers} fit within 3x the median), heads {fit.rms_px:.1f} px RMS; "
-          f"assumed {args.person_height:.2f} m tall")  # fmt: skip
+    print(
+        f"{fit.people} people seen whole ({fit.inliers} fit within 3x the median), heads {fit.rms_px:.1f} px RMS; "
+        f"assumed {args.person_height:.2f} m tall"
+    )
     return fit.ground
 
 

@@ -45,8 +45,13 @@ def add_parser(subparsers: Any) -> None:
     c.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
     c.add_argument("--fold", default="all", help="eth, hotel, univ, zara1, zara2 or all")
     c.add_argument("--split", default="val", choices=["val", "test"], help="choose sigma on val; report test once")
-    c.add_argument("--sigmas", type=float, nargs="+", default=[10.0, 15.0, 20.0, 25.0, 30.0],
-                   help="angle noise standard deviations, degrees")  # fmt: skip
+    c.add_argument(
+        "--sigmas",
+        type=float,
+        nargs="+",
+        default=[10.0, 15.0, 20.0, 25.0, 30.0],
+        help="angle noise standard deviations, degrees",
+    )
     c.add_argument("--protocol", default="agentformer", choices=["agentformer", "schoeller"], help="which protocol")
     c.add_argument("--seed-offset", type=int, default=0, help="sampling seed offset (sample i: offset*n + i)")
     c.set_defaults(func=_run_cvm)
@@ -66,8 +71,9 @@ def add_parser(subparsers: Any) -> None:
     v.add_argument("--pitch", type=float, default=10.0, help="camera pitch below the horizon, degrees (a guess)")
     v.add_argument("--ground", default=None, help="a ground-plane YAML (physpose calibrate ground) instead")
     v.add_argument("--fps", type=float, default=None, help="the video's frame rate (default: its own)")
-    v.add_argument("--policy", default="default", help="SimPoE model folder (default: models/simpoe; none: the "
-                   "expert alone)")  # fmt: skip
+    v.add_argument(
+        "--policy", default="default", help="SimPoE model folder (default: models/simpoe; none: the expert alone)"
+    )
     v.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
     v.add_argument("--json", default=None, help="also write every number as JSON to this file")
     v.set_defaults(func=_run_body_video)
@@ -84,8 +90,12 @@ def add_parser(subparsers: Any) -> None:
     e.add_argument("--bag", default=None, help="evaluate this bag (ego images + /human_pose) instead of rendering")
     e.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="render seeds (rooms, lights)")
     e.add_argument("--seconds", type=float, default=20.0, help="seconds of each sequence made from a motion file")
-    e.add_argument("--models", nargs="+", default=[], help="EgoPose model folders, e.g. one per training seed "
-                   "(default models/egopose)")  # fmt: skip
+    e.add_argument(
+        "--models",
+        nargs="+",
+        default=[],
+        help="EgoPose model folders, e.g. one per training seed (default models/egopose)",
+    )
     e.add_argument("--work", default=None, help="keep the rendered bags here (reused when present)")
     e.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
     e.add_argument("--json", default=None, help="also write every number as JSON to this file")
@@ -144,11 +154,16 @@ def add_parser(subparsers: Any) -> None:
         nargs="+",
         default=None,
         help="rows to run (cVAE, DSF, DLow, 'DLow w/o E_d', 'DLow w/o E_r', 'DLow w/o E_d, E_r', "
-             "'DLow, legs alike'; default all)",
+        "'DLow, legs alike'; default all)",
     )
-    m.add_argument("--tracked", type=int, default=0, help="also follow the DLow samples of this many windows (the "
-                   "first model's) with the simulated humanoid: foot sliding and ground penetration, kinematic "
-                   "against tracked, and the cost per sample")
+    m.add_argument(
+        "--tracked",
+        type=int,
+        default=0,
+        help="also follow the DLow samples of this many windows (the "
+        "first model's) with the simulated humanoid: foot sliding and ground penetration, kinematic "
+        "against tracked, and the cost per sample",
+    )
     m.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
     m.add_argument("--json", default=None, help="also write every number as JSON to this file")
     m.set_defaults(func=_run_motion)
@@ -160,8 +175,11 @@ def add_parser(subparsers: Any) -> None:
     )
     tr.add_argument("--mot", nargs="+", required=True, help="MOT ground truth files (gt/gt.txt), one per --video")
     tr.add_argument("--video", nargs="+", required=True, help="the videos (frame k of the file = MOT frame k)")
-    tr.add_argument("--detector", default="models/nanodet/nanodet.yaml",
-                    help="person detector card ('blazepose': BlazePose's own detector, as before)")  # fmt: skip
+    tr.add_argument(
+        "--detector",
+        default="models/nanodet/nanodet.yaml",
+        help="person detector card ('blazepose': BlazePose's own detector, as before)",
+    )
     tr.add_argument("--json", default=None, help="also write every number as JSON to this file")
     tr.set_defaults(func=_run_tracking)
     kp = sub.add_parser(
@@ -171,8 +189,11 @@ def add_parser(subparsers: Any) -> None:
     )
     kp.add_argument("--coco", required=True, help="COCO keypoint annotations (JSON)")
     kp.add_argument("--images", required=True, help="folder of the annotated photos")
-    kp.add_argument("--detector", default="models/nanodet/nanodet.yaml",
-                    help="person detector card ('blazepose': BlazePose's own detector)")  # fmt: skip
+    kp.add_argument(
+        "--detector",
+        default="models/nanodet/nanodet.yaml",
+        help="person detector card ('blazepose': BlazePose's own detector)",
+    )
     kp.add_argument("--json", default=None, help="also write every number as JSON to this file")
     kp.set_defaults(func=_run_keypoints)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
@@ -191,8 +212,16 @@ def _run_ego(args: argparse.Namespace) -> int:
         raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
     if args.bag and not Path(args.bag).is_file():
         raise CliError(f"--bag {args.bag}: no such file")
-    opts = EvalOptions(motions=args.motions, split=args.split, bag=args.bag, seeds=args.seeds, seconds=args.seconds,
-                       models=args.models, work=args.work, data=args.data)  # fmt: skip
+    opts = EvalOptions(
+        motions=args.motions,
+        split=args.split,
+        bag=args.bag,
+        seeds=args.seeds,
+        seconds=args.seconds,
+        models=args.models,
+        work=args.work,
+        data=args.data,
+    )
     try:
         results = evaluate(opts)
     except (PolicyError, SimError, BagError, ValueError, FileNotFoundError) as err:
@@ -240,8 +269,16 @@ def _run_body(args: argparse.Namespace) -> int:
         unknown = [r for r in args.rows if r not in ROWS]
         if unknown:
             raise CliError(f"--rows {', '.join(unknown)}: unknown (rows: {', '.join(ROWS)})")
-    opts = BodyEvalOptions(motions=args.motions, split=args.split, seeds=args.seeds, keypoints=args.keypoints,
-                           seconds=args.seconds, work=args.work, data=args.data, models=args.models)  # fmt: skip
+    opts = BodyEvalOptions(
+        motions=args.motions,
+        split=args.split,
+        seeds=args.seeds,
+        keypoints=args.keypoints,
+        seconds=args.seconds,
+        work=args.work,
+        data=args.data,
+        models=args.models,
+    )
     if args.rows:
         opts = replace(opts, rows=tuple(args.rows))
     try:
@@ -275,8 +312,9 @@ def _run_tracking(args: argparse.Namespace) -> int:
     for gt, video in zip(args.mot, args.video, strict=True):
         name = Path(video).stem
         try:
-            results[name] = evaluate_tracking(TrackingOptions(video, gt, detector=_detector(args.detector),
-                                                              progress=_progress(name)))  # fmt: skip
+            results[name] = evaluate_tracking(
+                TrackingOptions(video, gt, detector=_detector(args.detector), progress=_progress(name))
+            )
         except (ValueError, KeypointsError) as err:
             raise CliError(f"{video}: {err}") from err
     print(markdown(results))
@@ -297,9 +335,13 @@ def _run_keypoints(args: argparse.Namespace) -> int:
     if not Path(args.images).is_dir():
         raise CliError(f"--images {args.images}: no such folder")
     try:
-        results = {args.detector: evaluate_keypoints(KeypointEvalOptions(args.coco, args.images,
-                                                                         detector=_detector(args.detector),
-                                                                         progress=_progress("photos")))}  # fmt: skip
+        results = {
+            args.detector: evaluate_keypoints(
+                KeypointEvalOptions(
+                    args.coco, args.images, detector=_detector(args.detector), progress=_progress("photos")
+                )
+            )
+        }
     except (ValueError, KeypointsError) as err:
         raise CliError(str(err)) from err
     print(markdown(results))
@@ -343,9 +385,16 @@ def _run_motion(args: argparse.Namespace) -> int:
     unknown = [r for r in args.rows or [] if r not in ORDER]
     if unknown:
         raise CliError(f"--rows {', '.join(unknown)}: unknown (rows: {', '.join(ORDER)})")
-    opts = MotionEvalOptions(models=args.models, motions=args.motions, split=args.split, data=args.data,
-                             stride=args.stride, mm_threshold=args.mm_threshold,
-                             rows=tuple(args.rows or ()), tracked=max(0, args.tracked))  # fmt: skip
+    opts = MotionEvalOptions(
+        models=args.models,
+        motions=args.motions,
+        split=args.split,
+        data=args.data,
+        stride=args.stride,
+        mm_threshold=args.mm_threshold,
+        rows=tuple(args.rows or ()),
+        tracked=max(0, args.tracked),
+    )
     try:
         results = evaluate(opts)
     except (ForecastError, MotionCardError, FileNotFoundError) as err:
@@ -423,9 +472,17 @@ def _run_body_video(args: argparse.Namespace) -> int:
         raise CliError(f"--max-frames {args.max_frames}: must be at least 1")
     if args.json and not Path(args.json).resolve().parent.is_dir():
         raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
-    opts = BodyVideoOptions(args.video, args.hfov, args.height, args.pitch, args.ground, args.fps,
-                            None if args.policy == "none" else args.policy, args.max_frames,
-                            progress=_progress(Path(args.video).name))  # fmt: skip
+    opts = BodyVideoOptions(
+        args.video,
+        args.hfov,
+        args.height,
+        args.pitch,
+        args.ground,
+        args.fps,
+        None if args.policy == "none" else args.policy,
+        args.max_frames,
+        progress=_progress(Path(args.video).name),
+    )
     try:
         results = evaluate_body_video(opts)
     except (PhysposeError, ValueError, FileNotFoundError) as err:

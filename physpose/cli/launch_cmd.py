@@ -68,8 +68,7 @@ def _add_options(p: argparse.ArgumentParser) -> None:
         type=float,
         default=5.0,
         metavar="S",
-        help="seconds a process has to stop after SIGTERM before SIGKILL (default 5; per process: "
-        "sigterm_timeout)",
+        help="seconds a process has to stop after SIGTERM before SIGKILL (default 5; per process: sigterm_timeout)",
     )
     p.add_argument(
         "--duration",

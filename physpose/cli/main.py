@@ -18,15 +18,25 @@ from physpose.errors import PhysposeError
 
 # Each module defines add_parser(subparsers); the chosen subparser sets `func(args) -> int`.
 COMMANDS = [
-    "run", "launch", "topic", "node", "interface", "bag", "calibrate", "container", "router", "motion", "sim", "view",
-    "train", "eval",
-]  # fmt: skip
+    "run",
+    "launch",
+    "topic",
+    "node",
+    "interface",
+    "bag",
+    "calibrate",
+    "container",
+    "router",
+    "motion",
+    "sim",
+    "view",
+    "train",
+    "eval",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="physpose", description="physpose: real-time human perception nodes"
-    )
+    parser = argparse.ArgumentParser(prog="physpose", description="physpose: real-time human perception nodes")
     parser.add_argument("--log-level", default="INFO", help="logging level (DEBUG, INFO, WARNING, ERROR)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:

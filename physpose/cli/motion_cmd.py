@@ -30,6 +30,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     tr.add_argument("--torque-bound", type=float, default=100.0, help="residual torque bound, N m")
     tr.add_argument("--no-bound", action="store_true", help="unbounded residual: what the motion would need")
     tr.set_defaults(func=_track)
+
     def usage(args: argparse.Namespace) -> int:
         parser.print_help()
         return 2

@@ -136,9 +136,7 @@ def _publisher_type(node: Node, topic: str, wait_s: float) -> str:
         if len(types) == 1:
             return types.pop()
         if len(types) > 1:
-            raise CliError(
-                f"{topic} has publishers of several types ({', '.join(sorted(types))}); give the type"
-            )
+            raise CliError(f"{topic} has publishers of several types ({', '.join(sorted(types))}); give the type")
         if time.monotonic() > deadline:
             raise CliError(f"no publisher on {topic}; give the type to wait for one")
         time.sleep(0.1)
@@ -148,9 +146,7 @@ def _list(args: argparse.Namespace) -> int:
     with _cli_node(args, "topic_list", host=False) as node:  # a snapshot: nothing to wait for
         time.sleep(min(args.wait, 0.3))
         endpoints = [
-            e
-            for e in node.context.bus.endpoints(timeout_s=args.wait)
-            if not e.node.startswith("/physpose_topic_list_")
+            e for e in node.context.bus.endpoints(timeout_s=args.wait) if not e.node.startswith("/physpose_topic_list_")
         ]
     topics: dict[str, dict[str, Any]] = {}
     for e in endpoints:
@@ -200,9 +196,7 @@ def _hz(args: argparse.Namespace) -> int:
     with _cli_node(args, "topic_hz") as node:
         msg_type = _publisher_type(node, topic, args.wait)
         arrivals: deque[int] = deque(maxlen=args.window + 1)
-        node.create_subscription(
-            msg_type, topic, lambda m: arrivals.append(time.monotonic_ns()), DEFAULT, raw=True
-        )
+        node.create_subscription(msg_type, topic, lambda m: arrivals.append(time.monotonic_ns()), DEFAULT, raw=True)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         end = None if args.duration is None else time.monotonic() + args.duration

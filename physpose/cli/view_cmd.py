@@ -91,8 +91,11 @@ def _rerun_view(args: argparse.Namespace) -> int:
 
 
 def _check_sink(sink: str) -> None:
-    if not (sink == "serve" or sink.startswith(("serve:", "rerun://", "rerun+http://", "rerun+https://"))
-            or sink.endswith(".rrd")):  # fmt: skip
+    if not (
+        sink == "serve"
+        or sink.startswith(("serve:", "rerun://", "rerun+http://", "rerun+https://"))
+        or sink.endswith(".rrd")
+    ):
         raise CliError(f"-o {sink!r}: with --rerun give FILE.rrd, 'serve', 'serve:PORT' or a rerun+http:// URL")
 
 

@@ -76,8 +76,9 @@ class EgoEstimator:
         self.models = models
         self.card = models.card
         self.mode = mode
-        self.fail_safe = fail_safe or FailSafe("value", self.card.fail_safe_kappa,
-                                               consecutive=self.card.fail_safe_consecutive)  # fmt: skip
+        self.fail_safe = fail_safe or FailSafe(
+            "value", self.card.fail_safe_kappa, consecutive=self.card.fail_safe_consecutive
+        )
         self.physics = physics or Physics(bound=self.card.bound)
         self.env = Environment(self.physics, FreeTask())
         self.controller = MatchingController(self.physics, models.database, self.card.match)
@@ -163,8 +164,18 @@ class EgoEstimator:
                 self.state_history.clear()  # the past of a forecast is what came after the reset
                 self.resets += 1
         self.state_history.append(state_features(self.h, ph.qpos, ph.qvel))
-        return EgoEstimate(frame, stamp, ph.qpos.copy(), ph.qvel.copy(), value, fired, self.resets, residual,
-                           self.fail_safe.low(value), initialized)  # fmt: skip
+        return EgoEstimate(
+            frame,
+            stamp,
+            ph.qpos.copy(),
+            ph.qvel.copy(),
+            value,
+            fired,
+            self.resets,
+            residual,
+            self.fail_safe.low(value),
+            initialized,
+        )
 
     def snapshot(self) -> tuple[PhysicsState, int, Array] | None:
         """What a forecast starts from: the current state, the matched database frame and the video's

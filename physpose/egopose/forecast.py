@@ -103,9 +103,11 @@ class ForecastProcess:
 
     def __init__(self, folder: str | Path, threads: int, steps: int) -> None:
         self._pool = ProcessPoolExecutor(
-            1, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
+            1,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_start_worker,
             initargs=(str(folder), threads, steps),
-        )  # fmt: skip
+        )
         self._pool.submit(int)  # start the process (and load the models) now, not at the first forecast
 
     def submit(self, start: PhysicsState, row: int, video: Array) -> Future[tuple[EgoForecast, float]]:

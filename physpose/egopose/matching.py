@@ -69,18 +69,30 @@ class MotionDatabase:
 
     def save(self, path: str | Path) -> None:
         np.savez_compressed(
-            path, qpos=self.qpos.astype(np.float32), qvel=self.qvel.astype(np.float32),
-            features=self.features.astype(np.float32), segment_start=self.segment_start,
-            segment_stop=self.segment_stop, mean=self.mean, std=self.std, names=np.array(self.names),
-        )  # fmt: skip
+            path,
+            qpos=self.qpos.astype(np.float32),
+            qvel=self.qvel.astype(np.float32),
+            features=self.features.astype(np.float32),
+            segment_start=self.segment_start,
+            segment_stop=self.segment_stop,
+            mean=self.mean,
+            std=self.std,
+            names=np.array(self.names),
+        )
 
     @staticmethod
     def load(path: str | Path) -> MotionDatabase:
         with np.load(path, allow_pickle=False) as f:
             return MotionDatabase(
-                f["qpos"].astype(np.float64), f["qvel"].astype(np.float64), f["features"].astype(np.float64),
-                f["segment_start"], f["segment_stop"], f["mean"], f["std"], [str(n) for n in f["names"]],
-            )  # fmt: skip
+                f["qpos"].astype(np.float64),
+                f["qvel"].astype(np.float64),
+                f["features"].astype(np.float64),
+                f["segment_start"],
+                f["segment_stop"],
+                f["mean"],
+                f["std"],
+                [str(n) for n in f["names"]],
+            )
 
 
 class MotionMatcher:

@@ -36,8 +36,11 @@ Array = NDArray[np.float64]
 
 # the locomotion clips of each split of the library (a clip's mirror shares its split)
 _TRAIN_PIECES = (
-    "deepmimic/humanoid3d_walk", "walker/0walk_forward", "walker/turn_left0", "deepmimic/humanoid3d_stealthy_walk",
-)  # fmt: skip
+    "deepmimic/humanoid3d_walk",
+    "walker/0walk_forward",
+    "walker/turn_left0",
+    "deepmimic/humanoid3d_stealthy_walk",
+)
 
 
 @dataclass(frozen=True)
@@ -158,9 +161,15 @@ def _generate_one(args: tuple[SequenceSpec, str, str | None]) -> str:
     spec, out_dir, data = args
     out = Path(out_dir) / f"{spec.name}.mcap"
     opts = GenerateOptions(
-        motion=spec.name, cameras=("ego",), seconds=spec.seconds, seed=spec.seed, jpeg_quality=spec.quality,
-        flow=True, data=data, overwrite=True,
-    )  # fmt: skip
+        motion=spec.name,
+        cameras=("ego",),
+        seconds=spec.seconds,
+        seed=spec.seed,
+        jpeg_quality=spec.quality,
+        flow=True,
+        data=data,
+        overwrite=True,
+    )
     generate(opts, out, progress=None, motion=build_motion(spec, data))
     return str(out.with_suffix(".npz"))
 
@@ -225,9 +234,18 @@ def load_sequence(path: str | Path) -> EgoSequence:
         if missing:
             raise ValueError(f"{path}: not an ego sequence with flow (missing {', '.join(missing)})")
         a = {k: np.asarray(f[k]) for k in keys}
-    seq = EgoSequence(Path(path).stem, a["ego_flow"].astype(np.float32), a["ego_flow_valid"].astype(bool),
-                      a["qpos"], a["qvel"], a["features"], a["resets"].astype(bool), a["failing"].astype(bool),
-                      a["body_positions"], content_hash(a))  # fmt: skip
+    seq = EgoSequence(
+        Path(path).stem,
+        a["ego_flow"].astype(np.float32),
+        a["ego_flow_valid"].astype(bool),
+        a["qpos"],
+        a["qvel"],
+        a["features"],
+        a["resets"].astype(bool),
+        a["failing"].astype(bool),
+        a["body_positions"],
+        content_hash(a),
+    )
     # stretches between resets, without failing frames (not physical ground truth)
     bad = seq.resets | seq.failing
     start = 0

@@ -104,10 +104,13 @@ BODY_SEQUENCES: dict[str, tuple[SequenceSpec, ...]] = {
 
 # BlazePose landmark (COCO-17 name) -> the site it is compared with on the render
 COCO_SITES: dict[str, str] = {
-    "left_shoulder": "left_upper_arm", "right_shoulder": "right_upper_arm", "left_hip": "left_thigh",
-    "right_hip": "right_thigh", "left_ankle": "left_foot", "right_ankle": "right_foot",
-}  # fmt: skip
-
+    "left_shoulder": "left_upper_arm",
+    "right_shoulder": "right_upper_arm",
+    "left_hip": "left_thigh",
+    "right_hip": "right_thigh",
+    "left_ankle": "left_foot",
+    "right_ankle": "right_foot",
+}
 
 
 # ---- sequences ------------------------------------------------------------------------------------------
@@ -165,8 +168,14 @@ def _sequences(o: BodyEvalOptions, work: Path) -> list[_Sequence]:
             bag = work / f"{spec.name}-third-seed{seed}.mcap"
             if not (bag.is_file() and arrays_path(bag).is_file()):
                 _say(o, f"generating {spec.name} (seed {seed})")
-                opts = GenerateOptions(motion=spec.name, cameras=("third",), seconds=spec.seconds,
-                                       seed=2000 + 10 * spec.seed + seed, data=o.data, overwrite=True)  # fmt: skip
+                opts = GenerateOptions(
+                    motion=spec.name,
+                    cameras=("third",),
+                    seconds=spec.seconds,
+                    seed=2000 + 10 * spec.seed + seed,
+                    data=o.data,
+                    overwrite=True,
+                )
                 generate(opts, bag, progress=None, motion=motions[spec.name])
             with np.load(arrays_path(bag), allow_pickle=False) as f:
                 arrays = {k: np.asarray(f[k]) for k in f.files}
@@ -322,8 +331,9 @@ def available_rows(rows: Sequence[str], models: Sequence[str] = ()) -> list[str]
     return [r for r in rows if have_model or "policy" not in ROWS[r]]
 
 
-def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArray[np.int64], kp: Array,
-                   names: list[str]) -> _Run:  # fmt: skip
+def _run_estimator(
+    params: dict[str, Any], cal: Any, ground: Any, stamps: NDArray[np.int64], kp: Array, names: list[str]
+) -> _Run:
     mod = _estimator_module()
     index, qpos, bodies, residual, failing, reproj, ms = [], [], [], [], [], [], []
     teleports: list[bool] = []
@@ -344,8 +354,16 @@ def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArra
             qpos.append(r.qpos)
             reproj.append(r.reprojection_error_px)
         q = np.array(qpos)
-        return _Run(np.array(index), q, body_positions(h, q), np.zeros((len(q), 6)), 0,
-                    np.zeros(len(q), bool), np.array(reproj), np.array(ms))  # fmt: skip
+        return _Run(
+            np.array(index),
+            q,
+            body_positions(h, q),
+            np.zeros((len(q), 6)),
+            0,
+            np.zeros(len(q), bool),
+            np.array(reproj),
+            np.array(ms),
+        )
     est = mod.BodyEstimator(cal, ground, mod.BodySettings(**params))
     last_resets: Any = None
     for i in range(len(stamps)):
@@ -372,12 +390,22 @@ def _run_estimator(params: dict[str, Any], cal: Any, ground: Any, stamps: NDArra
     if last_resets is not None:
         resets = last_resets
     n = len(index)
-    return _Run(np.array(index, dtype=np.int64), np.array(qpos).reshape(n, -1), np.array(bodies).reshape(n, -1, 3),
-                np.array(residual).reshape(n, 6), resets, np.array(failing, bool), np.array(reproj),
-                np.array(ms), np.array(teleports, bool), np.array(jumps))  # fmt: skip
+    return _Run(
+        np.array(index, dtype=np.int64),
+        np.array(qpos).reshape(n, -1),
+        np.array(bodies).reshape(n, -1, 3),
+        np.array(residual).reshape(n, 6),
+        resets,
+        np.array(failing, bool),
+        np.array(reproj),
+        np.array(ms),
+        np.array(teleports, bool),
+        np.array(jumps),
+    )
 
 
 # ---- metrics ---------------------------------------------------------------------------------------------
+
 
 def _corners(qpos: Array) -> Array:
     from physpose.humanoid.kinematics import foot_corner_positions
@@ -430,19 +458,36 @@ def _metrics(run: _Run, arrays: dict[str, Any], physics: bool) -> dict[str, floa
     if physics:
         force = np.linalg.norm(run.residual[keep, :3], axis=1)
         torque = np.linalg.norm(run.residual[keep, 3:], axis=1)
-        out.update(force_mean=float(force.mean()), force_p95=float(np.percentile(force, 95)),
-                   torque_mean=float(torque.mean()), torque_p95=float(np.percentile(torque, 95)))  # fmt: skip
+        out.update(
+            force_mean=float(force.mean()),
+            force_p95=float(np.percentile(force, 95)),
+            torque_mean=float(torque.mean()),
+            torque_p95=float(np.percentile(torque, 95)),
+        )
         # the honest physics figures over every frame the estimator gave (reset frames included), one
         # definition for every command (physpose.humanoid.metrics.physics_report)
         tele = run.teleports if run.teleports is not None else np.zeros(len(run.index), bool)
-        rep = M.physics_report(run.residual, tele, fps=_fps(arrays), weight=nominal_humanoid().weight,
-                               jumps_m=run.jumps_m)  # fmt: skip
-        out.update({k: rep[k] for k in ("teleports_per_min", "jump_mean_m", "force_mean_bw", "force_p95_bw",
-                                        "impulse_bw_s_per_s", "valid_share")})  # fmt: skip
+        rep = M.physics_report(
+            run.residual, tele, fps=_fps(arrays), weight=nominal_humanoid().weight, jumps_m=run.jumps_m
+        )
+        out.update(
+            {
+                k: rep[k]
+                for k in (
+                    "teleports_per_min",
+                    "jump_mean_m",
+                    "force_mean_bw",
+                    "force_p95_bw",
+                    "impulse_bw_s_per_s",
+                    "valid_share",
+                )
+            }
+        )
     # foot sliding and penetration over every estimated frame (the ground truth's failing ones and the
     # estimate's resets included), what a user of the output sees
-    out["foot_sliding_all"] = _over_stretches(M.foot_sliding, _stretches(run.index), 2,
-                                              every.reshape(len(run.index), -1, 3))  # fmt: skip
+    out["foot_sliding_all"] = _over_stretches(
+        M.foot_sliding, _stretches(run.index), 2, every.reshape(len(run.index), -1, 3)
+    )
     out["ground_penetration_all"] = M.ground_penetration(every)
     return out
 
@@ -465,10 +510,12 @@ def _ground_truth_metrics(arrays: dict[str, Any]) -> dict[str, float]:
         "frames": float(len(index)),
         "foot_sliding": _over_stretches(M.foot_sliding, _stretches(index), 2, corners.reshape(len(index), -1, 3)),
         "ground_penetration": M.ground_penetration(corners),
-        "force_mean": float(force.mean()), "force_p95": float(np.percentile(force, 95)),
-        "torque_mean": float(torque.mean()), "torque_p95": float(np.percentile(torque, 95)),
+        "force_mean": float(force.mean()),
+        "force_p95": float(np.percentile(force, 95)),
+        "torque_mean": float(torque.mean()),
+        "torque_p95": float(np.percentile(torque, 95)),
         "resets": float(np.asarray(arrays["resets"]).sum()),
-    }  # fmt: skip
+    }
 
 
 # ---- the evaluation --------------------------------------------------------------------------------------
@@ -496,8 +543,13 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
         tmp = tempfile.TemporaryDirectory(prefix="physpose-eval-body-")
         work = Path(tmp.name)
     try:
-        results: dict[str, Any] = {"keypoints": o.keypoints, "rows": rows, "requested": list(o.rows), "sequences": {},
-                                   "keypoint_errors": {}}  # fmt: skip
+        results: dict[str, Any] = {
+            "keypoints": o.keypoints,
+            "rows": rows,
+            "requested": list(o.rows),
+            "sequences": {},
+            "keypoint_errors": {},
+        }
         if o.keypoints == "noisy":
             results["noise"] = asdict(o.noise) | {"scales_px": o.noise.scales()}
         for seq in _sequences(o, work):
@@ -583,12 +635,16 @@ def markdown(results: dict[str, Any]) -> str:
         )
     physical = [r for r in results["rows"] if cell.has(r, "teleports_per_min")]
     if physical:
-        lines += ["", "What the physics cost, over every frame (resets included). The residual is the wrench applied, "
-                  "which the controller bounds (0.4 BW, 100 N m): a p95 of 0.400 BW is the bound hit, not met. "
-                  "Physically valid: residual force <= 0.05 BW and no teleport within 1 s:", "",
-                  "| method | teleports/min | jump (m) | residual force mean / p95 (BW) | impulse (BW s/s) "
-                  "| physically valid (%) | foot sliding, all frames (mm) | ground penetration, all frames (mm) |",
-                  "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            "What the physics cost, over every frame (resets included). The residual is the wrench applied, "
+            "which the controller bounds (0.4 BW, 100 N m): a p95 of 0.400 BW is the bound hit, not met. "
+            "Physically valid: residual force <= 0.05 BW and no teleport within 1 s:",
+            "",
+            "| method | teleports/min | jump (m) | residual force mean / p95 (BW) | impulse (BW s/s) "
+            "| physically valid (%) | foot sliding, all frames (mm) | ground penetration, all frames (mm) |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for name in results["rows"]:
             if name in physical:
                 lines.append(
@@ -599,8 +655,10 @@ def markdown(results: dict[str, Any]) -> str:
                     f"| {cell(name, 'ground_penetration_all', '.2f')} |"
                 )
             elif cell.has(name, "foot_sliding_all"):
-                lines.append(f"| {name} | - | - | - | - | - | {cell(name, 'foot_sliding_all', '.2f')} "
-                             f"| {cell(name, 'ground_penetration_all', '.2f')} |")  # fmt: skip
+                lines.append(
+                    f"| {name} | - | - | - | - | - | {cell(name, 'foot_sliding_all', '.2f')} "
+                    f"| {cell(name, 'ground_penetration_all', '.2f')} |"
+                )
     missing = [r for r in results.get("requested", ROWS) if r not in results["rows"]]
     if missing:
         lines += ["", f"Not run (no physpose.simpoe, or no SimPoE model): {', '.join(missing)}."]
@@ -615,4 +673,3 @@ def markdown(results: dict[str, Any]) -> str:
             cells.append(f"{vals[:, 0].mean():.1f} / {vals[:, 1].mean():.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-

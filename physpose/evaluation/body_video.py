@@ -86,8 +86,9 @@ def evaluate_body_video(o: BodyVideoOptions) -> dict[str, Any]:
             t_body += time.perf_counter() - t1
             t_kp += t1 - t0
             for pid, e in estimates.items():
-                t = tracks.setdefault(pid, {"frames": 0, "whole": 0, "teleports": 0, "fail_safe": 0, "force_bw": [],
-                                             "jumps": []})  # fmt: skip
+                t = tracks.setdefault(
+                    pid, {"frames": 0, "whole": 0, "teleports": 0, "fail_safe": 0, "force_bw": [], "jumps": []}
+                )
                 t["frames"] += 1
                 conf = np.nan_to_num(people[pid][0][:, 2])
                 t["whole"] += int((conf > min_conf).mean() >= WHOLE_SHARE)
@@ -111,22 +112,37 @@ def evaluate_body_video(o: BodyVideoOptions) -> dict[str, Any]:
             short += 1
             continue
         f = np.asarray(t["force_bw"])
-        people_out.append({
-            "id": pid, "frames": t["frames"], "seconds": round(seconds, 2),
-            "whole_share": round(t["whole"] / t["frames"], 3), "teleports": t["teleports"],
-            "by_fail_safe": t["fail_safe"],
-            "teleports_per_20s": round(t["teleports"] * 20.0 / seconds, 2),
-            "jump_mean_m": round(float(np.mean(t["jumps"])), 3) if t["jumps"] else None,
-            "force_median_bw": round(float(np.median(f)), 3), "force_mean_bw": round(float(f.mean()), 3),
-            "force_p95_bw": round(float(np.percentile(f, 95)), 3),
-        })  # fmt: skip
+        people_out.append(
+            {
+                "id": pid,
+                "frames": t["frames"],
+                "seconds": round(seconds, 2),
+                "whole_share": round(t["whole"] / t["frames"], 3),
+                "teleports": t["teleports"],
+                "by_fail_safe": t["fail_safe"],
+                "teleports_per_20s": round(t["teleports"] * 20.0 / seconds, 2),
+                "jump_mean_m": round(float(np.mean(t["jumps"])), 3) if t["jumps"] else None,
+                "force_median_bw": round(float(np.median(f)), 3),
+                "force_mean_bw": round(float(f.mean()), 3),
+                "force_p95_bw": round(float(np.percentile(f, 95)), 3),
+            }
+        )
     return {
-        "video": str(o.video), "size": [width, height], "fps": fps, "frames": frame,
-        "camera": {"hfov_deg": o.hfov_deg, "ground": str(o.ground) if o.ground else None,
-                   "height_m": round(ground.height_m, 3), "pitch_deg": round(ground.angles_deg()[1], 2)},
-        "policy": o.policy, "people": people_out, "short_tracks": short,
+        "video": str(o.video),
+        "size": [width, height],
+        "fps": fps,
+        "frames": frame,
+        "camera": {
+            "hfov_deg": o.hfov_deg,
+            "ground": str(o.ground) if o.ground else None,
+            "height_m": round(ground.height_m, 3),
+            "pitch_deg": round(ground.angles_deg()[1], 2),
+        },
+        "policy": o.policy,
+        "people": people_out,
+        "short_tracks": short,
         "ms_per_frame": {"keypoints": round(1e3 * t_kp / frame, 1), "body": round(1e3 * t_body / frame, 1)},
-    }  # fmt: skip
+    }
 
 
 def markdown(results: dict[str, Any]) -> str:

@@ -103,9 +103,15 @@ def _sequences(o: EvalOptions, work: Path) -> list[tuple[str, Path]]:
             bag = work / f"{spec.name}-seed{seed}.mcap"
             if not bag.is_file():
                 _say(o, f"rendering {spec.name} (seed {seed})")
-                opts = GenerateOptions(motion=spec.name, cameras=("ego",), seconds=spec.seconds, seed=1000 + seed,
-                                       jpeg_quality=spec.quality if not o.motions else 80, data=o.data,
-                                       overwrite=True)  # fmt: skip
+                opts = GenerateOptions(
+                    motion=spec.name,
+                    cameras=("ego",),
+                    seconds=spec.seconds,
+                    seed=1000 + seed,
+                    jpeg_quality=spec.quality if not o.motions else 80,
+                    data=o.data,
+                    overwrite=True,
+                )
                 generate(opts, bag, progress=None, motion=build_motion(spec, o.data))
             out.append((f"{spec.name}|{seed}", bag))
     return out
@@ -119,13 +125,26 @@ def _ground_truth(bag: Path) -> _Run:
     with BagReader(bag) as r:
         for m in r.messages(["/human_pose"]):
             msg = deserialize(m.data, "physpose_msgs/msg/HumanPose")
-            rows.append((ns_from_time(msg.header.stamp), np.array(msg.qpos), np.array(msg.qvel),
-                         np.array(msg.body_positions).reshape(-1, 3), bool(msg.failing)))  # fmt: skip
+            rows.append(
+                (
+                    ns_from_time(msg.header.stamp),
+                    np.array(msg.qpos),
+                    np.array(msg.qvel),
+                    np.array(msg.body_positions).reshape(-1, 3),
+                    bool(msg.failing),
+                )
+            )
     if not rows:
         raise ValueError(f"{bag}: no ground truth on /human_pose")
-    return _Run(np.array([r[0] for r in rows]), np.stack([r[1] for r in rows]), np.stack([r[2] for r in rows]),
-                np.stack([r[3] for r in rows]), np.zeros((len(rows), 6)), np.zeros(len(rows), bool),
-                np.array([r[4] for r in rows]))  # fmt: skip
+    return _Run(
+        np.array([r[0] for r in rows]),
+        np.stack([r[1] for r in rows]),
+        np.stack([r[2] for r in rows]),
+        np.stack([r[3] for r in rows]),
+        np.zeros((len(rows), 6)),
+        np.zeros(len(rows), bool),
+        np.array([r[4] for r in rows]),
+    )
 
 
 def _flow_bag(bag: Path, out: Path) -> Path:
@@ -154,7 +173,7 @@ def _flow_bag(bag: Path, out: Path) -> Path:
                 )
             )
         )
-        replay.run()  # fmt: skip
+        replay.run()
     return out
 
 
@@ -166,9 +185,17 @@ def _estimate(flow_bag: Path, models: str | None, params: dict[str, Any], foreca
 
     poses: list[Any] = []
     with Lockstep(flow_bag, record=[]) as replay:
-        node = EgoPoseNode(replay.options(
-            name="ego_pose", remappings=["optical_flow:=/ego/optical_flow"], models=models or "",
-            background=False, forecast=forecasts, report_s=0.0, **params))  # fmt: skip
+        node = EgoPoseNode(
+            replay.options(
+                name="ego_pose",
+                remappings=["optical_flow:=/ego/optical_flow"],
+                models=models or "",
+                background=False,
+                forecast=forecasts,
+                report_s=0.0,
+                **params,
+            )
+        )
         node.forecast_log = [] if forecasts else None
         replay.add_node(node)
         peer = replay.options(name="collector")
@@ -180,13 +207,26 @@ def _estimate(flow_bag: Path, models: str | None, params: dict[str, Any], foreca
         replay.run()
         log = node.forecast_log or []
     run = _Run(
-        np.array([ns_from_time(p.header.stamp) for p in poses]), np.stack([np.array(p.qpos) for p in poses]),
+        np.array([ns_from_time(p.header.stamp) for p in poses]),
+        np.stack([np.array(p.qpos) for p in poses]),
         np.stack([np.array(p.qvel) for p in poses]),
         np.stack([np.array(p.body_positions).reshape(-1, 3) for p in poses]),
-        np.stack([[p.residual.force.x, p.residual.force.y, p.residual.force.z, p.residual.torque.x,
-                   p.residual.torque.y, p.residual.torque.z] for p in poses]),
-        np.array([bool(p.fail_safe) for p in poses]), np.array([bool(p.failing) for p in poses]),
-    )  # fmt: skip
+        np.stack(
+            [
+                [
+                    p.residual.force.x,
+                    p.residual.force.y,
+                    p.residual.force.z,
+                    p.residual.torque.x,
+                    p.residual.torque.y,
+                    p.residual.torque.z,
+                ]
+                for p in poses
+            ]
+        ),
+        np.array([bool(p.fail_safe) for p in poses]),
+        np.array([bool(p.failing) for p in poses]),
+    )
     run.forecasts = list(log)
     return run
 
@@ -239,9 +279,14 @@ def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
     if physics:
         force = np.linalg.norm(est.residual[ei, :3], axis=1) / h.weight
         torque = np.linalg.norm(est.residual[ei, 3:], axis=1)
-        out.update(force_mean=float(force.mean()), force_p95=float(np.percentile(force, 95)),
-                   force_max=float(force.max()), torque_mean=float(torque.mean()),
-                   torque_p95=float(np.percentile(torque, 95)), torque_max=float(torque.max()))  # fmt: skip
+        out.update(
+            force_mean=float(force.mean()),
+            force_p95=float(np.percentile(force, 95)),
+            force_max=float(force.max()),
+            torque_mean=float(torque.mean()),
+            torque_p95=float(np.percentile(torque, 95)),
+            torque_max=float(torque.max()),
+        )
     return out
 
 
@@ -251,8 +296,16 @@ def _fallen(bodies: Array) -> NDArray[np.bool_]:
     FALL_CONTACT_M of the floor."""
     from physpose.interfaces.bodies import HUMANOID_BODIES
 
-    allowed = {"right_foot", "left_foot", "right_hand", "left_hand", "right_shin", "left_shin", "right_lower_arm",
-               "left_lower_arm"}  # fmt: skip
+    allowed = {
+        "right_foot",
+        "left_foot",
+        "right_hand",
+        "left_hand",
+        "right_shin",
+        "left_shin",
+        "right_lower_arm",
+        "left_lower_arm",
+    }
     others = [i for i, n in enumerate(HUMANOID_BODIES) if n not in allowed]
     pelvis = bodies[:, HUMANOID_BODIES.index("pelvis"), 2] < FALL_PELVIS_M
     touching = (bodies[:, others, 2] < FALL_CONTACT_M).any(axis=1)
@@ -293,8 +346,9 @@ def _forecast_metrics(est: _Run, gt: _Run, models: Any, every: int) -> dict[str,
 
     index = {int(s): i for i, s in enumerate(gt.stamps)}
     g_all = _pose_vectors(gt.qpos, gt.qvel)
-    sums: dict[str, Array] = {k: np.zeros(len(HORIZONS_S)) for k in ("EgoPose forecast", "constant pose",
-                                                                      "kinematic recurrent")}  # fmt: skip
+    sums: dict[str, Array] = {
+        k: np.zeros(len(HORIZONS_S)) for k in ("EgoPose forecast", "constant pose", "kinematic recurrent")
+    }
     count = np.zeros(len(HORIZONS_S))
     steps = [round(hz * 30) for hz in HORIZONS_S]
     for n, (stamp, forecast, past) in enumerate(est.forecasts):
@@ -314,8 +368,11 @@ def _forecast_metrics(est: _Run, gt: _Run, models: Any, every: int) -> dict[str,
             err = np.linalg.norm(pred - truth, axis=1)
             sums[name] += [err[: min(s, t)].mean() for s in steps]
         count += 1
-    return {name: {f"{hz:.2f}s": float(v / max(c, 1)) for hz, v, c in zip(HORIZONS_S, s, count, strict=True)}
-            | {"forecasts": float(count[0])} for name, s in sums.items()}  # fmt: skip
+    return {
+        name: {f"{hz:.2f}s": float(v / max(c, 1)) for hz, v, c in zip(HORIZONS_S, s, count, strict=True)}
+        | {"forecasts": float(count[0])}
+        for name, s in sums.items()
+    }
 
 
 def evaluate(o: EvalOptions) -> dict[str, Any]:
@@ -379,8 +436,9 @@ def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
         for name in rows[0]["forecast"]:
             w = np.array([r["forecast"][name]["forecasts"] for r in rows])
             keys = [k for k in rows[0]["forecast"][name] if k != "forecasts"]
-            agg[f"forecast: {name}"] = {k: float(np.average([r["forecast"][name][k] for r in rows],
-                                                            weights=np.maximum(w, 1e-9))) for k in keys}  # fmt: skip
+            agg[f"forecast: {name}"] = {
+                k: float(np.average([r["forecast"][name][k] for r in rows], weights=np.maximum(w, 1e-9))) for k in keys
+            }
         per_seed[seed] = agg
     return spread_over_seeds(per_seed)
 
@@ -411,11 +469,14 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {cell(name, 'ground_penetration', '.2f')} | {forces if cell.has(name, 'force_mean') else '-'} "
             f"| {torques if cell.has(name, 'torque_mean') else '-'} |"
         )
-    lines += ["", "Forecasting, E_pose within each horizon:", "",
-              "| method | " + " | ".join(f"{h:.2f} s" for h in HORIZONS_S) + " |",
-              "|---|" + "---|" * len(HORIZONS_S)]  # fmt: skip
+    lines += [
+        "",
+        "Forecasting, E_pose within each horizon:",
+        "",
+        "| method | " + " | ".join(f"{h:.2f} s" for h in HORIZONS_S) + " |",
+        "|---|" + "---|" * len(HORIZONS_S),
+    ]
     for name in ("EgoPose forecast", "constant pose", "kinematic recurrent"):
         key = f"forecast: {name}"
         lines.append(f"| {name} | " + " | ".join(cell(key, f"{h:.2f}s", ".3f") for h in HORIZONS_S) + " |")
     return "\n".join(lines)
-

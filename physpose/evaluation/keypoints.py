@@ -38,11 +38,29 @@ __all__ = ["COCO_SIGMAS", "KeypointEvalOptions", "evaluate_keypoints", "markdown
 
 F64 = NDArray[np.float64]
 
-COCO_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
-                  "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip", "left_knee",
-                  "right_knee", "left_ankle", "right_ankle")  # fmt: skip
-COCO_SIGMAS = np.array([0.26, 0.25, 0.25, 0.35, 0.35, 0.79, 0.79, 0.72, 0.72, 0.62, 0.62, 1.07, 1.07, 0.87, 0.87,
-                        0.89, 0.89]) / 10.0  # fmt: skip
+COCO_KEYPOINTS = (
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+)
+COCO_SIGMAS = (
+    np.array([0.26, 0.25, 0.25, 0.35, 0.35, 0.79, 0.79, 0.72, 0.72, 0.62, 0.62, 1.07, 1.07, 0.87, 0.87, 0.89, 0.89])
+    / 10.0
+)
 OKS_THRESHOLDS = np.arange(0.5, 0.951, 0.05)
 
 
@@ -137,8 +155,7 @@ def evaluate_keypoints(o: KeypointEvalOptions) -> dict[str, Any]:
             spent.append(time.perf_counter() - t0)
             pred_kp = np.asarray(found.keypoints, np.float64).reshape(-1, len(names), 3)[:, order]
             boxes = np.array([b if full else person_box(b) for b in found.boxes], np.float64).reshape(-1, 4)
-            people = [a for a in by_image.get(image_id, [])
-                      if not a.get("iscrowd") and a["bbox"][2] * a["bbox"][3] > 0]  # fmt: skip
+            people = [a for a in by_image.get(image_id, []) if not a.get("iscrowd") and a["bbox"][2] * a["bbox"][3] > 0]
             gt_box = np.array([a["bbox"] for a in people], np.float64).reshape(-1, 4)
             d = iou_distances(gt_box, np.column_stack([boxes[:, :2], boxes[:, 2:] - boxes[:, :2]]), 0.5)
             match: dict[int, int] = {}
@@ -205,11 +222,17 @@ def evaluate_keypoints(o: KeypointEvalOptions) -> dict[str, Any]:
 
 
 def markdown(results: dict[str, dict[str, Any]]) -> str:
-    lines = ["| detector | photos | people | recall < 60 / 60-120 / > 120 px | PCK@0.5 head | OKS AP | AP50 "
-             "| ms/photo p50 |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| detector | photos | people | recall < 60 / 60-120 / > 120 px | PCK@0.5 head | OKS AP | AP50 "
+        "| ms/photo p50 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for name, r in results.items():
-        bins = " / ".join("-" if not v["people"] else f"{v['recall']:.2f} ({v['people']})"
-                          for v in r["recall_by_height"].values())  # fmt: skip
-        lines.append(f"| {name} | {r['images']} | {r['people']} | {bins} | {r['pck_head_0.5']:.3f} | {r['ap']:.3f} "
-                     f"| {r['ap50']:.3f} | {r['ms_per_image_median']:.0f} |")  # fmt: skip
+        bins = " / ".join(
+            "-" if not v["people"] else f"{v['recall']:.2f} ({v['people']})" for v in r["recall_by_height"].values()
+        )
+        lines.append(
+            f"| {name} | {r['images']} | {r['people']} | {bins} | {r['pck_head_0.5']:.3f} | {r['ap']:.3f} "
+            f"| {r['ap50']:.3f} | {r['ms_per_image_median']:.0f} |"
+        )
     return "\n".join(lines)

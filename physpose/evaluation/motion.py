@@ -111,13 +111,18 @@ def evaluate(o: MotionEvalOptions) -> dict[str, Any]:
             sampler = {"cVAE": "cvae", "DSF": "dsf"}.get(row, "dlow")
             f = MotionForecaster(folder, sampler)  # the card's K
             rng = np.random.default_rng([o.seed, i])
-            per_row.setdefault(f"{row}|{f.k}", {})[str(folder)] = _score(_sets(f, sampler, past, rng), past,
-                                                                         future, groups)  # fmt: skip
+            per_row.setdefault(f"{row}|{f.k}", {})[str(folder)] = _score(
+                _sets(f, sampler, past, rng), past, future, groups
+            )
     summary = {}
     for key, by_folder in per_row.items():
         vals = {m: np.array([r[m] for r in by_folder.values()]) for m in METRICS}
-        summary[key] = {"models": list(by_folder), "mean": {m: float(v.mean()) for m, v in vals.items()},
-                        "std": {m: float(v.std()) for m, v in vals.items()}, "per_model": by_folder}  # fmt: skip
+        summary[key] = {
+            "models": list(by_folder),
+            "mean": {m: float(v.mean()) for m, v in vals.items()},
+            "std": {m: float(v.std()) for m, v in vals.items()},
+            "per_model": by_folder,
+        }
     tracked = _tracked(o, windows) if o.tracked > 0 else None
     return {
         "tracked": tracked,
@@ -136,8 +141,17 @@ def _tracked(o: MotionEvalOptions, windows: MotionWindows) -> dict[str, Any]:
     h = Humanoid()
     f = MotionForecaster(o.models[0], "dlow")
     rows = np.linspace(0, len(windows) - 1, o.tracked).round().astype(int)
-    keys = ("fs_kinematic", "gp_kinematic", "fs_tracked", "gp_tracked", "residual_force", "residual_torque", "resets",
-            "ik_ms", "track_ms")  # fmt: skip
+    keys = (
+        "fs_kinematic",
+        "gp_kinematic",
+        "fs_tracked",
+        "gp_tracked",
+        "residual_force",
+        "residual_torque",
+        "resets",
+        "ik_ms",
+        "track_ms",
+    )
     per: dict[str, list[float]] = {k: [] for k in (*keys, "deviation_mm")}
     for n, r in enumerate(rows):
         s, a = windows.index[r]
@@ -155,9 +169,13 @@ def _tracked(o: MotionEvalOptions, windows: MotionWindows) -> dict[str, Any]:
             per["deviation_mm"].append(float(1e3 * np.linalg.norm(t.tracked - t.kinematic, axis=-1).mean()))
         sys.stderr.write(f"\rtracked forecasts: window {n + 1}/{len(rows)}")
     sys.stderr.write("\n")
-    return {"model": str(o.models[0]), "windows": len(rows), "samples": len(per["ik_ms"]),
-            "mean": {k: float(np.mean(v)) for k, v in per.items()},
-            "median_ms": {k: float(np.median(per[k])) for k in ("ik_ms", "track_ms")}}  # fmt: skip
+    return {
+        "model": str(o.models[0]),
+        "windows": len(rows),
+        "samples": len(per["ik_ms"]),
+        "mean": {k: float(np.mean(v)) for k, v in per.items()},
+        "median_ms": {k: float(np.median(per[k])) for k in ("ik_ms", "track_ms")},
+    }
 
 
 ORDER = ("cVAE", "DSF", "DLow", "DLow w/o E_d", "DLow w/o E_r", "DLow w/o E_d, E_r", "DLow, legs alike")

@@ -35,8 +35,11 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 
-HEIGHT_BINS: tuple[tuple[str, float, float], ...] = (("< 60 px", 0.0, 60.0), ("60-120 px", 60.0, 120.0),
-                                                     ("> 120 px", 120.0, float("inf")))  # fmt: skip
+HEIGHT_BINS: tuple[tuple[str, float, float], ...] = (
+    ("< 60 px", 0.0, 60.0),
+    ("60-120 px", 60.0, 120.0),
+    ("> 120 px", 120.0, float("inf")),
+)
 
 # landmark extent -> full-body box: the landmarks stop at the eyes and ears above and at the heels and toes
 # below, inside a person's outline at the sides (chosen on TUD-Campus, the tuning sequence; README)
@@ -187,8 +190,11 @@ def _recall_by_height(acc: Any, gt: dict[int, F64]) -> dict[str, dict[str, float
 
 def markdown(results: dict[str, dict[str, Any]]) -> str:
     """One row per sequence."""
-    lines = ["| sequence | frames | IDF1 | MOTA | ID switches | recall | precision | recall < 60 / 60-120 / > 120 px "
-             "| ms/frame p50 / p90 |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| sequence | frames | IDF1 | MOTA | ID switches | recall | precision | recall < 60 / 60-120 / > 120 px "
+        "| ms/frame p50 / p90 |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, r in results.items():
         bins = " / ".join("-" if not v["boxes"] else f"{v['recall']:.2f}" for v in r["recall_by_height"].values())
         lines.append(

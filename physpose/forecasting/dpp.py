@@ -177,8 +177,9 @@ def greedy_map(
     return selected
 
 
-def select(samples: npt.ArrayLike, latents: npt.ArrayLike, count: int, scale: float, radius: float,
-           omega: float) -> list[int]:  # fmt: skip
+def select(
+    samples: npt.ArrayLike, latents: npt.ArrayLike, count: int, scale: float, radius: float, omega: float
+) -> list[int]:
     """DSF at inference: greedy DPP MAP (Alg. 5) over N samples (N, ...) with latent codes (N, n_z), exactly
     `count` of them, in selection order (kernel of Eq. 8.4 with similarity scale k and quality omega, R)."""
     x = np.asarray(samples, dtype=np.float64)

@@ -55,8 +55,14 @@ class MotionForecaster:
     """K futures of a body from its past, with one of the card's samplers (`sampler`), K = `k` (default:
     the card's K; DLow only has its trained K, DSF at most its N)."""
 
-    def __init__(self, folder: str | Path | None = None, sampler: str = "dlow", k: int | None = None,
-                 threads: int = 1, velocity_frames: int = 5) -> None:  # fmt: skip
+    def __init__(
+        self,
+        folder: str | Path | None = None,
+        sampler: str = "dlow",
+        k: int | None = None,
+        threads: int = 1,
+        velocity_frames: int = 5,
+    ) -> None:
         if sampler not in SAMPLERS:
             raise ForecastError(f"unknown sampler {sampler!r} (one of {', '.join(SAMPLERS)})")
         self.folder = package_path(folder) if folder else default_model_dir()
@@ -102,8 +108,9 @@ class MotionForecaster:
         else:
             z = self.nets["dsf"].run(past=pasts)["z"]
         m = z.shape[1]
-        x = self.nets["decoder"].run(context=np.repeat(context, m, 0), last=np.repeat(pasts[:, -1], m, 0),
-                                     z=z.reshape(n * m, c.nz))["future"]  # fmt: skip
+        x = self.nets["decoder"].run(
+            context=np.repeat(context, m, 0), last=np.repeat(pasts[:, -1], m, 0), z=z.reshape(n * m, c.nz)
+        )["future"]
         x = x.reshape(n, m, c.future_frames, c.pose_dim)
         if self.sampler == "dsf":
             d = c.dsf

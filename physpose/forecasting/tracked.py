@@ -107,8 +107,15 @@ def track_sample(humanoid: Humanoid, sample: F64, q_now: F64, fps: float = 30.0)
     force = float(np.linalg.norm(result.residuals[:, :3], axis=1).mean()) if len(result.residuals) else 0.0
     torque = float(np.linalg.norm(result.residuals[:, 3:6], axis=1).mean()) if len(result.residuals) else 0.0
     return TrackedSample(
-        body_positions(humanoid, qpos[1:]), body_positions(humanoid, result.qpos[1:]),
-        foot_sliding(kin_corners), ground_penetration(kin_corners),
-        foot_sliding(sim_corners), ground_penetration(sim_corners),
-        force, torque, result.falls, 1e3 * (t1 - t0), 1e3 * (t2 - t1),
-    )  # fmt: skip
+        body_positions(humanoid, qpos[1:]),
+        body_positions(humanoid, result.qpos[1:]),
+        foot_sliding(kin_corners),
+        ground_penetration(kin_corners),
+        foot_sliding(sim_corners),
+        ground_penetration(sim_corners),
+        force,
+        torque,
+        result.falls,
+        1e3 * (t1 - t0),
+        1e3 * (t2 - t1),
+    )

@@ -75,8 +75,15 @@ class ClipEntry:
     skipped: str = ""  # why no window came from it
 
     def to_json(self) -> dict[str, object]:
-        return {"key": self.key, "path": self.path, "sha256": self.sha256, "split": self.split,
-                "frames": self.frames, "variants": list(self.variants), "skipped": self.skipped}  # fmt: skip
+        return {
+            "key": self.key,
+            "path": self.path,
+            "sha256": self.sha256,
+            "split": self.split,
+            "frames": self.frames,
+            "variants": list(self.variants),
+            "skipped": self.skipped,
+        }
 
 
 @dataclass
@@ -124,9 +131,14 @@ def normalise_window(positions: F64, heading: float, past_frames: int) -> tuple[
 
 
 def make_windows(
-    motions: Sequence[Motion], humanoid: Humanoid, stride: int, *, past_frames: int = PAST_FRAMES,
-    future_frames: int = FUTURE_FRAMES, clips: Sequence[ClipEntry] = (),
-) -> MotionWindows:  # fmt: skip
+    motions: Sequence[Motion],
+    humanoid: Humanoid,
+    stride: int,
+    *,
+    past_frames: int = PAST_FRAMES,
+    future_frames: int = FUTURE_FRAMES,
+    clips: Sequence[ClipEntry] = (),
+) -> MotionWindows:
     """Every `stride`-th window of each motion at 30 Hz (motions shorter than a window give none)."""
     if stride < 1:
         raise ForecastError(f"window stride must be >= 1, got {stride}")
@@ -240,8 +252,9 @@ def load_windows(
 ) -> MotionWindows:
     """The windows of a split (training: `augment` with mirrors and `speeds`; val/test: as recorded)."""
     h = humanoid or Humanoid()
-    motions, entries = clip_motions(split, h, data=data, keys=keys, files=files, mirror=augment,
-                                    speeds=speeds if augment else (1.0,))  # fmt: skip
+    motions, entries = clip_motions(
+        split, h, data=data, keys=keys, files=files, mirror=augment, speeds=speeds if augment else (1.0,)
+    )
     windows = make_windows(motions, h, stride, clips=entries)
     if len(windows) == 0:
         raise ForecastError(f"no {split} motion windows of {PAST_FRAMES + FUTURE_FRAMES} frames in the clips given")

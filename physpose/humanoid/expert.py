@@ -282,6 +282,17 @@ def track(
         qpos[k + 1], qvel[k + 1], ref_qpos[k + 1] = physics.qpos, physics.qvel, ref_k
     steps = max(1, n - 1)
     return TrackResult(
-        qpos, qvel, ref_qpos, targets, residuals, needed, saturated, 1e3 * (t_act + t_sim) / steps,
-        1e3 * t_sim / steps, resets, causes, failing_frames(n, resets, saturated, healthy), jumps,
-    )  # fmt: skip
+        qpos,
+        qvel,
+        ref_qpos,
+        targets,
+        residuals,
+        needed,
+        saturated,
+        1e3 * (t_act + t_sim) / steps,
+        1e3 * t_sim / steps,
+        resets,
+        causes,
+        failing_frames(n, resets, saturated, healthy),
+        jumps,
+    )

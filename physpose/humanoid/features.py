@@ -35,9 +35,13 @@ def to_heading_frame(quat_wxyz: Array, vectors: Array) -> Array:
 # (name, size) of each block of state_features, in order; the first POSE_DIMS values are the pose p_t
 # of the thesis's E_pose (root height, de-headed root orientation, joint angles), the rest its velocity.
 FEATURE_LAYOUT = (
-    ("root_height", 1), ("root_tilt_wxyz", 4), ("joint_angles", 28),
-    ("root_linear_velocity_heading", 3), ("root_angular_velocity_heading", 3), ("joint_velocities", 28),
-)  # fmt: skip
+    ("root_height", 1),
+    ("root_tilt_wxyz", 4),
+    ("joint_angles", 28),
+    ("root_linear_velocity_heading", 3),
+    ("root_angular_velocity_heading", 3),
+    ("joint_velocities", 28),
+)
 POSE_DIMS = 33
 
 

@@ -23,10 +23,19 @@ __all__ = ["ClipFormatError", "RawClip", "load_amp", "load_clip", "load_deepmimi
 
 # DeepMimic's frame row after dt and the root: (body, number of values), in file order.
 _DEEPMIMIC_JOINTS: tuple[tuple[str, int], ...] = (
-    ("torso", 4), ("head", 4),
-    ("right_thigh", 4), ("right_shin", 1), ("right_foot", 4), ("right_upper_arm", 4), ("right_lower_arm", 1),
-    ("left_thigh", 4), ("left_shin", 1), ("left_foot", 4), ("left_upper_arm", 4), ("left_lower_arm", 1),
-)  # fmt: skip
+    ("torso", 4),
+    ("head", 4),
+    ("right_thigh", 4),
+    ("right_shin", 1),
+    ("right_foot", 4),
+    ("right_upper_arm", 4),
+    ("right_lower_arm", 1),
+    ("left_thigh", 4),
+    ("left_shin", 1),
+    ("left_foot", 4),
+    ("left_upper_arm", 4),
+    ("left_lower_arm", 1),
+)
 DEEPMIMIC_WIDTH = 1 + 3 + 4 + sum(n for _, n in _DEEPMIMIC_JOINTS)  # 44
 # Y-up (x forward, y up, z right) to Z-up (x forward, y left, z up): a +90 degree turn about x.
 _Y_TO_Z = Rotation.from_euler("x", 90, degrees=True)

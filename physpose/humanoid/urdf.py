@@ -61,16 +61,20 @@ def _visuals(model: mujoco.MjModel, body: int) -> list[str]:
         elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:  # a cylinder along the geom's z and two end spheres
             axis = np.zeros(3)
             mujoco.mju_rotVecQuat(axis, np.array([0.0, 0.0, size[1]]), quat)
-            shapes = [(pos, quat, f'<cylinder radius="{size[0]:.6g}" length="{2 * size[1]:.6g}"/>'),
-                      (pos + axis, None, f'<sphere radius="{size[0]:.6g}"/>'),
-                      (pos - axis, None, f'<sphere radius="{size[0]:.6g}"/>')]  # fmt: skip
+            shapes = [
+                (pos, quat, f'<cylinder radius="{size[0]:.6g}" length="{2 * size[1]:.6g}"/>'),
+                (pos + axis, None, f'<sphere radius="{size[0]:.6g}"/>'),
+                (pos - axis, None, f'<sphere radius="{size[0]:.6g}"/>'),
+            ]
         elif kind == mujoco.mjtGeom.mjGEOM_BOX:
             shapes = [(pos, quat, f'<box size="{2 * size[0]:.6g} {2 * size[1]:.6g} {2 * size[2]:.6g}"/>')]
         else:
             continue
         for p, q, geometry in shapes:
-            out.append(f"    <visual>{_origin(p, q)}<geometry>{geometry}</geometry>"
-                       f'<material name="body"><color rgba="0.8 0.6 0.4 1"/></material></visual>')  # fmt: skip
+            out.append(
+                f"    <visual>{_origin(p, q)}<geometry>{geometry}</geometry>"
+                f'<material name="body"><color rgba="0.8 0.6 0.4 1"/></material></visual>'
+            )
     return out
 
 
@@ -81,8 +85,14 @@ def urdf(model: mujoco.MjModel, body_id: str, name: str = "physpose_humanoid") -
     joints: list[str] = []
 
     def add_link(link: str, visuals: list[str], mass: float = 0.0) -> None:
-        inertial = (f'    <inertial><mass value="{mass:.6g}"/><inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" '
-                    f'iyz="0" izz="1e-3"/></inertial>') if mass > 0 else ""  # fmt: skip
+        inertial = (
+            (
+                f'    <inertial><mass value="{mass:.6g}"/><inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" '
+                f'iyz="0" izz="1e-3"/></inertial>'
+            )
+            if mass > 0
+            else ""
+        )
         body = "\n".join([*visuals, inertial] if inertial else visuals)
         tag = f"<link name={quoteattr(link)}"
         links.append(f"  {tag}>\n{body}\n  </link>" if body else f"  {tag}/>")
@@ -102,8 +112,10 @@ def urdf(model: mujoco.MjModel, body_id: str, name: str = "physpose_humanoid") -
         offset = _origin(model.body_pos[b], model.body_quat[b])
         if not hinges:
             fixed = quoteattr(joint_name(body + "_fixed", body_id))
-            joints.append(f'  <joint name={fixed} type="fixed"><parent link={quoteattr(parent)}/>'
-                          f"<child link={quoteattr(child)}/>{offset}</joint>")  # fmt: skip
+            joints.append(
+                f'  <joint name={fixed} type="fixed"><parent link={quoteattr(parent)}/>'
+                f"<child link={quoteattr(child)}/>{offset}</joint>"
+            )
             continue
         for i, j in enumerate(hinges):
             last = i == len(hinges) - 1
@@ -117,7 +129,8 @@ def urdf(model: mujoco.MjModel, body_id: str, name: str = "physpose_humanoid") -
                 f"<parent link={quoteattr(parent)}/><child link={quoteattr(target)}/>"
                 f'{offset if i == 0 else _origin(np.zeros(3))}<axis xyz="{axis}"/>'
                 f'<limit lower="{lo:.6g}" upper="{hi:.6g}" effort="{_EFFORT}" velocity="{_VELOCITY}"/></joint>'
-            )  # fmt: skip
+            )
             parent = target
-    return "\n".join([f'<?xml version="1.0"?>\n<robot name={quoteattr(f"{name}_{body_id}")}>', *links, *joints,
-                      "</robot>\n"])  # fmt: skip
+    return "\n".join(
+        [f'<?xml version="1.0"?>\n<robot name={quoteattr(f"{name}_{body_id}")}>', *links, *joints, "</robot>\n"]
+    )

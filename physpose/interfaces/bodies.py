@@ -9,9 +9,19 @@ from __future__ import annotations
 __all__ = ["HUMANOID_BODIES"]
 
 HUMANOID_BODIES: tuple[str, ...] = (
-    "pelvis", "torso", "head",
-    "right_upper_arm", "right_lower_arm", "right_hand",
-    "left_upper_arm", "left_lower_arm", "left_hand",
-    "right_thigh", "right_shin", "right_foot",
-    "left_thigh", "left_shin", "left_foot",
-)  # fmt: skip
+    "pelvis",
+    "torso",
+    "head",
+    "right_upper_arm",
+    "right_lower_arm",
+    "right_hand",
+    "left_upper_arm",
+    "left_lower_arm",
+    "left_hand",
+    "right_thigh",
+    "right_shin",
+    "right_foot",
+    "left_thigh",
+    "left_shin",
+    "left_foot",
+)

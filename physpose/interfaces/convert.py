@@ -13,6 +13,7 @@ from physpose.interfaces.messages import Header, HumanPose, HumanPoses, Point, P
 
 __all__ = ["header", "human_pose", "human_poses", "ns_from_time", "time_from_ns"]
 
+
 def time_from_ns(ns: int) -> Time:
     """builtin_interfaces/Time from integer nanoseconds."""
     sec, nanosec = divmod(int(ns), 1_000_000_000)
@@ -60,9 +61,7 @@ def human_pose(
         body_positions=np.array(body_positions, dtype=np.float64).reshape(-1),
         root_pose=Pose(
             position=Point(x=float(q[0]), y=float(q[1]), z=float(q[2])),
-            orientation=Quaternion(
-                x=float(q[4]), y=float(q[5]), z=float(q[6]), w=float(q[3])
-            ),
+            orientation=Quaternion(x=float(q[4]), y=float(q[5]), z=float(q[6]), w=float(q[3])),
         ),
         value=float(value),
         fail_safe=bool(fail_safe),
@@ -79,6 +78,4 @@ def human_poses(stamp_ns: int, frame_id: str, ids: list[int], poses: list[Any]) 
     """physpose_msgs/HumanPoses: several people's HumanPose (built with `human_pose`) by track id."""
     if len(ids) != len(poses):
         raise ValueError(f"human_poses: {len(ids)} ids for {len(poses)} poses")
-    return HumanPoses(
-        header=header(stamp_ns, frame_id), ids=np.array(ids, dtype=np.uint32), poses=list(poses)
-    )
+    return HumanPoses(header=header(stamp_ns, frame_id), ids=np.array(ids, dtype=np.uint32), poses=list(poses))

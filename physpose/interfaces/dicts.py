@@ -96,9 +96,7 @@ def message_from_dict(msg_type: str, data: Mapping[str, Any], where: str = "") -
     known = {f for f, _ in fields}
     unknown = set(data) - known
     if unknown:
-        raise InterfaceError(
-            f"{where or name}: no field {', '.join(sorted(unknown))} (fields: {', '.join(known)})"
-        )
+        raise InterfaceError(f"{where or name}: no field {', '.join(sorted(unknown))} (fields: {', '.join(known)})")
     values = {}
     for field, node in fields:
         path = f"{where}.{field}" if where else field
@@ -109,11 +107,7 @@ def message_from_dict(msg_type: str, data: Mapping[str, Any], where: str = "") -
 def message_to_dict(msg: Any, max_items: int | None = 16) -> Any:
     """Plain data for YAML; arrays longer than `max_items` are summarized (None keeps them whole)."""
     if hasattr(msg, "__msgtype__"):
-        return {
-            f: message_to_dict(getattr(msg, f), max_items)
-            for f in msg.__dataclass_fields__
-            if f != "__msgtype__"
-        }
+        return {f: message_to_dict(getattr(msg, f), max_items) for f in msg.__dataclass_fields__ if f != "__msgtype__"}
     if isinstance(msg, np.ndarray):
         if max_items is not None and msg.size > max_items:
             head = ", ".join(str(v) for v in msg.reshape(-1)[:max_items].tolist())

@@ -22,8 +22,19 @@ from physpose.interfaces.typestore import InterfaceError, msg_class, typestore
 
 __all__ = ["flat_decoder", "flat_prefix_encoder", "flat_serializer", "write_prefix"]
 
-_FORMATS = {"bool": "?", "int8": "b", "uint8": "B", "int16": "h", "uint16": "H", "int32": "i", "uint32": "I",
-            "int64": "q", "uint64": "Q", "float32": "f", "float64": "d"}  # fmt: skip
+_FORMATS = {
+    "bool": "?",
+    "int8": "b",
+    "uint8": "B",
+    "int16": "h",
+    "uint16": "H",
+    "int32": "i",
+    "uint32": "I",
+    "int64": "q",
+    "uint64": "Q",
+    "float32": "f",
+    "float64": "d",
+}
 
 # A flat type as a tree: ("msg", cls, [children]) | ("num", fmt) | ("str",) ; its last field apart
 _Tree = tuple[Any, ...]
@@ -154,8 +165,12 @@ def flat_decoder(type_name: str) -> Callable[[memoryview], Any] | None:
     assert body.endswith(")")
     call = body[:-1] + (", array)" if not body.endswith("()") else "array)")
     source = "def decode(data):\n    b = data[4:]\n    pos = 0\n" + "\n".join(w.lines) + f"\n    return {call}\n"
-    namespace: dict[str, Any] = {"U32": struct.Struct("<I").unpack_from, "frombuffer": np.frombuffer,
-                                 "DTYPE": np.dtype(dtype), **w.consts}  # fmt: skip
+    namespace: dict[str, Any] = {
+        "U32": struct.Struct("<I").unpack_from,
+        "frombuffer": np.frombuffer,
+        "DTYPE": np.dtype(dtype),
+        **w.consts,
+    }
     exec(compile(source, f"<flatcdr decode {type_name}>", "exec"), namespace)  # our own generated source
     decode: Callable[[memoryview], Any] = namespace["decode"]
     return decode
@@ -202,8 +217,11 @@ def flat_prefix_encoder(type_name: str) -> Callable[[Any, int], bytearray] | Non
     _encode_tree(w, tree, "msg")
     w.align(4)
     w.lines += ["    P32(body, pos, count)", "    pos += 4"]
-    source = ("def encode(msg, count):\n    out = bytearray(SCRATCH)\n    body = memoryview(out)[4:]\n    pos = 0\n"
-              + "\n".join(w.lines) + "\n    out[1] = 1\n    body.release()\n    del out[pos + 4 :]\n    return out\n")
+    source = (
+        "def encode(msg, count):\n    out = bytearray(SCRATCH)\n    body = memoryview(out)[4:]\n    pos = 0\n"
+        + "\n".join(w.lines)
+        + "\n    out[1] = 1\n    body.release()\n    del out[pos + 4 :]\n    return out\n"
+    )
     namespace: dict[str, Any] = {"P32": struct.Struct("<I").pack_into, "SCRATCH": 4096, **w.consts}
     exec(compile(source, f"<flatcdr encode {type_name}>", "exec"), namespace)  # our own generated source
     encode_raw: Callable[[Any, int], bytearray] = namespace["encode"]
@@ -277,5 +295,7 @@ def write_prefix(out: Any, msg: Any, layout: LoanLayout, count: int) -> int:
 
 def _check_reserve(layout: LoanLayout, size: int) -> None:
     if size > layout.reserve:
-        raise InterfaceError(f"{layout.type_name}: its fields before {layout.field} take {size} bytes of CDR, "
-                             f"more than a loan's {layout.reserve}")  # fmt: skip
+        raise InterfaceError(
+            f"{layout.type_name}: its fields before {layout.field} take {size} bytes of CDR, "
+            f"more than a loan's {layout.reserve}"
+        )

@@ -153,7 +153,11 @@ def _formatted(text: str) -> str:
     try:
         done = subprocess.run(
             [sys.executable, "-m", "ruff", "format", "--stdin-filename", str(MODULE), "-"],
-            input=text, capture_output=True, text=True, check=True, cwd=MODULE.parent,
+            input=text,
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=MODULE.parent,
         )
     except (OSError, subprocess.CalledProcessError) as err:
         raise SystemExit(f"generating {MODULE.name} needs ruff (pip install ruff): {err}") from err

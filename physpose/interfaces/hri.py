@@ -39,10 +39,25 @@ __all__ = [
 # hri_msgs/Skeleton2D's order (OpenPose's COCO model): NOSE = 0 ... RIGHT_EAR = 17; the neck is the
 # shoulders' midpoint, as OpenPose defines it
 OPENPOSE_18: tuple[str, ...] = (
-    "nose", "neck", "right_shoulder", "right_elbow", "right_wrist", "left_shoulder", "left_elbow", "left_wrist",
-    "right_hip", "right_knee", "right_ankle", "left_hip", "left_knee", "left_ankle",
-    "left_eye", "right_eye", "left_ear", "right_ear",
-)  # fmt: skip
+    "nose",
+    "neck",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+)
 
 
 def body_id(track_id: int) -> str:
@@ -59,8 +74,9 @@ def ids_list(stamp_ns: int, frame_id: str, track_ids: Sequence[int]) -> Any:
     return IdsList(header=header(stamp_ns, frame_id), ids=[body_id(i) for i in track_ids])
 
 
-def skeleton2d(stamp_ns: int, frame_id: str, names: Sequence[str], keypoints: npt.NDArray[Any], width: int,
-               height: int) -> Any:  # fmt: skip
+def skeleton2d(
+    stamp_ns: int, frame_id: str, names: Sequence[str], keypoints: npt.NDArray[Any], width: int, height: int
+) -> Any:
     """hri_msgs/Skeleton2D of one person's keypoints (K x 3: u, v in pixels, confidence) named `names`:
     coordinates normalised by the image size into [0, 1], c the confidence; a point the keypoint set lacks
     (or one outside the image) has c = 0."""
@@ -84,8 +100,13 @@ def skeleton2d(stamp_ns: int, frame_id: str, names: Sequence[str], keypoints: np
         u, v, c = get(name)
         x, y = u / width, v / height
         inside = np.isfinite([x, y, c]).all() and 0.0 <= x <= 1.0 and 0.0 <= y <= 1.0
-        points.append(point(x=float(np.clip(x, 0, 1)) if inside else 0.0, y=float(np.clip(y, 0, 1)) if inside else 0.0,
-                            c=float(np.clip(c, 0, 1)) if inside else 0.0))  # fmt: skip
+        points.append(
+            point(
+                x=float(np.clip(x, 0, 1)) if inside else 0.0,
+                y=float(np.clip(y, 0, 1)) if inside else 0.0,
+                c=float(np.clip(c, 0, 1)) if inside else 0.0,
+            )
+        )
     return Skeleton2D(header=header(stamp_ns, frame_id), skeleton=points)
 
 
@@ -95,13 +116,18 @@ def joint_state(pose: Any, track_id: int) -> Any:
     names = list(pose.joint_names)
     q, dq = np.asarray(pose.qpos, dtype=np.float64), np.asarray(pose.qvel, dtype=np.float64)
     if len(q) != 7 + len(names) or len(dq) != 6 + len(names):
-        raise InterfaceError(f"joint_state: {len(names)} joint names for {len(q)} qpos and {len(dq)} qvel "
-                             "(expected a free root and one value per hinge)")  # fmt: skip
+        raise InterfaceError(
+            f"joint_state: {len(names)} joint names for {len(q)} qpos and {len(dq)} qvel "
+            "(expected a free root and one value per hinge)"
+        )
     suffix = body_id(track_id)
     return JointState(
-        header=pose.header, name=[f"{n}_{suffix}" for n in names], position=q[7:].copy(), velocity=dq[6:].copy(),
+        header=pose.header,
+        name=[f"{n}_{suffix}" for n in names],
+        position=q[7:].copy(),
+        velocity=dq[6:].copy(),
         effort=np.zeros(0, dtype=np.float64),
-    )  # fmt: skip
+    )
 
 
 def root_transform(pose: Any, track_id: int) -> Any:
@@ -109,7 +135,7 @@ def root_transform(pose: Any, track_id: int) -> Any:
     p, o = pose.root_pose.position, pose.root_pose.orientation
     vec, quat = Vector3, Quaternion
     return TransformStamped(
-        header=pose.header, child_frame_id=f"body_{body_id(track_id)}",
-        transform=Transform(translation=vec(x=p.x, y=p.y, z=p.z),
-                                                           rotation=quat(x=o.x, y=o.y, z=o.z, w=o.w)),
-    )  # fmt: skip
+        header=pose.header,
+        child_frame_id=f"body_{body_id(track_id)}",
+        transform=Transform(translation=vec(x=p.x, y=p.y, z=p.z), rotation=quat(x=o.x, y=o.y, z=o.z, w=o.w)),
+    )

@@ -101,8 +101,10 @@ def fill_image(msg: Any, array: npt.NDArray[Any], encoding: str, stamp_ns: int, 
     if len(msg.data) != array.nbytes:
         raise InterfaceError(f"the message's data has {len(msg.data)} bytes, the image {array.nbytes}")
     height, width = array.shape[:2]
-    np.copyto(msg.data.reshape(array.shape[:2] + array.shape[2:] if array.itemsize == 1 else (-1,)),
-              array if array.itemsize == 1 else array.reshape(-1).view(np.uint8))  # fmt: skip
+    np.copyto(
+        msg.data.reshape(array.shape[:2] + array.shape[2:] if array.itemsize == 1 else (-1,)),
+        array if array.itemsize == 1 else array.reshape(-1).view(np.uint8),
+    )
     msg.header = header(stamp_ns, frame_id)
     msg.height, msg.width, msg.encoding, msg.is_bigendian = height, width, encoding, 0
     msg.step = width * enc.channels * array.itemsize
@@ -146,12 +148,19 @@ def _conversion_codes() -> dict[tuple[str, str], int]:
     import cv2
 
     return {
-        ("grey", "bgr"): cv2.COLOR_GRAY2BGR, ("grey", "rgb"): cv2.COLOR_GRAY2RGB,
-        ("bgr", "rgb"): cv2.COLOR_BGR2RGB, ("bgr", "grey"): cv2.COLOR_BGR2GRAY,
-        ("rgb", "bgr"): cv2.COLOR_RGB2BGR, ("rgb", "grey"): cv2.COLOR_RGB2GRAY,
-        ("bgra", "bgr"): cv2.COLOR_BGRA2BGR, ("bgra", "rgb"): cv2.COLOR_BGRA2RGB, ("bgra", "grey"): cv2.COLOR_BGRA2GRAY,
-        ("rgba", "bgr"): cv2.COLOR_RGBA2BGR, ("rgba", "rgb"): cv2.COLOR_RGBA2RGB, ("rgba", "grey"): cv2.COLOR_RGBA2GRAY,
-    }  # fmt: skip
+        ("grey", "bgr"): cv2.COLOR_GRAY2BGR,
+        ("grey", "rgb"): cv2.COLOR_GRAY2RGB,
+        ("bgr", "rgb"): cv2.COLOR_BGR2RGB,
+        ("bgr", "grey"): cv2.COLOR_BGR2GRAY,
+        ("rgb", "bgr"): cv2.COLOR_RGB2BGR,
+        ("rgb", "grey"): cv2.COLOR_RGB2GRAY,
+        ("bgra", "bgr"): cv2.COLOR_BGRA2BGR,
+        ("bgra", "rgb"): cv2.COLOR_BGRA2RGB,
+        ("bgra", "grey"): cv2.COLOR_BGRA2GRAY,
+        ("rgba", "bgr"): cv2.COLOR_RGBA2BGR,
+        ("rgba", "rgb"): cv2.COLOR_RGBA2RGB,
+        ("rgba", "grey"): cv2.COLOR_RGBA2GRAY,
+    }
 
 
 def _convert(array: npt.NDArray[Any], order: str, wanted: str) -> Image:

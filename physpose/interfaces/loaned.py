@@ -23,8 +23,17 @@ from physpose.interfaces.typestore import InterfaceError, msg_class, typestore
 __all__ = ["RESERVE", "LoanLayout", "loan_layout"]
 
 RESERVE = 512  # bytes kept for the prefix: the header's frame_id, an encoding or format string, a few numbers
-_PRIMITIVES = {"uint8": "u1", "int8": "i1", "byte": "u1", "char": "u1", "uint16": "<u2", "int16": "<i2",
-               "uint32": "<u4", "int32": "<i4", "float32": "<f4"}  # fmt: skip
+_PRIMITIVES = {
+    "uint8": "u1",
+    "int8": "i1",
+    "byte": "u1",
+    "char": "u1",
+    "uint16": "<u2",
+    "int16": "<i2",
+    "uint32": "<u4",
+    "int32": "<i4",
+    "float32": "<f4",
+}
 _NUMPY = {**_PRIMITIVES, "bool": "?", "int64": "<i8", "uint64": "<u8", "float64": "<f8"}  # rosbags' array dtypes
 
 
@@ -75,8 +84,9 @@ def _blank(type_name: str, field: str, array: Any) -> Any:
 def _factory(type_name: str, field: str = "") -> Any:
     """A function making `type_name` with zero fields (and its argument in `field`): the field walk done once."""
     cls = msg_class(type_name)
-    makers = [(name, _zero_maker(node, spec)) for name, (node, spec) in typestore().fielddefs[type_name][1]
-              if name != field]  # fmt: skip
+    makers = [
+        (name, _zero_maker(node, spec)) for name, (node, spec) in typestore().fielddefs[type_name][1] if name != field
+    ]
 
     def make(array: Any = None) -> Any:
         values = {name: maker() for name, maker in makers}

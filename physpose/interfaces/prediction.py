@@ -49,8 +49,9 @@ def trajectory_arrays(
     n, h, k, t = int(msg.num_agents), int(msg.history_steps), int(msg.num_samples), int(msg.num_steps)
     hist, samples, weights = (np.asarray(a, dtype=np.float64) for a in (msg.history, msg.samples, msg.weights))
     if len(msg.agent_ids) != n or hist.size != n * h * 2 or samples.size != k * n * t * 2 or weights.size != k:
-        raise InterfaceError(f"AgentTrajectories: sizes do not match num_agents {n}, history_steps {h}, "
-                             f"num_samples {k}, num_steps {t}")  # fmt: skip
+        raise InterfaceError(
+            f"AgentTrajectories: sizes do not match num_agents {n}, history_steps {h}, num_samples {k}, num_steps {t}"
+        )
     return hist.reshape(n, h, 2), samples.reshape(k, n, t, 2), weights
 
 
@@ -91,12 +92,29 @@ def predicted_objects(msg: AgentTrajectories) -> Any:
     forecast_stamp, the time the initial poses hold for)."""
     hist, samples, weights = trajectory_arrays(msg)
     dt = float(msg.dt)
-    cls: dict[str, Any] = {n: msg_class(f"autoware_perception_msgs/msg/{n}") for n in
-           ("PredictedObjects", "PredictedObject", "PredictedObjectKinematics", "PredictedPath",
-            "ObjectClassification", "Shape")}  # fmt: skip
-    g = {n: msg_class(f"geometry_msgs/msg/{n}") for n in
-         ("PoseWithCovariance", "TwistWithCovariance", "AccelWithCovariance", "Twist", "Accel", "Vector3",
-          "Polygon")}  # fmt: skip
+    cls: dict[str, Any] = {
+        n: msg_class(f"autoware_perception_msgs/msg/{n}")
+        for n in (
+            "PredictedObjects",
+            "PredictedObject",
+            "PredictedObjectKinematics",
+            "PredictedPath",
+            "ObjectClassification",
+            "Shape",
+        )
+    }
+    g = {
+        n: msg_class(f"geometry_msgs/msg/{n}")
+        for n in (
+            "PoseWithCovariance",
+            "TwistWithCovariance",
+            "AccelWithCovariance",
+            "Twist",
+            "Accel",
+            "Vector3",
+            "Polygon",
+        )
+    }
     zero = g["Vector3"](x=0.0, y=0.0, z=0.0)
     cov = np.zeros(36, dtype=np.float64)
     duration = Duration
@@ -108,23 +126,35 @@ def predicted_objects(msg: AgentTrajectories) -> Any:
         for k in range(len(weights)):
             pts = samples[k, a]
             heads = _headings(np.vstack([pos[None], pts]), yaw)[1:]
-            paths.append(cls["PredictedPath"](path=[_pose(p, y) for p, y in zip(pts, heads, strict=True)],
-                                              time_step=duration(sec=step.sec, nanosec=step.nanosec),
-                                              confidence=float(np.clip(weights[k], 0.0, 1.0))))  # fmt: skip
+            paths.append(
+                cls["PredictedPath"](
+                    path=[_pose(p, y) for p, y in zip(pts, heads, strict=True)],
+                    time_step=duration(sec=step.sec, nanosec=step.nanosec),
+                    confidence=float(np.clip(weights[k], 0.0, 1.0)),
+                )
+            )
         kin = cls["PredictedObjectKinematics"](
             initial_pose_with_covariance=g["PoseWithCovariance"](pose=_pose(pos, yaw), covariance=cov.copy()),
             initial_twist_with_covariance=g["TwistWithCovariance"](
-                twist=g["Twist"](linear=g["Vector3"](x=speed, y=0.0, z=0.0), angular=zero), covariance=cov.copy()),
+                twist=g["Twist"](linear=g["Vector3"](x=speed, y=0.0, z=0.0), angular=zero), covariance=cov.copy()
+            ),
             initial_acceleration_with_covariance=g["AccelWithCovariance"](
-                accel=g["Accel"](linear=zero, angular=zero), covariance=cov.copy()),
+                accel=g["Accel"](linear=zero, angular=zero), covariance=cov.copy()
+            ),
             predicted_paths=paths,
-        )  # fmt: skip
+        )
         size = g["Vector3"](x=PEDESTRIAN_SIZE[0], y=PEDESTRIAN_SIZE[1], z=PEDESTRIAN_SIZE[2])
         shape = cls["Shape"](type=cls["Shape"].CYLINDER, footprint=g["Polygon"](points=[]), dimensions=size)
         label = cls["ObjectClassification"](label=cls["ObjectClassification"].PEDESTRIAN, probability=1.0)
-        objects.append(cls["PredictedObject"](
-            object_id=UUID(uuid=object_uuid(int(agent))),
-            existence_probability=1.0, classification=[label], kinematics=kin, shape=shape))  # fmt: skip
+        objects.append(
+            cls["PredictedObject"](
+                object_id=UUID(uuid=object_uuid(int(agent))),
+                existence_probability=1.0,
+                classification=[label],
+                kinematics=kin,
+                shape=shape,
+            )
+        )
     return cls["PredictedObjects"](header=_forecast_header(msg), objects=objects)
 
 
@@ -143,7 +173,14 @@ def people(msg: AgentTrajectories) -> People:
     out = []
     for a, agent in enumerate(msg.agent_ids):
         pos, vel = hist[a, -1], _velocity(hist[a], dt)
-        out.append(person(name=str(int(agent)), position=point(x=float(pos[0]), y=float(pos[1]), z=0.0),
-                          velocity=point(x=float(vel[0]), y=float(vel[1]), z=0.0), reliability=1.0,
-                          tagnames=[], tags=[]))  # fmt: skip
+        out.append(
+            person(
+                name=str(int(agent)),
+                position=point(x=float(pos[0]), y=float(pos[1]), z=0.0),
+                velocity=point(x=float(vel[0]), y=float(vel[1]), z=0.0),
+                reliability=1.0,
+                tagnames=[],
+                tags=[],
+            )
+        )
     return People(header=_forecast_header(msg), people=out)

@@ -65,13 +65,40 @@ __all__ = [
 F32 = npt.NDArray[np.float32]
 
 BLAZEPOSE_33: tuple[str, ...] = (
-    "nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner", "right_eye", "right_eye_outer",
-    "left_ear", "right_ear", "mouth_left", "mouth_right", "left_shoulder", "right_shoulder",
-    "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_pinky", "right_pinky",
-    "left_index", "right_index", "left_thumb", "right_thumb", "left_hip", "right_hip",
-    "left_knee", "right_knee", "left_ankle", "right_ankle", "left_heel", "right_heel",
-    "left_foot_index", "right_foot_index",
-)  # fmt: skip
+    "nose",
+    "left_eye_inner",
+    "left_eye",
+    "left_eye_outer",
+    "right_eye_inner",
+    "right_eye",
+    "right_eye_outer",
+    "left_ear",
+    "right_ear",
+    "mouth_left",
+    "mouth_right",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_pinky",
+    "right_pinky",
+    "left_index",
+    "right_index",
+    "left_thumb",
+    "right_thumb",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+    "left_heel",
+    "right_heel",
+    "left_foot_index",
+    "right_foot_index",
+)
 NUM_LANDMARKS = 39  # 33 body landmarks, then the next region's centre and size points, then 4 unused
 DETECTOR_INPUT = 224
 NUM_ANCHORS = 2254
@@ -401,9 +428,14 @@ class BlazePose:
         end = time.perf_counter()
         cfg = self.config
         found = decode_detections(
-            raw_boxes, raw_scores, self.anchors, cfg.score_threshold, cfg.iou_threshold, cfg.max_people,
+            raw_boxes,
+            raw_scores,
+            self.anchors,
+            cfg.score_threshold,
+            cfg.iou_threshold,
+            cfg.max_people,
             (self.detector.output_names[0], self.detector.output_names[1]),
-        )  # fmt: skip
+        )
         rois = []
         for points, score in zip(found.keypoints, found.scores, strict=True):
             source = t.to_source(points - 0.5)  # continuous input coordinates → input pixels → source
@@ -413,9 +445,7 @@ class BlazePose:
         times.decode_s += time.perf_counter() - end
         return rois
 
-    def detect_boxes(
-        self, image: npt.NDArray[np.uint8], times: BlazePoseTimes | None = None
-    ) -> tuple[F32, F32]:
+    def detect_boxes(self, image: npt.NDArray[np.uint8], times: BlazePoseTimes | None = None) -> tuple[F32, F32]:
         """A box detector's people: boxes (M, 4) in source pixels and scores (M,), the tallest first."""
         times = times if times is not None else BlazePoseTimes()
         card = self.detector.card
@@ -429,13 +459,28 @@ class BlazePose:
         cap = max(4 * cfg.max_people, 32)  # people beyond max_people are kept as boxes
         if kind == "nanodet":
             half = len(outputs) // 2
-            found = decode_nanodet(outputs[:half], outputs[half:], card.input.width, card.input.height,
-                                   card.decoder.person_class, cfg.box_threshold, 0.5, cap, names)  # fmt: skip
+            found = decode_nanodet(
+                outputs[:half],
+                outputs[half:],
+                card.input.width,
+                card.input.height,
+                card.decoder.person_class,
+                cfg.box_threshold,
+                0.5,
+                cap,
+                names,
+            )
         elif kind == "yolo":
             found = decode_yolo(outputs[0], card.decoder.person_class, cfg.box_threshold, 0.5, cap, names[0])
         else:
-            found = decode_boxes(outputs[0], outputs[1] if len(outputs) > 1 else None, card.decoder.person_class,
-                                 cfg.box_threshold, cap, names[0])  # fmt: skip
+            found = decode_boxes(
+                outputs[0],
+                outputs[1] if len(outputs) > 1 else None,
+                card.decoder.person_class,
+                cfg.box_threshold,
+                cap,
+                names[0],
+            )
         boxes = t.box_to_source(found.boxes)
         order = np.argsort(-(boxes[:, 3] - boxes[:, 1]), kind="stable")
         times.preprocess_s += mid - start
@@ -456,9 +501,14 @@ class BlazePose:
         end = time.perf_counter()
         names = tuple(self.landmarks.output_names)
         frame = decode_landmarks(
-            outputs[0], outputs[1], outputs[2], roi, self.side,
-            outputs[3] if self.config.refine and len(outputs) > 3 else None, names,
-        )  # fmt: skip
+            outputs[0],
+            outputs[1],
+            outputs[2],
+            roi,
+            self.side,
+            outputs[3] if self.config.refine and len(outputs) > 3 else None,
+            names,
+        )
         times.preprocess_s += mid - start
         times.landmarks_s += end - mid
         times.decode_s += time.perf_counter() - end

@@ -42,8 +42,12 @@ class BoxTrackerConfig:
     def __post_init__(self) -> None:
         if not 0 <= self.low_score <= self.high_score:
             raise ValueError(f"BoxTrackerConfig: need 0 <= low_score <= high_score ({self})")
-        if self.confirm < 1 or self.max_age < 1 or not 0 < self.alpha <= 1 or not 0 <= self.beta <= 1 or not (
-            0 <= self.coast_decay <= 1
+        if (
+            self.confirm < 1
+            or self.max_age < 1
+            or not 0 < self.alpha <= 1
+            or not 0 <= self.beta <= 1
+            or not (0 <= self.coast_decay <= 1)
         ):
             raise ValueError(f"BoxTrackerConfig: confirm, max_age >= 1, alpha in (0, 1], beta in [0, 1] ({self})")
 

@@ -40,9 +40,15 @@ DETECTOR_DECODERS = ("yolo", "boxes", "nanodet", "blazepose_detector")
 DECODERS = POSE_DECODERS + DETECTOR_DECODERS
 # decoder -> how many model outputs it reads (min, max)
 _OUTPUT_COUNTS = {
-    "heatmap": (1, 1), "simcc": (2, 2), "yolo_pose": (1, 1), "yolo": (1, 1), "boxes": (1, 2),
-    "blazepose": (3, 4), "blazepose_detector": (2, 2), "nanodet": (2, 12),
-}  # fmt: skip
+    "heatmap": (1, 1),
+    "simcc": (2, 2),
+    "yolo_pose": (1, 1),
+    "yolo": (1, 1),
+    "boxes": (1, 2),
+    "blazepose": (3, 4),
+    "blazepose_detector": (2, 2),
+    "nanodet": (2, 12),
+}
 
 _TOP_KEYS = ("card", "name", "model", "sha256", "origin", "licence", "input", "decoder", "keypoints", "crop_padding")
 _REQUIRED = ("card", "sha256", "origin", "licence", "input", "decoder")

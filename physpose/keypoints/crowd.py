@@ -122,8 +122,11 @@ class CrowdPose:
             frames[track.id] = frame
         alive = {t.id for t in self.tracker.tracks}
         self._landmarked = {k: v for k, v in self._landmarked.items() if k in alive}
-        people = [CrowdPerson(t.id, t.box, t.score, frames.get(t.id)) for t in tracks  # (measured in place)
-                  if t.age <= cfg.detect_every or t.id in frames]  # fmt: skip
+        people = [
+            CrowdPerson(t.id, t.box, t.score, frames.get(t.id))
+            for t in tracks  # (measured in place)
+            if t.age <= cfg.detect_every or t.id in frames
+        ]
         return CrowdResult(people, times, detected)
 
     def reset(self) -> None:
@@ -146,4 +149,3 @@ def _roi_on(roi: Roi, box: F32) -> bool:
     centre_in = box[0] <= roi.cx <= box[2] and box[1] <= roi.cy <= box[3]
     h = float(box[3] - box[1])
     return bool(centre_in and 0.6 * h <= roi.size <= 2.5 * h and iou(roi.box(), box[None])[0] > 0.1)
-

@@ -101,12 +101,18 @@ class KeypointEstimator:
             c = config or EstimatorConfig()
             low = min(c.low_score, c.score_threshold)  # a box detector's weakest people kept
             self.blazepose = BlazePose(
-                pose, detector,
+                pose,
+                detector,
                 BlazePoseConfig(
-                    c.score_threshold, c.presence_threshold, c.iou_threshold, c.max_people, c.detect_every,
-                    detect_async=c.detect_async, box_threshold=low,
+                    c.score_threshold,
+                    c.presence_threshold,
+                    c.iou_threshold,
+                    c.max_people,
+                    c.detect_every,
+                    detect_async=c.detect_async,
+                    box_threshold=low,
                 ),
-            )  # fmt: skip
+            )
             if self.blazepose.boxes_only:  # a person-box detector: everyone, followed by the box tracker
                 self.crowd = CrowdPose(self.blazepose, BoxTrackerConfig(high_score=c.score_threshold, low_score=low))
         elif detector is not None and detector.card.decoder.type == "blazepose_detector":
@@ -176,20 +182,32 @@ class KeypointEstimator:
         kind = card.decoder.type
         if kind == "yolo_pose":
             found = decode_yolo_pose(
-                outputs[0], len(card.keypoints), cfg.score_threshold, cfg.iou_threshold, cfg.max_people,
+                outputs[0],
+                len(card.keypoints),
+                cfg.score_threshold,
+                cfg.iou_threshold,
+                cfg.max_people,
                 model.output_names[0],
-            )  # fmt: skip
+            )
         elif kind == "yolo":
             found = decode_yolo(
-                outputs[0], card.decoder.person_class, cfg.score_threshold, cfg.iou_threshold, cfg.max_people,
+                outputs[0],
+                card.decoder.person_class,
+                cfg.score_threshold,
+                cfg.iou_threshold,
+                cfg.max_people,
                 model.output_names[0],
-            )  # fmt: skip
+            )
         else:
             labels = outputs[1] if len(outputs) > 1 else None
             found = decode_boxes(
-                outputs[0], labels, card.decoder.person_class, cfg.score_threshold, cfg.max_people,
+                outputs[0],
+                labels,
+                card.decoder.person_class,
+                cfg.score_threshold,
+                cfg.max_people,
                 model.output_names[0],
-            )  # fmt: skip
+            )
         times.preprocess_s += mid - start
         times.inference_s += end - mid
         times.decode_s += time.perf_counter() - end
@@ -264,7 +282,6 @@ class KeypointEstimator:
             landmarks,
             np.stack([p.world for p in found.people]).astype(np.float32),
         )
-
 
     def _crowd(self, found: CrowdResult, times: StageTimes) -> PoseResult:
         """Everyone tracked; the people without landmarks have keypoints of confidence 0 (their box only)."""

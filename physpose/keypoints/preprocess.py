@@ -80,9 +80,14 @@ def make_input(image: npt.NDArray[np.uint8], transforms: Sequence[Warp], spec: I
     crops = np.empty((len(transforms), spec.height, spec.width, 3), np.uint8)
     for i, t in enumerate(transforms):
         cv2.warpAffine(
-            image, t.matrix(), (spec.width, spec.height), dst=crops[i],
-            flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=pad,
-        )  # fmt: skip
+            image,
+            t.matrix(),
+            (spec.width, spec.height),
+            dst=crops[i],
+            flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=pad,
+        )
     if spec.channels == "BGR":
         crops = crops[..., ::-1]
     layout: npt.NDArray[np.uint8] = crops.transpose(0, 3, 1, 2) if spec.layout == "NCHW" else crops

@@ -21,10 +21,24 @@ from physpose.keypoints.errors import KeypointsError
 __all__ = ["BODY_SOURCES", "COCO_17", "HUMANOID_BODIES", "KEYPOINT_SETS", "BodyMap"]
 
 COCO_17: tuple[str, ...] = (
-    "nose", "left_eye", "right_eye", "left_ear", "right_ear",
-    "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
-    "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
-)  # fmt: skip
+    "nose",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+)
 
 # named keypoint sets a model card may refer to instead of listing names
 KEYPOINT_SETS: dict[str, tuple[str, ...]] = {"coco17": COCO_17}

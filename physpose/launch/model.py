@@ -125,9 +125,7 @@ class LaunchDescription:
         for proc in self.processes:
             policy = _policy(proc)
             lines.append(f"- {proc.kind} {proc.label}  ({proc.location}){policy}")
-            spec_file = (
-                (spec_dir / f"{proc.label}.json") if spec_dir is not None else Path(f"<{proc.label}.json>")
-            )
+            spec_file = (spec_dir / f"{proc.label}.json") if spec_dir is not None else Path(f"<{proc.label}.json>")
             lines.append("    cmd: " + " ".join(shlex.quote(a) for a in proc.argv(spec_file, python)))
             for key, value in sorted(proc.env.items()):
                 lines.append(f"    env: {key}={value}")

@@ -38,9 +38,7 @@ def unknown_node_message(pkg: str, executable: str) -> str | None:
     return f"unknown node {pkg}/{executable} (available: {', '.join(nodes[pkg])}){suggestion}"
 
 
-def parameter_problems(
-    pkg: str, executable: str, parameters: Mapping[str, Any]
-) -> list[tuple[str | None, str, str]]:
+def parameter_problems(pkg: str, executable: str, parameters: Mapping[str, Any]) -> list[tuple[str | None, str, str]]:
     """(parameter, "name" or "value", message) for each name the node does not declare and each value of
     the wrong type; parameter None is a problem with the node itself (its module does not import, say).
     """
@@ -57,9 +55,7 @@ def parameter_problems(
             hint = difflib.get_close_matches(name, descriptors, n=1)
             suggestion = f"; did you mean {hint[0]!r}?" if hint else ""
             known = ", ".join(sorted(descriptors))
-            problems.append(
-                (name, "name", f"unknown parameter of {pkg}/{executable}{suggestion} (it has: {known})")
-            )
+            problems.append((name, "name", f"unknown parameter of {pkg}/{executable}{suggestion} (it has: {known})"))
             continue
         try:
             coerce_parameter(descriptor, value)

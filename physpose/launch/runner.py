@@ -147,8 +147,11 @@ def wait_until_up(context: Any, description: LaunchDescription, timeout: float, 
         if time.monotonic() - start > timeout:
             _log.warning(
                 "not every node up after %g s (%d of %d seen%s); the duration counts from now",
-                timeout, len(seen), len(nodes), f"; missing {', '.join(missing)}" if missing else "",
-            )  # fmt: skip
+                timeout,
+                len(seen),
+                len(nodes),
+                f"; missing {', '.join(missing)}" if missing else "",
+            )
             return True
         done.wait(0.2)
     return False

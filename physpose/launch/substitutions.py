@@ -130,15 +130,11 @@ def _apply(name: str, args: list[str], context: SubstitutionContext) -> str:
             return args[1]
         if name == "optenv":
             return ""
-        raise SubstitutionError(
-            f"$(env {args[0]}): environment variable {args[0]!r} is not set and has no default"
-        )
+        raise SubstitutionError(f"$(env {args[0]}): environment variable {args[0]!r} is not set and has no default")
     if name == "find-pkg-share":
         _arity(name, args, 1, 1, "one argument: $(find-pkg-share PACKAGE)")
         if args[0] != "physpose":
-            raise SubstitutionError(
-                f"$(find-pkg-share {args[0]}): unknown package (only 'physpose' is known)"
-            )
+            raise SubstitutionError(f"$(find-pkg-share {args[0]}): unknown package (only 'physpose' is known)")
         try:
             return str(share_dir())
         except FileNotFoundError as err:

@@ -335,9 +335,7 @@ class Supervisor:
         while child.starts and child.starts[0] <= planned - policy.interval:
             child.starts.popleft()
         if policy.interval > 0 and len(child.starts) >= policy.burst:
-            self._failures.append(
-                f"{name} gave up: started {len(child.starts)} times within {policy.interval:g} s"
-            )
+            self._failures.append(f"{name} gave up: started {len(child.starts)} times within {policy.interval:g} s")
             _log.error(
                 "%s %s; giving up: started %d times within %g s (respawn_burst %d, respawn_interval %g s)",
                 name,
@@ -378,9 +376,7 @@ class Supervisor:
                     self._signal_group(child.popen.pid, signal.SIGKILL)
                     child.popen.wait()
                     why = "a second stop request" if self._force else f"{timeout:g} s after SIGTERM"
-                    self._exited(
-                        child, child.popen.returncode, killed=f"was still running and killed ({why})"
-                    )
+                    self._exited(child, child.popen.returncode, killed=f"was still running and killed ({why})")
                     break
                 self._wait(min(0.05, deadline - time.monotonic()))
                 returncode = child.popen.poll()
@@ -413,9 +409,7 @@ class Supervisor:
             child.log_file.close()
             child.log_file = None
 
-    def _pump(
-        self, name: str, stream: IO[bytes], sink: TextIO, output: Output, log_file: IO[str] | None
-    ) -> None:
+    def _pump(self, name: str, stream: IO[bytes], sink: TextIO, output: Output, log_file: IO[str] | None) -> None:
         """Copies a child's stream line by line, prefixed with its name (a reader thread)."""
         try:
             for raw in iter(stream.readline, b""):

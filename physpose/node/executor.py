@@ -238,9 +238,7 @@ class MultiThreadedExecutor(Executor):
             self._start(executor)
 
     def _start(self, executor: SingleThreadedExecutor) -> None:
-        thread = threading.Thread(
-            target=executor.spin, name=f"physpose:{executor.nodes[0].name}", daemon=True
-        )
+        thread = threading.Thread(target=executor.spin, name=f"physpose:{executor.nodes[0].name}", daemon=True)
         thread.start()
         self._threads.append(thread)
 

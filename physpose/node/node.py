@@ -49,7 +49,11 @@ _PID = os.getpid()
 STATUS_TOPIC = "/node_status"
 DIAGNOSTICS_TOPIC = "/diagnostics"  # diagnostic_msgs/DiagnosticArray, as ROS 2's diagnostic_updater publishes
 DIAGNOSTICS_PARAM = ParameterDescriptor(
-    "diagnostics_s", 0.0, "seconds between DiagnosticArrays on /diagnostics", low=0.0, low_open=True,
+    "diagnostics_s",
+    0.0,
+    "seconds between DiagnosticArrays on /diagnostics",
+    low=0.0,
+    low_open=True,
     special=((0.0, OFF),),
 )
 USE_SIM_TIME_PARAM = ParameterDescriptor("use_sim_time", False, "follow /clock instead of wall time")
@@ -128,9 +132,7 @@ class Node:
         self.callbacks = 0
         self._lost: dict[Subscription, tuple[int, int]] = {}  # (dropped, undecodable) last checked
         self._status_pub: Publisher | None = None
-        self._clock = Clock(
-            sim=self._declare(USE_SIM_TIME_PARAM)
-        )
+        self._clock = Clock(sim=self._declare(USE_SIM_TIME_PARAM))
         if self._clock.sim:
             self.create_subscription(messages.Clock, "/clock", self._on_clock, LATEST)
         self._worst: tuple[int, str] | None = None  # the most severe status reported since the last diagnostics
@@ -366,8 +368,13 @@ class Node:
         level, message = self._worst or (0, "ok")
         self._worst, self._diag_last_ns = None, now
         kv, status = KeyValue, DiagnosticStatus
-        entry = status(level=int(level), name=self.fully_qualified_name, message=message, hardware_id=_HOSTNAME,
-                       values=[kv(key=k, value=str(v)) for k, v in values.items()])  # fmt: skip
+        entry = status(
+            level=int(level),
+            name=self.fully_qualified_name,
+            message=message,
+            hardware_id=_HOSTNAME,
+            values=[kv(key=k, value=str(v)) for k, v in values.items()],
+        )
         self._diag_pub.publish(DiagnosticArray(header=header(now), status=[entry]))
 
     def check_subscriptions(self) -> None:
@@ -411,9 +418,7 @@ class Node:
     def handle_callback_error(self, where: str, err: BaseException) -> None:
         """Logs a failed callback, counts it, and reports it; the node and its process go on."""
         self.callback_errors += 1
-        self._logger.error(
-            "%s failed: %s: %s", where, type(err).__name__, err, exc_info=self.callback_errors <= 3
-        )
+        self._logger.error("%s failed: %s: %s", where, type(err).__name__, err, exc_info=self.callback_errors <= 3)
         try:
             self.report_status(2, f"{where} failed: {type(err).__name__}: {err}", errors=self.callback_errors)
         except Exception:  # reporting must never be the second failure

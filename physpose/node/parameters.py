@@ -149,9 +149,15 @@ def describe_parameters(params_class: type) -> list[ParameterDescriptor]:
         meta = f.metadata
         found.append(
             ParameterDescriptor(
-                f.name, default, str(meta.get("description", "")), meta.get("low"), meta.get("high"),
-                bool(meta.get("low_open", False)), bool(meta.get("high_open", False)),
-                tuple(meta.get("special", ())), tuple(meta.get("choices", ())),
+                f.name,
+                default,
+                str(meta.get("description", "")),
+                meta.get("low"),
+                meta.get("high"),
+                bool(meta.get("low_open", False)),
+                bool(meta.get("high_open", False)),
+                tuple(meta.get("special", ())),
+                tuple(meta.get("choices", ())),
             )
         )
     return found
@@ -174,9 +180,7 @@ def _check_scalar(name: str, value: Any, like: Any) -> Any:
             return str(value)  # `-p name:=007` reads as a number; a string was meant
     else:
         raise ParameterError(f"parameter {name}: unsupported default type {type(like).__name__}")
-    raise ParameterError(
-        f"parameter {name} expects {type(like).__name__}, got {value!r} ({type(value).__name__})"
-    )
+    raise ParameterError(f"parameter {name} expects {type(like).__name__}, got {value!r} ({type(value).__name__})")
 
 
 def coerce_parameter(descriptor: ParameterDescriptor, value: Any) -> Any:
@@ -269,9 +273,7 @@ def load_params_file(path: str | Path, node_names: Iterable[str]) -> dict[str, A
         if not any(fnmatch.fnmatchcase(n, str(pattern)) or str(pattern) in ("/**", "**") for n in names):
             continue
         if not isinstance(section, Mapping) or "ros__parameters" not in section:
-            raise ParameterError(
-                f"parameters file {path}: section {pattern!r} needs a 'ros__parameters' mapping"
-            )
+            raise ParameterError(f"parameters file {path}: section {pattern!r} needs a 'ros__parameters' mapping")
         params = section["ros__parameters"]
         if not isinstance(params, Mapping):
             raise ParameterError(f"parameters file {path}: {pattern}.ros__parameters must be a mapping")

@@ -73,9 +73,7 @@ def run_nodes(
                 nodes.append(build_node(spec, context))
             except Exception as err:
                 failed += 1
-                _log.error(
-                    "node %s (%s/%s) could not start: %s", spec.name or spec.exec, spec.pkg, spec.exec, err
-                )
+                _log.error("node %s (%s/%s) could not start: %s", spec.name or spec.exec, spec.pkg, spec.exec, err)
         if not nodes:
             return 1
         use_threads = len(nodes) > 1 if multithreaded is None else multithreaded

@@ -55,10 +55,14 @@ class NodeSpec:
     def to_dict(self) -> dict[str, Any]:
         """The JSON spec (lists, no location)."""
         return {
-            "exec": self.exec, "pkg": self.pkg, "name": self.name, "namespace": self.namespace,
-            "parameters": dict(self.parameters), "remappings": list(self.remappings),
+            "exec": self.exec,
+            "pkg": self.pkg,
+            "name": self.name,
+            "namespace": self.namespace,
+            "parameters": dict(self.parameters),
+            "remappings": list(self.remappings),
             "params_files": list(self.params_files),
-        }  # fmt: skip
+        }
 
     def run_arguments(self) -> list[str]:
         """The arguments after `physpose run`."""
@@ -80,9 +84,7 @@ class NodeSpec:
 def format_param_value(value: ParamValue) -> str:
     """The YAML text of a parameter value, as `-p key:=value` expects (it reads the value as YAML)."""
     if isinstance(value, list):  # strings are quoted in a flow list, where ',' and ']' are syntax
-        return (
-            "[" + ", ".join(_quoted(i) if isinstance(i, str) else format_param_value(i) for i in value) + "]"
-        )
+        return "[" + ", ".join(_quoted(i) if isinstance(i, str) else format_param_value(i) for i in value) + "]"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):

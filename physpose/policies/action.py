@@ -79,8 +79,9 @@ class ActionSpace:
         out = np.zeros(self.size)
         out[:nu] = (np.asarray(action.targets) - np.asarray(joint_angles) - self.target_offset) / self.target_scale
         if action.residual is not None:
-            out[nu : nu + 6] = np.clip(np.asarray(action.residual) / self._limits(), -self.residual_clip,
-                                       self.residual_clip)  # fmt: skip
+            out[nu : nu + 6] = np.clip(
+                np.asarray(action.residual) / self._limits(), -self.residual_clip, self.residual_clip
+            )
         if action.kp_scale is not None:
             out[nu + 6 : nu + 6 + m] = np.log(np.broadcast_to(action.kp_scale, (m,)))
         if action.kd_scale is not None:
@@ -103,7 +104,11 @@ class ActionSpace:
     def from_dict(d: dict[str, Any]) -> ActionSpace:
         b = d["residual_bound"]
         return ActionSpace(
-            np.asarray(d["target_offset"], dtype=np.float64), np.asarray(d["target_scale"], dtype=np.float64),
-            ResidualBound(float(b["force_bw"]), float(b["torque_nm"])), float(d["weight_n"]), int(d["substeps"]),
-            float(d["meta_log_range"]), float(d["residual_clip"]),
-        )  # fmt: skip
+            np.asarray(d["target_offset"], dtype=np.float64),
+            np.asarray(d["target_scale"], dtype=np.float64),
+            ResidualBound(float(b["force_bw"]), float(b["torque_nm"])),
+            float(d["weight_n"]),
+            int(d["substeps"]),
+            float(d["meta_log_range"]),
+            float(d["residual_clip"]),
+        )

@@ -31,8 +31,9 @@ class Normalizer:
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> Normalizer:
-        return Normalizer(np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64),
-                          float(d.get("clip", 5.0)))  # fmt: skip
+        return Normalizer(
+            np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64), float(d.get("clip", 5.0))
+        )
 
 
 class RunningNormalizer:

@@ -42,7 +42,6 @@ __all__ = [
 ]
 
 
-
 class FrameType(IntEnum):
     HEARTBEAT = 0x01
     POSE_FORECAST = 0x10
@@ -216,9 +215,9 @@ def compact_trajectories(msg: AgentTrajectories, channel: int, max_agents: int, 
     samples = np.asarray(msg.samples, np.float32)
     if samples.size != s * a * t * 2 or len(msg.agent_ids) != a:
         raise SerialBridgeError(
-            f"AgentTrajectories has {samples.size} sample values and {len(msg.agent_ids)} ids for "
-            f"{s}x{a}x{t}x2", "payload",
-        )  # fmt: skip
+            f"AgentTrajectories has {samples.size} sample values and {len(msg.agent_ids)} ids for {s}x{a}x{t}x2",
+            "payload",
+        )
     best, weight = _best_sample(msg.weights, s, "AgentTrajectories")
     agents, steps = min(a, max_agents, 255), min(t, max_steps, 255)
     chosen = samples.reshape(s, a, t, 2)[best, :agents, :steps]

@@ -230,12 +230,30 @@ class _Messages:
     def clock(self, t: int) -> None:
         self._write("/clock", t, self.Clock(clock=time_from_ns(t)), "rosgraph_msgs/msg/Clock")
 
-    def pose(self, t: int, qpos: NDArray[np.float64], qvel: NDArray[np.float64], bodies: NDArray[np.float64],
-             residual: NDArray[np.float64], resets: int, fail_safe: bool, failing: bool) -> None:  # fmt: skip
+    def pose(
+        self,
+        t: int,
+        qpos: NDArray[np.float64],
+        qvel: NDArray[np.float64],
+        bodies: NDArray[np.float64],
+        residual: NDArray[np.float64],
+        resets: int,
+        fail_safe: bool,
+        failing: bool,
+    ) -> None:
         msg = human_pose(
-            t, "world", list(self.h.hinge_names), qpos, qvel, list(BODY_NAMES), bodies,
-            fail_safe=fail_safe, resets=resets, residual=residual, failing=failing,
-        )  # fmt: skip
+            t,
+            "world",
+            list(self.h.hinge_names),
+            qpos,
+            qvel,
+            list(BODY_NAMES),
+            bodies,
+            fail_safe=fail_safe,
+            resets=resets,
+            residual=residual,
+            failing=failing,
+        )
         self._write("/human_pose", t, msg, "physpose_msgs/msg/HumanPose")
 
     def camera_image(self, t: int, cam: _Camera, rgb: NDArray[np.uint8]) -> Any:
@@ -394,8 +412,16 @@ def generate(
                             flow_valid[k] = True
                         prev_frame = frame
                 residual = tracked.residuals[k - 1] if k > 0 else np.zeros(6)
-                msgs.pose(t, qpos[k], qvel[k], bodies[k], residual, int(resets[: k + 1].sum()), bool(resets[k]),
-                          bool(tracked.failing[k]))  # fmt: skip
+                msgs.pose(
+                    t,
+                    qpos[k],
+                    qvel[k],
+                    bodies[k],
+                    residual,
+                    int(resets[: k + 1].sum()),
+                    bool(resets[k]),
+                    bool(tracked.failing[k]),
+                )
                 if progress is not None and ((k + 1) % 15 == 0 or k == n - 1):
                     progress(k + 1, n, rendered / render_s if render_s > 0 else 0.0)
             topics = dict(writer.topics)
@@ -406,20 +432,40 @@ def generate(
     if opts.arrays:
         result.arrays = arrays_path(out)
         bound = physics.bound
-        meta = {"options": asdict(opts), "motion": motion.name, "fps": fps, "frames": n, "resets": result.resets,
-                "reset_causes": tracked.reset_causes, "residual_bound": [bound.force_bw, bound.torque_nm],
-                "flow": asdict(DEFAULT_FLOW) if flow is not None else None,
-                "scene": {"room": scene.room, "boxes": scene.boxes, "cameras": [asdict(c) for c in scene.cameras]},
-                "arrays": ARRAYS_DOC}  # fmt: skip
+        meta = {
+            "options": asdict(opts),
+            "motion": motion.name,
+            "fps": fps,
+            "frames": n,
+            "resets": result.resets,
+            "reset_causes": tracked.reset_causes,
+            "residual_bound": [bound.force_bw, bound.torque_nm],
+            "flow": asdict(DEFAULT_FLOW) if flow is not None else None,
+            "scene": {"room": scene.room, "boxes": scene.boxes, "cameras": [asdict(c) for c in scene.cameras]},
+            "arrays": ARRAYS_DOC,
+        }
         arrays: dict[str, NDArray[Any]] = {
-            "stamps_ns": stamps, "qpos": qpos, "qvel": qvel, "ref_qpos": tracked.ref_qpos, "ref_qvel": motion.qvel,
-            "targets": tracked.targets, "residuals": tracked.residuals, "needed": tracked.needed,
-            "saturated": tracked.saturated, "residual_bound": np.array([bound.force_bw, bound.torque_nm]),
-            "features": features, "resets": resets, "reset_causes": np.array(tracked.reset_causes, dtype=str),
-            "failing": tracked.failing, "body_names": np.array(BODY_NAMES), "body_positions": bodies,
-            "keypoint_names": np.array(kp_names), "keypoints_3d": sites,
-            "cameras": np.array([c.topic for c in cams]), "meta_json": np.array(json.dumps(meta)),
-        }  # fmt: skip
+            "stamps_ns": stamps,
+            "qpos": qpos,
+            "qvel": qvel,
+            "ref_qpos": tracked.ref_qpos,
+            "ref_qvel": motion.qvel,
+            "targets": tracked.targets,
+            "residuals": tracked.residuals,
+            "needed": tracked.needed,
+            "saturated": tracked.saturated,
+            "residual_bound": np.array([bound.force_bw, bound.torque_nm]),
+            "features": features,
+            "resets": resets,
+            "reset_causes": np.array(tracked.reset_causes, dtype=str),
+            "failing": tracked.failing,
+            "body_names": np.array(BODY_NAMES),
+            "body_positions": bodies,
+            "keypoint_names": np.array(kp_names),
+            "keypoints_3d": sites,
+            "cameras": np.array([c.topic for c in cams]),
+            "meta_json": np.array(json.dumps(meta)),
+        }
         if ego_flow is not None:
             arrays["ego_flow"], arrays["ego_flow_valid"] = ego_flow, flow_valid
         for cam in cams:

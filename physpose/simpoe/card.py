@@ -59,14 +59,21 @@ class SimpoeCard(ModelCard, kind="simpoe"):
             "model": "SimPoE (thesis ch. 5): kinematic refinement unit and kinematics-aware control generation "
             "unit over the inverse-dynamics expert; reimplemented from the thesis text",
             "action": self.action.to_dict(),
-            "refine": {"iterations": self.iterations, "update_scale": self.update_scale.tolist(),
-                       "features": "physpose.simpoe.policy.refine_features", "normalizer": self.refine_norm.to_dict()},
-            "control": {"features": "physpose.simpoe.policy.control_features",
-                        "normalizer": self.control_norm.to_dict(), "value_scale": self.value_scale},
+            "refine": {
+                "iterations": self.iterations,
+                "update_scale": self.update_scale.tolist(),
+                "features": "physpose.simpoe.policy.refine_features",
+                "normalizer": self.refine_norm.to_dict(),
+            },
+            "control": {
+                "features": "physpose.simpoe.policy.control_features",
+                "normalizer": self.control_norm.to_dict(),
+                "value_scale": self.value_scale,
+            },
             "fail_safe": {"kappa": self.fail_safe_kappa, "consecutive": self.fail_safe_consecutive},
             "networks": self.networks_entry(),
             **self.shared_entries(),
-        }  # fmt: skip
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], path: Path) -> SimpoeCard:

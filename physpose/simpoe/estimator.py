@@ -428,9 +428,21 @@ class BodyEstimator:
         if result.fitted:
             person.fits = [*person.fits[-1:], (stamp_ns, q_fit.copy())]
             person.velocity = v_fit.copy()
-        return BodyEstimate(person.id, qpos, qvel, q_kin.copy(), bodies, residual, person.resets, failing,
-                            self._reprojection(person, qpos, keypoints), value, fail_safe,
-                            None if refined is None else refined.copy(), teleport_m)  # fmt: skip
+        return BodyEstimate(
+            person.id,
+            qpos,
+            qvel,
+            q_kin.copy(),
+            bodies,
+            residual,
+            person.resets,
+            failing,
+            self._reprojection(person, qpos, keypoints),
+            value,
+            fail_safe,
+            None if refined is None else refined.copy(),
+            teleport_m,
+        )
 
     def _control(self, person: Person, base: Action, q_ref: Array, v_ref: Array) -> tuple[Action, float]:
         """The policy's correction of the expert's action toward the (refined) fit, and its value."""

@@ -69,10 +69,12 @@ def control_features(humanoid: Humanoid, qpos: Array, qvel: Array, target_q: Arr
     hq = humanoid.actuator_qpos
     rel = quat.to_rotation(qpos[3:7]).inv() * quat.to_rotation(target_q[3:7])
     heading = quat.heading_rotation(qpos[3:7])
-    return np.concatenate([
-        state_features(humanoid, qpos, qvel),
-        state_features(humanoid, target_q, target_v),
-        target_q[hq] - qpos[hq],
-        heading.T @ quat.mat(qpos[3:7]) @ rel.as_rotvec(),
-        to_heading_frame(qpos[3:7], target_q[:3] - qpos[:3]),
-    ])  # fmt: skip
+    return np.concatenate(
+        [
+            state_features(humanoid, qpos, qvel),
+            state_features(humanoid, target_q, target_v),
+            target_q[hq] - qpos[hq],
+            heading.T @ quat.mat(qpos[3:7]) @ rel.as_rotvec(),
+            to_heading_frame(qpos[3:7], target_q[:3] - qpos[:3]),
+        ]
+    )

@@ -27,18 +27,45 @@ BLAZEPOSE_ERRORS_PX: dict[str, tuple[float, float]] = {
 # which measured group stands for each `kp_*` site (the upper body for head and arms, the ankles for
 # everything below the knee)
 SITE_GROUPS: dict[str, str] = {
-    "pelvis": "hips", "torso": "shoulders", "head": "shoulders", "head_top": "shoulders",
-    "right_upper_arm": "shoulders", "right_lower_arm": "shoulders", "right_hand": "shoulders",
-    "left_upper_arm": "shoulders", "left_lower_arm": "shoulders", "left_hand": "shoulders",
-    "right_thigh": "hips", "left_thigh": "hips", "right_shin": "ankles", "left_shin": "ankles",
-    "right_foot": "ankles", "left_foot": "ankles", "right_toe": "ankles", "left_toe": "ankles",
+    "pelvis": "hips",
+    "torso": "shoulders",
+    "head": "shoulders",
+    "head_top": "shoulders",
+    "right_upper_arm": "shoulders",
+    "right_lower_arm": "shoulders",
+    "right_hand": "shoulders",
+    "left_upper_arm": "shoulders",
+    "left_lower_arm": "shoulders",
+    "left_hand": "shoulders",
+    "right_thigh": "hips",
+    "left_thigh": "hips",
+    "right_shin": "ankles",
+    "left_shin": "ankles",
+    "right_foot": "ankles",
+    "left_foot": "ankles",
+    "right_toe": "ankles",
+    "left_toe": "ankles",
     # COCO-17 (BlazePose's layout): the face and arms as the shoulders, the hips as the hips, below as the ankles
-    "nose": "shoulders", "left_eye": "shoulders", "right_eye": "shoulders", "left_ear": "shoulders",
-    "right_ear": "shoulders", "left_shoulder": "shoulders", "right_shoulder": "shoulders",
-    "left_elbow": "shoulders", "right_elbow": "shoulders", "left_wrist": "shoulders", "right_wrist": "shoulders",
-    "left_hip": "hips", "right_hip": "hips", "left_knee": "ankles", "right_knee": "ankles",
-    "left_ankle": "ankles", "right_ankle": "ankles",
-}  # fmt: skip
+    "nose": "shoulders",
+    "left_eye": "shoulders",
+    "right_eye": "shoulders",
+    "left_ear": "shoulders",
+    "right_ear": "shoulders",
+    "left_shoulder": "shoulders",
+    "right_shoulder": "shoulders",
+    "left_elbow": "shoulders",
+    "right_elbow": "shoulders",
+    "left_wrist": "shoulders",
+    "right_wrist": "shoulders",
+    "left_hip": "hips",
+    "right_hip": "hips",
+    "left_knee": "ankles",
+    "right_knee": "ankles",
+    "left_ankle": "ankles",
+    "right_ankle": "ankles",
+}
+
+
 @dataclass(frozen=True)
 class KeypointNoise:
     """Detector-like 2D noise on ground-truth keypoints.

@@ -78,8 +78,16 @@ def _generate_one(args: tuple[SequenceSpec, str, str | None, int, int]) -> str:
 
     spec, out_dir, data, cameras, seed = args
     out = Path(out_dir) / f"{spec.name}.mcap"
-    opts = GenerateOptions(motion=spec.name, cameras=("third",), third_cameras=cameras, seconds=spec.seconds,
-                           seed=seed, data=data, render=False, overwrite=True)  # fmt: skip
+    opts = GenerateOptions(
+        motion=spec.name,
+        cameras=("third",),
+        third_cameras=cameras,
+        seconds=spec.seconds,
+        seed=seed,
+        data=data,
+        render=False,
+        overwrite=True,
+    )
     generate(opts, out, progress=None, motion=build_motion(spec, data))
     return str(out.with_suffix(".npz"))
 
@@ -146,9 +154,17 @@ def load_body_sequence(path: str | Path, coco17: bool = True) -> BodySequence:
     cams = [str(c) for c in a["cameras"] if str(c) != "ego"]
     if not cams:
         raise ValueError(f"{path}: no third-person camera")
-    seq = BodySequence(Path(path).stem, a["stamps_ns"].astype(np.int64), a["qpos"], a["qvel"], a["body_positions"],
-                       a["failing"].astype(bool), a["resets"].astype(bool), [str(n) for n in a["keypoint_names"]],
-                       hash=content_hash(a))  # fmt: skip
+    seq = BodySequence(
+        Path(path).stem,
+        a["stamps_ns"].astype(np.int64),
+        a["qpos"],
+        a["qvel"],
+        a["body_positions"],
+        a["failing"].astype(bool),
+        a["resets"].astype(bool),
+        [str(n) for n in a["keypoint_names"]],
+        hash=content_hash(a),
+    )
     for cam in cams:
         kp = np.asarray(a[f"{cam}_keypoints"], dtype=np.float64)
         k = np.asarray(a[f"{cam}_K"], dtype=np.float64)

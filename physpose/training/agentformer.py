@@ -335,8 +335,14 @@ def export_onnx(model: AgentFormer, path: Path, agents: int = 4) -> None:
     model.eval()
     past = torch.randn(agents, PAST_STEPS, 2)
     eps = torch.randn(model.a.k, agents, model.a.dz)
-    toolkit.export_onnx(model, (past, eps), path, ["past", "eps"], ["samples"],
-                        {"past": {0: "agents"}, "eps": {1: "agents"}, "samples": {1: "agents"}})
+    toolkit.export_onnx(
+        model,
+        (past, eps),
+        path,
+        ["past", "eps"],
+        ["samples"],
+        {"past": {0: "agents"}, "eps": {1: "agents"}, "samples": {1: "agents"}},
+    )
 
 
 @torch.no_grad()
@@ -512,9 +518,15 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     export_onnx(model, onnx_path)
     ade, fde = evaluate(model, val_final)
     loss_curve_png(
-        out / f"{a.fold}_loss.png", curves.series, curves.every, a.fold,
-        stages=("cvae", "sampler"), twin="val_ade", twin_label="val ADE (m)", ylabel="loss (m², per agent)",
-    )  # fmt: skip
+        out / f"{a.fold}_loss.png",
+        curves.series,
+        curves.every,
+        a.fold,
+        stages=("cvae", "sampler"),
+        twin="val_ade",
+        twin_label="val ADE (m)",
+        ylabel="loss (m², per agent)",
+    )
     from physpose.trajectories.card import write_card
 
     card = write_card(

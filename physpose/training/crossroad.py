@@ -193,8 +193,16 @@ def best_fixed_set(futures: F64, n: int, rng: np.random.Generator, restarts: int
 # 4. Training
 
 
-def fit(name: str, params: list[nn.Parameter], steps: int, lr: float, step_fn: Any, val_fn: Any,
-        modules: list[nn.Module], every: int) -> dict[str, Any]:  # fmt: skip
+def fit(
+    name: str,
+    params: list[nn.Parameter],
+    steps: int,
+    lr: float,
+    step_fn: Any,
+    val_fn: Any,
+    modules: list[nn.Module],
+    every: int,
+) -> dict[str, Any]:
     """Adam for `steps`; val (lower is better) every `every` steps; the best state is kept."""
     opt = torch.optim.Adam(params, lr=lr)
     best, state, history = math.inf, None, []
@@ -253,8 +261,16 @@ def run_one(a: CrossroadArgs, setting: str, seed: int) -> dict[str, Any]:
         return evaluate(model.decode(c, z_fn(c)).double().numpy(), val, a.mm_eps)["ade"]
 
     t0 = time.monotonic()
-    log["cVAE"] = fit(f"{setting} s{seed} cVAE", list(model.parameters()), a.cvae_steps, a.lr, cvae_step,
-                      lambda: val_ade(lambda c: val_z), [model], a.val_every)  # fmt: skip
+    log["cVAE"] = fit(
+        f"{setting} s{seed} cVAE",
+        list(model.parameters()),
+        a.cvae_steps,
+        a.lr,
+        cvae_step,
+        lambda: val_ade(lambda c: val_z),
+        [model],
+        a.val_every,
+    )
     for p in model.parameters():
         p.requires_grad_(False)
     with torch.no_grad():
@@ -282,8 +298,16 @@ def run_one(a: CrossroadArgs, setting: str, seed: int) -> dict[str, Any]:
             return loss
 
         lr = 10 * a.lr if method == "fixed codes" else a.lr  # free codes: no network between them and the loss
-        log[method] = fit(f"{setting} s{seed} {method}", list(net.parameters()), a.sampler_steps, lr, step,
-                          lambda net=net: val_ade(lambda c: net(c)), [net], a.val_every)  # fmt: skip
+        log[method] = fit(
+            f"{setting} s{seed} {method}",
+            list(net.parameters()),
+            a.sampler_steps,
+            lr,
+            step,
+            lambda net=net: val_ade(lambda c: net(c)),
+            [net],
+            a.val_every,
+        )
         samplers[method] = net
     train_futures = sp.train.futures - sp.train.pasts[:, 1:2]
     fixed = torch.tensor(best_fixed_set(train_futures, a.n, np.random.default_rng(seed)).reshape(a.n, 6))
@@ -311,9 +335,12 @@ def run_one(a: CrossroadArgs, setting: str, seed: int) -> dict[str, Any]:
 
 def table(results: dict[str, dict[int, dict[str, Any]]], a: CrossroadArgs) -> str:
     split = "test (1,000 examples per seed)" if a.eval_split == "test" else f"VAL ({a.val_n} examples per seed)"
-    lines = [f"Crossroad (§8.5.1), N = {a.n} samples, {split}, mean ± std over seeds "
-             f"{a.seeds}; multi-modal ground truth within {a.mm_eps} of the past; "
-             "ADE/FDE lower is better, ASD/FSD higher is more diverse:", ""]  # fmt: skip
+    lines = [
+        f"Crossroad (§8.5.1), N = {a.n} samples, {split}, mean ± std over seeds "
+        f"{a.seeds}; multi-modal ground truth within {a.mm_eps} of the past; "
+        "ADE/FDE lower is better, ASD/FSD higher is more diverse:",
+        "",
+    ]
     head = "| method | " + " | ".join(f"{s} {m}" for s in results for m in ("ADE", "FDE", "ASD", "FSD")) + " |"
     lines += [head, "|---" * (1 + 4 * len(results)) + "|"]
     for method in METHODS + REFERENCES:
@@ -324,10 +351,13 @@ def table(results: dict[str, dict[int, dict[str, Any]]], a: CrossroadArgs) -> st
                 cells.append(f"{v.mean():.3f} ± {v.std():.3f}")
         name = method if method in METHODS else f"*{method}* (reference)"
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", "References: *fixed codes* are N codes shared by every context, trained on MCL's loss (the best "
-              "the shared decoder gives any sampler that ignores the context); *best fixed set* is N futures fitted "
-              "to the training futures (the routes do not depend on the context, so this is the best any N "
-              "samples can do, up to the fit)."]  # fmt: skip
+    lines += [
+        "",
+        "References: *fixed codes* are N codes shared by every context, trained on MCL's loss (the best "
+        "the shared decoder gives any sampler that ignores the context); *best fixed set* is N futures fitted "
+        "to the training futures (the routes do not depend on the context, so this is the best any N "
+        "samples can do, up to the fit).",
+    ]
     return "\n".join(lines)
 
 
@@ -339,8 +369,9 @@ def picture(results: dict[str, dict[int, dict[str, Any]]], path: Path) -> None:
     from matplotlib.patches import Rectangle
 
     settings = list(results)
-    fig, axes = plt.subplots(len(settings), len(METHODS), figsize=(3.2 * len(METHODS), 3.2 * len(settings)),
-                             squeeze=False)  # fmt: skip
+    fig, axes = plt.subplots(
+        len(settings), len(METHODS), figsize=(3.2 * len(METHODS), 3.2 * len(settings)), squeeze=False
+    )
     for i, setting in enumerate(settings):
         r = next(iter(results[setting].values()))
         past = np.asarray(r["example_pasts"][0])

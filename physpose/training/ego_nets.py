@@ -58,12 +58,16 @@ class FlowEncoder(nn.Module):
         self.register_buffer("flow_scale", torch.tensor(1.0 / np.maximum(flow_std, 1e-3), dtype=torch.float32))
         gh, gw = grid
         self.cnn = nn.Sequential(
-            nn.Conv2d(2, 16, 3, 1, 1), nn.ReLU(),
-            nn.Conv2d(16, 32, 4, 2, 1), nn.ReLU(),
-            nn.Conv2d(32, 32, 4, 2, 1), nn.ReLU(),
-            nn.Conv2d(32, 16, 3, 2, 1), nn.ReLU(),
+            nn.Conv2d(2, 16, 3, 1, 1),
+            nn.ReLU(),
+            nn.Conv2d(16, 32, 4, 2, 1),
+            nn.ReLU(),
+            nn.Conv2d(32, 32, 4, 2, 1),
+            nn.ReLU(),
+            nn.Conv2d(32, 16, 3, 2, 1),
+            nn.ReLU(),
             nn.Flatten(),
-        )  # fmt: skip
+        )
         with torch.no_grad():
             n = self.cnn(torch.zeros(1, 2, gh, gw)).shape[1]
         self.fc = nn.Sequential(nn.Linear(n, hidden), nn.ReLU())
@@ -213,9 +217,16 @@ def export_all(
         "kinematic_encoder": (_Graph(kinematic, "kinematic_encoder"), (torch.randn(1, context_frames, st),)),
         "kinematic_step": (_Graph(kinematic, "kinematic_step"), (torch.randn(1, st), torch.randn(1, 1, hd))),
     }
-    return {name: export_onnx(module, args, folder / f"{name}.onnx", *NETWORKS[name],
-                              dynamic_axes={"states": {1: "frames"}} if name == "kinematic_encoder" else None)
-            for name, (module, args) in examples.items()}  # fmt: skip
+    return {
+        name: export_onnx(
+            module,
+            args,
+            folder / f"{name}.onnx",
+            *NETWORKS[name],
+            dynamic_axes={"states": {1: "frames"}} if name == "kinematic_encoder" else None,
+        )
+        for name, (module, args) in examples.items()
+    }
 
 
 @torch.no_grad()
@@ -238,12 +249,16 @@ def check_exports(folder: Path, nets: dict[str, nn.Module], card: EgoCard) -> di
     z2, h2 = kin.step_normalized(kin.norm(state), hk)
     psi, phi1, h1, c1 = enc.step(flow, h0, c0)
     return {
-        "encoder": onnx_error(onnx["encoder"], {"flow": flow, "h": h0, "c": c0},
-                              {"psi": psi, "phi": phi1, "h_out": h1, "c_out": c1}),
+        "encoder": onnx_error(
+            onnx["encoder"], {"flow": flow, "h": h0, "c": c0}, {"psi": psi, "phi": phi1, "h_out": h1, "c_out": c1}
+        ),
         "regressor": onnx_error(onnx["regressor"], {"phi": phi}, {"state": reg(phi)}),
         "policy": onnx_error(onnx["policy"], {"state": state, "phi": phi}, {"action": pol(state, phi)}),
         "value": onnx_error(onnx["value"], {"state": state, "phi": phi}, {"value": val(state, phi)}),
         "kinematic_encoder": onnx_error(onnx["kinematic_encoder"], {"states": states}, {"h": hk[None]}),
-        "kinematic_step": onnx_error(onnx["kinematic_step"], {"state": state, "h": hk[None]},
-                                     {"next_state": kin.norm.inverse(z2), "h_out": h2[None]}),
-    }  # fmt: skip
+        "kinematic_step": onnx_error(
+            onnx["kinematic_step"],
+            {"state": state, "h": hk[None]},
+            {"next_state": kin.norm.inverse(z2), "h_out": h2[None]},
+        ),
+    }

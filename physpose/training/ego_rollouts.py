@@ -108,8 +108,9 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
     physics, controller, card = _W["physics"], _W["controller"], _W["card"]
     phi, video, seq = _W["phi"][spec.seq], _W["video"][spec.seq], _W["seqs"][spec.seq]
     a, _ = spec.segment
-    task = TrackingTask(_reference(spec.seq, spec.segment), start=spec.start - a, horizon=spec.horizon,
-                        init_noise=spec.init_noise)  # fmt: skip
+    task = TrackingTask(
+        _reference(spec.seq, spec.segment), start=spec.start - a, horizon=spec.horizon, init_noise=spec.init_noise
+    )
     env = Environment(physics, task, rng)
     ts = env.reset()
     controller.reset()
@@ -143,8 +144,14 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
         if ts.last:
             break
     result: dict[str, Any] = {k: np.asarray(v) for k, v in out.items() if v}
-    result.update(seq=spec.seq, failure=failure, final_state=ts.observation, final_frame=a + task.frame,
-                  spec=spec, jumps=controller.matcher.jumps)  # fmt: skip
+    result.update(
+        seq=spec.seq,
+        failure=failure,
+        final_state=ts.observation,
+        final_frame=a + task.frame,
+        spec=spec,
+        jumps=controller.matcher.jumps,
+    )
     return result
 
 

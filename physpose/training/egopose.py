@@ -95,24 +95,38 @@ class Data:
 def load_data(a: EgoArgs) -> Data:
     specs = {"train": EGO_SEQUENCES["train"], "val": EGO_SEQUENCES["val"]}
     if a.quick:  # two short sequences: enough to run every stage, not to learn
-        specs = {"train": (dataclasses.replace(specs["train"][3], name="quick_walk", seconds=4.5),),
-                 "val": (dataclasses.replace(specs["val"][1], name="quick_turn", seconds=4.5),)}  # fmt: skip
+        specs = {
+            "train": (dataclasses.replace(specs["train"][3], name="quick_walk", seconds=4.5),),
+            "val": (dataclasses.replace(specs["val"][1], name="quick_turn", seconds=4.5),),
+        }
     folder = Path(a.work) / "data"
 
     def progress(done: int, total: int, path: str) -> None:
         print(f"data: rendered {done}/{total} ({Path(path).stem})", flush=True)
 
-    paths = {k: [str(p) for p in generate_sequences(v, folder, data=a.data, jobs=a.jobs, progress=progress)]
-             for k, v in specs.items()}  # fmt: skip
+    paths = {
+        k: [str(p) for p in generate_sequences(v, folder, data=a.data, jobs=a.jobs, progress=progress)]
+        for k, v in specs.items()
+    }
     train = [load_sequence(p) for p in paths["train"]]
     val = [load_sequence(p) for p in paths["val"]]
     flows = np.concatenate([s.flow[s.flow_valid] for s in train])
     feats = np.concatenate([s.features for s in train])
     frames = sum(s.num_frames for s in train)
-    print(f"data: {len(train)} training sequences ({frames} frames, {frames / 30 / 60:.1f} min), "
-          f"{len(val)} val ({sum(s.num_frames for s in val)} frames)", flush=True)  # fmt: skip
-    return Data(train, val, paths["train"], paths["val"], flows.reshape(-1, 2).std(0).astype(np.float32),
-                feats.mean(0), np.maximum(feats.std(0), 1e-3))  # fmt: skip
+    print(
+        f"data: {len(train)} training sequences ({frames} frames, {frames / 30 / 60:.1f} min), "
+        f"{len(val)} val ({sum(s.num_frames for s in val)} frames)",
+        flush=True,
+    )
+    return Data(
+        train,
+        val,
+        paths["train"],
+        paths["val"],
+        flows.reshape(-1, 2).std(0).astype(np.float32),
+        feats.mean(0),
+        np.maximum(feats.std(0), 1e-3),
+    )
 
 
 def windows(seqs: list[EgoSequence], length: int, count: int, rng: np.random.Generator) -> list[tuple[int, int]]:
@@ -178,12 +192,20 @@ def train_encoder(
             v = float(((reg.normalized(enc(vf)[1]) - vz)[:, burn:] ** 2).mean())
         curves.point("encoder", "val_mse", v)
         if v < best:
-            best, best_state, since = v, ({k: t.clone() for k, t in enc.state_dict().items()},
-                                          {k: t.clone() for k, t in reg.state_dict().items()}), 0  # fmt: skip
+            best, best_state, since = (
+                v,
+                (
+                    {k: t.clone() for k, t in enc.state_dict().items()},
+                    {k: t.clone() for k, t in reg.state_dict().items()},
+                ),
+                0,
+            )
         else:
             since += 1
-        sys.stderr.write(f"\rencoder step {step} train {loss.item():.4f} val {v:.4f} (best {best:.4f}) "
-                         f"{budget.fraction() * 100:.0f}%")  # fmt: skip
+        sys.stderr.write(
+            f"\rencoder step {step} train {loss.item():.4f} val {v:.4f} (best {best:.4f}) "
+            f"{budget.fraction() * 100:.0f}%"
+        )
         sys.stderr.flush()
         if since >= a.patience:
             print(f"\nencoder: val has not improved for {since} checks ({50 * since} steps): stopping", flush=True)
@@ -228,9 +250,16 @@ def build_database(data: Data, path: Path) -> MotionDatabase:
             stops.append(np.full(b - a_, n + b - a_))
             names.append(f"{s.name}[{a_}:{b}]")
             n += b - a_
-    db = MotionDatabase(np.concatenate(rows_q), np.concatenate(rows_v), np.concatenate(rows_f),
-                        np.concatenate(starts), np.concatenate(stops), data.state_mean, data.state_std,
-                        names)  # fmt: skip
+    db = MotionDatabase(
+        np.concatenate(rows_q),
+        np.concatenate(rows_v),
+        np.concatenate(rows_f),
+        np.concatenate(starts),
+        np.concatenate(stops),
+        data.state_mean,
+        data.state_std,
+        names,
+    )
     db.save(path)
     return MotionDatabase.load(path)  # what the run time will read (float32 on disk)
 
@@ -240,14 +269,20 @@ def build_database(data: Data, path: Path) -> MotionDatabase:
 
 
 def numpy_policy(net: PolicyNet) -> NumpyMLP:
-    return NumpyMLP(linear_layers(net.net), net.norm.mean.numpy().astype(np.float64),
-                    net.norm.std.numpy().astype(np.float64))  # fmt: skip
+    return NumpyMLP(
+        linear_layers(net.net), net.norm.mean.numpy().astype(np.float64), net.norm.std.numpy().astype(np.float64)
+    )
 
 
 def episode_specs(
-    kind: str, seqs: list[EgoSequence], steps: int, horizon: int, rng: np.random.Generator, look_ahead: int,
+    kind: str,
+    seqs: list[EgoSequence],
+    steps: int,
+    horizon: int,
+    rng: np.random.Generator,
+    look_ahead: int,
     **kw: Any,
-) -> list[EpisodeSpec]:  # fmt: skip
+) -> list[EpisodeSpec]:
     """Episodes of `horizon` steps from random reset-free starts, about `steps` steps in all."""
     pool = [(i, a, b) for i, s in enumerate(seqs) for a, b in s.segments if b - a > horizon + look_ahead + 12]
     weights = np.array([b - a - horizon for _, a, b in pool], dtype=float)
@@ -267,12 +302,15 @@ def validate(workers: Pools, policy: PolicyNet, data: Data, a: EgoArgs, **nets: 
     """The controller with the mean correction from ground-truth states on val (10 s episodes): pose error
     per frame, falls, reward per step. The same episodes every time (seeded)."""
     horizon = 300 if not a.quick else 90
-    specs = episode_specs("eval", data.val, a.val_episodes * horizon, horizon, np.random.default_rng(123),
-                          a.look_ahead)  # fmt: skip
+    specs = episode_specs("eval", data.val, a.val_episodes * horizon, horizon, np.random.default_rng(123), a.look_ahead)
     res = workers.run(specs, {"policy": numpy_policy(policy), **nets})
     falls = float(sum(r["failure"] is not None for r in res))
-    return {"pose_error": float(stack(res, "pose_error").mean()), "episodes": float(len(res)), "falls": falls,
-            "reward": float(stack(res, "reward").mean())}  # fmt: skip
+    return {
+        "pose_error": float(stack(res, "pose_error").mean()),
+        "episodes": float(len(res)),
+        "falls": falls,
+        "reward": float(stack(res, "reward").mean()),
+    }
 
 
 def score(v: dict[str, float]) -> float:
@@ -282,8 +320,13 @@ def score(v: dict[str, float]) -> float:
 
 def choose_matching(a: EgoArgs, data: Data, workers: Pools, policy: PolicyNet) -> tuple[MatchSettings, dict[str, Any]]:
     """Matching weights chosen on val (the controller alone: the correction is still zero)."""
-    grid = [MatchSettings(1.0, 1.0), MatchSettings(0.5, 1.0), MatchSettings(0.25, 1.0, search_every=3),
-            MatchSettings(0.1, 1.0, search_every=2), MatchSettings(0.0, 1.0, search_every=3)]  # fmt: skip
+    grid = [
+        MatchSettings(1.0, 1.0),
+        MatchSettings(0.5, 1.0),
+        MatchSettings(0.25, 1.0, search_every=3),
+        MatchSettings(0.1, 1.0, search_every=2),
+        MatchSettings(0.0, 1.0, search_every=3),
+    ]
     if a.quick:
         grid = grid[:2]
     rows: list[dict[str, Any]] = []
@@ -292,8 +335,11 @@ def choose_matching(a: EgoArgs, data: Data, workers: Pools, policy: PolicyNet) -
         v = validate(workers, policy, data, a, match=m)
         scores.append(score(v))
         rows.append({"match": dataclasses.asdict(m), "val": v, "score": scores[-1]})
-        print(f"matching: state {m.state_weight}, video {m.video_weight}, every {m.search_every}: val pose error "
-              f"{v['pose_error']:.4f}, falls {v['falls']:.0f}/{v['episodes']:.0f}", flush=True)  # fmt: skip
+        print(
+            f"matching: state {m.state_weight}, video {m.video_weight}, every {m.search_every}: val pose error "
+            f"{v['pose_error']:.4f}, falls {v['falls']:.0f}/{v['episodes']:.0f}",
+            flush=True,
+        )
     best = int(np.argmin(scores))
     return grid[best], {"candidates": rows, "chosen": dataclasses.asdict(grid[best])}
 
@@ -302,12 +348,15 @@ def choose_matching(a: EgoArgs, data: Data, workers: Pools, policy: PolicyNet) -
 # 5. PPO on the correction, with the value function; the fail-safe's value
 
 
-def advantages(res: list[dict[str, Any]], values: list[Array], finals: Array, gamma: float,
-               lam: float) -> tuple[Array, Array]:  # fmt: skip
+def advantages(
+    res: list[dict[str, Any]], values: list[Array], finals: Array, gamma: float, lam: float
+) -> tuple[Array, Array]:
     """(advantages, returns) by GAE per episode (physpose.training.toolkit.gae): a fall is terminal, an
     episode cut at its horizon bootstraps from the value of its final state."""
-    out = [gae(r["reward"], v, 0.0 if r["failure"] is not None else float(vf), gamma, lam)
-           for r, v, vf in zip(res, values, finals, strict=True)]  # fmt: skip
+    out = [
+        gae(r["reward"], v, 0.0 if r["failure"] is not None else float(vf), gamma, lam)
+        for r, v, vf in zip(res, values, finals, strict=True)
+    ]
     return np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out])
 
 
@@ -328,8 +377,9 @@ def fit_value(value: ValueNet, opt: torch.optim.Optimizer, x: Tensor, p: Tensor,
     return float(loss.item())
 
 
-def rollout_arrays(res: list[dict[str, Any]], phi: list[NDArray[np.float32]], la: int,
-                   value: ValueNet) -> tuple[list[NDArray[np.float32]], list[Array], Array]:  # fmt: skip
+def rollout_arrays(
+    res: list[dict[str, Any]], phi: list[NDArray[np.float32]], la: int, value: ValueNet
+) -> tuple[list[NDArray[np.float32]], list[Array], Array]:
     """Per episode: the phi each step read, the values of its states; the values of the final states."""
     ph = [phi[r["seq"]][r["frame"] + 1 + la] for r in res]
     values = [value_of(value, r["state"], p) for r, p in zip(res, ph, strict=True)]
@@ -345,8 +395,15 @@ def _log_prob(policy: PolicyNet, x: Tensor, p: Tensor, act: Tensor, std: Tensor,
 PPO_STD = 0.05  # std of the Gaussian correction (normalized action units: 0.05 rad-scale target offsets)
 
 
-def ppo(a: EgoArgs, data: Data, workers: Pools, phi: list[NDArray[np.float32]], policy: PolicyNet,
-        curves: Curves, rng: np.random.Generator) -> tuple[PolicyNet, ValueNet, dict[str, Any]]:  # fmt: skip
+def ppo(
+    a: EgoArgs,
+    data: Data,
+    workers: Pools,
+    phi: list[NDArray[np.float32]],
+    policy: PolicyNet,
+    curves: Curves,
+    rng: np.random.Generator,
+) -> tuple[PolicyNet, ValueNet, dict[str, Any]]:
     value = ValueNet(state_normalizer(data.state_mean, data.state_std))
     vopt = torch.optim.Adam(value.net.parameters(), lr=a.value_lr)
     popt = torch.optim.Adam(policy.net.parameters(), lr=a.ppo_lr)
@@ -377,9 +434,14 @@ def ppo(a: EgoArgs, data: Data, workers: Pools, phi: list[NDArray[np.float32]], 
         falls = sum(r["failure"] is not None for r in res)
         curves.point("ppo", "reward_per_step", rew)
         curves.point("ppo", "value_mse", vloss)
-        row: dict[str, Any] = {"iteration": it, "reward_per_step": round(rew, 4), "falls": falls,
-                               "episodes": len(res), "value_mse": round(vloss, 4),
-                               "seconds": round(time.monotonic() - t0, 1)}  # fmt: skip
+        row: dict[str, Any] = {
+            "iteration": it,
+            "reward_per_step": round(rew, 4),
+            "falls": falls,
+            "episodes": len(res),
+            "value_mse": round(vloss, 4),
+            "seconds": round(time.monotonic() - t0, 1),
+        }
         if it > 2 and it % 3 == 0:
             v = validate(workers, policy, data, a)
             row["val"] = v
@@ -390,16 +452,27 @@ def ppo(a: EgoArgs, data: Data, workers: Pools, phi: list[NDArray[np.float32]], 
         shown = ""
         if "val" in row:
             shown = f", val pose error {row['val']['pose_error']:.4f} falls {row['val']['falls']:.0f}"
-        print(f"ppo {it}: reward/step {rew:.3f}, {falls}/{len(res)} fell, value MSE {vloss:.3f}{shown} "
-              f"({row['seconds']} s, {budget.fraction() * 100:.0f}% of budget)", flush=True)  # fmt: skip
+        print(
+            f"ppo {it}: reward/step {rew:.3f}, {falls}/{len(res)} fell, value MSE {vloss:.3f}{shown} "
+            f"({row['seconds']} s, {budget.fraction() * 100:.0f}% of budget)",
+            flush=True,
+        )
     policy.load_state_dict(best[1])
     log["kept"] = best[2]
     print(f"ppo: kept {best[2]} (val score {best[0]:.4f})", flush=True)
     return policy, value, log
 
 
-def fit_failsafe_value(a: EgoArgs, data: Data, workers: Pools, phi: list[NDArray[np.float32]], policy: PolicyNet,
-                       value: ValueNet, curves: Curves, rng: np.random.Generator) -> dict[str, Any]:  # fmt: skip
+def fit_failsafe_value(
+    a: EgoArgs,
+    data: Data,
+    workers: Pools,
+    phi: list[NDArray[np.float32]],
+    policy: PolicyNet,
+    value: ValueNet,
+    curves: Curves,
+    rng: np.random.Generator,
+) -> dict[str, Any]:
     """The value of the kept controller, with pushes so that falling states are in its data."""
     opt = torch.optim.Adam(value.net.parameters(), lr=a.value_lr)
     budget = Budget(60 * a.value_minutes)
@@ -418,8 +491,9 @@ def fit_failsafe_value(a: EgoArgs, data: Data, workers: Pools, phi: list[NDArray
     return log
 
 
-def calibrate_fail_safe(a: EgoArgs, data: Data, val_pool: Workers, val_phi: list[NDArray[np.float32]],
-                        policy: PolicyNet, value: ValueNet) -> tuple[float, int, dict[str, Any]]:  # fmt: skip
+def calibrate_fail_safe(
+    a: EgoArgs, data: Data, val_pool: Workers, val_phi: list[NDArray[np.float32]], policy: PolicyNet, value: ValueNet
+) -> tuple[float, int, dict[str, Any]]:
     """kappa and the low frames in a row of the value fail-safe, on val (physpose.policies.failsafe.calibrate,
     SimPoE's too): the rule runs over the values of pushed and unpushed val episodes; a firing within 1.5 s
     before a fall detects it, any other is a false alarm; the best of detections - false alarms wins. The
@@ -427,16 +501,25 @@ def calibrate_fail_safe(a: EgoArgs, data: Data, val_pool: Workers, val_phi: list
     than false alarms) is still written, with a warning, and the calibration records `accepted`."""
     from physpose.policies.failsafe import calibrate
 
-    specs = episode_specs("value", data.val, a.val_episodes * 2 * a.horizon, a.horizon,
-                          np.random.default_rng(7), a.look_ahead, push_prob=0.5)  # fmt: skip
+    specs = episode_specs(
+        "value",
+        data.val,
+        a.val_episodes * 2 * a.horizon,
+        a.horizon,
+        np.random.default_rng(7),
+        a.look_ahead,
+        push_prob=0.5,
+    )
     res = val_pool.run(specs, {"policy": numpy_policy(policy)})
     _, values, _ = rollout_arrays(res, val_phi, a.look_ahead, value)
     falls = sum(r["failure"] is not None for r in res)
     best, rows = calibrate([(list(v), r["failure"] is not None) for r, v in zip(res, values, strict=True)])
-    print(f"fail-safe: {falls} of {len(res)} val episodes fell; kappa {best['kappa']}, {best['consecutive']} "
-          f"frame(s): {best['detected']} detected, {best['false_alarms']} false alarms"
-          + ("" if best["accepted"] else " (not better than none: run ego_pose with fail_safe: off)"),
-          flush=True)  # fmt: skip
+    print(
+        f"fail-safe: {falls} of {len(res)} val episodes fell; kappa {best['kappa']}, {best['consecutive']} "
+        f"frame(s): {best['detected']} detected, {best['false_alarms']} false alarms"
+        + ("" if best["accepted"] else " (not better than none: run ego_pose with fail_safe: off)"),
+        flush=True,
+    )
     info = {"episodes": len(res), "falls": falls, "accepted": best["accepted"], "candidates": rows}
     return float(best["kappa"]), int(best["consecutive"]), info
 
@@ -445,8 +528,9 @@ def calibrate_fail_safe(a: EgoArgs, data: Data, val_pool: Workers, val_phi: list
 # 6. The kinematic baseline
 
 
-def train_kinematic(a: EgoArgs, data: Data, card: EgoCard, curves: Curves,
-                    rng: np.random.Generator) -> KinematicBaseline:  # fmt: skip
+def train_kinematic(
+    a: EgoArgs, data: Data, card: EgoCard, curves: Curves, rng: np.random.Generator
+) -> KinematicBaseline:
     norm = state_normalizer(data.state_mean, data.state_std)
     net = KinematicBaseline(norm)
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
@@ -456,8 +540,9 @@ def train_kinematic(a: EgoArgs, data: Data, card: EgoCard, curves: Curves,
         for _ in range(20):
             budget.schedule(opt, 1e-3)
             starts = windows(data.train, past + fut, 32, rng)
-            z = torch.tensor(np.stack([data.train[i].features[s : s + past + fut] for i, s in starts]),
-                             dtype=torch.float32)  # fmt: skip
+            z = torch.tensor(
+                np.stack([data.train[i].features[s : s + past + fut] for i, s in starts]), dtype=torch.float32
+            )
             noisy = z[:, :past] + 0.05 * torch.randn_like(z[:, :past]) * norm.std  # ERD: noisy input in training
             loss = ((net.rollout(noisy, fut) - norm(z[:, past:])) ** 2).mean()
             opt.zero_grad()
@@ -475,10 +560,17 @@ def train_kinematic(a: EgoArgs, data: Data, card: EgoCard, curves: Curves,
 def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str, Any]:
     a = args or parse(argv)
     if a.quick:
-        a = dataclasses.replace(a, encoder_minutes=min(a.encoder_minutes, 0.06), horizon=60,
-                                ppo_minutes=min(a.ppo_minutes, 0.08), ppo_steps=600,
-                                value_minutes=min(a.value_minutes, 0.05), kinematic_minutes=0.03,
-                                val_episodes=2, window=40)  # fmt: skip
+        a = dataclasses.replace(
+            a,
+            encoder_minutes=min(a.encoder_minutes, 0.06),
+            horizon=60,
+            ppo_minutes=min(a.ppo_minutes, 0.08),
+            ppo_steps=600,
+            value_minutes=min(a.value_minutes, 0.05),
+            kinematic_minutes=0.03,
+            val_episodes=2,
+            window=40,
+        )
     stages = Stages(a.seed, a.threads)
     rng = stages.rng
     out, work = Path(a.out), Path(a.work)
@@ -555,8 +647,16 @@ def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str
     card.training["seconds"]["total"] = round(time.monotonic() - stages.started, 1)
     write_card(card, out)
     require_close(errors)
-    loss_curve_png(out / "egopose_curves.png", curves.series, curves.every, f"seed {a.seed}", twin="val_pose_error",
-                   twin_label="val pose error", ylabel="loss / reward / error", log=False)  # fmt: skip
+    loss_curve_png(
+        out / "egopose_curves.png",
+        curves.series,
+        curves.every,
+        f"seed {a.seed}",
+        twin="val_pose_error",
+        twin_label="val pose error",
+        ylabel="loss / reward / error",
+        log=False,
+    )
     torch.save({k: n.state_dict() for k, n in nets.items()}, work / f"egopose-{a.seed}.pt")
     print(f"egopose: wrote {out} in {time.monotonic() - stages.started:.0f} s; val {json.dumps(final_val)}", flush=True)
     return {"card": str(out / "egopose.json"), "val": final_val, "seconds": card.training["seconds"]}

@@ -129,16 +129,20 @@ def load_data(a: MotionArgs) -> Data:
     h = Humanoid()
     speeds = [float(s) for s in a.speeds.split(",") if s.strip()]
     files = [f.strip() for f in a.motions.split(",") if f.strip()]
-    train = load_windows("train", h, data=a.data, keys=QUICK_TRAIN if a.quick else None, files=files,
-                         augment=True, speeds=speeds)  # fmt: skip
+    train = load_windows(
+        "train", h, data=a.data, keys=QUICK_TRAIN if a.quick else None, files=files, augment=True, speeds=speeds
+    )
     val = load_windows("val", h, data=a.data, keys=QUICK_VAL if a.quick else None, stride=a.val_stride)
     vp, vf, _ = val.take()
     rng = np.random.default_rng(0)
     rows = rng.choice(len(train), size=min(len(train), 4000), replace=False)
     tp, tf, _ = train.take(rows)
     both = np.concatenate([tp, tf], axis=1).reshape(-1, tp.shape[-1]).astype(np.float64)
-    print(f"data: {len(train)} training windows from {len(train.names)} sequences ({train.frames} frames), "
-          f"{len(vp)} val windows", flush=True)  # fmt: skip
+    print(
+        f"data: {len(train)} training windows from {len(train.names)} sequences ({train.frames} frames), "
+        f"{len(vp)} val windows",
+        flush=True,
+    )
     return Data(train, vp, vf, [c.to_json() for c in val.clips], both.mean(0), both.std(0))
 
 
@@ -152,10 +156,17 @@ def batch(data: Data, size: int, rng: np.random.Generator) -> tuple[Tensor, Tens
 
 
 def train_loop(
-    name: str, a: MotionArgs, minutes: float, lr: float, batch_size: int, params: list[nn.Parameter],
-    step_fn: Callable[[], dict[str, Tensor]], val_fn: Callable[[], float], modules: list[nn.Module],
+    name: str,
+    a: MotionArgs,
+    minutes: float,
+    lr: float,
+    batch_size: int,
+    params: list[nn.Parameter],
+    step_fn: Callable[[], dict[str, Tensor]],
+    val_fn: Callable[[], float],
+    modules: list[nn.Module],
     curves: Curves,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """Adam on `params` until the budget is spent or val (lower is better) stops improving; keeps the best."""
     opt = torch.optim.Adam(params, lr=lr)
     budget = Budget(60 * minutes)
@@ -201,13 +212,21 @@ def train_loop(
         m.eval()
     seconds = round(time.monotonic() - budget.start, 1)
     print(f"{name}: {steps} steps in {seconds} s, best val {best:.4f}", flush=True)
-    return {"steps": steps, "seconds": seconds, "best_val": round(best, 5), "val_history": history,
-            "checks": len(history), "windows_seen": steps * batch_size}  # fmt: skip
+    return {
+        "steps": steps,
+        "seconds": seconds,
+        "best_val": round(best, 5),
+        "val_history": history,
+        "checks": len(history),
+        "windows_seen": steps * batch_size,
+    }
 
 
 def val_batches(data: Data, size: int = 128) -> list[tuple[Tensor, Tensor]]:
-    return [(torch.from_numpy(data.val_past[i : i + size]), torch.from_numpy(data.val_future[i : i + size]))
-            for i in range(0, len(data.val_past), size)]  # fmt: skip
+    return [
+        (torch.from_numpy(data.val_past[i : i + size]), torch.from_numpy(data.val_future[i : i + size]))
+        for i in range(0, len(data.val_past), size)
+    ]
 
 
 def best_of_k_ade(samples: Tensor, gt: Tensor) -> Tensor:
@@ -248,8 +267,10 @@ def train_cvae(a: MotionArgs, data: Data, curves: Curves, rng: np.random.Generat
         return {"loss": recon + a.beta * kl, "recon": recon, "kl": kl}
 
     def val() -> float:
-        ades = [best_of_k_ade(model.decode_many(model.past_encoder(p), p[:, -1], z), f)
-                for (p, f), z in zip(vb, val_z, strict=True)]  # fmt: skip
+        ades = [
+            best_of_k_ade(model.decode_many(model.past_encoder(p), p[:, -1], z), f)
+            for (p, f), z in zip(vb, val_z, strict=True)
+        ]
         return float(torch.cat(ades).mean())
 
     log = train_loop(
@@ -262,8 +283,9 @@ def train_cvae(a: MotionArgs, data: Data, curves: Curves, rng: np.random.Generat
     return model, log
 
 
-def train_dlow(a: MotionArgs, data: Data, cvae: CVAE, curves: Curves,
-               rng: np.random.Generator) -> tuple[DLowNet, dict[str, Any]]:  # fmt: skip
+def train_dlow(
+    a: MotionArgs, data: Data, cvae: CVAE, curves: Curves, rng: np.random.Generator
+) -> tuple[DLowNet, dict[str, Any]]:
     net = DLowNet(Standardize(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.k)
     vb = val_batches(data)
     g = torch.Generator().manual_seed(321)
@@ -320,8 +342,9 @@ def dsf_settings(a: MotionArgs, data: Data, cvae: CVAE, rng: np.random.Generator
     return {"scale": scale, "omega": a.dsf_omega, "radius": latent_radius(a.nz, a.dsf_rho), "rho": a.dsf_rho}
 
 
-def train_dsf(a: MotionArgs, data: Data, cvae: CVAE, dsf: dict[str, float], curves: Curves,
-              rng: np.random.Generator) -> tuple[DSFNet, dict[str, Any]]:  # fmt: skip
+def train_dsf(
+    a: MotionArgs, data: Data, cvae: CVAE, dsf: dict[str, float], curves: Curves, rng: np.random.Generator
+) -> tuple[DSFNet, dict[str, Any]]:
     net = DSFNet(Standardize(data.mean, data.std), data.val_past.shape[-1], a.hidden, a.nz, a.dsf_n, a.dsf_init)
     vb = val_batches(data)
     size = a.dsf_batch if a.dsf_batch > 0 else a.dlow_batch
@@ -350,8 +373,9 @@ def train_dsf(a: MotionArgs, data: Data, cvae: CVAE, dsf: dict[str, float], curv
 
 
 @torch.no_grad()
-def sample_sets(a: MotionArgs, data: Data, cvae: CVAE, dlow: DLowNet, dsf_net: DSFNet,
-                dsf: dict[str, float]) -> dict[str, NDArray[np.float64]]:  # fmt: skip
+def sample_sets(
+    a: MotionArgs, data: Data, cvae: CVAE, dlow: DLowNet, dsf_net: DSFNet, dsf: dict[str, float]
+) -> dict[str, NDArray[np.float64]]:
     """K samples per val window (N, K, T, V) of random CVAE sampling, DLow (one eps) and DSF (greedy MAP)."""
     g = torch.Generator().manual_seed(7)
     out: dict[str, list[NDArray[np.float64]]] = {"cvae": [], "dlow": [], "dsf": []}
@@ -371,8 +395,12 @@ def sample_sets(a: MotionArgs, data: Data, cvae: CVAE, dlow: DLowNet, dsf_net: D
 def val_metrics(a: MotionArgs, data: Data, sets: dict[str, NDArray[np.float64]]) -> dict[str, Any]:
     gt = data.val_future.astype(np.float64)
     groups = metrics.multimodal_groups(data.val_past, a.mm_threshold, window="last")
-    res: dict[str, Any] = {"windows": len(gt), "k": a.k, "mm_threshold": a.mm_threshold,
-                           "mm_mean_group_size": round(float(np.mean([len(x) for x in groups])), 2)}  # fmt: skip
+    res: dict[str, Any] = {
+        "windows": len(gt),
+        "k": a.k,
+        "mm_threshold": a.mm_threshold,
+        "mm_mean_group_size": round(float(np.mean([len(x) for x in groups])), 2),
+    }
     for name, s in sets.items():
         res[name] = {
             "apd": round(float(np.mean([metrics.apd(x) for x in s])), 4),
@@ -389,9 +417,20 @@ def val_metrics(a: MotionArgs, data: Data, sets: dict[str, NDArray[np.float64]])
 
 
 def quick(a: MotionArgs) -> MotionArgs:
-    return dataclasses.replace(a, cvae_minutes=min(a.cvae_minutes, 0.1), dlow_minutes=min(a.dlow_minutes, 0.06),
-                               dsf_minutes=min(a.dsf_minutes, 0.06), check_every=10, batch=16, dlow_batch=8,
-                               hidden=32, nz=8, k=min(a.k, 5), dsf_n=min(a.dsf_n, 8), val_stride=10)  # fmt: skip
+    return dataclasses.replace(
+        a,
+        cvae_minutes=min(a.cvae_minutes, 0.1),
+        dlow_minutes=min(a.dlow_minutes, 0.06),
+        dsf_minutes=min(a.dsf_minutes, 0.06),
+        check_every=10,
+        batch=16,
+        dlow_batch=8,
+        hidden=32,
+        nz=8,
+        k=min(a.k, 5),
+        dsf_n=min(a.dsf_n, 8),
+        val_stride=10,
+    )
 
 
 def main(argv: list[str] | None = None, args: MotionArgs | None = None) -> dict[str, Any]:
@@ -422,26 +461,37 @@ def main(argv: list[str] | None = None, args: MotionArgs | None = None) -> dict[
     out.mkdir(parents=True, exist_ok=True)
     work.mkdir(parents=True, exist_ok=True)
     pose_dim = data.val_past.shape[-1]
-    card = MotionCard(joints=list(JOINTS), nz=a.nz, context_size=a.hidden, k=a.k, dsf_n=a.dsf_n,
-                      dsf={k: round(v, 6) for k, v in dsf.items()},
-                      normaliser={"mean": data.mean.round(6).tolist(),
-                                  "std": np.maximum(data.std, 1e-3).round(6).tolist()})  # fmt: skip
+    card = MotionCard(
+        joints=list(JOINTS),
+        nz=a.nz,
+        context_size=a.hidden,
+        k=a.k,
+        dsf_n=a.dsf_n,
+        dsf={k: round(v, 6) for k, v in dsf.items()},
+        normaliser={"mean": data.mean.round(6).tolist(), "std": np.maximum(data.std, 1e-3).round(6).tolist()},
+    )
     # the graphs hold the float32 statistics; the card's are those rounded to 1e-6 (m)
     card.files = export_all(out, cvae, dlow, dsf_net, a, pose_dim)
     card.clips = {"train": [c.to_json() for c in data.train.clips], "val": data.val_clips}
     card.training = {
         "arguments": dataclasses.asdict(a),
-        "windows": {"train": len(data.train), "train_sequences": data.train.names, "train_frames": data.train.frames,
-                    "val": len(data.val_past)},
+        "windows": {
+            "train": len(data.train),
+            "train_sequences": data.train.names,
+            "train_frames": data.train.frames,
+            "val": len(data.val_past),
+        },
         "cvae": cvae_log,
         "dlow": dlow_log,
         "dsf": dsf_log,
-        "epochs": {k: round(v["windows_seen"] / max(len(data.train), 1), 2)
-                   for k, v in (("cvae", cvae_log), ("dlow", dlow_log), ("dsf", dsf_log))},
+        "epochs": {
+            k: round(v["windows_seen"] / max(len(data.train), 1), 2)
+            for k, v in (("cvae", cvae_log), ("dlow", dlow_log), ("dsf", dsf_log))
+        },
         "seconds": stages.seconds,
         "curves": curves.series,
         "curve_every": curves.every,
-    }  # fmt: skip
+    }
     card.metrics = {"val": val}
     write_card(card, out)
     errors = check_exports(out, card, cvae, dlow, dsf_net)
@@ -450,10 +500,20 @@ def main(argv: list[str] | None = None, args: MotionArgs | None = None) -> dict[
     card.training["seconds"]["total"] = round(time.monotonic() - stages.started, 1)
     write_card(card, out)
     require_close(errors)
-    loss_curve_png(out / "motion_curves.png", curves.series, curves.every, f"seed {a.seed}", twin="val",
-                   twin_label="val (selection metric)", ylabel="loss terms", log=False)  # fmt: skip
-    torch.save({"cvae": cvae.state_dict(), "dlow": dlow.state_dict(), "dsf": dsf_net.state_dict()},
-               work / f"motion-{a.seed}.pt")  # fmt: skip
+    loss_curve_png(
+        out / "motion_curves.png",
+        curves.series,
+        curves.every,
+        f"seed {a.seed}",
+        twin="val",
+        twin_label="val (selection metric)",
+        ylabel="loss terms",
+        log=False,
+    )
+    torch.save(
+        {"cvae": cvae.state_dict(), "dlow": dlow.state_dict(), "dsf": dsf_net.state_dict()},
+        work / f"motion-{a.seed}.pt",
+    )
     print(f"motion: wrote {out} in {time.monotonic() - stages.started:.0f} s; val {json.dumps(val)}", flush=True)
     return {"card": str(out / "motion.json"), "val": val, "seconds": card.training["seconds"]}
 

@@ -41,8 +41,11 @@ class MotionArgs:
     dlow_beta: float = arg(1.0, "DLow: weight of the KL of each mapping to the prior (Human3.6M: 1)")
     lambda_d: float = arg(25.0, "DLow: weight of the diversity energy E_d (Human3.6M: 25)")
     lambda_r: float = arg(2.0, "DLow and DSF: weight of the reconstruction energy E_r (Human3.6M: 2)")
-    lambda_s: float = arg(0.0, "controllable DLow (§9.4.2, Eq. 9.18): weight of E_s, the legs' squared distance "
-                          "between samples (E_d then counts the upper body only); 0: plain DLow")
+    lambda_s: float = arg(
+        0.0,
+        "controllable DLow (§9.4.2, Eq. 9.18): weight of E_s, the legs' squared distance "
+        "between samples (E_d then counts the upper body only); 0: plain DLow",
+    )
     sigma_d: float = arg(50.0, "DLow: RBF scale of E_d in m^2 (Human3.6M: 100 over 100 frames of 16 joints)")
     dsf_minutes: float = arg(12.0, "budget of DSF")
     dsf_lr: float = arg(1e-4, "DSF learning rate")
@@ -54,8 +57,11 @@ class MotionArgs:
     )
     dsf_lambda_r: float = arg(-1.0, "DSF: weight of its E_r (negative: --lambda-r's)")
     dsf_n: int = arg(20, "DSF: latent codes per past (the ground set N); greedy MAP picks K of them")
-    dsf_scale: float = arg(0.0, "DSF: similarity scale k of Eq. 8.8 in 1/m^2 (0: 1 / the mean squared distance "
-                           "between random CVAE samples on the training windows)")  # fmt: skip
+    dsf_scale: float = arg(
+        0.0,
+        "DSF: similarity scale k of Eq. 8.8 in 1/m^2 (0: 1 / the mean squared distance "
+        "between random CVAE samples on the training windows)",
+    )
     dsf_omega: float = arg(1.0, "DSF: base quality omega during training (Eq. 8.9)")
     dsf_rho: float = arg(0.9, "DSF: fraction of prior draws inside the quality radius R (Eq. 8.9)")
     mm_threshold: float = arg(0.5, "val MMADE/MMFDE: pasts within this L2 distance (last past pose, m) group")

@@ -156,9 +156,16 @@ def export_all(
         "dlow": (dlow, (torch.randn(2, h, pose_dim), torch.randn(2, a.nz))),
         "dsf": (dsf_net, (torch.randn(2, h, pose_dim),)),
     }
-    return {name: export_onnx(module, args, folder / f"{name}.onnx", *NETWORKS[name],
-                              dynamic_axes={n: {0: "B"} for n in (*NETWORKS[name][0], *NETWORKS[name][1])})
-            for name, (module, args) in examples.items()}  # fmt: skip
+    return {
+        name: export_onnx(
+            module,
+            args,
+            folder / f"{name}.onnx",
+            *NETWORKS[name],
+            dynamic_axes={n: {0: "B"} for n in (*NETWORKS[name][0], *NETWORKS[name][1])},
+        )
+        for name, (module, args) in examples.items()
+    }
 
 
 @torch.no_grad()
@@ -180,10 +187,11 @@ def check_exports(folder: Path, card: MotionCard, cvae: CVAE, dlow: DLowNet, dsf
         last = past[:, -1]
         errors = {
             "past_encoder": onnx_error(nets["past_encoder"], {"past": past}, {"context": context}),
-            "decoder": onnx_error(nets["decoder"], {"context": context, "last": last, "z": z},
-                                  {"future": cvae.decoder(context, last, z)}),
+            "decoder": onnx_error(
+                nets["decoder"], {"context": context, "last": last, "z": z}, {"future": cvae.decoder(context, last, z)}
+            ),
             "dlow": onnx_error(nets["dlow"], {"past": past, "eps": eps}, {"z": dlow(past, eps)}),
             "dsf": onnx_error(nets["dsf"], {"past": past}, {"z": dsf_net(past)}),
-        }  # fmt: skip
+        }
         out = {k: max(out[k], v) for k, v in errors.items()}
     return out

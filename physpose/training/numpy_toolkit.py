@@ -62,8 +62,13 @@ class NumpyMlp:
         return x
 
 
-def spread(pool: Any, run: Callable[[tuple[list[S], dict[str, Any]]], list[dict[str, Any]]], specs: Sequence[S],
-           nets: dict[str, Any], chunks: int) -> list[dict[str, Any]]:  # fmt: skip
+def spread(
+    pool: Any,
+    run: Callable[[tuple[list[S], dict[str, Any]]], list[dict[str, Any]]],
+    specs: Sequence[S],
+    nets: dict[str, Any],
+    chunks: int,
+) -> list[dict[str, Any]]:
     """`run((chunk, nets))` over `chunks` interleaved chunks of the episode specs in a multiprocessing pool
     (long and short episodes mixed in each chunk); the results in the order the chunks finish."""
     parts = [list(specs[i::chunks]) for i in range(chunks)]

@@ -106,15 +106,20 @@ def load_data(a: SimpoeArgs) -> Data:
     def progress(done: int, total: int, path: str) -> None:
         print(f"data: simulated {done}/{total} ({Path(path).stem})", flush=True)
 
-    train_p = generate_body_sequences(train_specs, folder / "train", cameras=a.cameras, seed_offset=5000,
-                                      data=a.data, jobs=a.jobs, progress=progress)  # fmt: skip
-    val_p = generate_body_sequences(val_specs, folder / "val", cameras=1, seed_offset=6000, data=a.data,
-                                    jobs=a.jobs, progress=progress)  # fmt: skip
+    train_p = generate_body_sequences(
+        train_specs, folder / "train", cameras=a.cameras, seed_offset=5000, data=a.data, jobs=a.jobs, progress=progress
+    )
+    val_p = generate_body_sequences(
+        val_specs, folder / "val", cameras=1, seed_offset=6000, data=a.data, jobs=a.jobs, progress=progress
+    )
     train = [load_body_sequence(p) for p in train_p]
     val = [load_body_sequence(p) for p in val_p]
     frames = sum(s.num_frames * len(s.views) for s in train)
-    print(f"data: {len(train)} training sequences x {a.cameras} cameras x 2 keypoint layouts "
-          f"({frames} view-frames), {len(val)} val ({sum(s.num_frames for s in val)} frames)", flush=True)  # fmt: skip
+    print(
+        f"data: {len(train)} training sequences x {a.cameras} cameras x 2 keypoint layouts "
+        f"({frames} view-frames), {len(val)} val ({sum(s.num_frames for s in val)} frames)",
+        flush=True,
+    )
     return Data(train, val, [str(p) for p in (*train_p, *val_p)])
 
 
@@ -173,8 +178,9 @@ class RefineTrainer:
         y = np.array([self.a.refine_alpha * pose_update(self.h, q[k], seq.qpos[k]) for k in idx])
         return z.reshape(-1, REFINE_FEATURES), y.reshape(-1, REFINE_OUTPUT)
 
-    def step(self, key: View, q: Array, idx: NDArray[np.int64], unit: NumpyMlp, norm: Normalizer,
-             scale: Array) -> Array:  # fmt: skip
+    def step(
+        self, key: View, q: Array, idx: NDArray[np.int64], unit: NumpyMlp, norm: Normalizer, scale: Array
+    ) -> Array:
         fit = self.fitters[key]
         out = q.copy()
         for k in idx:
@@ -193,8 +199,12 @@ class RefineTrainer:
         return float(np.average(errs, weights=counts))
 
 
-def train_refinement(a: SimpoeArgs, data: Data, fits: dict[View, tuple[Array, Array]], curves: Curves,
-                     ) -> tuple[nn.Sequential, Normalizer, Array, dict[str, Any]]:  # fmt: skip
+def train_refinement(
+    a: SimpoeArgs,
+    data: Data,
+    fits: dict[View, tuple[Array, Array]],
+    curves: Curves,
+) -> tuple[nn.Sequential, Normalizer, Array, dict[str, Any]]:
     rt = RefineTrainer(a, data, fits)
     budget = Budget(60 * a.refine_minutes)
     net = mlp(REFINE_FEATURES, REFINE_OUTPUT, (a.hidden, a.hidden), zero_last=True)
@@ -223,11 +233,19 @@ def train_refinement(a: SimpoeArgs, data: Data, fits: dict[View, tuple[Array, Ar
         q = {k: rt.step(k, q[k], idx[k], unit, norm, scale) for k in q}
         v = rt.val_mpjpe(q)
         curves.point("refine", "val", v)
-        info["rounds"].append({"samples": int(sum(len(x) for x in zs)), "train_mse": round(mse, 5),
-                               "val_mpjpe_mm_after": round(v, 2),
-                               "seconds": round(time.monotonic() - t0, 1)})  # fmt: skip
-        print(f"refine round {r}: {sum(len(x) for x in zs)} samples, mse {mse:.4f}, val MPJPE after round "
-              f"{v:.1f} mm (KinPose {kin_val:.1f})", flush=True)  # fmt: skip
+        info["rounds"].append(
+            {
+                "samples": int(sum(len(x) for x in zs)),
+                "train_mse": round(mse, 5),
+                "val_mpjpe_mm_after": round(v, 2),
+                "seconds": round(time.monotonic() - t0, 1),
+            }
+        )
+        print(
+            f"refine round {r}: {sum(len(x) for x in zs)} samples, mse {mse:.4f}, val MPJPE after round "
+            f"{v:.1f} mm (KinPose {kin_val:.1f})",
+            flush=True,
+        )
     assert norm is not None
     # what inference does: the final unit applied n times from KinPose
     unit = NumpyMlp(linear_layers(net))
@@ -235,8 +253,11 @@ def train_refinement(a: SimpoeArgs, data: Data, fits: dict[View, tuple[Array, Ar
     for _ in range(a.iterations):
         qf = {k: rt.step(k, qf[k], idx[k], unit, norm, scale) for k in qf if k[0] == "val"}
     info["val_mpjpe_mm"] = round(rt.val_mpjpe(qf), 2)
-    print(f"refine: val MPJPE {info['val_mpjpe_mm']:.1f} mm after {a.iterations} iterations of the final unit "
-          f"(KinPose {kin_val:.1f})", flush=True)  # fmt: skip
+    print(
+        f"refine: val MPJPE {info['val_mpjpe_mm']:.1f} mm after {a.iterations} iterations of the final unit "
+        f"(KinPose {kin_val:.1f})",
+        flush=True,
+    )
     return net, norm, scale, info
 
 
@@ -252,12 +273,25 @@ class Rollouts:
         return spread(self.pool, run_episodes, specs, nets, self.jobs * 2)
 
 
-def train_specs(a: SimpoeArgs, data: Data, steps: int, rng: np.random.Generator, std: float = 0.0,
-                label: bool = True, split: str = "train", **extra: Any) -> list[EpisodeSpec]:  # fmt: skip
+def train_specs(
+    a: SimpoeArgs,
+    data: Data,
+    steps: int,
+    rng: np.random.Generator,
+    std: float = 0.0,
+    label: bool = True,
+    split: str = "train",
+    **extra: Any,
+) -> list[EpisodeSpec]:
     """Random windows of `horizon` steps, weighted by length, until `steps` (train, or val for calibration)."""
     seqs = data.train if split == "train" else data.val
-    pool = [(i, v, s0, s1) for i, s in enumerate(seqs) for v in range(len(s.views)) for s0, s1 in s.segments()
-            if s1 - s0 > 10]  # fmt: skip
+    pool = [
+        (i, v, s0, s1)
+        for i, s in enumerate(seqs)
+        for v in range(len(s.views))
+        for s0, s1 in s.segments()
+        if s1 - s0 > 10
+    ]
     weights = np.array([s1 - s0 for _, _, s0, s1 in pool], dtype=float)
     specs, total = [], 0
     while total < steps:
@@ -276,16 +310,31 @@ def val_specs(a: SimpoeArgs, data: Data, settings: dict[str, Any] | None = None)
         for v in range(len(s.views)):  # both keypoint layouts
             for s0, s1 in s.segments():
                 if s1 - s0 > 10:
-                    out.append(EpisodeSpec(data.index("val", i), v, s0, s1 - s0, noise_seed(a, "val", i, v), 0.0,
-                                           False, dict(settings or {}), stop_on_failure=False))  # fmt: skip
+                    out.append(
+                        EpisodeSpec(
+                            data.index("val", i),
+                            v,
+                            s0,
+                            s1 - s0,
+                            noise_seed(a, "val", i, v),
+                            0.0,
+                            False,
+                            dict(settings or {}),
+                            stop_on_failure=False,
+                        )
+                    )
     return out
 
 
 def summarize(results: list[dict[str, Any]]) -> dict[str, float]:
     mp_all = np.concatenate([r["mpjpe"] for r in results if "mpjpe" in r])
     rew = np.concatenate([r["reward"] for r in results if "reward" in r])
-    return {"mpjpe_mm": float(1000 * mp_all.mean()), "reward": float(rew.mean()),
-            "failures": float(sum(r["failures"] for r in results)), "steps": float(len(mp_all))}  # fmt: skip
+    return {
+        "mpjpe_mm": float(1000 * mp_all.mean()),
+        "reward": float(rew.mean()),
+        "failures": float(sum(r["failures"] for r in results)),
+        "steps": float(len(mp_all)),
+    }
 
 
 def score(v: dict[str, float]) -> float:
@@ -293,17 +342,35 @@ def score(v: dict[str, float]) -> float:
     return v["mpjpe_mm"] + 300.0 * 30 * v["failures"] / max(v["steps"], 1.0)
 
 
-def nets_for(space: ActionSpace, refine: tuple[nn.Sequential, Normalizer, Array], control_norm: Normalizer,
-             control: nn.Sequential | None, value: nn.Sequential | None,
-             iterations: int) -> dict[str, Any]:  # fmt: skip
-    return {"space": space, "refine_norm": refine[1], "update_scale": refine[2], "refine": linear_layers(refine[0]),
-            "control_norm": control_norm, "control": None if control is None else linear_layers(control),
-            "value": None if value is None else linear_layers(value), "iterations": iterations}  # fmt: skip
+def nets_for(
+    space: ActionSpace,
+    refine: tuple[nn.Sequential, Normalizer, Array],
+    control_norm: Normalizer,
+    control: nn.Sequential | None,
+    value: nn.Sequential | None,
+    iterations: int,
+) -> dict[str, Any]:
+    return {
+        "space": space,
+        "refine_norm": refine[1],
+        "update_scale": refine[2],
+        "refine": linear_layers(refine[0]),
+        "control_norm": control_norm,
+        "control": None if control is None else linear_layers(control),
+        "value": None if value is None else linear_layers(value),
+        "iterations": iterations,
+    }
 
 
-def imitation(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace,
-              refine: tuple[nn.Sequential, Normalizer, Array], curves: Curves, rng: np.random.Generator,
-              ) -> tuple[nn.Sequential, Normalizer, dict[str, Any]]:  # fmt: skip
+def imitation(
+    a: SimpoeArgs,
+    data: Data,
+    ro: Rollouts,
+    space: ActionSpace,
+    refine: tuple[nn.Sequential, Normalizer, Array],
+    curves: Curves,
+    rng: np.random.Generator,
+) -> tuple[nn.Sequential, Normalizer, dict[str, Any]]:
     budget = Budget(60 * a.imitation_minutes)
     dummy = Normalizer(np.zeros(CONTROL_FEATURES), np.ones(CONTROL_FEATURES))
     net = mlp(CONTROL_FEATURES, space.size, (a.hidden, a.hidden), zero_last=True)
@@ -322,23 +389,33 @@ def imitation(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace,
             running.update(f)
             norm = running.frozen()
         # the policy as it rolled out this round, measured on val (round 0: the expert, refined targets)
-        v = summarize(ro.run(val_specs(a, data), nets_for(space, refine, norm, None if r == 0 else net, None,
-                                                             a.iterations)))  # fmt: skip
+        v = summarize(
+            ro.run(val_specs(a, data), nets_for(space, refine, norm, None if r == 0 else net, None, a.iterations))
+        )
         curves.point("imitation", "val", v["mpjpe_mm"])
         if score(v) < best[0]:
             best = (score(v), None if r == 0 else {k: t.clone() for k, t in net.state_dict().items()}, v)
         feats.append(norm(f))
         labels.append(y)
         left = Budget(max(budget.seconds - (time.monotonic() - budget.start), 1.0) / max(a.dagger_rounds - r, 1))
-        mse = fit_mse(net, np.concatenate(feats), np.concatenate(labels), a.dagger_epochs, 3e-4, left, curves,
-                      "imitation")  # fmt: skip
+        mse = fit_mse(
+            net, np.concatenate(feats), np.concatenate(labels), a.dagger_epochs, 3e-4, left, curves, "imitation"
+        )
         train_mp = float(1000 * np.concatenate([x["mpjpe"] for x in res if "mpjpe" in x]).mean())
-        info["rounds"].append({"steps": len(f), "train_mpjpe_mm": round(train_mp, 2), "mse": round(mse, 5),
-                               "val_before_fit": {k: round(x, 3) for k, x in v.items()},
-                               "seconds": round(time.monotonic() - t0, 1)})  # fmt: skip
-        print(f"dagger round {r}: {len(f)} steps (train MPJPE {train_mp:.1f} mm), mse {mse:.4f}; val of the "
-              f"policy that rolled out: MPJPE {v['mpjpe_mm']:.1f} mm, failures {v['failures']:.0f}",
-              flush=True)  # fmt: skip
+        info["rounds"].append(
+            {
+                "steps": len(f),
+                "train_mpjpe_mm": round(train_mp, 2),
+                "mse": round(mse, 5),
+                "val_before_fit": {k: round(x, 3) for k, x in v.items()},
+                "seconds": round(time.monotonic() - t0, 1),
+            }
+        )
+        print(
+            f"dagger round {r}: {len(f)} steps (train MPJPE {train_mp:.1f} mm), mse {mse:.4f}; val of the "
+            f"policy that rolled out: MPJPE {v['mpjpe_mm']:.1f} mm, failures {v['failures']:.0f}",
+            flush=True,
+        )
         if budget.over():
             break
     assert norm is not None
@@ -357,8 +434,9 @@ def imitation(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace,
     return net, norm, info
 
 
-def advantages(res: list[dict[str, Any]], value: nn.Sequential, norm: Normalizer, gamma: float,
-               lam: float) -> tuple[Array, Array]:  # fmt: skip
+def advantages(
+    res: list[dict[str, Any]], value: nn.Sequential, norm: Normalizer, gamma: float, lam: float
+) -> tuple[Array, Array]:
     """(advantages, returns) by GAE per episode (physpose.training.toolkit.gae): a failure is terminal; an
     episode cut at its horizon bootstraps from the value of the state it stopped in (the rollout's
     `final_feature`), one that ran out of sequence from the value of its last state (the nearest there is)."""
@@ -378,8 +456,15 @@ def advantages(res: list[dict[str, Any]], value: nn.Sequential, norm: Normalizer
     return np.concatenate(adv), np.concatenate(ret)
 
 
-def ppo_epochs(a: SimpoeArgs, res: list[dict[str, Any]], norm: Normalizer, policy: nn.Sequential, value: nn.Sequential,
-               opts: tuple[torch.optim.Optimizer, torch.optim.Optimizer], curves: Curves) -> int:  # fmt: skip
+def ppo_epochs(
+    a: SimpoeArgs,
+    res: list[dict[str, Any]],
+    norm: Normalizer,
+    policy: nn.Sequential,
+    value: nn.Sequential,
+    opts: tuple[torch.optim.Optimizer, torch.optim.Optimizer],
+    curves: Curves,
+) -> int:
     """One rollout's PPO update (physpose.training.toolkit.ppo_update: 4 epochs of minibatches of 512, the
     gradient norm clipped at 0.5), the value stepped on each of the policy's minibatches; returns the steps."""
     adv, ret = advantages(res, value, norm, a.gamma, a.gae_lambda)
@@ -396,14 +481,29 @@ def ppo_epochs(a: SimpoeArgs, res: list[dict[str, Any]], norm: Normalizer, polic
         opts[1].step()
         curves.add("ppo", policy_loss=abs(pl.item()), value_loss=vl.item())
 
-    ppo_update(lambda idx: gaussian_log_prob(act[idx], policy(f[idx]), a.ppo_std), old_logp, adv, opts[0],
-               batch=512, max_grad_norm=0.5, after_step=value_step)  # fmt: skip
+    ppo_update(
+        lambda idx: gaussian_log_prob(act[idx], policy(f[idx]), a.ppo_std),
+        old_logp,
+        adv,
+        opts[0],
+        batch=512,
+        max_grad_norm=0.5,
+        after_step=value_step,
+    )
     return len(f)
 
 
-def ppo(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace, refine: tuple[nn.Sequential, Normalizer, Array],
-        norm: Normalizer, policy: nn.Sequential, curves: Curves, rng: np.random.Generator,
-        ) -> tuple[nn.Sequential, nn.Sequential, dict[str, Any]]:  # fmt: skip
+def ppo(
+    a: SimpoeArgs,
+    data: Data,
+    ro: Rollouts,
+    space: ActionSpace,
+    refine: tuple[nn.Sequential, Normalizer, Array],
+    norm: Normalizer,
+    policy: nn.Sequential,
+    curves: Curves,
+    rng: np.random.Generator,
+) -> tuple[nn.Sequential, nn.Sequential, dict[str, Any]]:
     value = mlp(CONTROL_FEATURES, 1, (a.hidden, a.hidden))
     budget = Budget(60 * a.ppo_minutes)
     pi_opt = torch.optim.Adam(policy.parameters(), lr=a.ppo_lr)
@@ -420,9 +520,13 @@ def ppo(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace, refine: tup
         it += 1
         rew = float(np.concatenate([r["reward"] for r in res]).mean())
         terms = np.concatenate([r["terms"] for r in res]).mean(0)
-        entry: dict[str, Any] = {"iteration": it, "steps": n, "reward": round(rew, 4),
-                                 "failures": int(sum(r["failure"] for r in res)),
-                                 "seconds": round(time.monotonic() - t0, 1)}  # fmt: skip
+        entry: dict[str, Any] = {
+            "iteration": it,
+            "steps": n,
+            "reward": round(rew, 4),
+            "failures": int(sum(r["failure"] for r in res)),
+            "seconds": round(time.monotonic() - t0, 1),
+        }
         if it % a.val_every == 0 or budget.over():
             v = summarize(ro.run(val_specs(a, data), nets_for(space, refine, norm, policy, None, a.iterations)))
             curves.point("ppo", "val", v["mpjpe_mm"])
@@ -431,23 +535,36 @@ def ppo(a: SimpoeArgs, data: Data, ro: Rollouts, space: ActionSpace, refine: tup
                 best = (score(v), {k: t.clone() for k, t in policy.state_dict().items()}, v, it)
         info["iterations"].append(entry)
         entry["reward_terms"] = [round(float(x), 3) for x in terms]
-        print(f"ppo {it}: {n} steps, reward {rew:.3f} (pose, vel, joints, kp {np.round(terms, 2).tolist()}), "
-              f"failures {entry['failures']}"
-              + (f"; val MPJPE {entry['val']['mpjpe_mm']:.1f} mm" if "val" in entry else ""), flush=True)  # fmt: skip
+        print(
+            f"ppo {it}: {n} steps, reward {rew:.3f} (pose, vel, joints, kp {np.round(terms, 2).tolist()}), "
+            f"failures {entry['failures']}"
+            + (f"; val MPJPE {entry['val']['mpjpe_mm']:.1f} mm" if "val" in entry else ""),
+            flush=True,
+        )
     policy.load_state_dict(best[1])
     info["kept_iteration"] = best[3]
     info["kept_val"] = {k: round(x, 3) for k, x in best[2].items()}
     # the value of the kept policy: refitted on its own rollouts (mean actions), returns as targets
-    res = [r for r in ro.run(train_specs(a, data, a.ppo_steps, rng, label=False, bootstrap=True),
-                             nets_for(space, refine, norm, policy, None, a.iterations)) if "reward" in r]  # fmt: skip
+    res = [
+        r
+        for r in ro.run(
+            train_specs(a, data, a.ppo_steps, rng, label=False, bootstrap=True),
+            nets_for(space, refine, norm, policy, None, a.iterations),
+        )
+        if "reward" in r
+    ]
     _, ret = advantages(res, value, norm, a.gamma, 1.0)
     f_all = np.concatenate([norm(r["feature"]) for r in res])
     fit_mse(value, f_all, ret[:, None], 20, a.value_lr, Budget(120.0), curves, "value")
     return policy, value, info
 
 
-def calibrate_fail_safe(a: SimpoeArgs, data: Data, ro: Rollouts, nets: dict[str, Any],
-                        ) -> tuple[float, int, dict[str, Any]]:  # fmt: skip
+def calibrate_fail_safe(
+    a: SimpoeArgs,
+    data: Data,
+    ro: Rollouts,
+    nets: dict[str, Any],
+) -> tuple[float, int, dict[str, Any]]:
     """kappa and the low frames in a row of the value fail-safe, on val (physpose.policies.failsafe.calibrate,
     EgoPose's too): val episodes, half of them with a shove, run until their first failure; a firing within
     1.5 s before the failure detects it, any other is a false alarm; the best of detections - false alarms
@@ -455,15 +572,19 @@ def calibrate_fail_safe(a: SimpoeArgs, data: Data, ro: Rollouts, nets: dict[str,
     from physpose.policies.failsafe import calibrate
 
     episodes = 12 if a.quick else 40
-    specs = train_specs(a, data, episodes * a.horizon, np.random.default_rng(7), label=False, split="val",
-                        push_prob=0.5, values=True)  # fmt: skip
+    specs = train_specs(
+        a, data, episodes * a.horizon, np.random.default_rng(7), label=False, split="val", push_prob=0.5, values=True
+    )
     res = [r for r in ro.run(specs, nets) if "value" in r]
     falls = sum(bool(r["failure"]) for r in res)
     best, rows = calibrate([(list(r["value"]), bool(r["failure"])) for r in res])
     kappa = float(best["kappa"]) if best["accepted"] else 0.0
-    print(f"fail-safe: {falls} of {len(res)} val episodes failed; best kappa {best['kappa']}, "
-          f"{best['consecutive']} frame(s): {best['detected']} detected, {best['false_alarms']} false alarms"
-          + ("" if kappa > 0 else " (not better than none: off)"), flush=True)  # fmt: skip
+    print(
+        f"fail-safe: {falls} of {len(res)} val episodes failed; best kappa {best['kappa']}, "
+        f"{best['consecutive']} frame(s): {best['detected']} detected, {best['false_alarms']} false alarms"
+        + ("" if kappa > 0 else " (not better than none: off)"),
+        flush=True,
+    )
     info = {"episodes": len(res), "failures": falls, "candidates": rows}
     return kappa, int(best["consecutive"]), info
 
@@ -479,8 +600,10 @@ def _inputs(net: nn.Sequential) -> int:
 
 
 def export(folder: Path, nets: dict[str, nn.Sequential]) -> dict[str, str]:
-    return {name: export_onnx(net, (torch.zeros(1, _inputs(net)),), folder / f"{name}.onnx", *NETWORKS[name])
-            for name, net in nets.items()}  # fmt: skip
+    return {
+        name: export_onnx(net, (torch.zeros(1, _inputs(net)),), folder / f"{name}.onnx", *NETWORKS[name])
+        for name, net in nets.items()
+    }
 
 
 def check_exports(folder: Path, nets: dict[str, nn.Sequential], rng: np.random.Generator) -> dict[str, float]:
@@ -502,9 +625,20 @@ def check_exports(folder: Path, nets: dict[str, nn.Sequential], rng: np.random.G
 def main(args: SimpoeArgs | None = None) -> Path:
     a = args or from_namespace(_parser().parse_args())
     if a.quick:
-        a = dataclasses.replace(a, refine_minutes=0.1, imitation_minutes=0.25, ppo_minutes=0.1, dagger_rounds=2,
-                                dagger_steps=120, dagger_epochs=2, ppo_steps=120, horizon=40, val_every=1,
-                                iterations=2, hidden=32)  # fmt: skip
+        a = dataclasses.replace(
+            a,
+            refine_minutes=0.1,
+            imitation_minutes=0.25,
+            ppo_minutes=0.1,
+            dagger_rounds=2,
+            dagger_steps=120,
+            dagger_epochs=2,
+            ppo_steps=120,
+            horizon=40,
+            val_every=1,
+            iterations=2,
+            hidden=32,
+        )
     torch.manual_seed(a.seed)
     torch.set_num_threads(max(1, a.threads))
     rng = np.random.default_rng(a.seed)
@@ -533,12 +667,17 @@ def main(args: SimpoeArgs | None = None) -> Path:
         times["ppo"] = time.monotonic() - t
         t = time.monotonic()
         kappa, consecutive, fail_info = calibrate_fail_safe(
-            a, data, ro, nets_for(space, refine, control_norm, control, value, a.iterations))
+            a, data, ro, nets_for(space, refine, control_norm, control, value, a.iterations)
+        )
         times["fail_safe"] = time.monotonic() - t
         ablations = {}
-        for name, settings in (("expert (no policy, no refinement)", None), ("SimPoE", {}),
-                               ("w/o Refine", {"refine": False}), ("w/o Meta-PD", {"meta_pd": False}),
-                               ("w/o ResAngle", {"residual_angles": False})):  # fmt: skip
+        for name, settings in (
+            ("expert (no policy, no refinement)", None),
+            ("SimPoE", {}),
+            ("w/o Refine", {"refine": False}),
+            ("w/o Meta-PD", {"meta_pd": False}),
+            ("w/o ResAngle", {"residual_angles": False}),
+        ):
             nets = nets_for(space, refine, control_norm, control, None, a.iterations)
             if settings is None:
                 nets["refine"], nets["control"], settings = None, None, {}
@@ -547,32 +686,43 @@ def main(args: SimpoeArgs | None = None) -> Path:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     nets_t = {"refine": refine_net, "control": control, "value": value}
-    card = SimpoeCard(space, refine_norm, control_norm, a.iterations, update_scale, 1.0, kappa, consecutive,
-                      files=export(out, nets_t))  # fmt: skip
+    card = SimpoeCard(
+        space, refine_norm, control_norm, a.iterations, update_scale, 1.0, kappa, consecutive, files=export(out, nets_t)
+    )
     card.training = {
         "args": dataclasses.asdict(a),
-        "train_sequences": [{"name": s.name, "frames": s.num_frames, "views": [v.camera for v in s.views],
-                             "sha256": s.hash} for s in data.train],
+        "train_sequences": [
+            {"name": s.name, "frames": s.num_frames, "views": [v.camera for v in s.views], "sha256": s.hash}
+            for s in data.train
+        ],
         "val_sequences": [{"name": s.name, "frames": s.num_frames, "sha256": s.hash} for s in data.val],
         "keypoints": "exact projection + physpose.simpoe.noise.KeypointNoise() (fitted to BlazePose on renders)",
-        "stages": {"refine": refine_info, "imitation": imitation_info, "ppo": ppo_info,
-                   "fail_safe": fail_info},
+        "stages": {"refine": refine_info, "imitation": imitation_info, "ppo": ppo_info, "fail_safe": fail_info},
         "wall_s": {k: round(v, 1) for k, v in times.items()} | {"total": round(time.monotonic() - t_start, 1)},
         "torch": torch.__version__,
         "machine": "2-core CPU",
-    }  # fmt: skip
+    }
     card.metrics = {"val": ablations, "note": "val sequences with noisy keypoints (one noise draw, one camera each)"}
     write_card(card, out)
     diffs = check_exports(out, nets_t, rng)
     card.training["onnx_max_abs_diff"] = diffs
     write_card(card, out)
     require_close(diffs)
-    loss_curve_png(out / "simpoe_curves.png", curves.series, curves.every, "SimPoE",
-                   stages=("refine", "imitation", "ppo", "value"), ylabel="loss", twin="val",
-                   twin_label="val MPJPE (mm)")  # fmt: skip
+    loss_curve_png(
+        out / "simpoe_curves.png",
+        curves.series,
+        curves.every,
+        "SimPoE",
+        stages=("refine", "imitation", "ppo", "value"),
+        ylabel="loss",
+        twin="val",
+        twin_label="val MPJPE (mm)",
+    )
     (out / "training.json").write_text(json.dumps({"curves": curves.series}, indent=1) + "\n")
-    print(f"simpoe: wrote {out} in {time.monotonic() - t_start:.0f} s (ONNX max diff "
-          f"{max(diffs.values()):.1e})", flush=True)  # fmt: skip
+    print(
+        f"simpoe: wrote {out} in {time.monotonic() - t_start:.0f} s (ONNX max diff {max(diffs.values()):.1e})",
+        flush=True,
+    )
     return out
 
 

@@ -114,8 +114,11 @@ def _keypoints(seq_i: int, view_i: int, seed: int) -> Array:
     if kp is None:
         seq = _W["seqs"][seq_i]
         truth = seq.views[view_i].keypoints
-        kp = truth.copy() if seed < 0 else noisy_keypoints(truth, seq.views[view_i].names, KeypointNoise(),
-                                                           np.random.default_rng(seed))  # fmt: skip
+        kp = (
+            truth.copy()
+            if seed < 0
+            else noisy_keypoints(truth, seq.views[view_i].names, KeypointNoise(), np.random.default_rng(seed))
+        )
         if len(_W["noisy"]) > 64:
             _W["noisy"].clear()
         _W["noisy"][key] = kp
@@ -140,8 +143,16 @@ def _policy(nets: dict[str, Any]) -> NumpyPolicy:
     def mlp(name: str) -> NumpyMlp | None:
         return NumpyMlp(nets[name]) if nets.get(name) is not None else None
 
-    return NumpyPolicy(nets["space"], nets["refine_norm"], nets["control_norm"], nets["update_scale"],
-                       mlp("refine"), mlp("control"), mlp("value"), int(nets.get("iterations", 5)))  # fmt: skip
+    return NumpyPolicy(
+        nets["space"],
+        nets["refine_norm"],
+        nets["control_norm"],
+        nets["update_scale"],
+        mlp("refine"),
+        mlp("control"),
+        mlp("value"),
+        int(nets.get("iterations", 5)),
+    )
 
 
 def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:

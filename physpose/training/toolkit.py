@@ -193,8 +193,9 @@ def loss_curve_png(
 # ---- networks ---------------------------------------------------------------------------------------------
 
 
-def mlp(d_in: int, d_out: int, hidden: Sequence[int], *, zero_last: bool = False,
-        activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:  # fmt: skip
+def mlp(
+    d_in: int, d_out: int, hidden: Sequence[int], *, zero_last: bool = False, activation: type[nn.Module] = nn.ReLU
+) -> nn.Sequential:
     """Linear layers of the `hidden` widths, each followed by `activation` (ReLU), then a linear output;
     `zero_last`: the output layer starts at zero (a correction that starts as none)."""
     layers: list[nn.Module] = []
@@ -213,8 +214,11 @@ def mlp(d_in: int, d_out: int, hidden: Sequence[int], *, zero_last: bool = False
 
 def linear_layers(net: nn.Sequential) -> list[tuple[Array, Array]]:
     """(weight, bias) of each linear layer, float64 (what NumpyMlp runs)."""
-    return [(m.weight.detach().numpy().astype(np.float64), m.bias.detach().numpy().astype(np.float64))
-            for m in net if isinstance(m, nn.Linear)]  # fmt: skip
+    return [
+        (m.weight.detach().numpy().astype(np.float64), m.bias.detach().numpy().astype(np.float64))
+        for m in net
+        if isinstance(m, nn.Linear)
+    ]
 
 
 class Standardize(nn.Module):
@@ -245,8 +249,17 @@ def minibatches(n: int, batch: int) -> Iterator[Tensor]:
         yield perm[i : i + batch]
 
 
-def fit_mse(net: nn.Module, x: Array, y: Array, epochs: int, lr: float, budget: Budget, curves: Curves,
-            stage: str, batch: int = 256) -> float:  # fmt: skip
+def fit_mse(
+    net: nn.Module,
+    x: Array,
+    y: Array,
+    epochs: int,
+    lr: float,
+    budget: Budget,
+    curves: Curves,
+    stage: str,
+    batch: int = 256,
+) -> float:
     """Minibatch Adam on the mean squared error; stops at `epochs` or when the budget is spent."""
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     xt, yt = torch.tensor(x, dtype=torch.float32), torch.tensor(y, dtype=torch.float32)
@@ -328,19 +341,29 @@ def export_onnx(
     """One network as an ONNX graph (opset 17, the TorchScript exporter) in eval mode; returns the file name."""
     module.eval()
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.onnx.export(module, args, str(path), input_names=list(inputs), output_names=list(outputs),
-                      opset_version=17, dynamic_axes=dynamic_axes, dynamo=False)  # fmt: skip
+    torch.onnx.export(
+        module,
+        args,
+        str(path),
+        input_names=list(inputs),
+        output_names=list(outputs),
+        opset_version=17,
+        dynamic_axes=dynamic_axes,
+        dynamo=False,
+    )
     return path.name
 
 
-def onnx_error(net: OnnxNet, inputs: Mapping[str, Tensor | NDArray[Any]],
-               expected: Mapping[str, Tensor | NDArray[Any]]) -> float:  # fmt: skip
+def onnx_error(
+    net: OnnxNet, inputs: Mapping[str, Tensor | NDArray[Any]], expected: Mapping[str, Tensor | NDArray[Any]]
+) -> float:
     """Largest |ONNX - reference| over the named outputs of one network run on `inputs`; the reference is
     what the trained network computed on the same inputs."""
     feed = {k: _numpy(v).astype(np.float32) for k, v in inputs.items()}
     got = net.run(**feed)
-    return max(float(np.abs(np.asarray(got[k]).reshape(np.shape(_numpy(v))) - _numpy(v)).max())
-               for k, v in expected.items())  # fmt: skip
+    return max(
+        float(np.abs(np.asarray(got[k]).reshape(np.shape(_numpy(v))) - _numpy(v)).max()) for k, v in expected.items()
+    )
 
 
 def require_close(errors: Mapping[str, float], tolerance: float = 1e-4) -> dict[str, float]:

@@ -180,9 +180,14 @@ def write_json(res: EvalResults, path: str | Path) -> Path:
     def stats(pairs: Sequence[tuple[float, float]]) -> dict[str, Any]:
         a = np.array(pairs)
         sd = a.std(axis=0, ddof=1) if len(a) > 1 else np.zeros(2)
-        return {"ade": [round(float(x), 5) for x in a[:, 0]], "fde": [round(float(x), 5) for x in a[:, 1]],
-                "ade_mean": round(float(a[:, 0].mean()), 5), "fde_mean": round(float(a[:, 1].mean()), 5),
-                "ade_std": round(float(sd[0]), 5), "fde_std": round(float(sd[1]), 5)}  # fmt: skip
+        return {
+            "ade": [round(float(x), 5) for x in a[:, 0]],
+            "fde": [round(float(x), 5) for x in a[:, 1]],
+            "ade_mean": round(float(a[:, 0].mean()), 5),
+            "fde_mean": round(float(a[:, 1].mean()), 5),
+            "ade_std": round(float(sd[0]), 5),
+            "fde_std": round(float(sd[1]), 5),
+        }
 
     out: dict[str, Any] = {
         "split": res.split,

@@ -67,8 +67,16 @@ def clear_mot(truth: Sequence[TruthFrame], hyps: Iterable[HypFrame], max_dist_m:
         d = np.linalg.norm(pos[:, None] - hpos[None], axis=-1) if len(ids) and len(hid) else np.zeros((len(ids), 0))
         acc.update(ids, list(hid), np.where(d <= max_dist_m, d, np.nan).reshape(len(ids), len(hid)))
         walkers.update(ids)
-    names = ["mota", "motp", "idf1", "num_switches", "num_fragmentations", "num_misses", "num_false_positives",
-             "num_objects"]  # fmt: skip
+    names = [
+        "mota",
+        "motp",
+        "idf1",
+        "num_switches",
+        "num_fragmentations",
+        "num_misses",
+        "num_false_positives",
+        "num_objects",
+    ]
     row = mm.metrics.create().compute(acc, metrics=names, name="s").iloc[0]
     events = acc.mot_events
     by_walker = events[events["Type"] == "SWITCH"]["OId"].value_counts()

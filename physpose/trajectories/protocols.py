@@ -83,9 +83,13 @@ def _split_tables(fold: str, split: str, data: str | Path | None) -> list[Array]
 
 
 def sweep(
-    folds: Sequence[str], split: str, sigmas: Sequence[float], protocol: str = "agentformer",
-    data: str | Path | None = None, seed_offset: int = 0,
-) -> dict[str, dict[float, tuple[float, float]]]:  # fmt: skip
+    folds: Sequence[str],
+    split: str,
+    sigmas: Sequence[float],
+    protocol: str = "agentformer",
+    data: str | Path | None = None,
+    seed_offset: int = 0,
+) -> dict[str, dict[float, tuple[float, float]]]:
     """fold -> sigma -> (ADE, FDE) of CVM-S (K = 20) under `protocol`."""
     if protocol not in PROTOCOLS:
         raise TrajectoryError(f"unknown protocol {protocol!r} ({', '.join(PROTOCOLS)})")
@@ -108,8 +112,10 @@ def sweep_table(result: dict[str, dict[float, tuple[float, float]]], split: str,
     """Markdown: a row per sigma, the folds and their mean; the best mean ADE marked."""
     folds = list(result)
     sigmas = list(next(iter(result.values())))
-    means = {s: (float(np.mean([result[f][s][0] for f in folds])), float(np.mean([result[f][s][1] for f in folds])))
-             for s in sigmas}  # fmt: skip
+    means = {
+        s: (float(np.mean([result[f][s][0] for f in folds])), float(np.mean([result[f][s][1] for f in folds])))
+        for s in sigmas
+    }
     best = min(sigmas, key=lambda s: means[s][0])
     lines = [
         f"| CVM-S, K=20 ({split}, {protocol} protocol; ADE/FDE in m) | " + " | ".join([*folds, "mean"]) + " |",

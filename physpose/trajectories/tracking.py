@@ -62,8 +62,9 @@ class TrackerConfig:
     @classmethod
     def legacy(cls) -> TrackerConfig:
         """The first version's settings: Euclidean gate 1 m, fixed noise, one matching stage for all tracks."""
-        return cls(gate_m=1.0, min_hits=2, accel_noise=2.0, meas_noise_m=0.15, gating="euclidean",
-                   confirmed_first=False)  # fmt: skip
+        return cls(
+            gate_m=1.0, min_hits=2, accel_noise=2.0, meas_noise_m=0.15, gating="euclidean", confirmed_first=False
+        )
 
 
 @dataclass

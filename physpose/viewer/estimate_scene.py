@@ -63,8 +63,10 @@ def body_layers(track: int, body_names: Sequence[str], positions: Points, style:
     pos = np.asarray(positions, dtype=np.float64).reshape(len(body_names), 3)
     pairs = bones(body_names)
     segs = np.array([pos[i] for pair in pairs for i in pair]) if pairs else np.zeros((0, 3))
-    return [Layer(f"body/{track}/bones", "lines", segs, (*style.body_rgb, 1.0)),
-            Layer(f"body/{track}/joints", "spheres", pos, (*style.body_rgb, 1.0))]  # fmt: skip
+    return [
+        Layer(f"body/{track}/bones", "lines", segs, (*style.body_rgb, 1.0)),
+        Layer(f"body/{track}/joints", "spheres", pos, (*style.body_rgb, 1.0)),
+    ]
 
 
 def forecast_layers(track: int, forecast: Any, style: SceneStyle) -> list[Layer]:
@@ -111,9 +113,7 @@ def _point(p: Points) -> Any:
 
 
 def _identity() -> Any:
-    return Pose(
-        position=_point(np.zeros(3)), orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-    )  # fmt: skip
+    return Pose(position=_point(np.zeros(3)), orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
 
 
 def _lifetime(layer: Layer, life: Any) -> Any:
@@ -124,8 +124,10 @@ def _lifetime(layer: Layer, life: Any) -> Any:
 
 def scene_update(stamp_ns: int, frame_id: str, layers: Sequence[Layer], style: SceneStyle) -> Any:
     """foxglove_msgs/SceneUpdate: one entity per layer (its id), lines, spheres or a cube for the ground."""
-    f: dict[str, Any] = {n: msg_class(f"foxglove_msgs/msg/{n}") for n in
-         ("SceneUpdate", "SceneEntity", "LinePrimitive", "SpherePrimitive", "CubePrimitive", "Color")}  # fmt: skip
+    f: dict[str, Any] = {
+        n: msg_class(f"foxglove_msgs/msg/{n}")
+        for n in ("SceneUpdate", "SceneEntity", "LinePrimitive", "SpherePrimitive", "CubePrimitive", "Color")
+    }
     vec = Vector3
     life = time_from_ns(round(style.lifetime_s * 1e9))
     entities = []
@@ -134,25 +136,50 @@ def scene_update(stamp_ns: int, frame_id: str, layers: Sequence[Layer], style: S
         lines, spheres, cubes = [], [], []
         if layer.kind in ("lines", "strip"):
             kind = f["LinePrimitive"].LINE_LIST if layer.kind == "lines" else f["LinePrimitive"].LINE_STRIP
-            lines.append(f["LinePrimitive"](type=kind, pose=_identity(), thickness=style.line_m, scale_invariant=False,
-                                            points=[_point(p) for p in layer.points], color=color, colors=[],
-                                            indices=np.zeros(0, dtype=np.uint32)))  # fmt: skip
+            lines.append(
+                f["LinePrimitive"](
+                    type=kind,
+                    pose=_identity(),
+                    thickness=style.line_m,
+                    scale_invariant=False,
+                    points=[_point(p) for p in layer.points],
+                    color=color,
+                    colors=[],
+                    indices=np.zeros(0, dtype=np.uint32),
+                )
+            )
         elif layer.kind == "spheres":
             for p in layer.points:
                 pose = _identity()
                 pose.position = _point(p)
-                spheres.append(f["SpherePrimitive"](pose=pose, size=vec(x=style.sphere_m, y=style.sphere_m,
-                                                                        z=style.sphere_m), color=color))  # fmt: skip
+                spheres.append(
+                    f["SpherePrimitive"](
+                        pose=pose, size=vec(x=style.sphere_m, y=style.sphere_m, z=style.sphere_m), color=color
+                    )
+                )
         else:
             pose = _identity()
             pose.position = _point(np.array([0.0, 0.0, -0.005]))
             size = vec(x=style.ground_m, y=style.ground_m, z=0.01)
             cubes.append(f["CubePrimitive"](pose=pose, size=size, color=color))
-        entities.append(f["SceneEntity"](
-            timestamp=time_from_ns(stamp_ns), frame_id=frame_id, id=layer.id,
-            lifetime=_lifetime(layer, life),
-            frame_locked=False, metadata=[], arrows=[], cubes=cubes, spheres=spheres, cylinders=[], lines=lines,
-            triangles=[], texts=[], models=[]))  # fmt: skip
+        entities.append(
+            f["SceneEntity"](
+                timestamp=time_from_ns(stamp_ns),
+                frame_id=frame_id,
+                id=layer.id,
+                lifetime=_lifetime(layer, life),
+                frame_locked=False,
+                metadata=[],
+                arrows=[],
+                cubes=cubes,
+                spheres=spheres,
+                cylinders=[],
+                lines=lines,
+                triangles=[],
+                texts=[],
+                models=[],
+            )
+        )
     return f["SceneUpdate"](deletions=[], entities=entities)
 
 
@@ -165,23 +192,42 @@ def markers(stamp_ns: int, frame_id: str, layers: Sequence[Layer], style: SceneS
     head = header(stamp_ns, frame_id)
     out = []
     for i, layer in enumerate(layers):
-        kind = {"lines": marker.LINE_LIST, "strip": marker.LINE_STRIP, "spheres": marker.SPHERE_LIST,
-                "ground": marker.CUBE}[layer.kind]  # fmt: skip
-        scale = {"lines": vec(x=style.line_m, y=0.0, z=0.0), "strip": vec(x=style.line_m, y=0.0, z=0.0),
-                 "spheres": vec(x=style.sphere_m, y=style.sphere_m, z=style.sphere_m),
-                 "ground": vec(x=style.ground_m, y=style.ground_m, z=0.01)}[layer.kind]  # fmt: skip
+        kind = {
+            "lines": marker.LINE_LIST,
+            "strip": marker.LINE_STRIP,
+            "spheres": marker.SPHERE_LIST,
+            "ground": marker.CUBE,
+        }[layer.kind]
+        scale = {
+            "lines": vec(x=style.line_m, y=0.0, z=0.0),
+            "strip": vec(x=style.line_m, y=0.0, z=0.0),
+            "spheres": vec(x=style.sphere_m, y=style.sphere_m, z=style.sphere_m),
+            "ground": vec(x=style.ground_m, y=style.ground_m, z=0.01),
+        }[layer.kind]
         pose = _identity()
         if layer.kind == "ground":
             pose.position = _point(np.array([0.0, 0.0, -0.005]))
-        out.append(marker(
-            header=head, ns=layer.id.split("/")[0], id=i, type=kind, action=marker.ADD, pose=pose, scale=scale,
-            color=rgba(r=layer.rgba[0], g=layer.rgba[1], b=layer.rgba[2], a=layer.rgba[3]),
-            lifetime=_lifetime(layer, life),
-            frame_locked=False, points=[] if layer.kind == "ground" else [_point(p) for p in layer.points], colors=[],
-            texture_resource="", texture=CompressedImage(
-                header=header(0), format="",
-                data=np.zeros(0, dtype=np.uint8)),
-            uv_coordinates=[], text="", mesh_resource="",
-            mesh_file=MeshFile(filename="", data=np.zeros(0, dtype=np.uint8)),
-            mesh_use_embedded_materials=False))  # fmt: skip
+        out.append(
+            marker(
+                header=head,
+                ns=layer.id.split("/")[0],
+                id=i,
+                type=kind,
+                action=marker.ADD,
+                pose=pose,
+                scale=scale,
+                color=rgba(r=layer.rgba[0], g=layer.rgba[1], b=layer.rgba[2], a=layer.rgba[3]),
+                lifetime=_lifetime(layer, life),
+                frame_locked=False,
+                points=[] if layer.kind == "ground" else [_point(p) for p in layer.points],
+                colors=[],
+                texture_resource="",
+                texture=CompressedImage(header=header(0), format="", data=np.zeros(0, dtype=np.uint8)),
+                uv_coordinates=[],
+                text="",
+                mesh_resource="",
+                mesh_file=MeshFile(filename="", data=np.zeros(0, dtype=np.uint8)),
+                mesh_use_embedded_materials=False,
+            )
+        )
     return MarkerArray(markers=out)

@@ -47,8 +47,14 @@ class Channel:
     schema_encoding: str
 
     def advertisement(self) -> dict[str, Any]:
-        return {"id": self.id, "topic": self.topic, "encoding": self.encoding, "schemaName": self.schema_name,
-                "schema": self.schema, "schemaEncoding": self.schema_encoding}  # fmt: skip
+        return {
+            "id": self.id,
+            "topic": self.topic,
+            "encoding": self.encoding,
+            "schemaName": self.schema_name,
+            "schema": self.schema,
+            "schemaEncoding": self.schema_encoding,
+        }
 
 
 def _frame(opcode: int, payload: bytes) -> bytes:
@@ -148,8 +154,9 @@ class FoxgloveServer:
 
     # -- channels ---------------------------------------------------------------------------------
 
-    def add_channel(self, topic: str, encoding: str, schema_name: str, schema: str, schema_encoding: str,
-                    latched: bool = False) -> int:  # fmt: skip
+    def add_channel(
+        self, topic: str, encoding: str, schema_name: str, schema: str, schema_encoding: str, latched: bool = False
+    ) -> int:
         """A new channel, advertised to every client; its id."""
         with self._lock:
             channel = Channel(self._next_id, topic, encoding, schema_name, schema, schema_encoding)
@@ -200,8 +207,9 @@ class FoxgloveServer:
                 continue
             except OSError:
                 return
-            threading.Thread(target=self._serve, args=(sock, f"{address[0]}:{address[1]}"),
-                             name="foxglove-client", daemon=True).start()  # fmt: skip
+            threading.Thread(
+                target=self._serve, args=(sock, f"{address[0]}:{address[1]}"), name="foxglove-client", daemon=True
+            ).start()
 
     def _handshake(self, sock: socket.socket) -> str | None:
         """Reads the HTTP upgrade request and answers it; the subprotocol chosen, or None (refused)."""
@@ -221,13 +229,21 @@ class FoxgloveServer:
         key = headers.get("sec-websocket-key", "")
         if "websocket" not in headers.get("upgrade", "").lower() or not key or chosen is None:
             why = f"a WebSocket upgrade with subprotocol {' or '.join(SUBPROTOCOLS)}".encode()
-            sock.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Type: text/plain\r\nContent-Length: "
-                         + str(len(why) + 9).encode() + b"\r\n\r\nExpected " + why)  # fmt: skip
+            sock.sendall(
+                b"HTTP/1.1 400 Bad Request\r\nContent-Type: text/plain\r\nContent-Length: "
+                + str(len(why) + 9).encode()
+                + b"\r\n\r\nExpected "
+                + why
+            )
             return None
         accept = base64.b64encode(hashlib.sha1(key.encode() + _GUID).digest()).decode()  # RFC 6455's accept key
-        sock.sendall((f"HTTP/1.1 101 Switching Protocols\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                      f"Sec-WebSocket-Accept: {accept}\r\n"
-                      f"Sec-WebSocket-Protocol: {chosen}\r\n\r\n").encode())  # fmt: skip
+        sock.sendall(
+            (
+                f"HTTP/1.1 101 Switching Protocols\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                f"Sec-WebSocket-Accept: {accept}\r\n"
+                f"Sec-WebSocket-Protocol: {chosen}\r\n\r\n"
+            ).encode()
+        )
         return chosen
 
     def _serve(self, sock: socket.socket, address: str) -> None:
@@ -245,8 +261,16 @@ class FoxgloveServer:
         writer = threading.Thread(target=client.write_loop, name="foxglove-send", daemon=True)
         writer.start()
         with self._lock:  # the table as it is, then every channel added after: nothing missed, nothing twice
-            client.send_json({"op": "serverInfo", "name": self.name, "capabilities": [], "supportedEncodings": [],
-                              "metadata": {}, "sessionId": self.session_id})  # fmt: skip
+            client.send_json(
+                {
+                    "op": "serverInfo",
+                    "name": self.name,
+                    "capabilities": [],
+                    "supportedEncodings": [],
+                    "metadata": {},
+                    "sessionId": self.session_id,
+                }
+            )
             if self._channels:
                 client.send_json({"op": "advertise", "channels": [c.advertisement() for c in self._channels.values()]})
             self._clients.append(client)

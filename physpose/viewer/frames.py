@@ -34,9 +34,13 @@ def static_transforms(stamp_ns: int, lines: Iterable[str]) -> Any:
     for line in lines:
         parent, child, x, y, z, yaw = parse_transform(line)
         half = math.radians(yaw) / 2
-        out.append(TransformStamped(
-            header=header(stamp_ns, parent), child_frame_id=child,
-            transform=Transform(
-                translation=vec(x=x, y=y, z=z), rotation=quat(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))),
-        ))  # fmt: skip
+        out.append(
+            TransformStamped(
+                header=header(stamp_ns, parent),
+                child_frame_id=child,
+                transform=Transform(
+                    translation=vec(x=x, y=y, z=z), rotation=quat(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
+                ),
+            )
+        )
     return TFMessage(transforms=out)

@@ -58,9 +58,19 @@ from physpose.viewer.errors import ViewError
 from physpose.viewer.estimate_scene import Layer, SceneStyle, body_layers, forecast_layers, path_layers
 
 __all__ = [
-    "LOGGED_TYPES", "SOURCE_RGB", "RerunLogger", "camera_of", "duplicate_of", "log_bag", "open_recording",
-    "recording_blueprint", "recording_summary", "rerun_module", "source_of", "space_of",
-]  # fmt: skip
+    "LOGGED_TYPES",
+    "SOURCE_RGB",
+    "RerunLogger",
+    "camera_of",
+    "duplicate_of",
+    "log_bag",
+    "open_recording",
+    "recording_blueprint",
+    "recording_summary",
+    "rerun_module",
+    "source_of",
+    "space_of",
+]
 
 LOGGED_TYPES = (
     "sensor_msgs/msg/CompressedImage",
@@ -237,8 +247,11 @@ class RerunLogger:
         rrb = self.rr.blueprint
         target = self._eye_target or (0.0, 0.0, 1.0)
         eye = tuple(t + o for t, o in zip(target, EYE_OFFSET_M, strict=True))
-        world = rrb.Spatial3DView(origin="/world", name="world", eye_controls=rrb.EyeControls3D(
-            position=eye, look_target=target, eye_up=(0.0, 0.0, 1.0)))  # fmt: skip
+        world = rrb.Spatial3DView(
+            origin="/world",
+            name="world",
+            eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=(0.0, 0.0, 1.0)),
+        )
         spaces = [rrb.Spatial3DView(origin=f"/{s}", name=f"{s} (not placed in world)") for s in self._spaces]
         cameras = [rrb.Spatial2DView(origin=f"/{c}", name=c) for c in self._cameras]
         column = [rrb.Vertical(*cameras)] if cameras else []
@@ -284,8 +297,11 @@ class RerunLogger:
             if parent != "world" or child == "world" or child.startswith("body_"):
                 continue  # a body's root (hri_bodies) places nothing drawn here
             tr, q = t.transform.translation, t.transform.rotation
-            self.rec.log(f"world/{child}", self.rr.Transform3D(
-                translation=(tr.x, tr.y, tr.z), quaternion=(q.x, q.y, q.z, q.w)), static=True)  # fmt: skip
+            self.rec.log(
+                f"world/{child}",
+                self.rr.Transform3D(translation=(tr.x, tr.y, tr.z), quaternion=(q.x, q.y, q.z, q.w)),
+                static=True,
+            )
             if child not in self._placed:
                 self._placed.add(child)
                 if child in self._spaces:  # drawn in a space of its own so far
@@ -346,11 +362,19 @@ class RerunLogger:
                 points.append(layer.points)
                 point_rgba += [layer.rgba] * len(layer.points)
         if strips:
-            self.rec.log(f"{path}/lines", self.rr.LineStrips3D(strips, colors=np.array(strip_rgba, dtype=np.float32),
-                                                              radii=self.style.line_m / 2))  # fmt: skip
+            self.rec.log(
+                f"{path}/lines",
+                self.rr.LineStrips3D(
+                    strips, colors=np.array(strip_rgba, dtype=np.float32), radii=self.style.line_m / 2
+                ),
+            )
         if points:
-            self.rec.log(f"{path}/joints", self.rr.Points3D(np.concatenate(points), radii=self.style.sphere_m / 2,
-                                                            colors=np.array(point_rgba, dtype=np.float32)))  # fmt: skip
+            self.rec.log(
+                f"{path}/joints",
+                self.rr.Points3D(
+                    np.concatenate(points), radii=self.style.sphere_m / 2, colors=np.array(point_rgba, dtype=np.float32)
+                ),
+            )
 
     def _pose(self, topic: str, msg: HumanPose) -> None:
         frame = str(msg.header.frame_id)
@@ -475,10 +499,15 @@ def recording_blueprint(path: str | Path) -> list[dict[str, Any]]:
         parts = latest.get(entity, {})
         if entity.startswith("view/"):
             eye = latest.get(f"{entity}/EyeControls3D", {})
-            views.append({"kind": parts.get("class_identifier", [""])[0], "name": parts.get("display_name", [""])[0],
-                          "origin": parts.get("space_origin", [""])[0],
-                          "contents": latest.get(f"{entity}/ViewContents", {}).get("query", []),
-                          "eye": {k: tuple(v[0]) for k, v in eye.items() if v}})  # fmt: skip
+            views.append(
+                {
+                    "kind": parts.get("class_identifier", [""])[0],
+                    "name": parts.get("display_name", [""])[0],
+                    "origin": parts.get("space_origin", [""])[0],
+                    "contents": latest.get(f"{entity}/ViewContents", {}).get("query", []),
+                    "eye": {k: tuple(v[0]) for k, v in eye.items() if v},
+                }
+            )
         for child in parts.get("contents", []):
             walk(str(child))
 

@@ -77,9 +77,7 @@ def _source_bag(tmp_path: Path, kind: str) -> Path:
     plugin = StoragePlugin.SQLITE3 if kind == "rosbags-db3" else StoragePlugin.MCAP
     with Writer(tmp_path / "src", version=9, storage_plugin=plugin) as writer:
         conns = {
-            t: writer.add_connection(
-                t, type_name, typestore=typestore(), offered_qos_profiles=[_rosbags_qos(q)]
-            )
+            t: writer.add_connection(t, type_name, typestore=typestore(), offered_qos_profiles=[_rosbags_qos(q)])
             for t, (type_name, q) in TOPICS.items()
         }
         for s in items:
@@ -96,9 +94,7 @@ def _by_topic(path: Path) -> dict[str, list[bytes]]:
 
 
 @pytest.mark.parametrize("kind", ["physpose", "rosbags-db3", "rosbags-mcap"])
-def test_record_then_play_reproduces_the_bag(
-    tmp_path: Path, zenoh_endpoint: str, processes: Any, kind: str
-) -> None:
+def test_record_then_play_reproduces_the_bag(tmp_path: Path, zenoh_endpoint: str, processes: Any, kind: str) -> None:
     source = _source_bag(tmp_path, kind)
     out = tmp_path / "recorded.mcap"
     # One run also splits: small chunks so that files fill up within the 0.25 s recording.
@@ -189,9 +185,7 @@ def test_cli_errors_are_one_line_naming_the_file(tmp_path: Path, processes: Any)
         result = processes.run("bag", verb, str(garbage))
         assert result.returncode == 2, result
         lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith(f"physpose bag: error: {garbage}: not an MCAP file"), (
-            lines
-        )
+        assert len(lines) == 1 and lines[0].startswith(f"physpose bag: error: {garbage}: not an MCAP file"), lines
     result = processes.run("bag", "record", "-o", str(tmp_path / "x.mcap"))
     assert result.returncode == 2 and "give the topics to record, or -a" in result.stderr
     existing = tmp_path / "exists.mcap"

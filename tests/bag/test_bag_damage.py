@@ -120,9 +120,7 @@ def test_bag_without_summary_but_complete_data_reads_everything_with_a_warning(t
     with BagReader(cut_file) as reader:
         assert not reader.truncated
         assert len(reader.warnings) == 1 and "data section is complete" in reader.warnings[0]
-        assert [(m.log_time_ns, bytes(m.data)) for m in reader.messages()] == [
-            (s.log_time_ns, s.data) for s in items
-        ]
+        assert [(m.log_time_ns, bytes(m.data)) for m in reader.messages()] == [(s.log_time_ns, s.data) for s in items]
 
 
 def test_a_damaged_chunk_in_an_indexed_bag_is_salvaged_and_reported(tmp_path: Path) -> None:

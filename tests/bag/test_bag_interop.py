@@ -73,9 +73,7 @@ def test_mcap_ros2_decodes_physpose_bags_with_custom_types(tmp_path: Path) -> No
 
 def _rosbags_qos(reliability: QosReliability, durability: QosDurability, depth: int) -> Qos:
     inf = QosTime(9223372036, 854775807)
-    return Qos(
-        QosHistory.KEEP_LAST, depth, reliability, durability, inf, inf, QosLiveliness.AUTOMATIC, inf, False
-    )
+    return Qos(QosHistory.KEEP_LAST, depth, reliability, durability, inf, inf, QosLiveliness.AUTOMATIC, inf, False)
 
 
 def _write_with_rosbags(path: Path, plugin: StoragePlugin, items: list) -> None:  # type: ignore[type-arg]

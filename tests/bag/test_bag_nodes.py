@@ -73,17 +73,13 @@ def test_recorder_drains_queued_messages_on_shutdown(tmp_path: Path, context: Co
     source = Node("source", NodeOptions(context=context))
     pub = source.create_publisher("std_msgs/msg/String", "/x")
     out = tmp_path / "drain.mcap"
-    recorder = Recorder(
-        NodeOptions(context=context, parameter_overrides={"output": str(out), "all_topics": True})
-    )
+    recorder = Recorder(NodeOptions(context=context, parameter_overrides={"output": str(out), "all_topics": True}))
     assert wait_for(lambda: "/x" in recorder.stats().topics)
     for i in range(30):  # nobody spins: the messages wait in the subscription queue
         pub.publish(String(data=str(i)))
     recorder.destroy_node()
     with BagReader(out) as reader:
-        assert [deserialize(m.data, m.type_name).data for m in reader.messages()] == [
-            str(i) for i in range(30)
-        ]
+        assert [deserialize(m.data, m.type_name).data for m in reader.messages()] == [str(i) for i in range(30)]
 
 
 def test_threaded_writer_drops_and_counts_what_does_not_fit(tmp_path: Path) -> None:
@@ -109,14 +105,10 @@ def _player(context: Context, **overrides: Any) -> Player:
 
 
 def _collect(node: Node, topic: str, type_name: str, into: list[Any]) -> None:
-    node.create_subscription(
-        type_name, topic, lambda m: into.append((time.monotonic(), m)), QoS(depth=10000), raw=True
-    )
+    node.create_subscription(type_name, topic, lambda m: into.append((time.monotonic(), m)), QoS(depth=10000), raw=True)
 
 
-def test_player_plays_every_message_in_order_with_remapping_and_topic_filter(
-    tmp_path: Path, context: Context
-) -> None:
+def test_player_plays_every_message_in_order_with_remapping_and_topic_filter(tmp_path: Path, context: Context) -> None:
     items = samples(20)
     write_samples(tmp_path / "b.mcap", items, WriterOptions(compression=Compression.ZSTD))
     sink = Node("sink", NodeOptions(context=context))
@@ -142,9 +134,7 @@ def test_player_plays_every_message_in_order_with_remapping_and_topic_filter(
     assert [bytes(m.data) for _, m in got] == [s.data for s in items if s.topic in ("/chatter", "/pose")]
 
 
-def test_player_keeps_the_timeline_scaled_by_rate_and_honours_start_offset(
-    tmp_path: Path, context: Context
-) -> None:
+def test_player_keeps_the_timeline_scaled_by_rate_and_honours_start_offset(tmp_path: Path, context: Context) -> None:
     items = samples(26, period_ns=20_000_000)  # 0.5 s of bag
     write_samples(tmp_path / "t.mcap", items)
     arrivals: list[Any] = []

@@ -41,9 +41,7 @@ MESSAGES = 120
 RECOVERED = {10: 10, 50: 61, 90: 109, 99: 118}
 
 
-def _single_chunk_bag(
-    tmp_path: Path, compression: Compression = Compression.NONE
-) -> tuple[Path, list[Sample]]:
+def _single_chunk_bag(tmp_path: Path, compression: Compression = Compression.NONE) -> tuple[Path, list[Sample]]:
     items = samples(MESSAGES // 3, image_size=(72, 96))
     path = tmp_path / f"one_chunk_{compression.value}.mcap"
     write_samples(path, items, WriterOptions(compression=compression, chunk_interval_ns=None))

@@ -77,9 +77,7 @@ def test_topic_filter_and_start_offset(tmp_path: Path) -> None:
     with BagReader(path) as reader:
         only = _triples(reader.messages(topics=["/chatter", "/pose"]))
         late = _triples(reader.messages(start_offset_ns=150_000_000))
-    assert only == [
-        (s.topic, s.type_name, s.log_time_ns, s.data) for s in items if s.topic != "/camera/image"
-    ]
+    assert only == [(s.topic, s.type_name, s.log_time_ns, s.data) for s in items if s.topic != "/camera/image"]
     assert late == [
         (s.topic, s.type_name, s.log_time_ns, s.data) for s in items if s.log_time_ns >= start + 150_000_000
     ]
@@ -110,9 +108,7 @@ def test_split_by_size_gives_a_set_that_reads_as_one_bag(tmp_path: Path) -> None
 
 def test_split_by_duration(tmp_path: Path) -> None:
     items = samples(50, period_ns=20_000_000)  # 1 s of data
-    writer = write_samples(
-        tmp_path / "d.mcap", items, WriterOptions(split=SplitPolicy(max_duration_ns=250_000_000))
-    )
+    writer = write_samples(tmp_path / "d.mcap", items, WriterOptions(split=SplitPolicy(max_duration_ns=250_000_000)))
     assert len(writer.paths) == 4
     for p in writer.paths:
         with BagReader(p) as reader:

@@ -54,8 +54,9 @@ def test_the_player_publishes_or_skips_every_clock_tick_of_the_bag(tmp_path: Pat
         sink.create_subscription(
             "rosgraph_msgs/msg/Clock", "/clock", lambda m: clock.append(ns_from_time(m.clock)), QoS(depth=10000)
         )
-        player = Player(NodeOptions(context=context, parameter_overrides={"bag": [str(tmp_path / "c.mcap")],
-                                                                          "clock": 40.0}))  # fmt: skip
+        player = Player(
+            NodeOptions(context=context, parameter_overrides={"bag": [str(tmp_path / "c.mcap")], "clock": 40.0})
+        )
         assert player.wait(60.0)
         player.destroy_node()
         spin = SingleThreadedExecutor()
@@ -75,5 +76,6 @@ def test_the_player_refuses_a_clock_rate_that_is_not_a_finite_number(tmp_path: P
     with Context() as context:
         for bad in (float("inf"), float("nan")):
             with pytest.raises(ValueError, match=r"parameter clock must be within \(0, inf\) or 0.0 \(off\)"):
-                Player(NodeOptions(context=context, parameter_overrides={"bag": [str(tmp_path / "c.mcap")],
-                                                                         "clock": bad}))  # fmt: skip
+                Player(
+                    NodeOptions(context=context, parameter_overrides={"bag": [str(tmp_path / "c.mcap")], "clock": bad})
+                )

@@ -39,8 +39,15 @@ def shm_pair(zenoh_endpoint: str) -> Iterator[tuple[Context, Context]]:
 
 def image(value: int, width: int = 8) -> Any:
     header = msg_class("std_msgs/msg/Header")(stamp=time_from_ns(value), frame_id="cam")
-    return msg_class(IMAGE)(header=header, height=1, width=width, encoding="mono8", is_bigendian=0, step=width,
-                            data=np.full(width, value % 256, np.uint8))  # fmt: skip
+    return msg_class(IMAGE)(
+        header=header,
+        height=1,
+        width=width,
+        encoding="mono8",
+        is_bigendian=0,
+        step=width,
+        data=np.full(width, value % 256, np.uint8),
+    )
 
 
 def linked(pub: Any, spin: SingleThreadedExecutor | None = None) -> None:
@@ -94,6 +101,7 @@ def test_zenoh_still_carries_every_message_to_a_bus_without_shared_memory(
             spin.add_node(node)
         linked(pub)
         assert wait_for(lambda: (pub.node.bus.same_host.update_routes() or pub._zenoh_needed) is True)
+
         def warm() -> bool:  # until Zenoh's route to the plain bus is up too
             pub.publish(image(200))
             return bool(got["shm"]) and bool(got["plain"])
@@ -336,13 +344,18 @@ def test_a_ros2_node_on_rmw_zenoh_still_receives_every_message(
     spin = SingleThreadedExecutor()
     spin.add_node(node)
     ros_got: list[str] = []
-    sub = sdk.ROS2Subscriber("/chatter", "std_msgs/msg/String", lambda m: ros_got.append(m.data),
-                             router_port=int(zenoh_endpoint.rsplit(":", 1)[1]),
-                             type_hash=get_typestore(Stores.ROS2_JAZZY).hash_rihs01("std_msgs/msg/String"))  # fmt: skip
+    sub = sdk.ROS2Subscriber(
+        "/chatter",
+        "std_msgs/msg/String",
+        lambda m: ros_got.append(m.data),
+        router_port=int(zenoh_endpoint.rsplit(":", 1)[1]),
+        type_hash=get_typestore(Stores.ROS2_JAZZY).hash_rihs01("std_msgs/msg/String"),
+    )
     try:
         linked(pub)
-        assert wait_for(lambda: pub.publish(string(data="hello")) or (bool(ros_got) and bool(shm_got)), timeout=60,
-                        spin=spin), (len(ros_got), len(shm_got))  # fmt: skip
+        assert wait_for(
+            lambda: pub.publish(string(data="hello")) or (bool(ros_got) and bool(shm_got)), timeout=60, spin=spin
+        ), (len(ros_got), len(shm_got))
         assert pub._zenoh_needed  # the ROS 2 node is no same-host physpose subscription
         spin.spin_for(0.5)
         ros_got.clear(), shm_got.clear()

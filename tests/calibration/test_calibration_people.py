@@ -17,8 +17,23 @@ from physpose.resources import share_dir
 def test_intrinsics_from_a_field_of_view(tmp_path: Path) -> None:
     cal = intrinsics_from_fov(640, 480, 90.0)
     assert cal.k[0, 0] == pytest.approx(320.0) and cal.k[1, 1] == pytest.approx(320.0)
-    assert main(["calibrate", "intrinsics", "--fov", "70", "--width", "640", "--height", "480",
-                 "-o", str(tmp_path / "cam.yaml")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "calibrate",
+                "intrinsics",
+                "--fov",
+                "70",
+                "--width",
+                "640",
+                "--height",
+                "480",
+                "-o",
+                str(tmp_path / "cam.yaml"),
+            ]
+        )
+        == 0
+    )
     assert read_camera_info(tmp_path / "cam.yaml").k[0, 2] == pytest.approx(319.5)
     assert main(["calibrate", "intrinsics", "--fov", "70", "-o", str(tmp_path / "x.yaml")]) == 2
     with pytest.raises(CalibrationError, match="field of view"):

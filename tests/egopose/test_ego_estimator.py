@@ -42,7 +42,10 @@ def test_a_missing_or_changed_model_is_one_clear_error(tmp_path, models: EgoMode
 
 
 def run(
-    models: EgoModels, seq: EgoSequence, fail_safe: FailSafe | None = None, push_at: int | None = None,
+    models: EgoModels,
+    seq: EgoSequence,
+    fail_safe: FailSafe | None = None,
+    push_at: int | None = None,
     mode: str = "policy",
 ) -> list:  # type: ignore[type-arg]
     est = EgoEstimator(models, fail_safe, mode=mode)

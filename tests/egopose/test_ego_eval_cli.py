@@ -13,8 +13,22 @@ from physpose.evaluation.ego import BASELINES, VARIANTS
 
 def test_eval_ego_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "eval.json"
-    rc = main(["eval", "ego", "--motions", "walker/turn_right0", "--seconds", "4", "--seeds", "0",
-               "--work", str(tmp_path / "work"), "--json", str(out)])  # fmt: skip
+    rc = main(
+        [
+            "eval",
+            "ego",
+            "--motions",
+            "walker/turn_right0",
+            "--seconds",
+            "4",
+            "--seeds",
+            "0",
+            "--work",
+            str(tmp_path / "work"),
+            "--json",
+            str(out),
+        ]
+    )
     assert rc == 0
     text = capsys.readouterr().out
     for name in VARIANTS:

@@ -28,17 +28,26 @@ POSE = "physpose_msgs/msg/HumanPose"
 def flow_msg(grid: np.ndarray, stamp: int, method: str = "dis_fast") -> object:
     gh, gw = grid.shape[:2]
     return msg_class(FLOW)(
-        header=header(stamp, "ego_optical_frame"), previous_stamp=time_from_ns(stamp - 33_333_333),
-        image_width=320, image_height=240, grid_width=gw, grid_height=gh, method=method,
+        header=header(stamp, "ego_optical_frame"),
+        previous_stamp=time_from_ns(stamp - 33_333_333),
+        image_width=320,
+        image_height=240,
+        grid_width=gw,
+        grid_height=gh,
+        method=method,
         flow=np.ascontiguousarray(grid, dtype=np.float32).reshape(-1),
-    )  # fmt: skip
+    )
 
 
 def rig(**params: object) -> NodeRig:
-    node = EgoPoseNode(NodeOptions(context=Context(), parameter_overrides={"background": False, "report_s": 0.0,
-                                                                           **params}))  # fmt: skip
-    return NodeRig(node, inputs={"/optical_flow": FLOW},
-                   outputs={"/ego_pose": POSE, "/ego_pose_forecast": "physpose_msgs/msg/PoseForecast"})  # fmt: skip
+    node = EgoPoseNode(
+        NodeOptions(context=Context(), parameter_overrides={"background": False, "report_s": 0.0, **params})
+    )
+    return NodeRig(
+        node,
+        inputs={"/optical_flow": FLOW},
+        outputs={"/ego_pose": POSE, "/ego_pose_forecast": "physpose_msgs/msg/PoseForecast"},
+    )
 
 
 def test_bad_frames_are_skipped_and_counted_never_fatal(walk: EgoSequence) -> None:
@@ -78,13 +87,31 @@ def test_a_missing_model_folder_is_one_clear_error(tmp_path: Path) -> None:
 def replay(bag: Path, out: Path) -> dict[str, int]:
     topics = ("/ego/image_raw/compressed", "/clock")
     with Lockstep(bag, output=out, record=["/ego_pose", "/ego_pose_forecast"], topics=topics) as lockstep:
-        lockstep.add_node(ImageDecoder(lockstep.options(
-            name="image_decoder", remappings=["image_raw/compressed:=/ego/image_raw/compressed", "image:=/ego/image"])))
-        lockstep.add_node(OpticalFlowNode(lockstep.options(
-            name="optical_flow", remappings=["image:=/ego/image", "optical_flow:=/ego/optical_flow"], report_s=0.0)))
-        lockstep.add_node(EgoPoseNode(lockstep.options(
-            name="ego_pose", remappings=["optical_flow:=/ego/optical_flow"], background=False, report_s=0.0)))
-        result = lockstep.run()  # fmt: skip
+        lockstep.add_node(
+            ImageDecoder(
+                lockstep.options(
+                    name="image_decoder",
+                    remappings=["image_raw/compressed:=/ego/image_raw/compressed", "image:=/ego/image"],
+                )
+            )
+        )
+        lockstep.add_node(
+            OpticalFlowNode(
+                lockstep.options(
+                    name="optical_flow",
+                    remappings=["image:=/ego/image", "optical_flow:=/ego/optical_flow"],
+                    report_s=0.0,
+                )
+            )
+        )
+        lockstep.add_node(
+            EgoPoseNode(
+                lockstep.options(
+                    name="ego_pose", remappings=["optical_flow:=/ego/optical_flow"], background=False, report_s=0.0
+                )
+            )
+        )
+        result = lockstep.run()
     assert result.callback_errors == 0
     return result.outputs
 
@@ -149,8 +176,11 @@ def test_input_image_computes_the_flow_itself_like_the_flow_node(walk_bag: Path)
             images.append(image_from_array(image, encoding, ns_from_time(msg.header.stamp), msg.header.frame_id))
     context = Context()
     params = {"background": False, "report_s": 0.0, "forecast": False}
-    direct = NodeRig(EgoPoseNode(NodeOptions(context=context, parameter_overrides={**params, "input": "image"})),
-                     inputs={"/image": "sensor_msgs/msg/Image"}, outputs={"/ego_pose": POSE})  # fmt: skip
+    direct = NodeRig(
+        EgoPoseNode(NodeOptions(context=context, parameter_overrides={**params, "input": "image"})),
+        inputs={"/image": "sensor_msgs/msg/Image"},
+        outputs={"/ego_pose": POSE},
+    )
     for image in images[:20]:
         direct.send(image)
     context2 = Context()

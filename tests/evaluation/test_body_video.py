@@ -25,10 +25,29 @@ def video() -> Path:
 def test_real_video_reports_each_person_followed(video: Path, tmp_path: Path) -> None:
     out = tmp_path / "r.json"
     run = subprocess.run(
-        [sys.executable, "-m", "physpose", "eval", "body-video", str(video), "--hfov", "60", "--height", "1.85",
-         "--pitch", "8", "--max-frames", "60", "--json", str(out)],
-        capture_output=True, text=True, timeout=600, env=os.environ | {"MUJOCO_GL": "egl"},
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "physpose",
+            "eval",
+            "body-video",
+            str(video),
+            "--hfov",
+            "60",
+            "--height",
+            "1.85",
+            "--pitch",
+            "8",
+            "--max-frames",
+            "60",
+            "--json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=os.environ | {"MUJOCO_GL": "egl"},
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     assert "| person | s | seen whole | teleports (by the value fail-safe) | per 20 s |" in run.stdout
     r = json.loads(out.read_text())
@@ -42,8 +61,12 @@ def test_real_video_reports_each_person_followed(video: Path, tmp_path: Path) ->
 
 
 def test_bad_arguments_exit_2_naming_them(video: Path, tmp_path: Path) -> None:
-    for args, word in ((["/no/such.mp4"], "no such video"), ([str(video), "--pitch", "100"], "--pitch"),
-                       ([str(video), "--ground", str(tmp_path / "g.yaml")], "--ground")):  # fmt: skip
-        run = subprocess.run([sys.executable, "-m", "physpose", "eval", "body-video", *args],
-                             capture_output=True, text=True, timeout=120)  # fmt: skip
+    for args, word in (
+        (["/no/such.mp4"], "no such video"),
+        ([str(video), "--pitch", "100"], "--pitch"),
+        ([str(video), "--ground", str(tmp_path / "g.yaml")], "--ground"),
+    ):
+        run = subprocess.run(
+            [sys.executable, "-m", "physpose", "eval", "body-video", *args], capture_output=True, text=True, timeout=120
+        )
         assert run.returncode == 2 and word in run.stderr

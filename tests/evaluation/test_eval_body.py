@@ -23,8 +23,24 @@ from physpose.evaluation.body import (
 
 def test_eval_body_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "eval.json"
-    rc = main(["eval", "body", "--motions", "walker/turn_right0", "--seconds", "3", "--seeds", "0",
-               "--keypoints", "truth", "--work", str(tmp_path / "work"), "--json", str(out)])  # fmt: skip
+    rc = main(
+        [
+            "eval",
+            "body",
+            "--motions",
+            "walker/turn_right0",
+            "--seconds",
+            "3",
+            "--seeds",
+            "0",
+            "--keypoints",
+            "truth",
+            "--work",
+            str(tmp_path / "work"),
+            "--json",
+            str(out),
+        ]
+    )
     assert rc == 0
     text = capsys.readouterr().out
     rows = available_rows(list(ROWS))

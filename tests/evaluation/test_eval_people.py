@@ -63,8 +63,10 @@ def test_a_video_that_is_not_one_is_refused(tmp_path: Path, capsys: pytest.Captu
 def test_eval_keypoints_on_the_coco_photos(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "kp.json"
     coco = REAL / "coco"
-    assert main(["eval", "keypoints", "--coco", str(coco / "test_coco.json"), "--images", str(coco),
-                 "--json", str(out)]) == 0  # fmt: skip
+    assert (
+        main(["eval", "keypoints", "--coco", str(coco / "test_coco.json"), "--images", str(coco), "--json", str(out)])
+        == 0
+    )
     assert "OKS AP" in capsys.readouterr().out
     r = json.loads(out.read_text())["models/nanodet/nanodet.yaml"]
     assert r["images"] == 4 and r["people"] == 14

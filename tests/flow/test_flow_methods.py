@@ -21,8 +21,15 @@ MOTIONS = {
     "zoom": affine_motion(zoom=1.03, centre=CENTRE),
 }
 # method -> bound on the mean end-point error (pixels) for every motion above
-BOUNDS = {"dis_ultrafast": 0.45, "dis_fast": 0.3, "dis_medium": 0.12, "farneback": 0.12, "pcaflow": 0.12,
-          "sparse_to_dense": 0.12, "dense_rlof": 0.12}  # fmt: skip
+BOUNDS = {
+    "dis_ultrafast": 0.45,
+    "dis_fast": 0.3,
+    "dis_medium": 0.12,
+    "farneback": 0.12,
+    "pcaflow": 0.12,
+    "sparse_to_dense": 0.12,
+    "dense_rlof": 0.12,
+}
 
 
 @pytest.fixture(scope="module")

@@ -80,15 +80,45 @@ def bad_images() -> dict[str, tuple[Any, str]]:
     nan_frame = np.full((H, W), 0.5, np.float32)
     nan_frame[10:20, 10:20] = np.nan
     return {
-        "empty": (Image(header=good.header, height=0, width=0, encoding="mono8", is_bigendian=0, step=0,
-                        data=np.zeros(0, np.uint8)), "empty image"),
-        "truncated": (Image(header=good.header, height=H, width=W, encoding="mono8", is_bigendian=0, step=W,
-                            data=np.zeros(100, np.uint8)), "too short"),
-        "unknown encoding": (Image(header=good.header, height=H, width=W, encoding="yuv422", is_bigendian=0,
-                                   step=2 * W, data=np.zeros(2 * W * H, np.uint8)), "unsupported image encoding"),
+        "empty": (
+            Image(
+                header=good.header,
+                height=0,
+                width=0,
+                encoding="mono8",
+                is_bigendian=0,
+                step=0,
+                data=np.zeros(0, np.uint8),
+            ),
+            "empty image",
+        ),
+        "truncated": (
+            Image(
+                header=good.header,
+                height=H,
+                width=W,
+                encoding="mono8",
+                is_bigendian=0,
+                step=W,
+                data=np.zeros(100, np.uint8),
+            ),
+            "too short",
+        ),
+        "unknown encoding": (
+            Image(
+                header=good.header,
+                height=H,
+                width=W,
+                encoding="yuv422",
+                is_bigendian=0,
+                step=2 * W,
+                data=np.zeros(2 * W * H, np.uint8),
+            ),
+            "unsupported image encoding",
+        ),
         "two-channel float": (image_from_array(np.zeros((H, W, 2), np.float32), "32FC2", 0), "not an image"),
         "NaN frame": (image_from_array(nan_frame, "32FC1", 0), "100 non-finite pixels"),
-    }  # fmt: skip
+    }
 
 
 @pytest.mark.parametrize("case", list(bad_images()))

@@ -18,8 +18,16 @@ def test_a_short_run_writes_its_table_json_and_picture_reproducibly(tmp_path: Pa
     def run(name: str) -> dict:
         files = {"json": str(tmp_path / f"{name}.json"), "png": str(tmp_path / f"{name}.png")}
         # measured on val (the search mode): the 1,000 test examples would only make the check slower
-        args = CrossroadArgs(settings="balanced", seeds="3", cvae_steps=60, sampler_steps=40, val_every=20,
-                             val_n=80, eval_split="val", **files)  # fmt: skip
+        args = CrossroadArgs(
+            settings="balanced",
+            seeds="3",
+            cvae_steps=60,
+            sampler_steps=40,
+            val_every=20,
+            val_n=80,
+            eval_split="val",
+            **files,
+        )
         out = main(args=args)
         assert all(f"| {m} |" in out["table"] for m in METHODS) and "VAL (80 examples" in out["table"]
         return json.loads((tmp_path / f"{name}.json").read_text())
@@ -48,6 +56,7 @@ def test_the_best_fixed_set_is_the_k_medians_of_the_futures() -> None:
     assert sorted(order) == [0, 1, 2]
     for k in range(3):
         assert np.abs(fitted[order[k]] - np.median(futures[owner == k], axis=0)).max() < 0.01
+
     # more centres than clusters: each added one lowers the best-of-N ADE, never raises it
     def cost(c: np.ndarray) -> float:
         return float(np.linalg.norm(futures[:, None] - c[None], axis=-1).mean(-1).min(1).mean())

@@ -87,9 +87,13 @@ def test_bad_pasts_and_settings_are_one_clear_error(past_world: tuple[np.ndarray
 
 @pytest.mark.parametrize(
     ("changes", "rows"),
-    [({"lambda_d": 0.0}, ["DLow w/o E_d"]), ({"lambda_r": 0.0}, ["DLow w/o E_r"]),
-     ({"lambda_d": 0.0, "lambda_r": 0.0}, ["DLow w/o E_d, E_r"]), ({"lambda_s": 20.0}, ["DLow, legs alike"])],
-)  # fmt: skip
+    [
+        ({"lambda_d": 0.0}, ["DLow w/o E_d"]),
+        ({"lambda_r": 0.0}, ["DLow w/o E_r"]),
+        ({"lambda_d": 0.0, "lambda_r": 0.0}, ["DLow w/o E_d, E_r"]),
+        ({"lambda_s": 20.0}, ["DLow, legs alike"]),
+    ],
+)
 def test_an_ablation_folder_gives_its_row(tmp_path: Path, changes: dict[str, float], rows: list[str]) -> None:
     import json
     import shutil

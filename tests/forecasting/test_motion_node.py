@@ -28,8 +28,11 @@ def replay(out: Path) -> dict[str, int]:
     with Lockstep(
         DEMO, output=out, record=["/pose_forecast", "/pose_forecasts"], topics=["/human_pose", "/clock"]
     ) as ls:
-        ls.add_node(MotionForecastNode(ls.options(name="motion_forecast", remappings=["ego_pose:=/human_pose"],
-                                                  background=False, report_s=0.0)))  # fmt: skip
+        ls.add_node(
+            MotionForecastNode(
+                ls.options(name="motion_forecast", remappings=["ego_pose:=/human_pose"], background=False, report_s=0.0)
+            )
+        )
         result = ls.run()
     assert result.callback_errors == 0
     return result.outputs

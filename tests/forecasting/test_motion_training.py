@@ -36,9 +36,11 @@ def test_windows_are_root_relative_and_face_plus_x_at_the_last_past_frame() -> N
     assert np.all(root[:, -1, 0] > 0.5)
     # mirrored and speed variants of both clips (the walk loops to cover a window)
     assert sorted(w.names) == sorted(
-        f"{k}{m}{s}" for k in ("deepmimic/humanoid3d_walk", "walker/turn_left0") for m in ("", "_mirror")
+        f"{k}{m}{s}"
+        for k in ("deepmimic/humanoid3d_walk", "walker/turn_left0")
+        for m in ("", "_mirror")
         for s in ("@0.8x", "", "@1.2x")
-    )  # fmt: skip
+    )
     assert all(c.sha256 == sha256_file(c.path) and c.split == "train" for c in w.clips)
 
 

@@ -73,8 +73,13 @@ def test_amp_npz_any_node_order_and_no_pickle(tmp_path: Path) -> None:
     rot[..., 3] = 1.0  # x y z w identity
     r = Rotation.from_euler("XYZ", [0.1, -0.2, 0.3]).as_quat()  # x y z w
     rot[:, order.index("left_thigh")] = r
-    np.savez(tmp_path / "a.npz", rotation=rot, root_translation=np.tile([0.0, 0.0, 1.0], (3, 1)), fps=np.float64(60),
-             node_names=np.array(order))  # fmt: skip
+    np.savez(
+        tmp_path / "a.npz",
+        rotation=rot,
+        root_translation=np.tile([0.0, 0.0, 1.0], (3, 1)),
+        fps=np.float64(60),
+        node_names=np.array(order),
+    )
     h = Humanoid()
     mo = retarget(load_amp(tmp_path / "a.npz"), h, ground=False)
     adr = h.model.jnt_qposadr[h.model.joint("left_hip_x").id]

@@ -161,8 +161,13 @@ def test_body_map_follows_the_humanoid_frames() -> None:
     assert body.body_names == HUMANOID_BODIES and len(HUMANOID_BODIES) == 15
     points = np.zeros((1, 17, 3), np.float32)
     index = {n: i for i, n in enumerate(COCO_17)}
-    for name, uv in {"left_hip": (110, 200), "right_hip": (90, 200), "left_shoulder": (120, 100),
-                     "right_shoulder": (80, 100), "right_elbow": (60, 140)}.items():  # fmt: skip
+    for name, uv in {
+        "left_hip": (110, 200),
+        "right_hip": (90, 200),
+        "left_shoulder": (120, 100),
+        "right_shoulder": (80, 100),
+        "right_elbow": (60, 140),
+    }.items():
         points[0, index[name], :2] = uv
     points[..., 2] = 0.9
     points[0, index["left_hip"], 2] = 0.2
@@ -185,8 +190,10 @@ def test_tracker_keeps_ids_by_overlap() -> None:
     assert list(first) == [1, 2] and list(second) == [2, 1]
     third = tracker.assign(np.array([[100, 100, 110, 110]], np.float32), scores[:1])
     assert list(third) == [3]
-    tracker.seed(np.array([[100, 101, 110, 111], [0, 0, 5, 5], [200, 0, 210, 5], [300, 0, 310, 5]], np.float32),
-                 np.array([0.9, 0.8, 0.7, 0.6], np.float32))  # fmt: skip
+    tracker.seed(
+        np.array([[100, 101, 110, 111], [0, 0, 5, 5], [200, 0, 210, 5], [300, 0, 310, 5]], np.float32),
+        np.array([0.9, 0.8, 0.7, 0.6], np.float32),
+    )
     assert [t.id for t in tracker.tracks] == [3, 4, 5]  # matched one, started two, max_people reached
 
 

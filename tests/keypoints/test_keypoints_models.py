@@ -108,8 +108,10 @@ def test_boxes_detector_with_labels_and_a_fixed_batch_pose_model(folder: Path) -
         dets[0, i, 4] = (0.9, 0.8, 0.99, 0.1)[i]  # the third is not a person, the fourth below threshold
     detector = save(
         constant_model({"dets": dets, "labels": labels}, 256, 256),
-        folder, "boxes", detector_card({"type": "boxes"}, 256, 256),
-    )  # fmt: skip
+        folder,
+        "boxes",
+        detector_card({"type": "boxes"}, 256, 256),
+    )
     pose = OnnxModel(save(heatmap_model(batch=1), folder, "fixed", pose_card({"type": "heatmap"})))
     assert pose.batch_fixed
     result = KeypointEstimator(pose, OnnxModel(detector))(draw_people(480, 640, people))
@@ -144,8 +146,10 @@ def test_yolo_pose_people_map_back_through_the_letterbox(folder: Path, layout: s
     people = [person_at(50, 60), person_at(400, 200)]
     path = save(
         constant_model({"output0": yolo_pose_output(people, layout)}, 640, 640),
-        folder, f"yolo_pose_{layout}", pose_card({"type": "yolo_pose"}, 640, 640),
-    )  # fmt: skip
+        folder,
+        f"yolo_pose_{layout}",
+        pose_card({"type": "yolo_pose"}, 640, 640),
+    )
     estimator = KeypointEstimator(OnnxModel(path), config=EstimatorConfig(score_threshold=0.5))
     image = draw_people(480, 640, people)
     result = estimator(image)
@@ -165,9 +169,11 @@ def test_mismatched_models_are_refused(folder: Path, pose_models: dict[str, Path
     yolo_pose = OnnxModel(
         save(
             constant_model({"output0": yolo_pose_output([PERSON], "anchors_first")}, 640, 640),
-            folder, "yolo_pose_refuse", pose_card({"type": "yolo_pose"}, 640, 640),
+            folder,
+            "yolo_pose_refuse",
+            pose_card({"type": "yolo_pose"}, 640, 640),
         )
-    )  # fmt: skip
+    )
     with pytest.raises(KeypointsError, match="a yolo_pose model finds people itself; no detector"):
         KeypointEstimator(yolo_pose, detector)
     with pytest.raises(KeypointsError, match="describes a yolo detector, not a pose model"):

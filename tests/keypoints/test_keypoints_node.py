@@ -69,12 +69,32 @@ def bad_images() -> dict[str, tuple[Any, str]]:
     Image = msg_class("sensor_msgs/msg/Image")
     good = image_from_array(np.zeros((240, 320, 3), np.uint8), "rgb8", 0)
     return {
-        "empty": (Image(header=good.header, height=0, width=0, encoding="rgb8", is_bigendian=0, step=0,
-                        data=np.zeros(0, np.uint8)), "empty image"),
-        "unknown encoding": (Image(header=good.header, height=2, width=2, encoding="nv12", is_bigendian=0,
-                                   step=2, data=np.zeros(6, np.uint8)), "unsupported image encoding 'nv12'"),
+        "empty": (
+            Image(
+                header=good.header,
+                height=0,
+                width=0,
+                encoding="rgb8",
+                is_bigendian=0,
+                step=0,
+                data=np.zeros(0, np.uint8),
+            ),
+            "empty image",
+        ),
+        "unknown encoding": (
+            Image(
+                header=good.header,
+                height=2,
+                width=2,
+                encoding="nv12",
+                is_bigendian=0,
+                step=2,
+                data=np.zeros(6, np.uint8),
+            ),
+            "unsupported image encoding 'nv12'",
+        ),
         "depth": (image_from_array(np.zeros((240, 320), np.float32), "32FC1", 0), "encoding '32FC1' is not an image"),
-    }  # fmt: skip
+    }
 
 
 @pytest.mark.parametrize("case", list(bad_images()))
@@ -127,9 +147,14 @@ def test_help_lists_every_parameter(processes: Any) -> None:
 
 def test_launch_file_runs_the_node_on_the_test_camera(processes: Any, zenoh_endpoint: str, model: Path) -> None:
     result = processes.run(
-        "launch", str(ROOT / "launch" / "keypoints.launch.yaml"), f"model:={model}", "report_s:=1.0",
-        "--duration", "3.5", timeout=30,
-    )  # fmt: skip
+        "launch",
+        str(ROOT / "launch" / "keypoints.launch.yaml"),
+        f"model:={model}",
+        "report_s:=1.0",
+        "--duration",
+        "3.5",
+        timeout=30,
+    )
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
     assert "keypoints from pose (heatmap, 192x256, Apache-2.0)" in output

@@ -27,9 +27,16 @@ def test_camera_flow_and_keypoints_on_a_video(processes: Any, zenoh_endpoint: st
     video = write_walk_video(tmp_path / "walk.avi")
     model = save(heatmap_model(), tmp_path, "pose", pose_card({"type": "heatmap"}))
     result = processes.run(
-        "launch", str(ROOT / "launch" / "vision.launch.yaml"), f"video:={video}", "keypoints:=true",
-        f"model:={model}", "report_s:=1.0", "--duration", "6", timeout=60,
-    )  # fmt: skip
+        "launch",
+        str(ROOT / "launch" / "vision.launch.yaml"),
+        f"video:={video}",
+        "keypoints:=true",
+        f"model:={model}",
+        "report_s:=1.0",
+        "--duration",
+        "6",
+        timeout=60,
+    )
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
     flows = [float(r) for r in re.findall(r"dis_fast: ([0-9.]+) flows/s", output)]

@@ -29,12 +29,26 @@ OPSET = 17
 # a stick figure in a 120 x 210 box (COCO order; the person's left is the image's right)
 PERSON = np.array(
     [
-        (60, 0), (90, 10), (30, 10), (120, 25), (0, 25),
-        (95, 50), (25, 50), (120, 85), (0, 85), (120, 125), (0, 125),
-        (85, 120), (35, 120), (90, 165), (30, 165), (90, 210), (30, 210),
+        (60, 0),
+        (90, 10),
+        (30, 10),
+        (120, 25),
+        (0, 25),
+        (95, 50),
+        (25, 50),
+        (120, 85),
+        (0, 85),
+        (120, 125),
+        (0, 125),
+        (85, 120),
+        (35, 120),
+        (90, 165),
+        (30, 165),
+        (90, 210),
+        (30, 210),
     ],
     np.float64,
-)  # fmt: skip
+)
 
 
 def person_at(u: float, v: float) -> np.ndarray:
@@ -209,11 +223,18 @@ def save(model: onnx.ModelProto, folder: Path, name: str, card: dict[str, Any], 
 def pose_card(decoder: dict[str, Any], width: int = 192, height: int = 256) -> dict[str, Any]:
     """A card for the dot models: RGB in [0, 1] (mean 0, std 255), black padding, COCO-17."""
     return {
-        "input": {"width": width, "height": height, "layout": "NCHW", "channels": "RGB",
-                  "mean": [0, 0, 0], "std": [255, 255, 255], "pad_value": 0},
+        "input": {
+            "width": width,
+            "height": height,
+            "layout": "NCHW",
+            "channels": "RGB",
+            "mean": [0, 0, 0],
+            "std": [255, 255, 255],
+            "pad_value": 0,
+        },
         "decoder": decoder,
         "keypoints": "coco17",
-    }  # fmt: skip
+    }
 
 
 def detector_card(decoder: dict[str, Any], width: int, height: int) -> dict[str, Any]:
@@ -243,10 +264,12 @@ def build_all(folder: Path) -> dict[str, Path]:
         "heatmap": save(heatmap_model(), folder, "heatmap", pose_card({"type": "heatmap"})),
         "simcc": save(simcc_model(), folder, "simcc", pose_card({"type": "simcc", "split_ratio": 2.0})),
         "yolo_pose": save(
-            constant_model({"output0": rows}, 640, 640), folder, "yolo_pose",
+            constant_model({"output0": rows}, 640, 640),
+            folder,
+            "yolo_pose",
             pose_card({"type": "yolo_pose"}, 640, 640),
         ),
         "yolo": save(
             constant_model({"output0": det}, 320, 320), folder, "yolo", detector_card({"type": "yolo"}, 320, 320)
         ),
-    }  # fmt: skip
+    }

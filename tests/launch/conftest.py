@@ -100,9 +100,7 @@ class LaunchRun:
                         return match
                 remaining = deadline - time.monotonic()
                 if remaining <= 0 or (self.proc.poll() is not None and not self._reader.is_alive()):
-                    pytest.fail(
-                        f"no line matching {pattern!r} within {timeout} s; output:\n{self.output_unlocked()}"
-                    )
+                    pytest.fail(f"no line matching {pattern!r} within {timeout} s; output:\n{self.output_unlocked()}")
                 self._changed.wait(min(remaining, 0.2))
 
     def output_unlocked(self) -> str:
@@ -137,9 +135,7 @@ def launch_env(zenoh_endpoint: str, token: str) -> dict[str, str]:
 
 
 @pytest.fixture
-def start_launch(
-    launch_env: dict[str, str], tmp_path: Path, token: str
-) -> Iterator[Callable[..., LaunchRun]]:
+def start_launch(launch_env: dict[str, str], tmp_path: Path, token: str) -> Iterator[Callable[..., LaunchRun]]:
     """Starts `physpose launch`; at the end kills whatever of the test is still running."""
     runs: list[LaunchRun] = []
 

@@ -15,11 +15,15 @@ from physpose.node import Context, Node, NodeOptions
 
 
 def test_wait_until_up_returns_only_once_every_node_is_on_the_bus(tmp_path: Path, zenoh_endpoint: str) -> None:
-    launch = write(tmp_path, "two.launch.yaml", """
+    launch = write(
+        tmp_path,
+        "two.launch.yaml",
+        """
         launch:
           - node: {pkg: physpose, exec: talker, name: first, namespace: /a}
           - node: {pkg: physpose, exec: listener, name: second}
-        """)  # fmt: skip
+        """,
+    )
     description = parse_launch_file(launch)
     host = Context(ZenohSettings(endpoint=zenoh_endpoint))  # the launch's own session, hosting the rendezvous
     other = Context(ZenohSettings(endpoint=zenoh_endpoint))  # "the children"

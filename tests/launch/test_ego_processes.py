@@ -27,8 +27,14 @@ def test_the_ego_graph_between_processes_uses_loans(processes: Any, zenoh_endpoi
         node.create_subscription("diagnostic_msgs/msg/DiagnosticArray", "/diagnostics", on_diagnostics, QoS(depth=100))
         spin = SingleThreadedExecutor()
         spin.add_node(node)
-        launch = processes.start("launch", str(ROOT / "launch" / "ego_processes.launch.yaml"), "--duration", "8",
-                                 "--zenoh-endpoint", zenoh_endpoint)  # fmt: skip
+        launch = processes.start(
+            "launch",
+            str(ROOT / "launch" / "ego_processes.launch.yaml"),
+            "--duration",
+            "8",
+            "--zenoh-endpoint",
+            zenoh_endpoint,
+        )
         while launch.poll() is None:
             spin.spin_once(0.1)
         out = launch.stdout.read() if launch.stdout else ""

@@ -193,8 +193,7 @@ CASES = [
         """,
         3,
         None,
-        "invalid YAML: could not determine a constructor for the tag "
-        "'tag:yaml.org,2002:python/object/apply:os.system'",
+        "invalid YAML: could not determine a constructor for the tag 'tag:yaml.org,2002:python/object/apply:os.system'",
     ),
     (
         "bad-node-name",
@@ -327,9 +326,7 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize(
-    ("text", "line", "key", "message"), [c[1:] for c in CASES], ids=[c[0] for c in CASES]
-)
+@pytest.mark.parametrize(("text", "line", "key", "message"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
 def test_each_malformed_file_gives_its_precise_error(
     tmp_path: Path, text: str, line: int, key: str | None, message: str
 ) -> None:
@@ -339,6 +336,7 @@ def test_each_malformed_file_gives_its_precise_error(
     err = caught.value
     assert len(err.diagnostics) == 1, str(err)
     prefix = f"{path}:{line}: " + (f"{key}: " if key else "")
+
     # the list of available nodes grows with the project: compare everything around it
     def unlisted(text: str) -> str:
         return re.sub(r"\(available: [^)]*\)", "(available: ...)", text)
@@ -373,9 +371,7 @@ def test_every_error_is_reported_at_once(tmp_path: Path) -> None:
 
 
 def test_errors_inside_an_included_file_name_that_file(tmp_path: Path) -> None:
-    inner = write(
-        tmp_path, "inner.launch.yaml", "launch:\n  - arg: {name: x}\n  - node: {exec: talker, nme: a}\n"
-    )
+    inner = write(tmp_path, "inner.launch.yaml", "launch:\n  - arg: {name: x}\n  - node: {exec: talker, nme: a}\n")
     path = write(
         tmp_path,
         "outer.launch.yaml",
@@ -411,10 +407,7 @@ def test_unknown_command_line_arguments_are_refused(tmp_path: Path) -> None:
     path = write(tmp_path, "a.launch.yaml", "launch:\n  - arg: {name: rate, default: '1'}\n")
     with pytest.raises(LaunchError) as caught:
         parse_launch_file(path, {"rtae": "5"})
-    assert (
-        str(caught.value)
-        == f"{path}: rtae: unknown argument 'rtae' given on the command line (declared: rate)"
-    )
+    assert str(caught.value) == f"{path}: rtae: unknown argument 'rtae' given on the command line (declared: rate)"
 
 
 def test_duplicate_node_names_are_refused(tmp_path: Path) -> None:
@@ -433,8 +426,7 @@ def test_duplicate_node_names_are_refused(tmp_path: Path) -> None:
     with pytest.raises(LaunchError) as caught:
         parse_launch_file(path)
     assert (
-        str(caught.value)
-        == f"{path}:6: container.composable_node[0].name: node /cam is already launched at {path}:2"
+        str(caught.value) == f"{path}:6: container.composable_node[0].name: node /cam is already launched at {path}:2"
     )
 
 

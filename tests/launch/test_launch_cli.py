@@ -68,12 +68,8 @@ def test_topics_flow_between_processes_and_through_a_container(
     start_launch, zenoh_endpoint: str, token: str, tmp_path: Path
 ) -> None:
     run: LaunchRun = start_launch(str(write(tmp_path, "flow.launch.yaml", FLOW)))
-    run.wait_for(
-        r"^\[raw\] .*" + RATE.format(topic="/t/image"), timeout=30
-    )  # talker process → listener process
-    run.wait_for(
-        r"^\[perception\] .*" + RATE.format(topic="/t/image_small"), timeout=30
-    )  # → relay → listener
+    run.wait_for(r"^\[raw\] .*" + RATE.format(topic="/t/image"), timeout=30)  # talker process → listener process
+    run.wait_for(r"^\[perception\] .*" + RATE.format(topic="/t/image_small"), timeout=30)  # → relay → listener
     pids = [run.pid_of(name) for name in ("camera", "raw", "perception")]
     assert listens_on(run.proc.pid, int(zenoh_endpoint.rsplit(":", 1)[1]))  # the launch hosts the rendezvous
     run.send(signal.SIGINT)
@@ -226,9 +222,7 @@ def cli(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
 def test_show_args_and_print_start_nothing(tmp_path: Path) -> None:
     shown = cli("demo.launch.yaml", "--show-args")
     assert shown.returncode == 0, shown.stderr
-    assert (
-        "'rate_hz':\n        frames per second of the test camera\n        (default: '30.0')" in shown.stdout
-    )
+    assert "'rate_hz':\n        frames per second of the test camera\n        (default: '30.0')" in shown.stdout
     printed = cli("demo.launch.yaml", "--print", "rate_hz:=5", "namespace:=lab")
     assert printed.returncode == 0, printed.stderr
     assert "physpose run talker --name camera --namespace /lab -p rate_hz:=5" in printed.stdout

@@ -9,15 +9,31 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
-OUTPUTS = ("ego_pose", "body_pose", "/pose_forecast", "/trajectories", "/decision",
-           "/perception/object_recognition/objects", "/people", "/humans/bodies/tracked")  # fmt: skip
+OUTPUTS = (
+    "ego_pose",
+    "body_pose",
+    "/pose_forecast",
+    "/trajectories",
+    "/decision",
+    "/perception/object_recognition/objects",
+    "/people",
+    "/humans/bodies/tracked",
+)
 
 
 def test_the_whole_mission_prints_every_output_rate(processes: Any, zenoh_endpoint: str, tmp_path: Path) -> None:
     summary, rrd = tmp_path / "summary.json", tmp_path / "mission.rrd"
-    result = processes.run("launch", str(ROOT / "launch" / "physpose.launch.yaml"), "--duration", "8",
-                           f"summary_json:={summary}", "rerun:=true", f"rerun_sink:={rrd}",
-                           "ego_forecast_period_s:=0.3", timeout=240)  # fmt: skip  (ego forecasts within 6 s)
+    result = processes.run(
+        "launch",
+        str(ROOT / "launch" / "physpose.launch.yaml"),
+        "--duration",
+        "8",
+        f"summary_json:={summary}",
+        "rerun:=true",
+        f"rerun_sink:={rrd}",
+        "ego_forecast_period_s:=0.3",
+        timeout=240,
+    )  # fmt: skip  (ego forecasts within 6 s)
     output = result.stdout + result.stderr
     assert result.returncode == 0, output[-4000:]
     assert "Traceback" not in output, output[-4000:]
@@ -40,9 +56,17 @@ def test_the_whole_mission_prints_every_output_rate(processes: Any, zenoh_endpoi
     from physpose.viewer.rerun_log import recording_summary
 
     held = recording_summary(rrd)
-    kinds = {"/cam0/image", "/ego/image", "/cam0/image/keypoints", "/world/body_poses/", "/world/pose_forecasts/",
-             "/world/trajectories/lines", "/odom/ego_pose/joints", "/odom/ego_pose_forecast/lines",
-             "/world/human_pose/joints"}  # fmt: skip
+    kinds = {
+        "/cam0/image",
+        "/ego/image",
+        "/cam0/image/keypoints",
+        "/world/body_poses/",
+        "/world/pose_forecasts/",
+        "/world/trajectories/lines",
+        "/odom/ego_pose/joints",
+        "/odom/ego_pose_forecast/lines",
+        "/world/human_pose/joints",
+    }
     for kind in kinds:
         rows = [v["rows"] for e, v in held.items() if e == kind or (kind.endswith("/") and e.startswith(kind))]
         assert rows and min(rows) > 0, (kind, sorted(held))

@@ -53,9 +53,14 @@ class _Child:
     """A process in a namespace, its output collected on a thread."""
 
     def __init__(self, ns: str, args: list[str], env: dict[str, str]) -> None:
-        self.proc = subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "physpose", *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-                                     start_new_session=True)  # fmt: skip
+        self.proc = subprocess.Popen(
+            ["ip", "netns", "exec", ns, sys.executable, "-m", "physpose", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+            start_new_session=True,
+        )
         self.lines: queue.Queue[str] = queue.Queue()
         self.seen: list[str] = []
         self._thread = threading.Thread(target=self._pump, daemon=True)
@@ -109,8 +114,10 @@ def _log_times(path: Path, topic: str) -> tuple[np.ndarray, list[int]]:
 
 def test_three_namespaces_survive_a_cut_link(tmp_path: Path) -> None:
     bag = tmp_path / "zara01.mcap"
-    assert bags_main([str(fold_dir("zara1") / "test" / "crowds_zara01.txt"), str(bag), "--detections",
-                      "--seconds", "60"]) == 0  # fmt: skip
+    assert (
+        bags_main([str(fold_dir("zara1") / "test" / "crowds_zara01.txt"), str(bag), "--detections", "--seconds", "60"])
+        == 0
+    )
     p = f"pp{os.getpid() % 10000}"
     names = {x: f"{p}{x}" for x in "rabc"}
     children: list[_Child] = []
@@ -127,9 +134,16 @@ def test_three_namespaces_survive_a_cut_link(tmp_path: Path) -> None:
             _ip("-n", names["r"], "link", "set", f"{p}r{x}", "up")
             _ip("-n", names[x], "link", "set", f"{p}{x}", "up")
         config = tmp_path / "router.json5"
-        config.write_text(json.dumps({"mode": "router", "listen": {"endpoints": ["tcp/0.0.0.0:7447"]},
-                                      "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
-                                      "timestamping": {"enabled": True}}))  # fmt: skip
+        config.write_text(
+            json.dumps(
+                {
+                    "mode": "router",
+                    "listen": {"endpoints": ["tcp/0.0.0.0:7447"]},
+                    "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+                    "timestamping": {"enabled": True},
+                }
+            )
+        )
         env = {k: v for k, v in os.environ.items() if not k.startswith("PHYSPOSE_ZENOH")}
         router = _Child(names["r"], ["router", "--zenoh-config", str(config)], env)
         children.append(router)
@@ -139,13 +153,17 @@ def test_three_namespaces_survive_a_cut_link(tmp_path: Path) -> None:
         record = {"a": ["/agents"], "b": ["/agents", "/trajectories"], "c": ["/trajectories", "/decision"]}
         recorders = {}
         for x in "abc":
-            recorders[x] = _Child(names[x], ["bag", "record", *record[x], "-o", str(bags[x]), "--progress", "0.5"],
-                                  envs[x])  # fmt: skip
+            recorders[x] = _Child(
+                names[x], ["bag", "record", *record[x], "-o", str(bags[x]), "--progress", "0.5"], envs[x]
+            )
             children.append(recorders[x])
             recorders[x].wait_for("recording", timeout=30)
         launch = str(ROOT / "launch" / "distributed.launch.yaml")
-        parts = {"c": ["sensing:=false", "forecasting:=false"], "b": ["sensing:=false", "planning:=false"],
-                 "a": ["forecasting:=false", "planning:=false"]}  # fmt: skip
+        parts = {
+            "c": ["sensing:=false", "forecasting:=false"],
+            "b": ["sensing:=false", "planning:=false"],
+            "a": ["forecasting:=false", "planning:=false"],
+        }
         launches = {}
         for x in "cba":  # the sensing part last: its player starts the clock
             launches[x] = _Child(names[x], ["launch", launch, f"bag:={bag}", *parts[x], "--duration", "40"], envs[x])
@@ -185,6 +203,7 @@ def test_three_namespaces_survive_a_cut_link(tmp_path: Path) -> None:
             for m in reader.messages(topics=["/decision"]):
                 msg = deserialize(bytes(m.data), m.type_name)
                 decisions.append((m.log_time_ns / 1e9, int(msg.decision), msg.reason))
+
         def stale(reason: str) -> bool:
             return "no fresh forecast" in reason or " old" in reason
 
@@ -206,8 +225,9 @@ def test_three_namespaces_survive_a_cut_link(tmp_path: Path) -> None:
         arrival_of = dict(zip(came_stamps, came, strict=True))
         window = (made > max(came[0], made[0]) + 1.0) & (made < min(came[-1], made[-1]) - 1.0)
         f_lost = [t for t, s in zip(made[window], np.array(made_stamps)[window], strict=True) if s not in arrival_of]
-        late = [arrival_of[s] - t for t, s in zip(made, made_stamps, strict=True)
-                if s in arrival_of and t_down <= t < t_up]  # fmt: skip
+        late = [
+            arrival_of[s] - t for t, s in zip(made, made_stamps, strict=True) if s in arrival_of and t_down <= t < t_up
+        ]
         outside += [t for t in f_lost if not (t_down - 0.5 <= t <= t_up + 1.0)]
         figures = {
             "forecasts_made_during_cut": int(((made >= t_down) & (made < t_up)).sum()),
@@ -221,9 +241,11 @@ def test_three_namespaces_survive_a_cut_link(tmp_path: Path) -> None:
             "stale_stops": len(stale_stops),
             "first_stale_stop_after_cut_s": round(first_stale, 2),
             "first_fresh_decision_after_link_up_s": round(fresh_after[0][0] - t_up, 2),
-            "agents_sent": len(sent), "agents_received_across": len(got), "agents_lost": len(lost),
+            "agents_sent": len(sent),
+            "agents_received_across": len(got),
+            "agents_lost": len(lost),
             "lost_outside_the_cut": len(outside),
-        }  # fmt: skip
+        }
         (tmp_path / "netns.json").write_text(json.dumps(figures, indent=1))
         print("netns figures:", json.dumps(figures))
         assert not outside, figures

@@ -41,9 +41,7 @@ def test_arguments_defaults_overrides_and_lets(tmp_path: Path) -> None:
         ("rate", "15.0", "frames per second"),
         ("who", None, ""),
     ]
-    assert parse_launch_file(path, {"who": "x", "rate": "60"}).processes[0].nodes[0].parameters == {
-        "rate_hz": 60
-    }
+    assert parse_launch_file(path, {"who": "x", "rate": "60"}).processes[0].nodes[0].parameters == {"rate_hz": 60}
 
 
 def test_env_and_find_pkg_share_substitutions(tmp_path: Path) -> None:

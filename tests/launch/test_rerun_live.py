@@ -21,8 +21,9 @@ def test_the_live_view_shows_what_the_graph_publishes(processes: Any, tmp_path: 
     view = processes.start("view", "--rerun", "--live", "-o", str(rrd))
     topics = ["/cam0/image_raw/compressed", "/cam0/keypoints", "/human_pose"]
     # --wait-matching: the player starts once the view has found and subscribed to all three topics
-    played = processes.run("bag", "play", str(demo), "--topics", *topics, "--start-offset", "18",
-                           "--wait-matching", "120", timeout=240)  # fmt: skip
+    played = processes.run(
+        "bag", "play", str(demo), "--topics", *topics, "--start-offset", "18", "--wait-matching", "120", timeout=240
+    )
     assert played.returncode == 0, played.stdout + played.stderr
     view.send_signal(signal.SIGINT)
     out, _ = view.communicate(timeout=60)
@@ -88,14 +89,19 @@ def test_each_body_is_shown_once_and_the_view_keeps_only_the_latest(tmp_path: Pa
         simpoe.create_publisher("tf2_msgs/msg/TFMessage", "/tf_static")
         view = RerunView(NodeOptions(context=context, parameter_overrides={"sink": str(tmp_path / "v.rrd")}))
         try:
-            assert shown_settles(view, {"/body_pose": pose, "/pose_forecasts": forecasts,
-                                        "/tf_static": "tf2_msgs/msg/TFMessage"}), view.shown  # fmt: skip
+            assert shown_settles(
+                view, {"/body_pose": pose, "/pose_forecasts": forecasts, "/tf_static": "tf2_msgs/msg/TFMessage"}
+            ), view.shown
             simpoe.create_publisher(poses, "/body_poses")
-            assert shown_settles(view, {"/body_poses": poses, "/pose_forecasts": forecasts,
-                                        "/tf_static": "tf2_msgs/msg/TFMessage"}), view.shown  # fmt: skip
+            assert shown_settles(
+                view, {"/body_poses": poses, "/pose_forecasts": forecasts, "/tf_static": "tf2_msgs/msg/TFMessage"}
+            ), view.shown
             depth = {s.topic: (s.qos.depth, s.qos.durability.value) for s in view.subscriptions if s.topic != "/clock"}
-            assert depth == {"/body_poses": (1, "volatile"), "/pose_forecasts": (1, "volatile"),
-                             "/tf_static": (100, "transient_local")}, depth  # fmt: skip
+            assert depth == {
+                "/body_poses": (1, "volatile"),
+                "/pose_forecasts": (1, "volatile"),
+                "/tf_static": (100, "transient_local"),
+            }, depth
         finally:
             view.destroy_node()
     finally:

@@ -29,8 +29,18 @@ def test_the_whole_graph_is_three_processes_and_its_halves_switch_off() -> None:
     d = parse_launch_file(LAUNCH / "physpose.launch.yaml")
     assert [p.label for p in d.processes] == ["body", "people", "ego"]
     names = {n.name for p in d.processes for n in p.nodes}
-    assert {"ego_pose", "body_pose", "motion_forecast", "tracker", "trajectories", "planner", "player", "hri_bodies",
-            "predicted_paths", "summary"} <= names
+    assert {
+        "ego_pose",
+        "body_pose",
+        "motion_forecast",
+        "tracker",
+        "trajectories",
+        "planner",
+        "player",
+        "hri_bodies",
+        "predicted_paths",
+        "summary",
+    } <= names
     only_ego = parse_launch_file(LAUNCH / "physpose.launch.yaml", {"body": "false", "people": "false"})
     assert [p.label for p in only_ego.processes] == ["ego"]
     body = parse_launch_file(LAUNCH / "motion_forecast.launch.yaml", {"body": "true"})
@@ -47,11 +57,11 @@ def test_the_whole_graph_takes_cam0_from_a_live_camera_or_an_oak() -> None:
     assert "player" not in names and not names & {"ego_decoder", "optical_flow", "ego_pose", "ego_monitor"}
     assert {"keypoints", "body_pose", "tracker", "planner", "summary"} <= names
     assert all(not n.parameters.get("use_sim_time", False) for p in live.processes for n in p.nodes)
-    (played,) = [n for p in parse_launch_file(LAUNCH / "physpose.launch.yaml").processes for n in p.nodes
-                 if n.name == "player"]  # fmt: skip
+    (played,) = [
+        n for p in parse_launch_file(LAUNCH / "physpose.launch.yaml").processes for n in p.nodes if n.name == "player"
+    ]
     assert "/ego/image_raw/compressed" in played.parameters["topics"]
     oak = parse_launch_file(LAUNCH / "physpose.launch.yaml", {"cam0_live": "true", "oak": "true"})
     assert [n.exec for p in oak.processes if p.label == "camera" for n in p.nodes] == ["oak_camera"]
     bag = parse_launch_file(LAUNCH / "physpose.launch.yaml")
     assert "camera" not in {p.label for p in bag.processes}
-

@@ -27,8 +27,7 @@ def py(code: str) -> tuple[str, ...]:
 SLEEPER = py("import time; print('up', flush=True); time.sleep(60)")
 # SIGTERM handlers only run once installed: "ready" says so, and the tests wait for it before stopping.
 STUBBORN = py(
-    "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); print('ready', flush=True); "
-    "time.sleep(60)"
+    "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); print('ready', flush=True); time.sleep(60)"
 )
 
 
@@ -82,9 +81,7 @@ def test_output_is_prefixed_and_a_failure_sets_the_exit_code(token: str) -> None
 
 
 def test_clean_exits_give_zero(token: str) -> None:
-    sup, _, _ = supervisor(
-        [ProcessConfig("a", py("print('a')")), ProcessConfig("b", py("print('b')"))], token
-    )
+    sup, _, _ = supervisor([ProcessConfig("a", py("print('a')")), ProcessConfig("b", py("print('b')"))], token)
     assert sup.run() == 0
     assert sup.failures == []
 
@@ -138,9 +135,7 @@ def respawn_delays(caplog: pytest.LogCaptureFixture, name: str) -> list[float]:
     return [float(m.group(1)) for r in caplog.records if (m := pattern.fullmatch(r.getMessage()))]
 
 
-def test_a_process_failing_at_start_backs_off_and_is_given_up(
-    token: str, caplog: pytest.LogCaptureFixture
-) -> None:
+def test_a_process_failing_at_start_backs_off_and_is_given_up(token: str, caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.INFO, logger="physpose.launch")
     # The interval is generous, so a loaded machine's slow starts still fall within it.
     policy = Respawn(delay=0.05, delay_max=0.2, burst=5, interval=120.0)
@@ -154,15 +149,12 @@ def test_a_process_failing_at_start_backs_off_and_is_given_up(
     assert elapsed >= 0.55
     gave_up = [r.getMessage() for r in caplog.records if "giving up" in r.getMessage()]
     assert gave_up == [
-        "flaky exited with code 1; giving up: started 5 times within 120 s "
-        "(respawn_burst 5, respawn_interval 120 s)"
+        "flaky exited with code 1; giving up: started 5 times within 120 s (respawn_burst 5, respawn_interval 120 s)"
     ]
     assert sup.failures == ["flaky gave up: started 5 times within 120 s"]
 
 
-def test_a_run_as_long_as_the_interval_resets_the_backoff(
-    token: str, caplog: pytest.LogCaptureFixture
-) -> None:
+def test_a_run_as_long_as_the_interval_resets_the_backoff(token: str, caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.INFO, logger="physpose.launch")
     # Each run outlasts the interval: the delay stays at its base and the burst is never reached.
     policy = Respawn(delay=0.05, delay_max=5.0, burst=2, interval=0.3, max_retries=3)
@@ -207,9 +199,7 @@ def test_shutdown_goes_in_reverse_start_order(token: str) -> None:
 
 
 def test_process_ignoring_sigterm_is_killed_after_its_timeout(token: str) -> None:
-    sup, out, _ = supervisor(
-        [ProcessConfig("stubborn", STUBBORN, sigterm_timeout=1.0)], token, sigterm_timeout=30.0
-    )
+    sup, out, _ = supervisor([ProcessConfig("stubborn", STUBBORN, sigterm_timeout=1.0)], token, sigterm_timeout=30.0)
     stopped_at: list[float] = []
 
     def stop() -> None:

@@ -9,8 +9,16 @@ from physpose.bag import BagReader, BagWriter
 from physpose.cli.main import main
 from physpose.resources import share_dir
 
-OUTPUTS = ("/ego_pose", "/body_poses", "/pose_forecasts", "/trajectories", "/decision",
-           "/perception/object_recognition/objects", "/humans/bodies/tracked", "/scene")  # fmt: skip
+OUTPUTS = (
+    "/ego_pose",
+    "/body_poses",
+    "/pose_forecasts",
+    "/trajectories",
+    "/decision",
+    "/perception/object_recognition/objects",
+    "/humans/bodies/tracked",
+    "/scene",
+)
 SECONDS = 3.0
 
 
@@ -41,8 +49,22 @@ def test_the_whole_graph_in_lockstep_is_identical_twice(tmp_path: Path, zenoh_en
     graph = str(share_dir() / "launch" / "physpose.launch.yaml")
     for i in range(2):
         out = tmp_path / f"out{i}.mcap"
-        rc = main(["bag", "play", str(bag), "--lockstep", "--graph", graph, "--graph-arg", "diagnostics_s:=0",
-                   "-o", str(out), "--record", *OUTPUTS])  # fmt: skip
+        rc = main(
+            [
+                "bag",
+                "play",
+                str(bag),
+                "--lockstep",
+                "--graph",
+                graph,
+                "--graph-arg",
+                "diagnostics_s:=0",
+                "-o",
+                str(out),
+                "--record",
+                *OUTPUTS,
+            ]
+        )
         assert rc == 0
         runs.append(_outputs(out))
     assert runs[0] == runs[1]

@@ -79,9 +79,14 @@ def forecast(stamp_ns: int, value: float = 0.5) -> Any:
     positions = np.full((2, 4, 15, 3), value, np.float32)
     positions[1] = np.arange(4 * 15 * 3, dtype=np.float32).reshape(4, 15, 3) / 100  # the likelier sample
     return msg_class("physpose_msgs/msg/PoseForecast")(
-        header=header(stamp_ns, "world"), body_names=list(HUMANOID_BODIES), num_samples=2, num_steps=4, dt=0.1,
-        positions=positions.reshape(-1), weights=np.array([0.3, 0.7], np.float32),
-    )  # fmt: skip
+        header=header(stamp_ns, "world"),
+        body_names=list(HUMANOID_BODIES),
+        num_samples=2,
+        num_steps=4,
+        dt=0.1,
+        positions=positions.reshape(-1),
+        weights=np.array([0.3, 0.7], np.float32),
+    )
 
 
 def imu(time_us: int, az: float = 9.81) -> bytes:
@@ -189,9 +194,14 @@ def test_bad_outgoing_messages_are_counted(context: Context, tmp_path: Path) -> 
         rig.spin_until(lambda: rig.node.skipped["nonfinite"] == 1)
         steps = 12
         many = msg_class("physpose_msgs/msg/PoseForecast")(
-            header=header(3, "world"), body_names=list(HUMANOID_BODIES), num_samples=1, num_steps=steps, dt=0.1,
-            positions=np.zeros(steps * 15 * 3, np.float32), weights=np.ones(1, np.float32),
-        )  # fmt: skip
+            header=header(3, "world"),
+            body_names=list(HUMANOID_BODIES),
+            num_samples=1,
+            num_steps=steps,
+            dt=0.1,
+            positions=np.zeros(steps * 15 * 3, np.float32),
+            weights=np.ones(1, np.float32),
+        )
         rig.publishers[FORECAST].publish(many)  # 12 steps x 15 bodies x 6 bytes: over the payload limit
         rig.spin_until(lambda: rig.node.skipped["too_large"] == 1)
         rig.spin_until(lambda: len([s for s in rig.statuses if "dropped" in s.message]) == 2)

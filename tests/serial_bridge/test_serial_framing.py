@@ -123,14 +123,18 @@ def test_stream_decoder_resynchronizes_after_garbage_and_partial_frames() -> Non
     rng = random.Random(5)
     frames = [encode_frame(0x20, i, random_payload(rng, 48)) for i in range(7)]
     stream = (
-        b"\x13\x37noise" + frames[0]  # noise without a delimiter merges with the next frame: both lost
+        b"\x13\x37noise"
+        + frames[0]  # noise without a delimiter merges with the next frame: both lost
         + frames[1]
-        + frames[2][:20] + b"\x00"  # the device reset halfway through a frame and sent 0x00 on booting
+        + frames[2][:20]
+        + b"\x00"  # the device reset halfway through a frame and sent 0x00 on booting
         + frames[3]
-        + bytes(rng.randrange(1, 256) for _ in range(3000)) + b"\x00\x00\x00"  # a burst without delimiters
-        + frames[4][:-1] + frames[5]  # frame 4 lost its delimiter: it merges with 5 and both fail
+        + bytes(rng.randrange(1, 256) for _ in range(3000))
+        + b"\x00\x00\x00"  # a burst without delimiters
+        + frames[4][:-1]
+        + frames[5]  # frame 4 lost its delimiter: it merges with 5 and both fail
         + frames[6]
-    )  # fmt: skip
+    )
     decoder = FrameDecoder()
     got = []
     cuts = sorted(rng.sample(range(1, len(stream)), 40))

@@ -67,9 +67,13 @@ def test_rerun_recording_of_a_bag_holds_every_message_on_one_timeline(sim_bag: P
         counts = {t: i.message_count for t, i in reader.topics.items()}
         first_pose = next(deserialize(m.data, m.type_name) for m in reader.messages(["/human_pose"]))
     held = recording_summary(out)
-    expected = {"/cam0/image": counts["/cam0/image_raw/compressed"], "/ego/image": counts["/ego/image_raw/compressed"],
-                "/cam0/image/keypoints": counts["/cam0/keypoints"], "/world/human_pose/joints": counts["/human_pose"],
-                "/world/human_pose/lines": counts["/human_pose"]}  # fmt: skip
+    expected = {
+        "/cam0/image": counts["/cam0/image_raw/compressed"],
+        "/ego/image": counts["/ego/image_raw/compressed"],
+        "/cam0/image/keypoints": counts["/cam0/keypoints"],
+        "/world/human_pose/joints": counts["/human_pose"],
+        "/world/human_pose/lines": counts["/human_pose"],
+    }
     assert {e: held[e]["rows"] for e in expected} == expected and min(expected.values()) > 30
     assert all("stamp" in held[e]["timelines"] for e in expected)
     assert "EncodedImage" in held["/cam0/image"]["archetypes"]
@@ -123,8 +127,9 @@ def test_the_overlay_lands_on_the_keypoints_and_the_truth_panel_matches(tmp_path
     frames, _ = read_bag(bag, first_options)
     h, w = frames[0].image.shape[:2]  # type: ignore[union-attr]
     picks = frames[10::40]
-    options = ViewOptions(pose_topic="/estimate", camera="cam0", truth_topic="/human_pose", ground=ground, width=w,
-                          height=h)  # fmt: skip
+    options = ViewOptions(
+        pose_topic="/estimate", camera="cam0", truth_topic="/human_pose", ground=ground, width=w, height=h
+    )
     with BagReader(bag) as reader:
         first = next(reader.messages(["/cam0/keypoints"]))
         names = list(deserialize(bytes(first.data), first.type_name).keypoint_names)
@@ -158,12 +163,22 @@ def _viewer_bag(path: Path, *, odom_in_world: bool = False) -> None:
     from physpose.resources import share_dir
 
     demo = share_dir() / "recordings" / "demo_walk.mcap"
-    wanted = ["/cam0/image_raw/compressed", "/cam0/keypoints", "/ego/image_raw/compressed", "/ego/keypoints",
-              "/human_pose"]  # fmt: skip
-    made = {"/body_pose": "physpose_msgs/msg/HumanPose", "/body_poses": "physpose_msgs/msg/HumanPoses",
-            "/pose_forecast": "physpose_msgs/msg/PoseForecast", "/pose_forecasts": "physpose_msgs/msg/PoseForecasts",
-            "/ego_pose": "physpose_msgs/msg/HumanPose", "/ego_pose_forecast": "physpose_msgs/msg/PoseForecast",
-            "/tf_static": "tf2_msgs/msg/TFMessage"}  # fmt: skip
+    wanted = [
+        "/cam0/image_raw/compressed",
+        "/cam0/keypoints",
+        "/ego/image_raw/compressed",
+        "/ego/keypoints",
+        "/human_pose",
+    ]
+    made = {
+        "/body_pose": "physpose_msgs/msg/HumanPose",
+        "/body_poses": "physpose_msgs/msg/HumanPoses",
+        "/pose_forecast": "physpose_msgs/msg/PoseForecast",
+        "/pose_forecasts": "physpose_msgs/msg/PoseForecasts",
+        "/ego_pose": "physpose_msgs/msg/HumanPose",
+        "/ego_pose_forecast": "physpose_msgs/msg/PoseForecast",
+        "/tf_static": "tf2_msgs/msg/TFMessage",
+    }
     with BagReader(demo) as reader, BagWriter(path) as writer:
         for topic in wanted:
             writer.add_channel(topic, reader.topics[topic].type_name)
@@ -192,13 +207,20 @@ def _viewer_bag(path: Path, *, odom_in_world: bool = False) -> None:
             names, k, steps = list(truth.body_names), 2, 60
             pos = np.tile(np.reshape(truth.body_positions, (1, 1, -1, 3)), (k, steps, 1, 1)).astype(np.float32)
             forecast_cls = msg_class("physpose_msgs/msg/PoseForecast")
-            forecast = forecast_cls(header=header(stamp, "ground"), body_names=names, num_samples=k,
-                                    num_steps=steps, dt=1 / 30, positions=pos.reshape(-1),
-                                    weights=np.full(k, 0.5, np.float32))  # fmt: skip
+            forecast = forecast_cls(
+                header=header(stamp, "ground"),
+                body_names=names,
+                num_samples=k,
+                num_steps=steps,
+                dt=1 / 30,
+                positions=pos.reshape(-1),
+                weights=np.full(k, 0.5, np.float32),
+            )
             writer.write("/pose_forecast", stamp, serialize(forecast))
             forecasts_cls = msg_class("physpose_msgs/msg/PoseForecasts")
-            forecasts = forecasts_cls(header=header(stamp, "ground"), ids=np.array([1], np.uint32),
-                                      forecasts=[forecast])  # fmt: skip
+            forecasts = forecasts_cls(
+                header=header(stamp, "ground"), ids=np.array([1], np.uint32), forecasts=[forecast]
+            )
             writer.write("/pose_forecasts", stamp, serialize(forecasts))
             forecast.header.frame_id = "odom"
             forecast.positions = (pos + np.float32(7.0) * np.array([1, 0, 0], np.float32)).reshape(-1)
@@ -242,14 +264,21 @@ def test_a_rerun_recording_opens_on_one_view_per_camera_and_the_body_from_outsid
     assert not np.all((body.min(axis=0) - 0.5 <= position) & (position <= body.max(axis=0) + 0.5))
     drawn = {e for e in held if e.startswith(("/world/", "/odom/"))}
     assert not any(e.startswith(("/world/body_pose/", "/world/pose_forecast/")) for e in drawn), sorted(drawn)
-    assert {"/world/body_poses/1/joints", "/world/pose_forecasts/1/lines", "/world/human_pose/joints",
-            "/odom/ego_pose/joints", "/odom/ego_pose_forecast/lines"} <= drawn, sorted(drawn)  # fmt: skip
+    assert {
+        "/world/body_poses/1/joints",
+        "/world/pose_forecasts/1/lines",
+        "/world/human_pose/joints",
+        "/odom/ego_pose/joints",
+        "/odom/ego_pose_forecast/lines",
+    } <= drawn, sorted(drawn)
     assert not any("ego" in e for e in drawn if e.startswith("/world/"))
     joints = ("/world/human_pose/joints", "/world/body_poses/1/joints", "/odom/ego_pose/joints")
     colours = {e: _first_colour(out, e, "Points3D:colors") for e in joints}
     assert len(set(colours.values())) == 3, colours
-    lines = {e: _first_colour(out, e, "LineStrips3D:colors")
-             for e in ("/world/pose_forecasts/1/lines", "/odom/ego_pose_forecast/lines")}  # fmt: skip
+    lines = {
+        e: _first_colour(out, e, "LineStrips3D:colors")
+        for e in ("/world/pose_forecasts/1/lines", "/odom/ego_pose_forecast/lines")
+    }
     assert len(set(lines.values())) == 2, lines
 
 
@@ -280,9 +309,11 @@ def test_the_viewer_says_nothing_about_opengl_accelerate(tmp_path: Path) -> None
     bag = tmp_path / "clock.mcap"
     with BagWriter(bag) as w:
         w.add_channel("/human_pose", "physpose_msgs/msg/HumanPose")
-    code = ("import logging, sys; logging.basicConfig(level=logging.DEBUG); from physpose.cli.main import main; "
-            f"main(['view', {str(bag)!r}, '-o', {str(tmp_path / 'x.png')!r}]); "
-            "import OpenGL; print('opengl loaded')")  # fmt: skip
+    code = (
+        "import logging, sys; logging.basicConfig(level=logging.DEBUG); from physpose.cli.main import main; "
+        f"main(['view', {str(bag)!r}, '-o', {str(tmp_path / 'x.png')!r}]); "
+        "import OpenGL; print('opengl loaded')"
+    )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False)
     assert "opengl loaded" in run.stdout, run.stdout + run.stderr
     assert "OpenGL_accelerate" not in run.stdout + run.stderr

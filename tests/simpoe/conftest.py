@@ -30,7 +30,6 @@ class Sequence:
     joints: np.ndarray  # (T, 15, 3) ground truth body positions
 
 
-
 @pytest.fixture(scope="session")
 def turn_bag(tmp_path_factory: pytest.TempPathFactory) -> Any:
     from physpose.sim.generate import GenerateOptions, generate

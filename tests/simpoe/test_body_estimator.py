@@ -77,8 +77,9 @@ def noisy_sim(seq: Sequence) -> Run:
     return run(seq, noisy(seq))
 
 
-def test_the_simulated_humanoid_follows_the_ground_truth(seq: Sequence, humanoid: Humanoid, exact_sim: Run,
-                                                         noisy_sim: Run) -> None:  # fmt: skip
+def test_the_simulated_humanoid_follows_the_ground_truth(
+    seq: Sequence, humanoid: Humanoid, exact_sim: Run, noisy_sim: Run
+) -> None:
     kin = run(seq, seq.keypoints, BodySettings(physics=False)).report(seq, humanoid, "KinPose, exact 2D")
     sim = exact_sim.report(seq, humanoid, "simulated, exact 2D")
     kin_n = run(seq, noisy(seq), BodySettings(physics=False)).report(seq, humanoid, f"KinPose, {NOISE_PX:.0f} px")
@@ -169,8 +170,9 @@ def test_a_stamp_going_back_starts_everyone_over(seq: Sequence) -> None:
 
 
 def test_a_camera_without_calibration_is_one_clear_error(seq: Sequence) -> None:
-    zero = CameraCalibration(seq.calibration.width, seq.calibration.height, np.zeros((3, 3)), np.zeros(5),
-                             camera_name="cam0_optical_frame")  # fmt: skip
+    zero = CameraCalibration(
+        seq.calibration.width, seq.calibration.height, np.zeros((3, 3)), np.zeros(5), camera_name="cam0_optical_frame"
+    )
     with pytest.raises(KinematicFitError, match=r"cam0_optical_frame.*not calibrated"):
         BodyEstimator(zero, seq.ground)
     with pytest.raises(KinematicFitError, match="no ground plane"):

@@ -12,9 +12,14 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_body_launch_on_the_demo_bag(processes: Any, zenoh_endpoint: str) -> None:
     result = processes.run(
-        "launch", str(ROOT / "launch" / "body.launch.yaml"), "blazepose:=false", "keypoints_topic:=/cam0/keypoints",
-        "--duration", "8", timeout=120,
-    )  # fmt: skip
+        "launch",
+        str(ROOT / "launch" / "body.launch.yaml"),
+        "blazepose:=false",
+        "keypoints_topic:=/cam0/keypoints",
+        "--duration",
+        "8",
+        timeout=120,
+    )
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
     rates = [float(r) for r in re.findall(r"\[body_pose\] ([0-9.]+) Hz", output)]

@@ -31,11 +31,16 @@ DEMO_GROUND = share_dir() / "calibration" / "demo_cam0_ground.yaml"
 def keypoints_msg(seq: Sequence, stamp: int, people: list[np.ndarray], ids: list[int]) -> Any:
     kp = np.stack(people) if people else np.zeros((0, len(seq.names), 3))
     return msg_class(KEYPOINTS)(
-        header=header(stamp, "cam0_optical_frame"), keypoint_names=seq.names, num_people=len(people),
-        keypoints=np.ascontiguousarray(kp, np.float32).reshape(-1), boxes=np.zeros(4 * len(people), np.float32),
-        scores=np.ones(len(people), np.float32), track_ids=np.array(ids, np.int32),
-        image_width=seq.calibration.width, image_height=seq.calibration.height,
-    )  # fmt: skip
+        header=header(stamp, "cam0_optical_frame"),
+        keypoint_names=seq.names,
+        num_people=len(people),
+        keypoints=np.ascontiguousarray(kp, np.float32).reshape(-1),
+        boxes=np.zeros(4 * len(people), np.float32),
+        scores=np.ones(len(people), np.float32),
+        track_ids=np.array(ids, np.int32),
+        image_width=seq.calibration.width,
+        image_height=seq.calibration.height,
+    )
 
 
 def info_msg(seq: Sequence) -> Any:
@@ -49,10 +54,14 @@ def ground_file(seq: Sequence, tmp_path: Path) -> Path:
 
 
 def rig(ground: Path, **params: object) -> NodeRig:
-    node = BodyPoseNode(NodeOptions(context=Context(), parameter_overrides={"ground": str(ground), "report_s": 0.0,
-                                                                           **params}))  # fmt: skip
-    return NodeRig(node, inputs={"/keypoints": KEYPOINTS, "/camera_info": "sensor_msgs/msg/CameraInfo"},
-                   outputs={"/body_poses": POSES, "/body_pose": POSE})  # fmt: skip
+    node = BodyPoseNode(
+        NodeOptions(context=Context(), parameter_overrides={"ground": str(ground), "report_s": 0.0, **params})
+    )
+    return NodeRig(
+        node,
+        inputs={"/keypoints": KEYPOINTS, "/camera_info": "sensor_msgs/msg/CameraInfo"},
+        outputs={"/body_poses": POSES, "/body_pose": POSE},
+    )
 
 
 def test_bad_frames_are_skipped_and_counted_never_fatal(seq: Sequence, ground_file: Path) -> None:
@@ -126,7 +135,7 @@ def replay(out: Path, **params: object) -> dict[str, int]:
                 )
             )
         )
-        result = lockstep.run()  # fmt: skip
+        result = lockstep.run()
     assert result.callback_errors == 0
     return result.outputs
 
@@ -152,8 +161,10 @@ def test_lockstep_replay_of_the_demo_bag_is_identical_twice_and_follows_the_walk
     true_quats = np.stack([np.array(truth[t].qpos)[3:7] for t in stamps])
     world = 1000 * np.linalg.norm(mine - theirs, axis=-1).mean()
     pose = mpjpe(heading_centred(mine, quats), heading_centred(theirs, true_quats))
-    print(f"\n[simpoe] demo bag cam0, exact keypoints: world MPJPE {world:.0f} mm, in the heading frame {pose:.0f} mm, "
-          f"resets {est[stamps[-1]].resets}")  # fmt: skip
+    print(
+        f"\n[simpoe] demo bag cam0, exact keypoints: world MPJPE {world:.0f} mm, in the heading frame {pose:.0f} mm, "
+        f"resets {est[stamps[-1]].resets}"
+    )
     # in the bag's world frame (the ground YAML is the generator's floor): where the body is, not only its pose.
     # Measured 282 / 111 mm (KinPose alone: 171 / 70 mm; the person is 81-133 px tall, and depth is what a
     # monocular fit gets least); a wrong ground plane or frame would be metres off

@@ -50,7 +50,6 @@ class Sequence:
     keypoints_3d: np.ndarray  # (T, K, 3) world
 
 
-
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
     from physpose.sim.generate import GenerateOptions, generate
@@ -112,8 +111,13 @@ class Fitted:
         return row
 
 
-def _fit(humanoid: Humanoid, seq: Sequence, keypoints: np.ndarray, names: list[str] | None = None,
-         landmarks: np.ndarray | None = None) -> Fitted:  # fmt: skip
+def _fit(
+    humanoid: Humanoid,
+    seq: Sequence,
+    keypoints: np.ndarray,
+    names: list[str] | None = None,
+    landmarks: np.ndarray | None = None,
+) -> Fitted:
     fit = KinematicFit(humanoid, names or seq.names, seq.calibration, seq.ground)
     results = fit.fit_sequence(keypoints, landmarks)
     qpos = np.array([r.qpos for r in results])
@@ -217,8 +221,9 @@ def test_nan_and_zero_confidence_are_left_out(humanoid: Humanoid, seq: Sequence,
 
 def test_a_camera_without_calibration_is_one_clear_error(humanoid: Humanoid, seq: Sequence) -> None:
     # what an uncalibrated camera's all-zero CameraInfo stands for
-    zero = CameraCalibration(seq.calibration.width, seq.calibration.height, np.zeros((3, 3)), np.zeros(5),
-                             camera_name="cam0_optical_frame")  # fmt: skip
+    zero = CameraCalibration(
+        seq.calibration.width, seq.calibration.height, np.zeros((3, 3)), np.zeros(5), camera_name="cam0_optical_frame"
+    )
     with pytest.raises(KinematicFitError, match=r"cam0_optical_frame.*not calibrated") as info:
         KinematicFit(humanoid, seq.names, zero, seq.ground)
     assert isinstance(info.value, PolicyError) and isinstance(info.value, PhysposeError)
@@ -321,8 +326,10 @@ def test_first_frame_from_the_standing_pose(humanoid: Humanoid, seq: Sequence, f
     err = 1000 * np.linalg.norm(joints - seq.joints[frame], axis=-1)
     yaw = np.degrees(2 * np.arctan2(r.qpos[6], r.qpos[3]) - 2 * np.arctan2(seq.qpos[frame, 6], seq.qpos[frame, 3]))
     yaw = (yaw + 180) % 360 - 180
-    print(f"\n[kinfit] first frame {frame}, {headings} heading(s): {err.mean():.1f} mm, heading off by {yaw:.1f} deg, "
-          f"{r.iterations} iterations")  # fmt: skip
+    print(
+        f"\n[kinfit] first frame {frame}, {headings} heading(s): {err.mean():.1f} mm, heading off by {yaw:.1f} deg, "
+        f"{r.iterations} iterations"
+    )
     assert r.fitted and err.mean() < 60 and abs(yaw) < 15
 
 
@@ -331,8 +338,7 @@ def test_a_lost_track_restarts_from_the_standing_pose(humanoid: Humanoid, seq: S
     from the previous pose; a steady sequence never restarts after its first frame."""
     frames = [*range(10), 60, 59, 58]
     for fraction, restart in ((KinFitSettings().restart_fraction, True), (float("inf"), False)):
-        fit = KinematicFit(humanoid, seq.names, seq.calibration, seq.ground,
-                           KinFitSettings(restart_fraction=fraction))  # fmt: skip
+        fit = KinematicFit(humanoid, seq.names, seq.calibration, seq.ground, KinFitSettings(restart_fraction=fraction))
         results = [fit.fit(seq.keypoints[t]) for t in frames]
         assert [r.restarted for r in results[:10]] == [True] + [False] * 9
         assert results[10].restarted is restart

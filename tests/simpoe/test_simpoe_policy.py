@@ -202,8 +202,9 @@ def test_policy_takes_both_keypoint_layouts(seq: Sequence, quick_model: Path, tu
     from physpose.simpoe.training_data import coco17_keypoints
 
     arrays = np.load(turn_bag.with_suffix(".npz"), allow_pickle=False)
-    coco = coco17_keypoints(seq.qpos, arrays["cam0_extrinsics"], seq.calibration.k, seq.calibration.width,
-                            seq.calibration.height)  # fmt: skip
+    coco = coco17_keypoints(
+        seq.qpos, arrays["cam0_extrinsics"], seq.calibration.k, seq.calibration.width, seq.calibration.height
+    )
     assert coco.shape == (len(seq.qpos), 17, 3) and coco[..., 2].mean() > 0.9
     h = Humanoid()
     sites = KinematicFit(h, seq.names, seq.calibration, seq.ground)

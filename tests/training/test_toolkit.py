@@ -99,8 +99,15 @@ def test_ppo_update_moves_the_mean_toward_good_actions(toolkit: Any) -> None:
     adv = act[:, 0].numpy().astype(np.float64)  # actions above the mean were better
     old = toolkit.gaussian_log_prob(act, mean.detach().expand(256, 1), 0.5)
     opt = torch.optim.SGD([mean], lr=0.05)
-    toolkit.ppo_update(lambda idx: toolkit.gaussian_log_prob(act[idx], mean.expand(len(idx), 1), 0.5), old, adv,
-                       opt, epochs=2, batch=64, max_grad_norm=1.0)  # fmt: skip
+    toolkit.ppo_update(
+        lambda idx: toolkit.gaussian_log_prob(act[idx], mean.expand(len(idx), 1), 0.5),
+        old,
+        adv,
+        opt,
+        epochs=2,
+        batch=64,
+        max_grad_norm=1.0,
+    )
     assert float(mean) > 0.0
 
 

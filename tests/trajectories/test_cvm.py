@@ -71,8 +71,9 @@ def test_on_a_real_val_scene_partial_futures_make_cvm_s_look_better() -> None:
 
 
 def test_eval_cvm_cli_refuses_a_bad_sigma() -> None:
-    run = subprocess.run([sys.executable, "-m", "physpose", "eval", "cvm", "--sigmas", "-5"],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, "-m", "physpose", "eval", "cvm", "--sigmas", "-5"], capture_output=True, text=True, timeout=120
+    )
     assert run.returncode == 2 and "--sigmas" in run.stderr
 
 

@@ -20,9 +20,14 @@ def test_tracker_trajectories_planner_launch_on_a_detections_bag(
     assert bags_main([str(scene), str(bag), "--detections", "--seconds", "20"]) == 0
     assert bag.with_name("zara01.mcap.camera.yaml").is_file() and bag.with_name("zara01.mcap.ground.yaml").is_file()
     result = processes.run(
-        "launch", str(ROOT / "launch" / "trajectories.launch.yaml"), f"bag:={bag}", "fold:=zara1",
-        "--duration", "8", timeout=90,
-    )  # fmt: skip
+        "launch",
+        str(ROOT / "launch" / "trajectories.launch.yaml"),
+        f"bag:={bag}",
+        "fold:=zara1",
+        "--duration",
+        "8",
+        timeout=90,
+    )
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
     decisions = re.findall(r"\[physpose\.planner\] (go|slow|stop): (.*)", output)

@@ -67,8 +67,10 @@ def test_pixels_to_tracks_to_forecasts(tmp_path: Path) -> None:
         forecasts = [deserialize(m.data, m.type_name) for m in reader.messages(["/trajectories"])]
 
     # ids: CLEAR-MOT against the true walkers (Hungarian matching within 0.5 m, frame by frame)
-    hyps = [(ns_from_time(m.header.stamp), [int(i) for i in m.agent_ids], np.asarray(m.history).reshape(-1, 2))
-            for m in agents]  # fmt: skip
+    hyps = [
+        (ns_from_time(m.header.stamp), [int(i) for i in m.agent_ids], np.asarray(m.history).reshape(-1, 2))
+        for m in agents
+    ]
     mot = clear_mot(visible_truth(truth, camera), hyps)
     matched = mot.objects - mot.misses
     assert mot.walkers >= 10 and matched > 1000

@@ -43,10 +43,18 @@ def test_a_forecast_of_empty_first_frames_has_their_stamp(tmp_path: Path) -> Non
 def trajectories(stamp_ns: int, forecast_ns: int) -> Any:
     header = msg_class("std_msgs/msg/Header")(stamp=time_from_ns(stamp_ns), frame_id="world")
     return msg_class("physpose_msgs/msg/AgentTrajectories")(
-        header=header, forecast_stamp=time_from_ns(forecast_ns), agent_ids=np.zeros(0, np.uint32), num_agents=0,
-        history_steps=0, num_samples=0, num_steps=12, dt=0.4, history=np.zeros(0, np.float32),
-        samples=np.zeros(0, np.float32), weights=np.zeros(0, np.float32),
-    )  # fmt: skip
+        header=header,
+        forecast_stamp=time_from_ns(forecast_ns),
+        agent_ids=np.zeros(0, np.uint32),
+        num_agents=0,
+        history_steps=0,
+        num_samples=0,
+        num_steps=12,
+        dt=0.4,
+        history=np.zeros(0, np.float32),
+        samples=np.zeros(0, np.float32),
+        weights=np.zeros(0, np.float32),
+    )
 
 
 def test_the_planner_stops_on_an_unstamped_forecast_without_an_epoch_age(tmp_path: Path) -> None:

@@ -117,8 +117,10 @@ def test_the_tracker_node_no_longer_swaps_the_zara01_walkers(tmp_path: Path, zar
         assert replay.run().callback_errors == 0
     with BagReader(tmp_path / "out.mcap") as reader:
         msgs = [deserialize(m.data, m.type_name) for m in reader.messages(["/agents"])]
-    hyps = [(ns_from_time(m.header.stamp), [int(i) for i in m.agent_ids], np.asarray(m.history).reshape(-1, 2))
-            for m in msgs]  # fmt: skip
+    hyps = [
+        (ns_from_time(m.header.stamp), [int(i) for i in m.agent_ids], np.asarray(m.history).reshape(-1, 2))
+        for m in msgs
+    ]
     after = clear_mot(truth, hyps)
     assert after.walkers == 20 and after.id_switches <= 1, after
     assert after.idf1 > 0.93 and after.mota > 0.85, after
