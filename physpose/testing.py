@@ -12,13 +12,15 @@ condition polled until it holds, never a fixed sleep.
 
 from __future__ import annotations
 
+import re
+import threading
 import time
-from collections.abc import Callable, Mapping
-from typing import Any, Protocol, Self
+from collections.abc import Callable, Iterable, Mapping
+from typing import IO, Any, Protocol, Self
 
 from physpose.node import Context, Node, NodeOptions, SingleThreadedExecutor
 
-__all__ = ["NodeRig", "wait_for"]
+__all__ = ["NodeRig", "OutputLines", "wait_for"]
 
 NODE_STATUS = "/node_status"
 
@@ -92,3 +94,68 @@ class NodeRig:
         """Destroys the node under test (its threads and devices stop) and the peer."""
         self.node.destroy_node()
         self.peer.destroy_node()
+
+
+class OutputLines:
+    """A child process's output, read line by line on a thread, so that a test can wait for a line.
+
+    `wait_for(pattern, after=k)` looks from line k on and leaves the lines where they are (several waits can
+    find the same line); `next(pattern)` looks from where the last `next` stopped and moves past the line it
+    returns (successive reports of a counter). Both fail the test with the output so far when the time is
+    up, or at once when the stream has ended without the line.
+    """
+
+    def __init__(self, stream: IO[str] | IO[bytes] | Iterable[str | bytes]) -> None:
+        self.lines: list[str] = []
+        self._cursor = 0
+        self._changed = threading.Condition()
+        self._ended = False
+        self._reader = threading.Thread(target=self._read, args=(stream,), daemon=True)
+        self._reader.start()
+
+    def _read(self, stream: IO[str] | IO[bytes] | Iterable[str | bytes]) -> None:
+        try:
+            for raw in stream:
+                line = raw.decode(errors="replace") if isinstance(raw, bytes) else raw
+                with self._changed:
+                    self.lines.append(line.rstrip("\n"))
+                    self._changed.notify_all()
+        finally:
+            with self._changed:
+                self._ended = True
+                self._changed.notify_all()
+
+    @property
+    def text(self) -> str:
+        with self._changed:
+            return "\n".join(self.lines)
+
+    def join(self, timeout: float = 10.0) -> str:
+        """Every line, once the stream has ended (or after `timeout`)."""
+        self._reader.join(timeout)
+        return self.text
+
+    def wait_for(self, pattern: str, timeout: float = 60.0, after: int = 0) -> re.Match[str]:
+        """The first line from index `after` on that matches `pattern` (re.search)."""
+        return self._find(re.compile(pattern), timeout, after)[0]
+
+    def next(self, pattern: str, timeout: float = 60.0) -> re.Match[str]:
+        """The first line after the previous `next`'s that matches `pattern`; the cursor moves past it."""
+        match, index = self._find(re.compile(pattern), timeout, self._cursor)
+        self._cursor = index + 1
+        return match
+
+    def _find(self, regex: re.Pattern[str], timeout: float, after: int) -> tuple[re.Match[str], int]:
+        deadline = time.monotonic() + timeout
+        with self._changed:
+            while True:
+                for index in range(after, len(self.lines)):
+                    match = regex.search(self.lines[index])
+                    if match:
+                        return match, index
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or self._ended:
+                    tail = "\n".join(self.lines)[-4000:]
+                    why = "the output ended" if self._ended else f"not within {timeout:g} s"
+                    raise AssertionError(f"no line matching {regex.pattern!r} ({why}); output:\n{tail}")
+                self._changed.wait(min(remaining, 0.2))

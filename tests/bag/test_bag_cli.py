@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import functools
 import os
-import queue
+import re
 import signal
 import subprocess
-import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -20,40 +18,12 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from physpose.bag import BagReader, Compression, WriterOptions
 from physpose.interfaces import deserialize, typestore
 from physpose.qos import QoS
-from physpose.testing import wait_for
+from physpose.testing import OutputLines, wait_for
 
 
-class Output:
-    """Collects a child's output lines on a thread, so a test can wait for one."""
-
-    def __init__(self, proc: subprocess.Popen[str]) -> None:
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.seen: list[str] = []
-        self._thread = threading.Thread(target=self._pump, args=(proc,), daemon=True)
-        self._thread.start()
-
-    def _pump(self, proc: subprocess.Popen[str]) -> None:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            self.lines.put(line)
-
-    def wait_for(self, text: str, timeout: float = 20.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            self.seen.append(line)
-            if text in line:
-                return line
-        raise AssertionError(f"no {text!r} in {self.seen}")
-
-    def rest(self, timeout: float = 10.0) -> str:
-        self._thread.join(timeout)
-        while not self.lines.empty():
-            self.seen.append(self.lines.get())
-        return "".join(self.seen)
+def output_of(proc: subprocess.Popen[str]) -> OutputLines:
+    assert proc.stdout is not None
+    return OutputLines(proc.stdout)
 
 
 def _stop(proc: subprocess.Popen[str], sig: int, timeout: float = 20.0) -> int:
@@ -101,14 +71,14 @@ def test_record_then_play_reproduces_the_bag(tmp_path: Path, zenoh_endpoint: str
     split = ["--chunk-size", "4K", "--max-bag-size", "6K"] if kind == "rosbags-mcap" else []
     progress = ["--progress", "0.1"]  # tells when every message played has arrived
     recorder = processes.start("bag", "record", "-a", "-o", str(out), "--compression", "zstd", *progress, *split)
-    rec_out = Output(recorder)
-    rec_out.wait_for("recording all topics")
+    rec_out = output_of(recorder)
+    rec_out.wait_for(re.escape("recording all topics"))
     played = processes.run("bag", "play", str(source), "--wait-matching", "15", timeout=60)
     assert played.returncode == 0, played.stdout + played.stderr
     assert "played 75 messages on 3 topics" in played.stdout
-    rec_out.wait_for("recorded 75 messages on 3 topics", timeout=60)  # in flight after the player ended
+    rec_out.wait_for(re.escape("recorded 75 messages on 3 topics"), timeout=60)  # in flight after the player ended
     assert _stop(recorder, signal.SIGINT) == 0
-    text = rec_out.rest()
+    text = rec_out.join()
     assert "wrote" in text and "75 messages on 3 topics" in text, text
     if split:
         files = sorted(tmp_path.glob("recorded_*.mcap"))
@@ -135,20 +105,20 @@ def test_sigterm_finishes_the_bag_and_sigkill_leaves_a_readable_repairable_one(
     tmp_path: Path, zenoh_endpoint: str, processes: Any
 ) -> None:
     talker = processes.start("run", "talker", "-p", "rate_hz:=60.0")
-    Output(talker)
+    output_of(talker)
     clean, killed = tmp_path / "clean.mcap", tmp_path / "killed.mcap"
     rec_clean = processes.start("bag", "record", "/image", "-o", str(clean), "--compression", "lz4")
     rec_killed = processes.start("bag", "record", "/image", "-o", str(killed), "--chunk-size", "300K")
-    out_clean, out_killed = Output(rec_clean), Output(rec_killed)
-    out_clean.wait_for("recording /image")
-    out_killed.wait_for("recording /image")
+    out_clean, out_killed = output_of(rec_clean), output_of(rec_killed)
+    out_clean.wait_for(re.escape("recording /image"))
+    out_killed.wait_for(re.escape("recording /image"))
     for path, size in ((killed, 6_000_000), (clean, 6_000_000)):  # mid-recording, well into it
         # a loaded CI machine records slowly; the condition, not the time, matters
         assert wait_for(functools.partial(_larger_than, path, size), timeout=120.0), f"{path} stays small"
         if path is killed:
             assert _stop(rec_killed, signal.SIGKILL) == -signal.SIGKILL
     assert _stop(rec_clean, signal.SIGTERM) == 0
-    assert "wrote" in out_clean.rest()
+    assert "wrote" in out_clean.join()
 
     with BagReader(clean) as reader:
         assert reader.warnings == [] and reader.files[0].problem == ""

@@ -12,13 +12,13 @@ import signal
 import subprocess
 import sys
 import textwrap
-import threading
-import time
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+
+from physpose.testing import OutputLines
 
 TOKEN_VAR = "PHYSPOSE_TEST_TOKEN"
 ROOT = Path(__file__).resolve().parents[2]
@@ -69,42 +69,20 @@ class LaunchRun:
             cwd=cwd,
             start_new_session=True,
         )
-        self.lines: list[str] = []
-        self._changed = threading.Condition()
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
         assert self.proc.stdout is not None
-        for raw in iter(self.proc.stdout.readline, b""):
-            with self._changed:
-                self.lines.append(raw.decode(errors="replace").rstrip("\n"))
-                self._changed.notify_all()
-        with self._changed:
-            self._changed.notify_all()
+        self.out = OutputLines(self.proc.stdout)
+
+    @property
+    def lines(self) -> list[str]:
+        return self.out.lines
 
     @property
     def output(self) -> str:
-        with self._changed:
-            return "\n".join(self.lines)
+        return self.out.text
 
     def wait_for(self, pattern: str, timeout: float = 60.0, after: int = 0) -> re.Match[str]:
         """The first output line from index `after` matching `pattern`; fails the test on timeout."""
-        regex = re.compile(pattern)
-        deadline = time.monotonic() + timeout
-        with self._changed:
-            while True:
-                for line in self.lines[after:]:
-                    match = regex.search(line)
-                    if match:
-                        return match
-                remaining = deadline - time.monotonic()
-                if remaining <= 0 or (self.proc.poll() is not None and not self._reader.is_alive()):
-                    pytest.fail(f"no line matching {pattern!r} within {timeout} s; output:\n{self.output_unlocked()}")
-                self._changed.wait(min(remaining, 0.2))
-
-    def output_unlocked(self) -> str:
-        return "\n".join(self.lines)
+        return self.out.wait_for(pattern, timeout, after)
 
     def pid_of(self, name: str, timeout: float = 60.0, after: int = 0) -> int:
         match = self.wait_for(rf"started {re.escape(name)} \(pid (\d+)\)", timeout, after)
@@ -115,7 +93,7 @@ class LaunchRun:
 
     def wait(self, timeout: float = 30.0) -> int:
         code = self.proc.wait(timeout=timeout)
-        self._reader.join(timeout=5.0)
+        self.out.join(5.0)
         return code
 
 

@@ -8,13 +8,11 @@ from __future__ import annotations
 
 import json
 import os
-import queue
 import re
 import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -23,6 +21,7 @@ import pytest
 
 from physpose.bag import BagReader
 from physpose.interfaces import deserialize, ns_from_time
+from physpose.testing import OutputLines
 from physpose.trajectories.bags import main as bags_main
 from physpose.trajectories.eth_ucy import fold_dir
 
@@ -61,36 +60,15 @@ class _Child:
             env=env,
             start_new_session=True,
         )
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.seen: list[str] = []
-        self._thread = threading.Thread(target=self._pump, daemon=True)
-        self._thread.start()
-
-    def _pump(self) -> None:
         assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.put(line)
+        self.output = OutputLines(self.proc.stdout)
 
     def wait_for(self, pattern: str, timeout: float = 60.0) -> re.Match[str]:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.1)
-            except queue.Empty:
-                if self.proc.poll() is not None and self.lines.empty():
-                    break
-                continue
-            self.seen.append(line)
-            found = re.search(pattern, line)
-            if found:
-                return found
-        raise AssertionError(f"no {pattern!r} in {''.join(self.seen)[-3000:]}")
+        """The next line matching `pattern` (each call moves past the line it returns)."""
+        return self.output.next(pattern, timeout)
 
     def text(self) -> str:
-        self._thread.join(5.0)
-        while not self.lines.empty():
-            self.seen.append(self.lines.get())
-        return "".join(self.seen)
+        return self.output.join(5.0)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0) -> int:
         if self.proc.poll() is None:
