@@ -31,8 +31,8 @@ from physpose.trajectories.history import AgentHistory
 class TrajectoriesParams:
     forecaster: str = param(
         "agentformer",
-        "agentformer (models/agentformer/<fold>.onnx), cv or cv_noise",
-        choices=("agentformer", "cv", "cv_noise"),
+        "agentformer (models/agentformer/<fold>.onnx), cv, cv_noise or cvm_s (Schöller et al.)",
+        choices=("agentformer", "cv", "cv_noise", "cvm_s"),
     )
     fold: str = param("eth", "which fold's AgentFormer model to load")
     models: str = param("", "folder of <fold>.onnx (empty: the package's models/agentformer)")
