@@ -11,14 +11,25 @@ from rosbags.typesys import get_types_from_msg
 
 import physpose.interfaces.messages as messages
 from physpose.interfaces import InterfaceError, deserialize, msg_class, serialize, typestore
-from physpose.interfaces.generate import MODULE, STANDARD_TYPES, generate, main, project_types
+from physpose.interfaces.generate import PACKAGE, STANDARD_TYPES, generate, main, project_types
 from physpose.interfaces.messages import Header, HumanPoses, Image, Keypoints2D, Time
 from physpose.interfaces.typestore import Ros2Typestore, _use_generated_classes
 
 
-def test_regenerating_gives_the_committed_module() -> None:
-    assert generate() == MODULE.read_text(), "run python -m physpose.interfaces.generate"
+def test_regenerating_gives_the_committed_package() -> None:
+    files = generate()
+    assert sorted(path.name for path in PACKAGE.glob("*.py")) == sorted(files), "a file is missing or not generated"
+    for name, text in files.items():
+        assert (PACKAGE / name).read_text() == text, f"{name}: run python -m physpose.interfaces.generate"
     assert main(["--check"]) == 0
+
+
+def test_the_package_is_one_module_per_ros_package_each_under_600_lines() -> None:
+    packages = {name.split("/", 1)[0] for name in project_types()}
+    assert set(generate()) == {"__init__.py", *(f"{package}.py" for package in packages)}
+    for path in PACKAGE.glob("*.py"):
+        assert len(path.read_text().splitlines()) < 600, path.name
+    assert messages.Keypoints2D.__module__ == "physpose.interfaces.messages.physpose_msgs"
 
 
 def test_every_type_of_msgs_and_every_standard_type_used_has_a_class_with_its_name() -> None:
@@ -53,6 +64,6 @@ def test_a_definition_that_differs_from_the_generated_module_is_refused() -> Non
     types = dict(project_types())
     types.update(get_types_from_msg("std_msgs/Header header\nstring method\n", "physpose_msgs/msg/OpticalFlow"))
     store.register(types)
-    with pytest.raises(InterfaceError, match=r"messages.py is stale for physpose_msgs/msg/OpticalFlow"):
+    with pytest.raises(InterfaceError, match=r"messages/ is stale for physpose_msgs/msg/OpticalFlow"):
         _use_generated_classes(store)
     assert typestore().types["physpose_msgs/msg/OpticalFlow"] is messages.OpticalFlow

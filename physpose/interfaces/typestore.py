@@ -163,7 +163,7 @@ def _use_generated_classes(store: Typestore) -> None:
     for name, fielddefs in generated.FIELDDEFS.items():
         if tuple(store.fielddefs.get(name, ())) != tuple(fielddefs):
             raise InterfaceError(
-                f"physpose/interfaces/messages.py is stale for {name} (msgs/ changed): "
+                f"physpose/interfaces/messages/ is stale for {name} (msgs/ changed): "
                 "run python -m physpose.interfaces.generate"
             )
         store.types[name] = getattr(generated, name.replace("/", "__"))
