@@ -19,7 +19,8 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from physpose.egopose.card import NETWORKS, EgoCard
-from physpose.training.toolkit import Standardize, export_onnx, mlp, onnx_error
+from physpose.training.ego_rollouts import NumpyMLP
+from physpose.training.toolkit import Standardize, export_onnx, linear_layers, mlp, onnx_error
 
 __all__ = [
     "FlowEncoder",
@@ -29,6 +30,7 @@ __all__ = [
     "ValueNet",
     "check_exports",
     "export_all",
+    "numpy_policy",
     "state_normalizer",
 ]
 
@@ -127,6 +129,13 @@ class PolicyNet(nn.Module):
     def forward(self, state: Tensor, phi: Tensor) -> Tensor:
         out: Tensor = self.net(torch.cat([self.norm(state), phi], dim=-1))
         return out
+
+
+def numpy_policy(net: PolicyNet) -> NumpyMLP:
+    """The policy's numpy copy, for the rollout workers."""
+    return NumpyMLP(
+        linear_layers(net.net), net.norm.mean.numpy().astype(np.float64), net.norm.std.numpy().astype(np.float64)
+    )
 
 
 class ValueNet(nn.Module):

@@ -29,7 +29,6 @@ import dataclasses
 import json
 import sys
 import time
-from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -40,14 +39,16 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from physpose.egopose.card import EgoCard, write_card
-from physpose.egopose.matching import MatchSettings, MotionDatabase
-from physpose.egopose.sequences import EGO_SEQUENCES, EgoSequence, generate_sequences, load_sequence
+from physpose.egopose.matching import MotionDatabase
+from physpose.egopose.sequences import EgoSequence
 from physpose.flow import DEFAULT_FLOW
 from physpose.humanoid.control import DEFAULT_BOUND
 from physpose.humanoid.features import mirror_features
 from physpose.humanoid.model import Humanoid
 from physpose.policies.action import ActionSpace
 from physpose.training.ego_config import EgoArgs, add_arguments, from_namespace
+from physpose.training.ego_data import Data, build_database, episode_specs, load_data, precompute, windows
+from physpose.training.ego_eval import choose_matching, score, validate
 from physpose.training.ego_nets import (
     FlowEncoder,
     KinematicBaseline,
@@ -56,16 +57,16 @@ from physpose.training.ego_nets import (
     ValueNet,
     check_exports,
     export_all,
+    numpy_policy,
     state_normalizer,
 )
-from physpose.training.ego_rollouts import EpisodeSpec, NumpyMLP, Pools, Workers
+from physpose.training.ego_rollouts import Pools, Workers
 from physpose.training.toolkit import (
     Budget,
     Curves,
     Stages,
     gae,
     gaussian_log_prob,
-    linear_layers,
     loss_curve_png,
     minibatches,
     ppo_update,
@@ -78,68 +79,7 @@ Array = NDArray[np.float64]
 # 1. Arguments: EgoArgs lives in physpose.training.ego_config (no torch), so the CLI can list them.
 
 # ----------------------------------------------------------------------------------------------
-# 2. Data and normalizers
-
-
-@dataclass
-class Data:
-    train: list[EgoSequence]
-    val: list[EgoSequence]
-    train_paths: list[str]
-    val_paths: list[str]
-    flow_std: NDArray[np.float32]
-    state_mean: Array
-    state_std: Array
-
-
-def load_data(a: EgoArgs) -> Data:
-    specs = {"train": EGO_SEQUENCES["train"], "val": EGO_SEQUENCES["val"]}
-    if a.quick:  # two short sequences: enough to run every stage, not to learn
-        specs = {
-            "train": (dataclasses.replace(specs["train"][3], name="quick_walk", seconds=4.5),),
-            "val": (dataclasses.replace(specs["val"][1], name="quick_turn", seconds=4.5),),
-        }
-    folder = Path(a.work) / "data"
-
-    def progress(done: int, total: int, path: str) -> None:
-        print(f"data: rendered {done}/{total} ({Path(path).stem})", flush=True)
-
-    paths = {
-        k: [str(p) for p in generate_sequences(v, folder, data=a.data, jobs=a.jobs, progress=progress)]
-        for k, v in specs.items()
-    }
-    train = [load_sequence(p) for p in paths["train"]]
-    val = [load_sequence(p) for p in paths["val"]]
-    flows = np.concatenate([s.flow[s.flow_valid] for s in train])
-    feats = np.concatenate([s.features for s in train])
-    frames = sum(s.num_frames for s in train)
-    print(
-        f"data: {len(train)} training sequences ({frames} frames, {frames / 30 / 60:.1f} min), "
-        f"{len(val)} val ({sum(s.num_frames for s in val)} frames)",
-        flush=True,
-    )
-    return Data(
-        train,
-        val,
-        paths["train"],
-        paths["val"],
-        flows.reshape(-1, 2).std(0).astype(np.float32),
-        feats.mean(0),
-        np.maximum(feats.std(0), 1e-3),
-    )
-
-
-def windows(seqs: list[EgoSequence], length: int, count: int, rng: np.random.Generator) -> list[tuple[int, int]]:
-    """(sequence, first frame) of windows of flow frames inside reset-free segments (flow valid after a)."""
-    pool = [(i, a, b) for i, s in enumerate(seqs) for a, b in s.segments if b - a - 1 >= length]
-    weights = np.array([b - a - length for _, a, b in pool], dtype=float)
-    pick = rng.choice(len(pool), size=count, p=weights / weights.sum())
-    out = []
-    for j in pick:
-        i, a, b = pool[j]
-        out.append((i, int(rng.integers(a + 1, b - length + 1))))
-    return out
-
+# 2. Data and normalizers, the episodes, the precomputed phi and the motion database: physpose.training.ego_data
 
 # ----------------------------------------------------------------------------------------------
 # 3. Stage 1: encoder + state regressor
@@ -219,130 +159,9 @@ def train_encoder(
     return enc, reg, info
 
 
-@torch.no_grad()
-def precompute(enc: FlowEncoder, reg: StateRegressor, seqs: list[EgoSequence], folder: Path) -> None:
-    """phi and the regressor's estimate of every frame, the LSTM run from each segment's first flow (as a
-    stream would)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    enc.eval()
-    for s in seqs:
-        phi = np.zeros((s.num_frames, enc.hidden), np.float32)
-        video = np.tile(s.features.mean(0), (s.num_frames, 1))
-        for a_, b in s.segments:
-            if b - a_ < 2:
-                continue
-            p = enc(torch.tensor(s.flow[a_ + 1 : b][None]))[1][0]
-            phi[a_ + 1 : b] = p.numpy()
-            video[a_ + 1 : b] = reg(p).numpy()
-        np.save(folder / f"{s.name}.phi.npy", phi)
-        np.save(folder / f"{s.name}.video.npy", video)
-
-
-def build_database(data: Data, path: Path) -> MotionDatabase:
-    rows_q, rows_v, rows_f, starts, stops, names = [], [], [], [], [], []
-    n = 0
-    for s in data.train:
-        for a_, b in s.segments:
-            rows_q.append(s.qpos[a_:b])
-            rows_v.append(s.qvel[a_:b])
-            rows_f.append(s.features[a_:b])
-            starts.append(np.full(b - a_, n))
-            stops.append(np.full(b - a_, n + b - a_))
-            names.append(f"{s.name}[{a_}:{b}]")
-            n += b - a_
-    db = MotionDatabase(
-        np.concatenate(rows_q),
-        np.concatenate(rows_v),
-        np.concatenate(rows_f),
-        np.concatenate(starts),
-        np.concatenate(stops),
-        data.state_mean,
-        data.state_std,
-        names,
-    )
-    db.save(path)
-    return MotionDatabase.load(path)  # what the run time will read (float32 on disk)
-
-
 # ----------------------------------------------------------------------------------------------
-# 4. Rollouts
-
-
-def numpy_policy(net: PolicyNet) -> NumpyMLP:
-    return NumpyMLP(
-        linear_layers(net.net), net.norm.mean.numpy().astype(np.float64), net.norm.std.numpy().astype(np.float64)
-    )
-
-
-def episode_specs(
-    kind: str,
-    seqs: list[EgoSequence],
-    steps: int,
-    horizon: int,
-    rng: np.random.Generator,
-    look_ahead: int,
-    **kw: Any,
-) -> list[EpisodeSpec]:
-    """Episodes of `horizon` steps from random reset-free starts, about `steps` steps in all."""
-    pool = [(i, a, b) for i, s in enumerate(seqs) for a, b in s.segments if b - a > horizon + look_ahead + 12]
-    weights = np.array([b - a - horizon for _, a, b in pool], dtype=float)
-    out = []
-    for _ in range(max(1, steps // horizon)):
-        i, a, b = pool[int(rng.choice(len(pool), p=weights / weights.sum()))]
-        start = int(rng.integers(a + 10, b - horizon - look_ahead - 1))
-        out.append(EpisodeSpec(kind, i, (a, b), start, horizon, int(rng.integers(2**31)), **kw))
-    return out
-
-
-def stack(results: list[dict[str, Any]], key: str) -> Array:
-    return np.concatenate([r[key] for r in results if key in r])
-
-
-def validate(workers: Pools, policy: PolicyNet, data: Data, a: EgoArgs, **nets: Any) -> dict[str, float]:
-    """The controller with the mean correction from ground-truth states on val (10 s episodes): pose error
-    per frame, falls, reward per step. The same episodes every time (seeded)."""
-    horizon = 300 if not a.quick else 90
-    specs = episode_specs("eval", data.val, a.val_episodes * horizon, horizon, np.random.default_rng(123), a.look_ahead)
-    res = workers.run(specs, {"policy": numpy_policy(policy), **nets})
-    falls = float(sum(r["failure"] is not None for r in res))
-    return {
-        "pose_error": float(stack(res, "pose_error").mean()),
-        "episodes": float(len(res)),
-        "falls": falls,
-        "reward": float(stack(res, "reward").mean()),
-    }
-
-
-def score(v: dict[str, float]) -> float:
-    """Model selection on val: pose error, with a fall counted as 0.5 of it per episode that fell."""
-    return v["pose_error"] + 0.5 * v["falls"] / max(v["episodes"], 1.0)
-
-
-def choose_matching(a: EgoArgs, data: Data, workers: Pools, policy: PolicyNet) -> tuple[MatchSettings, dict[str, Any]]:
-    """Matching weights chosen on val (the controller alone: the correction is still zero)."""
-    grid = [
-        MatchSettings(1.0, 1.0),
-        MatchSettings(0.5, 1.0),
-        MatchSettings(0.25, 1.0, search_every=3),
-        MatchSettings(0.1, 1.0, search_every=2),
-        MatchSettings(0.0, 1.0, search_every=3),
-    ]
-    if a.quick:
-        grid = grid[:2]
-    rows: list[dict[str, Any]] = []
-    scores: list[float] = []
-    for m in grid:
-        v = validate(workers, policy, data, a, match=m)
-        scores.append(score(v))
-        rows.append({"match": dataclasses.asdict(m), "val": v, "score": scores[-1]})
-        print(
-            f"matching: state {m.state_weight}, video {m.video_weight}, every {m.search_every}: val pose error "
-            f"{v['pose_error']:.4f}, falls {v['falls']:.0f}/{v['episodes']:.0f}",
-            flush=True,
-        )
-    best = int(np.argmin(scores))
-    return grid[best], {"candidates": rows, "chosen": dataclasses.asdict(grid[best])}
-
+# 4. Rollouts: the workers in physpose.training.ego_rollouts, the policy's numpy copy in ego_nets, validation
+# and the choice of the matching weights in physpose.training.ego_eval
 
 # ----------------------------------------------------------------------------------------------
 # 5. PPO on the correction, with the value function; the fail-safe's value

@@ -27,9 +27,7 @@ import argparse
 import dataclasses
 import json
 import multiprocessing as mp
-import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -38,14 +36,13 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from physpose.egopose.sequences import EGO_SEQUENCES, SequenceSpec
 from physpose.humanoid.control import DEFAULT_BOUND
 from physpose.humanoid.kinematics import body_positions
 from physpose.humanoid.metrics import mpjpe
 from physpose.humanoid.model import Humanoid
 from physpose.policies.action import ActionSpace
 from physpose.policies.normalizer import Normalizer, RunningNormalizer
-from physpose.simpoe.card import NETWORKS, SimpoeCard, write_card
+from physpose.simpoe.card import SimpoeCard, write_card
 from physpose.simpoe.features import (
     CONTROL_FEATURES,
     REFINE_FEATURES,
@@ -55,25 +52,23 @@ from physpose.simpoe.features import (
     refine_features,
 )
 from physpose.simpoe.kinfit import KinematicFit
-from physpose.simpoe.policy import SimpoePolicy
-from physpose.simpoe.training_data import BodySequence, generate_body_sequences, load_body_sequence
+from physpose.simpoe.training_data import BodySequence
 from physpose.training.simpoe_config import SimpoeArgs, add_arguments, from_namespace
-from physpose.training.simpoe_rollouts import EpisodeSpec, init_worker, kinpose_fits, run_episodes
+from physpose.training.simpoe_data import Data, View, kinpose_all, load_data, train_specs, val_specs
+from physpose.training.simpoe_eval import calibrate_fail_safe, check_exports, export, score, summarize
+from physpose.training.simpoe_rollouts import Rollouts, init_worker
 from physpose.training.toolkit import (
     Budget,
     Curves,
     NumpyMlp,
-    export_onnx,
     fit_mse,
     gae,
     gaussian_log_prob,
     linear_layers,
     loss_curve_png,
     mlp,
-    onnx_error,
     ppo_update,
     require_close,
-    spread,
 )
 
 Array = NDArray[np.float64]
@@ -82,72 +77,8 @@ Array = NDArray[np.float64]
 # correction start at zero (no update, no correction: training starts from KinPose and the expert).
 
 # ----------------------------------------------------------------------------------------------
-# 1. Data
-
-
-@dataclass
-class Data:
-    train: list[BodySequence]
-    val: list[BodySequence]
-    paths: list[str]  # train then val (the workers' indices)
-
-    def index(self, split: str, i: int) -> int:
-        return i if split == "train" else len(self.train) + i
-
-
-def load_data(a: SimpoeArgs) -> Data:
-    train_specs: tuple[SequenceSpec, ...] = EGO_SEQUENCES["train"]
-    val_specs: tuple[SequenceSpec, ...] = EGO_SEQUENCES["val"]
-    if a.quick:
-        train_specs = (dataclasses.replace(train_specs[3], name="quick_walk", seconds=4.0),)
-        val_specs = (dataclasses.replace(val_specs[1], name="quick_turn", seconds=3.0),)
-    folder = Path(a.work) / "data"
-
-    def progress(done: int, total: int, path: str) -> None:
-        print(f"data: simulated {done}/{total} ({Path(path).stem})", flush=True)
-
-    train_p = generate_body_sequences(
-        train_specs, folder / "train", cameras=a.cameras, seed_offset=5000, data=a.data, jobs=a.jobs, progress=progress
-    )
-    val_p = generate_body_sequences(
-        val_specs, folder / "val", cameras=1, seed_offset=6000, data=a.data, jobs=a.jobs, progress=progress
-    )
-    train = [load_body_sequence(p) for p in train_p]
-    val = [load_body_sequence(p) for p in val_p]
-    frames = sum(s.num_frames * len(s.views) for s in train)
-    print(
-        f"data: {len(train)} training sequences x {a.cameras} cameras x 2 keypoint layouts "
-        f"({frames} view-frames), {len(val)} val ({sum(s.num_frames for s in val)} frames)",
-        flush=True,
-    )
-    return Data(train, val, [str(p) for p in (*train_p, *val_p)])
-
-
-# ----------------------------------------------------------------------------------------------
-# 2. KinPose and the refinement unit
-
-View = tuple[str, int, int]  # split, sequence, view
-
-
-def noise_seed(a: SimpoeArgs, split: str, seq: int, view: int) -> int:
-    return (a.seed * 7919 + (0 if split == "train" else 500) + 10 * seq + view) % 1000
-
-
-def kinpose_all(a: SimpoeArgs, data: Data, pool: Any) -> dict[View, tuple[Array, Array]]:
-    tasks, keys = [], []
-    for split, seqs in (("train", data.train), ("val", data.val)):
-        for i, s in enumerate(seqs):
-            for v in range(len(s.views)):
-                tasks.append((data.index(split, i), v, noise_seed(a, split, i, v)))
-                keys.append((split, i, v))
-    out: dict[View, tuple[Array, Array]] = {}
-    t0 = time.monotonic()
-    for n, (key, (_, _, q, kp)) in enumerate(zip(keys, pool.imap(kinpose_fits, tasks), strict=True), 1):
-        out[key] = (q, kp)
-        sys.stderr.write(f"\rkinpose: {n}/{len(tasks)} views {time.monotonic() - t0:.0f}s")
-        sys.stderr.flush()
-    sys.stderr.write("\n")
-    return out
+# 1. Data and KinPose: physpose.training.simpoe_data
+# 2. The refinement unit
 
 
 class RefineTrainer:
@@ -262,84 +193,8 @@ def train_refinement(
 
 
 # ----------------------------------------------------------------------------------------------
-# 3. Rollouts, DAgger, PPO
-
-
-class Rollouts:
-    def __init__(self, pool: Any, jobs: int) -> None:
-        self.pool, self.jobs = pool, max(1, jobs)
-
-    def run(self, specs: list[EpisodeSpec], nets: dict[str, Any]) -> list[dict[str, Any]]:
-        return spread(self.pool, run_episodes, specs, nets, self.jobs * 2)
-
-
-def train_specs(
-    a: SimpoeArgs,
-    data: Data,
-    steps: int,
-    rng: np.random.Generator,
-    std: float = 0.0,
-    label: bool = True,
-    split: str = "train",
-    **extra: Any,
-) -> list[EpisodeSpec]:
-    """Random windows of `horizon` steps, weighted by length, until `steps` (train, or val for calibration)."""
-    seqs = data.train if split == "train" else data.val
-    pool = [
-        (i, v, s0, s1)
-        for i, s in enumerate(seqs)
-        for v in range(len(s.views))
-        for s0, s1 in s.segments()
-        if s1 - s0 > 10
-    ]
-    weights = np.array([s1 - s0 for _, _, s0, s1 in pool], dtype=float)
-    specs, total = [], 0
-    while total < steps:
-        i, v, s0, s1 = pool[int(rng.choice(len(pool), p=weights / weights.sum()))]
-        horizon = min(a.horizon, s1 - s0 - 1)
-        start = int(rng.integers(s0, max(s0 + 1, s1 - horizon)))
-        seed = int(rng.integers(0, 2**31 - 1000)) // 1000 * 1000 + noise_seed(a, split, i, v)
-        specs.append(EpisodeSpec(data.index(split, i), v, start, horizon, seed, std, label, **extra))
-        total += horizon
-    return specs
-
-
-def val_specs(a: SimpoeArgs, data: Data, settings: dict[str, Any] | None = None) -> list[EpisodeSpec]:
-    out = []
-    for i, s in enumerate(data.val):
-        for v in range(len(s.views)):  # both keypoint layouts
-            for s0, s1 in s.segments():
-                if s1 - s0 > 10:
-                    out.append(
-                        EpisodeSpec(
-                            data.index("val", i),
-                            v,
-                            s0,
-                            s1 - s0,
-                            noise_seed(a, "val", i, v),
-                            0.0,
-                            False,
-                            dict(settings or {}),
-                            stop_on_failure=False,
-                        )
-                    )
-    return out
-
-
-def summarize(results: list[dict[str, Any]]) -> dict[str, float]:
-    mp_all = np.concatenate([r["mpjpe"] for r in results if "mpjpe" in r])
-    rew = np.concatenate([r["reward"] for r in results if "reward" in r])
-    return {
-        "mpjpe_mm": float(1000 * mp_all.mean()),
-        "reward": float(rew.mean()),
-        "failures": float(sum(r["failures"] for r in results)),
-        "steps": float(len(mp_all)),
-    }
-
-
-def score(v: dict[str, float]) -> float:
-    """Val score: MPJPE, each failure counted as 30 frames of 300 mm more."""
-    return v["mpjpe_mm"] + 300.0 * 30 * v["failures"] / max(v["steps"], 1.0)
+# 3. DAgger, PPO (the episodes: physpose.training.simpoe_data; the val score, the fail-safe's calibration
+# and the export: physpose.training.simpoe_eval)
 
 
 def nets_for(
@@ -559,67 +414,8 @@ def ppo(
     return policy, value, info
 
 
-def calibrate_fail_safe(
-    a: SimpoeArgs,
-    data: Data,
-    ro: Rollouts,
-    nets: dict[str, Any],
-) -> tuple[float, int, dict[str, Any]]:
-    """kappa and the low frames in a row of the value fail-safe, on val (physpose.policies.failsafe.calibrate,
-    EgoPose's too): val episodes, half of them with a shove, run until their first failure; a firing within
-    1.5 s before the failure detects it, any other is a false alarm; the best of detections - false alarms
-    wins; unless it is accepted (more detections than false alarms) the fail-safe stays off (kappa 0)."""
-    from physpose.policies.failsafe import calibrate
-
-    episodes = 12 if a.quick else 40
-    specs = train_specs(
-        a, data, episodes * a.horizon, np.random.default_rng(7), label=False, split="val", push_prob=0.5, values=True
-    )
-    res = [r for r in ro.run(specs, nets) if "value" in r]
-    falls = sum(bool(r["failure"]) for r in res)
-    best, rows = calibrate([(list(r["value"]), bool(r["failure"])) for r in res])
-    kappa = float(best["kappa"]) if best["accepted"] else 0.0
-    print(
-        f"fail-safe: {falls} of {len(res)} val episodes failed; best kappa {best['kappa']}, "
-        f"{best['consecutive']} frame(s): {best['detected']} detected, {best['false_alarms']} false alarms"
-        + ("" if kappa > 0 else " (not better than none: off)"),
-        flush=True,
-    )
-    info = {"episodes": len(res), "failures": falls, "candidates": rows}
-    return kappa, int(best["consecutive"]), info
-
-
 # ----------------------------------------------------------------------------------------------
-# 4. Export
-
-
-def _inputs(net: nn.Sequential) -> int:
-    first = net[0]
-    assert isinstance(first, nn.Linear)
-    return int(first.in_features)
-
-
-def export(folder: Path, nets: dict[str, nn.Sequential]) -> dict[str, str]:
-    return {
-        name: export_onnx(net, (torch.zeros(1, _inputs(net)),), folder / f"{name}.onnx", *NETWORKS[name])
-        for name, net in nets.items()
-    }
-
-
-def check_exports(folder: Path, nets: dict[str, nn.Sequential], rng: np.random.Generator) -> dict[str, float]:
-    """Largest |ONNX - numpy copy| of each network over 8 random inputs, one at a time (as the estimator runs
-    them), through the card's SimpoePolicy (which checks the files' hashes)."""
-    policy = SimpoePolicy(folder)
-    out = dict.fromkeys(nets, 0.0)
-    for name, net in nets.items():
-        (inp,), (outp,) = NETWORKS[name]
-        for x in rng.normal(size=(8, 1, _inputs(net))):
-            out[name] = max(out[name], onnx_error(policy.nets[name], {inp: x}, {outp: NumpyMlp(linear_layers(net))(x)}))
-    return out
-
-
-# ----------------------------------------------------------------------------------------------
-# 5. Main
+# 4. Main
 
 
 def main(args: SimpoeArgs | None = None) -> Path:

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from physpose.training.numpy_toolkit import NumpyMlp
+from physpose.training.numpy_toolkit import NumpyMlp, spread
 
-__all__ = ["EpisodeSpec", "NumpyPolicy", "RewardWeights", "init_worker", "kinpose_fits", "run_episodes"]
+__all__ = ["EpisodeSpec", "NumpyPolicy", "RewardWeights", "Rollouts", "init_worker", "kinpose_fits", "run_episodes"]
 
 Array = NDArray[np.float64]
 
@@ -258,3 +258,13 @@ def _episode(spec: EpisodeSpec, nets: dict[str, Any]) -> dict[str, Any]:
 def run_episodes(args: tuple[list[EpisodeSpec], dict[str, Any]]) -> list[dict[str, Any]]:
     specs, nets = args
     return [_episode(s, nets) for s in specs]
+
+
+class Rollouts:
+    """Episodes spread over the worker pool (the main process's side)."""
+
+    def __init__(self, pool: Any, jobs: int) -> None:
+        self.pool, self.jobs = pool, max(1, jobs)
+
+    def run(self, specs: list[EpisodeSpec], nets: dict[str, Any]) -> list[dict[str, Any]]:
+        return spread(self.pool, run_episodes, specs, nets, self.jobs * 2)
