@@ -40,7 +40,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.egopose.sequences import SequenceSpec
-from physpose.evaluation.tables import MeanStd, nominal_humanoid, spread_over_seeds
+from physpose.evaluation.body_metrics import EstimatorRun, ground_truth_metrics, run_metrics
+from physpose.evaluation.tables import MeanStd, spread_over_seeds
 from physpose.simpoe.noise import BLAZEPOSE_ERRORS_PX, SITE_GROUPS, KeypointNoise, noisy_keypoints
 
 __all__ = [
@@ -278,20 +279,6 @@ def _keypoints(o: BodyEvalOptions, seq: _Sequence) -> tuple[Array, list[str], di
 # ---- the estimator ---------------------------------------------------------------------------------------
 
 
-@dataclass
-class _Run:
-    index: NDArray[np.int64]  # frames of the sequence estimated
-    qpos: Array
-    bodies: Array
-    residual: Array  # (n, 6) force N, torque N m
-    resets: int
-    failing: NDArray[np.bool_]
-    reprojection_px: Array
-    ms: Array  # per frame
-    teleports: NDArray[np.bool_] | None = None  # (n,) the frame's humanoid was reset onto the fit
-    jumps_m: Array | None = None  # how far each of those resets moved the bodies (m)
-
-
 def _estimator_module() -> Any | None:
     try:
         import physpose.simpoe.estimator as est
@@ -333,7 +320,7 @@ def available_rows(rows: Sequence[str], models: Sequence[str] = ()) -> list[str]
 
 def _run_estimator(
     params: dict[str, Any], cal: Any, ground: Any, stamps: NDArray[np.int64], kp: Array, names: list[str]
-) -> _Run:
+) -> EstimatorRun:
     mod = _estimator_module()
     index, qpos, bodies, residual, failing, reproj, ms = [], [], [], [], [], [], []
     teleports: list[bool] = []
@@ -354,7 +341,7 @@ def _run_estimator(
             qpos.append(r.qpos)
             reproj.append(r.reprojection_error_px)
         q = np.array(qpos)
-        return _Run(
+        return EstimatorRun(
             np.array(index),
             q,
             body_positions(h, q),
@@ -390,7 +377,7 @@ def _run_estimator(
     if last_resets is not None:
         resets = last_resets
     n = len(index)
-    return _Run(
+    return EstimatorRun(
         np.array(index, dtype=np.int64),
         np.array(qpos).reshape(n, -1),
         np.array(bodies).reshape(n, -1, 3),
@@ -402,120 +389,6 @@ def _run_estimator(
         np.array(teleports, bool),
         np.array(jumps),
     )
-
-
-# ---- metrics ---------------------------------------------------------------------------------------------
-
-
-def _corners(qpos: Array) -> Array:
-    from physpose.humanoid.kinematics import foot_corner_positions
-
-    return foot_corner_positions(nominal_humanoid(), qpos)
-
-
-def _stretches(index: NDArray[np.int64]) -> list[NDArray[np.int64]]:
-    """Positions into `index` split where consecutive frames are not consecutive."""
-    if index.size == 0:
-        return []
-    cuts = np.flatnonzero(np.diff(index) != 1) + 1
-    return np.split(np.arange(index.size), cuts)
-
-
-def _over_stretches(fn: Callable[..., float], parts: list[NDArray[np.int64]], minimum: int, *arrays: Array) -> float:
-    """fn over each stretch of consecutive frames at least `minimum` long, weighted by its length."""
-    vals, weights = [], []
-    for p in parts:
-        if len(p) >= minimum:
-            vals.append(fn(*[a[p] for a in arrays]))
-            weights.append(len(p))
-    return float(np.average(vals, weights=weights)) if vals else float("nan")
-
-
-def _metrics(run: _Run, arrays: dict[str, Any], physics: bool) -> dict[str, float]:
-    from physpose.humanoid import metrics as M
-
-    failing = np.asarray(arrays["failing"], bool)
-    keep = ~failing[run.index]
-    index = run.index[keep]
-    bodies, gt = run.bodies[keep], np.asarray(arrays["body_positions"])[index]
-    parts = _stretches(index)
-    every = _corners(run.qpos)  # every estimated frame's foot corners (one kinematics pass)
-    corners = every[keep]
-    out = {
-        "frames": float(len(index)),
-        "MPJPE": M.mpjpe(bodies, gt),
-        "PA_MPJPE": M.pa_mpjpe(bodies, gt),
-        "root": float(1000 * np.linalg.norm(bodies[:, 0] - gt[:, 0], axis=1).mean()),
-        "accel": _over_stretches(M.acceleration_error, parts, 3, bodies, gt),
-        "foot_sliding": _over_stretches(M.foot_sliding, parts, 2, corners.reshape(len(index), -1, 3)),
-        "ground_penetration": M.ground_penetration(corners),
-        "resets": float(run.resets),
-        "failing": float(run.failing[keep].sum()),
-        "reprojection_px": float(np.nanmean(run.reprojection_px[keep])) if keep.any() else float("nan"),
-        "ms_median": float(np.median(run.ms)),
-        "ms_p99": float(np.percentile(run.ms, 99)),
-    }
-    if physics:
-        force = np.linalg.norm(run.residual[keep, :3], axis=1)
-        torque = np.linalg.norm(run.residual[keep, 3:], axis=1)
-        out.update(
-            force_mean=float(force.mean()),
-            force_p95=float(np.percentile(force, 95)),
-            torque_mean=float(torque.mean()),
-            torque_p95=float(np.percentile(torque, 95)),
-        )
-        # the honest physics figures over every frame the estimator gave (reset frames included), one
-        # definition for every command (physpose.humanoid.metrics.physics_report)
-        tele = run.teleports if run.teleports is not None else np.zeros(len(run.index), bool)
-        rep = M.physics_report(
-            run.residual, tele, fps=_fps(arrays), weight=nominal_humanoid().weight, jumps_m=run.jumps_m
-        )
-        out.update(
-            {
-                k: rep[k]
-                for k in (
-                    "teleports_per_min",
-                    "jump_mean_m",
-                    "force_mean_bw",
-                    "force_p95_bw",
-                    "impulse_bw_s_per_s",
-                    "valid_share",
-                )
-            }
-        )
-    # foot sliding and penetration over every estimated frame (the ground truth's failing ones and the
-    # estimate's resets included), what a user of the output sees
-    out["foot_sliding_all"] = _over_stretches(
-        M.foot_sliding, _stretches(run.index), 2, every.reshape(len(run.index), -1, 3)
-    )
-    out["ground_penetration_all"] = M.ground_penetration(every)
-    return out
-
-
-def _fps(arrays: dict[str, Any]) -> float:
-    stamps = np.asarray(arrays["stamps_ns"], dtype=np.float64)
-    return float(1e9 / np.median(np.diff(stamps))) if len(stamps) > 1 else 30.0
-
-
-def _ground_truth_metrics(arrays: dict[str, Any]) -> dict[str, float]:
-    """The simulated ground truth's own foot sliding, penetration and residual (what physics can reach)."""
-    from physpose.humanoid import metrics as M
-
-    failing = np.asarray(arrays["failing"], bool)
-    index = np.flatnonzero(~failing)
-    corners = _corners(np.asarray(arrays["qpos"])[index])
-    res = np.asarray(arrays["residuals"])[index[index > 0] - 1]  # the step into each frame
-    force, torque = np.linalg.norm(res[:, :3], axis=1), np.linalg.norm(res[:, 3:], axis=1)
-    return {
-        "frames": float(len(index)),
-        "foot_sliding": _over_stretches(M.foot_sliding, _stretches(index), 2, corners.reshape(len(index), -1, 3)),
-        "ground_penetration": M.ground_penetration(corners),
-        "force_mean": float(force.mean()),
-        "force_p95": float(np.percentile(force, 95)),
-        "torque_mean": float(torque.mean()),
-        "torque_p95": float(np.percentile(torque, 95)),
-        "resets": float(np.asarray(arrays["resets"]).sum()),
-    }
 
 
 # ---- the evaluation --------------------------------------------------------------------------------------
@@ -563,15 +436,15 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
             for name in [r for r in rows if "policy" not in ROWS[r]]:
                 _say(o, f"estimating {seq.label}: {name}")
                 run = _run_estimator(ROWS[name], cal, ground, stamps, kp, names)
-                row[name] = _metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
-            row[GROUND_TRUTH] = _ground_truth_metrics(seq.arrays)
+                row[name] = run_metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
+            row[GROUND_TRUTH] = ground_truth_metrics(seq.arrays)
             models = list(o.models) or ["default"]
             for j, model in enumerate(models):
                 mrow = dict(row)
                 for name in [r for r in rows if "policy" in ROWS[r]]:
                     _say(o, f"estimating {seq.label}: {name}" + (f" (model {model})" if o.models else ""))
                     run = _run_estimator(ROWS[name] | {"policy": model}, cal, ground, stamps, kp, names)
-                    mrow[name] = _metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
+                    mrow[name] = run_metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
                 label = seq.label if len(models) == 1 else f"{seq.label}|m{j}"
                 results["sequences"][label] = mrow
         if o.models:
