@@ -10,6 +10,7 @@ every model family's card error specialises), a policy's networks (PolicyError),
 from __future__ import annotations
 
 __all__ = [
+    "CheckpointError",
     "ExportError",
     "ForecastError",
     "ModelCardError",
@@ -42,6 +43,10 @@ class ForecastError(PhysposeError, ValueError):
 
 class ExportError(PhysposeError, RuntimeError):
     """An exported (ONNX) network that does not compute what the trained one does (physpose.training)."""
+
+
+class CheckpointError(PhysposeError):
+    """A training checkpoint that is missing, unreadable or from another run (physpose.training.checkpoint)."""
 
 
 class ResourceNotFound(PhysposeError, FileNotFoundError):

@@ -33,9 +33,11 @@ import torch
 from torch import Tensor, nn
 
 from physpose.training import toolkit
-from physpose.training.agentformer_config import Args, add_arguments
+from physpose.training.agentformer_batches import batches, gauss_kl, scene_sum
+from physpose.training.agentformer_config import SITTING_ARGS, Args, add_arguments
+from physpose.training.checkpoint import Checkpointer, rng_state, set_rng_state
 from physpose.training.toolkit import Budget, Curves, Progress, loss_curve_png, mlp
-from physpose.trajectories.eth_ucy import FUTURE_STEPS, PAST_STEPS, Sample, load_fold, random_rotation
+from physpose.trajectories.eth_ucy import FUTURE_STEPS, PAST_STEPS, Sample, load_fold
 from physpose.trajectories.metrics import agent_errors, summarize
 
 # ----------------------------------------------------------------------------------------------
@@ -286,44 +288,7 @@ class AgentFormer(nn.Module):
         return self.decode(ctx, past, z, scene)
 
 
-def gauss_kl(mu_q: Tensor, logvar_q: Tensor, mu_p: Tensor, logvar_p: Tensor) -> Tensor:
-    """KL(N(mu_q, var_q) || N(mu_p, var_p)) summed over the last axis."""
-    return 0.5 * (logvar_p - logvar_q + (logvar_q.exp() + (mu_q - mu_p) ** 2) / logvar_p.exp() - 1.0).sum(-1)
-
-
-# ----------------------------------------------------------------------------------------------
-# 3. Data batches
-
-
-def subset(s: Sample, max_agents: int, rng: np.random.Generator) -> Sample:
-    """At most `max_agents` random agents of `s`, re-centred on the mean of their past positions."""
-    if s.num_agents <= max_agents:
-        return s
-    keep = np.sort(rng.choice(s.num_agents, max_agents, replace=False))
-    c = s.past[keep].reshape(-1, 2).mean(axis=0)
-    return Sample(s.scene, s.frame, s.ids[keep], s.past[keep] - c, s.future[keep] - c, s.centre + c)
-
-
-def batches(
-    samples: list[Sample], size: int, rng: np.random.Generator, augment: bool, max_agents: int = 1 << 30
-) -> list[tuple[Tensor, ...]]:
-    """Scenes grouped into one sequence each: past, future (float32), scene index per agent."""
-    order = rng.permutation(len(samples))
-    out: list[tuple[Tensor, ...]] = []
-    for start in range(0, len(order), size):
-        group = [subset(samples[i], max_agents, rng) for i in order[start : start + size]]
-        group = [random_rotation(s, rng) for s in group] if augment else group
-        past = torch.tensor(np.concatenate([s.past for s in group]), dtype=torch.float32)
-        fut = torch.tensor(np.concatenate([s.future for s in group]), dtype=torch.float32)
-        scene = torch.tensor(np.concatenate([np.full(s.num_agents, j) for j, s in enumerate(group)]))
-        out.append((past, fut, scene))
-    return out
-
-
-def scene_sum(x: Tensor, scene: Tensor, groups: int) -> Tensor:
-    """Sum of per-agent values (..., N) per scene → (..., groups)."""
-    out = x.new_zeros((*x.shape[:-1], groups))
-    return out.index_add(-1, scene, x)
+# 3. Data batches and the losses' pieces: physpose.training.agentformer_batches
 
 
 # ----------------------------------------------------------------------------------------------
@@ -424,60 +389,122 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     params = sum(p.numel() for p in model.parameters())
     print(f"model: {params} parameters", flush=True)
     curves = Curves()
-    started = time.monotonic()
+    ck = Checkpointer(
+        Path(a.checkpoint or out / f"{a.fold}.ckpt"),
+        60 * a.checkpoint_minutes,
+        60 * a.sitting_minutes,
+        a.stop_after_steps,
+    )
+    run = {k: v for k, v in dataclasses.asdict(a).items() if k not in SITTING_ARGS}
+    st: dict[str, Any] = {"stage": "cvae", "epoch": 0, "batch": 0, "spent": 0.0, "train_s": 0.0}
+    if a.resume:
+        st = ck.load(run)
+        model.load_state_dict(st["model"])
+        curves.series = st["curves"]
+        torch.set_rng_state(st["torch_rng"])
+        print(f"resumed {ck.path}: {st['stage']} epoch {st['epoch'] + 1}, batch {st['batch']}", flush=True)
+    started = time.monotonic() - st["train_s"]
+
+    def save(stage: str, epoch: int, batch: int, spent: float, epoch_rng: dict[str, Any], **more: Any) -> None:
+        ck.save(
+            {
+                "run": run,
+                "stage": stage,
+                "epoch": epoch,
+                "batch": batch,
+                "spent": spent,
+                "train_s": time.monotonic() - started,
+                "model": model.state_dict(),
+                "opt": opt.state_dict(),
+                "curves": curves.series,
+                "torch_rng": torch.get_rng_state(),
+                "epoch_rng": epoch_rng,
+                **more,
+            }
+        )
+
+    def stopped() -> dict[str, Any]:
+        print(f"stopped after {ck.steps} steps this sitting; go on with --resume ({ck.path})", flush=True)
+        return {"stopped": True, "checkpoint": str(ck.path)}
 
     # 5a. CVAE: ELBO (MSE + KL clipped from below at kl_min) and the variety loss, on autoregressive
     # rollouts (the posterior's code and `variety_samples` prior codes decoded together). The learning
-    # rate follows a cosine over the wall-clock budget, so a loaded machine still ends at a low rate.
+    # rate follows a cosine over the wall-clock budget (over all sittings), so a loaded machine still ends
+    # at a low rate.
     cvae = [p for n_, p in model.named_parameters() if not n_.startswith("sampler")]
     opt = torch.optim.Adam(cvae, lr=a.lr)
-    stage = Budget(60 * a.cvae_minutes)
-    for epoch in range(a.cvae_epochs):
-        model.train()
-        bs = batches(train, a.batch_scenes, rng, augment=True, max_agents=a.max_agents)
-        bar, total = Progress(f"cvae {epoch + 1:3d}", len(bs)), 0.0
-        for i, (past, fut, scene) in enumerate(bs):
-            n = past.shape[0]
-            stage.schedule(opt, a.lr)
-            ctx, mu_p, lv_p = model.encode(past, scene)
-            mu_q, lv_q = model.posterior(ctx, past, fut, scene)
-            z = mu_q + torch.randn_like(mu_q) * torch.exp(0.5 * lv_q)
-            zp = mu_p[None] + torch.randn(a.variety_samples, n, a.dz) * torch.exp(0.5 * lv_p)[None]
-            pred = model.decode(ctx, past, torch.cat([z[None], zp]), scene)  # (1 + S, N, 12, 2)
-            per = ((pred - fut[None]) ** 2).sum(dim=(2, 3))  # (1 + S, N)
-            mse = per[0].sum() / n
-            kl = gauss_kl(mu_q, lv_q, mu_p, lv_p).sum() / n
-            variety = per[1:].min(dim=0).values.sum() / n
-            loss = mse + kl.clamp_min(a.kl_min) + variety
-            opt.zero_grad()
-            loss.backward()  # type: ignore[no-untyped-call]
-            opt.step()
-            total += float(loss.detach())
-            curves.add("cvae", total=loss.item(), mse=mse.item(), kl=kl.item(), variety=variety.item())
-            bar.update(i, total / (i + 1))
+    if st["stage"] == "cvae":
+        stage = Budget(60 * a.cvae_minutes, st["spent"])
+        if a.resume:
+            opt.load_state_dict(st["opt"])
+        for epoch in range(st["epoch"], a.cvae_epochs):
+            model.train()
+            resume_here = a.resume and epoch == st["epoch"] and "epoch_rng" in st
+            if resume_here:
+                set_rng_state(rng, st["epoch_rng"])
+            epoch_rng = rng_state(rng)
+            bs = batches(train, a.batch_scenes, rng, augment=True, max_agents=a.max_agents)
+            first = st["batch"] if resume_here else 0
+            bar, total = Progress(f"cvae {epoch + 1:3d}", len(bs)), 0.0
+            for i, (past, fut, scene) in enumerate(bs[first:], start=first):
+                n = past.shape[0]
+                stage.schedule(opt, a.lr)
+                ctx, mu_p, lv_p = model.encode(past, scene)
+                mu_q, lv_q = model.posterior(ctx, past, fut, scene)
+                z = mu_q + torch.randn_like(mu_q) * torch.exp(0.5 * lv_q)
+                zp = mu_p[None] + torch.randn(a.variety_samples, n, a.dz) * torch.exp(0.5 * lv_p)[None]
+                pred = model.decode(ctx, past, torch.cat([z[None], zp]), scene)  # (1 + S, N, 12, 2)
+                per = ((pred - fut[None]) ** 2).sum(dim=(2, 3))  # (1 + S, N)
+                mse = per[0].sum() / n
+                kl = gauss_kl(mu_q, lv_q, mu_p, lv_p).sum() / n
+                variety = per[1:].min(dim=0).values.sum() / n
+                loss = mse + kl.clamp_min(a.kl_min) + variety
+                opt.zero_grad()
+                loss.backward()  # type: ignore[no-untyped-call]
+                opt.step()
+                ck.step()
+                total += float(loss.detach())
+                curves.add("cvae", total=loss.item(), mse=mse.item(), kl=kl.item(), variety=variety.item())
+                bar.update(i, total / (i + 1 - first))
+                if stage.over():
+                    break
+                if ck.due() or ck.sitting_over():
+                    save("cvae", epoch, i + 1, stage.spent(), epoch_rng)
+                    if ck.sitting_over():
+                        return stopped()
             if stage.over():
+                print(f"cvae: time budget reached after {epoch + 1} epochs", flush=True)
                 break
-        if stage.over():
-            print(f"cvae: time budget reached after {epoch + 1} epochs", flush=True)
-            break
-
-    curves.flush("cvae")
-    ade, fde = evaluate(model, val, prior=True)
-    curves.point("cvae", "val_ade", ade)
-    print(f"cvae: val ADE/FDE with {a.k} prior samples {ade:.3f}/{fde:.3f}", flush=True)
+        curves.flush("cvae")
+        ade, fde = evaluate(model, val, prior=True)
+        curves.point("cvae", "val_ade", ade)
+        print(f"cvae: val ADE/FDE with {a.k} prior samples {ade:.3f}/{fde:.3f}", flush=True)
 
     # 5b. Trajectory sampler (Eq. 10.9) with the CVAE frozen, on autoregressive rollouts. The coverage
     # term takes the best sample per agent, as the metric does; the sampler of the best val epoch is kept.
     for p in cvae:
         p.requires_grad_(False)
     opt = torch.optim.Adam(model.sampler.parameters(), lr=a.lr)
-    stage = Budget(60 * a.sampler_minutes)
+    in_sampler = a.resume and st["stage"] == "sampler"
+    stage = Budget(60 * a.sampler_minutes, st["spent"] if in_sampler else 0.0)
     best = (math.inf, copy.deepcopy(model.sampler.state_dict()))
-    for epoch in range(a.sampler_epochs):
+    first_epoch = 0
+    if in_sampler:
+        opt.load_state_dict(st["opt"])
+        best = (st["best_ade"], st["best"])
+        first_epoch = st["epoch"]
+    else:
+        save("sampler", 0, 0, 0.0, rng_state(rng), best_ade=best[0], best=best[1])  # the CVAE's end
+    for epoch in range(first_epoch, a.sampler_epochs):
         model.eval()  # dropout off in the frozen CVAE
+        resume_here = in_sampler and epoch == st["epoch"]
+        if resume_here:
+            set_rng_state(rng, st["epoch_rng"])
+        epoch_rng = rng_state(rng)
         bs = batches(train, a.sampler_batch_scenes, rng, augment=True, max_agents=a.sampler_max_agents)
+        first = st["batch"] if resume_here else 0
         bar, total = Progress(f"samp {epoch + 1:3d}", len(bs)), 0.0
-        for i, (past, fut, scene) in enumerate(bs):
+        for i, (past, fut, scene) in enumerate(bs[first:], start=first):
             n, groups = past.shape[0], int(scene.max()) + 1
             stage.schedule(opt, a.lr)
             with torch.no_grad():
@@ -494,11 +521,16 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             opt.zero_grad()
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
+            ck.step()
             total += float(loss.detach())
             curves.add("sampler", total=loss.item(), cover=cover.item(), kl=kl.item(), diversity=div.item())
-            bar.update(i, total / (i + 1))
+            bar.update(i, total / (i + 1 - first))
             if stage.over():
                 break
+            if ck.due() or ck.sitting_over():
+                save("sampler", epoch, i + 1, stage.spent(), epoch_rng, best_ade=best[0], best=best[1])
+                if ck.sitting_over():
+                    return stopped()
         curves.flush("sampler")
         ade, fde = evaluate(model, val, prior=False)
         curves.point("sampler", "val_ade", ade)

@@ -38,6 +38,27 @@ class Args:
     val_samples: int = 100
     threads: int = 2
     export_only: bool = False  # re-export <out>/<fold>.pt with the current graph code, keep the card
+    # training in several sittings (physpose.training.checkpoint): the state goes to `checkpoint` (default
+    # <out>/<fold>.ckpt) every `checkpoint_minutes` and at each stage's end; `resume` goes on from it
+    checkpoint: str = ""
+    checkpoint_minutes: float = 5.0
+    resume: bool = False
+    sitting_minutes: float = 0.0  # stop this sitting after this long, state saved (0: no limit)
+    stop_after_steps: int = 0  # ... or after this many optimiser steps (0: no limit)
+
+
+# what a sitting may change without making it another run
+SITTING_ARGS = (
+    "out",
+    "threads",
+    "export_only",
+    "checkpoint",
+    "checkpoint_minutes",
+    "resume",
+    "sitting_minutes",
+    "stop_after_steps",
+    "data",
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

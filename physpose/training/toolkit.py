@@ -63,8 +63,12 @@ Array = NDArray[np.float64]
 class Budget:
     """A stage's wall-clock budget: whether it is spent, and a cosine learning-rate factor over it."""
 
-    def __init__(self, seconds: float) -> None:
-        self.start, self.seconds = time.monotonic(), seconds
+    def __init__(self, seconds: float, spent: float = 0.0) -> None:
+        """`spent`: seconds of this budget already used (a resumed run)."""
+        self.start, self.seconds = time.monotonic() - spent, seconds
+
+    def spent(self) -> float:
+        return time.monotonic() - self.start
 
     def fraction(self) -> float:
         return min((time.monotonic() - self.start) / self.seconds, 1.0)

@@ -1,0 +1,67 @@
+"""AgentFormer training in sittings: a run stopped and resumed from its checkpoint ends where an unbroken one
+does (the same weights), on a tiny model over hotel's real training scenes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="training needs the [train] extra")
+
+from physpose.errors import CheckpointError  # noqa: E402
+from physpose.training.agentformer import main  # noqa: E402
+from physpose.training.agentformer_config import Args  # noqa: E402
+
+TINY = dict(
+    fold="hotel",
+    d_model=16,
+    heads=2,
+    ff=32,
+    dz=4,
+    mlp=16,
+    k=5,
+    train_stride=40,
+    val_samples=4,
+    cvae_epochs=2,
+    sampler_epochs=1,
+    cvae_minutes=1e6,
+    sampler_minutes=1e6,
+    threads=1,
+    dropout=0.0,
+)
+
+
+def weights(folder: Path) -> dict[str, np.ndarray]:
+    return {k: v.numpy() for k, v in torch.load(folder / "hotel.pt", weights_only=True).items()}
+
+
+def test_a_resumed_run_ends_with_the_unbroken_runs_weights(tmp_path: Path) -> None:
+    whole = main(args=Args(out=str(tmp_path / "whole"), **TINY))
+    assert "onnx" in whole and not whole.get("stopped")
+    out = str(tmp_path / "sittings")
+    first = main(args=Args(out=out, stop_after_steps=7, **TINY))  # stops mid-CVAE
+    assert first["stopped"] and Path(first["checkpoint"]).is_file()
+    assert torch.load(first["checkpoint"], weights_only=True)["stage"] == "cvae"
+    second = main(args=Args(out=out, resume=True, stop_after_steps=40, **TINY))  # 38 CVAE steps: into the sampler
+    assert second["stopped"] and torch.load(second["checkpoint"], weights_only=True)["stage"] == "sampler"
+    third = main(args=Args(out=out, resume=True, **TINY))
+    assert "onnx" in third and Path(third["onnx"]).is_file()
+    a, b = weights(tmp_path / "whole"), weights(Path(out))
+    assert a.keys() == b.keys()
+    worst = max(float(np.abs(a[k] - b[k]).max()) for k in a)
+    assert worst < 1e-5, f"resumed weights differ by {worst}"
+    assert third["val_ade"] == pytest.approx(whole["val_ade"], abs=1e-4)
+
+
+def test_resume_refuses_a_missing_or_foreign_checkpoint(tmp_path: Path) -> None:
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        main(args=Args(out=str(tmp_path), resume=True, **TINY))
+    main(args=Args(out=str(tmp_path), stop_after_steps=2, **TINY))
+    other = TINY | {"d_model": 32}
+    with pytest.raises(CheckpointError, match="d_model"):
+        main(args=Args(out=str(tmp_path), resume=True, **other))
+    (tmp_path / "hotel.ckpt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        main(args=Args(out=str(tmp_path), resume=True, **TINY))
