@@ -202,7 +202,7 @@ def generate(msgs: Path | None = None) -> dict[str, str]:
         "    from rosbags.interfaces.typing import Typesdict",
         "",
         "__all__ = [",
-        *[f'    "{a}",' for a in sorted(["FIELDDEFS", *aliases, *(_py(n) for n in own)])],
+        *[f'    "{a}",' for a in sorted(["FIELDDEFS", *aliases])],
         "]",
         "",
         "# The definitions of the generated classes, package by package, for the type store's check.",
