@@ -51,6 +51,7 @@ class Feeder(Node):
         self.pos, self.vel = rng.uniform(-8, 8, (n, 2)), rng.normal(0, 1.0, (n, 2))
         self.arrivals: list[float] = []
         self.new_forecasts: list[float] = []  # arrival times of messages with a new forecast_stamp
+        self.forecast_stamps: list[int] = []  # those stamps (ns): when, on the stream, each forecast was made
         self._last_stamp: int | None = None
         self.create_timer(1 / 30, self._tick)
 
@@ -65,6 +66,7 @@ class Feeder(Node):
         if stamp != self._last_stamp:
             self._last_stamp = stamp
             self.new_forecasts.append(now)
+            self.forecast_stamps.append(stamp)
 
 
 def node_rate(kind: str, fold: str, n: int, seconds: float, threads: int) -> str:
@@ -91,7 +93,9 @@ def node_rate(kind: str, fold: str, n: int, seconds: float, threads: int) -> str
     gaps = np.diff(a) * 1e3 if len(a) > 1 else np.array([np.nan])
     rate = (len(a) - 1) / (a[-1] - a[0]) if len(a) > 1 else 0.0
     comp = np.array(node.compute_s) * 1e3
-    f = np.array(feeder.new_forecasts[1:])  # steady state: from the first forecast on
+    # steady state, from the first forecast on, on the stream's clock (the forecasts' stamps: arrival times
+    # add each forecast's own compute time, which varies)
+    f = np.array(feeder.forecast_stamps[1:], dtype=np.float64) / 1e9
     recompute = (len(f) - 1) / (f[-1] - f[0]) if len(f) > 1 else 0.0
     return (
         f"{kind}, {n} agents: output {rate:.1f} Hz, gap p50 {np.median(gaps):.1f} ms, max {gaps.max():.1f} ms; "

@@ -71,7 +71,7 @@ class TrajectoriesNode(Node):
         self.create_timer(1.0 / p.rate_hz, self._tick)
         self._latest: Any = None
         self._fresh = False
-        self._last_compute_ns: int | None = None
+        self._next_compute_ns: int | None = None  # the recompute grid: due times 1/recompute_hz apart
         self._frame_id = p.frame_id
         self.forecasts = 0
         self.compute_s: list[float] = []
@@ -93,14 +93,18 @@ class TrajectoriesNode(Node):
 
     def _tick(self) -> None:
         now = self.now_ns()
-        # half an output period of slack: ticks fall on the output grid, not on the recompute grid
-        period = int(1e9 / self.params.recompute_hz - 0.5e9 / self.params.rate_hz)
+        # forecasts are due on a grid 1/recompute_hz apart, with half an output period of slack (ticks fall on
+        # the output grid): a late tick does not push the later ones back, so the rate is recompute_hz as long
+        # as a forecast takes less than its period; after a longer gap the grid starts again from now
+        period = int(1e9 / self.params.recompute_hz)
+        slack = int(0.5e9 / self.params.rate_hz)
         if self._pending is not None and self._pending.done():
             self._latest, self._pending = self._pending.result(), None
-        due = self._last_compute_ns is None or now - self._last_compute_ns >= period
+        due = self._next_compute_ns is None or now >= self._next_compute_ns - slack
         if self._fresh and due and self._pending is None:
             self._fresh = False
-            self._last_compute_ns = now
+            grid = self._next_compute_ns
+            self._next_compute_ns = (now if grid is None or now - grid > period else grid) + period
             end = self.history.latest_ns
             self.history.prune(end)
             ids, past = self.history.resampled(end, self.params.stale_s)
