@@ -33,30 +33,13 @@ from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from physpose.evaluation.tracking import HEIGHT_BINS, iou_distances, person_box
+from physpose.keypoints.skeleton import COCO_17
 
 __all__ = ["COCO_SIGMAS", "KeypointEvalOptions", "evaluate_keypoints", "markdown", "oks"]
 
 F64 = NDArray[np.float64]
 
-COCO_KEYPOINTS = (
-    "nose",
-    "left_eye",
-    "right_eye",
-    "left_ear",
-    "right_ear",
-    "left_shoulder",
-    "right_shoulder",
-    "left_elbow",
-    "right_elbow",
-    "left_wrist",
-    "right_wrist",
-    "left_hip",
-    "right_hip",
-    "left_knee",
-    "right_knee",
-    "left_ankle",
-    "right_ankle",
-)
+COCO_KEYPOINTS = COCO_17  # COCO's 17 keypoints in its order (physpose.keypoints.skeleton)
 COCO_SIGMAS = (
     np.array([0.26, 0.25, 0.25, 0.35, 0.35, 0.79, 0.79, 0.72, 0.72, 0.62, 0.62, 1.07, 1.07, 0.87, 0.87, 0.89, 0.89])
     / 10.0

@@ -383,7 +383,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     val_all = load_fold(a.fold, "val", a.data)
     perm = np.random.default_rng(0).permutation(len(val_all))
     val = [val_all[i] for i in perm[: a.val_samples]]
-    val_final = [val_all[i] for i in perm[:300]]  # the card's val numbers: 300 samples (time)
+    val_final = [val_all[i] for i in perm[: a.final_val_samples]]  # the card's val numbers
     print(f"{a.fold}: {len(train)} training samples, {len(val)} of {len(val_all)} val samples", flush=True)
     model = AgentFormer(a)
     params = sum(p.numel() for p in model.parameters())
@@ -423,6 +423,19 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             }
         )
 
+    def optimise(loss: Tensor) -> float:
+        opt.zero_grad()
+        loss.backward()  # type: ignore[no-untyped-call]
+        opt.step()
+        ck.step()
+        return float(loss.detach())
+
+    def pause(stage_name: str, epoch: int, batch: int, spent: float, epoch_rng: dict[str, Any], **more: Any) -> bool:
+        """Writes the checkpoint when it is due; True when the sitting is over (state written)."""
+        if ck.due() or ck.sitting_over():
+            save(stage_name, epoch, batch, spent, epoch_rng, **more)
+        return ck.sitting_over()
+
     def stopped() -> dict[str, Any]:
         print(f"stopped after {ck.steps} steps this sitting; go on with --resume ({ck.path})", flush=True)
         return {"stopped": True, "checkpoint": str(ck.path)}
@@ -459,19 +472,13 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
                 kl = gauss_kl(mu_q, lv_q, mu_p, lv_p).sum() / n
                 variety = per[1:].min(dim=0).values.sum() / n
                 loss = mse + kl.clamp_min(a.kl_min) + variety
-                opt.zero_grad()
-                loss.backward()  # type: ignore[no-untyped-call]
-                opt.step()
-                ck.step()
-                total += float(loss.detach())
+                total += optimise(loss)
                 curves.add("cvae", total=loss.item(), mse=mse.item(), kl=kl.item(), variety=variety.item())
                 bar.update(i, total / (i + 1 - first))
                 if stage.over():
                     break
-                if ck.due() or ck.sitting_over():
-                    save("cvae", epoch, i + 1, stage.spent(), epoch_rng)
-                    if ck.sitting_over():
-                        return stopped()
+                if pause("cvae", epoch, i + 1, stage.spent(), epoch_rng):
+                    return stopped()
             if stage.over():
                 print(f"cvae: time budget reached after {epoch + 1} epochs", flush=True)
                 break
@@ -518,19 +525,13 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             off = ~torch.eye(a.k, dtype=torch.bool)
             div = torch.exp(-d2 / a.sigma_d)[off].mean()
             loss = cover + kl + div
-            opt.zero_grad()
-            loss.backward()  # type: ignore[no-untyped-call]
-            opt.step()
-            ck.step()
-            total += float(loss.detach())
+            total += optimise(loss)
             curves.add("sampler", total=loss.item(), cover=cover.item(), kl=kl.item(), diversity=div.item())
             bar.update(i, total / (i + 1 - first))
             if stage.over():
                 break
-            if ck.due() or ck.sitting_over():
-                save("sampler", epoch, i + 1, stage.spent(), epoch_rng, best_ade=best[0], best=best[1])
-                if ck.sitting_over():
-                    return stopped()
+            if pause("sampler", epoch, i + 1, stage.spent(), epoch_rng, best_ade=best[0], best=best[1]):
+                return stopped()
         curves.flush("sampler")
         ade, fde = evaluate(model, val, prior=False)
         curves.point("sampler", "val_ade", ade)

@@ -36,6 +36,7 @@ class Args:
     train_stride: int = 2
     max_agents: int = 16  # training samples keep a random subset of at most this many agents (cost is quadratic)
     val_samples: int = 100
+    final_val_samples: int = 300  # the val samples behind the card's val numbers
     threads: int = 2
     export_only: bool = False  # re-export <out>/<fold>.pt with the current graph code, keep the card
     # training in several sittings (physpose.training.checkpoint): the state goes to `checkpoint` (default

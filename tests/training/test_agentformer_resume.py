@@ -22,7 +22,7 @@ TINY = dict(
     dz=4,
     mlp=16,
     k=5,
-    train_stride=40,
+    train_stride=80,
     val_samples=4,
     cvae_epochs=2,
     sampler_epochs=1,
@@ -41,10 +41,10 @@ def test_a_resumed_run_ends_with_the_unbroken_runs_weights(tmp_path: Path) -> No
     whole = main(args=Args(out=str(tmp_path / "whole"), **TINY))
     assert "onnx" in whole and not whole.get("stopped")
     out = str(tmp_path / "sittings")
-    first = main(args=Args(out=out, stop_after_steps=7, **TINY))  # stops mid-CVAE
+    first = main(args=Args(out=out, stop_after_steps=5, **TINY))  # stops mid-CVAE
     assert first["stopped"] and Path(first["checkpoint"]).is_file()
     assert torch.load(first["checkpoint"], weights_only=True)["stage"] == "cvae"
-    second = main(args=Args(out=out, resume=True, stop_after_steps=40, **TINY))  # 38 CVAE steps: into the sampler
+    second = main(args=Args(out=out, resume=True, stop_after_steps=20, **TINY))  # 20 CVAE steps: into the sampler
     assert second["stopped"] and torch.load(second["checkpoint"], weights_only=True)["stage"] == "sampler"
     third = main(args=Args(out=out, resume=True, **TINY))
     assert "onnx" in third and Path(third["onnx"]).is_file()
