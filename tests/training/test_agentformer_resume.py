@@ -24,7 +24,8 @@ TINY = dict(
     k=5,
     train_stride=80,
     val_samples=4,
-    cvae_epochs=2,
+    final_val_samples=8,
+    cvae_epochs=1,
     sampler_epochs=1,
     cvae_minutes=1e6,
     sampler_minutes=1e6,
@@ -44,7 +45,7 @@ def test_a_resumed_run_ends_with_the_unbroken_runs_weights(tmp_path: Path) -> No
     first = main(args=Args(out=out, stop_after_steps=5, **TINY))  # stops mid-CVAE
     assert first["stopped"] and Path(first["checkpoint"]).is_file()
     assert torch.load(first["checkpoint"], weights_only=True)["stage"] == "cvae"
-    second = main(args=Args(out=out, resume=True, stop_after_steps=20, **TINY))  # 20 CVAE steps: into the sampler
+    second = main(args=Args(out=out, resume=True, stop_after_steps=10, **TINY))  # 10 CVAE steps: into the sampler
     assert second["stopped"] and torch.load(second["checkpoint"], weights_only=True)["stage"] == "sampler"
     third = main(args=Args(out=out, resume=True, **TINY))
     assert "onnx" in third and Path(third["onnx"]).is_file()
