@@ -208,8 +208,7 @@ def _run_ego(args: argparse.Namespace) -> int:
     from physpose.policies import PolicyError
     from physpose.sim.generate import SimError
 
-    if args.json and not Path(args.json).resolve().parent.is_dir():
-        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    _check_json_folder(args.json)
     if args.bag and not Path(args.bag).is_file():
         raise CliError(f"--bag {args.bag}: no such file")
     opts = EvalOptions(
@@ -258,8 +257,7 @@ def _run_body(args: argparse.Namespace) -> int:
     for m in args.motions:
         if Path(m).suffix in (".txt", ".json", ".npz") and not Path(m).is_file():
             raise CliError(f"--motions {m}: no such file")
-    if args.json and not Path(args.json).resolve().parent.is_dir():
-        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    _check_json_folder(args.json)
     for m in args.models:
         if not (Path(m) / "simpoe.json").is_file():
             raise CliError(f"--models {m}: no SimPoE model card (simpoe.json) there")
@@ -375,8 +373,7 @@ def _run_motion(args: argparse.Namespace) -> int:
     from physpose.forecasting.card import MotionCardError
     from physpose.forecasting.metrics import ForecastError
 
-    if args.json and not Path(args.json).resolve().parent.is_dir():
-        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    _check_json_folder(args.json)
     for f in args.motions:
         if not Path(f).is_file():
             raise CliError(f"--motions {f}: no such file")
@@ -406,20 +403,15 @@ def _run_motion(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
-    from physpose.trajectories.eth_ucy import FOLDS
     from physpose.trajectories.evaluation import run, table, write_json
 
-    folds = list(FOLDS) if args.fold == "all" else [args.fold]
-    if any(f not in FOLDS for f in folds):
-        raise CliError(f"unknown fold {args.fold!r} (folds: {', '.join(FOLDS)}, all)")
+    folds = _folds(args.fold)
     if args.max_group < 0:
         raise CliError(f"--max-group {args.max_group}: must be 0 (one group) or positive")
     if any(k < 0 for k in args.seed_offsets) or len(set(args.seed_offsets)) != len(args.seed_offsets):
         raise CliError(f"--seed-offsets {' '.join(map(str, args.seed_offsets))}: must be distinct and not negative")
-    if args.json and not Path(args.json).resolve().parent.is_dir():
-        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    _check_json_folder(args.json)
     try:
         results = run(folds, args.split, args.data, args.models, args.max_group, args.seed_offsets)
     except (FileNotFoundError, ValueError) as err:
@@ -432,12 +424,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def _run_cvm(args: argparse.Namespace) -> int:
     from physpose.trajectories.errors import TrajectoryError
-    from physpose.trajectories.eth_ucy import FOLDS
     from physpose.trajectories.protocols import sweep, sweep_table
 
-    folds = list(FOLDS) if args.fold == "all" else [args.fold]
-    if any(f not in FOLDS for f in folds):
-        raise CliError(f"unknown fold {args.fold!r} (folds: {', '.join(FOLDS)}, all)")
+    folds = _folds(args.fold)
     if any(not (0.0 <= s <= 180.0) for s in args.sigmas):
         raise CliError(f"--sigmas {' '.join(map(str, args.sigmas))}: each must lie in [0, 180] degrees")
     if args.seed_offset < 0:
@@ -470,8 +459,7 @@ def _run_body_video(args: argparse.Namespace) -> int:
         raise CliError(f"--fps {args.fps}: must be positive")
     if args.max_frames is not None and args.max_frames < 1:
         raise CliError(f"--max-frames {args.max_frames}: must be at least 1")
-    if args.json and not Path(args.json).resolve().parent.is_dir():
-        raise CliError(f"--json {args.json}: folder {Path(args.json).resolve().parent} does not exist")
+    _check_json_folder(args.json)
     opts = BodyVideoOptions(
         args.video,
         args.hfov,
@@ -493,3 +481,21 @@ def _run_body_video(args: argparse.Namespace) -> int:
 
         Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
     return 0
+
+
+def _check_json_folder(path: str | None) -> None:
+    """--json's folder must exist (checked before any work)."""
+    from pathlib import Path
+
+    if path and not Path(path).resolve().parent.is_dir():
+        raise CliError(f"--json {path}: folder {Path(path).resolve().parent} does not exist")
+
+
+def _folds(arg: str) -> list[str]:
+    """--fold: one ETH/UCY fold or all of them."""
+    from physpose.trajectories.eth_ucy import FOLDS
+
+    folds = list(FOLDS) if arg == "all" else [arg]
+    if any(f not in FOLDS for f in folds):
+        raise CliError(f"unknown fold {arg!r} (folds: {', '.join(FOLDS)}, all)")
+    return folds
