@@ -234,9 +234,9 @@ def _intrinsics(args: argparse.Namespace) -> int:
 
 def _people_ground(args: argparse.Namespace) -> Any:
     """The camera's height and pitch from the people walking in a video (physpose.calibration.people)."""
-    import cv2
-
     from physpose.calibration.people import ground_from_people
+    from physpose.camera.errors import CameraError
+    from physpose.camera.video_file import VideoFile
     from physpose.keypoints import EstimatorConfig, KeypointEstimator, KeypointsError, OnnxModel
     from physpose.resources import share_dir
 
@@ -254,27 +254,26 @@ def _people_ground(args: argparse.Namespace) -> Any:
         )
     except KeypointsError as err:
         raise CliError(str(err)) from err
-    cap = cv2.VideoCapture(str(args.people))
-    if not cap.isOpened():
-        raise CliError(f"--people {args.people}: cannot be opened as a video")
+    try:
+        video = VideoFile(args.people)
+    except CameraError as err:
+        est.close()
+        raise CliError(f"--people {args.people}: cannot be opened as a video") from err
     feet, heads = [], []
     try:
-        for _ in range(args.frames):
-            ok, bgr = cap.read()
-            if not ok:
-                break
-            if (bgr.shape[1], bgr.shape[0]) != (calibration.width, calibration.height):
+        for rgb in video.frames(args.frames):
+            if (rgb.shape[1], rgb.shape[0]) != (calibration.width, calibration.height):
                 raise CliError(
-                    f"--people {args.people} is {bgr.shape[1]}x{bgr.shape[0]}, --intrinsics "
+                    f"--people {args.people} is {rgb.shape[1]}x{rgb.shape[0]}, --intrinsics "
                     f"{calibration.width}x{calibration.height}"
                 )
-            found = est(np.ascontiguousarray(bgr[:, :, ::-1]))
+            found = est(rgb)
             for b in found.boxes:  # people seen whole: not cut by the image's top or bottom
-                if b[1] > 2 and b[3] < bgr.shape[0] - 2:
+                if b[1] > 2 and b[3] < rgb.shape[0] - 2:
                     feet.append(((b[0] + b[2]) / 2, b[3]))
                     heads.append(((b[0] + b[2]) / 2, b[1]))
     finally:
-        cap.release()
+        video.close()
         est.close()
     fit = _guard(lambda: ground_from_people(calibration, feet, heads, person_height_m=args.person_height))
     print(

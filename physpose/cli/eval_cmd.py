@@ -296,6 +296,7 @@ def _detector(name: str) -> str | None:
 def _run_tracking(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from physpose.camera.errors import CameraError
     from physpose.evaluation.tables import write_json
     from physpose.evaluation.tracking import TrackingOptions, evaluate_tracking, markdown
     from physpose.keypoints import KeypointsError
@@ -313,7 +314,7 @@ def _run_tracking(args: argparse.Namespace) -> int:
             results[name] = evaluate_tracking(
                 TrackingOptions(video, gt, detector=_detector(args.detector), progress=_progress(name))
             )
-        except (ValueError, KeypointsError) as err:
+        except (ValueError, KeypointsError, CameraError) as err:
             raise CliError(f"{video}: {err}") from err
     print(markdown(results))
     if args.json:

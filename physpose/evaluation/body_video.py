@@ -43,20 +43,17 @@ class BodyVideoOptions:
 
 def evaluate_body_video(o: BodyVideoOptions) -> dict[str, Any]:
     """Per-person physics costs of the body graph on `o.video` (see the module's doc)."""
-    import cv2
-
     from physpose.calibration.ground import ground_from_height_pitch, read_ground
     from physpose.calibration.people import intrinsics_from_fov
+    from physpose.camera.video_file import VideoFile
     from physpose.evaluation.tracking import TrackingOptions, main_launch_estimator
     from physpose.humanoid.model import Humanoid
     from physpose.simpoe.estimator import BodyEstimator, BodySettings
 
-    cap = cv2.VideoCapture(str(o.video))
-    if not cap.isOpened():
-        raise ValueError(f"{o.video}: cannot be opened as a video")
-    width, height = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
-    fps = o.fps or float(cap.get(cv2.CAP_PROP_FPS)) or 30.0
-    total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    video = VideoFile(o.video)
+    width, height = video.width, video.height
+    fps = o.fps or video.fps or 30.0
+    total = video.frame_count
     cal = intrinsics_from_fov(width, height, o.hfov_deg)
     ground = read_ground(o.ground) if o.ground else ground_from_height_pitch(o.height_m, o.pitch_deg)
     keypoints = main_launch_estimator(TrackingOptions(video=str(o.video), gt=""))
@@ -66,16 +63,11 @@ def evaluate_body_video(o: BodyVideoOptions) -> dict[str, Any]:
     names = keypoints.keypoint_names
     tracks: dict[int, dict[str, Any]] = {}
     t_kp = t_body = 0.0
-    frame = 0
     try:
-        while o.max_frames is None or frame < o.max_frames:
-            ok, bgr = cap.read()
-            if not ok:
-                break
-            stamp = round(frame * 1e9 / fps)
-            frame += 1
+        for index, rgb in enumerate(video.frames(o.max_frames)):
+            stamp = round(index * 1e9 / fps)
             t0 = time.perf_counter()
-            found = keypoints(np.ascontiguousarray(bgr[:, :, ::-1]))
+            found = keypoints(rgb)
             t1 = time.perf_counter()
             people = {}
             for pid, kp in zip(found.track_ids.tolist(), found.keypoints, strict=True):
@@ -98,10 +90,11 @@ def evaluate_body_video(o: BodyVideoOptions) -> dict[str, Any]:
                     t["jumps"].append(e.teleport_m)
                 t["force_bw"].append(float(np.linalg.norm(e.residual[:3])) / weight)
             if o.progress is not None:
-                o.progress(frame, total)
+                o.progress(index + 1, total)
     finally:
-        cap.release()
+        video.close()
         keypoints.close()
+    frame = video.read
     if frame == 0:
         raise ValueError(f"{o.video}: no frames could be read")
     people_out = []

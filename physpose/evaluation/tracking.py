@@ -121,27 +121,20 @@ def main_launch_estimator(o: TrackingOptions) -> Any:
 
 def evaluate_tracking(o: TrackingOptions) -> dict[str, Any]:
     """IDF1, MOTA, ID switches, recall and precision (motmetrics), recall by height, ms per frame."""
-    import cv2
     import motmetrics as mm
+
+    from physpose.camera.video_file import VideoFile
 
     gt = read_mot(o.gt)
     if not gt:
         raise ValueError(f"{o.gt}: no ground-truth boxes")
-    cap = cv2.VideoCapture(str(o.video))
-    if not cap.isOpened():
-        raise ValueError(f"{o.video}: cannot be opened as a video")
-    total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or max(gt)
+    video = VideoFile(o.video)
+    total = video.frame_count or max(gt)
     est = main_launch_estimator(o)
     acc = mm.MOTAccumulator(auto_id=False)
     spent: list[float] = []
-    frame = 0
     try:
-        while o.max_frames is None or frame < o.max_frames:
-            ok, bgr = cap.read()
-            if not ok:
-                break
-            frame += 1  # MOT frames count from 1
-            rgb = np.ascontiguousarray(bgr[:, :, ::-1])
+        for frame, rgb in enumerate(video.frames(o.max_frames), start=1):  # MOT frames count from 1
             t0 = time.perf_counter()
             found = est(rgb)
             spent.append(time.perf_counter() - t0)
@@ -154,8 +147,9 @@ def evaluate_tracking(o: TrackingOptions) -> dict[str, Any]:
             if o.progress is not None:
                 o.progress(frame, total)
     finally:
-        cap.release()
+        video.close()
         est.close()
+    frame = video.read
     if frame == 0:
         raise ValueError(f"{o.video}: no frames could be read")
     mh = mm.metrics.create()

@@ -436,6 +436,16 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             save(stage_name, epoch, batch, spent, epoch_rng, **more)
         return ck.sitting_over()
 
+    def epoch_batches(
+        resumed: bool, size: int, max_agents: int
+    ) -> tuple[dict[str, Any], list[tuple[Tensor, ...]], int]:
+        """The epoch's generator state, its batches and the first batch to run: resuming into the saved
+        epoch, the saved order and the batch after the last one done."""
+        if resumed:
+            set_rng_state(rng, st["epoch_rng"])
+        state = rng_state(rng)
+        return state, batches(train, size, rng, augment=True, max_agents=max_agents), st["batch"] if resumed else 0
+
     def stopped() -> dict[str, Any]:
         print(f"stopped after {ck.steps} steps this sitting; go on with --resume ({ck.path})", flush=True)
         return {"stopped": True, "checkpoint": str(ck.path)}
@@ -452,12 +462,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             opt.load_state_dict(st["opt"])
         for epoch in range(st["epoch"], a.cvae_epochs):
             model.train()
-            resume_here = a.resume and epoch == st["epoch"] and "epoch_rng" in st
-            if resume_here:
-                set_rng_state(rng, st["epoch_rng"])
-            epoch_rng = rng_state(rng)
-            bs = batches(train, a.batch_scenes, rng, augment=True, max_agents=a.max_agents)
-            first = st["batch"] if resume_here else 0
+            epoch_rng, bs, first = epoch_batches(a.resume and epoch == st["epoch"], a.batch_scenes, a.max_agents)
             bar, total = Progress(f"cvae {epoch + 1:3d}", len(bs)), 0.0
             for i, (past, fut, scene) in enumerate(bs[first:], start=first):
                 n = past.shape[0]
@@ -504,12 +509,8 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
         save("sampler", 0, 0, 0.0, rng_state(rng), best_ade=best[0], best=best[1])  # the CVAE's end
     for epoch in range(first_epoch, a.sampler_epochs):
         model.eval()  # dropout off in the frozen CVAE
-        resume_here = in_sampler and epoch == st["epoch"]
-        if resume_here:
-            set_rng_state(rng, st["epoch_rng"])
-        epoch_rng = rng_state(rng)
-        bs = batches(train, a.sampler_batch_scenes, rng, augment=True, max_agents=a.sampler_max_agents)
-        first = st["batch"] if resume_here else 0
+        resumed = in_sampler and epoch == st["epoch"]
+        epoch_rng, bs, first = epoch_batches(resumed, a.sampler_batch_scenes, a.sampler_max_agents)
         bar, total = Progress(f"samp {epoch + 1:3d}", len(bs)), 0.0
         for i, (past, fut, scene) in enumerate(bs[first:], start=first):
             n, groups = past.shape[0], int(scene.max()) + 1
