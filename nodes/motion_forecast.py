@@ -59,7 +59,12 @@ class MotionForecastParams:
     period_s: float = param(0.1, "stream seconds between a person's forecasts", above=0.0)
     background: bool = param(True, "forecast on a worker thread (false: in the callback; deterministic)")
     stale_s: float = param(0.5, "a person whose last pose is this much older than the newest is dropped", above=0.0)
-    max_gap_s: float = param(0.2, "a longer gap between a person's poses starts their past over", above=0.0)
+    max_gap_s: float = param(
+        0.4,
+        "a longer gap between a person's poses starts their past over (0.4: poses at 3 Hz or faster, as a "
+        "loaded machine's body_pose, still make a past)",
+        above=0.0,
+    )
     ego_id: int = param(0, "the id under which the ego_pose input's person is forecast", low=0)
     seed: int = param(0, "seed of the samplers' noise (with the person's id and the pose stamp)", low=0)
     track: bool = param(

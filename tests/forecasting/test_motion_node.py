@@ -116,3 +116,20 @@ def test_people_by_id_bad_poses_and_staleness() -> None:
     # no input at all for stale_s of node clock (wall time here): STALE on /node_status, forecasts dropped
     r.spin_until(lambda: any(m.level == 3 for m in r.received["/node_status"]), timeout=10.0)
     assert node.people == {} and "no pose input" in r.received["/node_status"][-1].message
+
+
+def test_slow_poses_still_make_a_past_and_a_long_gap_starts_it_over() -> None:
+    """A loaded machine's body_pose comes at 5 Hz with jitter (gaps of 0.15-0.35 s): forecasts still come;
+    a gap longer than max_gap_s (0.4 s) starts the person's past over."""
+    params = {"background": False, "report_s": 0.0}
+    node = MotionForecastNode(NodeOptions(context=Context(), parameter_overrides=params))
+    r = NodeRig(node, inputs={"/body_poses": POSES}, outputs={"/pose_forecast": FORECAST})
+    many = msg_class(POSES)
+    t = 10**9
+    for gap in [0.0, 0.15, 0.35, 0.2, 0.15, 0.3]:
+        t += round(gap * 1e9)
+        r.send(many(header=header(t, "ground"), ids=np.array([1], np.uint32), poses=[pose_msg(t)]), "/body_poses")
+    assert len(r.received["/pose_forecast"]) >= 1 and len(node.people[1].stamps) == 6
+    t += round(0.5 * 1e9)  # longer than max_gap_s
+    r.send(many(header=header(t, "ground"), ids=np.array([1], np.uint32), poses=[pose_msg(t)]), "/body_poses")
+    assert len(node.people[1].stamps) == 1

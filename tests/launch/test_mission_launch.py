@@ -31,9 +31,9 @@ def test_the_whole_mission_prints_every_output_rate(processes: Any, zenoh_endpoi
         f"summary_json:={summary}",
         "rerun:=true",
         f"rerun_sink:={rrd}",
-        "ego_forecast_period_s:=0.3",
+        "ego_forecast_period_s:=0.3",  # ego forecasts within 6 s
         timeout=240,
-    )  # fmt: skip  (ego forecasts within 6 s)
+    )
     output = result.stdout + result.stderr
     assert result.returncode == 0, output[-4000:]
     assert "Traceback" not in output, output[-4000:]
