@@ -72,6 +72,7 @@ def test_node_help_lists_parameters() -> None:
         (["topic", "echo", "bad//name", "--zenoh-endpoint", "tcp/127.0.0.1:9"], "must not contain '//'"),
         (["topic", "list", "--zenoh-endpoint", "tcp/127.0.0.1:9"], "cannot reach the Zenoh rendezvous"),
         (["container", "--spec", "/nonexistent.json"], "/nonexistent.json"),
+        (["motion", "track", "walk", "--residual-cost", "0"], "--residual-cost must be positive (got 0.0)"),
     ],
 )
 def test_bad_input_is_one_clear_line(args: list[str], message: str) -> None:

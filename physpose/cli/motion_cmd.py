@@ -29,6 +29,13 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     tr.add_argument("--force-bound", type=float, default=0.4, help="residual force bound, body weights")
     tr.add_argument("--torque-bound", type=float, default=100.0, help="residual torque bound, N m")
     tr.add_argument("--no-bound", action="store_true", help="unbounded residual: what the motion would need")
+    tr.add_argument(
+        "--residual-cost",
+        type=float,
+        default=1.0,
+        help="the expert's price on the residual wrench against the same tracking error (default 1; "
+        "10 or 30: the residual as a last resort, which shows what the controller alone can balance)",
+    )
     tr.set_defaults(func=_track)
 
     def usage(args: argparse.Namespace) -> int:
@@ -63,13 +70,16 @@ def _list(args: argparse.Namespace) -> int:
 def _track(args: argparse.Namespace) -> int:
     from physpose.humanoid.control import ResidualBound
     from physpose.humanoid.env import Physics
-    from physpose.humanoid.expert import track
+    from physpose.humanoid.expert import ExpertSettings, track
     from physpose.humanoid.kinematics import foot_corner_positions
     from physpose.humanoid.metrics import foot_sliding, ground_penetration, mean_joint_error_deg, physics_report
     from physpose.humanoid.retarget import loop
 
     if args.force_bound <= 0 or args.torque_bound <= 0:
         raise CliError(f"the residual bounds must be positive (got {args.force_bound} BW, {args.torque_bound} N m)")
+    if not args.residual_cost > 0:
+        raise CliError(f"--residual-cost must be positive (got {args.residual_cost})")
+    settings = ExpertSettings(residual_cost=args.residual_cost)
     bound = ResidualBound.none() if args.no_bound else ResidualBound(args.force_bound, args.torque_bound)
     ds = _dataset(args)
     try:
@@ -90,7 +100,7 @@ def _track(args: argparse.Namespace) -> int:
         if mo.loop and mo.duration < args.seconds:
             mo = loop(mo, h, int(np.ceil(args.seconds / max(mo.duration, 1e-3))))
         n = min(mo.num_frames, round(args.seconds * mo.fps) + 1)
-        r = track(physics, mo.window(0, n))
+        r = track(physics, mo.window(0, n), settings=settings)
         joint_err = mean_joint_error_deg(h.joint_qpos(r.qpos), h.joint_qpos(r.ref_qpos))
         force = np.linalg.norm(r.residuals[:, :3], axis=1) / h.weight
         torque = np.linalg.norm(r.residuals[:, 3:], axis=1)

@@ -16,7 +16,7 @@ from physpose.humanoid.control import (
 )
 from physpose.humanoid.dataset import MotionDataset
 from physpose.humanoid.env import Physics
-from physpose.humanoid.expert import track
+from physpose.humanoid.expert import ExpertSettings, track
 from physpose.humanoid.metrics import mean_joint_error_deg
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.retarget import loop
@@ -102,6 +102,19 @@ def test_expert_tracks_walking_without_falling(dataset: MotionDataset) -> None:
     for k in range(89):
         c.step(Action(targets=r.targets[k]))
     assert np.linalg.norm(h2.data.qpos[:3] - r.ref_qpos[-1, :3]) > np.linalg.norm(r.qpos[-1, :3] - r.ref_qpos[-1, :3])
+
+
+def test_priced_out_the_residual_leaves_a_walk_the_expert_cannot_balance(dataset: MotionDataset) -> None:
+    """The frontier of models/humanoid/README.md ("What the controller alone can balance"): at residual cost 30
+    the expert asks for almost no help, and the humanoid falls within 10 s of the same walk it follows at 1."""
+    h = Humanoid()
+    walk = loop(dataset.motion("deepmimic/humanoid3d_walk", h), h, 9).window(0, 300)
+    cheap = track(Physics(h), walk)
+    h2 = Humanoid()
+    dear = track(Physics(h2), walk, settings=ExpertSettings(residual_cost=30.0))
+    force = [np.linalg.norm(r.residuals[:, :3], axis=1).mean() / h.weight for r in (cheap, dear)]
+    assert cheap.falls == 0 and force[0] > 0.05
+    assert force[1] < 0.01 and dear.falls >= 1 and set(dear.reset_causes) == {"head"}
 
 
 def test_the_residual_never_exceeds_its_bound(dataset: MotionDataset) -> None:
