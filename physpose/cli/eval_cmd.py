@@ -123,6 +123,15 @@ def add_parser(subparsers: Any) -> None:
         "models/simpoe); several: the spread is over models x seeds",
     )
     b.add_argument("--rows", nargs="+", default=None, help="rows to run (default: all that can run)")
+    b.add_argument(
+        "--root-gains",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("TILT", "HEADING", "XY"),
+        help="the physics rows' expert gains on the root's tilt, heading and horizontal position, rad/s "
+        "(default: the estimator's 8 8 8)",
+    )
     b.set_defaults(func=_run_body)
     m = sub.add_parser(
         "motion",
@@ -276,7 +285,10 @@ def _run_body(args: argparse.Namespace) -> int:
         work=args.work,
         data=args.data,
         models=args.models,
+        root_gains=None if args.root_gains is None else tuple(args.root_gains),
     )
+    if args.root_gains is not None and not all(g > 0 for g in args.root_gains):
+        raise CliError(f"--root-gains {' '.join(map(str, args.root_gains))}: must be positive")
     if args.rows:
         opts = replace(opts, rows=tuple(args.rows))
     try:

@@ -32,7 +32,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -130,6 +130,8 @@ class BodyEvalOptions:
     rows: Sequence[str] = tuple(ROWS)
     models: Sequence[str] = ()  # SimPoE model folders for the policy rows (empty: models/simpoe); with
     # several, the spread is over models x seeds
+    root_gains: tuple[float, float, float] | None = None  # the physics rows' expert gains on the root's tilt,
+    # heading and horizontal position (rad/s; None: the estimator's)
     progress: Callable[[str], None] | None = field(default=None, repr=False)
 
 
@@ -394,6 +396,18 @@ def _run_estimator(
 # ---- the evaluation --------------------------------------------------------------------------------------
 
 
+def _root_gains(gains: tuple[float, float, float] | None) -> dict[str, Any]:
+    """BodySettings overrides that put `gains` (tilt, heading, horizontal; rad/s) into the estimator's expert."""
+    if gains is None:
+        return {}
+    if len(gains) != 3 or not all(math.isfinite(g) and g > 0 for g in gains):
+        raise ValueError(f"root gains must be three positive numbers (tilt, heading, horizontal), got {gains}")
+    from physpose.simpoe.estimator import FOLLOW_EXPERT
+
+    tilt, heading, horizontal = gains
+    return {"expert": replace(FOLLOW_EXPERT, root_omega=tilt, yaw_omega=heading, xy_omega=horizontal)}
+
+
 def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
     """Per sequence and seed: every row's metrics (and the keypoints' error statistics); per seed, the
     frame-weighted means over the sequences; their mean and std over seeds."""
@@ -405,6 +419,7 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"unknown rows {', '.join(unknown)} (rows: {', '.join(ROWS)})")
     rows = available_rows(o.rows, o.models)
+    gains = _root_gains(o.root_gains)
     version = _estimator_version()  # of the source as imported now (it may be edited while this runs)
     if o.keypoints == "noisy":
         o.noise.scales()  # a noise model that cannot match the measured errors fails before anything runs
@@ -435,7 +450,7 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
             row: dict[str, Any] = {}
             for name in [r for r in rows if "policy" not in ROWS[r]]:
                 _say(o, f"estimating {seq.label}: {name}")
-                run = _run_estimator(ROWS[name], cal, ground, stamps, kp, names)
+                run = _run_estimator(ROWS[name] | gains, cal, ground, stamps, kp, names)
                 row[name] = run_metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
             row[GROUND_TRUTH] = ground_truth_metrics(seq.arrays)
             models = list(o.models) or ["default"]
@@ -443,7 +458,7 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
                 mrow = dict(row)
                 for name in [r for r in rows if "policy" in ROWS[r]]:
                     _say(o, f"estimating {seq.label}: {name}" + (f" (model {model})" if o.models else ""))
-                    run = _run_estimator(ROWS[name] | {"policy": model}, cal, ground, stamps, kp, names)
+                    run = _run_estimator(ROWS[name] | gains | {"policy": model}, cal, ground, stamps, kp, names)
                     mrow[name] = run_metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
                 label = seq.label if len(models) == 1 else f"{seq.label}|m{j}"
                 results["sequences"][label] = mrow

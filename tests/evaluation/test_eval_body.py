@@ -15,8 +15,10 @@ from physpose.evaluation.body import (
     GROUND_TRUTH,
     ROWS,
     SITE_GROUPS,
+    BodyEvalOptions,
     KeypointNoise,
     available_rows,
+    evaluate,
     noisy_keypoints,
 )
 
@@ -67,6 +69,20 @@ def test_eval_body_prints_the_table_and_writes_json(tmp_path: Path, capsys: pyte
     assert row[GROUND_TRUTH]["force_mean"] > 0 and "MPJPE" not in row[GROUND_TRUTH]
     assert results["summary"]["mean"]["KinPose"]["MPJPE"] == pytest.approx(kin["MPJPE"])
     assert (tmp_path / "work" / "turn_right0-third-seed0.mcap").is_file()  # kept, reused by a rerun
+    if "physics tracking" in rows:  # the root gains reach the physics rows' expert, and only those
+        stiff = evaluate(
+            BodyEvalOptions(
+                motions=["walker/turn_right0"],
+                seconds=3,
+                seeds=[0],
+                keypoints="truth",
+                work=str(tmp_path / "work"),
+                rows=["KinPose", "physics tracking"],
+                root_gains=(20.0, 20.0, 8.0),
+            )
+        )["sequences"]["turn_right0|0"]
+        assert stiff["KinPose"]["MPJPE"] == pytest.approx(kin["MPJPE"])
+        assert stiff["physics tracking"]["MPJPE"] != pytest.approx(row["physics tracking"]["MPJPE"], rel=1e-3)
 
 
 @pytest.mark.parametrize(
@@ -77,6 +93,7 @@ def test_eval_body_prints_the_table_and_writes_json(tmp_path: Path, capsys: pyte
         (["--split", "train"], "--split train: must be one of val, test"),
         (["--seeds", "0", "0"], "--seeds 0 0: must be distinct"),
         (["--motions", "no_such_clip", "--seconds", "2", "--seeds", "0"], "no_such_clip"),
+        (["--motions", "walker/turn_right0", "--root-gains", "20", "0", "8"], "--root-gains 20.0 0.0 8.0: must be"),
     ],
 )
 def test_eval_body_bad_input_is_one_error_line(
