@@ -4,7 +4,8 @@
 - `ego`: EgoPose (flow encoder, state regressor, policy by DAgger then PPO, value, forecasting policy);
 - `simpoe`: SimPoE (refinement unit, control generation unit by DAgger then PPO, value);
 - `motion`: the body-motion forecasting CVAE with its DLow and DSF samplers;
-- `crossroad`: cVAE, MCL and DSF on the synthetic crossroad (prints the test table).
+- `crossroad`: cVAE, MCL and DSF on the synthetic crossroad (prints the test table);
+- `tracker`: a tracking policy that keeps the simulated humanoid up with its own joints (PPO, no residual).
 """
 
 from __future__ import annotations
@@ -70,6 +71,18 @@ def add_parser(subparsers: Any) -> None:
 
     add_crossroad_arguments(cr)
     cr.set_defaults(func=_run_crossroad)
+    tk = sub.add_parser(
+        "tracker",
+        help="a tracking policy for the simulated humanoid: PPO on batches of humanoids, no residual force",
+        description="Train a DeepMimic/PHC-style tracking policy on the CPU: batches of humanoids "
+        "(mujoco.rollout) follow the motion library's clips from random frames; PPO on the imitation reward; "
+        "val picks the iteration with the fewest falls. Stops and resumes (--sitting-minutes, --resume); at the "
+        "end of --minutes writes tracker.onnx, training.json and curves.png to --out.",
+    )
+    from physpose.training.tracker_config import add_arguments as add_tracker_arguments
+
+    add_tracker_arguments(tk)
+    tk.set_defaults(func=_run_tracker)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -104,6 +117,10 @@ def _run_motion(args: argparse.Namespace) -> int:
 
 def _run_crossroad(args: argparse.Namespace) -> int:
     return _run_script("crossroad", "crossroad_config", args)
+
+
+def _run_tracker(args: argparse.Namespace) -> int:
+    return _run_script("tracker", "tracker_config", args)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -1,0 +1,53 @@
+"""Arguments of the tracking-policy trainer, without torch (the CLI lists them before importing it)."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+from physpose.training.arguments import add_dataclass_arguments, arg, dataclass_from_namespace
+
+__all__ = ["TrackerArgs", "add_arguments", "from_namespace"]
+
+
+@dataclass
+class TrackerArgs:
+    data: str | None = arg(None, "data folder with motions/ (default $PHYSPOSE_DATA, else ../shared/data)")
+    out: str = arg("models/tracker", "where the ONNX policy, its card and the curves go")
+    clip_types: str = arg(
+        "walk,turn_left,turn_right,stealthy_walk", "motion types of the clips trained and validated on"
+    )
+    seed: int = arg(1, "seed of torch, numpy and the episodes")
+    threads: int = arg(2, "rollout threads (mujoco.rollout) and torch threads")
+    envs: int = arg(64, "humanoids stepped together")
+    rollout_steps: int = arg(64, "control steps per humanoid per PPO iteration (envs x this = the batch)")
+    horizon: int = arg(300, "control steps of an episode before it is cut (10 s)")
+    hidden: int = arg(256, "width of the two hidden layers of the policy and the value network")
+    action_scale: float = arg(0.25, "rad of servo-target offset per unit of action")
+    std: float = arg(0.3, "exploration std of the Gaussian policy (action units)")
+    lr: float = arg(3e-4, "policy learning rate")
+    value_lr: float = arg(1e-3, "value function learning rate")
+    gamma: float = arg(0.97, "discount")
+    gae_lambda: float = arg(0.95, "GAE lambda")
+    epochs: int = arg(4, "PPO passes over each batch")
+    minibatch: int = arg(512, "PPO minibatch")
+    alive: float = arg(0.3, "reward per control step the humanoid is up (on top of EgoPose's imitation reward)")
+    init_noise: float = arg(0.02, "rad of noise on the joint angles of each start state")
+    norm_steps: int = arg(200_000, "control steps after which the observation normaliser is frozen")
+    minutes: float = arg(60.0, "wall-clock budget of the whole run (over all sittings)")
+    val_every: int = arg(20, "PPO iterations between val checks")
+    val_seconds: float = arg(10.0, "seconds of each val clip, from its first frame")
+    checkpoint: str = arg("", "checkpoint file (default: <out>/tracker.ckpt)")
+    checkpoint_minutes: float = arg(5.0, "minutes between checkpoints")
+    resume: bool = arg(False, "go on from the checkpoint")
+    sitting_minutes: float = arg(0.0, "stop this sitting after this many minutes, state saved (0: no limit)")
+    stop_after_steps: int = arg(0, "stop this sitting after this many PPO iterations, state saved (0: no limit)")
+    quick: bool = arg(False, "a few iterations on 8 humanoids (tests): tiny budgets, not a model")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_dataclass_arguments(p, TrackerArgs)
+
+
+def from_namespace(ns: argparse.Namespace) -> TrackerArgs:
+    return dataclass_from_namespace(TrackerArgs, ns)

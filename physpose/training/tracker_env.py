@@ -1,0 +1,169 @@
+"""The batched tracking environment of the learned tracker (physpose.training.tracker), numpy only.
+
+`envs` humanoids in one physpose.humanoid.batch.BatchPhysics, each following its own reference (a clip of the
+motion library at 30 Hz under an anchor that follows the body, physpose.humanoid.reference). An episode starts
+at a random frame of a random clip on that frame's reference state, the joint angles perturbed by
+`init_noise` rad (reference state initialisation), and ends when the head falls 0.4 m below the reference's
+or the state diverges (terminated), or after `horizon` steps (truncated: the learner bootstraps from the
+value of the state it was cut in). The action is the servo targets' offset from the next reference frame's
+joint angles, `action_scale` rad per unit; no residual force is applied. The reward is EgoPose's imitation
+reward in the heading frame (physpose.humanoid.rewards, the estimation weights) plus `alive` per step.
+Observation: physpose.simpoe.features.control_features of the state and the next reference frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from physpose.humanoid.batch import BatchPhysics
+from physpose.humanoid.control import ResidualBound
+from physpose.humanoid.model import Humanoid
+from physpose.humanoid.motion import Motion
+from physpose.humanoid.reference import Reference, ReferenceKinematics, reference_kinematics
+from physpose.humanoid.rewards import ESTIMATION_WEIGHTS, heading_frame_terms, reward_from_terms
+from physpose.simpoe.features import control_features
+
+__all__ = ["EnvSettings", "StepResult", "TrackingBatch"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    envs: int = 64
+    horizon: int = 300
+    action_scale: float = 0.25
+    init_noise: float = 0.02
+    alive: float = 0.3
+    head_drop: float = 0.4
+    threads: int = 1
+    random_start: bool = True  # False: every episode starts at frame 0 of the clips in turn (val)
+
+
+@dataclass
+class StepResult:
+    reward: Array  # (B,)
+    terminated: NDArray[np.bool_]  # fell or diverged
+    truncated: NDArray[np.bool_]  # reached its horizon or the clip's end
+    final_obs: Array  # (B, F): the observation a truncated row was cut in (zeros elsewhere)
+    joint_error: Array  # (B,) mean |joint angle - reference| (rad) after the step
+    episodes: list[int] = field(default_factory=list)  # lengths of the episodes that ended in this step
+
+
+class TrackingBatch:
+    def __init__(
+        self, humanoid: Humanoid, motions: list[Motion], settings: EnvSettings, rng: np.random.Generator
+    ) -> None:
+        if not motions:
+            raise ValueError("no motions to track")
+        short = [m.name for m in motions if m.num_frames < 3]
+        if short:
+            raise ValueError(f"motions shorter than 3 frames: {', '.join(short)}")
+        self.h = humanoid
+        self.s = settings
+        self.rng = rng
+        self.motions = motions
+        self.kinematics: list[ReferenceKinematics] = [reference_kinematics(humanoid, m.qpos, m.qvel) for m in motions]
+        self.physics = BatchPhysics(humanoid, threads=settings.threads, bound=ResidualBound.none())
+        self._data = mujoco.MjData(humanoid.model)
+        b = settings.envs
+        self.states = np.empty((b, self.physics.nstate))
+        self.refs: list[Reference] = [None] * b  # type: ignore[list-item]
+        self.clip = np.zeros(b, dtype=np.int64)
+        self.frame = np.zeros(b, dtype=np.int64)
+        self.end = np.zeros(b, dtype=np.int64)
+        self.steps = np.zeros(b, dtype=np.int64)
+        self._next_clip = 0
+        for i in range(b):
+            self._reset(i)
+
+    def _reset(self, i: int) -> None:
+        h, s = self.h, self.s
+        if s.random_start:
+            c = int(self.rng.integers(len(self.motions)))
+        else:
+            c = self._next_clip % len(self.motions)
+            self._next_clip += 1
+        mo = self.motions[c]
+        last = mo.num_frames - 2  # the last frame an episode may stand on: it needs a next frame
+        start = int(self.rng.integers(0, max(1, last - min(s.horizon, last // 2)))) if s.random_start else 0
+        ref = Reference(mo, h)
+        ref.__dict__["kinematics"] = self.kinematics[c]  # the cached property, shared by the clip's episodes
+        q = ref.qpos(start)
+        if s.init_noise > 0:
+            q[h.actuator_qpos] += self.rng.normal(0.0, s.init_noise, h.model.nu)
+        self.states[i] = self.physics.states(q[None], ref.qvel(start)[None])[0]
+        self.refs[i], self.clip[i], self.frame[i] = ref, c, start
+        self.end[i] = min(last, start + s.horizon)
+        self.steps[i] = 0
+
+    def _obs(self, i: int, state: Array) -> Array:
+        k = int(self.frame[i])
+        ref = self.refs[i]
+        return control_features(
+            self.h, self.physics.qpos(state), self.physics.qvel(state), ref.qpos(k + 1), ref.qvel(k + 1)
+        )
+
+    def observe(self) -> Array:
+        return np.stack([self._obs(i, self.states[i]) for i in range(self.s.envs)])
+
+    def step(self, actions: Array) -> StepResult:
+        h, s = self.h, self.s
+        b = s.envs
+        hq = h.actuator_qpos
+        targets = np.stack([self.refs[i].qpos(int(self.frame[i]) + 1)[hq] for i in range(b)])
+        targets += s.action_scale * np.asarray(actions, dtype=np.float64).reshape(b, h.model.nu)
+        out = self.physics.step(self.states, targets)
+        reward = np.zeros(b)
+        terminated = out.unstable.copy()
+        truncated = np.zeros(b, dtype=bool)
+        final_obs = None
+        joint_error = np.zeros(b)
+        episodes: list[int] = []
+        m, d = h.model, self._data
+        head = m.body("head").id
+        for i in range(b):
+            self.frame[i] += 1
+            self.steps[i] += 1
+            k = int(self.frame[i])
+            kin = self.kinematics[self.clip[i]]
+            q, v = self.physics.qpos(out.states[i]), self.physics.qvel(out.states[i])
+            if not terminated[i]:
+                d.qpos[:] = q
+                mujoco.mj_kinematics(m, d)
+                ref = self.refs[i]
+                terminated[i] = d.xpos[head, 2] < kin.head_height[k] - s.head_drop
+                sim = heading_frame_terms(h, d, q, v)
+                want = (
+                    kin.local_quats[k],
+                    kin.end_effectors[k],
+                    float(kin.root_height[k]),
+                    kin.root_tilt[k],
+                    kin.root_velocity[k],
+                )
+                reward[i] = reward_from_terms(sim, want, ESTIMATION_WEIGHTS).total + s.alive
+                joint_error[i] = float(np.abs(q[hq] - ref.motion.qpos[k, hq]).mean())
+                ref.follow(k, q)
+            truncated[i] = not terminated[i] and k >= self.end[i]
+            if truncated[i]:
+                if final_obs is None:
+                    final_obs = np.zeros((b, 0))
+                row = self._obs(i, out.states[i])
+                if final_obs.shape[1] == 0:
+                    final_obs = np.zeros((b, row.size))
+                final_obs[i] = row
+            if terminated[i] or truncated[i]:
+                episodes.append(int(self.steps[i]))
+                self._reset(i)
+            else:
+                self.states[i] = out.states[i]
+        if final_obs is None:
+            final_obs = np.zeros((b, 0))
+        return StepResult(reward, terminated, truncated, final_obs, joint_error, episodes)
+
+    def close(self) -> None:
+        self.physics.close()

@@ -1,0 +1,77 @@
+"""The learned tracker's trainer: its batched environment (rewards, falls, truncation), GAE across falls and
+cuts, and a quick run in two sittings (stopped after 3 iterations, resumed) that exports an ONNX policy equal
+to the trained network."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="training needs the [train] extra")
+
+from physpose.humanoid.model import Humanoid  # noqa: E402
+from physpose.policies.onnx import OnnxNet  # noqa: E402
+from physpose.training.tracker import _gae, clips, main  # noqa: E402
+from physpose.training.tracker_config import TrackerArgs  # noqa: E402
+from physpose.training.tracker_env import EnvSettings, TrackingBatch  # noqa: E402
+
+
+def test_gae_stops_at_falls_and_bootstraps_cut_episodes() -> None:
+    r = np.ones((3, 2))
+    v = np.zeros((3, 2))
+    term = np.array([[False, False], [True, False], [False, False]])
+    trunc = np.array([[False, False], [False, True], [False, False]])
+    boot = np.array([[0.0, 0.0], [0.0, 10.0], [0.0, 0.0]])
+    adv, ret = _gae(r, v, term, trunc, boot, np.array([5.0, 5.0]), 0.5, 1.0)
+    # column 0 falls at t=1: t=0 sees 1 + 0.5 * 1, t=1 just 1; t=2 (a new episode) 1 + 0.5 * 5
+    np.testing.assert_allclose(adv[:, 0], [1.5, 1.0, 3.5])
+    # column 1 is cut at t=1: its future there is the bootstrap value 10
+    np.testing.assert_allclose(adv[:, 1], [1.0 + 0.5 * 6.0, 6.0, 3.5])
+    np.testing.assert_allclose(ret, adv + v)
+
+
+def test_the_environment_rewards_tracking_ends_falls_and_cuts_episodes() -> None:
+    h = Humanoid()
+    walk = [m for m in clips(TrackerArgs(clip_types="walk"), "train", h) if "humanoid3d_walk" in m.name][:1]
+    env = TrackingBatch(h, walk, EnvSettings(envs=4, horizon=20, init_noise=0.0), np.random.default_rng(0))
+    try:
+        obs = env.observe()
+        assert obs.shape[0] == 4 and np.isfinite(obs).all()
+        ends, falls, rewards = 0, 0, []
+        for _ in range(45):
+            r = env.step(np.zeros((4, h.model.nu)))  # PD toward the reference, nothing learned
+            rewards.append(r.reward[~r.terminated])
+            falls += int(r.terminated.sum())
+            ends += int(r.truncated.sum())
+            if r.truncated.any():
+                assert np.isfinite(r.final_obs[r.truncated]).all() and r.final_obs.shape[1] == obs.shape[1]
+        assert 0.3 < float(np.mean(np.concatenate(rewards))) < 1.3 + 1e-9  # alive 0.3 + a reward in [0, 1]
+        assert ends + falls >= 4  # every humanoid's 20-step episode ended at least once, cut or fallen
+        # a shove the servos cannot absorb: every humanoid falls, and is put back on a reference
+        for _ in range(40):
+            r = env.step(np.full((4, h.model.nu), 8.0))
+            falls += int(r.terminated.sum())
+        assert falls >= 4 and (env.steps < 40).all()
+    finally:
+        env.close()
+
+
+def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
+    out = tmp_path / "tracker"
+    main(TrackerArgs(quick=True, out=str(out), stop_after_steps=3, threads=1, clip_types="walk,turn_left"))
+    ck = out / "tracker.ckpt"
+    assert ck.is_file() and not (out / "tracker.onnx").exists()
+    first = torch.load(ck, weights_only=True)["state"]
+    assert first["iteration"] == 3 and first["samples"] == 3 * 8 * 16
+    main(TrackerArgs(quick=True, out=str(out), resume=True, minutes=1e-6, threads=1, clip_types="walk,turn_left"))
+    summary = json.loads((out / "training.json").read_text())
+    assert summary["iterations"] == 3 and summary["control_steps"] == 384  # resumed, then the budget was over
+    assert summary["kept"]["iteration"] == 2 and summary["onnx_error"]["tracker"] < 1e-4
+    assert (out / "curves.png").stat().st_size > 1000
+    net = OnnxNet(out / "tracker.onnx")
+    dim = int(net.session.get_inputs()[0].shape[1])
+    x = np.zeros((2, dim), np.float32)
+    assert net.run(feature=x)["action"].shape == (2, Humanoid().model.nu)
