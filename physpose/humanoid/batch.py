@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from physpose.humanoid.control import DEFAULT_BOUND, ResidualBound, residual_to_qfrc
 from physpose.humanoid.model import Humanoid
 
-__all__ = ["BatchPhysics", "BatchStep"]
+__all__ = ["SPEC", "BatchPhysics", "BatchStep"]
 
 Array = NDArray[np.float64]
 SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)

@@ -148,9 +148,13 @@ def validate(
         alive=0.0,
         threads=1,
         random_start=False,
+        base=args.base,
+        expert_cost=args.expert_cost,
+        bound_bw=args.bound_bw,
+        bound_nm=args.bound_nm,
     )
     env = TrackingBatch(humanoid, motions, s, np.random.default_rng(0))
-    falls, err, reward = 0, [], []
+    falls, err, reward, force = 0, [], [], []
     try:
         obs = env.observe()
         for _ in range(steps):
@@ -160,6 +164,7 @@ def validate(
             falls += int(r.terminated.sum())
             err.append(r.joint_error[~r.terminated])
             reward.append(r.reward[~r.terminated])
+            force.append(r.force_bw)
             obs = env.observe()
     finally:
         env.close()
@@ -168,6 +173,7 @@ def validate(
         "falls_per_min": falls / minutes,
         "joint_error_deg": float(np.degrees(np.mean(np.concatenate(err)))),
         "reward": float(np.mean(np.concatenate(reward))),
+        "residual_bw": float(np.mean(np.concatenate(force))),
     }
 
 
@@ -205,6 +211,10 @@ def main(args: TrackerArgs | None = None) -> Path:
         init_noise=args.init_noise,
         alive=args.alive,
         threads=args.threads,
+        base=args.base,
+        expert_cost=args.expert_cost,
+        bound_bw=args.bound_bw,
+        bound_nm=args.bound_nm,
     )
     env = TrackingBatch(h, train, settings, rng)
     obs = env.observe()
@@ -326,7 +336,10 @@ def main(args: TrackerArgs | None = None) -> Path:
                         "policy": {k: t.tolist() for k, t in policy.state_dict().items()},
                         "norm": norm.to_dict(),
                     }
-                line += f"  | val falls/min {v['falls_per_min']:.1f}, joint error {v['joint_error_deg']:.2f} deg"
+                line += (
+                    f"  | val falls/min {v['falls_per_min']:.1f}, joint error {v['joint_error_deg']:.2f} deg, "
+                    f"residual {v['residual_bw']:.3f} BW"
+                )
             print(line, flush=True)
             if ck.due() or ck.sitting_over():
                 save()

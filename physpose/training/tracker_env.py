@@ -6,7 +6,11 @@ at a random frame of a random clip on that frame's reference state, the joint an
 `init_noise` rad (reference state initialisation), and ends when the head falls 0.4 m below the reference's
 or the state diverges (terminated), or after `horizon` steps (truncated: the learner bootstraps from the
 value of the state it was cut in). The action is the servo targets' offset from the next reference frame's
-joint angles, `action_scale` rad per unit; no residual force is applied. The reward is EgoPose's imitation
+joint angles, `action_scale` rad per unit, and no residual force (`base="reference"`); or, with
+`base="expert"`, the offset of the servo targets that the inverse-dynamics expert (physpose.humanoid.expert,
+at `expert_cost`, its residual bounded by `bound_bw` / `bound_nm`) plans toward that frame from the row's
+state: a correction on top of a controller that tracks but cannot balance without help (residual policy
+learning). The reward is EgoPose's imitation
 reward in the heading frame (physpose.humanoid.rewards, the estimation weights) plus `alive` per step.
 Observation: physpose.simpoe.features.control_features of the state and the next reference frame.
 """
@@ -19,8 +23,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from physpose.humanoid.batch import BatchPhysics
+from physpose.humanoid.batch import SPEC, BatchPhysics
 from physpose.humanoid.control import ResidualBound
+from physpose.humanoid.env import Physics
+from physpose.humanoid.expert import Expert, ExpertSettings
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
 from physpose.humanoid.reference import Reference, ReferenceKinematics, reference_kinematics
@@ -42,6 +48,10 @@ class EnvSettings:
     head_drop: float = 0.4
     threads: int = 1
     random_start: bool = True  # False: every episode starts at frame 0 of the clips in turn (val)
+    base: str = "reference"  # or "expert": the action corrects the priced-out expert's plan
+    expert_cost: float = 30.0  # the expert's residual cost (physpose.humanoid.expert.ExpertSettings)
+    bound_bw: float = 0.05  # the residual force bound of the expert base (body weights)
+    bound_nm: float = 10.0  # and its torque bound (N m)
 
 
 @dataclass
@@ -51,6 +61,7 @@ class StepResult:
     truncated: NDArray[np.bool_]  # reached its horizon or the clip's end
     final_obs: Array  # (B, F): the observation a truncated row was cut in (zeros elsewhere)
     joint_error: Array  # (B,) mean |joint angle - reference| (rad) after the step
+    force_bw: Array  # (B,) the residual force applied in the step, body weights (0 with the reference base)
     episodes: list[int] = field(default_factory=list)  # lengths of the episodes that ended in this step
 
 
@@ -68,7 +79,17 @@ class TrackingBatch:
         self.rng = rng
         self.motions = motions
         self.kinematics: list[ReferenceKinematics] = [reference_kinematics(humanoid, m.qpos, m.qvel) for m in motions]
-        self.physics = BatchPhysics(humanoid, threads=settings.threads, bound=ResidualBound.none())
+        if settings.base not in ("reference", "expert"):
+            raise ValueError(f"base must be 'reference' or 'expert', got {settings.base!r}")
+        bound = (
+            ResidualBound(settings.bound_bw, settings.bound_nm) if settings.base == "expert" else ResidualBound.none()
+        )
+        self.physics = BatchPhysics(humanoid, threads=settings.threads, bound=bound)
+        self._experts: list[Expert] = []
+        if settings.base == "expert":
+            for _ in range(settings.envs):
+                ph = Physics(bound=bound)
+                self._experts.append(Expert(ph, None, ExpertSettings(residual_cost=settings.expert_cost)))
         self._data = mujoco.MjData(humanoid.model)
         b = settings.envs
         self.states = np.empty((b, self.physics.nstate))
@@ -111,13 +132,33 @@ class TrackingBatch:
     def observe(self) -> Array:
         return np.stack([self._obs(i, self.states[i]) for i in range(self.s.envs)])
 
+    def _base(self) -> tuple[Array, Array | None]:
+        """Each row's servo targets before the action (and the residual wrench the expert plans)."""
+        hq = self.h.actuator_qpos
+        b = self.s.envs
+        if not self._experts:
+            return np.stack([self.refs[i].qpos(int(self.frame[i]) + 1)[hq] for i in range(b)]), None
+        m = self.h.model
+        targets = np.empty((b, m.nu))
+        residual = np.empty((b, 6))
+        for i, ex in enumerate(self._experts):
+            d = ex.physics.data
+            mujoco.mj_setState(m, d, self.states[i], SPEC)
+            mujoco.mj_forward(m, d)
+            k = int(self.frame[i])
+            ref = self.refs[i]
+            act = ex.act_to(ref.qpos(k + 1), ref.qvel(k + 1), ref.qacc(k)).action
+            targets[i] = act.targets
+            residual[i] = 0.0 if act.residual is None else act.residual
+        return targets, residual
+
     def step(self, actions: Array) -> StepResult:
         h, s = self.h, self.s
         b = s.envs
         hq = h.actuator_qpos
-        targets = np.stack([self.refs[i].qpos(int(self.frame[i]) + 1)[hq] for i in range(b)])
+        targets, residual = self._base()
         targets += s.action_scale * np.asarray(actions, dtype=np.float64).reshape(b, h.model.nu)
-        out = self.physics.step(self.states, targets)
+        out = self.physics.step(self.states, targets, residual)
         reward = np.zeros(b)
         terminated = out.unstable.copy()
         truncated = np.zeros(b, dtype=bool)
@@ -163,7 +204,8 @@ class TrackingBatch:
                 self.states[i] = out.states[i]
         if final_obs is None:
             final_obs = np.zeros((b, 0))
-        return StepResult(reward, terminated, truncated, final_obs, joint_error, episodes)
+        force = np.linalg.norm(out.residual[:, :3], axis=1) / h.weight
+        return StepResult(reward, terminated, truncated, final_obs, joint_error, force, episodes)
 
     def close(self) -> None:
         self.physics.close()

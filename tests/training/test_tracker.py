@@ -59,6 +59,26 @@ def test_the_environment_rewards_tracking_ends_falls_and_cuts_episodes() -> None
         env.close()
 
 
+def test_the_expert_base_plans_the_targets_and_a_small_bounded_residual() -> None:
+    h = Humanoid()
+    walk = [m for m in clips(TrackerArgs(clip_types="walk"), "train", h) if "humanoid3d_walk" in m.name][:1]
+    s = EnvSettings(envs=3, horizon=30, init_noise=0.0, base="expert", expert_cost=30.0, bound_bw=0.05)
+    env = TrackingBatch(h, walk, s, np.random.default_rng(1))
+    try:
+        force, falls = [], 0
+        for _ in range(30):
+            r = env.step(np.zeros((3, h.model.nu)))
+            force.append(r.force_bw)
+            falls += int(r.terminated.sum())
+        f = np.concatenate(force)
+        assert f.max() <= 0.05 + 1e-9 and f.mean() > 0  # the expert's help, within the bound
+        assert falls <= 3  # 1 s of a walk from reference states: the expert mostly holds on
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="base must be"):
+        TrackingBatch(h, walk, EnvSettings(envs=1, base="nope"), np.random.default_rng(0))
+
+
 def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     out = tmp_path / "tracker"
     main(TrackerArgs(quick=True, out=str(out), stop_after_steps=3, threads=1, clip_types="walk,turn_left"))
