@@ -211,6 +211,7 @@ def main(args: TrackerArgs | None = None) -> Path:
         init_noise=args.init_noise,
         alive=args.alive,
         threads=args.threads,
+        expert_workers=args.expert_workers,
         base=args.base,
         expert_cost=args.expert_cost,
         bound_bw=args.bound_bw,

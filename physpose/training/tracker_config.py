@@ -27,6 +27,11 @@ class TrackerArgs:
     expert_cost: float = arg(30.0, "base expert: its residual cost (priced out: it tracks but cannot balance)")
     bound_bw: float = arg(0.05, "base expert: bound of its residual force, body weights")
     bound_nm: float = arg(10.0, "base expert: bound of its residual torque, N m")
+    expert_workers: int = arg(
+        0,
+        "base expert: processes that plan it (0: the trainer's own process); run the trainer with OMP_NUM_THREADS=1, "
+        "or numpy's BLAS threads in it take the cores from the workers",
+    )
     action_scale: float = arg(0.25, "rad of servo-target offset per unit of action")
     std: float = arg(0.3, "exploration std of the Gaussian policy (action units)")
     lr: float = arg(3e-4, "policy learning rate")

@@ -17,7 +17,10 @@ Observation: physpose.simpoe.features.control_features of the state and the next
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -52,6 +55,7 @@ class EnvSettings:
     expert_cost: float = 30.0  # the expert's residual cost (physpose.humanoid.expert.ExpertSettings)
     bound_bw: float = 0.05  # the residual force bound of the expert base (body weights)
     bound_nm: float = 10.0  # and its torque bound (N m)
+    expert_workers: int = 0  # processes that plan the expert base (0: in this process)
 
 
 @dataclass
@@ -85,11 +89,12 @@ class TrackingBatch:
             ResidualBound(settings.bound_bw, settings.bound_nm) if settings.base == "expert" else ResidualBound.none()
         )
         self.physics = BatchPhysics(humanoid, threads=settings.threads, bound=bound)
-        self._experts: list[Expert] = []
+        self._expert: _ExpertPlanner | None = None
+        self._pool: Any = None
         if settings.base == "expert":
-            for _ in range(settings.envs):
-                ph = Physics(bound=bound)
-                self._experts.append(Expert(ph, None, ExpertSettings(residual_cost=settings.expert_cost)))
+            self._expert = _ExpertPlanner(settings.bound_bw, settings.bound_nm, settings.expert_cost)
+            if settings.expert_workers > 0:
+                self._pool = _pool(settings)
         self._data = mujoco.MjData(humanoid.model)
         b = settings.envs
         self.states = np.empty((b, self.physics.nstate))
@@ -136,21 +141,22 @@ class TrackingBatch:
         """Each row's servo targets before the action (and the residual wrench the expert plans)."""
         hq = self.h.actuator_qpos
         b = self.s.envs
-        if not self._experts:
+        if self._expert is None:
             return np.stack([self.refs[i].qpos(int(self.frame[i]) + 1)[hq] for i in range(b)]), None
-        m = self.h.model
-        targets = np.empty((b, m.nu))
-        residual = np.empty((b, 6))
-        for i, ex in enumerate(self._experts):
-            d = ex.physics.data
-            mujoco.mj_setState(m, d, self.states[i], SPEC)
-            mujoco.mj_forward(m, d)
-            k = int(self.frame[i])
-            ref = self.refs[i]
-            act = ex.act_to(ref.qpos(k + 1), ref.qvel(k + 1), ref.qacc(k)).action
-            targets[i] = act.targets
-            residual[i] = 0.0 if act.residual is None else act.residual
-        return targets, residual
+        goals = [
+            (
+                self.refs[i].qpos(int(self.frame[i]) + 1),
+                self.refs[i].qvel(int(self.frame[i]) + 1),
+                self.refs[i].qacc(int(self.frame[i])),
+            )
+            for i in range(b)
+        ]
+        if self._pool is None:
+            return self._expert.plan(self.states, goals)
+        parts = np.array_split(np.arange(b), self.s.expert_workers)
+        jobs = [(self.states[p], [goals[i] for i in p]) for p in parts if len(p)]
+        results = self._pool.starmap(_plan_in_worker, jobs)
+        return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
 
     def step(self, actions: Array) -> StepResult:
         h, s = self.h, self.s
@@ -209,3 +215,59 @@ class TrackingBatch:
 
     def close(self) -> None:
         self.physics.close()
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+
+class _ExpertPlanner:
+    """The inverse-dynamics expert of one world, planning from any row's state (it keeps nothing between
+    calls but scratch buffers, so any planner, in any process, gives the same plan for the same row)."""
+
+    def __init__(self, bound_bw: float, bound_nm: float, cost: float) -> None:
+        self.physics = Physics(bound=ResidualBound(bound_bw, bound_nm))
+        self.expert = Expert(self.physics, None, ExpertSettings(residual_cost=cost))
+
+    def plan(self, states: Array, goals: list[tuple[Array, Array, Array]]) -> tuple[Array, Array]:
+        m, d = self.physics.model, self.physics.data
+        targets = np.empty((len(states), m.nu))
+        residual = np.zeros((len(states), 6))
+        for i, (state, (q, v, a)) in enumerate(zip(states, goals, strict=True)):
+            mujoco.mj_setState(m, d, state, SPEC)
+            mujoco.mj_forward(m, d)
+            act = self.expert.act_to(q, v, a).action
+            targets[i] = act.targets
+            if act.residual is not None:
+                residual[i] = act.residual
+        return targets, residual
+
+
+_WORKER: dict[str, _ExpertPlanner] = {}
+# one BLAS thread per worker: the expert's matrices are small, and BLAS threads fighting over two cores made
+# the pool no faster than one process. On this 2-core machine, 32 humanoids: 560-982 control steps/s with two
+# workers against 565-686 in one process (with the trainer's own BLAS on one thread too: the best of each)
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _pool(settings: EnvSettings) -> Any:
+    """Worker processes (spawned, so they start with one BLAS thread each) that plan the expert base."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS})
+    try:
+        init = (settings.bound_bw, settings.bound_nm, settings.expert_cost)
+        return mp.get_context("spawn").Pool(settings.expert_workers, initializer=_init_worker, initargs=init)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _init_worker(bound_bw: float, bound_nm: float, cost: float) -> None:
+    _WORKER["planner"] = _ExpertPlanner(bound_bw, bound_nm, cost)
+
+
+def _plan_in_worker(states: Array, goals: list[tuple[Array, Array, Array]]) -> tuple[Array, Array]:
+    return _WORKER["planner"].plan(states, goals)

@@ -5,6 +5,7 @@ to the trained network."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +76,14 @@ def test_the_expert_base_plans_the_targets_and_a_small_bounded_residual() -> Non
         assert falls <= 3  # 1 s of a walk from reference states: the expert mostly holds on
     finally:
         env.close()
+    pooled = TrackingBatch(h, walk, replace(s, expert_workers=2), np.random.default_rng(1))
+    serial = TrackingBatch(h, walk, s, np.random.default_rng(1))
+    try:  # the same rows planned in two worker processes and here: the same plan
+        for a, b in zip(pooled._base(), serial._base(), strict=True):
+            np.testing.assert_array_equal(a, b)
+    finally:
+        pooled.close()
+        serial.close()
     with pytest.raises(ValueError, match="base must be"):
         TrackingBatch(h, walk, EnvSettings(envs=1, base="nope"), np.random.default_rng(0))
 
