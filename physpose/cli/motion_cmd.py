@@ -36,6 +36,13 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help="the expert's price on the residual wrench against the same tracking error (default 1; "
         "10 or 30: the residual as a last resort, which shows what the controller alone can balance)",
     )
+    tr.add_argument(
+        "--tracker",
+        default=None,
+        metavar="DIR",
+        help="a learned tracker (physpose train tracker: DIR/tracker.json) acts instead of the expert; its card "
+        "sets the residual price and bound",
+    )
     tr.set_defaults(func=_track)
 
     def usage(args: argparse.Namespace) -> int:
@@ -80,7 +87,19 @@ def _track(args: argparse.Namespace) -> int:
     if not args.residual_cost > 0:
         raise CliError(f"--residual-cost must be positive (got {args.residual_cost})")
     settings = ExpertSettings(residual_cost=args.residual_cost)
+    policy = None
+    if args.tracker is not None:
+        from physpose.errors import ModelCardError, PolicyError
+        from physpose.policies.tracker import TrackerPolicy
+
+        try:
+            policy = TrackerPolicy(args.tracker)
+        except (ModelCardError, PolicyError) as err:
+            raise CliError(str(err)) from err
+        settings = ExpertSettings(residual_cost=policy.card.expert_cost)
     bound = ResidualBound.none() if args.no_bound else ResidualBound(args.force_bound, args.torque_bound)
+    if policy is not None and policy.card.base == "expert" and not args.no_bound:
+        bound = policy.card.bound  # what it was trained with
     ds = _dataset(args)
     try:
         infos = ds.clips if args.clip == "all" else [ds.find(args.clip)]
@@ -100,7 +119,7 @@ def _track(args: argparse.Namespace) -> int:
         if mo.loop and mo.duration < args.seconds:
             mo = loop(mo, h, int(np.ceil(args.seconds / max(mo.duration, 1e-3))))
         n = min(mo.num_frames, round(args.seconds * mo.fps) + 1)
-        r = track(physics, mo.window(0, n), settings=settings)
+        r = track(physics, mo.window(0, n), settings=settings, policy=policy)
         joint_err = mean_joint_error_deg(h.joint_qpos(r.qpos), h.joint_qpos(r.ref_qpos))
         force = np.linalg.norm(r.residuals[:, :3], axis=1) / h.weight
         torque = np.linalg.norm(r.residuals[:, 3:], axis=1)

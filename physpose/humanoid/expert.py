@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -35,7 +36,7 @@ from physpose.humanoid.motion import Motion
 from physpose.humanoid.reference import Reference
 from physpose.humanoid.tasks import TrackingTask
 
-__all__ = ["Expert", "ExpertAction", "ExpertSettings", "TrackResult", "failing_frames", "track"]
+__all__ = ["Expert", "ExpertAction", "ExpertSettings", "StepPolicy", "TrackResult", "failing_frames", "track"]
 
 Array = NDArray[np.float64]
 
@@ -234,6 +235,12 @@ def failing_frames(
     return out
 
 
+class StepPolicy(Protocol):
+    """What acts instead of the expert in `track`: the action over [k, k+1] (physpose.policies.tracker)."""
+
+    def act(self, expert: Expert, reference: Reference, k: int) -> Action: ...
+
+
 def track(
     physics: Physics | None,
     motion: Motion,
@@ -242,8 +249,10 @@ def track(
     bound: ResidualBound = DEFAULT_BOUND,
     mode: PDMode | str = PDMode.POSITION,
     settings: ExpertSettings | None = None,
+    policy: StepPolicy | None = None,
 ) -> TrackResult:
-    """Run the expert along `motion` from its first frame; a failure resets to the reference, in place."""
+    """Run the expert (or `policy`, which may use it) along `motion` from its first frame; a failure resets
+    to the reference, in place."""
     physics = physics if physics is not None else Physics(bound=bound, mode=mode)
     h = physics.humanoid
     reference = Reference(motion, h)
@@ -263,12 +272,18 @@ def track(
     t_act = t_sim = 0.0
     for k in range(n - 1):
         t0 = time.perf_counter()
-        ea = expert.act(k)
+        if policy is None:
+            ea = expert.act(k)
+            action, need, sat = ea.action, ea.needed, ea.saturated
+        else:
+            action = policy.act(expert, reference, k)
+            need = np.zeros(6) if action.residual is None else np.asarray(action.residual)
+            sat = False
         t1 = time.perf_counter()
-        ts = env.step(ea.action)
+        ts = env.step(action)
         t_sim += time.perf_counter() - t1
         t_act += t1 - t0
-        targets[k], needed[k], saturated[k] = ea.action.targets, ea.needed, ea.saturated
+        targets[k], needed[k], saturated[k] = action.targets, need, sat
         residuals[k] = ts.report.residual if ts.report is not None else 0.0
         ref_k = reference.qpos(k + 1)
         healthy[k + 1] = abs(physics.head_height() - reference.kinematics.head_height[k + 1]) < 0.15

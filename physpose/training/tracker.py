@@ -37,6 +37,7 @@ from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
 from physpose.humanoid.retarget import loop
 from physpose.policies.normalizer import Normalizer, RunningNormalizer
+from physpose.policies.tracker import TrackerCard
 from physpose.resources import data_dir
 from physpose.training.checkpoint import Checkpointer, rng_state, set_rng_state
 from physpose.training.toolkit import (
@@ -350,15 +351,34 @@ def main(args: TrackerArgs | None = None) -> Path:
         save()
     finally:
         env.close()
-    return _finish(st, policy, dim, out, t_wall)
+    return _finish(st, policy, dim, out, t_wall, args)
 
 
-def _finish(st: dict[str, Any], policy: nn.Module, dim: int, out: Path, t_wall: float) -> Path:
+def _finish(st: dict[str, Any], policy: nn.Module, dim: int, out: Path, t_wall: float, args: TrackerArgs) -> Path:
     best = st["best"]
     if best is not None:
         policy.load_state_dict({k: torch.as_tensor(v) for k, v in best["policy"].items()})
         norm = Normalizer.from_dict(best["norm"])
         errors = _export(policy, norm, out, dim)
+        TrackerCard(
+            base=args.base,
+            expert_cost=args.expert_cost,
+            bound_bw=args.bound_bw,
+            bound_nm=args.bound_nm,
+            action_scale=args.action_scale,
+            feature_size=dim,
+            files={"tracker": "tracker.onnx"},
+            licence="Apache-2.0 (trained here on the motion library's clips; see ../shared/data/README.md for theirs)",
+            training={
+                "control_steps": st["samples"],
+                "iterations": st["iteration"],
+                "wall_seconds": round(st["spent"], 1),
+                "cpu_seconds": round(st["cpu"], 1),
+                "clip_types": args.clip_types,
+                "seed": args.seed,
+            },
+            metrics={k: v for k, v in best.items() if k not in ("policy", "norm")},
+        ).save(out)
     else:
         errors = {}
     summary = {

@@ -15,6 +15,7 @@ torch = pytest.importorskip("torch", reason="training needs the [train] extra")
 
 from physpose.humanoid.model import Humanoid  # noqa: E402
 from physpose.policies.onnx import OnnxNet  # noqa: E402
+from physpose.policies.tracker import TrackerCard  # noqa: E402
 from physpose.training.tracker import _gae, clips, main  # noqa: E402
 from physpose.training.tracker_config import TrackerArgs  # noqa: E402
 from physpose.training.tracker_env import EnvSettings, TrackingBatch  # noqa: E402
@@ -104,3 +105,30 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     dim = int(net.session.get_inputs()[0].shape[1])
     x = np.zeros((2, dim), np.float32)
     assert net.run(feature=x)["action"].shape == (2, Humanoid().model.nu)
+    # its card reads back (hash checked), and `motion track --tracker` follows a clip with it
+    card = TrackerCard.from_file(out)
+    assert card.base == "reference" and card.feature_size == dim and card.training["control_steps"] == 384
+    from physpose.cli.main import main as cli
+
+    assert cli(["motion", "track", "walker/0walk_forward", "--seconds", "1", "--tracker", str(out)]) == 0
+    # the same network on the expert base: the expert plans, its residual is held to the card's bound
+    expert_card = replace(card, base="expert", bound_bw=0.05, bound_nm=10.0, expert_cost=30.0)
+    expert_card.save(out)
+    from physpose.humanoid.control import ResidualBound
+    from physpose.humanoid.env import Physics
+    from physpose.humanoid.expert import ExpertSettings, track
+    from physpose.policies.tracker import TrackerPolicy
+
+    policy = TrackerPolicy(out)
+    h = Humanoid()
+    walk = [m for m in clips(TrackerArgs(clip_types="walk"), "train", h) if "humanoid3d_walk" in m.name][0]
+    r = track(
+        Physics(h, bound=ResidualBound(0.05, 10.0)),
+        walk.window(0, 20),
+        settings=ExpertSettings(residual_cost=30.0),
+        policy=policy,
+    )
+    force = np.linalg.norm(r.residuals[:, :3], axis=1) / h.weight
+    assert 0 < force.max() <= 0.05 + 1e-9
+    (out / "tracker.onnx").write_bytes(b"not a network")
+    assert cli(["motion", "track", "walker/0walk_forward", "--seconds", "1", "--tracker", str(out)]) == 2
