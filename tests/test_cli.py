@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -80,6 +81,16 @@ def test_bad_input_is_one_clear_line(args: list[str], message: str) -> None:
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+def test_offscreen_rendering_adds_no_line_to_an_error() -> None:
+    """Under MUJOCO_GL=egl, `import mujoco` makes PyOpenGL log an INFO line; a command's error stays one line."""
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    args = [sys.executable, "-m", "physpose", "motion", "track", "walk", "--residual-cost", "0"]
+    result = subprocess.run(args, capture_output=True, text=True, timeout=120, env=env)
+    assert result.returncode == 2 and result.stderr.strip().splitlines() == [
+        "physpose motion: error: --residual-cost must be positive (got 0.0)"
+    ], result.stderr
 
 
 NOWHERE = ["--zenoh-endpoint", "tcp/127.0.0.1:9"]  # parameters are checked before any network is joined

@@ -58,6 +58,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="[%(levelname)s] [%(name)s] %(message)s",
         stream=sys.stderr,
     )
+    # INFO from a library is not for our user: `import mujoco` under MUJOCO_GL=egl (offscreen rendering, as
+    # the README sets it) makes PyOpenGL log "No OpenGL_accelerate module loaded" on every command
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -121,7 +121,7 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
 
     policy = TrackerPolicy(out)
     h = Humanoid()
-    walk = [m for m in clips(TrackerArgs(clip_types="walk"), "train", h) if "humanoid3d_walk" in m.name][0]
+    walk = next(m for m in clips(TrackerArgs(clip_types="walk"), "train", h) if "humanoid3d_walk" in m.name)
     r = track(
         Physics(h, bound=ResidualBound(0.05, 10.0)),
         walk.window(0, 20),
