@@ -36,6 +36,7 @@ from physpose.humanoid.dataset import MotionDataset
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
 from physpose.humanoid.retarget import loop
+from physpose.errors import CheckpointError
 from physpose.policies.normalizer import Normalizer, RunningNormalizer
 from physpose.policies.tracker import TrackerCard
 from physpose.resources import data_dir
@@ -53,7 +54,21 @@ from physpose.training.toolkit import (
 from physpose.training.tracker_config import TrackerArgs
 from physpose.training.tracker_env import EnvSettings, TrackingBatch
 
-__all__ = ["clips", "main", "validate"]
+__all__ = ["NOT_THE_RUN", "clips", "main", "validate"]
+
+# arguments that do not shape what a run learns: a resumed run may change them (where it writes, how long it
+# sits, how many processes plan the expert: the same plans either way)
+NOT_THE_RUN = (
+    "out",
+    "checkpoint",
+    "checkpoint_minutes",
+    "resume",
+    "sitting_minutes",
+    "stop_after_steps",
+    "minutes",
+    "expert_workers",
+    "data",
+)
 
 Array = NDArray[np.float64]
 
@@ -226,12 +241,7 @@ def main(args: TrackerArgs | None = None) -> Path:
     opt = torch.optim.Adam(policy.parameters(), lr=args.lr)
     vopt = torch.optim.Adam(value.parameters(), lr=args.value_lr)
     running = RunningNormalizer(dim)
-    run = {
-        k: v
-        for k, v in vars(args).items()
-        if k
-        not in ("out", "checkpoint", "checkpoint_minutes", "resume", "sitting_minutes", "stop_after_steps", "minutes")
-    }
+    run = {k: v for k, v in vars(args).items() if k not in NOT_THE_RUN}
     ck = Checkpointer(
         Path(args.checkpoint or out / "tracker.ckpt"),
         60 * args.checkpoint_minutes,
@@ -240,7 +250,11 @@ def main(args: TrackerArgs | None = None) -> Path:
     )
     st: dict[str, Any] = {"iteration": 0, "samples": 0, "spent": 0.0, "cpu": 0.0, "curve": [], "val": [], "best": None}
     if args.resume:
-        saved = ck.load(run)
+        saved = ck.load()
+        was = {k: v for k, v in (saved.get("run") or {}).items() if k not in NOT_THE_RUN}
+        if was != run:
+            diff = sorted(k for k in set(was) | set(run) if was.get(k) != run.get(k))
+            raise CheckpointError(f"{ck.path}: written by a run with other arguments ({', '.join(diff)})")
         policy.load_state_dict(saved["policy"])
         value.load_state_dict(saved["value"])
         opt.load_state_dict(saved["opt"])

@@ -13,6 +13,7 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="training needs the [train] extra")
 
+from physpose.errors import CheckpointError  # noqa: E402
 from physpose.humanoid.model import Humanoid  # noqa: E402
 from physpose.policies.onnx import OnnxNet  # noqa: E402
 from physpose.policies.tracker import TrackerCard  # noqa: E402
@@ -96,6 +97,8 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     assert ck.is_file() and not (out / "tracker.onnx").exists()
     first = torch.load(ck, weights_only=True)["state"]
     assert first["iteration"] == 3 and first["samples"] == 3 * 8 * 16
+    with pytest.raises(CheckpointError, match=r"other arguments \(std\)"):
+        main(TrackerArgs(quick=True, out=str(out), resume=True, std=0.5, threads=1, clip_types="walk,turn_left"))
     main(TrackerArgs(quick=True, out=str(out), resume=True, minutes=1e-6, threads=1, clip_types="walk,turn_left"))
     summary = json.loads((out / "training.json").read_text())
     assert summary["iterations"] == 3 and summary["control_steps"] == 384  # resumed, then the budget was over
