@@ -32,11 +32,11 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from physpose.errors import CheckpointError
 from physpose.humanoid.dataset import MotionDataset
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
 from physpose.humanoid.retarget import loop
-from physpose.errors import CheckpointError
 from physpose.policies.normalizer import Normalizer, RunningNormalizer
 from physpose.policies.tracker import TrackerCard
 from physpose.resources import data_dir
