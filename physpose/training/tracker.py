@@ -290,6 +290,7 @@ def main(args: TrackerArgs | None = None) -> Path:
                 "norm": {"count": running.count, "mean": running.mean.tolist(), "m2": running.m2.tolist()},
             }
         )
+        _plot(st, ck.path.with_suffix(".png"))  # the curves so far, beside the checkpoint
 
     t_cpu_mark = [t_cpu]
     try:

@@ -94,7 +94,7 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     out = tmp_path / "tracker"
     main(TrackerArgs(quick=True, out=str(out), stop_after_steps=3, threads=1, clip_types="walk,turn_left"))
     ck = out / "tracker.ckpt"
-    assert ck.is_file() and not (out / "tracker.onnx").exists()
+    assert ck.is_file() and ck.with_suffix(".png").is_file() and not (out / "tracker.onnx").exists()
     first = torch.load(ck, weights_only=True)["state"]
     assert first["iteration"] == 3 and first["samples"] == 3 * 8 * 16
     with pytest.raises(CheckpointError, match=r"other arguments \(std\)"):
