@@ -22,6 +22,7 @@ The residual force is not used at all: what the policy learns is to keep the bod
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -228,6 +229,9 @@ def main(args: TrackerArgs | None = None) -> Path:
         alive=args.alive,
         threads=args.threads,
         expert_workers=args.expert_workers,
+        ref_noise_m=args.ref_noise_m,
+        ref_noise_rad=args.ref_noise_rad,
+        ref_noise_rho=args.ref_noise_rho,
         base=args.base,
         expert_cost=args.expert_cost,
         bound_bw=args.bound_bw,
@@ -251,7 +255,9 @@ def main(args: TrackerArgs | None = None) -> Path:
     st: dict[str, Any] = {"iteration": 0, "samples": 0, "spent": 0.0, "cpu": 0.0, "curve": [], "val": [], "best": None}
     if args.resume:
         saved = ck.load()
-        was = {k: v for k, v in (saved.get("run") or {}).items() if k not in NOT_THE_RUN}
+        # a checkpoint from before an argument existed ran with that argument's default
+        defaults = {f.name: f.default for f in dataclasses.fields(TrackerArgs) if f.name not in NOT_THE_RUN}
+        was = defaults | {k: v for k, v in (saved.get("run") or {}).items() if k not in NOT_THE_RUN}
         if was != run:
             diff = sorted(k for k in set(was) | set(run) if was.get(k) != run.get(k))
             raise CheckpointError(f"{ck.path}: written by a run with other arguments ({', '.join(diff)})")

@@ -32,6 +32,9 @@ class TrackerArgs:
         "base expert: processes that plan it (0: the trainer's own process); run the trainer with OMP_NUM_THREADS=1, "
         "or numpy's BLAS threads in it take the cores from the workers",
     )
+    ref_noise_m: float = arg(0.0, "noise on the reference's root position the policy sees, m (per episode 0..this)")
+    ref_noise_rad: float = arg(0.0, "noise on its root orientation and joint angles, rad (per episode 0..this)")
+    ref_noise_rho: float = arg(0.7, "step-to-step correlation of that noise (AR(1))")
     action_scale: float = arg(0.25, "rad of servo-target offset per unit of action")
     std: float = arg(0.3, "exploration std of the Gaussian policy (action units)")
     lr: float = arg(3e-4, "policy learning rate")

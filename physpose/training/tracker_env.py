@@ -12,7 +12,9 @@ at `expert_cost`, its residual bounded by `bound_bw` / `bound_nm`) plans toward 
 state: a correction on top of a controller that tracks but cannot balance without help (residual policy
 learning). The reward is EgoPose's imitation
 reward in the heading frame (physpose.humanoid.rewards, the estimation weights) plus `alive` per step.
-Observation: physpose.simpoe.features.control_features of the state and the next reference frame.
+Observation: physpose.simpoe.features.control_features of the state and the next reference frame; with
+`ref_noise_*` that frame is seen through AR(1) noise, as an estimator's fits are (the reward stays against the
+clean frame).
 """
 
 from __future__ import annotations
@@ -56,6 +58,12 @@ class EnvSettings:
     bound_bw: float = 0.05  # the residual force bound of the expert base (body weights)
     bound_nm: float = 10.0  # and its torque bound (N m)
     expert_workers: int = 0  # processes that plan the expert base (0: in this process)
+    # the reference as an estimate would give it: AR(1) noise in the tangent space of each next frame's qpos
+    # (what the policy sees and the base aims at; the reward is against the clean frame), its size drawn per
+    # episode uniformly between 0 and these standard deviations
+    ref_noise_m: float = 0.0  # root position (m)
+    ref_noise_rad: float = 0.0  # root orientation and joint angles (rad)
+    ref_noise_rho: float = 0.7  # correlation of the noise from one control step to the next
 
 
 @dataclass
@@ -104,6 +112,11 @@ class TrackingBatch:
         self.end = np.zeros(b, dtype=np.int64)
         self.steps = np.zeros(b, dtype=np.int64)
         self._next_clip = 0
+        nv = humanoid.model.nv
+        self._sigma = np.concatenate([np.full(3, settings.ref_noise_m), np.full(nv - 3, settings.ref_noise_rad)])
+        self._noisy = bool(self._sigma.any())
+        self.noise = np.zeros((b, nv))
+        self.noise_scale = np.zeros(b)
         for i in range(b):
             self._reset(i)
 
@@ -126,13 +139,27 @@ class TrackingBatch:
         self.refs[i], self.clip[i], self.frame[i] = ref, c, start
         self.end[i] = min(last, start + s.horizon)
         self.steps[i] = 0
+        if self._noisy:  # drawn only when there is noise: a run without it keeps its random stream
+            self.noise_scale[i] = self.rng.uniform()
+            self.noise[i] = self.noise_scale[i] * self._sigma * self.rng.standard_normal(self._sigma.size)
 
-    def _obs(self, i: int, state: Array) -> Array:
+    def _advance_noise(self, i: int) -> None:
+        rho = self.s.ref_noise_rho
+        eps = self.rng.standard_normal(self._sigma.size)
+        self.noise[i] = rho * self.noise[i] + np.sqrt(1.0 - rho**2) * self.noise_scale[i] * self._sigma * eps
+
+    def goal(self, i: int) -> tuple[Array, Array]:
+        """Row i's next reference frame as the policy sees it: (qpos with this step's noise, qvel)."""
         k = int(self.frame[i])
         ref = self.refs[i]
-        return control_features(
-            self.h, self.physics.qpos(state), self.physics.qvel(state), ref.qpos(k + 1), ref.qvel(k + 1)
-        )
+        q = ref.qpos(k + 1)
+        if self._noisy:
+            mujoco.mj_integratePos(self.h.model, q, self.noise[i], 1.0)
+        return q, ref.qvel(k + 1)
+
+    def _obs(self, i: int, state: Array) -> Array:
+        q, v = self.goal(i)
+        return control_features(self.h, self.physics.qpos(state), self.physics.qvel(state), q, v)
 
     def observe(self) -> Array:
         return np.stack([self._obs(i, self.states[i]) for i in range(self.s.envs)])
@@ -141,16 +168,9 @@ class TrackingBatch:
         """Each row's servo targets before the action (and the residual wrench the expert plans)."""
         hq = self.h.actuator_qpos
         b = self.s.envs
+        goals = [(*self.goal(i), self.refs[i].qacc(int(self.frame[i]))) for i in range(b)]
         if self._expert is None:
-            return np.stack([self.refs[i].qpos(int(self.frame[i]) + 1)[hq] for i in range(b)]), None
-        goals = [
-            (
-                self.refs[i].qpos(int(self.frame[i]) + 1),
-                self.refs[i].qvel(int(self.frame[i]) + 1),
-                self.refs[i].qacc(int(self.frame[i])),
-            )
-            for i in range(b)
-        ]
+            return np.stack([g[0][hq] for g in goals]), None
         if self._pool is None:
             return self._expert.plan(self.states, goals)
         parts = np.array_split(np.arange(b), self.s.expert_workers)
@@ -176,6 +196,8 @@ class TrackingBatch:
         for i in range(b):
             self.frame[i] += 1
             self.steps[i] += 1
+            if self._noisy:
+                self._advance_noise(i)
             k = int(self.frame[i])
             kin = self.kinematics[self.clip[i]]
             q, v = self.physics.qpos(out.states[i]), self.physics.qvel(out.states[i])

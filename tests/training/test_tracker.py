@@ -90,6 +90,30 @@ def test_the_expert_base_plans_the_targets_and_a_small_bounded_residual() -> Non
         TrackingBatch(h, walk, EnvSettings(envs=1, base="nope"), np.random.default_rng(0))
 
 
+def test_the_reference_can_be_seen_through_correlated_noise() -> None:
+    h = Humanoid()
+    walk = [m for m in clips(TrackerArgs(clip_types="walk"), "train", h) if "humanoid3d_walk" in m.name][:1]
+    s = EnvSettings(envs=16, horizon=100, ref_noise_rad=0.1, ref_noise_m=0.05, ref_noise_rho=0.9)
+    env = TrackingBatch(h, walk, s, np.random.default_rng(2))
+    clean = TrackingBatch(h, walk, replace(s, ref_noise_rad=0.0, ref_noise_m=0.0), np.random.default_rng(2))
+    try:
+        hq = h.actuator_qpos
+        seen = []
+        for _ in range(12):
+            seen.append([env.goal(i)[0][hq] - env.refs[i].qpos(int(env.frame[i]) + 1)[hq] for i in range(16)])
+            env.step(np.zeros((16, h.model.nu)))
+        err = np.asarray(seen)  # (steps, rows, joints)
+        rms = np.sqrt((err**2).mean(axis=(0, 2)))
+        assert 0.0 < rms.max() <= 0.2 and rms.min() < rms.max() / 2  # sizes drawn per episode, up to 0.1 rad
+        corr = np.corrcoef(err[:-1].ravel(), err[1:].ravel())[0, 1]
+        assert 0.8 < corr < 0.97  # rho 0.9 from one step to the next
+        q, _ = clean.goal(0)
+        np.testing.assert_array_equal(q, clean.refs[0].qpos(int(clean.frame[0]) + 1))  # no noise: the frame
+    finally:
+        env.close()
+        clean.close()
+
+
 def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     out = tmp_path / "tracker"
     main(TrackerArgs(quick=True, out=str(out), stop_after_steps=3, threads=1, clip_types="walk,turn_left"))
@@ -97,6 +121,10 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     assert ck.is_file() and ck.with_suffix(".png").is_file() and not (out / "tracker.onnx").exists()
     first = torch.load(ck, weights_only=True)["state"]
     assert first["iteration"] == 3 and first["samples"] == 3 * 8 * 16
+    saved = torch.load(ck, weights_only=True)  # as written before the noise arguments existed
+    for key in ("ref_noise_m", "ref_noise_rad", "ref_noise_rho"):
+        del saved["run"][key]
+    torch.save(saved, ck)
     with pytest.raises(CheckpointError, match=r"other arguments \(std\)"):
         main(TrackerArgs(quick=True, out=str(out), resume=True, std=0.5, threads=1, clip_types="walk,turn_left"))
     main(TrackerArgs(quick=True, out=str(out), resume=True, minutes=1e-6, threads=1, clip_types="walk,turn_left"))
