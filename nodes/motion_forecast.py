@@ -60,9 +60,9 @@ class MotionForecastParams:
     background: bool = param(True, "forecast on a worker thread (false: in the callback; deterministic)")
     stale_s: float = param(0.5, "a person whose last pose is this much older than the newest is dropped", above=0.0)
     max_gap_s: float = param(
-        0.4,
-        "a longer gap between a person's poses starts their past over (0.4: poses at 3 Hz or faster, as a "
-        "loaded machine's body_pose, still make a past)",
+        0.6,
+        "a longer gap between a person's poses starts their past over (0.6: poses at 2 Hz or faster, as a "
+        "loaded machine's jerky body_pose, still make a past; the 0.5 s past is interpolated across the gaps)",
         above=0.0,
     )
     ego_id: int = param(0, "the id under which the ego_pose input's person is forecast", low=0)

@@ -120,7 +120,7 @@ def test_people_by_id_bad_poses_and_staleness() -> None:
 
 def test_slow_poses_still_make_a_past_and_a_long_gap_starts_it_over() -> None:
     """A loaded machine's body_pose comes at 5 Hz with jitter (gaps of 0.15-0.35 s): forecasts still come;
-    a gap longer than max_gap_s (0.4 s) starts the person's past over."""
+    a gap longer than max_gap_s (0.6 s) starts the person's past over."""
     params = {"background": False, "report_s": 0.0}
     node = MotionForecastNode(NodeOptions(context=Context(), parameter_overrides=params))
     r = NodeRig(node, inputs={"/body_poses": POSES}, outputs={"/pose_forecast": FORECAST})
@@ -130,6 +130,6 @@ def test_slow_poses_still_make_a_past_and_a_long_gap_starts_it_over() -> None:
         t += round(gap * 1e9)
         r.send(many(header=header(t, "ground"), ids=np.array([1], np.uint32), poses=[pose_msg(t)]), "/body_poses")
     assert len(r.received["/pose_forecast"]) >= 1 and len(node.people[1].stamps) == 6
-    t += round(0.5 * 1e9)  # longer than max_gap_s
+    t += round(0.7 * 1e9)  # longer than max_gap_s
     r.send(many(header=header(t, "ground"), ids=np.array([1], np.uint32), poses=[pose_msg(t)]), "/body_poses")
     assert len(node.people[1].stamps) == 1
