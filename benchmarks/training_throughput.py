@@ -47,7 +47,7 @@ def main() -> int:
 
     import mujoco
 
-    from physpose.humanoid.batch import BatchPhysics
+    from physpose.humanoid.batch import SPEC, BatchPhysics
     from physpose.humanoid.control import Action
     from physpose.humanoid.env import Physics
     from physpose.humanoid.expert import track
@@ -59,16 +59,9 @@ def main() -> int:
     mo = load_motion(args.motion, h, 1.0 / h.control_dt)
     tr = track(ph, mo.window(0, min(mo.num_frames, 40)))
     rng = np.random.default_rng(0)
-    spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    states, targets = [], []
-    for k in range(len(tr.targets)):
-        h.reset(tr.qpos[k], tr.qvel[k])
-        s = np.empty(mujoco.mj_stateSize(m, spec))
-        mujoco.mj_getState(m, h.data, s, spec)
-        states.append(s)
-        targets.append(tr.targets[k])
-    states_a, targets_a = np.asarray(states), np.asarray(targets)
-    assert states_a.shape[1] > m.nq + m.nv
+    n_states = len(tr.targets)
+    states_a = BatchPhysics(h).states(tr.qpos[:n_states], tr.qvel[:n_states])
+    targets_a = np.asarray(tr.targets)
     n = h.substeps
 
     def physics_step() -> None:
@@ -82,7 +75,7 @@ def main() -> int:
     def raw_step() -> None:
         for i in range(args.steps):
             k = i % len(states_a)
-            mujoco.mj_setState(m, d, states_a[k], spec)
+            mujoco.mj_setState(m, d, states_a[k], SPEC)
             d.ctrl[:] = targets_a[k] + 0.02 * rng.standard_normal(m.nu)
             mujoco.mj_step(m, d, n)
 

@@ -270,6 +270,8 @@ def _run_body(args: argparse.Namespace) -> int:
     for m in args.models:
         if not (Path(m) / "simpoe.json").is_file():
             raise CliError(f"--models {m}: no SimPoE model card (simpoe.json) there")
+    if args.root_gains is not None and not all(g > 0 for g in args.root_gains):
+        raise CliError(f"--root-gains {' '.join(map(str, args.root_gains))}: must be positive")
     if args.rows is not None:
         from physpose.evaluation.body import ROWS
 
@@ -287,8 +289,6 @@ def _run_body(args: argparse.Namespace) -> int:
         models=args.models,
         root_gains=None if args.root_gains is None else tuple(args.root_gains),
     )
-    if args.root_gains is not None and not all(g > 0 for g in args.root_gains):
-        raise CliError(f"--root-gains {' '.join(map(str, args.root_gains))}: must be positive")
     if args.rows:
         opts = replace(opts, rows=tuple(args.rows))
     try:

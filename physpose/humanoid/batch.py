@@ -85,12 +85,6 @@ class BatchPhysics:
             mujoco.mj_getState(m, d, out[i], SPEC)
         return out
 
-    def state_of(self, data: mujoco.MjData) -> Array:
-        """The row of one MjData's full state (a Physics' world, say)."""
-        out = np.empty(self.nstate)
-        mujoco.mj_getState(self.humanoid.model, data, out, SPEC)
-        return out
-
     def qpos(self, states: Array) -> Array:
         return np.asarray(states[..., self._qpos])
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -22,6 +23,9 @@ from numpy.typing import NDArray
 from physpose.humanoid import quat
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
+
+if TYPE_CHECKING:
+    from physpose.humanoid.rewards import HeadingTerms
 
 __all__ = ["Anchor", "Reference", "ReferenceKinematics"]
 
@@ -54,6 +58,16 @@ class ReferenceKinematics:
     root_tilt: Array
     root_velocity: Array
     head_height: Array
+
+    def terms(self, k: int) -> HeadingTerms:
+        """Frame k's side of the imitation reward (physpose.humanoid.rewards.reward_from_terms)."""
+        return (
+            self.local_quats[k],
+            self.end_effectors[k],
+            float(self.root_height[k]),
+            self.root_tilt[k],
+            self.root_velocity[k],
+        )
 
 
 class Reference:

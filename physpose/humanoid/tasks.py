@@ -83,14 +83,7 @@ class TrackingTask:
         kin = self.reference.kinematics
         k = self.frame
         sim = heading_frame_terms(physics.humanoid, physics.data, physics.qpos, physics.qvel)
-        ref = (
-            kin.local_quats[k],
-            kin.end_effectors[k],
-            float(kin.root_height[k]),
-            kin.root_tilt[k],
-            kin.root_velocity[k],
-        )
-        terms = reward_from_terms(sim, ref, self.weights)
+        terms = reward_from_terms(sim, kin.terms(k), self.weights)
         reg = 1.0
         if report is not None:
             reg = residual_reward(physics.bound.normalized(report.residual, physics.humanoid.weight), self.residual_k)

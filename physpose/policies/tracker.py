@@ -87,7 +87,8 @@ class TrackerCard(ModelCard, kind="tracker"):
 
     @property
     def bound(self) -> ResidualBound:
-        return ResidualBound(self.bound_bw, self.bound_nm) if self.base == "expert" else ResidualBound(0.0, 0.0)
+        """The expert base's residual bound (the reference base applies no residual)."""
+        return ResidualBound(self.bound_bw, self.bound_nm)
 
 
 class TrackerPolicy:

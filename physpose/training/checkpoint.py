@@ -53,8 +53,10 @@ class Checkpointer:
         self._last = time.monotonic()
         return self.path
 
-    def load(self, run: dict[str, Any] | None = None) -> dict[str, Any]:
-        """The saved state; with `run`, its "run" entry must equal it (the same arguments that shape the run)."""
+    def load(self, run: dict[str, Any] | None = None, defaults: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The saved state; with `run`, its "run" entry must equal it (the same arguments that shape the run).
+        With `defaults` (every argument that shapes a run, with its default), only those are compared, and one
+        the saved run lacks (written before the argument existed) is taken at its default."""
         if not self.path.is_file():
             raise CheckpointError(f"{self.path}: no checkpoint to resume from")
         try:
@@ -63,11 +65,13 @@ class Checkpointer:
             raise CheckpointError(f"{self.path}: not a readable checkpoint ({type(err).__name__}: {err})") from err
         if not isinstance(state, dict) or "stage" not in state:
             raise CheckpointError(f"{self.path}: not a physpose training checkpoint")
-        if run is not None and state.get("run") != run:
-            diff = sorted(
-                k for k in set(run) | set(state.get("run") or {}) if run.get(k) != (state.get("run") or {}).get(k)
-            )
-            raise CheckpointError(f"{self.path}: written by a run with other arguments ({', '.join(diff)})")
+        if run is not None:
+            was = state.get("run") or {}
+            if defaults is not None:
+                was = {k: was.get(k, v) for k, v in defaults.items()}
+            if was != run:
+                diff = sorted(k for k in set(run) | set(was) if run.get(k) != was.get(k))
+                raise CheckpointError(f"{self.path}: written by a run with other arguments ({', '.join(diff)})")
         return state
 
 

@@ -33,12 +33,12 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from physpose.errors import CheckpointError
 from physpose.humanoid.dataset import MotionDataset
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
 from physpose.humanoid.retarget import loop
 from physpose.policies.normalizer import Normalizer, RunningNormalizer
+from physpose.policies.onnx import OnnxNet
 from physpose.policies.tracker import TrackerCard
 from physpose.resources import data_dir
 from physpose.training.checkpoint import Checkpointer, rng_state, set_rng_state
@@ -55,7 +55,7 @@ from physpose.training.toolkit import (
 from physpose.training.tracker_config import TrackerArgs
 from physpose.training.tracker_env import EnvSettings, TrackingBatch
 
-__all__ = ["NOT_THE_RUN", "clips", "main", "validate"]
+__all__ = ["NOT_THE_RUN", "clips", "env_settings", "main", "validate"]
 
 # arguments that do not shape what a run learns: a resumed run may change them (where it writes, how long it
 # sits, how many processes plan the expert: the same plans either way)
@@ -151,24 +151,43 @@ def _update(
     )
 
 
+def env_settings(args: TrackerArgs) -> EnvSettings:
+    """The training environment's settings from the arguments."""
+    return EnvSettings(
+        envs=args.envs,
+        horizon=args.horizon,
+        action_scale=args.action_scale,
+        init_noise=args.init_noise,
+        alive=args.alive,
+        threads=args.threads,
+        expert_workers=args.expert_workers,
+        ref_noise_m=args.ref_noise_m,
+        ref_noise_rad=args.ref_noise_rad,
+        ref_noise_rho=args.ref_noise_rho,
+        base=args.base,
+        expert_cost=args.expert_cost,
+        bound_bw=args.bound_bw,
+        bound_nm=args.bound_nm,
+    )
+
+
 def validate(
     policy: nn.Module, norm: Normalizer, humanoid: Humanoid, motions: list[Motion], args: TrackerArgs
 ) -> dict[str, float]:
     """Each val clip from its first frame for `val_seconds` under the mean action: falls per minute (a fall
     restarts the clip at its first frame) and the mean joint error (deg)."""
     steps = round(args.val_seconds * 30)
-    s = EnvSettings(
+    s = dataclasses.replace(  # the same base, on the clean clips from their first frames, in this process
+        env_settings(args),
         envs=len(motions),
         horizon=steps,
-        action_scale=args.action_scale,
         init_noise=0.0,
         alive=0.0,
         threads=1,
         random_start=False,
-        base=args.base,
-        expert_cost=args.expert_cost,
-        bound_bw=args.bound_bw,
-        bound_nm=args.bound_nm,
+        expert_workers=0,
+        ref_noise_m=0.0,
+        ref_noise_rad=0.0,
     )
     env = TrackingBatch(humanoid, motions, s, np.random.default_rng(0))
     falls, err, reward, force = 0, [], [], []
@@ -202,8 +221,6 @@ def _export(policy: nn.Module, norm: Normalizer, out: Path, dim: int) -> dict[st
     export_onnx(
         net, (x,), out / "tracker.onnx", ["feature"], ["action"], {"feature": {0: "batch"}, "action": {0: "batch"}}
     )
-    from physpose.policies.onnx import OnnxNet
-
     with torch.no_grad():
         want = net(x)
     return require_close({"tracker": onnx_error(OnnxNet(out / "tracker.onnx"), {"feature": x}, {"action": want})})
@@ -221,23 +238,7 @@ def main(args: TrackerArgs | None = None) -> Path:
     rng = np.random.default_rng(args.seed)
     h = Humanoid()
     train, val = clips(args, "train", h), clips(args, "val", h)
-    settings = EnvSettings(
-        envs=args.envs,
-        horizon=args.horizon,
-        action_scale=args.action_scale,
-        init_noise=args.init_noise,
-        alive=args.alive,
-        threads=args.threads,
-        expert_workers=args.expert_workers,
-        ref_noise_m=args.ref_noise_m,
-        ref_noise_rad=args.ref_noise_rad,
-        ref_noise_rho=args.ref_noise_rho,
-        base=args.base,
-        expert_cost=args.expert_cost,
-        bound_bw=args.bound_bw,
-        bound_nm=args.bound_nm,
-    )
-    env = TrackingBatch(h, train, settings, rng)
+    env = TrackingBatch(h, train, env_settings(args), rng)
     obs = env.observe()
     dim, nu = obs.shape[1], h.model.nu
     policy = mlp(dim, nu, [args.hidden, args.hidden], zero_last=True)
@@ -254,13 +255,8 @@ def main(args: TrackerArgs | None = None) -> Path:
     )
     st: dict[str, Any] = {"iteration": 0, "samples": 0, "spent": 0.0, "cpu": 0.0, "curve": [], "val": [], "best": None}
     if args.resume:
-        saved = ck.load()
-        # a checkpoint from before an argument existed ran with that argument's default
         defaults = {f.name: f.default for f in dataclasses.fields(TrackerArgs) if f.name not in NOT_THE_RUN}
-        was = defaults | {k: v for k, v in (saved.get("run") or {}).items() if k not in NOT_THE_RUN}
-        if was != run:
-            diff = sorted(k for k in set(was) | set(run) if was.get(k) != run.get(k))
-            raise CheckpointError(f"{ck.path}: written by a run with other arguments ({', '.join(diff)})")
+        saved = ck.load(run, defaults)
         policy.load_state_dict(saved["policy"])
         value.load_state_dict(saved["value"])
         opt.load_state_dict(saved["opt"])
@@ -275,13 +271,14 @@ def main(args: TrackerArgs | None = None) -> Path:
         st = saved["state"]
         print(f"resumed at iteration {st['iteration']} ({st['samples']} control steps)", flush=True)
     budget = Budget(60 * args.minutes, st["spent"])
-    t_wall, t_cpu = time.monotonic(), time.process_time()
+    t_wall = time.monotonic()
+    cpu_mark = [time.process_time()]  # CPU time is added to the state at each save
     b, t_len = args.envs, args.rollout_steps
 
     def save() -> None:
         st["spent"] = budget.spent()
-        st["cpu"] += time.process_time() - t_cpu_mark[0]
-        t_cpu_mark[0] = time.process_time()
+        st["cpu"] += time.process_time() - cpu_mark[0]
+        cpu_mark[0] = time.process_time()
         ck.save(
             {
                 "stage": "ppo",
@@ -298,7 +295,6 @@ def main(args: TrackerArgs | None = None) -> Path:
         )
         _plot(st, ck.path.with_suffix(".png"))  # the curves so far, beside the checkpoint
 
-    t_cpu_mark = [t_cpu]
     try:
         while not budget.over():
             norm = running.frozen()
@@ -377,6 +373,7 @@ def main(args: TrackerArgs | None = None) -> Path:
 
 def _finish(st: dict[str, Any], policy: nn.Module, dim: int, out: Path, t_wall: float, args: TrackerArgs) -> Path:
     best = st["best"]
+    kept = None if best is None else {k: v for k, v in best.items() if k not in ("policy", "norm")}
     if best is not None:
         policy.load_state_dict({k: torch.as_tensor(v) for k, v in best["policy"].items()})
         norm = Normalizer.from_dict(best["norm"])
@@ -398,7 +395,7 @@ def _finish(st: dict[str, Any], policy: nn.Module, dim: int, out: Path, t_wall: 
                 "clip_types": args.clip_types,
                 "seed": args.seed,
             },
-            metrics={k: v for k, v in best.items() if k not in ("policy", "norm")},
+            metrics=kept or {},
         ).save(out)
     else:
         errors = {}
@@ -407,7 +404,7 @@ def _finish(st: dict[str, Any], policy: nn.Module, dim: int, out: Path, t_wall: 
         "control_steps": st["samples"],
         "wall_seconds": round(st["spent"], 1),
         "cpu_seconds": round(st["cpu"], 1),
-        "kept": None if best is None else {k: v for k, v in best.items() if k not in ("policy", "norm")},
+        "kept": kept,
         "val": st["val"],
         "curve": st["curve"],
         "onnx_error": errors,

@@ -97,13 +97,14 @@ class TrackingBatch:
             ResidualBound(settings.bound_bw, settings.bound_nm) if settings.base == "expert" else ResidualBound.none()
         )
         self.physics = BatchPhysics(humanoid, threads=settings.threads, bound=bound)
-        self._expert: _ExpertPlanner | None = None
-        self._pool: Any = None
-        if settings.base == "expert":
+        self._expert: _ExpertPlanner | None = None  # plans the expert base here, or
+        self._pool: Any = None  # in worker processes
+        if settings.base == "expert" and settings.expert_workers > 0:
+            self._pool = _pool(settings)
+        elif settings.base == "expert":
             self._expert = _ExpertPlanner(settings.bound_bw, settings.bound_nm, settings.expert_cost)
-            if settings.expert_workers > 0:
-                self._pool = _pool(settings)
         self._data = mujoco.MjData(humanoid.model)
+        self._head = humanoid.model.body("head").id
         b = settings.envs
         self.states = np.empty((b, self.physics.nstate))
         self.refs: list[Reference] = [None] * b  # type: ignore[list-item]
@@ -119,6 +120,7 @@ class TrackingBatch:
         self.noise_scale = np.zeros(b)
         for i in range(b):
             self._reset(i)
+        self.obs_size = self._obs(0, self.states[0]).size
 
     def _reset(self, i: int) -> None:
         h, s = self.h, self.s
@@ -168,10 +170,10 @@ class TrackingBatch:
         """Each row's servo targets before the action (and the residual wrench the expert plans)."""
         hq = self.h.actuator_qpos
         b = self.s.envs
+        if self.s.base == "reference":
+            return np.stack([self.goal(i)[0][hq] for i in range(b)]), None
         goals = [(*self.goal(i), self.refs[i].qacc(int(self.frame[i]))) for i in range(b)]
-        if self._expert is None:
-            return np.stack([g[0][hq] for g in goals]), None
-        if self._pool is None:
+        if self._expert is not None:
             return self._expert.plan(self.states, goals)
         parts = np.array_split(np.arange(b), self.s.expert_workers)
         jobs = [(self.states[p], [goals[i] for i in p]) for p in parts if len(p)]
@@ -188,11 +190,10 @@ class TrackingBatch:
         reward = np.zeros(b)
         terminated = out.unstable.copy()
         truncated = np.zeros(b, dtype=bool)
-        final_obs = None
+        final_obs = np.zeros((b, self.obs_size))
         joint_error = np.zeros(b)
         episodes: list[int] = []
         m, d = h.model, self._data
-        head = m.body("head").id
         for i in range(b):
             self.frame[i] += 1
             self.steps[i] += 1
@@ -205,33 +206,19 @@ class TrackingBatch:
                 d.qpos[:] = q
                 mujoco.mj_kinematics(m, d)
                 ref = self.refs[i]
-                terminated[i] = d.xpos[head, 2] < kin.head_height[k] - s.head_drop
+                terminated[i] = d.xpos[self._head, 2] < kin.head_height[k] - s.head_drop
                 sim = heading_frame_terms(h, d, q, v)
-                want = (
-                    kin.local_quats[k],
-                    kin.end_effectors[k],
-                    float(kin.root_height[k]),
-                    kin.root_tilt[k],
-                    kin.root_velocity[k],
-                )
-                reward[i] = reward_from_terms(sim, want, ESTIMATION_WEIGHTS).total + s.alive
+                reward[i] = reward_from_terms(sim, kin.terms(k), ESTIMATION_WEIGHTS).total + s.alive
                 joint_error[i] = float(np.abs(q[hq] - ref.motion.qpos[k, hq]).mean())
                 ref.follow(k, q)
             truncated[i] = not terminated[i] and k >= self.end[i]
             if truncated[i]:
-                if final_obs is None:
-                    final_obs = np.zeros((b, 0))
-                row = self._obs(i, out.states[i])
-                if final_obs.shape[1] == 0:
-                    final_obs = np.zeros((b, row.size))
-                final_obs[i] = row
+                final_obs[i] = self._obs(i, out.states[i])
             if terminated[i] or truncated[i]:
                 episodes.append(int(self.steps[i]))
                 self._reset(i)
             else:
                 self.states[i] = out.states[i]
-        if final_obs is None:
-            final_obs = np.zeros((b, 0))
         force = np.linalg.norm(out.residual[:, :3], axis=1) / h.weight
         return StepResult(reward, terminated, truncated, final_obs, joint_error, force, episodes)
 
