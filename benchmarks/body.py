@@ -20,7 +20,7 @@ Medians and p99 over the frames after the first 5, with ratios against 1 person.
 to 2 cores (the development machine has 2).
 
     .venv/bin/python benchmarks/body.py [--motion walker/turn_right0] [--seconds 4] [--people 1 3 5]
-                                        [--policy default|none|FOLDER]
+                                        [--policy default|none|FOLDER] [--tracker DIR]
 """
 
 from __future__ import annotations
@@ -83,12 +83,13 @@ def _run(
     models: tuple[OnnxModel, OnnxModel],
     policy: str | None,
     detect_async: bool,
+    tracker: str | None = None,
 ) -> dict[str, tuple[float, float]]:
     landmarks, detector = models
     bp = BlazePose(landmarks, detector, BlazePoseConfig(max_people=n, detect_every=10, detect_async=detect_async))
     index = list(landmarks.card.decoder.landmarks)
     names = list(landmarks.card.keypoints)
-    est = BodyEstimator(cal, ground, BodySettings(max_people=n, policy=policy))
+    est = BodyEstimator(cal, ground, BodySettings(max_people=n, policy=policy, tracker=tracker))
     det, lmk, fit, ref, pol, sim, tracker, step, latency = [], [], [], [], [], [], [], [], []
     found = 0
     for image, stamp in zip(images, stamps, strict=True):
@@ -160,6 +161,13 @@ def main() -> None:
     ap.add_argument(
         "--policy", default="default", help="SimPoE model folder (default: models/simpoe; none: the expert alone)"
     )
+    ap.add_argument(
+        "--tracker",
+        default=None,
+        metavar="DIR",
+        help="a learned tracker (physpose train tracker) acts instead of the expert and SimPoE's control; its "
+        "'policy' stage is then the tracker's expert plan and network (default: none)",
+    )
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > 2:
         os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:2])
@@ -172,10 +180,15 @@ def main() -> None:
         assert landmarks.card.decoder.detector is not None
         models = (landmarks, OnnxModel(landmarks.card.decoder.detector, threads))
         for mode in args.detect:
-            print(f"\npolicy: {args.policy}; BlazePose onnxruntime threads: {threads}; newcomers' detector: {mode}\n")
+            print(
+                f"\npolicy: {args.policy}; tracker: {args.tracker}; BlazePose onnxruntime threads: {threads}; newcomers' detector: {mode}\n"
+            )
             _table(
                 args.people,
-                {n: _run(n, images, cal, ground, stamps, models, policy, mode == "async") for n in args.people},
+                {
+                    n: _run(n, images, cal, ground, stamps, models, policy, mode == "async", args.tracker)
+                    for n in args.people
+                },
             )
 
 

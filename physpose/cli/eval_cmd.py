@@ -132,6 +132,13 @@ def add_parser(subparsers: Any) -> None:
         help="the physics rows' expert gains on the root's tilt, heading and horizontal position, rad/s "
         "(default: the estimator's 8 8 8)",
     )
+    b.add_argument(
+        "--tracker",
+        default=None,
+        metavar="DIR",
+        help="the learned tracker of the tracker rows (physpose train tracker: DIR/tracker.json; default "
+        "models/tracker)",
+    )
     b.set_defaults(func=_run_body)
     m = sub.add_parser(
         "motion",
@@ -244,6 +251,7 @@ def _run_body(args: argparse.Namespace) -> int:
     from dataclasses import replace
     from pathlib import Path
 
+    from physpose.errors import ModelCardError
     from physpose.evaluation.body import (
         BODY_SEQUENCES,
         KEYPOINT_SOURCES,
@@ -272,6 +280,8 @@ def _run_body(args: argparse.Namespace) -> int:
             raise CliError(f"--models {m}: no SimPoE model card (simpoe.json) there")
     if args.root_gains is not None and not all(g > 0 for g in args.root_gains):
         raise CliError(f"--root-gains {' '.join(map(str, args.root_gains))}: must be positive")
+    if args.tracker is not None and not (Path(args.tracker) / "tracker.json").is_file():
+        raise CliError(f"--tracker {args.tracker}: no tracker model card (tracker.json) there")
     if args.rows is not None:
         from physpose.evaluation.body import ROWS
 
@@ -288,12 +298,13 @@ def _run_body(args: argparse.Namespace) -> int:
         data=args.data,
         models=args.models,
         root_gains=None if args.root_gains is None else tuple(args.root_gains),
+        tracker=args.tracker,
     )
     if args.rows:
         opts = replace(opts, rows=tuple(args.rows))
     try:
         results = evaluate(opts)
-    except (PolicyError, SimError, ValueError, FileNotFoundError) as err:
+    except (PolicyError, ModelCardError, SimError, ValueError, FileNotFoundError) as err:
         raise CliError(str(err)) from err
     print(markdown(results))
     if args.json:

@@ -96,7 +96,7 @@ def _track(args: argparse.Namespace) -> int:
             policy = TrackerPolicy(args.tracker)
         except (ModelCardError, PolicyError) as err:
             raise CliError(str(err)) from err
-        settings = ExpertSettings(residual_cost=policy.card.expert_cost)
+        settings = policy.expert_settings
     bound = ResidualBound.none() if args.no_bound else ResidualBound(args.force_bound, args.torque_bound)
     if policy is not None and policy.card.base == "expert" and not args.no_bound:
         bound = policy.card.bound  # what it was trained with

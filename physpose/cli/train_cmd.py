@@ -120,6 +120,8 @@ def _run_crossroad(args: argparse.Namespace) -> int:
 
 
 def _run_tracker(args: argparse.Namespace) -> int:
+    if args.export and not args.resume:
+        raise CliError("--export writes a checkpoint's kept policy: give --resume (and its --checkpoint)")
     return _run_script("tracker", "tracker_config", args)
 
 

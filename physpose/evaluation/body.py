@@ -74,6 +74,10 @@ ROWS: dict[str, dict[str, Any]] = {
     "SimPoE w/o ResAngle": {"policy": "default", "residual_angles": False},
     "SimPoE w/o ResForce": {"policy": "default", "residual": False},
     "SimPoE w/o fail-safe": {"policy": "default", "fail_safe": False},  # the value fail-safe off
+    # issue 22's learned tracker (physpose train tracker; "default": models/tracker, or --tracker) following
+    # the fit, and following the SimPoE refinement unit's pose instead of SimPoE's own control
+    "tracker": {"tracker": "default"},
+    "refinement + tracker": {"policy": "default", "tracker": "default"},
 }
 GROUND_TRUTH = "ground truth (simulated)"
 
@@ -132,6 +136,7 @@ class BodyEvalOptions:
     # several, the spread is over models x seeds
     root_gains: tuple[float, float, float] | None = None  # the physics rows' expert gains on the root's tilt,
     # heading and horizontal position (rad/s; None: the estimator's)
+    tracker: str | None = None  # the tracker rows' learned tracker folder (None: models/tracker)
     progress: Callable[[str], None] | None = field(default=None, repr=False)
 
 
@@ -309,15 +314,29 @@ def _model_version(folder: str) -> dict[str, Any]:
     return {"folder": str(folder), "card_sha256": sha256_file(card) if card.is_file() else None}
 
 
-def available_rows(rows: Sequence[str], models: Sequence[str] = ()) -> list[str]:
+def available_rows(rows: Sequence[str], models: Sequence[str] = (), tracker: str | None = None) -> list[str]:
     """The rows that can run now: KinPose always; the physics rows with physpose.simpoe; the SimPoE rows
-    when a model is given or models/simpoe holds a card."""
+    when a model is given or models/simpoe holds a card; the tracker rows when a tracker is given or
+    models/tracker holds one."""
     if _estimator_module() is None:
         return [r for r in rows if not ROWS[r].get("physics", True)]
+    from physpose.cards import default_model_dir as family_dir
+    from physpose.policies.tracker import TrackerCard
     from physpose.simpoe.card import CARD_NAME, default_model_dir
 
     have_model = bool(models) or (default_model_dir() / CARD_NAME).is_file()
-    return [r for r in rows if have_model or "policy" not in ROWS[r]]
+    have_tracker = tracker is not None or (family_dir("tracker") / TrackerCard.card_name).is_file()
+    return [r for r in rows if (have_model or "policy" not in ROWS[r]) and (have_tracker or "tracker" not in ROWS[r])]
+
+
+def _params(name: str, o: BodyEvalOptions, gains: dict[str, Any], model: str | None = None) -> dict[str, Any]:
+    """The BodySettings keywords of row `name`: its own, the root gains, the SimPoE model and the tracker."""
+    params = ROWS[name] | gains
+    if model is not None and "policy" in params:
+        params["policy"] = model
+    if o.tracker is not None and "tracker" in params:
+        params["tracker"] = o.tracker
+    return params
 
 
 def _run_estimator(
@@ -418,7 +437,7 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
     unknown = [r for r in o.rows if r not in ROWS]
     if unknown:
         raise ValueError(f"unknown rows {', '.join(unknown)} (rows: {', '.join(ROWS)})")
-    rows = available_rows(o.rows, o.models)
+    rows = available_rows(o.rows, o.models, o.tracker)
     gains = _root_gains(o.root_gains)
     version = _estimator_version()  # of the source as imported now (it may be edited while this runs)
     if o.keypoints == "noisy":
@@ -450,7 +469,7 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
             row: dict[str, Any] = {}
             for name in [r for r in rows if "policy" not in ROWS[r]]:
                 _say(o, f"estimating {seq.label}: {name}")
-                run = _run_estimator(ROWS[name] | gains, cal, ground, stamps, kp, names)
+                run = _run_estimator(_params(name, o, gains), cal, ground, stamps, kp, names)
                 row[name] = run_metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
             row[GROUND_TRUTH] = ground_truth_metrics(seq.arrays)
             models = list(o.models) or ["default"]
@@ -458,7 +477,7 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
                 mrow = dict(row)
                 for name in [r for r in rows if "policy" in ROWS[r]]:
                     _say(o, f"estimating {seq.label}: {name}" + (f" (model {model})" if o.models else ""))
-                    run = _run_estimator(ROWS[name] | gains | {"policy": model}, cal, ground, stamps, kp, names)
+                    run = _run_estimator(_params(name, o, gains, model), cal, ground, stamps, kp, names)
                     mrow[name] = run_metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
                 label = seq.label if len(models) == 1 else f"{seq.label}|m{j}"
                 results["sequences"][label] = mrow

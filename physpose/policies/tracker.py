@@ -19,11 +19,11 @@ from typing import Any, ClassVar, Self
 import numpy as np
 from numpy.typing import NDArray
 
-from physpose.cards import ModelCard
+from physpose.cards import ModelCard, default_model_dir
 from physpose.errors import ModelCardError
 from physpose.humanoid.control import Action, ResidualBound
 from physpose.humanoid.env import Physics
-from physpose.humanoid.expert import Expert
+from physpose.humanoid.expert import Expert, ExpertSettings
 from physpose.humanoid.reference import Reference
 from physpose.policies.onnx import OnnxNet
 from physpose.simpoe.features import control_features
@@ -94,8 +94,8 @@ class TrackerCard(ModelCard, kind="tracker"):
 class TrackerPolicy:
     """A trained tracker: `act(expert, reference, k)` is its action for step k -> k+1."""
 
-    def __init__(self, folder: str | Path, threads: int = 1) -> None:
-        self.card = TrackerCard.from_file(folder)
+    def __init__(self, folder: str | Path | None = None, threads: int = 1) -> None:
+        self.card = TrackerCard.from_file(default_model_dir("tracker") if folder is None else folder)
         self.net = OnnxNet(self.card.file_path("tracker"), self.card.sha256["tracker"], threads)
 
     def offsets(self, physics: Physics, q_next: Array, v_next: Array) -> Array:
@@ -106,17 +106,26 @@ class TrackerPolicy:
         a = self.net.run(feature=f[None].astype(np.float32))["action"][0]
         return np.asarray(a, dtype=np.float64) * self.card.action_scale
 
-    def act(self, expert: Expert, reference: Reference, k: int) -> Action:
-        """The action over [k, k+1]: the base (PD toward frame k+1, or the expert's plan toward it) plus the
-        policy's offsets, from the expert's physics' current state."""
+    @property
+    def expert_settings(self) -> ExpertSettings:
+        """The expert it was trained on top of (its base `expert`; its residual priced at `expert_cost`)."""
+        return ExpertSettings(residual_cost=self.card.expert_cost)
+
+    def act_to(self, expert: Expert, q_next: Array, v_next: Array, a_ff: Array | None = None) -> Action:
+        """The action over the next control step toward (q_next, v_next) from the expert's physics' current
+        state: the base (PD toward q_next, or the expert's plan toward it, fed `a_ff` forward) plus the
+        policy's offsets. The expert should be built with `expert_settings`."""
         physics = expert.physics
         h = physics.humanoid
-        q_next, v_next = reference.qpos(k + 1), reference.qvel(k + 1)
         if self.card.base == "reference":
-            targets, residual = q_next[h.actuator_qpos].copy(), np.zeros(6)
+            targets, residual = np.asarray(q_next, dtype=np.float64)[h.actuator_qpos].copy(), np.zeros(6)
         else:
-            base = expert.act_to(q_next, v_next, reference.qacc(k)).action
+            base = expert.act_to(q_next, v_next, a_ff).action
             targets = np.asarray(base.targets, dtype=np.float64).copy()
             residual = np.zeros(6) if base.residual is None else np.asarray(base.residual, dtype=np.float64)
             residual, _ = self.card.bound.clip(residual, h.weight)
         return Action(targets=targets + self.offsets(physics, q_next, v_next), residual=residual)
+
+    def act(self, expert: Expert, reference: Reference, k: int) -> Action:
+        """The action over [k, k+1] toward the reference's frame k+1 (`act_to`)."""
+        return self.act_to(expert, reference.qpos(k + 1), reference.qvel(k + 1), reference.qacc(k))

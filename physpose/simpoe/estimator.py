@@ -39,6 +39,12 @@ value of each state is published; with the card's fail-safe threshold kappa > 0 
 physpose.policies.failsafe (EgoPose's: a value below kappa times its running mean for the card's number of
 frames in a row) resets the humanoid to the fit before the step's own failure checks would.
 
+With a learned tracker (`tracker`: a folder of `physpose train tracker`, physpose.policies.tracker), the
+tracker acts instead of the expert and of a policy's control generation (a policy still refines the fit):
+the expert of its card (its residual price) plans toward the leashed fit, the card's bound holds the
+residual, and the network's servo-target offsets are added, as in its training. The same failure checks
+and resets apply; it has no value function, so no value fail-safe.
+
 One world per person, not several humanoids in one MuJoCo model: Physics, the Controller and the expert
 address one humanoid's qpos, dofs and actuators; MuJoCo's instability check resets the whole data (one
 person's blow-up would teleport all of them); and people seen by one camera never touch, so a shared
@@ -52,7 +58,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import mujoco
 import numpy as np
@@ -71,6 +77,9 @@ from physpose.policies.failsafe import FailSafe
 from physpose.simpoe.features import control_features
 from physpose.simpoe.kinfit import KinematicFit, KinFitResult, KinFitSettings
 from physpose.simpoe.policy import SimpoePolicy
+
+if TYPE_CHECKING:
+    from physpose.policies.tracker import TrackerPolicy
 
 __all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person", "RootFilter"]
 
@@ -122,6 +131,9 @@ class BodySettings:
     meta_pd: bool = True  # with a policy: its meta-PD gains (False: unit gains, "w/o Meta-PD")
     residual_angles: bool = True  # with a policy: its PD target corrections (False: "w/o ResAngle")
     fail_safe: bool = True  # with a policy: the value fail-safe (when its card has a threshold)
+    tracker: str | None = None  # a learned tracker's folder (physpose train tracker; "default": models/tracker)
+    # acts instead of `expert` (and of a policy's control generation; a policy still refines the fit): its
+    # base expert at the card's residual cost and bound, plus its offsets
 
 
 class ControlPolicy(Protocol):
@@ -267,6 +279,14 @@ class BodyEstimator:
             policy = SimpoePolicy(None if settings.policy == "default" else settings.policy)
         self.policy = policy
         self.hook = hook
+        self.tracker: TrackerPolicy | None = None
+        if settings.tracker is not None and settings.physics:
+            # imported here: the tracker's features are this package's (physpose.simpoe.features)
+            from physpose.policies.tracker import TrackerPolicy
+
+            self.tracker = TrackerPolicy(None if settings.tracker == "default" else settings.tracker)
+            if self.tracker.card.base == "expert":
+                self._bound = self.tracker.card.bound if settings.residual else ResidualBound(0.0, 0.0)
         card = getattr(policy, "card", None)
         self._kappa = float(getattr(card, "fail_safe_kappa", 0.0)) if settings.fail_safe else 0.0
         self._consecutive = int(getattr(card, "fail_safe_consecutive", 1))
@@ -281,7 +301,7 @@ class BodyEstimator:
             physics = Physics(bound=self._bound)
             humanoid = physics.humanoid
             env = Environment(physics, FreeTask())
-            expert = Expert(physics, None, s.expert)
+            expert = Expert(physics, None, s.expert if self.tracker is None else self.tracker.expert_settings)
         else:
             humanoid, physics, env, expert = Humanoid(), None, None, None
         fit = KinematicFit(humanoid, names, self.calibration, self.ground, s.fit)
@@ -395,12 +415,15 @@ class BodyEstimator:
                 applied = []
                 for _ in range(steps):
                     q_goal = self._leashed(ph, q_fit)
-                    if s.lead:
-                        expert = person.expert.act_to(q_goal, v_fit, a_ff)
+                    if self.tracker is not None:  # the learned tracker toward the fit, instead of the expert
+                        tp = time.perf_counter()
+                        action = self.tracker.act_to(person.expert, q_goal, v_fit, a_ff)
+                        self.times.policy += time.perf_counter() - tp
+                    elif s.lead:
+                        action = person.expert.act_to(q_goal, v_fit, a_ff).action
                     else:
-                        expert = person.expert.act_to(q_prev, v_ref, a_ff)
-                    action = expert.action
-                    if self.policy is not None:
+                        action = person.expert.act_to(q_prev, v_ref, a_ff).action
+                    if self.policy is not None and self.tracker is None:
                         tp = time.perf_counter()
                         action, value = self._control(person, action, q_goal, v_fit)
                         self.times.policy += time.perf_counter() - tp

@@ -11,13 +11,17 @@ One readable script in CleanRL's shape; what it steps is physpose.training.track
 - observation normaliser: running estimates (physpose.policies.normalizer) until `norm_steps`, then frozen;
 - val every `val_every` iterations: each val clip from its first frame for `val_seconds`, the mean action,
   falls per minute (a fall restarts the clip there) and the mean joint error; the iteration with the fewest
-  falls (then the least joint error) is kept;
+  falls (then the least joint error) is kept, among the checks of the current `val_seconds` (a longer val
+  set later replaces the kept one);
 - stops and resumes: physpose.training.checkpoint every `checkpoint_minutes`, at the sitting's end
   (`sitting_minutes`, `stop_after_steps`) and at the end of the budget; `--resume` goes on (the episodes in
-  flight start over);
+  flight start over); `--export` with `--resume` writes the kept policy of a run in progress and stops;
+- a curriculum stage is a new run from another's checkpoint (`init_from`: its policy, value and observation
+  statistics, fresh optimisers), e.g. the clean-reference tracker trained on noisy references;
 - at the end of the budget: the kept policy as ONNX (`tracker.onnx`: normalised-feature input folded in,
   feature -> action mean), `training.json` (the curve, the val history, samples, CPU time) and `curves.png`.
-The residual force is not used at all: what the policy learns is to keep the body up with its own joints.
+With `base="reference"` the residual force is not used at all: the policy keeps the body up with its own
+joints; with `base="expert"` it corrects a priced-out expert whose residual is bounded by the card.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from physpose.errors import CheckpointError
 from physpose.humanoid.dataset import MotionDataset
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
@@ -69,6 +74,9 @@ NOT_THE_RUN = (
     "minutes",
     "expert_workers",
     "data",
+    "val_every",  # val only watches: a longer or more frequent val picks among more, it does not change the run
+    "val_seconds",
+    "export",
 )
 
 Array = NDArray[np.float64]
@@ -213,6 +221,10 @@ def validate(
     }
 
 
+def _load_norm(running: RunningNormalizer, saved: dict[str, Any]) -> None:
+    running.count, running.mean, running.m2 = saved["count"], np.asarray(saved["mean"]), np.asarray(saved["m2"])
+
+
 def _export(policy: nn.Module, norm: Normalizer, out: Path, dim: int) -> dict[str, float]:
     net = nn.Sequential(Standardize(norm.mean, norm.std, norm.clip), policy)
     x = torch.randn(8, dim, dtype=torch.float32) * torch.as_tensor(norm.std, dtype=torch.float32) + torch.as_tensor(
@@ -233,6 +245,8 @@ def main(args: TrackerArgs | None = None) -> Path:
         args.norm_steps = 256
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.export and not args.resume:
+        raise ValueError("--export writes a checkpoint's kept policy: give --resume (and its --checkpoint)")
     torch.manual_seed(args.seed)
     torch.set_num_threads(max(1, args.threads))
     rng = np.random.default_rng(args.seed)
@@ -254,6 +268,15 @@ def main(args: TrackerArgs | None = None) -> Path:
         args.stop_after_steps,
     )
     st: dict[str, Any] = {"iteration": 0, "samples": 0, "spent": 0.0, "cpu": 0.0, "curve": [], "val": [], "best": None}
+    if args.init_from and not args.resume:  # a new stage: the other run's networks, this run's arguments
+        source = Checkpointer(Path(args.init_from)).load()
+        try:
+            policy.load_state_dict(source["policy"])
+            value.load_state_dict(source["value"])
+        except (KeyError, RuntimeError) as err:  # another width, observation or action size
+            raise CheckpointError(f"{args.init_from}: not a tracker of this shape ({err})") from err
+        _load_norm(running, source["norm"])
+        print(f"starting from {args.init_from} ({source['state']['samples']} control steps there)", flush=True)
     if args.resume:
         defaults = {f.name: f.default for f in dataclasses.fields(TrackerArgs) if f.name not in NOT_THE_RUN}
         saved = ck.load(run, defaults)
@@ -261,17 +284,16 @@ def main(args: TrackerArgs | None = None) -> Path:
         value.load_state_dict(saved["value"])
         opt.load_state_dict(saved["opt"])
         vopt.load_state_dict(saved["vopt"])
-        running.count, running.mean, running.m2 = (
-            saved["norm"]["count"],
-            np.asarray(saved["norm"]["mean"]),
-            np.asarray(saved["norm"]["m2"]),
-        )
+        _load_norm(running, saved["norm"])
         set_rng_state(rng, saved["rng"])
         torch.set_rng_state(saved["torch_rng"])
         st = saved["state"]
         print(f"resumed at iteration {st['iteration']} ({st['samples']} control steps)", flush=True)
     budget = Budget(60 * args.minutes, st["spent"])
     t_wall = time.monotonic()
+    if args.export:  # a sitting's kept policy, to measure it before the run is over
+        env.close()
+        return _finish(st, policy, dim, out, t_wall, args)
     cpu_mark = [time.process_time()]  # CPU time is added to the state at each save
     b, t_len = args.envs, args.rollout_steps
 
@@ -347,10 +369,19 @@ def main(args: TrackerArgs | None = None) -> Path:
                 f"falls/min {point['falls_per_min']:5.1f}  episode {point['episode_steps']:5.1f} steps"
             )
             if st["iteration"] % args.val_every == 0:
-                v = validate(policy, norm, h, val, args) | {"iteration": st["iteration"], "samples": st["samples"]}
+                v = validate(policy, norm, h, val, args) | {
+                    "iteration": st["iteration"],
+                    "samples": st["samples"],
+                    "val_seconds": args.val_seconds,
+                }
                 st["val"].append(v)
                 key = (v["falls_per_min"], v["joint_error_deg"])
-                if st["best"] is None or key < (st["best"]["falls_per_min"], st["best"]["joint_error_deg"]):
+                best = st["best"]  # one kept from a val of another length is not comparable: the new one replaces it
+                if (
+                    best is None
+                    or best.get("val_seconds", TrackerArgs.val_seconds) != args.val_seconds
+                    or key < (best["falls_per_min"], best["joint_error_deg"])
+                ):
                     st["best"] = v | {
                         "policy": {k: t.tolist() for k, t in policy.state_dict().items()},
                         "norm": norm.to_dict(),

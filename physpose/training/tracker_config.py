@@ -54,6 +54,14 @@ class TrackerArgs:
     resume: bool = arg(False, "go on from the checkpoint")
     sitting_minutes: float = arg(0.0, "stop this sitting after this many minutes, state saved (0: no limit)")
     stop_after_steps: int = arg(0, "stop this sitting after this many PPO iterations, state saved (0: no limit)")
+    init_from: str = arg(
+        "",
+        "a new run that starts from another run's checkpoint (its policy, value and observation statistics; "
+        "fresh optimisers): a curriculum stage, e.g. the clean tracker then trained on noisy references",
+    )
+    export: bool = arg(
+        False, "with --resume: write the checkpoint's kept policy (tracker.onnx, its card, the curves) and stop"
+    )
     quick: bool = arg(False, "a few iterations on 8 humanoids (tests): tiny budgets, not a model")
 
 

@@ -17,6 +17,7 @@ from physpose.evaluation.body import (
     SITE_GROUPS,
     BodyEvalOptions,
     KeypointNoise,
+    _params,
     available_rows,
     evaluate,
     noisy_keypoints,
@@ -94,6 +95,7 @@ def test_eval_body_prints_the_table_and_writes_json(tmp_path: Path, capsys: pyte
         (["--seeds", "0", "0"], "--seeds 0 0: must be distinct"),
         (["--motions", "no_such_clip", "--seconds", "2", "--seeds", "0"], "no_such_clip"),
         (["--motions", "walker/turn_right0", "--root-gains", "20", "0", "8"], "--root-gains 20.0 0.0 8.0: must be"),
+        (["--motions", "walker/turn_right0", "--tracker", "no_such_dir"], "--tracker no_such_dir: no tracker model"),
     ],
 )
 def test_eval_body_bad_input_is_one_error_line(
@@ -144,3 +146,15 @@ def test_noise_model_rejects_errors_no_mixture_has() -> None:
         _mixture_scales(3.0, 3.1, 0.15)
     s_in, s_out = _mixture_scales(2.1, 8.7, 0.15)
     assert 0 < s_in < s_out
+
+
+def test_the_tracker_rows_take_the_given_tracker_and_run_only_when_there_is_one() -> None:
+    o = BodyEvalOptions(tracker="my/tracker")
+    assert _params("refinement + tracker", o, {}, "my/simpoe") == {"policy": "my/simpoe", "tracker": "my/tracker"}
+    assert _params("tracker", BodyEvalOptions(), {}) == {"tracker": "default"}  # models/tracker
+    assert _params("SimPoE", o, {}, "m") == {"policy": "m"}  # no tracker where the row has none
+    assert "tracker" in available_rows(["KinPose", "tracker"], tracker="my/tracker")
+    from physpose.cards import default_model_dir
+
+    if not (default_model_dir("tracker") / "tracker.json").is_file():
+        assert available_rows(["KinPose", "tracker", "refinement + tracker"]) == ["KinPose"]

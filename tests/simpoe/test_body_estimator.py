@@ -4,6 +4,7 @@ kinematic fit within the residual bound, people are kept apart by track id and d
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 from conftest import Sequence
 
 from physpose.calibration import CameraCalibration
+from physpose.errors import ModelCardError
 from physpose.humanoid.control import DEFAULT_BOUND
 from physpose.humanoid.metrics import acceleration_error, foot_sliding, ground_penetration, mpjpe
 from physpose.humanoid.model import Humanoid
@@ -244,3 +246,64 @@ def test_a_far_fit_pulls_the_body_on_a_leash_instead_of_teleporting_it(seq: Sequ
     assert np.array_equal(near[2:], q[2:])  # height, orientation and joints are the fit's
     q[:2] = ph.qpos[:2] + np.array([0.1, 0.0])
     assert np.array_equal(est._leashed(ph, q), q)  # within the leash: the fit itself
+
+
+def _zero_tracker(folder: Path, base: str = "expert") -> Path:
+    """A learned tracker whose network offsets nothing (an all-zero MatMul): it acts as its base."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    from physpose.policies.tracker import TrackerCard
+    from physpose.simpoe.features import control_features
+
+    h = Humanoid()
+    dim = control_features(h, h.model.qpos0.copy(), np.zeros(h.nv), h.model.qpos0.copy(), np.zeros(h.nv)).size
+    w = numpy_helper.from_array(np.zeros((dim, h.model.nu), np.float32), "w")
+    graph = helper.make_graph(
+        [helper.make_node("MatMul", ["feature", "w"], ["action"])],
+        "zero_tracker",
+        [helper.make_tensor_value_info("feature", TensorProto.FLOAT, ["batch", dim])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", h.model.nu])],
+        [w],
+    )
+    folder.mkdir(parents=True, exist_ok=True)
+    onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]), str(folder / "tracker.onnx"))
+    TrackerCard(
+        base=base,
+        expert_cost=10.0,
+        bound_bw=0.05,
+        bound_nm=10.0,
+        action_scale=0.2,
+        feature_size=dim,
+        files={"tracker": "tracker.onnx"},
+        licence="test",
+    ).save(folder)
+    return folder
+
+
+def test_a_learned_tracker_acts_instead_of_the_expert_within_its_cards_bound(seq: Sequence, tmp_path: Path) -> None:
+    folder = _zero_tracker(tmp_path / "tracker")
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(tracker=str(folder)))
+    assert est.tracker is not None and est._bound == est.tracker.card.bound  # the card's bound, not 0.4 BW
+    out = [est.step(t, {3: (kp, seq.names)})[3] for t, kp in zip(seq.stamps[:30], seq.keypoints[:30], strict=True)]
+    person = est.people[3]
+    assert person.expert is not None and person.expert.settings.residual_cost == 10.0  # the base it learned on
+    force = np.array([np.linalg.norm(e.residual[:3]) for e in out]) / Humanoid().weight
+    assert force.max() <= 0.05 + 1e-9 and est.times.policy > 0
+    assert all(np.isfinite(e.qpos).all() for e in out) and person.steps >= 25
+    # nothing learned: the tracker is its base, the expert at the card's price and bound
+    from physpose.humanoid.control import ResidualBound
+    from physpose.humanoid.expert import ExpertSettings
+
+    base = BodySettings(expert=ExpertSettings(residual_cost=10.0), bound=ResidualBound(0.05, 10.0))
+    plain = BodyEstimator(seq.calibration, seq.ground, base)
+    same = [plain.step(t, {3: (kp, seq.names)})[3] for t, kp in zip(seq.stamps[:30], seq.keypoints[:30], strict=True)]
+    np.testing.assert_allclose([e.qpos for e in out], [e.qpos for e in same], atol=1e-9)
+    # a reference base applies no residual at all; a folder without a tracker is one clear error
+    ref = BodyEstimator(
+        seq.calibration, seq.ground, BodySettings(tracker=str(_zero_tracker(tmp_path / "r", "reference")))
+    )
+    e = [ref.step(t, {1: (kp, seq.names)})[1] for t, kp in zip(seq.stamps[:5], seq.keypoints[:5], strict=True)]
+    assert all(np.abs(x.residual).max() == 0 for x in e)
+    with pytest.raises(ModelCardError, match="tracker"):
+        BodyEstimator(seq.calibration, seq.ground, BodySettings(tracker=str(tmp_path / "nothing")))

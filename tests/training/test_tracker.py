@@ -119,7 +119,8 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     main(TrackerArgs(quick=True, out=str(out), stop_after_steps=3, threads=1, clip_types="walk,turn_left"))
     ck = out / "tracker.ckpt"
     assert ck.is_file() and ck.with_suffix(".png").is_file() and not (out / "tracker.onnx").exists()
-    first = torch.load(ck, weights_only=True)["state"]
+    first_saved = torch.load(ck, weights_only=True)
+    first, first_norm = first_saved["state"], first_saved["norm"]
     assert first["iteration"] == 3 and first["samples"] == 3 * 8 * 16
     saved = torch.load(ck, weights_only=True)  # as written before the noise arguments existed
     for key in ("ref_noise_m", "ref_noise_rad", "ref_noise_rho"):
@@ -127,6 +128,29 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     torch.save(saved, ck)
     with pytest.raises(CheckpointError, match=r"other arguments \(std\)"):
         main(TrackerArgs(quick=True, out=str(out), resume=True, std=0.5, threads=1, clip_types="walk,turn_left"))
+    # a sitting's kept policy exported without training on (to measure it before the run is over)
+    main(
+        TrackerArgs(
+            quick=True,
+            out=str(tmp_path / "kept"),
+            checkpoint=str(ck),
+            resume=True,
+            export=True,
+            threads=1,
+            clip_types="walk,turn_left",
+        )
+    )
+    assert TrackerCard.from_file(tmp_path / "kept").metrics["iteration"] == 2
+    assert torch.load(ck, weights_only=True)["state"]["iteration"] == 3  # the checkpoint itself untouched
+    with pytest.raises(ValueError, match="give --resume"):
+        main(TrackerArgs(quick=True, out=str(tmp_path / "kept2"), export=True, threads=1))
+    # a new stage from this run: its networks and observation statistics, a count of its own
+    stage = tmp_path / "stage2"
+    main(TrackerArgs(quick=True, out=str(stage), stop_after_steps=1, threads=1, init_from=str(ck), ref_noise_rad=0.05))
+    second = torch.load(stage / "tracker.ckpt", weights_only=True)
+    assert second["state"]["samples"] == 8 * 16 and second["norm"]["count"] > first_norm["count"]
+    with pytest.raises(CheckpointError, match="not a tracker of this shape"):
+        main(TrackerArgs(quick=True, out=str(stage / "x"), stop_after_steps=1, threads=1, init_from=str(ck), hidden=8))
     main(TrackerArgs(quick=True, out=str(out), resume=True, minutes=1e-6, threads=1, clip_types="walk,turn_left"))
     summary = json.loads((out / "training.json").read_text())
     assert summary["iterations"] == 3 and summary["control_steps"] == 384  # resumed, then the budget was over
