@@ -83,13 +83,13 @@ def _run(
     models: tuple[OnnxModel, OnnxModel],
     policy: str | None,
     detect_async: bool,
-    tracker: str | None = None,
+    tracker_dir: str | None = None,
 ) -> dict[str, tuple[float, float]]:
     landmarks, detector = models
     bp = BlazePose(landmarks, detector, BlazePoseConfig(max_people=n, detect_every=10, detect_async=detect_async))
     index = list(landmarks.card.decoder.landmarks)
     names = list(landmarks.card.keypoints)
-    est = BodyEstimator(cal, ground, BodySettings(max_people=n, policy=policy, tracker=tracker))
+    est = BodyEstimator(cal, ground, BodySettings(max_people=n, policy=policy, tracker=tracker_dir))
     det, lmk, fit, ref, pol, sim, tracker, step, latency = [], [], [], [], [], [], [], [], []
     found = 0
     for image, stamp in zip(images, stamps, strict=True):
@@ -181,7 +181,8 @@ def main() -> None:
         models = (landmarks, OnnxModel(landmarks.card.decoder.detector, threads))
         for mode in args.detect:
             print(
-                f"\npolicy: {args.policy}; tracker: {args.tracker}; BlazePose onnxruntime threads: {threads}; newcomers' detector: {mode}\n"
+                f"\npolicy: {args.policy}; tracker: {args.tracker}; BlazePose onnxruntime threads: {threads}; "
+                f"newcomers' detector: {mode}\n"
             )
             _table(
                 args.people,

@@ -12,7 +12,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.humanoid.model import Humanoid
-from physpose.humanoid.quat import de_heading, heading_rotation, mat, mul, rotate_z, yaw_quat
+from physpose.humanoid.quat import (
+    de_heading,
+    de_heading_rows,
+    heading_rotation,
+    heading_rotations,
+    mat,
+    mats,
+    mul,
+    rotate_z,
+    yaw_quat,
+)
 
 __all__ = [
     "FEATURE_LAYOUT",
@@ -20,6 +30,7 @@ __all__ = [
     "de_heading",
     "mirror_features",
     "state_features",
+    "state_features_rows",
     "state_from_features",
     "to_heading_frame",
 ]
@@ -48,19 +59,27 @@ POSE_DIMS = 33
 def state_features(humanoid: Humanoid, qpos: Array, qvel: Array) -> Array:
     """EgoPose's humanoid state z_t: root height, de-headed root orientation, joint angles, root linear
     and angular velocity in the heading frame, joint velocities (1 + 4 + 28 + 3 + 3 + 28 = 67 values)."""
+    rows = state_features_rows(humanoid, np.asarray(qpos, dtype=float)[None], np.asarray(qvel, dtype=float)[None])
+    return np.asarray(rows[0], dtype=np.float64)
+
+
+def state_features_rows(humanoid: Humanoid, qpos: Array, qvel: Array) -> Array:
+    """`state_features` of rows of states: qpos (B, nq), qvel (B, nv) -> (B, 67)."""
     q = np.asarray(qpos, dtype=float)
     v = np.asarray(qvel, dtype=float)
-    quat = q[3:7]
-    ang_world = mat(quat) @ v[3:6]  # free-joint angular velocity is in the body frame
+    quat = q[:, 3:7]
+    heading = heading_rotations(quat)
+    ang_world = np.einsum("bij,bj->bi", mats(quat), v[:, 3:6])  # free-joint angular velocity: body frame
     return np.concatenate(
         [
-            q[2:3],
-            de_heading(quat),
-            q[humanoid.actuator_qpos],
-            to_heading_frame(quat, v[:3]),
-            to_heading_frame(quat, ang_world),
-            v[humanoid.actuator_dof],
-        ]
+            q[:, 2:3],
+            de_heading_rows(quat),
+            q[:, humanoid.actuator_qpos],
+            np.einsum("bi,bij->bj", v[:, :3], heading),  # world vectors in the heading frame (to_heading_frame)
+            np.einsum("bi,bij->bj", ang_world, heading),
+            v[:, humanoid.actuator_dof],
+        ],
+        axis=1,
     )
 
 

@@ -16,10 +16,14 @@ from scipy.spatial.transform import Rotation
 __all__ = [
     "angle_between",
     "de_heading",
+    "de_heading_rows",
     "from_rotation",
     "heading_rotation",
+    "heading_rotations",
     "mat",
+    "mats",
     "mul",
+    "mul_rows",
     "rotate_z",
     "to_rotation",
     "wrap_angle",
@@ -56,6 +60,56 @@ def rotate_z(angle: float) -> Array:
 def heading_rotation(quat_wxyz: Array) -> Array:
     """Rotation matrix of the root's heading (its yaw about world z)."""
     return rotate_z(float(yaw(quat_wxyz)))
+
+
+def heading_rotations(quat_wxyz: Array) -> Array:
+    """Rotation matrices (..., 3, 3) of the headings of quaternions (..., 4)."""
+    a = yaw(quat_wxyz)
+    c, s = np.cos(a), np.sin(a)
+    out = np.zeros((*a.shape, 3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1], out[..., 2, 2] = c, -s, s, c, 1.0
+    return out
+
+
+def mul_rows(a: Array, b: Array) -> Array:
+    """Hamilton products a * b of rows of quaternions (..., 4)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def mats(quat_wxyz: Array) -> Array:
+    """Rotation matrices (..., 3, 3) of rows of quaternions (..., 4), normalised first (as MuJoCo's)."""
+    q = np.asarray(quat_wxyz, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def de_heading_rows(quat_wxyz: Array) -> Array:
+    """`de_heading` of rows of quaternions (..., 4)."""
+    q = np.asarray(quat_wxyz, dtype=np.float64)
+    half = -0.5 * yaw(q)
+    inv = np.zeros(q.shape)
+    inv[..., 0], inv[..., 3] = np.cos(half), np.sin(half)
+    out = mul_rows(inv, q)
+    return np.where(out[..., :1] >= 0, out, -out)
 
 
 def mul(a: Array, b: Array) -> Array:

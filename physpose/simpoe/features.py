@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from physpose.humanoid import quat
-from physpose.humanoid.features import state_features, to_heading_frame
+from physpose.humanoid.features import state_features_rows
 from physpose.humanoid.model import Humanoid
 from physpose.simpoe.kinfit import KinematicFit
 
@@ -20,6 +20,7 @@ __all__ = [
     "REFINE_OUTPUT",
     "apply_update",
     "control_features",
+    "control_features_rows",
     "pose_update",
     "refine_features",
 ]
@@ -66,15 +67,25 @@ def pose_update(humanoid: Humanoid, qpos: Array, target: Array) -> Array:
 
 def control_features(humanoid: Humanoid, qpos: Array, qvel: Array, target_q: Array, target_v: Array) -> Array:
     """The control generation unit's input: the simulated state and the refined target."""
+    rows = [np.asarray(x, dtype=np.float64)[None] for x in (qpos, qvel, target_q, target_v)]
+    return np.asarray(control_features_rows(humanoid, *rows)[0], dtype=np.float64)
+
+
+def control_features_rows(humanoid: Humanoid, qpos: Array, qvel: Array, target_q: Array, target_v: Array) -> Array:
+    """`control_features` of rows (B, nq), (B, nv), (B, nq), (B, nv) -> (B, CONTROL_FEATURES): the batched
+    tracker's observations in one pass."""
     hq = humanoid.actuator_qpos
-    rel = quat.to_rotation(qpos[3:7]).inv() * quat.to_rotation(target_q[3:7])
-    heading = quat.heading_rotation(qpos[3:7])
+    rel = quat.to_rotation(qpos[:, 3:7]).inv() * quat.to_rotation(target_q[:, 3:7])
+    heading = quat.heading_rotations(qpos[:, 3:7])
+    # the relative rotation vector, world frame (R(q) r), then in the heading frame (H^T R(q) r)
+    world = np.einsum("bij,bj->bi", quat.mats(qpos[:, 3:7]), rel.as_rotvec())
     return np.concatenate(
         [
-            state_features(humanoid, qpos, qvel),
-            state_features(humanoid, target_q, target_v),
-            target_q[hq] - qpos[hq],
-            heading.T @ quat.mat(qpos[3:7]) @ rel.as_rotvec(),
-            to_heading_frame(qpos[3:7], target_q[:3] - qpos[:3]),
-        ]
+            state_features_rows(humanoid, qpos, qvel),
+            state_features_rows(humanoid, target_q, target_v),
+            target_q[:, hq] - qpos[:, hq],
+            np.einsum("bji,bj->bi", heading, world),
+            np.einsum("bi,bij->bj", target_q[:, :3] - qpos[:, :3], heading),
+        ],
+        axis=1,
     )

@@ -36,7 +36,7 @@ from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
 from physpose.humanoid.reference import Reference, ReferenceKinematics, reference_kinematics
 from physpose.humanoid.rewards import ESTIMATION_WEIGHTS, heading_frame_terms, reward_from_terms
-from physpose.simpoe.features import control_features
+from physpose.simpoe.features import control_features_rows
 
 __all__ = ["EnvSettings", "StepResult", "TrackingBatch"]
 
@@ -120,7 +120,7 @@ class TrackingBatch:
         self.noise_scale = np.zeros(b)
         for i in range(b):
             self._reset(i)
-        self.obs_size = self._obs(0, self.states[0]).size
+        self.obs_size = self._obs(np.arange(1), self.states[:1]).shape[1]
 
     def _reset(self, i: int) -> None:
         h, s = self.h, self.s
@@ -159,12 +159,14 @@ class TrackingBatch:
             mujoco.mj_integratePos(self.h.model, q, self.noise[i], 1.0)
         return q, ref.qvel(k + 1)
 
-    def _obs(self, i: int, state: Array) -> Array:
-        q, v = self.goal(i)
-        return control_features(self.h, self.physics.qpos(state), self.physics.qvel(state), q, v)
+    def _obs(self, rows: NDArray[np.int64], states: Array) -> Array:
+        """The observations of `rows` in `states` (one per row), in one batched pass."""
+        goals = [self.goal(int(i)) for i in rows]
+        tq, tv = np.array([g[0] for g in goals]), np.array([g[1] for g in goals])
+        return control_features_rows(self.h, self.physics.qpos(states), self.physics.qvel(states), tq, tv)
 
     def observe(self) -> Array:
-        return np.stack([self._obs(i, self.states[i]) for i in range(self.s.envs)])
+        return self._obs(np.arange(self.s.envs), self.states)
 
     def _base(self) -> tuple[Array, Array | None]:
         """Each row's servo targets before the action (and the residual wrench the expert plans)."""
@@ -212,8 +214,8 @@ class TrackingBatch:
                 joint_error[i] = float(np.abs(q[hq] - ref.motion.qpos[k, hq]).mean())
                 ref.follow(k, q)
             truncated[i] = not terminated[i] and k >= self.end[i]
-            if truncated[i]:
-                final_obs[i] = self._obs(i, out.states[i])
+            if truncated[i]:  # seen before the row starts over (its goal: the frame it was cut at)
+                final_obs[i] = self._obs(np.array([i]), out.states[i : i + 1])[0]
             if terminated[i] or truncated[i]:
                 episodes.append(int(self.steps[i]))
                 self._reset(i)

@@ -49,3 +49,38 @@ def test_reward_terms_hand_computed(dataset: MotionDataset) -> None:
     bent = q.copy()
     bent[h.actuator_qpos[list(h.hinge_names).index("right_elbow")]] -= 0.3  # one joint off by 0.3 rad
     assert egopose_reward(h, bent, v, q, v).pose == pytest.approx(np.exp(-2.0 * 0.09))
+
+
+def test_rows_of_states_give_each_rows_features() -> None:
+    """The batched features (the trainer's observations) are the one-state features of each row, and the
+    quaternion helpers on rows equal MuJoCo's on one."""
+    from physpose.humanoid import quat
+    from physpose.humanoid.features import state_features_rows
+    from physpose.simpoe.features import control_features, control_features_rows
+
+    h = Humanoid()
+    rng = np.random.default_rng(4)
+    n = 12
+    q = np.tile(h.model.qpos0, (n, 1))
+    q[:, :3] += rng.normal(size=(n, 3))
+    r = rng.normal(size=(n, 4))
+    q[:, 3:7] = r / np.linalg.norm(r, axis=1, keepdims=True)
+    q[:, 7:] += rng.normal(0.0, 0.3, (n, h.nq - 7))
+    v = rng.normal(size=(n, h.nv))
+    tq, tv = q[::-1].copy(), v[::-1].copy()
+    rows = control_features_rows(h, q, v, tq, tv)
+    assert rows.shape == (n, 168)
+    for i in range(n):
+        np.testing.assert_allclose(rows[i], control_features(h, q[i], v[i], tq[i], tv[i]), atol=1e-12)
+        np.testing.assert_allclose(state_features_rows(h, q, v)[i], state_features(h, q[i], v[i]), atol=1e-12)
+        np.testing.assert_allclose(quat.mats(q[:, 3:7])[i], quat.mat(q[i, 3:7]), atol=1e-12)
+        np.testing.assert_allclose(quat.mul_rows(q[:, 3:7], tq[:, 3:7])[i], quat.mul(q[i, 3:7], tq[i, 3:7]), atol=1e-12)
+        np.testing.assert_allclose(quat.de_heading_rows(q[:, 3:7])[i], quat.de_heading(q[i, 3:7]), atol=1e-12)
+        np.testing.assert_allclose(quat.heading_rotations(q[:, 3:7])[i], quat.heading_rotation(q[i, 3:7]), atol=1e-12)
+    # a state turned about world z and moved on the floor has the same features (the heading frame)
+    turn = quat.yaw_quat(0.7)
+    q2, v2 = q[0].copy(), v[0].copy()
+    q2[:2] += [3.0, -2.0]
+    q2[3:7] = quat.mul(turn, q2[3:7])
+    v2[:3] = quat.rotate_z(0.7) @ v2[:3]
+    np.testing.assert_allclose(state_features(h, q2, v2), state_features(h, q[0], v[0]), atol=1e-12)
