@@ -16,8 +16,10 @@ the interval from frame k-1 to k drives the humanoid toward fit k with the fits'
 that velocity as feed-forward acceleration; PD feedback on the whole state takes up the simulation's
 drift. (`lead=False` tracks the fits as the expert tracks a clip: fit k-1 and its velocity as the
 reference, the change of velocity fed forward; on a generated turn that lags a frame and follows worse.)
-A person seen for the first time, or again after a reset, starts at its kinematic fit (with the fits'
-velocity when there is one). Before the physics follows a fit, its root is filtered (`RootFilter`: an
+A person seen for the first time is given its kinematic fit until a second fit gives the fits' velocity;
+the humanoid then starts there, moving with it (one started at rest behind a walking person lags it by
+tens of centimetres within a second, having no force but its feet to catch up with); after a reset it
+starts at the fit with the fits' velocity. Before the physics follows a fit, its root is filtered (`RootFilter`: an
 alpha-beta filter whose gate holds out a root that jumps further than a person moves) and held on a leash
 of `leash_m` around the simulated body's root: a fit that is far away (a monocular fit's depth) pulls the
 body with what the controller can give rather than teleporting it. A step fails when MuJoCo's instability
@@ -397,7 +399,8 @@ class BodyEstimator:
                 q_fit[:3], v_root, _ = person.root.update(stamp_ns, q_fit[:3], s)
                 v_fit = v_fit.copy()
                 v_fit[:3] = v_root
-        if person.physics is None or person.env is None or person.expert is None:
+        waiting = not person.started and not person.fits  # no velocity yet: the humanoid starts on the next fit
+        if person.physics is None or person.env is None or person.expert is None or waiting:
             qpos, qvel = q_fit.copy(), v_fit.copy()
             bodies = body_positions(person.fit.humanoid, q_fit[None])[0]
         else:

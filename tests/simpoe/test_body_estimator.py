@@ -191,7 +191,8 @@ def test_the_simulation_keeps_the_cameras_time(seq: Sequence, every: int, steps:
     for i in frames:
         est.step(int(seq.stamps[i]), {3: (seq.keypoints[i], seq.names)})
         taken.append(est.people[3].steps)
-    assert np.diff(taken).tolist() == steps
+    assert taken[:2] == [0, 0]  # the first fit has no velocity: the humanoid starts on the second
+    assert np.diff(taken)[1:].tolist() == steps[1:]
     person = est.people[3]
     assert abs(person.sim_ns - int(seq.stamps[frames[-1]])) <= person.physics.humanoid.control_dt * 1e9 / 2
 
@@ -201,16 +202,16 @@ def test_25_fps_takes_six_control_steps_per_five_frames(seq: Sequence) -> None:
     t0 = int(seq.stamps[0])
     for k in range(11):  # 25 fps stamps over the 30 Hz keypoints (the pose barely moves in 40 ms)
         est.step(t0 + k * 40_000_000, {3: (seq.keypoints[k], seq.names)})
-    assert est.people[3].steps == 12  # 400 ms: twelve 33 ms steps
+    assert est.people[3].steps == 11  # started on the second frame, 360 ms later: eleven 33 ms steps (10.8)
 
 
 def test_a_gap_the_simulation_cannot_catch_up_with_starts_over(seq: Sequence) -> None:
     est = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None, max_steps=2))
-    est.step(int(seq.stamps[0]), {3: (seq.keypoints[0], seq.names)})
-    est.step(int(seq.stamps[1]), {3: (seq.keypoints[1], seq.names)})
-    est.step(int(seq.stamps[5]), {3: (seq.keypoints[5], seq.names)})  # 4 steps behind: more than 2
+    for i in (0, 1, 2):  # started on the second frame, one step to the third
+        est.step(int(seq.stamps[i]), {3: (seq.keypoints[i], seq.names)})
+    est.step(int(seq.stamps[6]), {3: (seq.keypoints[6], seq.names)})  # 4 steps behind: more than 2
     person = est.people[3]
-    assert person.steps == 1 and person.resets == 0 and person.sim_ns == int(seq.stamps[5])
+    assert person.steps == 1 and person.resets == 0 and person.sim_ns == int(seq.stamps[6])
     with pytest.raises(ValueError, match="max_steps"):
         BodyEstimator(seq.calibration, seq.ground, BodySettings(max_steps=0))
 

@@ -142,11 +142,11 @@ def test_estimator_applies_the_policy_and_its_ablations(seq: Sequence) -> None:
     pushed = _run(seq, BodySettings(), pol)
     assert pol.refined == len(seq.stamps)
     # the upward push shows in the residual, and the controller still bounds it
-    f_plain = np.mean([np.linalg.norm(e.residual[:3]) for e in plain[1:]])
-    f_pushed = np.mean([np.linalg.norm(e.residual[:3]) for e in pushed[1:]])
+    f_plain = np.mean([np.linalg.norm(e.residual[:3]) for e in plain[2:]])
+    f_pushed = np.mean([np.linalg.norm(e.residual[:3]) for e in pushed[2:]])
     assert f_pushed > f_plain
     assert max(np.linalg.norm(e.residual[:3]) for e in pushed) <= DEFAULT_BOUND.force_bw * h.weight * (1 + 1e-6)
-    assert all(e.value == 0.5 for e in pushed[1:])
+    assert all(e.value == 0.5 for e in pushed[2:])  # the humanoid starts on the second fit, steps from the third
     # "w/o ResForce": the policy's residual is dropped (and the bound is zero)
     off = _run(seq, BodySettings(residual=False), _Recorder(space, x))
     assert max(np.linalg.norm(e.residual) for e in off) == 0.0
@@ -177,7 +177,7 @@ def test_value_fail_safe_resets_the_humanoid(seq: Sequence) -> None:
     space = ActionSpace(np.zeros(h.model.nu), np.full(h.model.nu, 0.05), DEFAULT_BOUND, h.weight, h.substeps)
     est = _run(seq, BodySettings(), _Falling(space))
     fired = [i for i, e in enumerate(est) if e.fail_safe]
-    assert fired and fired[0] == 32  # 30 high values, then two low ones in a row (frame 0 has no step)
+    assert fired and fired[0] == 33  # 30 high values, then two low ones in a row (frames 0-1 have no step)
     assert est[-1].resets >= len(fired)
     off = _run(seq, BodySettings(fail_safe=False), _Falling(space))
     assert not any(e.fail_safe for e in off)
