@@ -75,6 +75,13 @@ def add_parser(subparsers: Any) -> None:
         "--policy", default="default", help="SimPoE model folder (default: models/simpoe; none: the expert alone)"
     )
     v.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
+    v.add_argument(
+        "--tracker",
+        default=None,
+        metavar="DIR",
+        help="a learned tracker (physpose train tracker) acts instead of the expert and SimPoE's control "
+        "(the policy still refines the fit; default: none)",
+    )
     v.add_argument("--json", default=None, help="also write every number as JSON to this file")
     v.set_defaults(func=_run_body_video)
     e = sub.add_parser(
@@ -483,6 +490,8 @@ def _run_body_video(args: argparse.Namespace) -> int:
         raise CliError(f"--fps {args.fps}: must be positive")
     if args.max_frames is not None and args.max_frames < 1:
         raise CliError(f"--max-frames {args.max_frames}: must be at least 1")
+    if args.tracker is not None and not (Path(args.tracker) / "tracker.json").is_file():
+        raise CliError(f"--tracker {args.tracker}: no tracker model card (tracker.json) there")
     _check_json_folder(args.json)
     opts = BodyVideoOptions(
         args.video,
@@ -493,6 +502,7 @@ def _run_body_video(args: argparse.Namespace) -> int:
         args.fps,
         None if args.policy == "none" else args.policy,
         args.max_frames,
+        tracker=args.tracker,
         progress=_progress(Path(args.video).name),
     )
     try:

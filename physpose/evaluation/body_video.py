@@ -38,6 +38,7 @@ class BodyVideoOptions:
     fps: float | None = None  # the video's own rate unless given
     policy: str | None = "default"  # SimPoE model folder ("default": models/simpoe; None: the expert alone)
     max_frames: int | None = None
+    tracker: str | None = None  # a learned tracker folder acting instead of the expert and SimPoE's control
     progress: Callable[[int, int], None] | None = field(default=None, repr=False)
 
 
@@ -57,7 +58,7 @@ def evaluate_body_video(o: BodyVideoOptions) -> dict[str, Any]:
     cal = intrinsics_from_fov(width, height, o.hfov_deg)
     ground = read_ground(o.ground) if o.ground else ground_from_height_pitch(o.height_m, o.pitch_deg)
     keypoints = main_launch_estimator(TrackingOptions(video=str(o.video), gt=""))
-    body = BodyEstimator(cal, ground, BodySettings(policy=o.policy))
+    body = BodyEstimator(cal, ground, BodySettings(policy=o.policy, tracker=o.tracker))
     min_conf = body.settings.fit.min_confidence
     weight = Humanoid().weight
     names = keypoints.keypoint_names

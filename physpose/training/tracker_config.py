@@ -35,6 +35,9 @@ class TrackerArgs:
     ref_noise_m: float = arg(0.0, "noise on the reference's root position the policy sees, m (per episode 0..this)")
     ref_noise_rad: float = arg(0.0, "noise on its root orientation and joint angles, rad (per episode 0..this)")
     ref_noise_rho: float = arg(0.7, "step-to-step correlation of that noise (AR(1))")
+    ref_noise_velocity: bool = arg(
+        False, "the reference velocity seen as the body estimator makes it: plus the noise's smoothed difference"
+    )
     action_scale: float = arg(0.25, "rad of servo-target offset per unit of action")
     std: float = arg(0.3, "exploration std of the Gaussian policy (action units)")
     lr: float = arg(3e-4, "policy learning rate")

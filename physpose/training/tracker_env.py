@@ -36,6 +36,7 @@ from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
 from physpose.humanoid.reference import Reference, ReferenceKinematics, reference_kinematics
 from physpose.humanoid.rewards import ESTIMATION_WEIGHTS, heading_frame_terms, reward_from_terms
+from physpose.simpoe.estimator import BodySettings
 from physpose.simpoe.features import control_features_rows
 
 __all__ = ["EnvSettings", "StepResult", "TrackingBatch"]
@@ -64,6 +65,10 @@ class EnvSettings:
     ref_noise_m: float = 0.0  # root position (m)
     ref_noise_rad: float = 0.0  # root orientation and joint angles (rad)
     ref_noise_rho: float = 0.7  # correlation of the noise from one control step to the next
+    # the velocity seen as the body estimator makes it: the reference's plus the noise's finite difference,
+    # smoothed exponentially with the estimator's weight (physpose.simpoe.estimator.BodySettings.smoothing);
+    # False: the clean velocity
+    ref_noise_velocity: bool = False
 
 
 @dataclass
@@ -117,7 +122,9 @@ class TrackingBatch:
         self._sigma = np.concatenate([np.full(3, settings.ref_noise_m), np.full(nv - 3, settings.ref_noise_rad)])
         self._noisy = bool(self._sigma.any())
         self.noise = np.zeros((b, nv))
+        self.noise_velocity = np.zeros((b, nv))
         self.noise_scale = np.zeros(b)
+        self._smoothing = BodySettings().smoothing
         for i in range(b):
             self._reset(i)
         self.obs_size = self._obs(np.arange(1), self.states[:1]).shape[1]
@@ -144,20 +151,28 @@ class TrackingBatch:
         if self._noisy:  # drawn only when there is noise: a run without it keeps its random stream
             self.noise_scale[i] = self.rng.uniform()
             self.noise[i] = self.noise_scale[i] * self._sigma * self.rng.standard_normal(self._sigma.size)
+            self.noise_velocity[i] = 0.0
 
     def _advance_noise(self, i: int) -> None:
         rho = self.s.ref_noise_rho
         eps = self.rng.standard_normal(self._sigma.size)
+        before = self.noise[i].copy()
         self.noise[i] = rho * self.noise[i] + np.sqrt(1.0 - rho**2) * self.noise_scale[i] * self._sigma * eps
+        if self.s.ref_noise_velocity:
+            w = self._smoothing
+            diff = (self.noise[i] - before) / self.h.control_dt
+            self.noise_velocity[i] = w * self.noise_velocity[i] + (1.0 - w) * diff
 
     def goal(self, i: int) -> tuple[Array, Array]:
         """Row i's next reference frame as the policy sees it: (qpos with this step's noise, qvel)."""
         k = int(self.frame[i])
         ref = self.refs[i]
-        q = ref.qpos(k + 1)
+        q, v = ref.qpos(k + 1), ref.qvel(k + 1)
         if self._noisy:
             mujoco.mj_integratePos(self.h.model, q, self.noise[i], 1.0)
-        return q, ref.qvel(k + 1)
+            if self.s.ref_noise_velocity:
+                v = v + self.noise_velocity[i]
+        return q, v
 
     def _obs(self, rows: NDArray[np.int64], states: Array) -> Array:
         """The observations of `rows` in `states` (one per row), in one batched pass."""

@@ -65,6 +65,7 @@ def test_bad_arguments_exit_2_naming_them(video: Path, tmp_path: Path) -> None:
         (["/no/such.mp4"], "no such video"),
         ([str(video), "--pitch", "100"], "--pitch"),
         ([str(video), "--ground", str(tmp_path / "g.yaml")], "--ground"),
+        ([str(video), "--tracker", str(tmp_path)], "--tracker"),
     ):
         run = subprocess.run(
             [sys.executable, "-m", "physpose", "eval", "body-video", *args], capture_output=True, text=True, timeout=120

@@ -112,6 +112,22 @@ def test_the_reference_can_be_seen_through_correlated_noise() -> None:
     finally:
         env.close()
         clean.close()
+    # the velocity as the estimator differences and smooths the noisy fits
+    fast = TrackingBatch(h, walk, replace(s, envs=2, ref_noise_velocity=True), np.random.default_rng(3))
+    try:
+        w, dt = 0.7, h.control_dt
+        smoothed = np.zeros((2, h.nv))
+        for _ in range(10):
+            before = fast.noise.copy()
+            fast.step(np.zeros((2, h.model.nu)))
+            smoothed = w * smoothed + (1 - w) * (fast.noise - before) / dt
+        for i in range(2):
+            _, v = fast.goal(i)
+            clean_v = fast.refs[i].qvel(int(fast.frame[i]) + 1)
+            np.testing.assert_allclose(v - clean_v, smoothed[i], atol=1e-9)
+        assert np.abs(smoothed).max() > 0.05  # rad/s: the jitter a differenced noisy fit has
+    finally:
+        fast.close()
 
 
 def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
