@@ -64,6 +64,12 @@ class BodyPoseParams:
         "SimPoE model folder",
         special={"default": "the package's models/simpoe", "none": "no learned policy: the expert alone"},
     )
+    tracker: str = param(
+        "",
+        "a learned tracker folder (physpose train tracker) acting instead of the expert and the policy's control "
+        "(the policy still refines the fit)",
+        special={"": "none: the expert, corrected by the policy"},
+    )
     timeout_s: float = param(_DEFAULT.timeout_s, "a person unseen this long is dropped", above=0.0)
     max_people: int = param(_DEFAULT.max_people, "most people followed at once", low=1)
     publish_first: bool = param(True, "also publish the lowest track id's pose as HumanPose on body_pose")
@@ -91,12 +97,17 @@ class BodyPoseNode(Node):
             timeout_s=p.timeout_s,
             max_people=p.max_people,
             policy=None if p.policy in ("", "none") or not p.physics else p.policy,
+            tracker=p.tracker or None,
         )
         if self.settings.policy is not None and self.settings.physics:  # a missing model fails at start
             from physpose.simpoe.card import read_card
 
             folder = self.settings.policy
             read_card(folder if folder != "default" else _default_model())
+        if self.settings.tracker is not None and self.settings.physics:  # likewise a missing tracker
+            from physpose.policies.tracker import TrackerCard
+
+            TrackerCard.from_file(self.settings.tracker)
         self.calibration: CameraCalibration | None = None
         self.estimator: BodyEstimator | None = None
         self._joint_names = list(Humanoid().hinge_names)

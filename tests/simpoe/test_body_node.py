@@ -14,6 +14,7 @@ from physpose.nodes.body_pose import BodyPoseNode
 from physpose.bag import BagReader
 from physpose.calibration import CalibrationError, camera_info_message
 from physpose.calibration.ground import write_ground
+from physpose.errors import ModelCardError
 from physpose.humanoid.metrics import heading_centred, mpjpe
 from physpose.interfaces import deserialize, header, msg_class, ns_from_time
 from physpose.node import Context, NodeOptions
@@ -119,6 +120,10 @@ def test_an_uncalibrated_camera_info_is_skipped_and_a_bad_ground_is_one_error(se
         BodyPoseNode(NodeOptions(context=Context()))
     with pytest.raises(CalibrationError, match=r"nowhere\.yaml"):
         BodyPoseNode(NodeOptions(context=Context(), parameter_overrides={"ground": "/nowhere.yaml"}))
+    with pytest.raises(ModelCardError, match=r"no_tracker"):  # a missing tracker fails at start, naming it
+        BodyPoseNode(
+            NodeOptions(context=Context(), parameter_overrides={"ground": str(ground_file), "tracker": "/no_tracker"})
+        )
 
 
 def replay(out: Path, **params: object) -> dict[str, int]:
