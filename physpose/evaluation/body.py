@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.egopose.sequences import SequenceSpec
-from physpose.evaluation.body_metrics import EstimatorRun, ground_truth_metrics, run_metrics
+from physpose.evaluation.body_metrics import CAUSES, EstimatorRun, ground_truth_metrics, run_metrics
 from physpose.evaluation.tables import MeanStd, spread_over_seeds
 from physpose.simpoe.noise import BLAZEPOSE_ERRORS_PX, SITE_GROUPS, KeypointNoise, noisy_keypoints
 
@@ -346,6 +346,7 @@ def _run_estimator(
     index, qpos, bodies, residual, failing, reproj, ms = [], [], [], [], [], [], []
     teleports: list[bool] = []
     jumps: list[float] = []
+    causes: list[str] = []
     resets = 0
     if mod is None:  # KinPose through the kinematic fit itself
         from physpose.humanoid.kinematics import body_positions
@@ -390,6 +391,8 @@ def _run_estimator(
         teleports.append(reset_now)
         if reset_now:
             jumps.append(float(getattr(e, "teleport_m", math.nan)))
+            cause = getattr(e, "cause", None)  # an estimator without causes: the fail-safe's, or the simulation's
+            causes.append(str(cause) if cause else ("value" if getattr(e, "fail_safe", False) else "sim"))
         reproj.append(float(e.reprojection_px))
         if isinstance(e.resets, (bool, np.bool_)):  # a flag per frame, or a running count
             resets += int(e.resets)
@@ -409,6 +412,7 @@ def _run_estimator(
         np.array(ms),
         np.array(teleports, bool),
         np.array(jumps),
+        causes,
     )
 
 
@@ -541,21 +545,32 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {cell(name, 'ms_median', '.1f')} |"
         )
     physical = [r for r in results["rows"] if cell.has(r, "teleports_per_min")]
+
+    def by_cause(name: str) -> str:
+        keys = [f"teleports_{c}_per_min" for c in (*CAUSES, "sim")]
+        if not all(cell.has(name, k) for k in keys):
+            return "-"
+        return " / ".join(format(cell.mean[name][k], ".1f") for k in keys)
+
     if physical:
         lines += [
             "",
             "What the physics cost, over every frame (resets included). The residual is the wrench applied, "
-            "which the controller bounds (0.4 BW, 100 N m): a p95 of 0.400 BW is the bound hit, not met. "
-            "Physically valid: residual force <= 0.05 BW and no teleport within 1 s:",
+            "which the controller bounds (0.4 BW, 100 N m; a tracker row: its card's bound): a p95 on the bound "
+            "is the bound hit, not met. Physically valid: residual force <= 0.05 BW and no teleport within 1 s. "
+            "Teleports by cause, per minute: the head fell below the fit's / the pose came apart from it / the "
+            "root too far from its / the value fail-safe / the simulation's own check:",
             "",
-            "| method | teleports/min | jump (m) | residual force mean / p95 (BW) | impulse (BW s/s) "
+            "| method | teleports/min | by cause: head / pose / root / value / sim | jump (m) "
+            "| residual force mean / p95 (BW) | impulse (BW s/s) "
             "| physically valid (%) | foot sliding, all frames (mm) | ground penetration, all frames (mm) |",
-            "|---|---|---|---|---|---|---|---|",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for name in results["rows"]:
             if name in physical:
                 lines.append(
-                    f"| {name} | {cell(name, 'teleports_per_min', '.1f')} | {cell(name, 'jump_mean_m', '.2f')} "
+                    f"| {name} | {cell(name, 'teleports_per_min', '.1f')} | {by_cause(name)} "
+                    f"| {cell(name, 'jump_mean_m', '.2f')} "
                     f"| {pair(name, 'force_mean_bw', 'force_p95_bw', '.3f')} "
                     f"| {cell(name, 'impulse_bw_s_per_s', '.3f')} "
                     f"| {cell(name, 'valid_share', '.1%')} | {cell(name, 'foot_sliding_all', '.2f')} "
@@ -563,7 +578,7 @@ def markdown(results: dict[str, Any]) -> str:
                 )
             elif cell.has(name, "foot_sliding_all"):
                 lines.append(
-                    f"| {name} | - | - | - | - | - | {cell(name, 'foot_sliding_all', '.2f')} "
+                    f"| {name} | - | - | - | - | - | - | {cell(name, 'foot_sliding_all', '.2f')} "
                     f"| {cell(name, 'ground_penetration_all', '.2f')} |"
                 )
     missing = [r for r in results.get("requested", ROWS) if r not in results["rows"]]

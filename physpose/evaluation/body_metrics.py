@@ -36,6 +36,11 @@ class EstimatorRun:
     ms: Array  # per frame
     teleports: NDArray[np.bool_] | None = None  # (n,) the frame's humanoid was reset onto the fit
     jumps_m: Array | None = None  # how far each of those resets moved the bodies (m)
+    causes: list[str] | None = None  # why each of those resets (physpose.simpoe.estimator.BodyEstimate.cause)
+
+
+# the causes of a reset that the tables keep apart (physpose.simpoe.estimator); any other is the simulation's
+CAUSES = ("head", "pose", "root", "value")
 
 
 def _corners(qpos: Array) -> Array:
@@ -102,6 +107,11 @@ def run_metrics(run: EstimatorRun, arrays: dict[str, Any], physics: bool) -> dic
         rep = M.physics_report(
             run.residual, tele, fps=_fps(arrays), weight=nominal_humanoid().weight, jumps_m=run.jumps_m
         )
+        minutes = len(run.index) / _fps(arrays) / 60.0
+        causes = list(run.causes or [])
+        for c in (*CAUSES, "sim"):
+            n = sum(1 for x in causes if (x == c if c != "sim" else x not in CAUSES))
+            out[f"teleports_{c}_per_min"] = n / minutes if minutes > 0 else 0.0
         out.update(
             {
                 k: rep[k]

@@ -180,6 +180,9 @@ class BodyEstimate:
     fail_safe: bool = False  # the value fail-safe reset the humanoid on this frame
     refined_qpos: Array | None = None  # the refinement unit's pose (None without one)
     teleport_m: float = 0.0  # a reset on this frame moved the bodies this far (mean over the 15, m)
+    cause: str | None = None  # why this frame's humanoid was reset: the simulation's failure (MuJoCo's check),
+    # "head" (fell below the fit's head), "pose" (apart from the fit, root-relative), "root" (the root that far
+    # from the fit's) or "value" (the value fail-safe); None: no reset
 
 
 @dataclass
@@ -388,6 +391,7 @@ class BodyEstimator:
                 v_fit = s.smoothing * v_prev + (1.0 - s.smoothing) * v_fit
         residual = np.zeros(6)
         failing = False
+        cause: str | None = None
         value = math.nan
         fail_safe = False
         teleport_m = 0.0
@@ -434,9 +438,12 @@ class BodyEstimator:
                     person.steps += 1
                     person.sim_ns += step_ns
                     applied.append(ts.report.residual if ts.report is not None else np.zeros(6))
-                    failing = ts.failure is not None or self._off(person, q_fit)
+                    cause = ts.failure if ts.failure is not None else self._off(person, q_fit)
+                    failing = cause is not None
                     if person.fail_safe is not None and np.isfinite(value):
                         fail_safe = person.fail_safe.check(value, ph.head_height()) and not failing
+                    if fail_safe:
+                        cause = "value"
                     if failing or fail_safe:
                         break
                 residual = np.mean(applied, axis=0)  # the mean wrench over the interval's steps
@@ -468,6 +475,7 @@ class BodyEstimator:
             fail_safe,
             None if refined is None else refined.copy(),
             teleport_m,
+            cause,
         )
 
     def _control(self, person: Person, base: Action, q_ref: Array, v_ref: Array) -> tuple[Action, float]:
@@ -500,24 +508,28 @@ class BodyEstimator:
         q[:2] = ph.qpos[:2] + gap * (lim / dist)
         return q
 
-    def _off(self, person: Person, q_fit: Array) -> bool:
-        """The simulated body has come apart from the fit: the head too low, or the body too far."""
+    def _off(self, person: Person, q_fit: Array) -> str | None:
+        """Why the simulated body has come apart from the fit ("head": the head too low; "pose", "root": the
+        body too far), or None."""
         assert person.physics is not None
         ph = person.physics
         fit_bodies = body_positions(ph.humanoid, q_fit[None])[0]
         sim_bodies = ph.body_positions()
         if not np.all(np.isfinite(sim_bodies)):
-            return True
+            return "diverged"
         head = ph.humanoid.body_ids.tolist().index(ph.model.body("head").id)
         if sim_bodies[head, 2] < fit_bodies[head, 2] - self.settings.head_drop_m:
-            return True
+            return "head"
         if self.settings.leash_m <= 0:
-            return bool(np.linalg.norm(sim_bodies - fit_bodies, axis=1).mean() > self.settings.max_drift_m)
+            far = np.linalg.norm(sim_bodies - fit_bodies, axis=1).mean() > self.settings.max_drift_m
+            return "pose" if far else None
         root = 0  # the pelvis: the first of the 15 bodies (physpose.humanoid.model.BODY_NAMES)
         rel = (sim_bodies - sim_bodies[root]) - (fit_bodies - fit_bodies[root])
         if float(np.linalg.norm(rel, axis=1).mean()) > self.settings.max_drift_m:
-            return True
-        return bool(np.linalg.norm(sim_bodies[root] - fit_bodies[root]) > self.settings.max_root_drift_m)
+            return "pose"
+        if np.linalg.norm(sim_bodies[root] - fit_bodies[root]) > self.settings.max_root_drift_m:
+            return "root"
+        return None
 
     def _reprojection(self, person: Person, qpos: Array, keypoints: Array) -> float:
         """Mean pixel distance of qpos's keypoint points, projected, to the keypoints the fit could use."""

@@ -65,6 +65,8 @@ def test_eval_body_prints_the_table_and_writes_json(tmp_path: Path, capsys: pyte
         assert phys["teleports_per_min"] == pytest.approx(phys["resets"] * 60 / (phys["frames"] / 30), rel=0.1)
         assert phys["force_mean_bw"] == pytest.approx(phys["impulse_bw_s_per_s"])
         assert 0 <= phys["valid_share"] <= 1 and phys["force_p95_bw"] <= 0.4 + 1e-6
+        by_cause = sum(phys[f"teleports_{c}_per_min"] for c in ("head", "pose", "root", "value", "sim"))
+        assert by_cause == pytest.approx(phys["teleports_per_min"], rel=0.1, abs=1e-9)  # every reset has one
         assert "What the physics cost" in text
         assert row["physics, no residual force"]["force_p95"] == pytest.approx(0.0, abs=1e-9)
     assert row[GROUND_TRUTH]["force_mean"] > 0 and "MPJPE" not in row[GROUND_TRUTH]

@@ -249,6 +249,27 @@ def test_a_far_fit_pulls_the_body_on_a_leash_instead_of_teleporting_it(seq: Sequ
     assert np.array_equal(est._leashed(ph, q), q)  # within the leash: the fit itself
 
 
+def test_each_reset_names_its_cause(seq: Sequence) -> None:
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None))
+    for i in range(4):
+        e = est.step(int(seq.stamps[i]), {3: (seq.keypoints[i], seq.names)})[3]
+        assert e.cause is None and not e.failing
+    person = est.people[3]
+    ph = person.physics
+    q_fit = ph.qpos.copy()
+    assert est._off(person, q_fit) is None
+    q_fit[:2] += [3.0, 0.0]  # the fit 3 m off (more than max_root_drift_m), the pose the body's
+    assert est._off(person, q_fit) == "root"
+    q_fit = ph.qpos.copy()
+    q_fit[2] += 1.0  # the fit a metre higher: the simulated head is that far below the fit's
+    assert est._off(person, q_fit) == "head"
+    # a step that fails is reset, and says why: here any root drift at all is too much
+    strict = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None, max_root_drift_m=1e-6))
+    out = [strict.step(int(seq.stamps[i]), {3: (seq.keypoints[i], seq.names)})[3] for i in range(4)]
+    assert [e.cause for e in out[2:]] == ["root", "root"] and all(e.failing for e in out[2:])
+    assert out[-1].resets == 2 and out[-1].teleport_m > 0
+
+
 def _zero_tracker(folder: Path, base: str = "expert") -> Path:
     """A learned tracker whose network offsets nothing (an all-zero MatMul): it acts as its base."""
     import onnx
