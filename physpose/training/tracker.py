@@ -184,9 +184,25 @@ def validate(
     policy: nn.Module, norm: Normalizer, humanoid: Humanoid, motions: list[Motion], args: TrackerArgs
 ) -> dict[str, float]:
     """Each val clip from its first frame for `val_seconds` under the mean action: falls per minute (a fall
-    restarts the clip at its first frame) and the mean joint error (deg)."""
+    restarts the clip at its first frame) and the mean joint error (deg). A run with reference noise is
+    also validated on the clips seen through its full noise (`noisy_falls_per_min`, and the rest so named)."""
+    clean = _validate(policy, norm, humanoid, motions, args, noisy=False)
+    if not (args.ref_noise_m > 0 or args.ref_noise_rad > 0):
+        return clean
+    noisy = _validate(policy, norm, humanoid, motions, args, noisy=True)
+    return clean | {f"noisy_{k}": v for k, v in noisy.items()}
+
+
+def _rank(v: dict[str, float]) -> tuple[float, float]:
+    """What the kept iteration minimises: falls (clean plus noisy where validated on both), then joint error."""
+    return (v["falls_per_min"] + v.get("noisy_falls_per_min", 0.0), v["joint_error_deg"])
+
+
+def _validate(
+    policy: nn.Module, norm: Normalizer, humanoid: Humanoid, motions: list[Motion], args: TrackerArgs, noisy: bool
+) -> dict[str, float]:
     steps = round(args.val_seconds * 30)
-    s = dataclasses.replace(  # the same base, on the clean clips from their first frames, in this process
+    s = dataclasses.replace(  # the same base, on the clips from their first frames, in this process
         env_settings(args),
         envs=len(motions),
         horizon=steps,
@@ -195,8 +211,9 @@ def validate(
         threads=1,
         random_start=False,
         expert_workers=0,
-        ref_noise_m=0.0,
-        ref_noise_rad=0.0,
+        ref_noise_m=args.ref_noise_m if noisy else 0.0,
+        ref_noise_rad=args.ref_noise_rad if noisy else 0.0,
+        ref_noise_full=True,  # every clip through the full noise (training draws its size per episode)
     )
     env = TrackingBatch(humanoid, motions, s, np.random.default_rng(0))
     falls, err, reward, force = 0, [], [], []
@@ -376,12 +393,11 @@ def main(args: TrackerArgs | None = None) -> Path:
                     "val_seconds": args.val_seconds,
                 }
                 st["val"].append(v)
-                key = (v["falls_per_min"], v["joint_error_deg"])
                 best = st["best"]  # one kept from a val of another length is not comparable: the new one replaces it
                 if (
                     best is None
                     or best.get("val_seconds", TrackerArgs.val_seconds) != args.val_seconds
-                    or key < (best["falls_per_min"], best["joint_error_deg"])
+                    or _rank(v) < _rank(best)
                 ):
                     st["best"] = v | {
                         "policy": {k: t.tolist() for k, t in policy.state_dict().items()},
@@ -391,6 +407,11 @@ def main(args: TrackerArgs | None = None) -> Path:
                     f"  | val falls/min {v['falls_per_min']:.1f}, joint error {v['joint_error_deg']:.2f} deg, "
                     f"residual {v['residual_bw']:.3f} BW"
                 )
+                if "noisy_falls_per_min" in v:
+                    line += (
+                        f"; noisy: falls/min {v['noisy_falls_per_min']:.1f}, joint error "
+                        f"{v['noisy_joint_error_deg']:.2f} deg, residual {v['noisy_residual_bw']:.3f} BW"
+                    )
             print(line, flush=True)
             if ck.due() or ck.sitting_over():
                 save()
@@ -461,7 +482,13 @@ def _plot(st: dict[str, Any], path: Path) -> None:
         axes[0].set_ylabel("control steps between falls (train)")
     v = st["val"]
     if v:
-        axes[1].plot([p["samples"] / 1e6 for p in v], [p["falls_per_min"] for p in v], "o-")
+        axes[1].plot([p["samples"] / 1e6 for p in v], [p["falls_per_min"] for p in v], "o-", label="clean")
+        noisy = [p for p in v if "noisy_falls_per_min" in p]
+        if noisy:
+            axes[1].plot(
+                [p["samples"] / 1e6 for p in noisy], [p["noisy_falls_per_min"] for p in noisy], "s-", label="noisy"
+            )
+            axes[1].legend()
         axes[1].set_xlabel("million control steps")
         axes[1].set_ylabel("val falls per minute")
     fig.tight_layout()

@@ -69,6 +69,7 @@ class EnvSettings:
     # smoothed exponentially with the estimator's weight (physpose.simpoe.estimator.BodySettings.smoothing);
     # False: the clean velocity
     ref_noise_velocity: bool = False
+    ref_noise_full: bool = False  # every episode at the full standard deviations (val), not a drawn size
 
 
 @dataclass
@@ -149,7 +150,7 @@ class TrackingBatch:
         self.end[i] = min(last, start + s.horizon)
         self.steps[i] = 0
         if self._noisy:  # drawn only when there is noise: a run without it keeps its random stream
-            self.noise_scale[i] = self.rng.uniform()
+            self.noise_scale[i] = 1.0 if s.ref_noise_full else self.rng.uniform()
             self.noise[i] = self.noise_scale[i] * self._sigma * self.rng.standard_normal(self._sigma.size)
             self.noise_velocity[i] = 0.0
 

@@ -162,9 +162,12 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
         main(TrackerArgs(quick=True, out=str(tmp_path / "kept2"), export=True, threads=1))
     # a new stage from this run: its networks and observation statistics, a count of its own
     stage = tmp_path / "stage2"
-    main(TrackerArgs(quick=True, out=str(stage), stop_after_steps=1, threads=1, init_from=str(ck), ref_noise_rad=0.05))
+    main(TrackerArgs(quick=True, out=str(stage), stop_after_steps=2, threads=1, init_from=str(ck), ref_noise_rad=0.05))
     second = torch.load(stage / "tracker.ckpt", weights_only=True)
-    assert second["state"]["samples"] == 8 * 16 and second["norm"]["count"] > first_norm["count"]
+    assert second["state"]["samples"] == 2 * 8 * 16 and second["norm"]["count"] > first_norm["count"]
+    v = second["state"]["val"][-1]  # a run with reference noise is validated clean and through the noise
+    assert v["iteration"] == 2 and v["noisy_falls_per_min"] >= 0 and v["noisy_joint_error_deg"] > 0
+    assert second["state"]["best"]["iteration"] == 2
     with pytest.raises(CheckpointError, match="not a tracker of this shape"):
         main(TrackerArgs(quick=True, out=str(stage / "x"), stop_after_steps=1, threads=1, init_from=str(ck), hidden=8))
     main(TrackerArgs(quick=True, out=str(out), resume=True, minutes=1e-6, threads=1, clip_types="walk,turn_left"))
