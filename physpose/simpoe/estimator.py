@@ -118,6 +118,8 @@ class BodySettings:
     leash_m: float = 0.25  # the reference's root is kept within this of the body's (horizontally): a fit
     # further away pulls the body with what the controller can give instead of teleporting it (0: no leash)
     max_root_drift_m: float = 2.0  # with a leash: the root this far from the fit's is a failure
+    joint_smoothing: float = 0.0  # with physics: weight of the previous fit's joint angles in the new one
+    # (exponential; 0: none): the simulated body follows filtered joint angles, not a noisy fit's jitter
     max_dt_s: float = 0.2  # frames further apart than this restart the finite differences (no velocity)
     max_steps: int = 6  # most control steps per frame (the simulated time catches up with the stamps)
     # the reference's root, filtered before the physics follows it (`RootFilter`): a monocular fit's depth
@@ -384,6 +386,12 @@ class BodyEstimator:
             v_fit = np.zeros(m.nv)
             v_prev = None
         else:
+            if s.joint_smoothing > 0 and person.fits and result.fitted and person.physics is not None:
+                last_ns, q_last = person.fits[-1]  # the fits' joint angles filtered (exponentially)
+                if 0 < (stamp_ns - last_ns) / 1e9 <= s.max_dt_s:
+                    hq = person.fit.humanoid.actuator_qpos
+                    q_fit = q_fit.copy()
+                    q_fit[hq] = s.joint_smoothing * q_last[hq] + (1.0 - s.joint_smoothing) * q_fit[hq]
             v_new = self._velocity(person, stamp_ns, q_fit, m)
             v_prev = person.velocity if v_new is not None else None
             v_fit = np.zeros(m.nv) if v_new is None else v_new

@@ -329,3 +329,18 @@ def test_a_learned_tracker_acts_instead_of_the_expert_within_its_cards_bound(seq
     assert all(np.abs(x.residual).max() == 0 for x in e)
     with pytest.raises(ModelCardError, match="tracker"):
         BodyEstimator(seq.calibration, seq.ground, BodySettings(tracker=str(tmp_path / "nothing")))
+
+
+def test_joint_smoothing_filters_the_fits_the_body_follows(seq: Sequence) -> None:
+    kp = noisy(seq)
+
+    def jitter(w: float) -> float:
+        est = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None, joint_smoothing=w))
+        hq = Humanoid().actuator_qpos
+        fits = []
+        for i in range(12):
+            est.step(int(seq.stamps[i]), {3: (kp[i], seq.names)})
+            fits.append(est.people[3].fits[-1][1][hq])
+        return float(np.abs(np.diff(fits, axis=0)).mean())
+
+    assert jitter(0.8) < 0.5 * jitter(0.0)
