@@ -35,7 +35,7 @@ from physpose.humanoid.expert import Expert, ExpertSettings
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
 from physpose.humanoid.reference import Reference, ReferenceKinematics, reference_kinematics
-from physpose.humanoid.rewards import ESTIMATION_WEIGHTS, heading_frame_terms, reward_from_terms
+from physpose.humanoid.rewards import ESTIMATION_WEIGHTS, heading_frame_terms_rows, rewards_from_term_rows
 from physpose.simpoe.estimator import BodySettings
 from physpose.simpoe.features import control_features_rows
 
@@ -212,23 +212,34 @@ class TrackingBatch:
         joint_error = np.zeros(b)
         episodes: list[int] = []
         m, d = h.model, self._data
-        for i in range(b):
+        qs, vs = self.physics.qpos(out.states), self.physics.qvel(out.states)
+        xquat, xpos = np.empty((b, m.nbody, 4)), np.empty((b, m.nbody, 3))
+        stable = ~terminated  # rewarded (a fall's own step too), its joint error counted
+        ref_terms = []
+        for i in range(b):  # each row's kinematics and its reference frame, then the rewards in one pass
             self.frame[i] += 1
             self.steps[i] += 1
             if self._noisy:
                 self._advance_noise(i)
             k = int(self.frame[i])
             kin = self.kinematics[self.clip[i]]
-            q, v = self.physics.qpos(out.states[i]), self.physics.qvel(out.states[i])
             if not terminated[i]:
-                d.qpos[:] = q
+                d.qpos[:] = qs[i]
                 mujoco.mj_kinematics(m, d)
-                ref = self.refs[i]
+                xquat[i], xpos[i] = d.xquat, d.xpos
                 terminated[i] = d.xpos[self._head, 2] < kin.head_height[k] - s.head_drop
-                sim = heading_frame_terms(h, d, q, v)
-                reward[i] = reward_from_terms(sim, kin.terms(k), ESTIMATION_WEIGHTS).total + s.alive
-                joint_error[i] = float(np.abs(q[hq] - ref.motion.qpos[k, hq]).mean())
-                ref.follow(k, q)
+                ref_terms.append(kin.terms(k))
+        if stable.any():
+            rows = np.flatnonzero(stable)
+            sim = heading_frame_terms_rows(h, xquat[rows], xpos[rows], qs[rows], vs[rows])
+            ref = tuple(np.array([t[j] for t in ref_terms], dtype=np.float64) for j in range(5))
+            reward[rows] = rewards_from_term_rows(sim, ref, ESTIMATION_WEIGHTS)[-1] + s.alive
+        for i in range(b):
+            k = int(self.frame[i])
+            if stable[i]:
+                ref_i = self.refs[i]
+                joint_error[i] = float(np.abs(qs[i, hq] - ref_i.motion.qpos[k, hq]).mean())
+                ref_i.follow(k, qs[i])
             truncated[i] = not terminated[i] and k >= self.end[i]
             if truncated[i]:  # seen before the row starts over (its goal: the frame it was cut at)
                 final_obs[i] = self._obs(np.array([i]), out.states[i : i + 1])[0]

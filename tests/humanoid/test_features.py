@@ -84,3 +84,39 @@ def test_rows_of_states_give_each_rows_features() -> None:
     q2[3:7] = quat.mul(turn, q2[3:7])
     v2[:3] = quat.rotate_z(0.7) @ v2[:3]
     np.testing.assert_allclose(state_features(h, q2, v2), state_features(h, q[0], v[0]), atol=1e-12)
+
+
+def test_rows_of_states_give_each_rows_reward() -> None:
+    """The batched reward terms (the trainer's) are the one-state terms of each row."""
+    import mujoco
+
+    from physpose.humanoid.rewards import (
+        heading_frame_terms,
+        heading_frame_terms_rows,
+        reward_from_terms,
+        rewards_from_term_rows,
+    )
+
+    h = Humanoid()
+    m, d = h.model, mujoco.MjData(h.model)
+    rng = np.random.default_rng(8)
+    n = 6
+    q = np.tile(m.qpos0, (n, 1))
+    q[:, 7:] += rng.normal(0.0, 0.3, (n, h.nq - 7))
+    r = rng.normal(size=(n, 4))
+    q[:, 3:7] = r / np.linalg.norm(r, axis=1, keepdims=True)
+    v = rng.normal(size=(n, h.nv))
+    xquat, xpos, one = np.empty((n, m.nbody, 4)), np.empty((n, m.nbody, 3)), []
+    for i in range(n):
+        d.qpos[:] = q[i]
+        mujoco.mj_kinematics(m, d)
+        xquat[i], xpos[i] = d.xquat, d.xpos
+        one.append(heading_frame_terms(h, d, q[i], v[i]))
+    rows = heading_frame_terms_rows(h, xquat, xpos, q, v)
+    ref = heading_frame_terms_rows(h, xquat[::-1], xpos[::-1], q[::-1], v[::-1])
+    totals = rewards_from_term_rows(rows, ref)[-1]
+    for i in range(n):
+        for a, b in zip(one[i], (x[i] for x in rows), strict=True):
+            np.testing.assert_allclose(a, b, atol=1e-12)
+        want = reward_from_terms(one[i], one[n - 1 - i]).total
+        assert totals[i] == pytest.approx(want, abs=1e-12) and 0 < want <= 1
