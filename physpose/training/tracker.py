@@ -261,8 +261,7 @@ def main(args: TrackerArgs | None = None) -> Path:
     if args.quick:
         args.envs, args.rollout_steps, args.horizon, args.val_every, args.val_seconds = 8, 16, 40, 2, 1.0
         args.norm_steps = 256
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(args.out)  # made when the model is written (a sitting with its own --checkpoint leaves it alone)
     if args.export and not args.resume:
         raise ValueError("--export writes a checkpoint's kept policy: give --resume (and its --checkpoint)")
     torch.manual_seed(args.seed)
@@ -425,6 +424,7 @@ def main(args: TrackerArgs | None = None) -> Path:
 
 
 def _finish(st: dict[str, Any], policy: nn.Module, dim: int, out: Path, t_wall: float, args: TrackerArgs) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
     best = st["best"]
     kept = None if best is None else {k: v for k, v in best.items() if k not in ("policy", "norm")}
     if best is not None:

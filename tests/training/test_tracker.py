@@ -168,6 +168,9 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     v = second["state"]["val"][-1]  # a run with reference noise is validated clean and through the noise
     assert v["iteration"] == 2 and v["noisy_falls_per_min"] >= 0 and v["noisy_joint_error_deg"] > 0
     assert second["state"]["best"]["iteration"] == 2
+    elsewhere = tmp_path / "unmade"  # a sitting checkpointed elsewhere makes no model folder
+    main(TrackerArgs(quick=True, out=str(elsewhere), checkpoint=str(tmp_path / "ck" / "t.ckpt"), stop_after_steps=1))
+    assert (tmp_path / "ck" / "t.ckpt").is_file() and not elsewhere.exists()
     with pytest.raises(CheckpointError, match="not a tracker of this shape"):
         main(TrackerArgs(quick=True, out=str(stage / "x"), stop_after_steps=1, threads=1, init_from=str(ck), hidden=8))
     main(TrackerArgs(quick=True, out=str(out), resume=True, minutes=1e-6, threads=1, clip_types="walk,turn_left"))
