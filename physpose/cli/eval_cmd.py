@@ -287,8 +287,7 @@ def _run_body(args: argparse.Namespace) -> int:
             raise CliError(f"--models {m}: no SimPoE model card (simpoe.json) there")
     if args.root_gains is not None and not all(g > 0 for g in args.root_gains):
         raise CliError(f"--root-gains {' '.join(map(str, args.root_gains))}: must be positive")
-    if args.tracker is not None and not (Path(args.tracker) / "tracker.json").is_file():
-        raise CliError(f"--tracker {args.tracker}: no tracker model card (tracker.json) there")
+    _check_tracker_folder(args.tracker)
     if args.rows is not None:
         from physpose.evaluation.body import ROWS
 
@@ -490,8 +489,7 @@ def _run_body_video(args: argparse.Namespace) -> int:
         raise CliError(f"--fps {args.fps}: must be positive")
     if args.max_frames is not None and args.max_frames < 1:
         raise CliError(f"--max-frames {args.max_frames}: must be at least 1")
-    if args.tracker is not None and not (Path(args.tracker) / "tracker.json").is_file():
-        raise CliError(f"--tracker {args.tracker}: no tracker model card (tracker.json) there")
+    _check_tracker_folder(args.tracker)
     _check_json_folder(args.json)
     opts = BodyVideoOptions(
         args.video,
@@ -515,6 +513,16 @@ def _run_body_video(args: argparse.Namespace) -> int:
 
         Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
     return 0
+
+
+def _check_tracker_folder(folder: str | None) -> None:
+    """--tracker's folder must hold a tracker card (checked before any work)."""
+    from pathlib import Path
+
+    from physpose.policies.tracker import TrackerCard
+
+    if folder is not None and not (Path(folder) / TrackerCard.card_name).is_file():
+        raise CliError(f"--tracker {folder}: no tracker model card ({TrackerCard.card_name}) there")
 
 
 def _check_json_folder(path: str | None) -> None:

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from physpose.egopose.sequences import SequenceSpec
-from physpose.evaluation.body_metrics import CAUSES, EstimatorRun, ground_truth_metrics, run_metrics
+from physpose.evaluation.body_metrics import TELEPORT_CAUSES, EstimatorRun, ground_truth_metrics, run_metrics
 from physpose.evaluation.tables import MeanStd, spread_over_seeds
 from physpose.simpoe.noise import BLAZEPOSE_ERRORS_PX, SITE_GROUPS, KeypointNoise, noisy_keypoints
 
@@ -547,7 +547,7 @@ def markdown(results: dict[str, Any]) -> str:
     physical = [r for r in results["rows"] if cell.has(r, "teleports_per_min")]
 
     def by_cause(name: str) -> str:
-        keys = [f"teleports_{c}_per_min" for c in (*CAUSES, "sim")]
+        keys = [f"teleports_{c}_per_min" for c in TELEPORT_CAUSES]
         if not all(cell.has(name, k) for k in keys):
             return "-"
         return " / ".join(format(cell.mean[name][k], ".1f") for k in keys)

@@ -8,6 +8,7 @@ the residual root force (N) and torque (N m); resets; the physics report (physpo
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -39,8 +40,9 @@ class EstimatorRun:
     causes: list[str] | None = None  # why each of those resets (physpose.simpoe.estimator.BodyEstimate.cause)
 
 
-# the causes of a reset that the tables keep apart (physpose.simpoe.estimator); any other is the simulation's
-CAUSES = ("head", "pose", "root", "value")
+# the causes of a reset that the tables keep apart (physpose.simpoe.estimator), the last any other: the
+# simulation's own check
+TELEPORT_CAUSES = ("head", "pose", "root", "value", "sim")
 
 
 def _corners(qpos: Array) -> Array:
@@ -104,14 +106,12 @@ def run_metrics(run: EstimatorRun, arrays: dict[str, Any], physics: bool) -> dic
         # the honest physics figures over every frame the estimator gave (reset frames included), one
         # definition for every command (physpose.humanoid.metrics.physics_report)
         tele = run.teleports if run.teleports is not None else np.zeros(len(run.index), bool)
-        rep = M.physics_report(
-            run.residual, tele, fps=_fps(arrays), weight=nominal_humanoid().weight, jumps_m=run.jumps_m
-        )
-        minutes = len(run.index) / _fps(arrays) / 60.0
-        causes = list(run.causes or [])
-        for c in (*CAUSES, "sim"):
-            n = sum(1 for x in causes if (x == c if c != "sim" else x not in CAUSES))
-            out[f"teleports_{c}_per_min"] = n / minutes if minutes > 0 else 0.0
+        fps = _fps(arrays)
+        rep = M.physics_report(run.residual, tele, fps=fps, weight=nominal_humanoid().weight, jumps_m=run.jumps_m)
+        minutes = len(run.index) / fps / 60.0
+        counts = Counter(c if c in TELEPORT_CAUSES else "sim" for c in run.causes or [])
+        for c in TELEPORT_CAUSES:
+            out[f"teleports_{c}_per_min"] = counts[c] / minutes if minutes > 0 else 0.0
         out.update(
             {
                 k: rep[k]

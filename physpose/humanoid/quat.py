@@ -59,7 +59,7 @@ def rotate_z(angle: float) -> Array:
 
 def heading_rotation(quat_wxyz: Array) -> Array:
     """Rotation matrix of the root's heading (its yaw about world z)."""
-    return rotate_z(float(yaw(quat_wxyz)))
+    return heading_rotations(np.asarray(quat_wxyz, dtype=np.float64).reshape(4))
 
 
 def heading_rotations(quat_wxyz: Array) -> Array:
@@ -128,8 +128,7 @@ def mat(quat_wxyz: Array) -> Array:
 
 def de_heading(quat_wxyz: Array) -> Array:
     """The orientation with its heading removed (roll and pitch only), with w >= 0."""
-    out = mul(yaw_quat(-float(yaw(quat_wxyz))), quat_wxyz)
-    return out if out[0] >= 0 else -out
+    return de_heading_rows(np.asarray(quat_wxyz, dtype=np.float64).reshape(4))
 
 
 def angle_between(a: Array, b: Array) -> float:
