@@ -70,6 +70,11 @@ class BodyPoseParams:
         "(the policy still refines the fit)",
         special={"": "none: the expert, corrected by the policy"},
     )
+    contact_lock: bool = param(
+        _DEFAULT.contact_lock,
+        "hold the fit's feet where they touch the floor before the simulated body follows it (the root shifted: "
+        "a stance foot that neither slides nor sinks)",
+    )
     timeout_s: float = param(_DEFAULT.timeout_s, "a person unseen this long is dropped", above=0.0)
     max_people: int = param(_DEFAULT.max_people, "most people followed at once", low=1)
     publish_first: bool = param(True, "also publish the lowest track id's pose as HumanPose on body_pose")
@@ -98,6 +103,7 @@ class BodyPoseNode(Node):
             max_people=p.max_people,
             policy=None if p.policy in ("", "none") or not p.physics else p.policy,
             tracker=p.tracker or None,
+            contact_lock=p.contact_lock,
         )
         if self.settings.policy is not None and self.settings.physics:  # a missing model fails at start
             from physpose.simpoe.card import read_card

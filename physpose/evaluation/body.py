@@ -78,6 +78,13 @@ ROWS: dict[str, dict[str, Any]] = {
     # the fit, and following the SimPoE refinement unit's pose instead of SimPoE's own control
     "tracker": {"tracker": "default"},
     "refinement + tracker": {"policy": "default", "tracker": "default"},
+    # the controller alone: the expert or the tracker following the true simulated body (BodyEstimator.follow),
+    # no fit at all; what it loses there it loses before any estimation error
+    "expert on the true body": {"truth": True},
+    "tracker on the true body": {"tracker": "default", "truth": True},
+    # the fit's feet held where they touch the floor before the body follows it (physpose.humanoid.contacts)
+    "SimPoE, feet held": {"policy": "default", "contact_lock": True},
+    "refinement + tracker, feet held": {"policy": "default", "tracker": "default", "contact_lock": True},
 }
 GROUND_TRUTH = "ground truth (simulated)"
 
@@ -340,8 +347,20 @@ def _params(name: str, o: BodyEvalOptions, gains: dict[str, Any], model: str | N
 
 
 def _run_estimator(
-    params: dict[str, Any], cal: Any, ground: Any, stamps: NDArray[np.int64], kp: Array, names: list[str]
+    params: dict[str, Any],
+    cal: Any,
+    ground: Any,
+    stamps: NDArray[np.int64],
+    kp: Array,
+    names: list[str],
+    truth: Array | None = None,
 ) -> EstimatorRun:
+    """One row over one sequence; a row with "truth" follows `truth` (the true qpos per frame) instead of
+    fitting the keypoints."""
+    params = dict(params)
+    follow_truth = bool(params.pop("truth", False))
+    if follow_truth and truth is None:
+        raise ValueError("a row that follows the true body needs the sequence's qpos")
     mod = _estimator_module()
     index, qpos, bodies, residual, failing, reproj, ms = [], [], [], [], [], [], []
     teleports: list[bool] = []
@@ -377,7 +396,11 @@ def _run_estimator(
     last_resets: Any = None
     for i in range(len(stamps)):
         t0 = time.perf_counter()
-        out = est.step(int(stamps[i]), {0: (kp[i], names)})
+        if follow_truth:
+            assert truth is not None
+            out = est.follow(int(stamps[i]), {0: truth[i]})
+        else:
+            out = est.step(int(stamps[i]), {0: (kp[i], names)})
         ms.append(1e3 * (time.perf_counter() - t0))
         e = out.get(0)
         if e is None:
@@ -473,7 +496,8 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
             row: dict[str, Any] = {}
             for name in [r for r in rows if "policy" not in ROWS[r]]:
                 _say(o, f"estimating {seq.label}: {name}")
-                run = _run_estimator(_params(name, o, gains), cal, ground, stamps, kp, names)
+                truth = np.asarray(seq.arrays["qpos"], dtype=np.float64)
+                run = _run_estimator(_params(name, o, gains), cal, ground, stamps, kp, names, truth)
                 row[name] = run_metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
             row[GROUND_TRUTH] = ground_truth_metrics(seq.arrays)
             models = list(o.models) or ["default"]

@@ -8,6 +8,7 @@ the residual root force (N) and torque (N m); resets; the physics report (physpo
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -69,6 +70,11 @@ def _over_stretches(fn: Callable[..., float], parts: list[NDArray[np.int64]], mi
     return float(np.average(vals, weights=weights)) if vals else float("nan")
 
 
+def _nanmean(x: Array) -> float:
+    finite = np.isfinite(x)
+    return float(x[finite].mean()) if finite.any() else math.nan
+
+
 def run_metrics(run: EstimatorRun, arrays: dict[str, Any], physics: bool) -> dict[str, float]:
     """One row's metrics against the simulated ground truth at the same stamps, leaving out its failing frames."""
     from physpose.humanoid import metrics as M
@@ -90,7 +96,7 @@ def run_metrics(run: EstimatorRun, arrays: dict[str, Any], physics: bool) -> dic
         "ground_penetration": M.ground_penetration(corners),
         "resets": float(run.resets),
         "failing": float(run.failing[keep].sum()),
-        "reprojection_px": float(np.nanmean(run.reprojection_px[keep])) if keep.any() else float("nan"),
+        "reprojection_px": _nanmean(run.reprojection_px[keep]),  # NaN for a row that fits no keypoints
         "ms_median": float(np.median(run.ms)),
         "ms_p99": float(np.percentile(run.ms, 99)),
     }

@@ -27,9 +27,14 @@ from physpose.humanoid.motion import Motion
 if TYPE_CHECKING:
     from physpose.humanoid.rewards import HeadingTerms
 
-__all__ = ["Anchor", "Reference", "ReferenceKinematics"]
+__all__ = ["LEASH_DEG", "LEASH_M", "Anchor", "Reference", "ReferenceKinematics"]
 
 Array = NDArray[np.float64]
+
+# how far the body may be from the anchored reference before the anchor follows it: horizontally (m) and in
+# heading (deg); what the learned tracker trained under (physpose.training.tracker_env)
+LEASH_M = 0.15
+LEASH_DEG = 8.0
 
 
 @dataclass
@@ -41,6 +46,44 @@ class Anchor:
 
     def copy(self) -> Anchor:
         return Anchor(self.yaw, self.offset.copy())
+
+    def qpos(self, q: Array) -> Array:
+        """A qpos (root xyz, root quaternion wxyz, joints) under the anchor."""
+        out = np.array(q, dtype=np.float64)
+        out[:3] = quat.rotate_z(self.yaw) @ out[:3]
+        out[:2] += self.offset
+        out[3:7] = quat.mul(quat.yaw_quat(self.yaw), out[3:7])
+        return out
+
+    def qvel(self, v: Array) -> Array:
+        """A qvel (or qacc) under the anchor: the world linear part turns; the body-frame angular does not."""
+        out = np.array(v, dtype=np.float64)
+        out[:3] = quat.rotate_z(self.yaw) @ out[:3]
+        return out
+
+    def turn_about(self, angle: float, pivot: Array) -> None:
+        """Turns the anchored clip by `angle` about the vertical through `pivot` (x, y)."""
+        self.yaw += angle
+        self.offset = quat.rotate_z(angle)[:2, :2] @ (self.offset - pivot) + pivot
+
+    def follow(self, q: Array, body_qpos: Array, leash_m: float, leash_rad: float) -> None:
+        """Moves the anchor by whatever puts the body beyond the leash of `q` anchored (position, then
+        heading)."""
+        ref = self.qpos(q)
+        error = np.asarray(body_qpos[:2]) - ref[:2]
+        dist = float(np.linalg.norm(error))
+        if dist > leash_m:
+            self.offset = self.offset + error * (1.0 - leash_m / dist)
+            ref = self.qpos(q)
+        turn = float(quat.wrap_angle(quat.yaw(body_qpos[3:7]) - quat.yaw(ref[3:7])))
+        if abs(turn) > leash_rad:
+            self.turn_about(turn - np.sign(turn) * leash_rad, ref[:2])
+
+    def place(self, q: Array, body_qpos: Array) -> None:
+        """Anchors `q` on the body: the same root position (x, y) and heading."""
+        ref = self.qpos(q)
+        self.turn_about(float(quat.wrap_angle(quat.yaw(body_qpos[3:7]) - quat.yaw(ref[3:7]))), ref[:2])
+        self.offset = self.offset + (np.asarray(body_qpos[:2]) - self.qpos(q)[:2])
 
 
 @dataclass(frozen=True)
@@ -73,7 +116,9 @@ class ReferenceKinematics:
 class Reference:
     """`motion` (on `humanoid`) under an anchor; frame k's qpos, qvel and interval acceleration."""
 
-    def __init__(self, motion: Motion, humanoid: Humanoid, *, leash_m: float = 0.15, leash_deg: float = 8.0) -> None:
+    def __init__(
+        self, motion: Motion, humanoid: Humanoid, *, leash_m: float = LEASH_M, leash_deg: float = LEASH_DEG
+    ) -> None:
         self.motion = motion
         self.humanoid = humanoid
         self.leash_m = leash_m
@@ -92,48 +137,22 @@ class Reference:
     def dt(self) -> float:
         return self.motion.dt
 
-    def _rz(self) -> Array:
-        return quat.rotate_z(self.anchor.yaw)
-
     def qpos(self, k: int) -> Array:
-        q = self.motion.qpos[k].copy()
-        q[:3] = self._rz() @ q[:3]
-        q[:2] += self.anchor.offset
-        q[3:7] = quat.mul(quat.yaw_quat(self.anchor.yaw), q[3:7])
-        return np.asarray(q)
+        return self.anchor.qpos(self.motion.qpos[k])
 
     def qvel(self, k: int) -> Array:
-        v = self.motion.qvel[k].copy()
-        v[:3] = self._rz() @ v[:3]  # world linear velocity turns with the anchor; the body-frame angular does not
-        return np.asarray(v)
+        return self.anchor.qvel(self.motion.qvel[k])
 
     def qacc(self, k: int) -> Array:
-        a = self.acc[k].copy()
-        a[:3] = self._rz() @ a[:3]
-        return np.asarray(a)
-
-    def _turn_about(self, angle: float, pivot: Array) -> None:
-        """Turns the anchored clip by `angle` about the vertical through `pivot` (x, y)."""
-        self.anchor.yaw += angle
-        self.anchor.offset = quat.rotate_z(angle)[:2, :2] @ (self.anchor.offset - pivot) + pivot
+        return self.anchor.qvel(self.acc[k])
 
     def follow(self, k: int, body_qpos: Array) -> None:
         """Moves the anchor by whatever puts the body beyond the leash of frame k (position, then heading)."""
-        ref = self.qpos(k)
-        error = np.asarray(body_qpos[:2]) - ref[:2]
-        dist = float(np.linalg.norm(error))
-        if dist > self.leash_m:
-            self.anchor.offset = self.anchor.offset + error * (1.0 - self.leash_m / dist)
-            ref = self.qpos(k)
-        turn = float(quat.wrap_angle(quat.yaw(body_qpos[3:7]) - quat.yaw(ref[3:7])))
-        if abs(turn) > self.leash_rad:
-            self._turn_about(turn - np.sign(turn) * self.leash_rad, ref[:2])
+        self.anchor.follow(self.motion.qpos[k], body_qpos, self.leash_m, self.leash_rad)
 
     def place(self, k: int, body_qpos: Array) -> None:
         """Anchors frame k on the body: the same root position (x, y) and heading."""
-        ref = self.qpos(k)
-        self._turn_about(float(quat.wrap_angle(quat.yaw(body_qpos[3:7]) - quat.yaw(ref[3:7]))), ref[:2])
-        self.anchor.offset = self.anchor.offset + (np.asarray(body_qpos[:2]) - self.qpos(k)[:2])
+        self.anchor.place(self.motion.qpos[k], body_qpos)
 
     @cached_property
     def kinematics(self) -> ReferenceKinematics:

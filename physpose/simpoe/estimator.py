@@ -43,9 +43,20 @@ frames in a row) resets the humanoid to the fit before the step's own failure ch
 
 With a learned tracker (`tracker`: a folder of `physpose train tracker`, physpose.policies.tracker), the
 tracker acts instead of the expert and of a policy's control generation (a policy still refines the fit):
-the expert of its card (its residual price) plans toward the leashed fit, the card's bound holds the
-residual, and the network's servo-target offsets are added, as in its training. The same failure checks
-and resets apply; it has no value function, so no value fail-safe.
+the expert of its card (its residual price) plans toward the fit, the card's bound holds the residual, and
+the network's servo-target offsets are added, as in its training. It follows the fit through an anchor, as
+it followed its training's clips (physpose.humanoid.reference.Anchor, LEASH_M and LEASH_DEG): the fit turned
+and shifted so that it stays within 0.15 m and 8 degrees of the body, instead of `leash_m` alone (without
+a heading leash, a fit whose heading is off was a goal it never saw). The "pose" check then compares the
+body with the anchored fit, "root" with the fit itself. The same failure checks and resets apply (a reset
+puts the anchor back on the fit); it has no value function, so no value fail-safe.
+
+With `contact_lock`, the fit's feet are held where they touch the floor before the body follows it
+(physpose.humanoid.contacts.ContactLock: the root shifted so that a stance foot neither slides nor sinks).
+
+`follow` takes kinematic estimates made elsewhere (qpos per track id) instead of keypoints: the same
+filters, controller and checks, for a consumer with its own estimate, or the true body to measure the
+controller alone (physpose eval body's "... on the true body" rows).
 
 One world per person, not several humanoids in one MuJoCo model: Physics, the Controller and the expert
 address one humanoid's qpos, dofs and actuators; MuJoCo's instability check resets the whole data (one
@@ -68,11 +79,13 @@ from numpy.typing import NDArray
 
 from physpose.calibration import CameraCalibration
 from physpose.calibration.ground import GroundPlane, ground_to_pixel
+from physpose.humanoid.contacts import ContactLock, ContactSettings
 from physpose.humanoid.control import DEFAULT_BOUND, Action, ResidualBound
 from physpose.humanoid.env import Environment, Physics
 from physpose.humanoid.expert import Expert, ExpertSettings
 from physpose.humanoid.kinematics import body_positions
 from physpose.humanoid.model import Humanoid
+from physpose.humanoid.reference import LEASH_DEG, LEASH_M, Anchor
 from physpose.humanoid.tasks import FreeTask
 from physpose.policies.action import ActionSpace
 from physpose.policies.failsafe import FailSafe
@@ -94,6 +107,7 @@ FOLLOW_EXPERT = ExpertSettings(xy_omega=8.0, yaw_omega=8.0)
 
 
 _FIT = KinFitSettings()
+_CONTACTS = ContactSettings()
 
 
 @dataclass(frozen=True)
@@ -120,6 +134,9 @@ class BodySettings:
     max_root_drift_m: float = 2.0  # with a leash: the root this far from the fit's is a failure
     joint_smoothing: float = 0.0  # with physics: weight of the previous fit's joint angles in the new one
     # (exponential; 0: none): the simulated body follows filtered joint angles, not a noisy fit's jitter
+    contact_lock: bool = False  # with physics: the fit's feet held where they touch the floor before the body
+    # follows it (physpose.humanoid.contacts: the root shifted so that a stance foot does not slide or sink)
+    contacts: ContactSettings = _CONTACTS  # ContactSettings(): ... and how
     max_dt_s: float = 0.2  # frames further apart than this restart the finite differences (no velocity)
     max_steps: int = 6  # most control steps per frame (the simulated time catches up with the stamps)
     # the reference's root, filtered before the physics follows it (`RootFilter`): a monocular fit's depth
@@ -246,6 +263,9 @@ class Person:
     fail_safes: int = 0
     sim_ns: int = 0  # the simulated time of the humanoid, on the stamps' clock
     root: RootFilter | None = None  # the reference root's filter (physics on, root_gate_mps > 0)
+    contacts: ContactLock | None = None  # the fit's contact-aware processing (contact_lock)
+    anchor: Anchor = field(default_factory=Anchor)  # with a tracker: where the fit is followed from (the
+    # fit turned and shifted to within the tracker's leash of the body, as its training's references were)
 
 
 @dataclass
@@ -329,27 +349,59 @@ class BodyEstimator:
     ) -> dict[int, BodyEstimate]:
         """One camera frame: each tracked person's keypoints ((K, 3): u, v, confidence; NaN or low
         confidence left out) and their names, by track id. Returns the estimate of each person in it."""
-        s = self.settings
+        self._begin(stamp_ns)
+        out: dict[int, BodyEstimate] = {}
+        for pid in sorted(people, key=lambda p: (p not in self.people, p)):
+            keypoints, names = people[pid]
+            person = self._person(pid, tuple(str(n) for n in names), stamp_ns)
+            if person is not None:
+                out[pid] = self._estimate(person, stamp_ns, np.asarray(keypoints, dtype=np.float64))
+        self.times.frames += 1
+        self.times.people += len(out)
+        return out
+
+    def _begin(self, stamp_ns: int) -> None:
+        """A frame's start: a stamp that goes backwards forgets everyone; people unseen too long are dropped."""
         if self._last_ns is not None and stamp_ns < self._last_ns:
             self.clear()
         self._last_ns = stamp_ns
-        for pid in [p for p, person in self.people.items() if (stamp_ns - person.last_seen_ns) / 1e9 > s.timeout_s]:
+        timeout = self.settings.timeout_s
+        for pid in [p for p, person in self.people.items() if (stamp_ns - person.last_seen_ns) / 1e9 > timeout]:
             del self.people[pid]
             self.dropped += 1
+
+    def _person(self, pid: int, names: tuple[str, ...], stamp_ns: int) -> Person | None:
+        """This frame's person `pid` (new, or started over for another keypoint layout; None: max_people
+        already followed)."""
+        person = self.people.get(pid)
+        if person is not None and person.names != names:
+            person = None  # another keypoint layout: start this person over
+        if person is None:
+            if len(self.people) - (pid in self.people) >= self.settings.max_people:
+                return None
+            person = self.people[pid] = self._new_person(pid, names, stamp_ns)
+        person.last_seen_ns = stamp_ns
+        return person
+
+    def follow(self, stamp_ns: int, people: Mapping[int, NDArray[np.floating]]) -> dict[int, BodyEstimate]:
+        """One frame of kinematic estimates made elsewhere (qpos in the ground frame, MuJoCo's layout, by
+        track id): each person's simulated body follows its qpos as it would follow a fit (the same filters,
+        controller and failure checks; no keypoints, so no reprojection error). What a consumer with its own
+        kinematic estimate uses (e.g. an egocentric one, or ground truth to measure the controller alone)."""
+        self._begin(stamp_ns)
         out: dict[int, BodyEstimate] = {}
-        order = sorted(people, key=lambda p: (p not in self.people, p))
-        for pid in order:
-            keypoints, names = people[pid]
-            names_t = tuple(str(n) for n in names)
-            person = self.people.get(pid)
-            if person is not None and person.names != names_t:
-                person = None  # another keypoint layout: start this person over
+        for pid in sorted(people, key=lambda p: (p not in self.people, p)):
+            q = np.asarray(people[pid], dtype=np.float64)
+            person = self._person(pid, (), stamp_ns)
             if person is None:
-                if len(self.people) - (pid in self.people) >= s.max_people:
-                    continue
-                person = self.people[pid] = self._new_person(pid, names_t, stamp_ns)
-            person.last_seen_ns = stamp_ns
-            out[pid] = self._estimate(person, stamp_ns, np.asarray(keypoints, dtype=np.float64))
+                continue
+            if q.shape != (person.fit.model.nq,):
+                raise ValueError(f"person {pid}: qpos of shape {q.shape}, not ({person.fit.model.nq},)")
+            fitted = bool(np.isfinite(q).all())
+            q_fit = q if fitted else (person.fits[-1][1] if person.fits else q)
+            if not np.isfinite(q_fit).all():
+                continue  # nothing usable yet
+            out[pid] = self._follow(person, stamp_ns, q_fit, fitted, time.perf_counter(), q_fit, None, None)
         self.times.frames += 1
         self.times.people += len(out)
         return out
@@ -381,12 +433,27 @@ class BodyEstimator:
             t1 = t2
         else:
             q_fit = q_kin
+        return self._follow(person, stamp_ns, q_fit, result.fitted, t1, q_kin, refined, keypoints)
+
+    def _follow(
+        self,
+        person: Person,
+        stamp_ns: int,
+        q_fit: Array,
+        fitted: bool,
+        t1: float,
+        q_kin: Array,
+        refined: Array | None,
+        keypoints: Array | None,
+    ) -> BodyEstimate:
+        """The simulated body of this frame, following the (refined) fit q_fit; t1: when the fit was done."""
+        s = self.settings
         m = person.fit.model
-        if not result.fitted and not person.fits:  # nothing usable and nothing before: no velocity either
+        if not fitted and not person.fits:  # nothing usable and nothing before: no velocity either
             v_fit = np.zeros(m.nv)
             v_prev = None
         else:
-            if s.joint_smoothing > 0 and person.fits and result.fitted and person.physics is not None:
+            if s.joint_smoothing > 0 and person.fits and fitted and person.physics is not None:
                 last_ns, q_last = person.fits[-1]  # the fits' joint angles filtered (exponentially)
                 if 0 < (stamp_ns - last_ns) / 1e9 <= s.max_dt_s:
                     hq = person.fit.humanoid.actuator_qpos
@@ -403,7 +470,7 @@ class BodyEstimator:
         value = math.nan
         fail_safe = False
         teleport_m = 0.0
-        if person.physics is not None and s.root_gate_mps > 0 and result.fitted:
+        if person.physics is not None and s.root_gate_mps > 0 and fitted:
             if person.root is None:
                 person.root = RootFilter(q_fit[:3].copy(), np.zeros(3), stamp_ns)
             else:
@@ -411,6 +478,14 @@ class BodyEstimator:
                 q_fit[:3], v_root, _ = person.root.update(stamp_ns, q_fit[:3], s)
                 v_fit = v_fit.copy()
                 v_fit[:3] = v_root
+        q_seen = q_fit  # the fit as the next frame's finite differences start from (before contacts)
+        if person.physics is not None and s.contact_lock and fitted:
+            if person.contacts is None:
+                person.contacts = ContactLock(person.physics.humanoid, s.contacts)
+            dt = (stamp_ns - person.fits[-1][0]) / 1e9 if person.fits else 0.0
+            q_fit, v_out = person.contacts(q_fit, v_fit, dt if 0 < dt <= s.max_dt_s else 0.0)
+            assert v_out is not None
+            v_fit = v_out
         waiting = not person.started and not person.fits  # no velocity yet: the humanoid starts on the next fit
         if person.physics is None or person.env is None or person.expert is None or waiting:
             qpos, qvel = q_fit.copy(), v_fit.copy()
@@ -429,15 +504,18 @@ class BodyEstimator:
                 a_ff = s.feedforward * (v_fit - v_ref) / ph.humanoid.control_dt
                 applied = []
                 for _ in range(steps):
-                    q_goal = self._leashed(ph, q_fit)
-                    if self.tracker is not None:  # the learned tracker toward the fit, instead of the expert
+                    if self.tracker is not None:  # the learned tracker toward the anchored fit
                         tp = time.perf_counter()
-                        action = self.tracker.act_to(person.expert, q_goal, v_fit, a_ff)
+                        q_goal = person.anchor.qpos(q_fit)
+                        anchored = person.anchor.qvel
+                        action = self.tracker.act_to(person.expert, q_goal, anchored(v_fit), anchored(a_ff))
                         self.times.policy += time.perf_counter() - tp
-                    elif s.lead:
-                        action = person.expert.act_to(q_goal, v_fit, a_ff).action
                     else:
-                        action = person.expert.act_to(q_prev, v_ref, a_ff).action
+                        q_goal = self._leashed(ph, q_fit)
+                        if s.lead:
+                            action = person.expert.act_to(q_goal, v_fit, a_ff).action
+                        else:
+                            action = person.expert.act_to(q_prev, v_ref, a_ff).action
                     if self.policy is not None and self.tracker is None:
                         tp = time.perf_counter()
                         action, value = self._control(person, action, q_goal, v_fit)
@@ -446,7 +524,9 @@ class BodyEstimator:
                     person.steps += 1
                     person.sim_ns += step_ns
                     applied.append(ts.report.residual if ts.report is not None else np.zeros(6))
-                    cause = ts.failure if ts.failure is not None else self._off(person, q_fit)
+                    if self.tracker is not None:
+                        person.anchor.follow(q_fit, ph.qpos, LEASH_M, math.radians(LEASH_DEG))
+                    cause = ts.failure if ts.failure is not None else self._off(person, q_fit, q_goal)
                     failing = cause is not None
                     if person.fail_safe is not None and np.isfinite(value):
                         fail_safe = person.fail_safe.check(value, ph.head_height()) and not failing
@@ -458,6 +538,7 @@ class BodyEstimator:
                 if failing or fail_safe:
                     before = ph.body_positions()
                     ph.reset(q_fit, v_fit)
+                    person.anchor = Anchor()
                     person.sim_ns = stamp_ns
                     jump = np.linalg.norm(ph.body_positions() - before, axis=1).mean()
                     teleport_m = float(jump) if np.isfinite(jump) else math.inf
@@ -466,8 +547,8 @@ class BodyEstimator:
             qpos, qvel = ph.qpos.copy(), ph.qvel.copy()
             bodies = ph.body_positions()
             self.times.physics += time.perf_counter() - t1
-        if result.fitted:
-            person.fits = [*person.fits[-1:], (stamp_ns, q_fit.copy())]
+        if fitted:
+            person.fits = [*person.fits[-1:], (stamp_ns, q_seen.copy())]
             person.velocity = v_fit.copy()
         return BodyEstimate(
             person.id,
@@ -478,7 +559,7 @@ class BodyEstimator:
             residual,
             person.resets,
             failing,
-            self._reprojection(person, qpos, keypoints),
+            math.nan if keypoints is None else self._reprojection(person, qpos, keypoints),
             value,
             fail_safe,
             None if refined is None else refined.copy(),
@@ -516,23 +597,25 @@ class BodyEstimator:
         q[:2] = ph.qpos[:2] + gap * (lim / dist)
         return q
 
-    def _off(self, person: Person, q_fit: Array) -> str | None:
-        """Why the simulated body has come apart from the fit ("head": the head too low; "pose", "root": the
-        body too far), or None."""
+    def _off(self, person: Person, q_fit: Array, q_goal: Array | None = None) -> str | None:
+        """Why the simulated body has come apart from the fit ("head": the head too low; "pose": the pose
+        too far from the one it follows, `q_goal`, the fit or the tracker's anchored fit; "root": the root
+        too far from the fit's), or None."""
         assert person.physics is not None
         ph = person.physics
-        fit_bodies = body_positions(ph.humanoid, q_fit[None])[0]
+        fit_bodies = body_positions(ph.humanoid, np.stack([q_fit if q_goal is None else q_goal, q_fit]))
+        goal_bodies, fit_bodies = fit_bodies[0], fit_bodies[1]
         sim_bodies = ph.body_positions()
         if not np.all(np.isfinite(sim_bodies)):
             return "diverged"
         head = ph.humanoid.body_ids.tolist().index(ph.model.body("head").id)
         if sim_bodies[head, 2] < fit_bodies[head, 2] - self.settings.head_drop_m:
             return "head"
-        if self.settings.leash_m <= 0:
+        if self.settings.leash_m <= 0 and self.tracker is None:
             far = np.linalg.norm(sim_bodies - fit_bodies, axis=1).mean() > self.settings.max_drift_m
             return "pose" if far else None
         root = 0  # the pelvis: the first of the 15 bodies (physpose.humanoid.model.BODY_NAMES)
-        rel = (sim_bodies - sim_bodies[root]) - (fit_bodies - fit_bodies[root])
+        rel = (sim_bodies - sim_bodies[root]) - (goal_bodies - goal_bodies[root])
         if float(np.linalg.norm(rel, axis=1).mean()) > self.settings.max_drift_m:
             return "pose"
         if np.linalg.norm(sim_bodies[root] - fit_bodies[root]) > self.settings.max_root_drift_m:

@@ -69,6 +69,9 @@ def test_eval_body_prints_the_table_and_writes_json(tmp_path: Path, capsys: pyte
         assert by_cause == pytest.approx(phys["teleports_per_min"], rel=0.1, abs=1e-9)  # every reset has one
         assert "What the physics cost" in text
         assert row["physics, no residual force"]["force_p95"] == pytest.approx(0.0, abs=1e-9)
+        # the controller alone, following the true body: every frame, and closer to it than KinPose's fit
+        oracle = row["expert on the true body"]
+        assert oracle["frames"] == kin["frames"] and oracle["MPJPE"] < kin["MPJPE"]
     assert row[GROUND_TRUTH]["force_mean"] > 0 and "MPJPE" not in row[GROUND_TRUTH]
     assert results["summary"]["mean"]["KinPose"]["MPJPE"] == pytest.approx(kin["MPJPE"])
     assert (tmp_path / "work" / "turn_right0-third-seed0.mcap").is_file()  # kept, reused by a rerun

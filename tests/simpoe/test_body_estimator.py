@@ -3,7 +3,7 @@ kinematic fit within the residual bound, people are kept apart by track id and d
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco
@@ -317,10 +317,19 @@ def test_a_learned_tracker_acts_instead_of_the_expert_within_its_cards_bound(seq
     from physpose.humanoid.control import ResidualBound
     from physpose.humanoid.expert import ExpertSettings
 
+    # (while the tracker's anchor has not moved: then both follow the fit itself)
     base = BodySettings(expert=ExpertSettings(residual_cost=10.0), bound=ResidualBound(0.05, 10.0))
     plain = BodyEstimator(seq.calibration, seq.ground, base)
-    same = [plain.step(t, {3: (kp, seq.names)})[3] for t, kp in zip(seq.stamps[:30], seq.keypoints[:30], strict=True)]
-    np.testing.assert_allclose([e.qpos for e in out], [e.qpos for e in same], atol=1e-9)
+    again = BodyEstimator(seq.calibration, seq.ground, BodySettings(tracker=str(folder)))
+    same = 0
+    for t, kp in zip(seq.stamps[:30], seq.keypoints[:30], strict=True):
+        a, b = again.step(t, {3: (kp, seq.names)})[3], plain.step(t, {3: (kp, seq.names)})[3]
+        anchor = again.people[3].anchor
+        if anchor.yaw != 0 or anchor.offset.any():
+            break
+        np.testing.assert_allclose(a.qpos, b.qpos, atol=1e-9)
+        same += 1
+    assert same >= 5
     # a reference base applies no residual at all; a folder without a tracker is one clear error
     ref = BodyEstimator(
         seq.calibration, seq.ground, BodySettings(tracker=str(_zero_tracker(tmp_path / "r", "reference")))
@@ -329,6 +338,35 @@ def test_a_learned_tracker_acts_instead_of_the_expert_within_its_cards_bound(seq
     assert all(np.abs(x.residual).max() == 0 for x in e)
     with pytest.raises(ModelCardError, match="tracker"):
         BodyEstimator(seq.calibration, seq.ground, BodySettings(tracker=str(tmp_path / "nothing")))
+
+
+def test_the_tracker_follows_the_fit_anchored_within_its_training_leash(seq: Sequence, tmp_path: Path) -> None:
+    """As in its training (physpose.humanoid.reference), the tracker follows the fit turned and shifted to
+    within LEASH_M and LEASH_DEG of the body: a fit whose heading and place jump does not become a goal the
+    tracker never saw; the pose check compares the body with what it follows."""
+    from physpose.humanoid import quat
+    from physpose.humanoid.reference import LEASH_DEG, LEASH_M
+
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(tracker=str(_zero_tracker(tmp_path / "t"))))
+    for i in range(6):
+        est.step(int(seq.stamps[i]), {3: (seq.keypoints[i], seq.names)})
+    person = est.people[3]
+    assert person.physics is not None
+    body = person.physics.qpos.copy()
+    fit = body.copy()
+    fit[:2] += [0.6, 0.0]  # a fit 0.6 m away and turned 40 degrees
+    fit[3:7] = quat.mul(quat.yaw_quat(np.radians(40.0)), fit[3:7])
+    person.anchor.follow(fit, body, LEASH_M, np.radians(LEASH_DEG))
+    goal = person.anchor.qpos(fit)
+    assert np.linalg.norm(goal[:2] - body[:2]) <= LEASH_M + 1e-9
+    assert abs(float(quat.wrap_angle(quat.yaw(goal[3:7]) - quat.yaw(body[3:7])))) <= np.radians(LEASH_DEG) + 1e-9
+    np.testing.assert_allclose(goal[7:], fit[7:])  # the joints are the fit's
+    assert est._off(person, fit, goal) is None  # the body is where it follows from: not apart
+    far = fit.copy()
+    far[7:] += 0.8  # every joint 0.8 rad off what the body does: apart by more than max_drift_m 0.2
+    est.settings = replace(est.settings, max_drift_m=0.2)
+    assert est._off(person, fit, goal) is None
+    assert est._off(person, fit, person.anchor.qpos(far)) == "pose"
 
 
 def test_joint_smoothing_filters_the_fits_the_body_follows(seq: Sequence) -> None:
@@ -344,3 +382,23 @@ def test_joint_smoothing_filters_the_fits_the_body_follows(seq: Sequence) -> Non
         return float(np.abs(np.diff(fits, axis=0)).mean())
 
     assert jitter(0.8) < 0.5 * jitter(0.0)
+
+
+def test_follow_simulates_a_kinematic_estimate_made_elsewhere(seq: Sequence) -> None:
+    """BodyEstimator.follow: the same filters, controller and checks as step, given qpos instead of keypoints
+    (an egocentric estimate, or the true body to measure the controller alone)."""
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None))
+    out = [est.follow(t, {5: q})[5] for t, q in zip(seq.stamps[:40], seq.qpos[:40], strict=True)]
+    person = est.people[5]
+    assert person.started and person.steps >= 35 and person.names == ()
+    assert all(np.isnan(e.reprojection_px) for e in out)  # no keypoints, no reprojection
+    np.testing.assert_array_equal(out[0].qpos, seq.qpos[0])  # the first frame is the estimate itself
+    err = [np.linalg.norm(e.bodies - j, axis=1).mean() for e, j in zip(out, seq.joints[:40], strict=True)]
+    assert np.mean(err) < 0.1 and out[-1].resets == 0  # the expert follows the true body closely
+    force = np.array([np.linalg.norm(e.residual[:3]) for e in out]) / Humanoid().weight
+    assert force.max() <= DEFAULT_BOUND.force_bw + 1e-9
+    # a frame without an estimate (NaN) keeps the body going toward the last one; a wrong shape is an error
+    held = est.follow(seq.stamps[40], {5: np.full_like(seq.qpos[40], np.nan)})[5]
+    assert np.isfinite(held.qpos).all()
+    with pytest.raises(ValueError, match="person 5: qpos of shape"):
+        est.follow(seq.stamps[41], {5: seq.qpos[41][:10]})
