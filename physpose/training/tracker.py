@@ -2,7 +2,8 @@
 
 One readable script in CleanRL's shape; what it steps is physpose.training.tracker_env.TrackingBatch:
 - data: the motion library's clips of `clip_types` (train split to learn, val split to choose), at 30 Hz,
-  looping clips repeated to 20 s;
+  looping clips repeated to 20 s; with `simulated`, also each clip as the data generator's ground truth moves
+  (`simulated`: the expert's body at the 0.4 BW bound, held up by its residual where it needs to be);
 - policy: an MLP from the z-scored observation to the servo-target offsets' mean, a Gaussian of fixed `std`
   around it, its output layer starting at zero (the untrained policy is PD toward the reference); value: an
   MLP of the same width fitted on the returns;
@@ -39,6 +40,7 @@ from torch import nn
 
 from physpose.errors import CheckpointError
 from physpose.humanoid.dataset import MotionDataset
+from physpose.humanoid.expert import track
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
 from physpose.humanoid.retarget import loop
@@ -60,7 +62,7 @@ from physpose.training.toolkit import (
 from physpose.training.tracker_config import TrackerArgs
 from physpose.training.tracker_env import EnvSettings, TrackingBatch
 
-__all__ = ["NOT_THE_RUN", "clips", "env_settings", "main", "validate"]
+__all__ = ["NOT_THE_RUN", "clips", "env_settings", "main", "simulated", "validate"]
 
 # arguments that do not shape what a run learns: a resumed run may change them (where it writes, how long it
 # sits, how many processes plan the expert: the same plans either way)
@@ -97,7 +99,14 @@ def clips(args: TrackerArgs, split: str, humanoid: Humanoid) -> list[Motion]:
             out.append(mo)
     if not out:
         raise FileNotFoundError(f"no {split} clips of types {sorted(types)} in {ds.root}")
-    return out
+    return out + [simulated(mo) for mo in out] if args.simulated else out
+
+
+def simulated(motion: Motion) -> Motion:
+    """`motion` as the data generator's ground truth moves: physpose.sim.generate's physics pass (the expert at
+    the default bound and price, resets in place), its qpos and qvel as a clip."""
+    tracked = track(None, motion)
+    return dataclasses.replace(motion, name=f"{motion.name} (simulated)", qpos=tracked.qpos, qvel=tracked.qvel)
 
 
 def _gae(

@@ -38,6 +38,12 @@ class TrackerArgs:
     ref_noise_velocity: bool = arg(
         False, "the reference velocity seen as the body estimator makes it: plus the noise's smoothed difference"
     )
+    simulated: bool = arg(
+        False,
+        "also train and validate on each clip as the data generator's ground truth moves (the expert at the "
+        "default 0.4 BW bound, physpose.sim.generate's physics pass): references held up by a residual, as the "
+        "body estimator's sequences and its fits are",
+    )
     action_scale: float = arg(0.25, "rad of servo-target offset per unit of action")
     std: float = arg(0.3, "exploration std of the Gaussian policy (action units)")
     lr: float = arg(3e-4, "policy learning rate")

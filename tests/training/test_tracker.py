@@ -17,7 +17,7 @@ from physpose.errors import CheckpointError  # noqa: E402
 from physpose.humanoid.model import Humanoid  # noqa: E402
 from physpose.policies.onnx import OnnxNet  # noqa: E402
 from physpose.policies.tracker import TrackerCard  # noqa: E402
-from physpose.training.tracker import _gae, clips, main  # noqa: E402
+from physpose.training.tracker import _gae, clips, main, simulated  # noqa: E402
 from physpose.training.tracker_config import TrackerArgs  # noqa: E402
 from physpose.training.tracker_env import EnvSettings, TrackingBatch  # noqa: E402
 
@@ -128,6 +128,21 @@ def test_the_reference_can_be_seen_through_correlated_noise() -> None:
         assert np.abs(smoothed).max() > 0.05  # rad/s: the jitter a differenced noisy fit has
     finally:
         fast.close()
+
+
+def test_simulated_references_are_the_generators_ground_truth_bodies() -> None:
+    """--simulated: each clip also as physpose.sim.generate's physics pass moves it (the expert at the 0.4 BW
+    bound), so the tracker learns on references held up by a residual, as the estimator's are."""
+    from physpose.humanoid.expert import track
+
+    h = Humanoid()
+    clip = clips(TrackerArgs(clip_types="turn_left"), "val", h)[0].window(0, 90)
+    sim = simulated(clip)
+    assert sim.name.endswith("(simulated)") and sim.qpos.shape == clip.qpos.shape and sim.fps == clip.fps
+    np.testing.assert_allclose(sim.qpos, track(None, clip).qpos)  # the generator's body, frame for frame
+    assert 0.001 < np.abs(sim.qpos[:, 7:] - clip.qpos[:, 7:]).mean() < 0.2  # near the clip, not the clip
+    both = clips(TrackerArgs(clip_types="turn_left", simulated=True), "val", h)
+    assert len(both) == 2 * len(clips(TrackerArgs(clip_types="turn_left"), "val", h))
 
 
 def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
