@@ -106,6 +106,13 @@ def add_parser(subparsers: Any) -> None:
     e.add_argument("--work", default=None, help="keep the rendered bags here (reused when present)")
     e.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
     e.add_argument("--json", default=None, help="also write every number as JSON to this file")
+    e.add_argument(
+        "--no-head-bound",
+        dest="head_bound",
+        action="store_false",
+        help="leave out the true-head upper bound (the body regressed from the true head trajectory, fitted on "
+        "the train split and chosen on val: about 2 minutes, cached in --work)",
+    )
     e.set_defaults(func=_run_ego)
     b = sub.add_parser(
         "body",
@@ -243,6 +250,7 @@ def _run_ego(args: argparse.Namespace) -> int:
         models=args.models,
         work=args.work,
         data=args.data,
+        head_bound=args.head_bound,
     )
     try:
         results = evaluate(opts)

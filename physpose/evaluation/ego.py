@@ -7,8 +7,11 @@ node once per variant (thesis Table 7.1's rows): this method (value fail-safe), 
 naive fail-safe, and PoseReg (the state regressor with integrated root velocities, no physics). Each
 estimate is compared with the ground truth at the same stamp; frames of failing ground truth are left
 out. Beside them, the trivial baselines (`BASELINES`): the training set's mean pose and the standing pose,
-each held for the whole sequence. Forecasts (thesis Table 7.2) are those the node published in the main
-variant, against holding the current pose and against the kinematic recurrent baseline from the same
+each held for the whole sequence; and an upper bound (`HEAD_BOUND`, physpose.egopose.head_bound): the body
+regressed from the ground truth's own head trajectory, what a head camera could tell at best; and the head
+camera's own motion read from the flow by geometry (physpose.egopose.head_motion) against the rendered truth.
+Forecasts (thesis Table 7.2) are those the node published in the main variant, against holding the current
+pose and against the kinematic recurrent baseline from the same
 estimated past.
 
 Metrics (units in the table): E_pose, E_vel and A_accl as in thesis §7.4.3 on the pose vector p = (root
@@ -37,7 +40,7 @@ from numpy.typing import NDArray
 
 from physpose.evaluation.tables import MeanStd, nominal_humanoid, spread_over_seeds
 
-__all__ = ["BASELINES", "HORIZONS_S", "VARIANTS", "EvalOptions", "baseline_poses", "evaluate", "markdown"]
+__all__ = ["BASELINES", "HEAD_BOUND", "HORIZONS_S", "VARIANTS", "EvalOptions", "baseline_poses", "evaluate", "markdown"]
 
 Array = NDArray[np.float64]
 
@@ -50,6 +53,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 # trivial baselines: one pose held for the whole sequence (no video read at all)
 BASELINES = ("mean pose (training set)", "standing pose")
+# the upper bound: the body regressed from the true head trajectory (physpose.egopose.head_bound)
+HEAD_BOUND = "true head -> body (upper bound)"
 HORIZONS_S = (1 / 3, 2 / 3, 1.0, 2.0, 3.0)
 FALL_PELVIS_M = 0.5  # a fall: the pelvis below this, or a body other than the feet and hands on the floor
 FALL_CONTACT_M = 0.05  # ... a body origin this close to the floor
@@ -67,6 +72,8 @@ class EvalOptions:
     work: str | None = None  # where the rendered bags go (default: a temporary folder)
     data: str | None = None
     forecast_every: int = 3  # evaluate every n-th published forecast
+    head_bound: bool = True  # also the body regressed from the true head (fitted on the train split, chosen on
+    # val: about 2 minutes, once per evaluation, cached in `work`)
     progress: Callable[[str], None] | None = field(default=None, repr=False)
 
 
@@ -175,6 +182,31 @@ def _flow_bag(bag: Path, out: Path) -> Path:
         )
         replay.run()
     return out
+
+
+def _head_motion(bag: Path, flow_bag: Path) -> dict[str, float] | None:
+    """The head camera's motion read from the flow by geometry (physpose.egopose.head_motion) against the
+    rendered truth (the sequence's arrays; None for a bag without them)."""
+    from physpose.bag import BagReader
+    from physpose.egopose.head_motion import motion_errors
+    from physpose.interfaces import deserialize, ns_from_time
+    from physpose.sim.generate import arrays_path
+
+    arrays = arrays_path(bag)
+    if not arrays.is_file():
+        return None
+    with np.load(arrays, allow_pickle=False) as a:
+        if "ego_extrinsics" not in a.files:
+            return None
+        stamps, extrinsics, k = np.asarray(a["stamps_ns"]), np.asarray(a["ego_extrinsics"]), np.asarray(a["ego_K"])
+    flows = []
+    with BagReader(flow_bag) as r:
+        for m in r.messages(["/ego/optical_flow"]):
+            msg = deserialize(m.data, "physpose_msgs/msg/OpticalFlow")
+            grid = np.asarray(msg.flow, np.float32).reshape(msg.grid_height, msg.grid_width, 2)
+            stamp, before = ns_from_time(msg.header.stamp), ns_from_time(msg.previous_stamp)
+            flows.append((stamp, before, grid, int(msg.image_width), int(msg.image_height)))
+    return motion_errors(flows, stamps, extrinsics, k)
 
 
 def _estimate(flow_bag: Path, models: str | None, params: dict[str, Any], forecasts: bool) -> _Run:
@@ -323,6 +355,47 @@ def _constant(gt: _Run, qpos: Array) -> _Run:
     return _Run(gt.stamps, q, np.zeros((n, h.nv)), bodies, np.zeros((n, 6)), np.zeros(n, bool), np.zeros(n, bool))
 
 
+def _head_bound_motions(split: str, data: str | None) -> list[Array]:
+    """The split's ego motions as the data generator's ground truth moves (its physics pass), qpos each."""
+    from physpose.egopose.sequences import EGO_SEQUENCES, build_motion
+    from physpose.humanoid.expert import track
+    from physpose.sim.generate import fit_length
+
+    h = nominal_humanoid()
+    return [track(None, fit_length(build_motion(s, data), h, s.seconds)).qpos for s in EGO_SEQUENCES[split]]
+
+
+def _head_bound(o: EvalOptions, work: Path) -> Any:
+    """The true-head regressor, fitted on the train split's ground-truth bodies, chosen on val's."""
+    from physpose.egopose.head_bound import fit_head_bound
+
+    cache = work / "head_bound_data.npz"
+    if cache.is_file():
+        with np.load(cache, allow_pickle=False) as f:
+            train = [np.asarray(f[k]) for k in sorted(f.files) if k.startswith("train")]
+            val = [np.asarray(f[k]) for k in sorted(f.files) if k.startswith("val")]
+    else:
+        _say(o, "simulating the train and val motions for the true-head bound")
+        train, val = _head_bound_motions("train", o.data), _head_bound_motions("val", o.data)
+        arrays = {f"train{i:03d}": q for i, q in enumerate(train)} | {f"val{i:03d}": q for i, q in enumerate(val)}
+        np.savez(cache, allow_pickle=False, **arrays)
+    bound, choice = fit_head_bound(nominal_humanoid(), train, val)
+    _say(o, f"true-head bound: {choice}")
+    return bound
+
+
+def _from_head(gt: _Run, bound: Any) -> _Run:
+    """The body regressed from the ground truth's own head trajectory, at its stamps."""
+    from physpose.humanoid.kinematics import body_positions
+    from physpose.humanoid.motion import finite_difference_qvel
+
+    h = nominal_humanoid()
+    q = bound.predict(gt.qpos)
+    n = len(q)
+    qvel = finite_difference_qvel(h.model, q, 1 / 30.0)
+    return _Run(gt.stamps, q, qvel, body_positions(h, q), np.zeros((n, 6)), np.zeros(n, bool), np.zeros(n, bool))
+
+
 def baseline_poses(models: Any) -> dict[str, Array]:
     """The trivial baselines' poses: the mean of the training set's poses (the motion database of the
     model, which holds the training split; hinges and root height averaged, the root upright at the mean
@@ -391,9 +464,11 @@ def evaluate(o: EvalOptions) -> dict[str, Any]:
         work = Path(tmp.name)
     try:
         results: dict[str, Any] = {"sequences": {}}
+        bound = _head_bound(o, work) if o.head_bound else None
         for label, bag in _sequences(o, work):
             gt = _ground_truth(bag)
             flow = _flow_bag(bag, work / f"{bag.stem}.flow.mcap")
+            head = _head_motion(bag, flow)
             for m, (folder, models) in enumerate(zip(folders, loaded, strict=True)):
                 run = f"{label}|model{m}" if len(folders) > 1 else label
                 _say(o, f"evaluating {run}")
@@ -406,7 +481,11 @@ def evaluate(o: EvalOptions) -> dict[str, Any]:
                         row["forecast"] = _forecast_metrics(est, gt, models, o.forecast_every)
                 for name, pose in baseline_poses(models).items():
                     row[name] = _metrics(_constant(gt, pose), gt, physics=False)
+                if bound is not None:
+                    row[HEAD_BOUND] = _metrics(_from_head(gt, bound), gt, physics=False)
                 row["ground truth"] = _metrics(gt, gt, physics=False)
+                if head is not None:
+                    row["head motion"] = head
                 results["sequences"][run] = row
         results["summary"] = _summary(results["sequences"])
         results["models"] = [{"folder": str(m.folder), "sha256": m.card.sha256} for m in loaded]
@@ -425,7 +504,7 @@ def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
     per_seed: dict[str, dict[str, dict[str, float]]] = {}
     for seed, rows in by_seed.items():
         agg: dict[str, dict[str, float]] = {}
-        for name in [*VARIANTS, *BASELINES, "ground truth"]:
+        for name in [*VARIANTS, *BASELINES, HEAD_BOUND, "ground truth"]:
             if name not in rows[0]:
                 continue
             w = np.array([r[name]["frames"] for r in rows])
@@ -433,6 +512,10 @@ def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
             agg[name] = {k: float(np.average([r[name][k] for r in rows], weights=w)) for k in keys}
             for counted in ("N_reset", "falls"):
                 agg[name][counted] = float(sum(r[name][counted] for r in rows))
+        if all("head motion" in r for r in rows):  # per-sequence medians, weighted by their frames
+            w = np.array([r["head motion"]["frames"] for r in rows])
+            keys = [k for k in rows[0]["head motion"] if k not in ("frames", "no_motion_frames", "floor_frames")]
+            agg["head motion"] = {k: float(np.average([r["head motion"][k] for r in rows], weights=w)) for k in keys}
         for name in rows[0]["forecast"]:
             w = np.array([r["forecast"][name]["forecasts"] for r in rows])
             keys = [k for k in rows[0]["forecast"][name] if k != "forecasts"]
@@ -456,7 +539,7 @@ def markdown(results: dict[str, Any]) -> str:
         "| residual torque mean / p95 / max (N m) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name in [*VARIANTS, *BASELINES, "ground truth"]:
+    for name in [*VARIANTS, *BASELINES, HEAD_BOUND, "ground truth"]:
         if not cell.has(name, "E_pose"):
             continue
         forces = " / ".join(cell(name, k, ".3f") for k in ("force_mean", "force_p95", "force_max"))
@@ -469,6 +552,20 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {cell(name, 'ground_penetration', '.2f')} | {forces if cell.has(name, 'force_mean') else '-'} "
             f"| {torques if cell.has(name, 'torque_mean') else '-'} |"
         )
+    if cell.has("head motion", "rotation_error_deg_s"):
+        hm = "head motion"
+        lines += [
+            "",
+            "The head camera's motion read from the flow by geometry (physpose.egopose.head_motion; medians over "
+            "frames), against the truth; a guess of no motion is wrong by the true speeds:",
+            "",
+            "| rotation error (deg/s) | true angular speed (deg/s) | speed error (m/s) | true speed (m/s) "
+            "| direction of travel error (deg) |",
+            "|---|---|---|---|---|",
+            f"| {cell(hm, 'rotation_error_deg_s', '.2f')} | {cell(hm, 'angular_speed_deg_s', '.1f')} "
+            f"| {cell(hm, 'speed_error_m_s', '.3f')} | {cell(hm, 'speed_m_s', '.2f')} "
+            f"| {cell(hm, 'direction_error_deg', '.1f')} |",
+        ]
     lines += [
         "",
         "Forecasting, E_pose within each horizon:",

@@ -33,7 +33,7 @@ class MeanStd:
         self.seeds = len(summary["seeds"])
 
     def has(self, name: str, key: str) -> bool:
-        return key in self.mean[name]
+        return key in self.mean.get(name, {})  # a row left out of this run: not there
 
     def __call__(self, name: str, key: str, fmt: str) -> str:
         if key not in self.mean[name]:

@@ -66,6 +66,7 @@ __all__ = [
     "GenerateResult",
     "SimError",
     "arrays_path",
+    "fit_length",
     "generate",
     "load_motion",
 ]
@@ -176,7 +177,8 @@ def load_motion(name: str, humanoid: Humanoid, fps: float, data: str | None = No
         raise SimError(f"motion {name!r} is neither a file nor a clip name ({err.args[0]})") from err
 
 
-def _fit_length(motion: Motion, humanoid: Humanoid, seconds: float) -> Motion:
+def fit_length(motion: Motion, humanoid: Humanoid, seconds: float) -> Motion:
+    """`motion` cut (a looping one repeated) to `seconds`, as a generated sequence plays it."""
     from physpose.humanoid.retarget import loop
 
     if seconds <= 0:
@@ -344,7 +346,7 @@ def generate(
         motion = load_motion(opts.motion, h, fps, opts.data)
     elif abs(motion.fps - fps) > 1e-6 or motion.qpos.shape[1] != h.nq:
         raise SimError(f"motion {motion.name} is at {motion.fps} fps for nq {motion.qpos.shape[1]}, not {fps} / {h.nq}")
-    motion = _fit_length(motion, h, opts.seconds)
+    motion = fit_length(motion, h, opts.seconds)
     t_start = time.perf_counter()
     tracked = track(physics, motion)  # the physics pass
     physics_s = time.perf_counter() - t_start

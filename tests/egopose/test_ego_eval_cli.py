@@ -27,6 +27,7 @@ def test_eval_ego_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytes
             str(tmp_path / "work"),
             "--json",
             str(out),
+            "--no-head-bound",  # tested on its own (test_head_bound.py)
         ]
     )
     assert rc == 0
@@ -48,6 +49,11 @@ def test_eval_ego_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytes
     # the estimate is compared with the trivial baselines on the same frames, not with a fixed number
     assert min(row[name]["MPJPE"] for name in BASELINES) > 0.5 * main_row["MPJPE"]
     assert row["forecast"]["EgoPose forecast"]["forecasts"] >= 1
+    # the head camera's motion read from the flow: a fraction of its true speeds wrong
+    head = row["head motion"]
+    assert head["frames"] > 100 and head["rotation_error_deg_s"] < 0.5 * head["angular_speed_deg_s"]
+    assert head["speed_error_m_s"] < 0.5 * head["speed_m_s"] and "The head camera's motion" in text
+    assert "true head -> body" not in text  # --no-head-bound
 
 
 def test_eval_ego_bad_input_is_one_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
