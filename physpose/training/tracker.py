@@ -182,6 +182,7 @@ def env_settings(args: TrackerArgs) -> EnvSettings:
         ref_noise_rad=args.ref_noise_rad,
         ref_noise_rho=args.ref_noise_rho,
         ref_noise_velocity=args.ref_noise_velocity,
+        root_weight=args.root_weight,
         base=args.base,
         expert_cost=args.expert_cost,
         bound_bw=args.bound_bw,

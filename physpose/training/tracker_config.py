@@ -44,6 +44,11 @@ class TrackerArgs:
         "default 0.4 BW bound, physpose.sim.generate's physics pass): references held up by a residual, as the "
         "body estimator's sequences and its fits are",
     )
+    root_weight: float = arg(
+        0.0,
+        "reward per step for the root staying on the reference's horizontally (times exp(-50 d^2), d in m): the "
+        "imitation reward is blind to where the body is",
+    )
     action_scale: float = arg(0.25, "rad of servo-target offset per unit of action")
     std: float = arg(0.3, "exploration std of the Gaussian policy (action units)")
     lr: float = arg(3e-4, "policy learning rate")

@@ -43,6 +43,8 @@ __all__ = ["EnvSettings", "StepResult", "TrackingBatch"]
 
 Array = NDArray[np.float64]
 
+ROOT_SHARPNESS = 50.0  # 1/m^2 of the root reward (`root_weight`): 0.88 at 5 cm, 0.32 at the 15 cm leash
+
 
 @dataclass(frozen=True)
 class EnvSettings:
@@ -70,6 +72,10 @@ class EnvSettings:
     # False: the clean velocity
     ref_noise_velocity: bool = False
     ref_noise_full: bool = False  # every episode at the full standard deviations (val), not a drawn size
+    # a reward for the root staying where the reference's is (horizontally, before the anchor follows): the
+    # imitation reward is the heading frame's, blind to where the body is, so a body that drifts from its
+    # reference is never asked back (the body estimator's then drifts from the fit until a "root" reset)
+    root_weight: float = 0.0  # per step, times exp(-ROOT_SHARPNESS d^2) for d the distance (m)
 
 
 @dataclass
@@ -239,6 +245,9 @@ class TrackingBatch:
             if stable[i]:
                 ref_i = self.refs[i]
                 joint_error[i] = float(np.abs(qs[i, hq] - ref_i.motion.qpos[k, hq]).mean())
+                if s.root_weight > 0 and not terminated[i]:
+                    gap = float(np.linalg.norm(qs[i, :2] - ref_i.qpos(k)[:2]))
+                    reward[i] += s.root_weight * np.exp(-ROOT_SHARPNESS * gap**2)
                 ref_i.follow(k, qs[i])
             truncated[i] = not terminated[i] and k >= self.end[i]
             if truncated[i]:  # seen before the row starts over (its goal: the frame it was cut at)

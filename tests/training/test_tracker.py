@@ -224,3 +224,23 @@ def test_a_quick_run_in_two_sittings_exports_the_policy(tmp_path: Path) -> None:
     assert 0 < force.max() <= 0.05 + 1e-9
     (out / "tracker.onnx").write_bytes(b"not a network")
     assert cli(["motion", "track", "walker/0walk_forward", "--seconds", "1", "--tracker", str(out)]) == 2
+
+
+def test_the_root_reward_asks_a_drifting_body_back() -> None:
+    """--root-weight: a reward for the root on the reference's, which the heading-frame imitation reward is
+    blind to; the same steps earn more with the body on its reference than 10 cm off it."""
+    h = Humanoid()
+    walk = [m for m in clips(TrackerArgs(clip_types="walk"), "train", h) if "humanoid3d_walk" in m.name][:1]
+
+    def first_reward(weight: float, shift: float) -> float:
+        s = EnvSettings(envs=1, horizon=20, init_noise=0.0, random_start=False, root_weight=weight)
+        env = TrackingBatch(h, walk, s, np.random.default_rng(0))
+        try:
+            env.refs[0].anchor.offset = env.refs[0].anchor.offset + np.array([shift, 0.0])  # the reference moved
+            return float(env.step(np.zeros((1, h.model.nu))).reward[0])
+        finally:
+            env.close()
+
+    plain, on, off = first_reward(0.0, 0.0), first_reward(1.0, 0.0), first_reward(1.0, 0.1)
+    assert on - plain == pytest.approx(1.0, abs=0.05)  # on its reference: the whole weight
+    assert off - first_reward(0.0, 0.1) == pytest.approx(np.exp(-50 * 0.1**2), abs=0.05)  # 10 cm off: 0.61
