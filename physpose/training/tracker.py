@@ -4,6 +4,8 @@ One readable script in CleanRL's shape; what it steps is physpose.training.track
 - data: the motion library's clips of `clip_types` (train split to learn, val split to choose), at 30 Hz,
   looping clips repeated to 20 s; with `simulated`, also each clip as the data generator's ground truth moves
   (`simulated`: the expert's body at the 0.4 BW bound, held up by its residual where it needs to be);
+- reward: EgoPose's imitation reward in the heading frame plus `alive` per step, and with `root_weight` a term
+  for the root staying on the reference's horizontally (the heading-frame terms do not see where the body is);
 - policy: an MLP from the z-scored observation to the servo-target offsets' mean, a Gaussian of fixed `std`
   around it, its output layer starting at zero (the untrained policy is PD toward the reference); value: an
   MLP of the same width fitted on the returns;
