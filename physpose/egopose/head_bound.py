@@ -20,7 +20,7 @@ if it reads the head's motion perfectly, so its error is a floor for any head-ca
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -50,12 +50,12 @@ def head_trajectory(humanoid: Humanoid, qpos: Array) -> tuple[Array, Array]:
 def head_features(pos: Array, rot: Array, window: int = 30, stride: int = 3) -> Array:
     """(T, F) causal-window features of a head trajectory (see the module's doc)."""
     n = len(pos)
-    mats = np.stack([quat.mat(r) for r in rot])  # (T, 3, 3)
-    yaws = np.array([float(quat.yaw(r)) for r in rot])
+    mats = quat.mats(rot)  # (T, 3, 3)
+    to_heading = np.swapaxes(quat.heading_rotations(rot), -1, -2)  # world -> each head's heading frame
     lags = np.arange(0, window, stride)
     out = np.empty((n, len(lags) * 9 + 1))
     for t in range(n):
-        frame = quat.rotate_z(-yaws[t])  # world -> the current head's heading frame
+        frame = to_heading[t]
         past = np.maximum(t - lags, 0)
         rel = (pos[past] - pos[t]) @ frame.T
         cols = np.einsum("ij,kjl->kil", frame, mats[past])[:, :, :2].reshape(len(lags), 6)
@@ -64,9 +64,15 @@ def head_features(pos: Array, rot: Array, window: int = 30, stride: int = 3) -> 
     return out
 
 
+def _yaw_quats(angles: Array) -> Array:
+    """(T, 4) quaternions of rotations by `angles` about world z."""
+    half = 0.5 * np.asarray(angles, dtype=np.float64)
+    return np.stack([np.cos(half), np.zeros_like(half), np.zeros_like(half), np.sin(half)], axis=-1)
+
+
 def _targets(humanoid: Humanoid, qpos: Array, rot: Array) -> Array:
     """Root height, the root's orientation in the head's heading frame, the joint angles."""
-    rel = np.stack([quat.mul(quat.yaw_quat(-float(quat.yaw(r))), q) for q, r in zip(qpos[:, 3:7], rot, strict=True)])
+    rel = quat.mul_rows(_yaw_quats(-quat.yaw(rot)), qpos[:, 3:7])
     rel *= np.sign(rel[:, :1] + 1e-12)  # one hemisphere (w >= 0): q and -q are one rotation
     return np.concatenate([qpos[:, 2:3], rel, qpos[:, humanoid.actuator_qpos]], axis=1)
 
@@ -98,9 +104,8 @@ class HeadBound:
         q = np.zeros((len(pos), h.nq))
         q[:, :2] = pos[:, :2]
         q[:, 2] = y[:, 0]
-        for k, r in enumerate(rot):
-            root = y[k, 1:5] / max(float(np.linalg.norm(y[k, 1:5])), 1e-9)
-            q[k, 3:7] = quat.mul(quat.yaw_quat(float(quat.yaw(r))), root)
+        root = y[:, 1:5] / np.maximum(np.linalg.norm(y[:, 1:5], axis=1, keepdims=True), 1e-9)
+        q[:, 3:7] = quat.mul_rows(_yaw_quats(quat.yaw(rot)), root)
         q[:, h.actuator_qpos] = y[:, 5:]
         return q
 
@@ -149,10 +154,10 @@ def fit_head_bound(
         gram, rhs = a.T @ a, a.T @ y_train
         av = _design(bound, xv)
         for lam in ridges:
-            w = np.linalg.solve(gram + lam * len(a) * np.eye(len(gram)), rhs)
+            w = np.asarray(np.linalg.solve(gram + lam * len(a) * np.eye(len(gram)), rhs), dtype=np.float64)
             err = float(np.abs((av @ w)[:, 5:] - y_val[:, 5:]).mean())
             if best is None or err < best[0]:
-                best = (err, HeadBound(**{**bound.__dict__, "weights": w}), {"ridge": lam, "bandwidth": bw})
+                best = (err, replace(bound, weights=w), {"ridge": lam, "bandwidth": bw})
     assert best is not None
     err, chosen, choice = best
     return chosen, {**choice, "val_joint_error_rad": err}

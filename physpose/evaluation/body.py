@@ -494,9 +494,9 @@ def evaluate(o: BodyEvalOptions) -> dict[str, Any]:
                 results["keypoint_errors"][seq.label] = info
             stamps = np.asarray(seq.arrays["stamps_ns"], dtype=np.int64)
             row: dict[str, Any] = {}
+            truth = np.asarray(seq.arrays["qpos"], dtype=np.float64)
             for name in [r for r in rows if "policy" not in ROWS[r]]:
                 _say(o, f"estimating {seq.label}: {name}")
-                truth = np.asarray(seq.arrays["qpos"], dtype=np.float64)
                 run = _run_estimator(_params(name, o, gains), cal, ground, stamps, kp, names, truth)
                 row[name] = run_metrics(run, seq.arrays, physics=ROWS[name].get("physics", True))
             row[GROUND_TRUTH] = ground_truth_metrics(seq.arrays)

@@ -526,7 +526,9 @@ class BodyEstimator:
                     applied.append(ts.report.residual if ts.report is not None else np.zeros(6))
                     if self.tracker is not None:
                         person.anchor.follow(q_fit, ph.qpos, LEASH_M, math.radians(LEASH_DEG))
-                    cause = ts.failure if ts.failure is not None else self._off(person, q_fit, q_goal)
+                    # the pose against the anchored fit (a tracker's); a leashed fit has the fit's own pose
+                    goal = q_goal if self.tracker is not None else None
+                    cause = ts.failure if ts.failure is not None else self._off(person, q_fit, goal)
                     failing = cause is not None
                     if person.fail_safe is not None and np.isfinite(value):
                         fail_safe = person.fail_safe.check(value, ph.head_height()) and not failing
@@ -603,8 +605,8 @@ class BodyEstimator:
         too far from the fit's), or None."""
         assert person.physics is not None
         ph = person.physics
-        fit_bodies = body_positions(ph.humanoid, np.stack([q_fit if q_goal is None else q_goal, q_fit]))
-        goal_bodies, fit_bodies = fit_bodies[0], fit_bodies[1]
+        fit_bodies = body_positions(ph.humanoid, q_fit[None])[0]
+        goal_bodies = fit_bodies if q_goal is None else body_positions(ph.humanoid, q_goal[None])[0]
         sim_bodies = ph.body_positions()
         if not np.all(np.isfinite(sim_bodies)):
             return "diverged"
