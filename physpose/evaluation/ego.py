@@ -464,8 +464,9 @@ def evaluate(o: EvalOptions) -> dict[str, Any]:
         work = Path(tmp.name)
     try:
         results: dict[str, Any] = {"sequences": {}}
+        sequences = _sequences(o, work)  # a bad clip name or bag fails here, before the bound's fit
         bound = _head_bound(o, work) if o.head_bound else None
-        for label, bag in _sequences(o, work):
+        for label, bag in sequences:
             gt = _ground_truth(bag)
             flow = _flow_bag(bag, work / f"{bag.stem}.flow.mcap")
             head = _head_motion(bag, flow)
