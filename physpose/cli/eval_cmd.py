@@ -143,8 +143,8 @@ def add_parser(subparsers: Any) -> None:
         nargs=3,
         default=None,
         metavar=("TILT", "HEADING", "XY"),
-        help="the physics rows' expert gains on the root's tilt, heading and horizontal position, rad/s "
-        "(default: the estimator's 8 8 8)",
+        help="the physics rows' expert gains on the root's tilt, heading and horizontal position, rad/s, also "
+        "the tracker rows' expert base (default: the estimator's 8 8 8; a tracker's, as trained: 8 2 1)",
     )
     b.add_argument(
         "--tracker",

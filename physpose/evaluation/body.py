@@ -443,7 +443,8 @@ def _run_estimator(
 
 
 def _root_gains(gains: tuple[float, float, float] | None) -> dict[str, Any]:
-    """BodySettings overrides that put `gains` (tilt, heading, horizontal; rad/s) into the estimator's expert."""
+    """BodySettings overrides that put `gains` (tilt, heading, horizontal; rad/s) into the estimator's expert,
+    and into a learned tracker's expert base (the tracker rows)."""
     if gains is None:
         return {}
     if len(gains) != 3 or not all(math.isfinite(g) and g > 0 for g in gains):
@@ -451,7 +452,10 @@ def _root_gains(gains: tuple[float, float, float] | None) -> dict[str, Any]:
     from physpose.simpoe.estimator import FOLLOW_EXPERT
 
     tilt, heading, horizontal = gains
-    return {"expert": replace(FOLLOW_EXPERT, root_omega=tilt, yaw_omega=heading, xy_omega=horizontal)}
+    return {
+        "expert": replace(FOLLOW_EXPERT, root_omega=tilt, yaw_omega=heading, xy_omega=horizontal),
+        "tracker_root_gains": (tilt, heading, horizontal),
+    }
 
 
 def evaluate(o: BodyEvalOptions) -> dict[str, Any]:

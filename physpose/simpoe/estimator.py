@@ -70,7 +70,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Protocol
 
 import mujoco
@@ -153,6 +153,9 @@ class BodySettings:
     residual_angles: bool = True  # with a policy: its PD target corrections (False: "w/o ResAngle")
     fail_safe: bool = True  # with a policy: the value fail-safe (when its card has a threshold)
     tracker: str | None = None  # a learned tracker's folder (physpose train tracker; "default": models/tracker)
+    # with a tracker: its expert base's root gains (tilt, heading, horizontal; rad/s), None: those it was trained
+    # with (ExpertSettings' 8, 2, 1). The trained heading gain lets a turning body fall 25-45 degrees behind its fit
+    tracker_root_gains: tuple[float, float, float] | None = None
     # acts instead of `expert` (and of a policy's control generation; a policy still refines the fit): its
     # base expert at the card's residual cost and bound, plus its offsets
 
@@ -294,6 +297,9 @@ class BodyEstimator:
     ) -> None:
         if settings.timeout_s <= 0 or settings.max_people < 1 or settings.max_steps < 1:
             raise ValueError(f"timeout_s must be positive, max_people and max_steps at least 1 ({settings})")
+        gains = settings.tracker_root_gains
+        if gains is not None and (len(gains) != 3 or not all(math.isfinite(g) and g > 0 for g in gains)):
+            raise ValueError(f"tracker_root_gains: three positive numbers (tilt, heading, horizontal), got {gains}")
         self.settings = settings
         self.calibration = calibration
         self.ground = ground
@@ -322,13 +328,23 @@ class BodyEstimator:
 
     # ---- people ----------------------------------------------------------------------------------
 
+    def _tracker_expert(self) -> ExpertSettings:
+        """The learned tracker's expert base: as trained, or with `tracker_root_gains`."""
+        assert self.tracker is not None
+        gains = self.settings.tracker_root_gains
+        base = self.tracker.expert_settings
+        if gains is None:
+            return base
+        tilt, heading, horizontal = gains
+        return replace(base, root_omega=tilt, yaw_omega=heading, xy_omega=horizontal)
+
     def _new_person(self, pid: int, names: tuple[str, ...], stamp_ns: int) -> Person:
         s = self.settings
         if s.physics:
             physics = Physics(bound=self._bound)
             humanoid = physics.humanoid
             env = Environment(physics, FreeTask())
-            expert = Expert(physics, None, s.expert if self.tracker is None else self.tracker.expert_settings)
+            expert = Expert(physics, None, s.expert if self.tracker is None else self._tracker_expert())
         else:
             humanoid, physics, env, expert = Humanoid(), None, None, None
         fit = KinematicFit(humanoid, names, self.calibration, self.ground, s.fit)

@@ -402,3 +402,31 @@ def test_follow_simulates_a_kinematic_estimate_made_elsewhere(seq: Sequence) -> 
     assert np.isfinite(held.qpos).all()
     with pytest.raises(ValueError, match="person 5: qpos of shape"):
         est.follow(seq.stamps[41], {5: seq.qpos[41][:10]})
+
+
+def test_the_trackers_root_gains_set_its_expert_base_and_keep_a_turning_body_on_its_heading(
+    seq: Sequence, tmp_path: Path
+) -> None:
+    """`tracker_root_gains` replaces the root gains the tracker's expert base was trained with (8, 2, 1 rad/s):
+    with the trained heading gain a turning body falls behind the turn, its anchor forgives it and the lag
+    stays; a stiffer heading keeps it on the fit's heading."""
+    from physpose.humanoid import quat
+
+    folder = str(_zero_tracker(tmp_path / "t"))
+
+    def heading_error(gains: tuple[float, float, float] | None) -> float:
+        est = BodyEstimator(seq.calibration, seq.ground, BodySettings(tracker=folder, tracker_root_gains=gains))
+        errors = []
+        for t, q in zip(seq.stamps, seq.qpos, strict=True):
+            e = est.follow(int(t), {0: q})[0]
+            errors.append(abs(float(quat.wrap_angle(quat.yaw(e.qpos[3:7]) - quat.yaw(q[3:7])))))
+        settings = est.people[0].expert.settings  # type: ignore[union-attr]
+        assert settings.residual_cost == 10.0  # the card's price in either case
+        if gains is not None:
+            assert (settings.root_omega, settings.yaw_omega, settings.xy_omega) == gains
+        return float(np.degrees(np.mean(errors)))
+
+    trained, stiff = heading_error(None), heading_error((8.0, 20.0, 4.0))
+    assert stiff < 0.7 * trained, (trained, stiff)
+    with pytest.raises(ValueError, match="tracker_root_gains"):
+        BodyEstimator(seq.calibration, seq.ground, BodySettings(tracker=folder, tracker_root_gains=(8.0, -1.0, 1.0)))
