@@ -3,7 +3,8 @@
 One readable script in CleanRL's shape; what it steps is physpose.training.tracker_env.TrackingBatch:
 - data: the motion library's clips of `clip_types` (train split to learn, val split to choose), at 30 Hz,
   looping clips repeated to 20 s; with `simulated`, also each clip as the data generator's ground truth moves
-  (`simulated`: the expert's body at the 0.4 BW bound, held up by its residual where it needs to be);
+  (`simulated`: the expert's body at the 0.4 BW bound, held up by its residual where it needs to be); with
+  `mirror`, also the left-right mirror image of each clip the library has none of (its right turns);
 - reward: EgoPose's imitation reward in the heading frame plus `alive` per step, and with `root_weight` a term
   for the root staying on the reference's horizontally (the heading-frame terms do not see where the body is);
 - policy: an MLP from the z-scored observation to the servo-target offsets' mean, a Gaussian of fixed `std`
@@ -45,7 +46,7 @@ from physpose.humanoid.dataset import MotionDataset
 from physpose.humanoid.expert import track
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.motion import Motion
-from physpose.humanoid.retarget import loop
+from physpose.humanoid.retarget import loop, mirror
 from physpose.policies.normalizer import Normalizer, RunningNormalizer
 from physpose.policies.onnx import OnnxNet
 from physpose.policies.tracker import TrackerCard
@@ -87,7 +88,8 @@ Array = NDArray[np.float64]
 
 
 def clips(args: TrackerArgs, split: str, humanoid: Humanoid) -> list[Motion]:
-    """The split's clips of `clip_types` at 30 Hz, looping ones repeated to at least 20 s."""
+    """The split's clips of `clip_types` at 30 Hz, looping ones repeated to at least 20 s (with `mirror`, also
+    the mirror image of each that has none; with `simulated`, also each as the data generator moves it)."""
     ds = MotionDataset(data_dir(args.data))
     types = {t.strip() for t in args.clip_types.split(",") if t.strip()}
     out = []
@@ -101,6 +103,10 @@ def clips(args: TrackerArgs, split: str, humanoid: Humanoid) -> list[Motion]:
             out.append(mo)
     if not out:
         raise FileNotFoundError(f"no {split} clips of types {sorted(types)} in {ds.root}")
+    if args.mirror:
+        names = {mo.name for mo in out}
+        own = [mo for mo in out if not mo.name.endswith("_mirror") and f"{mo.name}_mirror" not in names]
+        out += [mirror(mo, humanoid) for mo in own]
     return out + [simulated(mo) for mo in out] if args.simulated else out
 
 

@@ -44,6 +44,11 @@ class TrackerArgs:
         "default 0.4 BW bound, physpose.sim.generate's physics pass): references held up by a residual, as the "
         "body estimator's sequences and its fits are",
     )
+    mirror: bool = arg(
+        False,
+        "also train and validate on each clip's left-right mirror image (physpose.humanoid.retarget.mirror) where "
+        "the library has none: the right turns its left turns make (the library has no right turn to train on)",
+    )
     root_weight: float = arg(
         0.0,
         "reward per step for the root staying on the reference's horizontally (times exp(-50 d^2), d in m): the "

@@ -244,3 +244,23 @@ def test_the_root_reward_asks_a_drifting_body_back() -> None:
     plain, on, off = first_reward(0.0, 0.0), first_reward(1.0, 0.0), first_reward(1.0, 0.1)
     assert on - plain == pytest.approx(1.0, abs=0.05)  # on its reference: the whole weight
     assert off - first_reward(0.0, 0.1) == pytest.approx(np.exp(-50 * 0.1**2), abs=0.05)  # 10 cm off: 0.61
+
+
+def test_mirrored_references_add_the_right_turns_the_library_lacks() -> None:
+    """--mirror: each clip without a mirror in the library also as its mirror image (a left turn turns right)."""
+    from physpose.humanoid import quat
+
+    h = Humanoid()
+    plain = clips(TrackerArgs(clip_types="turn_left"), "val", h)
+    both = clips(TrackerArgs(clip_types="turn_left", mirror=True), "val", h)
+    assert len(both) == 2 * len(plain) and both[len(plain)].name == f"{plain[0].name}_mirror"
+    heading = [np.unwrap([quat.yaw(q[3:7]) for q in mo.qpos]) for mo in (plain[0], both[len(plain)])]
+    turned = [float(y[-1] - y[0]) for y in heading]
+    assert turned[0] > 1.0 and turned[1] == pytest.approx(-turned[0], abs=0.05)  # radians: the other way
+    walks = clips(TrackerArgs(clip_types="walk"), "train", h)
+    names = {mo.name for mo in walks}
+    mirrored = clips(TrackerArgs(clip_types="walk", mirror=True), "train", h)
+    # a clip the library mirrors already is not mirrored again, nor is its mirror
+    assert {mo.name for mo in mirrored} - names == {
+        f"{n}_mirror" for n in names if not n.endswith("_mirror") and f"{n}_mirror" not in names
+    }
