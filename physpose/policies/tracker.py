@@ -48,6 +48,8 @@ class TrackerCard(ModelCard, kind="tracker"):
 
     base: str = "reference"
     expert_cost: float = 30.0
+    yaw_omega: float = 2.0  # the expert base's heading and horizontal gains (rad/s), as trained (cards before
+    xy_omega: float = 1.0  # these fields: ExpertSettings' defaults, what they were trained with)
     bound_bw: float = 0.05
     bound_nm: float = 10.0
     action_scale: float = 0.25
@@ -58,6 +60,8 @@ class TrackerCard(ModelCard, kind="tracker"):
         return cls(
             base=str(data["base"]),
             expert_cost=float(data["expert_cost"]),
+            yaw_omega=float(data.get("yaw_omega", 2.0)),
+            xy_omega=float(data.get("xy_omega", 1.0)),
             bound_bw=float(data["bound_bw"]),
             bound_nm=float(data["bound_nm"]),
             action_scale=float(data["action_scale"]),
@@ -71,6 +75,8 @@ class TrackerCard(ModelCard, kind="tracker"):
             "kind": self.kind,
             "base": self.base,
             "expert_cost": self.expert_cost,
+            "yaw_omega": self.yaw_omega,
+            "xy_omega": self.xy_omega,
             "bound_bw": self.bound_bw,
             "bound_nm": self.bound_nm,
             "action_scale": self.action_scale,
@@ -82,8 +88,9 @@ class TrackerCard(ModelCard, kind="tracker"):
     def check(self) -> None:
         if self.base not in BASES:
             self.fail(f"base must be one of {', '.join(BASES)}, not {self.base!r}")
-        if not (self.action_scale > 0 and self.bound_bw > 0 and self.bound_nm > 0 and self.expert_cost > 0):
-            self.fail("action_scale, bound_bw, bound_nm and expert_cost must be positive")
+        positive = (self.action_scale, self.bound_bw, self.bound_nm, self.expert_cost, self.yaw_omega, self.xy_omega)
+        if not all(v > 0 for v in positive):
+            self.fail("action_scale, bound_bw, bound_nm, expert_cost, yaw_omega and xy_omega must be positive")
 
     @property
     def bound(self) -> ResidualBound:
@@ -108,8 +115,10 @@ class TrackerPolicy:
 
     @property
     def expert_settings(self) -> ExpertSettings:
-        """The expert it was trained on top of (its base `expert`; its residual priced at `expert_cost`)."""
-        return ExpertSettings(residual_cost=self.card.expert_cost)
+        """The expert it was trained on top of (its base `expert`; its residual priced at `expert_cost`, its root's
+        heading and place held with the card's gains)."""
+        c = self.card
+        return ExpertSettings(residual_cost=c.expert_cost, yaw_omega=c.yaw_omega, xy_omega=c.xy_omega)
 
     def act_to(self, expert: Expert, q_next: Array, v_next: Array, a_ff: Array | None = None) -> Action:
         """The action over the next control step toward (q_next, v_next) from the expert's physics' current

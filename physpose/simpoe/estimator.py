@@ -154,7 +154,7 @@ class BodySettings:
     fail_safe: bool = True  # with a policy: the value fail-safe (when its card has a threshold)
     tracker: str | None = None  # a learned tracker's folder (physpose train tracker; "default": models/tracker)
     # with a tracker: its expert base's root gains (tilt, heading, horizontal; rad/s), None: those it was trained
-    # with (ExpertSettings' 8, 2, 1). The trained heading gain lets a turning body fall 25-45 degrees behind its fit
+    # with (its card's: 8, 2, 1 before stage 8). That heading gain lets a turning body fall 25-45 deg behind its fit
     tracker_root_gains: tuple[float, float, float] | None = None
     # acts instead of `expert` (and of a policy's control generation; a policy still refines the fit): its
     # base expert at the card's residual cost and bound, plus its offsets

@@ -193,6 +193,8 @@ def env_settings(args: TrackerArgs) -> EnvSettings:
         root_weight=args.root_weight,
         base=args.base,
         expert_cost=args.expert_cost,
+        yaw_omega=args.yaw_omega,
+        xy_omega=args.xy_omega,
         bound_bw=args.bound_bw,
         bound_nm=args.bound_nm,
     )
@@ -452,6 +454,8 @@ def _finish(st: dict[str, Any], policy: nn.Module, dim: int, out: Path, t_wall: 
         TrackerCard(
             base=args.base,
             expert_cost=args.expert_cost,
+            yaw_omega=args.yaw_omega,
+            xy_omega=args.xy_omega,
             bound_bw=args.bound_bw,
             bound_nm=args.bound_nm,
             action_scale=args.action_scale,

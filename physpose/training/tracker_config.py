@@ -25,6 +25,8 @@ class TrackerArgs:
     hidden: int = arg(256, "width of the two hidden layers of the policy and the value network")
     base: str = arg("reference", "what the action corrects: 'reference' (PD toward the next frame) or 'expert'")
     expert_cost: float = arg(30.0, "base expert: its residual cost (priced out: it tracks but cannot balance)")
+    yaw_omega: float = arg(2.0, "base expert: its gain on the root's heading, rad/s (2: a turning body lags)")
+    xy_omega: float = arg(1.0, "base expert: its gain on the root's horizontal place, rad/s")
     bound_bw: float = arg(0.05, "base expert: bound of its residual force, body weights")
     bound_nm: float = arg(10.0, "base expert: bound of its residual torque, N m")
     expert_workers: int = arg(

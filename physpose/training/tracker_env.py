@@ -58,6 +58,8 @@ class EnvSettings:
     random_start: bool = True  # False: every episode starts at frame 0 of the clips in turn (val)
     base: str = "reference"  # or "expert": the action corrects the priced-out expert's plan
     expert_cost: float = 30.0  # the expert's residual cost (physpose.humanoid.expert.ExpertSettings)
+    yaw_omega: float = 2.0  # ... and its root heading and horizontal gains
+    xy_omega: float = 1.0
     bound_bw: float = 0.05  # the residual force bound of the expert base (body weights)
     bound_nm: float = 10.0  # and its torque bound (N m)
     expert_workers: int = 0  # processes that plan the expert base (0: in this process)
@@ -114,7 +116,7 @@ class TrackingBatch:
         if settings.base == "expert" and settings.expert_workers > 0:
             self._pool = _pool(settings)
         elif settings.base == "expert":
-            self._expert = _ExpertPlanner(settings.bound_bw, settings.bound_nm, settings.expert_cost)
+            self._expert = _ExpertPlanner(*_planner_args(settings))
         self._data = mujoco.MjData(humanoid.model)
         self._head = humanoid.model.body("head").id
         b = settings.envs
@@ -272,9 +274,10 @@ class _ExpertPlanner:
     """The inverse-dynamics expert of one world, planning from any row's state (it keeps nothing between
     calls but scratch buffers, so any planner, in any process, gives the same plan for the same row)."""
 
-    def __init__(self, bound_bw: float, bound_nm: float, cost: float) -> None:
+    def __init__(self, bound_bw: float, bound_nm: float, cost: float, yaw_omega: float, xy_omega: float) -> None:
         self.physics = Physics(bound=ResidualBound(bound_bw, bound_nm))
-        self.expert = Expert(self.physics, None, ExpertSettings(residual_cost=cost))
+        settings = ExpertSettings(residual_cost=cost, yaw_omega=yaw_omega, xy_omega=xy_omega)
+        self.expert = Expert(self.physics, None, settings)
 
     def plan(self, states: Array, goals: list[tuple[Array, Array, Array]]) -> tuple[Array, Array]:
         m, d = self.physics.model, self.physics.data
@@ -302,7 +305,7 @@ def _pool(settings: EnvSettings) -> Any:
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: "1" for k in _THREAD_VARS})
     try:
-        init = (settings.bound_bw, settings.bound_nm, settings.expert_cost)
+        init = _planner_args(settings)
         return mp.get_context("spawn").Pool(settings.expert_workers, initializer=_init_worker, initargs=init)
     finally:
         for k, v in saved.items():
@@ -312,8 +315,12 @@ def _pool(settings: EnvSettings) -> Any:
                 os.environ[k] = v
 
 
-def _init_worker(bound_bw: float, bound_nm: float, cost: float) -> None:
-    _WORKER["planner"] = _ExpertPlanner(bound_bw, bound_nm, cost)
+def _planner_args(s: EnvSettings) -> tuple[float, float, float, float, float]:
+    return (s.bound_bw, s.bound_nm, s.expert_cost, s.yaw_omega, s.xy_omega)
+
+
+def _init_worker(bound_bw: float, bound_nm: float, cost: float, yaw_omega: float, xy_omega: float) -> None:
+    _WORKER["planner"] = _ExpertPlanner(bound_bw, bound_nm, cost, yaw_omega, xy_omega)
 
 
 def _plan_in_worker(states: Array, goals: list[tuple[Array, Array, Array]]) -> tuple[Array, Array]:

@@ -264,3 +264,37 @@ def test_mirrored_references_add_the_right_turns_the_library_lacks() -> None:
     assert {mo.name for mo in mirrored} - names == {
         f"{n}_mirror" for n in names if not n.endswith("_mirror") and f"{n}_mirror" not in names
     }
+
+
+def test_the_expert_bases_root_gains_go_from_the_arguments_to_the_planner_and_the_card(tmp_path: Path) -> None:
+    """--yaw-omega / --xy-omega: the expert base's heading and place gains, in the planners (here and in the
+    workers) and on the card, which the run-time policy builds its expert from; a card from before has the
+    gains it was trained with."""
+    from physpose.policies.tracker import TrackerPolicy
+    from physpose.training.tracker import env_settings
+
+    s = env_settings(TrackerArgs(base="expert", yaw_omega=20.0, xy_omega=4.0, envs=2))
+    assert (s.yaw_omega, s.xy_omega) == (20.0, 4.0)
+    h = Humanoid()
+    turn = clips(TrackerArgs(clip_types="turn_left"), "val", h)[:1]
+    stiff = TrackingBatch(h, turn, replace(s, expert_workers=1), np.random.default_rng(2))
+    soft = TrackingBatch(h, turn, replace(s, yaw_omega=2.0, xy_omega=1.0), np.random.default_rng(2))
+    try:
+        assert stiff._expert is None  # planned in the worker
+        a, b = stiff._base(), soft._base()  # the same rows and states, other gains: other plans
+        assert not np.allclose(a[0], b[0]) or not np.allclose(a[1], b[1])
+    finally:
+        stiff.close()
+        soft.close()
+    out = tmp_path / "t"
+    run = TrackerArgs(quick=True, out=str(out), threads=1, clip_types="walk,turn_left", yaw_omega=20.0)
+    main(replace(run, stop_after_steps=3))
+    main(replace(run, resume=True, minutes=1e-6))
+    card = TrackerCard.from_file(out)
+    assert (card.yaw_omega, card.xy_omega) == (20.0, 1.0)
+    settings = TrackerPolicy(out).expert_settings
+    assert (settings.yaw_omega, settings.xy_omega, settings.residual_cost) == (20.0, 1.0, card.expert_cost)
+    data = json.loads((out / "tracker.json").read_text())
+    del data["yaw_omega"], data["xy_omega"]  # a card written before the fields
+    (out / "tracker.json").write_text(json.dumps(data))
+    assert (TrackerCard.from_file(out).yaw_omega, TrackerCard.from_file(out).xy_omega) == (2.0, 1.0)
