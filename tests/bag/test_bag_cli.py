@@ -127,7 +127,10 @@ def test_sigterm_finishes_the_bag_and_sigkill_leaves_a_readable_repairable_one(
         assert (image.width, image.height, image.encoding) == (320, 240, "rgb8")
 
     info = processes.run("bag", "info", str(killed))
-    assert info.returncode == 0
+    # the kill lands between two chunk writes (an incomplete bag) or inside one (its last chunk cut off too:
+    # damaged, messages lost from it, exit 1); both are what SIGKILL can leave, on a loaded machine either
+    cut = "chunk cut off by the end of the file" in info.stderr
+    assert info.returncode == int(cut), info.stderr
     assert "WARNING" in info.stderr and "incomplete" in info.stderr and str(killed) in info.stderr
     assert "INCOMPLETE" in info.stdout and "sensor_msgs/msg/Image" in info.stdout
     with BagReader(killed) as reader:
@@ -140,7 +143,7 @@ def test_sigterm_finishes_the_bag_and_sigkill_leaves_a_readable_repairable_one(
 
     fixed = tmp_path / "fixed.mcap"
     rei = processes.run("bag", "reindex", str(killed), "-o", str(fixed))
-    assert rei.returncode == 0, rei.stderr
+    assert rei.returncode == int(cut), rei.stderr
     assert f"{len(readable)} messages" in rei.stdout
     again = processes.run("bag", "info", str(fixed))
     assert again.returncode == 0 and "WARNING" not in again.stderr and "INCOMPLETE" not in again.stdout
