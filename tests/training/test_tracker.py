@@ -289,7 +289,7 @@ def test_the_expert_bases_root_gains_go_from_the_arguments_to_the_planner_and_th
     out = tmp_path / "t"
     run = TrackerArgs(quick=True, out=str(out), threads=1, clip_types="walk,turn_left", yaw_omega=20.0)
     main(replace(run, stop_after_steps=3))
-    main(replace(run, resume=True, minutes=1e-6))
+    main(replace(run, resume=True, export=True))  # the kept policy's card, as the run writes it
     card = TrackerCard.from_file(out)
     assert (card.yaw_omega, card.xy_omega) == (20.0, 1.0)
     settings = TrackerPolicy(out).expert_settings
