@@ -32,7 +32,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -447,15 +447,9 @@ def _root_gains(gains: tuple[float, float, float] | None) -> dict[str, Any]:
     and into a learned tracker's expert base (the tracker rows)."""
     if gains is None:
         return {}
-    if len(gains) != 3 or not all(math.isfinite(g) and g > 0 for g in gains):
-        raise ValueError(f"root gains must be three positive numbers (tilt, heading, horizontal), got {gains}")
     from physpose.simpoe.estimator import FOLLOW_EXPERT
 
-    tilt, heading, horizontal = gains
-    return {
-        "expert": replace(FOLLOW_EXPERT, root_omega=tilt, yaw_omega=heading, xy_omega=horizontal),
-        "tracker_root_gains": (tilt, heading, horizontal),
-    }
+    return {"expert": FOLLOW_EXPERT.with_root_gains(gains), "tracker_root_gains": tuple(gains)}
 
 
 def evaluate(o: BodyEvalOptions) -> dict[str, Any]:

@@ -20,8 +20,10 @@ No learning: the demonstrations it produces are the training signal of the polic
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import mujoco
@@ -36,7 +38,16 @@ from physpose.humanoid.motion import Motion
 from physpose.humanoid.reference import Reference
 from physpose.humanoid.tasks import TrackingTask
 
-__all__ = ["Expert", "ExpertAction", "ExpertSettings", "StepPolicy", "TrackResult", "failing_frames", "track"]
+__all__ = [
+    "Expert",
+    "ExpertAction",
+    "ExpertSettings",
+    "StepPolicy",
+    "TrackResult",
+    "check_root_gains",
+    "failing_frames",
+    "track",
+]
 
 Array = NDArray[np.float64]
 
@@ -54,6 +65,18 @@ class ExpertSettings:
     near_contact: float = 0.01  # m
     friction: float = 0.8  # below the floor's 0.9: plans forces the solver can deliver
     force_reg: float = 1e-6
+
+    def with_root_gains(self, gains: Sequence[float]) -> ExpertSettings:
+        """These settings with the root's tilt, heading and horizontal gains (rad/s) replaced by `gains`."""
+        check_root_gains(gains)
+        tilt, heading, horizontal = gains
+        return replace(self, root_omega=tilt, yaw_omega=heading, xy_omega=horizontal)
+
+
+def check_root_gains(gains: Sequence[float], name: str = "root gains") -> None:
+    """ValueError unless `gains` are three positive numbers (tilt, heading, horizontal)."""
+    if len(gains) != 3 or not all(math.isfinite(g) and g > 0 for g in gains):
+        raise ValueError(f"{name} must be three positive numbers (tilt, heading, horizontal), got {gains}")
 
 
 @dataclass(frozen=True)

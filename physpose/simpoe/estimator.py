@@ -70,7 +70,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
 import mujoco
@@ -82,7 +82,7 @@ from physpose.calibration.ground import GroundPlane, ground_to_pixel
 from physpose.humanoid.contacts import ContactLock, ContactSettings
 from physpose.humanoid.control import DEFAULT_BOUND, Action, ResidualBound
 from physpose.humanoid.env import Environment, Physics
-from physpose.humanoid.expert import Expert, ExpertSettings
+from physpose.humanoid.expert import Expert, ExpertSettings, check_root_gains
 from physpose.humanoid.kinematics import body_positions
 from physpose.humanoid.model import Humanoid
 from physpose.humanoid.reference import LEASH_DEG, LEASH_M, Anchor
@@ -298,8 +298,8 @@ class BodyEstimator:
         if settings.timeout_s <= 0 or settings.max_people < 1 or settings.max_steps < 1:
             raise ValueError(f"timeout_s must be positive, max_people and max_steps at least 1 ({settings})")
         gains = settings.tracker_root_gains
-        if gains is not None and (len(gains) != 3 or not all(math.isfinite(g) and g > 0 for g in gains)):
-            raise ValueError(f"tracker_root_gains: three positive numbers (tilt, heading, horizontal), got {gains}")
+        if gains is not None:
+            check_root_gains(gains, "tracker_root_gains")
         self.settings = settings
         self.calibration = calibration
         self.ground = ground
@@ -313,11 +313,14 @@ class BodyEstimator:
         self.policy = policy
         self.hook = hook
         self.tracker: TrackerPolicy | None = None
+        self._tracker_expert: ExpertSettings | None = None  # its expert base: as trained, or with the root gains
         if settings.tracker is not None and settings.physics:
             # imported here: the tracker's features are this package's (physpose.simpoe.features)
             from physpose.policies.tracker import TrackerPolicy
 
             self.tracker = TrackerPolicy(None if settings.tracker == "default" else settings.tracker)
+            trained = self.tracker.expert_settings
+            self._tracker_expert = trained if gains is None else trained.with_root_gains(gains)
             if self.tracker.card.base == "expert":
                 self._bound = self.tracker.card.bound if settings.residual else ResidualBound(0.0, 0.0)
         card = getattr(policy, "card", None)
@@ -328,23 +331,13 @@ class BodyEstimator:
 
     # ---- people ----------------------------------------------------------------------------------
 
-    def _tracker_expert(self) -> ExpertSettings:
-        """The learned tracker's expert base: as trained, or with `tracker_root_gains`."""
-        assert self.tracker is not None
-        gains = self.settings.tracker_root_gains
-        base = self.tracker.expert_settings
-        if gains is None:
-            return base
-        tilt, heading, horizontal = gains
-        return replace(base, root_omega=tilt, yaw_omega=heading, xy_omega=horizontal)
-
     def _new_person(self, pid: int, names: tuple[str, ...], stamp_ns: int) -> Person:
         s = self.settings
         if s.physics:
             physics = Physics(bound=self._bound)
             humanoid = physics.humanoid
             env = Environment(physics, FreeTask())
-            expert = Expert(physics, None, s.expert if self.tracker is None else self._tracker_expert())
+            expert = Expert(physics, None, s.expert if self._tracker_expert is None else self._tracker_expert)
         else:
             humanoid, physics, env, expert = Humanoid(), None, None, None
         fit = KinematicFit(humanoid, names, self.calibration, self.ground, s.fit)
