@@ -88,17 +88,29 @@ class AgentAwareAttention(nn.Module):
     def _split(self, x: Tensor) -> Tensor:
         return x.reshape(x.shape[0], x.shape[1], self.h, self.dk).transpose(1, 2)
 
-    def forward(self, q: Tensor, kv: Tensor, same: Tensor, allowed: Tensor) -> Tensor:
-        """q (B, Lq, d), kv (B, Lk, d); same/allowed (Lq, Lk) bool: same agent / may attend."""
-        a_self = self._split(self.q_self(q)) @ self._split(self.k_self(kv)).transpose(-1, -2)
-        a_other = self._split(self.q_other(q)) @ self._split(self.k_other(kv)).transpose(-1, -2)
+    def keys(self, kv: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The keys' projections (same-agent key, other-agent key, value), each (B, heads, Lk, dk).
+
+        Computed once per key: the autoregressive decoder keeps them from step to step, and the
+        context's once for all samples (its batch of 1 broadcasts against the queries' B)."""
+        return self._split(self.k_self(kv)), self._split(self.k_other(kv)), self._split(self.v(kv))
+
+    def attend(self, q: Tensor, keys: tuple[Tensor, Tensor, Tensor], same: Tensor, allowed: Tensor) -> Tensor:
+        """q (B, Lq, d) against projected keys (see `keys`); same/allowed (Lq, Lk) bool."""
+        k_self, k_other, v = keys
+        a_self = self._split(self.q_self(q)) @ k_self.transpose(-1, -2)
+        a_other = self._split(self.q_other(q)) @ k_other.transpose(-1, -2)
         m = same.to(q.dtype)
         a = (m * a_self + (1.0 - m) * a_other) / math.sqrt(self.dk)
         a = a.masked_fill(~allowed, -1e9)
         w = self.drop(torch.softmax(a, dim=-1))
-        out = (w @ self._split(self.v(kv))).transpose(1, 2).reshape(q.shape[0], q.shape[1], -1)
+        out = (w @ v).transpose(1, 2).reshape(q.shape[0], q.shape[1], -1)
         result: Tensor = self.o(out)
         return result
+
+    def forward(self, q: Tensor, kv: Tensor, same: Tensor, allowed: Tensor) -> Tensor:
+        """q (B, Lq, d), kv (B, Lk, d); same/allowed (Lq, Lk) bool: same agent / may attend."""
+        return self.attend(q, self.keys(kv), same, allowed)
 
 
 class EncoderLayer(nn.Module):
@@ -124,17 +136,21 @@ class DecoderLayer(nn.Module):
         self.n1, self.n2, self.n3 = nn.LayerNorm(d), nn.LayerNorm(d), nn.LayerNorm(d)
         self.drop = nn.Dropout(dropout)
 
-    def forward(
-        self, x: Tensor, mem: Tensor, masks: tuple[Tensor, Tensor, Tensor, Tensor], rows: int | None = None
+    def forward(self, x: Tensor, mem: Tensor, masks: tuple[Tensor, Tensor, Tensor, Tensor]) -> Tensor:
+        """The whole sequence x (B, L, d) at once (the posterior's future encoder)."""
+        return self.step(x, self.self_attn.keys(x), self.cross.keys(mem), masks)
+
+    def step(
+        self,
+        x: Tensor,
+        self_keys: tuple[Tensor, Tensor, Tensor],
+        mem_keys: tuple[Tensor, Tensor, Tensor],
+        masks: tuple[Tensor, Tensor, Tensor, Tensor],
     ) -> Tensor:
-        """rows: only the last `rows` queries (all keys); exact for the last layer, and cheaper."""
+        """Queries x (B, Lq, d) against projected keys: those of the sequence so far and of the context."""
         s_same, s_allowed, c_same, c_allowed = masks
-        kv = x
-        if rows is not None:
-            x = x[:, -rows:]
-            s_same, s_allowed, c_same, c_allowed = (m[-rows:] for m in masks)
-        x = self.n1(x + self.drop(self.self_attn(x, kv, s_same, s_allowed)))
-        x = self.n2(x + self.drop(self.cross(x, mem, c_same, c_allowed)))
+        x = self.n1(x + self.drop(self.self_attn.attend(x, self_keys, s_same, s_allowed)))
+        x = self.n2(x + self.drop(self.cross.attend(x, mem_keys, c_same, c_allowed)))
         result: Tensor = self.n3(x + self.drop(self.ff(x)))
         return result
 
@@ -197,16 +213,6 @@ class AgentFormer(nn.Module):
         mu, logvar = self.prior(self.pool(x, n)[0]).chunk(2, dim=-1)
         return x, mu, logvar
 
-    def _dec_masks(self, scene: Tensor, steps: int) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        qa, qt, qs = seq_index(scene, steps)
-        ka, _, ks = seq_index(scene, PAST_STEPS)
-        return (
-            qa[:, None] == qa[None, :],
-            (qs[:, None] == qs[None, :]) & (qt[:, None] >= qt[None, :]),
-            qa[:, None] == ka[None, :],
-            qs[:, None] == ks[None, :],
-        )
-
     def posterior(self, ctx: Tensor, past: Tensor, future: Tensor, scene: Tensor) -> tuple[Tensor, Tensor]:
         n = past.shape[0]
         _, t, _ = seq_index(scene, FUTURE_STEPS)
@@ -225,38 +231,46 @@ class AgentFormer(nn.Module):
         mu, logvar = self.post(self.pool(y, n)[0]).chunk(2, dim=-1)
         return mu, logvar
 
-    def _decode_seq(self, ctx: Tensor, inputs: Tensor, z: Tensor, scene: Tensor) -> Tensor:
-        """The newest step's offsets (B, N, 2) from decoder inputs (B, N, T', 4) and codes z (B, N, dz).
-
-        The last layer computes only the newest step's N queries (over all keys): the autoregressive
-        loop needs no more, and its cost drops from O((N·T')²) to O(N²·T').
-        """
-        steps = inputs.shape[2]
-        _, t, _ = seq_index(scene, steps)
-        zz = z[:, :, None, :].expand(-1, -1, steps, -1)
-        x = self.dec_in(flat(torch.cat([inputs, zz], dim=-1)), t + PAST_STEPS - 1)
-        masks = self._dec_masks(scene, steps)
-        mem = ctx.expand(z.shape[0], -1, -1)
-        for i, layer in enumerate(self.dec):
-            x = layer(x, mem, masks, rows=z.shape[1] if i == len(self.dec) - 1 else None)
-        result: Tensor = self.out(x)
-        return result
-
     def decode(self, ctx: Tensor, past: Tensor, z: Tensor, scene: Tensor) -> Tensor:
         """(B, N, 12, 2), autoregressively: each step's output is fed back as the next input.
 
         Each step is the constant-velocity step (the last observed displacement) plus the decoder's
         offset, so a decoder that outputs zero is the constant-velocity model; it starts there.
+        The decoder is causal (a step sees the steps before it, never after), so each step computes
+        only its own N rows in every layer, against the keys kept from the steps before (a key cache),
+        and the context's keys are projected once for all B samples: the same numbers as decoding the
+        whole sequence again at every step, at a fraction of the cost.
         """
-        b = z.shape[0]
+        b, n = z.shape[0], past.shape[0]
         v_obs = (past[:, -1] - past[:, -2])[None].expand(b, -1, -1)
-        pos, vel = [past[None, :, -1].expand(b, -1, -1)], [v_obs]
-        for _ in range(FUTURE_STEPS):
-            inp = torch.cat([torch.stack(pos, dim=2), torch.stack(vel, dim=2)], dim=-1)  # (B, N, t'+1, 4)
-            step = v_obs + self._decode_seq(ctx, inp, z, scene)
-            pos.append(pos[-1] + step)
-            vel.append(step)
-        return torch.stack(pos[1:], dim=2)
+        pos, vel = past[None, :, -1].expand(b, -1, -1), v_obs
+        agent = torch.arange(n)
+        layers: list[DecoderLayer] = [layer for layer in self.dec if isinstance(layer, DecoderLayer)]
+        mem_keys = [layer.cross.keys(ctx) for layer in layers]
+        cross = (agent[:, None] == agent.repeat(PAST_STEPS)[None], scene[:, None] == scene.repeat(PAST_STEPS)[None])
+        cache: list[list[tuple[Tensor, Tensor, Tensor]]] = [[] for _ in layers]
+        out = []
+        for t in range(FUTURE_STEPS):
+            steps = torch.full((n,), PAST_STEPS - 1 + t, dtype=torch.int64)
+            x = self.dec_in(torch.cat([pos, vel, z], dim=-1), steps)  # this step's N rows (B, N, d)
+            # this step's rows see every step so far (the earlier ones: causal), in their own scene
+            masks = (
+                agent[:, None] == agent.repeat(t + 1)[None],
+                scene[:, None] == scene.repeat(t + 1)[None],
+                *cross,
+            )
+            for layer, kept, mem in zip(layers, cache, mem_keys, strict=True):
+                kept.append(layer.self_attn.keys(x))
+                keys = (
+                    torch.cat([k[0] for k in kept], dim=2),
+                    torch.cat([k[1] for k in kept], dim=2),
+                    torch.cat([k[2] for k in kept], dim=2),
+                )
+                x = layer.step(x, keys, mem, masks)
+            step = v_obs + self.out(x)
+            pos, vel = pos + step, step
+            out.append(pos)
+        return torch.stack(out, dim=2)
 
     def sample_codes(
         self, ctx: Tensor, eps: Tensor, n: int, mu_p: Tensor, logvar_p: Tensor

@@ -83,6 +83,52 @@ def test_untrained_decoder_is_constant_velocity_and_batched_scenes_are_apart() -
         assert torch.allclose(alone, rollout[:, :2], atol=1e-5)
 
 
+def test_key_cached_decoder_equals_decoding_the_whole_sequence_at_every_step() -> None:
+    """The decoder computes each step's rows only, against kept keys; the reference here decodes the
+    whole sequence so far again at every step (causal mask), as the decoder did before the cache."""
+    torch = pytest.importorskip("torch", reason="torch is only in the [train] extra")
+    from physpose.training.agentformer import AgentFormer, flat, seq_index
+    from physpose.training.agentformer_config import Args
+
+    def whole_sequence_decode(model: Any, ctx: Any, past: Any, z: Any, scene: Any) -> Any:
+        b, n = z.shape[0], past.shape[0]
+        v_obs = (past[:, -1] - past[:, -2])[None].expand(b, -1, -1)
+        pos, vel = [past[None, :, -1].expand(b, -1, -1)], [v_obs]
+        ka, _, ks = seq_index(scene, 8)
+        for _ in range(12):
+            inp = torch.cat([torch.stack(pos, dim=2), torch.stack(vel, dim=2)], dim=-1)  # (B, N, T', 4)
+            steps = inp.shape[2]
+            qa, qt, qs = seq_index(scene, steps)
+            zz = z[:, :, None, :].expand(-1, -1, steps, -1)
+            x = model.dec_in(flat(torch.cat([inp, zz], dim=-1)), qt + 7)
+            masks = (
+                qa[:, None] == qa[None, :],
+                (qs[:, None] == qs[None, :]) & (qt[:, None] >= qt[None, :]),
+                qa[:, None] == ka[None, :],
+                qs[:, None] == ks[None, :],
+            )
+            for layer in model.dec:
+                x = layer(x, ctx.expand(b, -1, -1), masks)
+            step = v_obs + model.out(x[:, -n:])
+            pos.append(pos[-1] + step)
+            vel.append(step)
+        return torch.stack(pos[1:], dim=2)
+
+    for layers in (1, 2):
+        torch.manual_seed(layers)
+        model = AgentFormer(Args(d_model=16, heads=2, ff=32, dz=4, mlp=16, k=3, dec_layers=layers)).eval()
+        for p in model.out.parameters():  # a trained decoder's offsets, so that every step matters
+            torch.nn.init.normal_(p, 0.0, 0.3)
+        past = torch.randn(7, 8, 2).cumsum(dim=1)
+        scene = torch.tensor([0, 0, 0, 1, 1, 2, 2])
+        z = torch.randn(4, 7, 4)
+        with torch.no_grad():
+            ctx, _, _ = model.encode(past, scene)
+            ours, ref = model.decode(ctx, past, z, scene), whole_sequence_decode(model, ctx, past, z, scene)
+        assert ours.shape == (4, 7, 12, 2) and ref.abs().max() > 1.0
+        assert torch.allclose(ours, ref, atol=1e-5 * float(ref.abs().max()))
+
+
 def test_committed_models_match_their_cards(tmp_path: Path) -> None:
     models = committed_models()
     for path in models:
