@@ -23,6 +23,7 @@ import copy
 import dataclasses
 import json
 import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -32,9 +33,10 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from physpose.errors import CheckpointError
 from physpose.training import toolkit
 from physpose.training.agentformer_batches import batches, gauss_kl, scene_sum
-from physpose.training.agentformer_config import SITTING_ARGS, Args, add_arguments
+from physpose.training.agentformer_config import SAMPLER_ARGS, SITTING_ARGS, Args, add_arguments
 from physpose.training.checkpoint import Checkpointer, rng_state, set_rng_state
 from physpose.training.toolkit import Budget, Curves, Progress, loss_curve_png, mlp
 from physpose.trajectories.eth_ucy import FUTURE_STEPS, PAST_STEPS, Sample, load_fold
@@ -384,6 +386,28 @@ def reexport(a: Args) -> Path:
     return onnx_path
 
 
+def cvae_path(checkpoint: Path) -> Path:
+    """Where a run keeps its state at the CVAE's end: <fold>.cvae.ckpt beside <fold>.ckpt."""
+    return checkpoint.with_suffix(".cvae.ckpt")
+
+
+def cvae_end(path: Path, a: Args) -> dict[str, Any]:
+    """Another run's state at its CVAE's end (`--sampler-from`), for a new sampler on that CVAE: every
+    argument but the sampler's and a sitting's must be the same as that run's."""
+    st = Checkpointer(path).load()
+    was = st.get("run") or {}
+    shaping = {k: v for k, v in dataclasses.asdict(Args()).items() if k not in SITTING_ARGS + SAMPLER_ARGS}
+    diff = sorted(k for k, v in shaping.items() if getattr(a, k) != was.get(k, v))
+    if diff:
+        raise CheckpointError(f"{path}: its CVAE was trained with other arguments ({', '.join(diff)})")
+    if (st["stage"], st["epoch"], st["batch"]) != ("sampler", 0, 0):
+        raise CheckpointError(
+            f"{path}: not written at a CVAE's end (stage {st['stage']}, epoch {st['epoch']}, batch {st['batch']}); "
+            f"give the run's {cvae_path(Path('<fold>.ckpt')).name}"
+        )
+    return st
+
+
 def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, Any]:
     a = args or parse(argv)
     if a.export_only:
@@ -410,13 +434,20 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
         a.stop_after_steps,
     )
     run = {k: v for k, v in dataclasses.asdict(a).items() if k not in SITTING_ARGS}
+    defaults = {k: v for k, v in dataclasses.asdict(Args()).items() if k not in SITTING_ARGS}
     st: dict[str, Any] = {"stage": "cvae", "epoch": 0, "batch": 0, "spent": 0.0, "train_s": 0.0}
-    if a.resume:
-        st = ck.load(run)
+    resuming = a.resume or bool(a.sampler_from)
+    if resuming:
+        # a checkpoint from before an argument existed reads it at its default
+        st = ck.load(run, defaults) if a.resume else cvae_end(Path(a.sampler_from), a)
         model.load_state_dict(st["model"])
         curves.series = st["curves"]
         torch.set_rng_state(st["torch_rng"])
-        print(f"resumed {ck.path}: {st['stage']} epoch {st['epoch'] + 1}, batch {st['batch']}", flush=True)
+        print(
+            f"resumed {ck.path if a.resume else a.sampler_from}: {st['stage']} epoch {st['epoch'] + 1}, "
+            f"batch {st['batch']}",
+            flush=True,
+        )
     started = time.monotonic() - st["train_s"]
 
     def save(stage: str, epoch: int, batch: int, spent: float, epoch_rng: dict[str, Any], **more: Any) -> None:
@@ -472,11 +503,11 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     opt = torch.optim.Adam(cvae, lr=a.lr)
     if st["stage"] == "cvae":
         stage = Budget(60 * a.cvae_minutes, st["spent"])
-        if a.resume:
+        if resuming:
             opt.load_state_dict(st["opt"])
         for epoch in range(st["epoch"], a.cvae_epochs):
             model.train()
-            epoch_rng, bs, first = epoch_batches(a.resume and epoch == st["epoch"], a.batch_scenes, a.max_agents)
+            epoch_rng, bs, first = epoch_batches(resuming and epoch == st["epoch"], a.batch_scenes, a.max_agents)
             bar, total = Progress(f"cvae {epoch + 1:3d}", len(bs)), 0.0
             for i, (past, fut, scene) in enumerate(bs[first:], start=first):
                 n = past.shape[0]
@@ -511,7 +542,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     for p in cvae:
         p.requires_grad_(False)
     opt = torch.optim.Adam(model.sampler.parameters(), lr=a.lr)
-    in_sampler = a.resume and st["stage"] == "sampler"
+    in_sampler = resuming and st["stage"] == "sampler"
     stage = Budget(60 * a.sampler_minutes, st["spent"] if in_sampler else 0.0)
     best = (math.inf, copy.deepcopy(model.sampler.state_dict()))
     first_epoch = 0
@@ -520,7 +551,8 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
         best = (st["best_ade"], st["best"])
         first_epoch = st["epoch"]
     else:
-        save("sampler", 0, 0, 0.0, rng_state(rng), best_ade=best[0], best=best[1])  # the CVAE's end
+        save("sampler", 0, 0, 0.0, rng_state(rng), best_ade=best[0], best=best[1])  # the CVAE's end ...
+        shutil.copyfile(ck.path, cvae_path(ck.path))  # ... kept apart: a new sampler can start from it
     for epoch in range(first_epoch, a.sampler_epochs):
         model.eval()  # dropout off in the frozen CVAE
         resumed = in_sampler and epoch == st["epoch"]
@@ -539,7 +571,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             d2 = scene_sum(((flatp[:, None] - flatp[None]) ** 2).sum(-1), scene, groups)  # (K, K, G)
             off = ~torch.eye(a.k, dtype=torch.bool)
             div = torch.exp(-d2 / a.sigma_d)[off].mean()
-            loss = cover + kl + div
+            loss = a.sampler_recon * cover + a.sampler_kl * kl.clamp_min(a.sampler_kl_min) + a.sampler_div * div
             total += optimise(loss)
             curves.add("sampler", total=loss.item(), cover=cover.item(), kl=kl.item(), diversity=div.item())
             bar.update(i, total / (i + 1 - first))

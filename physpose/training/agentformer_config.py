@@ -32,7 +32,16 @@ class Args:
     sampler_max_agents: int = 8
     variety_samples: int = 2
     kl_min: float = 2.0
-    sigma_d: float = 10.0
+    sigma_d: float = 10.0  # the sampler's diversity scale (AgentFormer's DLow d_scale)
+    # the sampler's loss: sampler_recon · coverage + sampler_kl · max(KL, sampler_kl_min) + sampler_div ·
+    # diversity (AgentFormer's DLow configs: recon 5, kld 0.1 clipped below at 10, diverse 5-20)
+    sampler_recon: float = 1.0
+    sampler_kl: float = 1.0
+    sampler_kl_min: float = 0.0
+    sampler_div: float = 1.0
+    # train only a sampler, on the CVAE of this checkpoint (written at the CVAE's end: <fold>.cvae.ckpt):
+    # the sampler's arguments may differ from that run's, nothing else
+    sampler_from: str = ""
     train_stride: int = 2
     max_agents: int = 16  # training samples keep a random subset of at most this many agents (cost is quadratic)
     val_samples: int = 100
@@ -47,6 +56,20 @@ class Args:
     sitting_minutes: float = 0.0  # stop this sitting after this long, state saved (0: no limit)
     stop_after_steps: int = 0  # ... or after this many optimiser steps (0: no limit)
 
+
+# the arguments of the sampler stage alone (a run `--sampler-from` a CVAE may change them)
+SAMPLER_ARGS = (
+    "sampler_epochs",
+    "sampler_minutes",
+    "sampler_batch_scenes",
+    "sampler_max_agents",
+    "sigma_d",
+    "sampler_recon",
+    "sampler_kl",
+    "sampler_kl_min",
+    "sampler_div",
+    "sampler_from",
+)
 
 # what a sitting may change without making it another run
 SITTING_ARGS = (

@@ -47,6 +47,8 @@ def test_a_resumed_run_ends_with_the_unbroken_runs_weights(tmp_path: Path) -> No
     assert torch.load(first["checkpoint"], weights_only=True)["stage"] == "cvae"
     second = main(args=Args(out=out, resume=True, stop_after_steps=10, **TINY))  # 10 CVAE steps: into the sampler
     assert second["stopped"] and torch.load(second["checkpoint"], weights_only=True)["stage"] == "sampler"
+    with pytest.raises(CheckpointError, match="not written at a CVAE's end"):  # a sampler's checkpoint, not a CVAE's
+        main(args=Args(out=str(tmp_path / "x"), sampler_from=second["checkpoint"], **TINY))
     third = main(args=Args(out=out, resume=True, **TINY))
     assert "onnx" in third and Path(third["onnx"]).is_file()
     a, b = weights(tmp_path / "whole"), weights(Path(out))
@@ -66,3 +68,22 @@ def test_resume_refuses_a_missing_or_foreign_checkpoint(tmp_path: Path) -> None:
     (tmp_path / "hotel.ckpt").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="not a readable checkpoint"):
         main(args=Args(out=str(tmp_path), resume=True, **TINY))
+
+
+def test_a_new_sampler_on_a_runs_cvae(tmp_path: Path) -> None:
+    """--sampler-from: the CVAE kept at its end (<fold>.cvae.ckpt), a sampler trained on it again; with the
+    same sampler arguments the run's own weights, with others the same CVAE and another sampler."""
+    whole = main(args=Args(out=str(tmp_path / "whole"), **TINY))
+    cvae = tmp_path / "whole" / "hotel.cvae.ckpt"
+    assert torch.load(cvae, weights_only=True)["stage"] == "sampler"
+    again = main(args=Args(out=str(tmp_path / "again"), sampler_from=str(cvae), **TINY))
+    a, b = weights(tmp_path / "whole"), weights(tmp_path / "again")
+    assert max(float(np.abs(a[k] - b[k]).max()) for k in a) < 1e-5
+    assert again["val_ade"] == pytest.approx(whole["val_ade"], abs=1e-4)
+    assert again["train_seconds"] > whole["train_seconds"] * 0.5  # the CVAE's time is counted in
+    main(args=Args(out=str(tmp_path / "other"), sampler_from=str(cvae), sampler_div=20.0, sampler_kl=0.1, **TINY))
+    c = weights(tmp_path / "other")
+    moved = [k for k in a if not np.allclose(a[k], c[k], atol=1e-6)]
+    assert moved and all(k.startswith("sampler") for k in moved)
+    with pytest.raises(CheckpointError, match=r"other arguments \(variety_samples\)"):
+        main(args=Args(out=str(tmp_path / "no"), sampler_from=str(cvae), **(TINY | {"variety_samples": 3})))
