@@ -4,6 +4,7 @@ does (the same weights), on a tiny model over hotel's real training scenes."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -38,9 +39,17 @@ def weights(folder: Path) -> dict[str, np.ndarray]:
     return {k: v.numpy() for k, v in torch.load(folder / "hotel.pt", weights_only=True).items()}
 
 
-def test_a_resumed_run_ends_with_the_unbroken_runs_weights(tmp_path: Path) -> None:
-    whole = main(args=Args(out=str(tmp_path / "whole"), **TINY))
+@pytest.fixture(scope="module")
+def unbroken(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """One run, start to end in one sitting: its folder and what main returned."""
+    folder = tmp_path_factory.mktemp("whole")
+    whole = main(args=Args(out=str(folder), **TINY))
     assert "onnx" in whole and not whole.get("stopped")
+    return folder, whole
+
+
+def test_a_resumed_run_ends_with_the_unbroken_runs_weights(tmp_path: Path, unbroken: tuple[Path, Any]) -> None:
+    folder, whole = unbroken
     out = str(tmp_path / "sittings")
     first = main(args=Args(out=out, stop_after_steps=5, **TINY))  # stops mid-CVAE
     assert first["stopped"] and Path(first["checkpoint"]).is_file()
@@ -51,7 +60,7 @@ def test_a_resumed_run_ends_with_the_unbroken_runs_weights(tmp_path: Path) -> No
         main(args=Args(out=str(tmp_path / "x"), sampler_from=second["checkpoint"], **TINY))
     third = main(args=Args(out=out, resume=True, **TINY))
     assert "onnx" in third and Path(third["onnx"]).is_file()
-    a, b = weights(tmp_path / "whole"), weights(Path(out))
+    a, b = weights(folder), weights(Path(out))
     assert a.keys() == b.keys()
     worst = max(float(np.abs(a[k] - b[k]).max()) for k in a)
     assert worst < 1e-5, f"resumed weights differ by {worst}"
@@ -70,14 +79,14 @@ def test_resume_refuses_a_missing_or_foreign_checkpoint(tmp_path: Path) -> None:
         main(args=Args(out=str(tmp_path), resume=True, **TINY))
 
 
-def test_a_new_sampler_on_a_runs_cvae(tmp_path: Path) -> None:
+def test_a_new_sampler_on_a_runs_cvae(tmp_path: Path, unbroken: tuple[Path, Any]) -> None:
     """--sampler-from: the CVAE kept at its end (<fold>.cvae.ckpt), a sampler trained on it again; with the
     same sampler arguments the run's own weights, with others the same CVAE and another sampler."""
-    whole = main(args=Args(out=str(tmp_path / "whole"), **TINY))
-    cvae = tmp_path / "whole" / "hotel.cvae.ckpt"
+    folder, whole = unbroken
+    cvae = folder / "hotel.cvae.ckpt"
     assert torch.load(cvae, weights_only=True)["stage"] == "sampler"
     again = main(args=Args(out=str(tmp_path / "again"), sampler_from=str(cvae), **TINY))
-    a, b = weights(tmp_path / "whole"), weights(tmp_path / "again")
+    a, b = weights(folder), weights(tmp_path / "again")
     assert max(float(np.abs(a[k] - b[k]).max()) for k in a) < 1e-5
     assert again["val_ade"] == pytest.approx(whole["val_ade"], abs=1e-4)
     assert again["train_seconds"] > whole["train_seconds"] * 0.5  # the CVAE's time is counted in
