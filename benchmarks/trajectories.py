@@ -6,13 +6,17 @@ of the constant-velocity baselines, with onnxruntime on 1 and 2 threads, as one 
 time for a few seconds with 5, 20 and 50 walking agents fed at 30 Hz and reports its output rate,
 gaps and recomputations per second.
 
-    python benchmarks/trajectories.py [--fold zara1] [--repeats 20] [--node-seconds 5]
+    python benchmarks/trajectories.py [--fold zara1] [--repeats 20] [--node-seconds 5] [--models DIR]
+
+--models DIR times DIR/<fold>.onnx beside the package's model in the same run (a new training's output, before
+it replaces the committed one) and runs the node with it.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -69,13 +73,13 @@ class Feeder(Node):
             self.forecast_stamps.append(stamp)
 
 
-def node_rate(kind: str, fold: str, n: int, seconds: float, threads: int) -> str:
+def node_rate(kind: str, fold: str, n: int, seconds: float, threads: int, models: str = "") -> str:
     context = Context()
     node = TrajectoriesNode(
         NodeOptions(
             context=context,
             remappings=["agents:=/agents", "trajectories:=/trajectories"],
-            parameter_overrides={"forecaster": kind, "fold": fold, "threads": threads},
+            parameter_overrides={"forecaster": kind, "fold": fold, "threads": threads, "models": models},
         )
     )
     feeder = Feeder(n, NodeOptions(context=context))
@@ -108,16 +112,22 @@ def main() -> None:
     p.add_argument("--fold", default="zara1", help="fold whose AgentFormer model is timed")
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--node-seconds", type=float, default=5.0, help="0 skips the node run")
+    p.add_argument("--models", default="", help="a folder with another <fold>.onnx to time beside the package's")
     a = p.parse_args()
     forecasters: dict[str, Forecaster] = {"constant velocity + heading noise": ConstantVelocity(20)}
-    path = model_path(a.fold)
-    if path.is_file():
+    paths = {"": model_path(a.fold)}
+    if a.models:
+        paths[f" ({a.models})"] = model_path(a.fold, Path(a.models))
+    for where, path in paths.items():
+        if not path.is_file():
+            continue
         for threads in (1, 2):
             for group in (0, 16):
                 label = "one group" if group == 0 else f"groups of <= {group}"
-                forecasters[f"AgentFormer {a.fold}, {threads} thread(s), {label}"] = AgentFormerForecaster(
+                forecasters[f"AgentFormer {a.fold}{where}, {threads} thread(s), {label}"] = AgentFormerForecaster(
                     path, threads, group
                 )
+    path = paths[f" ({a.models})"] if a.models else paths[""]
     print("| forecaster (K=20, 12 steps) | 5 agents | 20 agents | 50 agents |")
     print("|---|---|---|---|")
     for name, f in forecasters.items():
@@ -126,7 +136,7 @@ def main() -> None:
     if a.node_seconds > 0:
         kind = "agentformer" if path.is_file() else "cv_noise"
         for n in (5, 20, 50):
-            print(node_rate(kind, a.fold, n, a.node_seconds, threads=1))
+            print(node_rate(kind, a.fold, n, a.node_seconds, threads=1, models=a.models))
 
 
 if __name__ == "__main__":
