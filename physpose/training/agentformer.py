@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from physpose.errors import CheckpointError
+from physpose.errors import CheckpointError, ForecastError
 from physpose.training import toolkit
 from physpose.training.agentformer_batches import batches, gauss_kl, scene_sum
 from physpose.training.agentformer_config import SAMPLER_ARGS, SITTING_ARGS, Args, add_arguments
@@ -410,6 +410,8 @@ def cvae_end(path: Path, a: Args) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, Any]:
     a = args or parse(argv)
+    if a.sampler_diversity not in ("scene", "agent"):
+        raise ForecastError(f"--sampler-diversity must be scene or agent, not {a.sampler_diversity!r}")
     if a.export_only:
         return {"onnx": str(reexport(a))}
     torch.manual_seed(a.seed)
@@ -568,7 +570,9 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             cover = ((pred - fut[None]) ** 2).sum(dim=(2, 3)).min(dim=0).values.sum() / n
             kl = gauss_kl(b, 2 * log_a, mu_p[None], lv_p[None]).sum() / (n * a.k)
             flatp = pred.reshape(a.k, n, -1)
-            d2 = scene_sum(((flatp[:, None] - flatp[None]) ** 2).sum(-1), scene, groups)  # (K, K, G)
+            d2 = ((flatp[:, None] - flatp[None]) ** 2).sum(-1)  # (K, K, N)
+            if a.sampler_diversity == "scene":
+                d2 = scene_sum(d2, scene, groups)  # (K, K, G)
             off = ~torch.eye(a.k, dtype=torch.bool)
             div = torch.exp(-d2 / a.sigma_d)[off].mean()
             loss = a.sampler_recon * cover + a.sampler_kl * kl.clamp_min(a.sampler_kl_min) + a.sampler_div * div

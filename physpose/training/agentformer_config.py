@@ -39,6 +39,9 @@ class Args:
     sampler_kl: float = 1.0
     sampler_kl_min: float = 0.0
     sampler_div: float = 1.0
+    # the diversity term's pairwise distance: "scene" (the thesis' Eq. 10.9: the whole scene's sample against
+    # another's) or "agent" (AgentFormer's code: each agent's samples apart, as best-of-K is scored)
+    sampler_diversity: str = "scene"
     # train only a sampler, on the CVAE of this checkpoint (written at the CVAE's end: <fold>.cvae.ckpt):
     # the sampler's arguments may differ from that run's, nothing else
     sampler_from: str = ""
@@ -68,6 +71,7 @@ SAMPLER_ARGS = (
     "sampler_kl",
     "sampler_kl_min",
     "sampler_div",
+    "sampler_diversity",
     "sampler_from",
 )
 

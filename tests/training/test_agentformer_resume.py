@@ -11,7 +11,7 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="training needs the [train] extra")
 
-from physpose.errors import CheckpointError  # noqa: E402
+from physpose.errors import CheckpointError, ForecastError  # noqa: E402
 from physpose.training.agentformer import main  # noqa: E402
 from physpose.training.agentformer_config import Args  # noqa: E402
 
@@ -90,9 +90,12 @@ def test_a_new_sampler_on_a_runs_cvae(tmp_path: Path, unbroken: tuple[Path, Any]
     assert max(float(np.abs(a[k] - b[k]).max()) for k in a) < 1e-5
     assert again["val_ade"] == pytest.approx(whole["val_ade"], abs=1e-4)
     assert again["train_seconds"] > whole["train_seconds"] * 0.5  # the CVAE's time is counted in
-    main(args=Args(out=str(tmp_path / "other"), sampler_from=str(cvae), sampler_div=20.0, sampler_kl=0.1, **TINY))
+    other = dict(sampler_div=20.0, sampler_kl=0.1, sampler_diversity="agent")  # AgentFormer's code's kind
+    main(args=Args(out=str(tmp_path / "other"), sampler_from=str(cvae), **other, **TINY))
     c = weights(tmp_path / "other")
     moved = [k for k in a if not np.allclose(a[k], c[k], atol=1e-6)]
     assert moved and all(k.startswith("sampler") for k in moved)
     with pytest.raises(CheckpointError, match=r"other arguments \(variety_samples\)"):
         main(args=Args(out=str(tmp_path / "no"), sampler_from=str(cvae), **(TINY | {"variety_samples": 3})))
+    with pytest.raises(ForecastError, match="scene or agent, not 'both'"):
+        main(args=Args(out=str(tmp_path / "no"), sampler_diversity="both", **TINY))
