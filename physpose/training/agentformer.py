@@ -263,12 +263,8 @@ class AgentFormer(nn.Module):
             )
             for layer, kept, mem in zip(layers, cache, mem_keys, strict=True):
                 kept.append(layer.self_attn.keys(x))
-                keys = (
-                    torch.cat([k[0] for k in kept], dim=2),
-                    torch.cat([k[1] for k in kept], dim=2),
-                    torch.cat([k[2] for k in kept], dim=2),
-                )
-                x = layer.step(x, keys, mem, masks)
+                k_self, k_other, v = (torch.cat(part, dim=2) for part in zip(*kept, strict=True))
+                x = layer.step(x, (k_self, k_other, v), mem, masks)
             step = v_obs + self.out(x)
             pos, vel = pos + step, step
             out.append(pos)
@@ -394,12 +390,8 @@ def cvae_path(checkpoint: Path) -> Path:
 def cvae_end(path: Path, a: Args) -> dict[str, Any]:
     """Another run's state at its CVAE's end (`--sampler-from`), for a new sampler on that CVAE: every
     argument but the sampler's and a sitting's must be the same as that run's."""
-    st = Checkpointer(path).load()
-    was = st.get("run") or {}
     shaping = {k: v for k, v in dataclasses.asdict(Args()).items() if k not in SITTING_ARGS + SAMPLER_ARGS}
-    diff = sorted(k for k, v in shaping.items() if getattr(a, k) != was.get(k, v))
-    if diff:
-        raise CheckpointError(f"{path}: its CVAE was trained with other arguments ({', '.join(diff)})")
+    st = Checkpointer(path).load({k: getattr(a, k) for k in shaping}, shaping)
     if (st["stage"], st["epoch"], st["batch"]) != ("sampler", 0, 0):
         raise CheckpointError(
             f"{path}: not written at a CVAE's end (stage {st['stage']}, epoch {st['epoch']}, batch {st['batch']}); "
