@@ -1,5 +1,5 @@
 """ms per frame of the keypoint node's estimator on real footage, by image size and by how many people get
-landmarks: the crowd detector (NanoDet every 3rd frame, on its worker thread as in the node, or in the
+landmarks: the crowd detector (the main launch's, every 3rd frame, on its worker thread as in the node, or in the
 frame with --sync) and BlazePose's landmarks on the `max_people` tallest.
 
 The video is a real street (TUD-Stadtmitte, 640x480, up to 8 people, ../shared/data/real/tud), played
@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from physpose.keypoints import EstimatorConfig, KeypointEstimator, OnnxModel
-from physpose.resources import data_dir, share_dir
+from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE, data_dir, share_dir
 
 SIZES = ((640, 480), (1280, 720))
 
@@ -48,8 +48,8 @@ def _frames(video: Path, size: tuple[int, int], count: int) -> list[np.ndarray]:
 def run(frames: list[np.ndarray], people: int, sync: bool, fps: float) -> dict[str, float]:
     models = share_dir() / "models"
     landmarks = OnnxModel(models / "blazepose" / "pose_landmark_full.yaml", 1)
-    detector = OnnxModel(models / "nanodet" / "nanodet.yaml", 1)
-    config = EstimatorConfig(detect_every=3, score_threshold=0.45, max_people=people, detect_async=not sync)
+    detector = OnnxModel(share_dir() / DETECTOR_CARD, 1)
+    config = EstimatorConfig(detect_every=3, score_threshold=DETECTOR_SCORE, max_people=people, detect_async=not sync)
     est = KeypointEstimator(landmarks, detector, config)
     spent, reported, landmarked = [], [], []
     start = time.perf_counter()

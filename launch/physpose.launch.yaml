@@ -108,11 +108,12 @@ launch:
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: model, value: $(find-pkg-share physpose)/models/blazepose/pose_landmark_full.yaml}
-            # everyone in the picture: NanoDet's person boxes every 3rd frame (on a worker thread), tracked as
-            # boxes; BlazePose's landmarks on the max_people tallest (physpose.keypoints.crowd)
-            - {name: detector, value: $(find-pkg-share physpose)/models/nanodet/nanodet.yaml}
+            # everyone in the picture: MoveNet MultiPose's person boxes every 3rd frame (on a worker thread),
+            # tracked as boxes; BlazePose's landmarks on the max_people tallest (physpose.keypoints.crowd;
+            # detector and threshold are its DETECTOR_CARD and DETECTOR_SCORE)
+            - {name: detector, value: $(find-pkg-share physpose)/models/movenet/movenet.yaml}
             - {name: detect_every, value: 3}
-            - {name: score_threshold, value: 0.45}
+            - {name: score_threshold, value: 0.3}
             - {name: publish_bodies, value: false}
             - {name: report_s, value: 0.0}
           remap:

@@ -14,7 +14,15 @@ from pathlib import Path
 
 from physpose.errors import ResourceNotFound
 
-__all__ = ["data_dir", "package_path", "sha256_file", "share_dir"]
+__all__ = ["DETECTOR_CARD", "DETECTOR_SCORE", "data_dir", "package_path", "sha256_file", "share_dir"]
+
+# The main launch's person detector (a card under the share folder) and its score threshold, chosen by
+# recall, IDF1 and MOTA on real footage (models/movenet/README.md): what launch/physpose.launch.yaml's
+# keypoints node names (a test keeps the two equal), and the default of every command that measures or
+# calibrates people "as the main launch does" (eval tracking, eval keypoints, calibrate ground --people,
+# benchmarks/people.py).
+DETECTOR_CARD = "models/movenet/movenet.yaml"
+DETECTOR_SCORE = 0.3
 
 
 def share_dir() -> Path:

@@ -238,7 +238,7 @@ def _people_ground(args: argparse.Namespace) -> Any:
     from physpose.camera.errors import CameraError
     from physpose.camera.video_file import VideoFile
     from physpose.keypoints import EstimatorConfig, KeypointEstimator, KeypointsError, OnnxModel
-    from physpose.resources import share_dir
+    from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE, share_dir
 
     if args.intrinsics is None:
         raise CliError("--people needs --intrinsics (camera_info YAML; without a board: calibrate intrinsics --fov)")
@@ -249,8 +249,8 @@ def _people_ground(args: argparse.Namespace) -> Any:
     try:
         est = KeypointEstimator(
             OnnxModel(models / "blazepose" / "pose_landmark_full.yaml"),
-            OnnxModel(models / "nanodet" / "nanodet.yaml"),
-            EstimatorConfig(detect_every=1, score_threshold=0.45),
+            OnnxModel(share_dir() / DETECTOR_CARD),
+            EstimatorConfig(detect_every=1, score_threshold=DETECTOR_SCORE),
         )
     except KeypointsError as err:
         raise CliError(str(err)) from err

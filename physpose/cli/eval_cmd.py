@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from physpose.cli import CliError
+from physpose.resources import DETECTOR_CARD
 
 
 def add_parser(subparsers: Any) -> None:
@@ -207,8 +208,11 @@ def add_parser(subparsers: Any) -> None:
     tr.add_argument("--video", nargs="+", required=True, help="the videos (frame k of the file = MOT frame k)")
     tr.add_argument(
         "--detector",
-        default="models/nanodet/nanodet.yaml",
+        default=DETECTOR_CARD,
         help="person detector card ('blazepose': BlazePose's own detector, as before)",
+    )
+    tr.add_argument(
+        "--score", type=_unit, default=None, help="the detector's score threshold (default: the main launch's)"
     )
     tr.add_argument("--json", default=None, help="also write every number as JSON to this file")
     tr.set_defaults(func=_run_tracking)
@@ -221,8 +225,11 @@ def add_parser(subparsers: Any) -> None:
     kp.add_argument("--images", required=True, help="folder of the annotated photos")
     kp.add_argument(
         "--detector",
-        default="models/nanodet/nanodet.yaml",
+        default=DETECTOR_CARD,
         help="person detector card ('blazepose': BlazePose's own detector)",
+    )
+    kp.add_argument(
+        "--score", type=_unit, default=None, help="the detector's score threshold (default: the main launch's)"
     )
     kp.add_argument("--json", default=None, help="also write every number as JSON to this file")
     kp.set_defaults(func=_run_keypoints)
@@ -330,6 +337,22 @@ def _detector(name: str) -> str | None:
     return None if name == "blazepose" else name
 
 
+def _unit(text: str) -> float:
+    """A score threshold: a number in [0, 1]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text} is outside [0, 1]")
+    return value
+
+
+def _score(args: argparse.Namespace) -> dict[str, float]:
+    """EstimatorConfig overrides from --score (none: the main launch's threshold)."""
+    return {} if args.score is None else {"score_threshold": args.score}
+
+
 def _run_tracking(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -349,7 +372,9 @@ def _run_tracking(args: argparse.Namespace) -> int:
         name = Path(video).stem
         try:
             results[name] = evaluate_tracking(
-                TrackingOptions(video, gt, detector=_detector(args.detector), progress=_progress(name))
+                TrackingOptions(
+                    video, gt, detector=_detector(args.detector), config=_score(args), progress=_progress(name)
+                )
             )
         except (ValueError, KeypointsError, CameraError) as err:
             raise CliError(f"{video}: {err}") from err
@@ -374,7 +399,11 @@ def _run_keypoints(args: argparse.Namespace) -> int:
         results = {
             args.detector: evaluate_keypoints(
                 KeypointEvalOptions(
-                    args.coco, args.images, detector=_detector(args.detector), progress=_progress("photos")
+                    args.coco,
+                    args.images,
+                    detector=_detector(args.detector),
+                    config=_score(args),
+                    progress=_progress("photos"),
                 )
             )
         }

@@ -34,6 +34,7 @@ from scipy.optimize import linear_sum_assignment
 
 from physpose.evaluation.tracking import HEIGHT_BINS, iou_distances, person_box
 from physpose.keypoints.skeleton import COCO_17
+from physpose.resources import DETECTOR_CARD
 
 __all__ = ["COCO_SIGMAS", "KeypointEvalOptions", "evaluate_keypoints", "markdown", "oks"]
 
@@ -52,7 +53,7 @@ class KeypointEvalOptions:
     annotations: str
     images: str
     model: str = "models/blazepose/pose_landmark_full.yaml"
-    detector: str | None = "models/nanodet/nanodet.yaml"
+    detector: str | None = DETECTOR_CARD
     config: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[int, int], None] | None = field(default=None, repr=False)
 

@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE
+
 __all__ = [
     "HEIGHT_BINS",
     "TrackingOptions",
@@ -89,7 +91,7 @@ class TrackingOptions:
     video: str
     gt: str
     model: str = "models/blazepose/pose_landmark_full.yaml"
-    detector: str | None = "models/nanodet/nanodet.yaml"  # as the main launch; None: the landmark card's own
+    detector: str | None = DETECTOR_CARD  # as the main launch; None: the landmark card's own
     config: dict[str, Any] = field(default_factory=dict)  # EstimatorConfig overrides
     iou: float = 0.5
     max_frames: int | None = None
@@ -112,7 +114,12 @@ def main_launch_estimator(o: TrackingOptions) -> Any:
     # launch/physpose.launch.yaml's keypoints node (its detector every 3rd frame), the detector in the frame:
     # the node runs it on a worker thread and merges it when it is done, which offline (frames as fast as
     # they go) would depend on timing; at 25-30 fps its 50 ms bring the people a frame or two later
-    settings: dict[str, Any] = {"detect_every": 3, "score_threshold": 0.45, "max_people": 8, "detect_async": False}
+    settings: dict[str, Any] = {
+        "detect_every": 3,
+        "score_threshold": DETECTOR_SCORE,
+        "max_people": 8,
+        "detect_async": False,
+    }
     if o.detector is None:  # BlazePose's own detector, as launched before the crowd detector
         settings = {"detect_every": 10, "max_people": 8, "detect_async": False}
     settings |= dict(o.config)

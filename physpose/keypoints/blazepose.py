@@ -46,7 +46,7 @@ from physpose.keypoints.blazepose_detector import (
     ssd_anchors,
     weighted_nms,
 )
-from physpose.keypoints.decoders import check_finite, decode_boxes, decode_nanodet, decode_yolo, iou
+from physpose.keypoints.decoders import check_finite, decode_boxes, decode_centernet, decode_nanodet, decode_yolo, iou
 from physpose.keypoints.errors import KeypointsError
 from physpose.keypoints.model import OnnxModel
 from physpose.keypoints.preprocess import letterbox, make_input
@@ -110,7 +110,7 @@ BLAZEPOSE_33: tuple[str, ...] = (
 )
 NUM_LANDMARKS = 39  # 33 body landmarks, then the next region's centre and size points, then 4 unused
 DETECTION_ROI_SCALE = 1.25  # pose_detection_to_roi: RectTransformation scale_x, scale_y
-BOX_DETECTORS = ("nanodet", "yolo", "boxes")  # person-box detectors BlazePose can take newcomers from
+BOX_DETECTORS = ("nanodet", "centernet", "yolo", "boxes")  # person-box detectors BlazePose can take newcomers from
 LANDMARK_ROI_SCALE = 1.25  # from landmarks: 1.25 follows the demo render far better than 1.5 (README there)
 
 
@@ -372,6 +372,10 @@ class BlazePose:
                 0.5,
                 cap,
                 names,
+            )
+        elif kind == "centernet":
+            found = decode_centernet(
+                outputs[0], outputs[1], outputs[2], card.input.width, card.input.height, cfg.box_threshold, cap, names
             )
         elif kind == "yolo":
             found = decode_yolo(outputs[0], card.decoder.person_class, cfg.box_threshold, 0.5, cap, names[0])

@@ -36,7 +36,7 @@ __all__ = [
 
 CARD_VERSION = 1
 POSE_DECODERS = ("heatmap", "simcc", "yolo_pose", "blazepose")
-DETECTOR_DECODERS = ("yolo", "boxes", "nanodet", "blazepose_detector")
+DETECTOR_DECODERS = ("yolo", "boxes", "nanodet", "centernet", "blazepose_detector")
 DECODERS = POSE_DECODERS + DETECTOR_DECODERS
 # decoder -> how many model outputs it reads (min, max)
 _OUTPUT_COUNTS = {
@@ -48,6 +48,7 @@ _OUTPUT_COUNTS = {
     "blazepose": (3, 4),
     "blazepose_detector": (2, 2),
     "nanodet": (2, 12),
+    "centernet": (3, 3),
 }
 
 _TOP_KEYS = ("card", "name", "model", "sha256", "origin", "licence", "input", "decoder", "keypoints", "crop_padding")

@@ -3,16 +3,17 @@ nearest of them.
 
 BlazePose alone (physpose.keypoints.blazepose) finds people with MediaPipe's detector, which looks for a
 face and a torso filling a good part of its 224x224 input, and follows each by its landmarks; in a street
-it finds the two or three nearest people. Here a general person detector (a box detector card: NanoDet in
-models/nanodet) runs every `detect_every` frames (on a worker thread with `detect_async`, its people
-merged on the next frame), physpose.keypoints.boxtrack keeps their ids, and BlazePose's landmark model
-runs on the `max_people` tallest tracked people (the nearest, for a camera over a floor), each from the
-region its previous landmarks give, or from its box when it has none. With `detect_async` the detector
-never holds a frame up: its people are merged into the first frame after it finishes (so the detections
-depend on timing; lockstep replay turns it off), and the next run starts then. A frame without
-detections moves each person's box along its track and corrects it by the person's landmarks (their extent, widened by
-the offsets measured between that person's landmarks and detector box when both were last seen). People
-beyond `max_people` are reported with their box and no keypoints, for the ground-plane tracker.
+it finds the two or three nearest people. Here a general person detector (a box detector card: MoveNet
+MultiPose's box heads in models/movenet, as the main launch runs it, or NanoDet in models/nanodet) runs
+every `detect_every` frames (on a worker thread with `detect_async`, its people merged on the next frame),
+physpose.keypoints.boxtrack keeps their ids, and BlazePose's landmark model runs on the `max_people`
+tallest tracked people (the nearest, for a camera over a floor), each from the region its previous
+landmarks give, or from its box when it has none. With `detect_async` the detector never holds a frame up:
+its people are merged into the first frame after it finishes (so the detections depend on timing; lockstep
+replay turns it off), and the next run starts then. A frame without detections moves each person's box
+along its track and corrects it by the person's landmarks (their extent, widened by the offsets measured
+between that person's landmarks and detector box when both were last seen). People beyond `max_people` are
+reported with their box and no keypoints, for the ground-plane tracker.
 """
 
 from __future__ import annotations

@@ -11,6 +11,8 @@
   being the channels) of cx, cy, w, h and C class scores.
 - boxes (end-to-end detectors such as mmdeploy's RTMDet): dets (1, A, 5) of x1, y1, x2, y2, score and
   optional labels (1, A).
+- centernet (CenterNet heads, e.g. MoveNet MultiPose's): a person-centre heatmap (1, h, w, 1) after its
+  sigmoid, box height and width (1, h, w, 2) and the centre's sub-cell offset y, x (1, h, w, 2), in cells.
 
 Non-finite outputs raise KeypointsError: a model that produced NaN says nothing about where people are.
 """
@@ -30,6 +32,7 @@ __all__ = [
     "Detections",
     "check_finite",
     "decode_boxes",
+    "decode_centernet",
     "decode_heatmap",
     "decode_nanodet",
     "decode_simcc",
@@ -242,6 +245,51 @@ def decode_nanodet(
     found = np.concatenate(scores_all).astype(np.float32)
     keep = nms(boxes, found, iou_threshold, max_people)
     return Detections(np.ascontiguousarray(boxes[keep]), np.ascontiguousarray(found[keep]))
+
+
+def decode_centernet(
+    center: F32,
+    scale: F32,
+    offset: F32,
+    input_width: int,
+    input_height: int,
+    score_threshold: float,
+    max_people: int,
+    names: Sequence[str] = ("center", "box_scale", "box_offset"),
+) -> Detections:
+    """CenterNet's box heads → person boxes in input pixels, the highest scores first.
+
+    A person is a cell of the centre heatmap at or above the threshold that no neighbour of its 3x3
+    window exceeds (CenterNet's peak extraction, in place of NMS). Its centre is (x + offset_x, y +
+    offset_y) cells and its box height and width `scale` cells, one cell being input / heatmap pixels."""
+    cname, sname, oname = (list(names) + ["center", "box_scale", "box_offset"][len(names) :])[:3]
+    if center.ndim != 4 or center.shape[0] != 1 or center.shape[3] != 1:
+        raise _shape_error(cname, center, "(1, h, w, 1)")
+    grid = center.shape[1:3]
+    for nm, arr in ((sname, scale), (oname, offset)):
+        if arr.shape != (1, *grid, 2):
+            raise _shape_error(nm, arr, f"(1, {grid[0]}, {grid[1]}, 2)")
+    stride = input_width / grid[1]
+    if abs(input_height / grid[0] - stride) > 1e-6:
+        raise _shape_error(cname, center, f"a grid of the {input_width}x{input_height} input")
+    for nm, arr in ((cname, center), (sname, scale), (oname, offset)):
+        check_finite(nm, arr)
+    heat = center[0, :, :, 0]
+    padded = np.pad(heat, 1, constant_values=-np.inf)
+    h, w = grid
+    neighbours = np.max(
+        [padded[dy : dy + h, dx : dx + w] for dy in range(3) for dx in range(3) if (dy, dx) != (1, 1)], axis=0
+    )
+    ys, xs = np.nonzero((heat >= score_threshold) & (heat >= neighbours))
+    found = heat[ys, xs]
+    order = np.argsort(-found, kind="stable")[:max_people]
+    ys, xs, found = ys[order], xs[order], found[order]
+    cy = (ys + offset[0, ys, xs, 0]) * stride
+    cx = (xs + offset[0, ys, xs, 1]) * stride
+    bh = np.maximum(scale[0, ys, xs, 0], 0.0) * stride
+    bw = np.maximum(scale[0, ys, xs, 1], 0.0) * stride
+    boxes = np.column_stack([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2]).astype(np.float32)
+    return Detections(np.ascontiguousarray(boxes.reshape(-1, 4)), np.ascontiguousarray(found.astype(np.float32)))
 
 
 def decode_boxes(

@@ -68,7 +68,9 @@ def test_eval_keypoints_on_the_coco_photos(tmp_path: Path, capsys: pytest.Captur
         == 0
     )
     assert "OKS AP" in capsys.readouterr().out
-    r = json.loads(out.read_text())["models/nanodet/nanodet.yaml"]
+    from physpose.resources import DETECTOR_CARD
+
+    r = json.loads(out.read_text())[DETECTOR_CARD]
     assert r["images"] == 4 and r["people"] == 14
-    assert r["recall_by_height"]["> 120 px"]["recall"] >= 0.6
+    assert r["recall_by_height"]["> 120 px"]["recall"] >= 0.9  # 10 of 10 measured (NanoDet: 8)
     assert 0.3 < r["pck_head_0.5"] <= 1 and 0.1 < r["ap"] <= 1

@@ -1,4 +1,5 @@
-"""Everyone in the picture: NanoDet's decoder, the box tracker, and the crowd pipeline on real footage."""
+"""Everyone in the picture: NanoDet's and CenterNet's (MoveNet's) decoders, the box tracker, and the crowd
+pipeline on renders and real footage."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 
 from physpose.keypoints import EstimatorConfig, KeypointEstimator, KeypointsError, OnnxModel
 from physpose.keypoints.boxtrack import BoxTracker, BoxTrackerConfig
-from physpose.keypoints.decoders import decode_nanodet
+from physpose.keypoints.decoders import decode_centernet, decode_nanodet
 from physpose.resources import share_dir
 
 ROOT = share_dir()
@@ -39,6 +40,34 @@ def test_nanodet_decoder_reads_a_box_from_its_cell_and_distributions() -> None:
         decode_nanodet([np.zeros((1, 63, 80), np.float32)], [np.zeros((1, 63, 44), np.float32)], 64, 64, 0, 0.5, 0.5, 5)
 
 
+def test_centernet_decoder_reads_peaks_their_offsets_and_sizes() -> None:
+    # a 64x48 input, heatmap at stride 4: 16 x 12 cells
+    center = np.zeros((1, 12, 16, 1), np.float32)
+    scale = np.zeros((1, 12, 16, 2), np.float32)
+    offset = np.zeros((1, 12, 16, 2), np.float32)
+    center[0, 5, 7, 0] = 0.8  # a person centred in cell (x 7, y 5)
+    center[0, 5, 8, 0] = 0.6  # its neighbour: not a peak of its own
+    center[0, 2, 2, 0] = 0.4  # another person, weaker
+    center[0, 10, 14, 0] = 0.1  # under the threshold
+    scale[0, 5, 7] = [6.0, 2.0]  # 6 cells tall, 2 wide
+    offset[0, 5, 7] = [0.25, 0.5]  # centre at y 5.25, x 7.5 cells
+    scale[0, 2, 2] = [4.0, 1.5]
+    found = decode_centernet(center, scale, offset, 64, 48, 0.3, 10)
+    assert len(found) == 2 and found.scores[0] == pytest.approx(0.8) and found.scores[1] == pytest.approx(0.4)
+    cx, cy = 7.5 * 4, 5.25 * 4
+    np.testing.assert_allclose(found.boxes[0], [cx - 4, cy - 12, cx + 4, cy + 12], atol=1e-4)
+    np.testing.assert_allclose(found.boxes[1], [8 - 3, 8 - 8, 8 + 3, 8 + 8], atol=1e-4)
+    assert len(decode_centernet(center, scale, offset, 64, 48, 0.3, 1)) == 1  # max_people, the best kept
+    with pytest.raises(KeypointsError, match="grid"):
+        decode_centernet(center, scale, offset, 64, 64, 0.3, 10)
+    with pytest.raises(KeypointsError, match="box_scale"):
+        decode_centernet(center, scale[:, :, :8], offset, 64, 48, 0.3, 10)
+    bad = center.copy()
+    bad[0, 0, 0, 0] = np.nan
+    with pytest.raises(KeypointsError, match="center"):
+        decode_centernet(bad, scale, offset, 64, 48, 0.3, 10)
+
+
 def test_box_tracker_keeps_ids_through_a_gap_and_weak_detections() -> None:
     tracker = BoxTracker(BoxTrackerConfig(high_score=0.5, low_score=0.2, max_age=10))
     a = np.array([[10, 10, 40, 100]], np.float32)
@@ -64,14 +93,14 @@ def test_box_tracker_keeps_ids_through_a_gap_and_weak_detections() -> None:
         BoxTrackerConfig(high_score=0.2, low_score=0.4)
 
 
-def test_nanodet_card_and_the_crowd_pipeline_on_a_render() -> None:
-    """The rendered walker of the demo bag is a person to NanoDet too, and gets BlazePose's landmarks."""
+def _frames_with_landmarks(detector: OnnxModel, frames: int, people: int | None = None, **config: object) -> int:
+    """How many of the demo bag's first `frames` camera frames give someone (exactly `people`, if given)
+    BlazePose's landmarks, with this box detector in front."""
     from physpose.bag import BagReader
     from physpose.interfaces import decompress, deserialize
 
     landmarks = OnnxModel(ROOT / "models" / "blazepose" / "pose_landmark_full.yaml")
-    detector = OnnxModel(ROOT / "models" / "nanodet" / "nanodet.yaml")
-    est = KeypointEstimator(landmarks, detector, EstimatorConfig(detect_every=3, score_threshold=0.45))
+    est = KeypointEstimator(landmarks, detector, EstimatorConfig(**config))  # type: ignore[arg-type]
     assert est.crowd is not None
     found = 0
     try:
@@ -79,12 +108,47 @@ def test_nanodet_card_and_the_crowd_pipeline_on_a_render() -> None:
             for k, m in enumerate(r.messages(["/cam0/image_raw/compressed"])):
                 image, _ = decompress(deserialize(m.data, "sensor_msgs/msg/CompressedImage"), "rgb8")
                 res = est(np.asarray(image))
-                found += int(len(res.keypoints) > 0 and bool((res.keypoints[..., 2] > 0.3).any()))
-                if k == 59:
+                count_ok = len(res.keypoints) > 0 if people is None else len(res.keypoints) == people
+                found += int(count_ok and bool((res.keypoints[..., 2] > 0.3).any()))
+                if k == frames - 1:
                     break
     finally:
         est.close()
+    return found
+
+
+def test_nanodet_card_and_the_crowd_pipeline_on_a_render() -> None:
+    """The rendered walker of the demo bag is a person to NanoDet too, and gets BlazePose's landmarks."""
+    detector = OnnxModel(ROOT / "models" / "nanodet" / "nanodet.yaml")
+    found = _frames_with_landmarks(detector, 60, detect_every=3, score_threshold=0.45)
     assert found >= 45, found  # of 60 frames (48 measured; BlazePose's own detector: 60)
+
+
+def test_movenet_card_and_the_crowd_pipeline_on_a_render() -> None:
+    """The main launch's detector (MoveNet MultiPose's box heads) finds the demo bag's rendered walker."""
+    from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE
+
+    detector = OnnxModel(ROOT / DETECTOR_CARD)
+    assert detector.card.decoder.type == "centernet"
+    found = _frames_with_landmarks(detector, 30, people=1, detect_every=1, score_threshold=DETECTOR_SCORE)
+    assert found >= 25, found  # one person with landmarks, of 30 frames
+
+
+@pytest.mark.skipif(not (REAL / "tud").is_dir(), reason="no real/ footage in PHYSPOSE_DATA (CI has it)")
+def test_movenet_finds_more_of_a_real_crowd_than_nanodet_with_fewer_false_boxes() -> None:
+    """The reason the main launch runs MoveNet's boxes (models/movenet/README.md): on TUD-Stadtmitte's first
+    60 frames it recalls more people, at a higher precision and MOTA, than NanoDet at its own threshold."""
+    from physpose.evaluation.tracking import TrackingOptions, evaluate_tracking
+
+    seq = REAL / "tud" / "TUD-Stadtmitte"
+    opts = {"video": str(seq / "TUD-Stadtmitte.mp4"), "gt": str(seq / "gt" / "gt.txt"), "max_frames": 60}
+    movenet = evaluate_tracking(TrackingOptions(**opts))
+    nanodet = evaluate_tracking(
+        TrackingOptions(**opts, detector="models/nanodet/nanodet.yaml", config={"score_threshold": 0.45})
+    )
+    assert movenet["recall"] > nanodet["recall"], (movenet["recall"], nanodet["recall"])
+    assert movenet["precision"] > nanodet["precision"] + 0.03, (movenet["precision"], nanodet["precision"])
+    assert movenet["mota"] > nanodet["mota"], (movenet["mota"], nanodet["mota"])
 
 
 @pytest.mark.skipif(not (REAL / "tud").is_dir(), reason="no real/ footage in PHYSPOSE_DATA (CI has it)")

@@ -110,7 +110,7 @@ def test_decoder_output_names_and_count_are_checked(tmp_path: Path) -> None:
         ({"keypoints": ["nose", "nose"]}, "distinct names"),
         (
             {"decoder": {"type": "heatmaps"}},
-            "decoder.type: must be one of heatmap, simcc, yolo_pose, blazepose, yolo, boxes, nanodet, "
+            "decoder.type: must be one of heatmap, simcc, yolo_pose, blazepose, yolo, boxes, nanodet, centernet, "
             "blazepose_detector",
         ),
         ({"decoder": {"type": "simcc", "split_ratio": 0}}, "split_ratio: must be positive"),

@@ -1,11 +1,19 @@
 """Convert a TF.js graph model (model.json + .bin shards) of plain convolutional ops to ONNX, without TensorFlow.
 
-python models/nanodet/convert.py MODEL.json OUT.onnx   (MODEL.bin beside MODEL.json)
+python models/tfjs_to_onnx.py MODEL.json OUT.onnx [--outputs NAME=NODE ...]   (MODEL.bin beside MODEL.json)
 
+The converter of every model folder whose weights come as a TF.js graph (models/nanodet, models/movenet).
 Covers the ops of NanoDet's TF.js graph (an onnx-tf export): Const, Placeholder, Identity, Transpose, Pad,
 PadV2, Conv2D, DepthwiseConv2dNative, MaxPool, LeakyRelu, Relu, Relu6, Sigmoid, Add, AddV2, Mul, ConcatV2,
-Reshape, SplitV, ResizeBilinear, SparseToDense (constant-folded). Shapes and other constant-only
-subgraphs are evaluated in numpy.
+Reshape, SplitV, ResizeBilinear, SparseToDense (constant-folded); and of MoveNet's backbone and heads (a
+TF 2 SavedModel export): _FusedConv2D and FusedDepthwiseConv2dNative (BiasAdd, then Relu or Relu6), Sub,
+Cast of the input, and a ResizeBilinear to a size computed from its input's Shape (an UpSampling2D: read as
+a scale). Shapes and other constant-only subgraphs are evaluated in numpy.
+
+`--outputs NAME=NODE` cuts the graph: only what those nodes need is converted, and each becomes an output
+called NAME (MoveNet's heads, before its TF post-processing). Without it, the graph's signature outputs.
+An input of unknown height and width stays dynamic in ONNX; an integer input is declared float32 (the
+pixels' values are the same).
 """
 
 from __future__ import annotations
@@ -19,8 +27,14 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-DTYPES = {"float32": np.float32, "int32": np.int32, "float16": np.float16, "int64": np.int64, "bool": np.bool_,
-          "uint8": np.uint8}
+DTYPES = {
+    "float32": np.float32,
+    "int32": np.int32,
+    "float16": np.float16,
+    "int64": np.int64,
+    "bool": np.bool_,
+    "uint8": np.uint8,
+}
 
 
 def load_weights(model_json: Path) -> dict[str, np.ndarray]:
@@ -53,9 +67,28 @@ def load_weights(model_json: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def convert(model_json: Path, out: Path) -> None:
+def _needed(nodes: list[dict], outputs: list[str]) -> set[str]:
+    """The names of the nodes that the given outputs depend on."""
+    by_name = {n["name"]: n for n in nodes}
+    need: set[str] = set()
+    todo = list(outputs)
+    while todo:
+        name = todo.pop().split("^")[-1].split(":")[0]
+        if name in need:
+            continue
+        if name not in by_name:
+            raise SystemExit(f"no node {name!r} in the graph")
+        need.add(name)
+        todo += [i for i in by_name[name].get("input", []) if not i.startswith("^")]
+    return need
+
+
+def convert(model_json: Path, out: Path, cut: dict[str, str] | None = None) -> None:
     d = json.loads(model_json.read_text())
     nodes = d["modelTopology"]["node"]
+    if cut:
+        keep = _needed(nodes, list(cut.values()))
+        nodes = [n for n in nodes if n["name"] in keep]
     weights = load_weights(model_json)
     consts: dict[str, np.ndarray] = {}
     onnx_nodes: list[onnx.NodeProto] = []
@@ -83,7 +116,9 @@ def convert(model_json: Path, out: Path) -> None:
         return name
 
     materialised: set[str] = set()
-    sig_out = [ref(o["name"]) for o in d["signature"]["outputs"].values()]
+    sig_out = list(cut) if cut else [ref(o["name"]) for o in d["signature"]["outputs"].values()]
+    shape_of: dict[str, float | None] = {}  # runtime shapes: Shape(x) -> None, Shape(x)[1:3] * k -> k
+    placeholders: set[str] = set()
 
     def s_attr(n: dict, key: str) -> str:
         return base64.b64decode(n["attr"][key]["s"]).decode()
@@ -102,14 +137,38 @@ def convert(model_json: Path, out: Path) -> None:
                 consts[name] = np.zeros(dims, dt)
             continue
         if op == "Placeholder":
-            dims = [int(x["size"]) for x in attr["shape"]["shape"]["dim"]]
+            dims: list[int | None] = [int(x["size"]) for x in attr["shape"]["shape"]["dim"]]
+            dims = [None if x is not None and x < 0 else x for x in dims]
             inputs.append(helper.make_tensor_value_info(name, TensorProto.FLOAT, dims))
+            placeholders.add(name)
             continue
-        if all(i in consts for i in ins) and op in ("SparseToDense", "Reshape", "Cast", "Identity", "Add", "AddV2",
-                                                   "ConcatV2", "Mul", "Sub", "Pack", "StridedSlice"):
+        if op == "Shape":
+            shape_of[name] = None
+            continue
+        if op == "StridedSlice" and ins[0] in shape_of:
+            shape_of[name] = None
+            continue
+        if op == "Mul" and ins[0] in shape_of and ins[1] in consts:
+            shape_of[name] = float(consts[ins[1]].reshape(-1)[0])
+            continue
+        if any(i in shape_of for i in ins) and op != "ResizeBilinear":
+            raise NotImplementedError(f"op {op} ({name}) on a runtime shape")
+        if all(i in consts for i in ins) and op in (
+            "SparseToDense",
+            "Reshape",
+            "Cast",
+            "Identity",
+            "Add",
+            "AddV2",
+            "ConcatV2",
+            "Mul",
+            "Sub",
+            "Pack",
+            "StridedSlice",
+        ):
             consts[name] = _fold(op, [consts[i] for i in ins], attr)
             continue
-        if op == "Identity":
+        if op == "Identity" or (op == "Cast" and ins[0] in placeholders):
             onnx_nodes.append(helper.make_node("Identity", [materialise(ins[0])], [name], name=name))
         elif op == "Transpose":
             perm = [int(x) for x in consts[ins[1]]]
@@ -121,14 +180,17 @@ def convert(model_json: Path, out: Path) -> None:
             if op == "PadV2":
                 args.append(const_tensor(fresh(name + "_value"), np.asarray(consts[ins[2]], np.float32).reshape(())))
             onnx_nodes.append(helper.make_node("Pad", args, [name], mode="constant", name=name))
-        elif op in ("Conv2D", "DepthwiseConv2dNative"):
+        elif op in ("Conv2D", "DepthwiseConv2dNative", "_FusedConv2D", "FusedDepthwiseConv2dNative"):
+            fused = [base64.b64decode(x).decode() for x in attr.get("fused_ops", {}).get("list", {}).get("s", [])]
+            if fused[:1] not in ([], ["BiasAdd"]) or any(f not in ("Relu", "Relu6") for f in fused[1:]):
+                raise NotImplementedError(f"op {op} ({name}) fuses {fused}")
             fmt = s_attr(n, "data_format") if "data_format" in attr else "NHWC"
             assert fmt == "NHWC", fmt
             pad = s_attr(n, "padding")
             strides = [int(x) for x in attr["strides"]["list"]["i"]][1:3]
             dil = [int(x) for x in attr.get("dilations", {}).get("list", {}).get("i", ["1", "1", "1", "1"])][1:3]
             w = consts[ins[1]]  # HWIO (depthwise: H W C M)
-            if op == "Conv2D":
+            if op in ("Conv2D", "_FusedConv2D"):
                 kernel, group = np.transpose(w, (3, 2, 0, 1)), 1
             else:
                 h_, w_, c, m = w.shape
@@ -140,7 +202,19 @@ def convert(model_json: Path, out: Path) -> None:
             kw = {"strides": strides, "dilations": dil, "group": group}
             if pad == "SAME":
                 kw["auto_pad"] = "SAME_UPPER"
-            onnx_nodes.append(helper.make_node("Conv", [x, k], [y], **kw))
+            conv_in = [x, k]
+            if fused:
+                conv_in.append(const_tensor(fresh(name + "_b"), consts[ins[2]].astype(np.float32)))
+            onnx_nodes.append(helper.make_node("Conv", conv_in, [y], **kw))
+            for act in fused[1:]:
+                z = fresh(name + "_" + act)
+                if act == "Relu":
+                    onnx_nodes.append(helper.make_node("Relu", [y], [z]))
+                else:
+                    lo = const_tensor(fresh(name + "_lo"), np.array(0.0, np.float32))
+                    hi = const_tensor(fresh(name + "_hi"), np.array(6.0, np.float32))
+                    onnx_nodes.append(helper.make_node("Clip", [y, lo, hi], [z]))
+                y = z
             onnx_nodes.append(helper.make_node("Transpose", [y], [name], perm=[0, 2, 3, 1], name=name))
         elif op == "MaxPool":
             ks = [int(x) for x in attr["ksize"]["list"]["i"]][1:3]
@@ -155,8 +229,9 @@ def convert(model_json: Path, out: Path) -> None:
             onnx_nodes.append(helper.make_node("MaxPool", [x], [y], **kw))
             onnx_nodes.append(helper.make_node("Transpose", [y], [name], perm=[0, 2, 3, 1], name=name))
         elif op == "LeakyRelu":
-            onnx_nodes.append(helper.make_node("LeakyRelu", [materialise(ins[0])], [name],
-                                               alpha=float(attr["alpha"]["f"]), name=name))
+            onnx_nodes.append(
+                helper.make_node("LeakyRelu", [materialise(ins[0])], [name], alpha=float(attr["alpha"]["f"]), name=name)
+            )
         elif op in ("Relu", "Sigmoid"):
             onnx_nodes.append(helper.make_node(op, [materialise(ins[0])], [name], name=name))
         elif op == "Relu6":
@@ -172,8 +247,9 @@ def convert(model_json: Path, out: Path) -> None:
             onnx_nodes.append(helper.make_node(onx, args, [name], name=name))
         elif op == "ConcatV2":
             axis = int(consts[ins[-1]])
-            onnx_nodes.append(helper.make_node("Concat", [materialise(i) for i in ins[:-1]], [name], axis=axis,
-                                               name=name))
+            onnx_nodes.append(
+                helper.make_node("Concat", [materialise(i) for i in ins[:-1]], [name], axis=axis, name=name)
+            )
         elif op == "Reshape":
             shape = const_tensor(fresh(name + "_shape"), consts[ins[1]].astype(np.int64))
             onnx_nodes.append(helper.make_node("Reshape", [materialise(ins[0]), shape], [name], name=name))
@@ -183,6 +259,25 @@ def convert(model_json: Path, out: Path) -> None:
             outs = [name] + [f"{name}:{k}" for k in range(1, len(sizes))]
             sp = const_tensor(fresh(name + "_split"), sizes)
             onnx_nodes.append(helper.make_node("Split", [materialise(ins[0]), sp], outs, axis=axis, name=name))
+        elif op == "ResizeBilinear" and ins[1] in shape_of:
+            scale = shape_of[ins[1]]
+            if scale is None:
+                raise NotImplementedError(f"op {op} ({name}): a size from a shape that is not scaled")
+            x = fresh(name + "_nchw")
+            onnx_nodes.append(helper.make_node("Transpose", [materialise(ins[0])], [x], perm=[0, 3, 1, 2]))
+            y = fresh(name + "_y")
+            half = bool(attr.get("half_pixel_centers", {}).get("b", False))
+            scales = const_tensor(fresh(name + "_scales"), np.array([1, 1, scale, scale], np.float32))
+            onnx_nodes.append(
+                helper.make_node(
+                    "Resize",
+                    [x, "", scales],
+                    [y],
+                    mode="linear",
+                    coordinate_transformation_mode="half_pixel" if half else "asymmetric",
+                )
+            )
+            onnx_nodes.append(helper.make_node("Transpose", [y], [name], perm=[0, 2, 3, 1], name=name))
         elif op == "ResizeBilinear":
             size = consts[ins[1]].astype(np.int64)  # (h, w) on NHWC
             x = fresh(name + "_nchw")
@@ -191,20 +286,37 @@ def convert(model_json: Path, out: Path) -> None:
             shape = fresh(name + "_shape")
             onnx_nodes.append(helper.make_node("Shape", [x], [shape]))
             nc = fresh(name + "_nc")
-            onnx_nodes.append(helper.make_node("Slice", [shape, const_tensor(fresh("s0"), np.array([0], np.int64)),
-                                                         const_tensor(fresh("s2"), np.array([2], np.int64))], [nc]))
-            onnx_nodes.append(helper.make_node("Concat", [nc, const_tensor(fresh(name + "_hw"), size)], [sizes], axis=0))
+            onnx_nodes.append(
+                helper.make_node(
+                    "Slice",
+                    [
+                        shape,
+                        const_tensor(fresh("s0"), np.array([0], np.int64)),
+                        const_tensor(fresh("s2"), np.array([2], np.int64)),
+                    ],
+                    [nc],
+                )
+            )
+            onnx_nodes.append(
+                helper.make_node("Concat", [nc, const_tensor(fresh(name + "_hw"), size)], [sizes], axis=0)
+            )
             y = fresh(name + "_y")
             half = bool(attr.get("half_pixel_centers", {}).get("b", False))
             align = bool(attr.get("align_corners", {}).get("b", False))
             mode = "half_pixel" if half else ("align_corners" if align else "asymmetric")
-            onnx_nodes.append(helper.make_node("Resize", [x, "", "", sizes], [y], mode="linear",
-                                               coordinate_transformation_mode=mode))
+            onnx_nodes.append(
+                helper.make_node("Resize", [x, "", "", sizes], [y], mode="linear", coordinate_transformation_mode=mode)
+            )
             onnx_nodes.append(helper.make_node("Transpose", [y], [name], perm=[0, 2, 3, 1], name=name))
         else:
             raise NotImplementedError(f"op {op} ({name}) inputs {ins}")
-    for o in sig_out:
-        outputs.append(helper.make_tensor_value_info(o, TensorProto.FLOAT, [None, None, None]))
+    if cut:
+        for out_name, node in cut.items():
+            onnx_nodes.append(helper.make_node("Identity", [ref(node)], [out_name], name=out_name))
+            outputs.append(helper.make_tensor_value_info(out_name, TensorProto.FLOAT, [None, None, None, None]))
+    else:
+        for o in sig_out:
+            outputs.append(helper.make_tensor_value_info(o, TensorProto.FLOAT, [None, None, None]))
     graph = helper.make_graph(onnx_nodes, "converted", inputs, outputs, inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
@@ -234,8 +346,6 @@ def _fold(op: str, vals: list[np.ndarray], attr: dict) -> np.ndarray:
     if op == "Cast":
         return vals[0]
     raise NotImplementedError(op)
-
-
 
 
 def _compose(p: list[int], q: list[int]) -> list[int]:
@@ -313,8 +423,21 @@ def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(description="TF.js graph model -> ONNX (no TensorFlow), NCHW transposes folded")
     p.add_argument("model_json", type=Path, help="the TF.js model.json (its weight shards beside it)")
     p.add_argument("out", type=Path, help="the .onnx to write")
+    p.add_argument(
+        "--outputs",
+        nargs="+",
+        default=[],
+        metavar="NAME=NODE",
+        help="convert only what these nodes need; each becomes an output called NAME",
+    )
     args = p.parse_args(argv)
-    convert(args.model_json, args.out)
+    cut = {}
+    for item in args.outputs:
+        out_name, sep, node = item.partition("=")
+        if not sep or not out_name or not node:
+            p.error(f"--outputs takes NAME=NODE, got {item!r}")
+        cut[out_name] = node
+    convert(args.model_json, args.out, cut or None)
     model = simplify_transposes(onnx.load(args.out))
     onnx.checker.check_model(model)
     onnx.save(model, args.out)
