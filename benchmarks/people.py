@@ -45,11 +45,11 @@ def _frames(video: Path, size: tuple[int, int], count: int) -> list[np.ndarray]:
     return out
 
 
-def run(frames: list[np.ndarray], people: int, sync: bool, fps: float) -> dict[str, float]:
+def run(frames: list[np.ndarray], people: int, sync: bool, fps: float, card: Path, score: float) -> dict[str, float]:
     models = share_dir() / "models"
     landmarks = OnnxModel(models / "blazepose" / "pose_landmark_full.yaml", 1)
-    detector = OnnxModel(share_dir() / DETECTOR_CARD, 1)
-    config = EstimatorConfig(detect_every=3, score_threshold=DETECTOR_SCORE, max_people=people, detect_async=not sync)
+    detector = OnnxModel(card, 1)
+    config = EstimatorConfig(detect_every=3, score_threshold=score, max_people=people, detect_async=not sync)
     est = KeypointEstimator(landmarks, detector, config)
     spent, reported, landmarked = [], [], []
     start = time.perf_counter()
@@ -80,7 +80,16 @@ def main() -> None:
     ap.add_argument("--people", type=int, nargs="+", default=[1, 3, 5, 10], help="max_people values")
     ap.add_argument("--frames", type=int, default=150, help="frames of the video per run")
     ap.add_argument("--sync", action="store_true", help="the detector in the frame (not on its worker thread)")
+    ap.add_argument(
+        "--detector",
+        type=Path,
+        default=share_dir() / DETECTOR_CARD,
+        help="person detector card (default: the main launch's)",
+    )
+    ap.add_argument("--score", type=float, default=DETECTOR_SCORE, help="its score threshold (default: the launch's)")
     args = ap.parse_args()
+    if not args.detector.is_file():
+        ap.error(f"--detector {args.detector}: no such card")
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, set(list(os.sched_getaffinity(0))[:2]))
     video = data_dir(args.data) / "real" / "tud" / "TUD-Stadtmitte" / "TUD-Stadtmitte.mp4"
@@ -90,13 +99,14 @@ def main() -> None:
             frames = _frames(video, size, args.frames)
             base = None
             for n in args.people:
-                r = run(frames, n, args.sync, 25.0)
+                r = run(frames, n, args.sync, 25.0, args.detector, args.score)
                 base = base or r["p50"]
                 rows.append((size, n, r, r["p50"] / base))
                 bar.update()
     mode = "in the frame" if args.sync else "on its worker thread"
     print(
-        f"\nKeypoints on TUD-Stadtmitte (real, up to 8 people), detector every 3rd frame {mode}, one "
+        f"\nKeypoints on TUD-Stadtmitte (real, up to 8 people), detector {args.detector.parent.name} (score "
+        f"{args.score}) every 3rd frame {mode}, one "
         "onnxruntime thread per model, 2 cores; ms per frame after the first 5:\n"
     )
     print(

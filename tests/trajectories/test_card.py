@@ -30,5 +30,5 @@ def test_committed_cards_name_their_data_epochs_and_output(fold: str) -> None:
     assert card.facts["output"]["committed_as"] == f"models/agentformer/{fold}.onnx"
     assert card.facts["output"]["trained_into"].endswith(f"/{fold}.onnx")
     epochs = card.facts["epochs"]
-    assert 10 < epochs["cvae"] < 40 and epochs["cvae_steps"] > 5000
+    assert 10 < epochs["cvae"] < 60 and epochs["cvae_steps"] > 8000  # 90 CVAE minutes: 22-26 epochs, univ 50
     assert 1 <= epochs["sampler_kept"] <= epochs["sampler"] == len(card.facts["curves"]["sampler"]["val_ade"])
