@@ -63,6 +63,13 @@ class KeypointsParams:
         0.3, "least overlap of a person's boxes in consecutive frames to keep its track id", low=0.0, high=1.0
     )
     max_people: int = param(8, "most people per image", low=1)
+    reid_similarity: float = param(
+        0.7,
+        "with a box detector: least colour similarity for a lost person's id to be taken back",
+        above=0.0,
+        high=1.0,
+        special={0.0: OFF},
+    )
     threads: int = param(1, "onnxruntime intra-op threads per model", low=1, special={0: "onnxruntime's default"})
     publish_bodies: bool = param(True, "also publish the humanoid's 15 body points on keypoints/bodies")
     report_s: float = param(10.0, "seconds between log lines with rate and per-stage ms", above=0.0, special={0.0: OFF})
@@ -113,6 +120,7 @@ class KeypointsNode(Node):
             detect_every=p.detect_every,
             presence_threshold=p.presence_threshold,
             detect_async=p.detect_async,
+            reid_similarity=p.reid_similarity,
         )
         self.estimator = KeypointEstimator(pose, detector, config)
         self.bodies = BodyMap.for_keypoints(pose.card.keypoints) if p.publish_bodies else None

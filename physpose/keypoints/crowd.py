@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from physpose.keypoints.appearance import colour_features
 from physpose.keypoints.blazepose import (
     BlazePose,
     BlazePoseFrame,
@@ -72,36 +73,39 @@ class CrowdPose:
         self.frames = 0
         self._landmarked: dict[int, _Landmarked] = {}
         self._pool: ThreadPoolExecutor | None = None
-        self._pending: Future[tuple[F32, F32, BlazePoseTimes]] | None = None
+        self._pending: Future[tuple[F32, F32, F32 | None, BlazePoseTimes]] | None = None
+        c = self.tracker.config
+        self.appearance = c.appearance_gate > 0 or c.reid_similarity > 0  # colour features for the tracker
 
-    def _detect(self, image: npt.NDArray[np.uint8]) -> tuple[F32, F32, BlazePoseTimes]:
+    def _detect(self, image: npt.NDArray[np.uint8]) -> tuple[F32, F32, F32 | None, BlazePoseTimes]:
         t = BlazePoseTimes()
         boxes, scores = self.blazepose.detect_boxes(image, t)
-        return boxes, scores, t
+        features = colour_features(image, boxes) if self.appearance else None
+        return boxes, scores, features, t
 
     def __call__(self, image: npt.NDArray[np.uint8]) -> CrowdResult:
         cfg = self.blazepose.config
         times = BlazePoseTimes()
         boxes: F32 | None = None
         scores: F32 | None = None
+        features: F32 | None = None
         if self._pending is not None and (self._pending.done() or not self.tracker.tracks):
-            boxes, scores, waited = self._pending.result()  # people of an earlier frame, merged when ready
+            boxes, scores, features, waited = self._pending.result()  # an earlier frame's people, merged when ready
             self._pending = None
             times.detector_s += waited.detector_s
         due = (self.frames % cfg.detect_every == 0 or not self.tracker.tracks) and self._pending is None
         if due and (not cfg.detect_async or not self.tracker.tracks):
-            found = self._detect(image)
-            boxes, scores = found[0], found[1]
-            times.detector_s += found[2].detector_s
-            times.preprocess_s += found[2].preprocess_s
-            times.decode_s += found[2].decode_s
+            boxes, scores, features, spent = self._detect(image)
+            times.detector_s += spent.detector_s
+            times.preprocess_s += spent.preprocess_s
+            times.decode_s += spent.decode_s
         elif due:
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(1, thread_name_prefix="crowd-detector")
             self._pending = self._pool.submit(self._detect, image.copy())
         self.frames += 1
         detected = boxes is not None
-        tracks = self.tracker.step(boxes, scores)
+        tracks = self.tracker.step(boxes, scores, features)
         # landmarks for the tallest (nearest) people
         chosen = sorted(tracks, key=lambda t: -float(t.state[3]))[: cfg.max_people]
         frames: dict[int, BlazePoseFrame] = {}

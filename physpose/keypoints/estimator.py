@@ -49,6 +49,8 @@ class EstimatorConfig:
     presence_threshold: float = 0.5  # blazepose: least pose presence to keep following a person
     detect_async: bool = False  # blazepose: newcomers' detection on a worker thread, merged on the next frame
     low_score: float = 0.2  # blazepose with a box detector: weaker detections that keep a tracked person
+    reid_similarity: float = 0.7  # blazepose with a box detector: least colour similarity for a lost person's
+    # id to be taken back by a detection near where they were (physpose.keypoints.boxtrack; 0: never)
 
 
 @dataclass
@@ -114,7 +116,10 @@ class KeypointEstimator:
                 ),
             )
             if self.blazepose.boxes_only:  # a person-box detector: everyone, followed by the box tracker
-                self.crowd = CrowdPose(self.blazepose, BoxTrackerConfig(high_score=c.score_threshold, low_score=low))
+                tracker = BoxTrackerConfig(
+                    high_score=c.score_threshold, low_score=low, reid_similarity=c.reid_similarity
+                )
+                self.crowd = CrowdPose(self.blazepose, tracker)
         elif detector is not None and detector.card.decoder.type == "blazepose_detector":
             raise KeypointsError(f"{detector.card.path}: the blazepose detector only works with a blazepose model")
         elif detector is not None and not pose.card.top_down:

@@ -162,3 +162,62 @@ def test_the_crowd_detector_finds_more_people_on_real_footage_than_blazeposes_ow
     assert crowd["recall"] > alone["recall"] + 0.2, (crowd["recall"], alone["recall"])
     assert crowd["recall_by_height"]["> 120 px"]["recall"] >= 0.6
     assert crowd["idf1"] > alone["idf1"]
+
+
+def test_colour_features_tell_coats_apart_and_ignore_empty_boxes() -> None:
+    from physpose.keypoints.appearance import FEATURE_SIZE, colour_features
+
+    image = np.zeros((200, 300, 3), np.uint8)
+    image[:, :100] = (200, 30, 30)  # a red coat
+    image[:, 100:200] = (30, 40, 190)  # a blue one
+    image[:, 200:] = (190, 35, 25)  # another red one, a little different
+    boxes = np.array([[0, 0, 100, 200], [100, 0, 200, 200], [200, 0, 300, 200], [400, 0, 500, 200]], np.float32)
+    f = colour_features(image, boxes)
+    assert f.shape == (4, FEATURE_SIZE)
+    np.testing.assert_allclose(np.linalg.norm(f[:3], axis=1), 1.0, rtol=1e-5)
+    assert f[0] @ f[2] > 0.9 and f[0] @ f[1] < 0.2
+    assert not f[3].any()  # outside the image: similar to nothing
+
+
+def _moved(box: np.ndarray, du: float) -> np.ndarray:
+    return box + np.array([du, 0.0, du, 0.0], np.float32)
+
+
+def test_box_tracker_gives_a_lost_person_their_id_back_by_colour() -> None:
+    """A person hidden for several frames reappears where the IoU round cannot match them (their coasting box
+    drifted): with colour features they get their id back; someone of another colour there does not."""
+    red, blue = np.eye(2, dtype=np.float32)
+    for feature, same in ((red, True), (blue, False)):
+        tracker = BoxTracker(BoxTrackerConfig(high_score=0.5, low_score=0.2, reid_similarity=0.7))
+        box = np.array([[100, 50, 140, 170]], np.float32)
+        for k in range(4):  # seen walking right 5 px a frame
+            out = tracker.step(_moved(box, 5 * k), np.array([0.9], np.float32), red[None])
+        (first,) = out
+        for _ in range(6):  # hidden; the track coasts on
+            tracker.step(np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros((0, 2), np.float32))
+        back = _moved(box, 15 + 60)  # seen again 60 px further: IoU 0 with where it coasted
+        out = tracker.step(back, np.array([0.9], np.float32), feature[None])
+        ids = {t.id for t in out if t.age == 0}
+        assert (first.id in ids) == same, (feature, ids, first.id)
+    plain = BoxTracker(BoxTrackerConfig(high_score=0.5, low_score=0.2, reid_similarity=0.7))
+    plain.step(box, np.array([0.9], np.float32))  # without features: the IoU tracker, no re-identification
+    for _ in range(6):
+        plain.step(np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
+    assert 1 not in {t.id for t in plain.step(_moved(box, 80), np.array([0.9], np.float32)) if t.age == 0}
+    with pytest.raises(ValueError):
+        BoxTrackerConfig(reid_similarity=1.5)
+
+
+@pytest.mark.skipif(not (REAL / "tud").is_dir(), reason="no real/ footage in PHYSPOSE_DATA (CI has it)")
+def test_colour_reidentification_keeps_more_ids_on_a_real_crowd() -> None:
+    """TUD-Campus (people crossing behind each other): the main launch's re-identification (reid_similarity
+    0.7) against the IoU tracker alone; measured 0.648 against 0.578 IDF1, 0.468 against 0.351 MOTA."""
+    from physpose.evaluation.tracking import TrackingOptions, evaluate_tracking
+
+    seq = REAL / "tud" / "TUD-Campus"
+    opts = {"video": str(seq / "TUD-Campus.mp4"), "gt": str(seq / "gt" / "gt.txt")}
+    reid = evaluate_tracking(TrackingOptions(**opts))
+    iou_only = evaluate_tracking(TrackingOptions(**opts, config={"reid_similarity": 0.0}))
+    assert reid["idf1"] > iou_only["idf1"] + 0.03, (reid["idf1"], iou_only["idf1"])
+    assert reid["mota"] > iou_only["mota"], (reid["mota"], iou_only["mota"])
+    assert reid["num_switches"] <= iou_only["num_switches"]
