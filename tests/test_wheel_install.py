@@ -106,8 +106,12 @@ def test_the_wheel_holds_every_model_folder_and_the_fresh_venv_imports_it(fresh:
     module, share = json.loads(done.stdout.strip().splitlines()[-1])
     assert Path(module).is_relative_to(fresh), module  # the wheel's, not the checkout's
     assert Path(share) == fresh / "share" / "physpose"
-    installed = {p.name for p in (fresh / "share" / "physpose" / "models").iterdir() if p.is_dir()}
-    assert installed == {p.name for p in (ROOT / "models").iterdir() if p.is_dir()}
+
+    def model_folders(models: Path) -> set[str]:  # pip byte-compiles models/tfjs_to_onnx.py into __pycache__
+        return {p.name for p in models.iterdir() if p.is_dir() and p.name != "__pycache__"}
+
+    installed = model_folders(fresh / "share" / "physpose" / "models")
+    assert installed == model_folders(ROOT / "models")
     assert {"motion", "motion_k50"} <= installed
     for card in ("motion/motion.json", "motion_k50/motion.json", "blazepose/pose_landmark_full.yaml"):
         assert (fresh / "share" / "physpose" / "models" / card).is_file()
