@@ -59,8 +59,8 @@ def add_parser(subparsers: Any) -> None:
     v = sub.add_parser(
         "body-video",
         help="the body graph on a real video with a guessed camera: teleports and residual force per person",
-        description="Runs the main launch's keypoints (NanoDet + BlazePose) and the body_pose node's estimator "
-        "(kinematic fit, SimPoE refinement and control, one simulated humanoid per person) on every frame of "
+        description="Runs the main launch's keypoints (its person detector + BlazePose) and the body_pose node's "
+        "estimator (kinematic fit, SimPoE refinement and control, one simulated humanoid per person) on every frame of "
         "VIDEO, with a pinhole camera of the given horizontal field of view and a ground plane from --height "
         "and --pitch (or --ground YAML); prints per person followed for 2 s or more: seconds, teleports "
         "(resets onto the fit) in all and per 20 s, and the residual root force's median / mean / p95 in body "

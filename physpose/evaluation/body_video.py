@@ -1,7 +1,7 @@
 """`physpose eval body-video`: the body graph on a real video with a guessed calibration, per person followed.
 
 The video goes frame by frame, in order and without dropping frames, through the keypoint estimator as the
-main launch configures it (physpose.evaluation.tracking's settings: the NanoDet person detector every 3rd
+main launch configures it (physpose.evaluation.tracking's settings: its person detector every 3rd
 frame, BlazePose per person) and then through the body estimator as the body_pose node runs it
 (physpose.simpoe.estimator.BodyEstimator: the kinematic fit, the SimPoE policy's refinement and control, one
 simulated humanoid per person). The camera is guessed: a pinhole of the video's size with a horizontal field
