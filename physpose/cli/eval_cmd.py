@@ -214,6 +214,12 @@ def add_parser(subparsers: Any) -> None:
     tr.add_argument(
         "--score", type=_unit, default=None, help="the detector's score threshold (default: the main launch's)"
     )
+    tr.add_argument(
+        "--mosaic",
+        action="store_true",
+        help="each frame as a 2x2 mosaic of itself shrunk back to its size (everyone half as tall, four times as "
+        "many: people of 60-120 px from footage of 120-240 px), the ground truth moved with them",
+    )
     tr.add_argument("--json", default=None, help="also write every number as JSON to this file")
     tr.set_defaults(func=_run_tracking)
     kp = sub.add_parser(
@@ -369,11 +375,16 @@ def _run_tracking(args: argparse.Namespace) -> int:
                 raise CliError(f"{flag} {path}: no such file")
     results = {}
     for gt, video in zip(args.mot, args.video, strict=True):
-        name = Path(video).stem
+        name = Path(video).stem + (" (half-size mosaic)" if args.mosaic else "")
         try:
             results[name] = evaluate_tracking(
                 TrackingOptions(
-                    video, gt, detector=_detector(args.detector), config=_score(args), progress=_progress(name)
+                    video,
+                    gt,
+                    detector=_detector(args.detector),
+                    config=_score(args),
+                    mosaic=args.mosaic,
+                    progress=_progress(name),
                 )
             )
         except (ValueError, KeypointsError, CameraError) as err:

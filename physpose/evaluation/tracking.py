@@ -28,6 +28,7 @@ __all__ = [
     "HEIGHT_BINS",
     "TrackingOptions",
     "evaluate_tracking",
+    "half_size_mosaic",
     "iou_distances",
     "main_launch_estimator",
     "markdown",
@@ -65,6 +66,36 @@ def read_mot(path: str | Path) -> dict[int, F64]:
     return out
 
 
+def half_size_mosaic(rgb: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """The frame as a 2x2 mosaic of itself (the top-right and bottom-left copies mirrored, so that no two
+    neighbours repeat each other) shrunk back to the frame's size: everyone half as tall, four times as
+    many; real people of 120-240 px become people of 60-120 px."""
+    import cv2
+
+    mirrored = rgb[:, ::-1]
+    big = np.concatenate([np.concatenate([rgb, mirrored], 1), np.concatenate([mirrored, rgb], 1)], 0)
+    return np.asarray(cv2.resize(big, (rgb.shape[1], rgb.shape[0]), interpolation=cv2.INTER_AREA), np.uint8)
+
+
+def mosaic_ground_truth(gt: dict[int, F64], width: int, height: int) -> dict[int, F64]:
+    """MOT rows (id, x, y, w, h) moved into half_size_mosaic's four copies of a width x height frame; the
+    copies' ids are told apart by adding 1,000,000 x the copy's index."""
+    out: dict[int, F64] = {}
+    for frame, rows in gt.items():
+        copies = []
+        for k, (oy, ox) in enumerate([(0, 0), (0, width), (height, 0), (height, width)]):
+            r = rows.copy()
+            if (oy == 0) != (ox == 0):  # a mirrored copy
+                r[:, 1] = width - r[:, 1] - r[:, 3]
+            r[:, 0] += 1_000_000 * k
+            r[:, 1] += ox
+            r[:, 2] += oy
+            r[:, 1:5] /= 2.0
+            copies.append(r)
+        out[frame] = np.concatenate(copies)
+    return out
+
+
 def iou_distances(gt_xywh: F64, hyp_xywh: F64, min_iou: float) -> F64:
     """1 - IoU of every ground-truth box with every hypothesis (x, y, w, h), NaN where IoU < min_iou (no
     match): motmetrics' distance matrix (its own iou_matrix needs numpy < 2)."""
@@ -95,6 +126,7 @@ class TrackingOptions:
     config: dict[str, Any] = field(default_factory=dict)  # EstimatorConfig overrides
     iou: float = 0.5
     max_frames: int | None = None
+    mosaic: bool = False  # each frame as half_size_mosaic of itself, the ground truth moved with it
     progress: Callable[[int, int], None] | None = field(default=None, repr=False)
 
 
@@ -142,6 +174,10 @@ def evaluate_tracking(o: TrackingOptions) -> dict[str, Any]:
     spent: list[float] = []
     try:
         for frame, rgb in enumerate(video.frames(o.max_frames), start=1):  # MOT frames count from 1
+            if o.mosaic:
+                if frame == 1:
+                    gt = mosaic_ground_truth(gt, rgb.shape[1], rgb.shape[0])
+                rgb = half_size_mosaic(rgb)
             t0 = time.perf_counter()
             found = est(rgb)
             spent.append(time.perf_counter() - t0)

@@ -11,7 +11,7 @@ import pytest
 
 from physpose.cli.main import main
 from physpose.evaluation.keypoints import oks
-from physpose.evaluation.tracking import iou_distances, read_mot
+from physpose.evaluation.tracking import half_size_mosaic, iou_distances, mosaic_ground_truth, read_mot
 from physpose.resources import share_dir
 
 REAL = Path(os.environ.get("PHYSPOSE_DATA", share_dir().parent / "shared" / "data")) / "real"
@@ -28,6 +28,23 @@ def test_iou_distances_and_mot_reading(tmp_path: Path) -> None:
     bad.write_text("1,2,3\n")
     with pytest.raises(ValueError, match="at least 6 columns"):
         read_mot(bad)
+
+
+def test_the_half_size_mosaic_moves_the_ground_truth_with_its_people() -> None:
+    """Each of the four copies of a person's box, as mosaic_ground_truth places it, lies on that person in
+    half_size_mosaic's image (the mirrored copies included); the boxes are half as tall; ids stay apart."""
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[40:200, 30:70] = (250, 10, 10)  # a red person at x 30-70 (left of the middle: mirroring moves them)
+    gt = {1: np.array([[7.0, 30.0, 40.0, 40.0, 160.0]])}  # id, x, y, w, h
+    image = half_size_mosaic(rgb)
+    moved = mosaic_ground_truth(gt, 320, 240)[1]
+    assert image.shape == rgb.shape and len(moved) == 4
+    assert sorted(moved[:, 0].astype(int)) == [7, 1_000_007, 2_000_007, 3_000_007]
+    for _, x, y, w, h in moved:
+        assert (w, h) == (20.0, 80.0)
+        inside = image[int(y) + 2 : int(y + h) - 2, int(x) + 2 : int(x + w) - 2]
+        assert inside[..., 0].min() > 200 and inside[..., 1].max() < 40  # all red
+        assert image[int(y + h / 2), int(x + w) + 4, 0] < 50  # and black just beside it
 
 
 def test_oks_is_one_on_the_truth_and_falls_with_error() -> None:
