@@ -215,6 +215,12 @@ def add_parser(subparsers: Any) -> None:
         "--score", type=_unit, default=None, help="the detector's score threshold (default: the main launch's)"
     )
     tr.add_argument(
+        "--reid",
+        type=_unit,
+        default=None,
+        help="the box tracker's reid_similarity (0: the IoU tracker alone; default: the main launch's)",
+    )
+    tr.add_argument(
         "--mosaic",
         action="store_true",
         help="each frame as a 2x2 mosaic of itself shrunk back to its size (everyone half as tall, four times as "
@@ -355,8 +361,11 @@ def _unit(text: str) -> float:
 
 
 def _score(args: argparse.Namespace) -> dict[str, float]:
-    """EstimatorConfig overrides from --score (none: the main launch's threshold)."""
-    return {} if args.score is None else {"score_threshold": args.score}
+    """EstimatorConfig overrides from --score and --reid (none: the main launch's settings)."""
+    out = {} if args.score is None else {"score_threshold": args.score}
+    if getattr(args, "reid", None) is not None:
+        out["reid_similarity"] = args.reid
+    return out
 
 
 def _run_tracking(args: argparse.Namespace) -> int:

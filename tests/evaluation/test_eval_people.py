@@ -68,6 +68,13 @@ def test_bad_input_is_one_error_line(args: list[str], expected: str, capsys: pyt
     assert expected in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize(("flag", "value"), [("--score", "1.5"), ("--reid", "-0.1"), ("--reid", "x")])
+def test_thresholds_outside_zero_one_are_refused(flag: str, value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as refused:
+        main(["eval", "tracking", "--mot", "a", "--video", "b", flag, value])
+    assert refused.value.code == 2 and f"argument {flag}" in capsys.readouterr().err
+
+
 def test_a_video_that_is_not_one_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     gt, video = tmp_path / "gt.txt", tmp_path / "video.mp4"
     gt.write_text("1,1,0,0,10,20,1,-1,-1,-1\n")
