@@ -64,7 +64,7 @@ class KeypointsParams:
     )
     max_people: int = param(8, "most people per image", low=1)
     reid_similarity: float = param(
-        0.7,
+        EstimatorConfig.reid_similarity,
         "with a box detector: least colour similarity for a lost person's id to be taken back",
         above=0.0,
         high=1.0,

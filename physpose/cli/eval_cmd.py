@@ -360,7 +360,7 @@ def _unit(text: str) -> float:
     return value
 
 
-def _score(args: argparse.Namespace) -> dict[str, float]:
+def _overrides(args: argparse.Namespace) -> dict[str, float]:
     """EstimatorConfig overrides from --score and --reid (none: the main launch's settings)."""
     out = {} if args.score is None else {"score_threshold": args.score}
     if getattr(args, "reid", None) is not None:
@@ -391,7 +391,7 @@ def _run_tracking(args: argparse.Namespace) -> int:
                     video,
                     gt,
                     detector=_detector(args.detector),
-                    config=_score(args),
+                    config=_overrides(args),
                     mosaic=args.mosaic,
                     progress=_progress(name),
                 )
@@ -422,7 +422,7 @@ def _run_keypoints(args: argparse.Namespace) -> int:
                     args.coco,
                     args.images,
                     detector=_detector(args.detector),
-                    config=_score(args),
+                    config=_overrides(args),
                     progress=_progress("photos"),
                 )
             )

@@ -32,6 +32,7 @@ __all__ = [
     "iou_distances",
     "main_launch_estimator",
     "markdown",
+    "mosaic_ground_truth",
     "person_box",
     "read_mot",
 ]

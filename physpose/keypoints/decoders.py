@@ -262,7 +262,7 @@ def decode_centernet(
     A person is a cell of the centre heatmap at or above the threshold that no neighbour of its 3x3
     window exceeds (CenterNet's peak extraction, in place of NMS). Its centre is (x + offset_x, y +
     offset_y) cells and its box height and width `scale` cells, one cell being input / heatmap pixels."""
-    cname, sname, oname = (list(names) + ["center", "box_scale", "box_offset"][len(names) :])[:3]
+    cname, sname, oname = names
     if center.ndim != 4 or center.shape[0] != 1 or center.shape[3] != 1:
         raise _shape_error(cname, center, "(1, h, w, 1)")
     grid = center.shape[1:3]

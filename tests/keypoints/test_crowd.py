@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -93,14 +94,14 @@ def test_box_tracker_keeps_ids_through_a_gap_and_weak_detections() -> None:
         BoxTrackerConfig(high_score=0.2, low_score=0.4)
 
 
-def _frames_with_landmarks(detector: OnnxModel, frames: int, people: int | None = None, **config: object) -> int:
+def _frames_with_landmarks(detector: OnnxModel, frames: int, people: int | None = None, **config: Any) -> int:
     """How many of the demo bag's first `frames` camera frames give someone (exactly `people`, if given)
     BlazePose's landmarks, with this box detector in front."""
     from physpose.bag import BagReader
     from physpose.interfaces import decompress, deserialize
 
     landmarks = OnnxModel(ROOT / "models" / "blazepose" / "pose_landmark_full.yaml")
-    est = KeypointEstimator(landmarks, detector, EstimatorConfig(**config))  # type: ignore[arg-type]
+    est = KeypointEstimator(landmarks, detector, EstimatorConfig(**config))
     assert est.crowd is not None
     found = 0
     try:
