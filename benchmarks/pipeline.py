@@ -7,11 +7,24 @@ node's /diagnostics).
 
 Each configuration is a fresh `physpose launch` of `--seconds` (counted once every node is up) on this
 machine's cores; the table's values are medians over the run's one-second summaries (resets: the last).
+
+With `--video`, the graph on real footage instead (issue 24): the main launch with cam0 from the video file
+(`cam0_live:=true`, looped, played at `--fps`, resized to each of `--sizes`), a guessed camera (`--hfov`,
+`--cam-height`, `--pitch`, as `physpose calibrate intrinsics --fov` and `calibrate ground --height --pitch`
+write them) and, for each of `--people`, landmarks for that many of the tallest (`max_people`) and a
+simulated body for the `--bodies` nearest of them: per run the keypoints' rate and people per frame,
+body_pose's rate, latency and bodies per frame, the trajectories' rate and the CPU in all.
+
+    .venv/bin/python benchmarks/pipeline.py --video [FILE] [--sizes 640x480 1280x720] [--people 1 3 5 10]
+        [--bodies 3] [--fps 30] [--seconds 20]
+
+FILE defaults to TUD-Stadtmitte (real, 640x480, up to 8 people; ../shared/data/real/tud, --data DIR).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -20,7 +33,7 @@ from pathlib import Path
 
 from physpose.nodes.summary import read_medians
 
-from physpose.resources import share_dir
+from physpose.resources import data_dir, share_dir
 
 CONFIGS = {
     "whole": [],
@@ -39,7 +52,7 @@ OUTPUTS = (
 )
 
 
-def run(config: str, seconds: float) -> dict[str, dict[str, float]]:
+def run(config: str, seconds: float, args: list[str] | None = None) -> dict[str, dict[str, float]]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "summary.json"
         cmd = [
@@ -51,7 +64,7 @@ def run(config: str, seconds: float) -> dict[str, dict[str, float]]:
             "--duration",
             str(seconds),
             f"summary_json:={out}",
-            *CONFIGS[config],
+            *(CONFIGS[config] if args is None else args),
         ]
         started = time.monotonic()
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 180)
@@ -62,11 +75,101 @@ def run(config: str, seconds: float) -> dict[str, dict[str, float]]:
         return medians
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{text!r}: a size is WIDTHxHEIGHT, e.g. 640x480") from err
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: width and height must be positive")
+    return w, h
+
+
+def real_video(a: argparse.Namespace) -> None:
+    """The graph on a real video at each size and number of people (see the module's doc)."""
+    from physpose.calibration.camera_info import write_camera_info
+    from physpose.calibration.ground import ground_from_height_pitch, write_ground
+    from physpose.calibration.people import intrinsics_from_fov
+
+    video = Path(a.video) if a.video else data_dir(a.data) / "real" / "tud" / "TUD-Stadtmitte" / "TUD-Stadtmitte.mp4"
+    if not video.is_file():
+        sys.exit(f"{video}: no such video")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        ground = write_ground(ground_from_height_pitch(a.cam_height, a.pitch), Path(tmp) / "ground.yaml")
+        for w, h in a.sizes:
+            info = write_camera_info(intrinsics_from_fov(w, h, a.hfov), Path(tmp) / f"cam0_{w}x{h}.yaml")
+            for n in a.people:
+                bodies = min(a.bodies, n)
+                args = [
+                    "cam0_live:=true",
+                    f"video:={video}",
+                    "video_loop:=true",
+                    f"video_fps:={a.fps}",
+                    f"width:={w}",
+                    f"height:={h}",
+                    f"camera_info:={info}",
+                    f"ground:={ground}",
+                    f"max_people:={n}",
+                    f"bodies:={bodies}",
+                ]
+                r = run(f"{w}x{h}, {n} people", a.seconds, args)
+                kp, body = r.get("node /keypoints", {}), r.get("node /body_pose", {})
+                pose = r.get("body_pose", {})
+                procs = sum(v["cpu %"] for k, v in r.items() if k.startswith("process "))
+                rows.append(
+                    [
+                        f"{w}x{h}",
+                        n,
+                        r.get("/cam0/detections", {}).get("rate Hz", ""),
+                        kp.get("people per frame", ""),
+                        kp.get("with keypoints per frame", ""),
+                        bodies,
+                        pose.get("rate Hz", ""),
+                        body.get("bodies per frame", ""),
+                        pose.get("latency p50 ms", ""),
+                        pose.get("latency p99 ms", ""),
+                        r.get("/trajectories", {}).get("rate Hz", ""),
+                        f"{procs:.0f}",
+                    ]
+                )
+    print(
+        f"\n{video.name} at {a.fps:g} frames/s (looped), camera guessed (hfov {a.hfov:g} deg, {a.cam_height:g} m,"
+        f" pitch {a.pitch:g} deg), {a.seconds:g} s a run, {os.cpu_count()} cores; medians of the one-second"
+        " summaries:\n"
+    )
+    print(
+        "| size | max_people | keypoints Hz | people per frame | with keypoints per frame | bodies |"
+        " body_pose Hz | bodies per frame | frame-to-pose p50 ms | p99 ms | /trajectories Hz | CPU % in all |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for row in rows:
+        print("| " + " | ".join(str(c) for c in row) + " |")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, default=20.0, help="seconds of each launch once every node is up")
     p.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS), help="graphs to run")
+    p.add_argument(
+        "--video",
+        nargs="?",
+        const="",
+        default=None,
+        help="real footage instead of the demo bag (default file: TUD-Stadtmitte)",
+    )
+    p.add_argument("--data", default=None, help="data directory (default $PHYSPOSE_DATA, else ../shared/data)")
+    p.add_argument("--sizes", type=_size, nargs="+", default=[(640, 480), (1280, 720)], help="with --video: WxH each")
+    p.add_argument("--people", type=int, nargs="+", default=[1, 3, 5, 10], help="with --video: max_people each")
+    p.add_argument("--bodies", type=int, default=3, help="with --video: simulated bodies (the nearest)")
+    p.add_argument("--fps", type=float, default=30.0, help="with --video: played at this rate")
+    p.add_argument("--hfov", type=float, default=60.0, help="with --video: guessed horizontal field of view, deg")
+    p.add_argument("--cam-height", type=float, default=2.0, help="with --video: guessed camera height, m")
+    p.add_argument("--pitch", type=float, default=10.0, help="with --video: guessed pitch below the horizon, deg")
     a = p.parse_args()
+    if a.video is not None:
+        real_video(a)
+        return
     results = {c: run(c, a.seconds) for c in a.configs}
     base = {c: r for c, r in results.items() if c != "whole"}
     print("| output | graph | rate Hz | latency p50 ms | p99 ms | fail-safe resets | MPJPE mm | rate vs alone |")

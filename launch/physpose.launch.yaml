@@ -13,8 +13,9 @@
 #   Rerun on one timeline (rerun_sink: serve, a viewer's rerun+http:// URL, or FILE.rrd)
 #   trajectories → predicted_paths (Autoware PredictedObjects, people_msgs/People for Nav2)
 #
-# Three processes (containers) joined by Zenoh: `ego`, `body` and `people`. Every node publishes
-# diagnostic_msgs/DiagnosticArray on /diagnostics each diagnostics_s; the summary node (in `ego`) prints
+# Four processes (containers) joined by Zenoh: `vision` (cam0's keypoints), `body` (the simulation), `people`
+# and `ego`. Every node publishes diagnostic_msgs/DiagnosticArray on /diagnostics each diagnostics_s; the
+# summary node (in `ego`) prints
 # them as one screen each report_s: rate, frame-to-pose latency, fail-safe resets, residual and error
 # against the bag's ground truth per output, CPU % per process, any node not OK. The planner logs each
 # change of decision.
@@ -34,6 +35,12 @@ launch:
   - arg: {name: cam0_live, default: "false", description: "cam0 from a live camera instead of the bag (then pass its camera_info and ground): nothing is played from the bag, the ego half is off, wall time"}
   - arg: {name: use_sim_time, default: "true", description: "the forecasters and the planner follow the bag's /clock (false: wall time; always with cam0_live)"}
   - arg: {name: video, default: "0", description: "with cam0_live: the OpenCV source (a V4L2 index or /dev/video path, a video file, a URL)"}
+  - arg: {name: video_loop, default: "false", description: "with cam0_live and a video file: start over at its end"}
+  - arg: {name: video_fps, default: "0", description: "with cam0_live and a video file: play at this rate (0: the file's own)"}
+  - arg: {name: width, default: "0", description: "with cam0_live: frames resized to this width (with height; 0: as delivered)"}
+  - arg: {name: height, default: "0", description: "with cam0_live: frames resized to this height (0: as delivered)"}
+  - arg: {name: max_people, default: "8", description: "people given keypoints (BlazePose's landmarks): the tallest in the picture; the rest are boxes for the tracker"}
+  - arg: {name: bodies, default: "3", description: "people given a simulated body (body_pose): the nearest of those with keypoints"}
   - arg: {name: oak, default: "false", description: "with cam0_live: an OAK (depthai) instead of the OpenCV source"}
   - arg: {name: camera_info, default: $(find-pkg-share physpose)/calibration/demo_cam0.yaml, description: "cam0's camera_info YAML (the tracker)"}
   - arg: {name: ground, default: $(find-pkg-share physpose)/calibration/demo_cam0_ground.yaml, description: "cam0's ground-plane YAML"}
@@ -70,6 +77,10 @@ launch:
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: source, value: $(var video)}
+            - {name: loop, value: $(var video_loop)}
+            - {name: fps, value: $(var video_fps)}
+            - {name: width, value: $(var width)}
+            - {name: height, value: $(var height)}
             - {name: camera_info_url, value: $(var camera_info)}
             - {name: frame_id, value: cam0_optical_frame}
             - {name: compressed, value: true}
@@ -91,7 +102,7 @@ launch:
             - {from: camera_info, to: /cam0/camera_info}
 
   - container:
-      name: body
+      name: vision
       if: $(var body)
       composable_node:
         - pkg: physpose
@@ -114,17 +125,25 @@ launch:
             - {name: detector, value: $(find-pkg-share physpose)/models/movenet/movenet.yaml}
             - {name: detect_every, value: 3}
             - {name: score_threshold, value: 0.3}
+            - {name: max_people, value: $(var max_people)}
             - {name: publish_bodies, value: false}
             - {name: report_s, value: 0.0}
           remap:
             - {from: image, to: /cam0/image}
             - {from: keypoints, to: /cam0/detections}
+  # the simulation in a process of its own: beside the keypoints in one interpreter, the two took turns at
+  # Python's lock (TUD-Stadtmitte at 640x480, 5 people: keypoints 15 Hz in one process, 23 Hz in two)
+  - container:
+      name: body
+      if: $(var body)
+      composable_node:
         - pkg: physpose
           exec: body_pose
           name: body_pose
           param:
             - {name: diagnostics_s, value: $(var diagnostics_s)}
             - {name: ground, value: $(var ground)}
+            - {name: max_people, value: $(var bodies)}
             - {name: report_s, value: 0.0}
           remap:
             - {from: keypoints, to: /cam0/detections}

@@ -76,7 +76,9 @@ class BodyPoseParams:
         "a stance foot that neither slides nor sinks)",
     )
     timeout_s: float = param(_DEFAULT.timeout_s, "a person unseen this long is dropped", above=0.0)
-    max_people: int = param(_DEFAULT.max_people, "most people followed at once", low=1)
+    max_people: int = param(
+        _DEFAULT.max_people, "most people given a simulated body at once: the nearest (tallest in the picture)", low=1
+    )
     publish_first: bool = param(True, "also publish the lowest track id's pose as HumanPose on body_pose")
     report_s: float = param(
         10.0, "seconds between log lines with rates and per-stage ms", above=0.0, special={0.0: OFF}
@@ -130,6 +132,7 @@ class BodyPoseNode(Node):
         self.poses = 0
         self.seconds = 0.0
         self._window = (0, 0, 0.0)
+        self._diag_window = (0, 0)  # frames, simulated bodies since the last diagnostics
         self._bad_info: str | None = None
         if p.report_s > 0:
             self.create_timer(p.report_s, self._report)
@@ -195,6 +198,7 @@ class BodyPoseNode(Node):
         self.seconds += elapsed
         self.frames += 1
         self._window = (self._window[0] + 1, self._window[1] + len(estimates), self._window[2] + elapsed)
+        self._diag_window = (self._diag_window[0] + 1, self._diag_window[1] + len(estimates))
         self._publish(stamp, estimates)
 
     # ------------------------------------------------------------------ output
@@ -226,7 +230,10 @@ class BodyPoseNode(Node):
     def diagnostic_values(self) -> dict[str, object]:
         est = self.estimator
         people = est.people.values() if est is not None else ()
-        return {
+        frames, bodies = self._diag_window
+        self._diag_window = (0, 0)
+        per_frame = {"bodies per frame": round(bodies / frames, 2)} if frames else {}
+        return per_frame | {
             "frames": self.frames,
             "poses": self.poses,
             "people": len(people),

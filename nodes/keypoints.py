@@ -132,6 +132,7 @@ class KeypointsNode(Node):
         self.published = 0
         self.skipped = SkipCounter(self)
         self._window: list[tuple[float, float, float]] = []
+        self._counts = (0, 0, 0)  # frames, people, people with keypoints since the last diagnostics
         if p.report_s > 0:
             self.create_timer(p.report_s, self._report)
         models = describe(pose.card) + (f" with detector {describe(detector.card)}" if detector else "")
@@ -155,6 +156,9 @@ class KeypointsNode(Node):
             return
         t = result.times
         self._window.append((t.preprocess_s, t.inference_s, t.decode_s))
+        with_keypoints = int((np.nan_to_num(result.keypoints[..., 2]) > 0).any(axis=-1).sum())
+        frames, people, landmarked = self._counts
+        self._counts = (frames + 1, people + len(result.scores), landmarked + with_keypoints)
         stamp = ns_from_time(msg.header.stamp)
         self._pub.publish(self._message(result, result.keypoints, self.estimator.keypoint_names, stamp, msg))
         if self.bodies is not None and self._bodies_pub is not None:
@@ -176,6 +180,17 @@ class KeypointsNode(Node):
             image_width=int(image.width),
             image_height=int(image.height),
         )
+
+    def diagnostic_values(self) -> dict[str, object]:
+        """People per frame since the last diagnostics: reported (with boxes) and given keypoints."""
+        frames, people, landmarked = self._counts
+        self._counts = (0, 0, 0)
+        if not frames:
+            return {}
+        return {
+            "people per frame": round(people / frames, 2),
+            "with keypoints per frame": round(landmarked / frames, 2),
+        }
 
     def _report(self) -> None:
         window, self._window = self._window, []

@@ -1,7 +1,9 @@
 """The estimates as a 3D scene for Foxglove (foxglove_msgs/SceneUpdate on `scene`) and RViz
 (visualization_msgs/MarkerArray on `markers`): the simulated skeletons of `body_poses`, the latest body
 forecasts of `pose_forecasts` (fading with time), the latest predicted paths of `trajectories`, and the
-ground plane; one update per HumanPoses. Drawing: physpose.viewer.estimate_scene. Recorded in a bag, Foxglove opens
+ground plane; one update per HumanPoses, drawn only while something subscribes to `scene` or `markers` (a
+viewer, a bridge, a bag recorder: with nobody, drawing three people and their forecasts cost a fifth of a
+core at 10 Hz). Drawing: physpose.viewer.estimate_scene. Recorded in a bag, Foxglove opens
 them with the camera image (launch/foxglove_layout.json)."""
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ class Scene(Node):
         self._forecasts: Any = None
         self._paths: Any = None
         self.updates = 0
+        self.unwatched = 0  # poses left undrawn: nobody subscribed
         self._last_ns: int | None = None  # with max_hz: when the next update is due
         self.create_subscription(HumanPoses, "body_poses", self._on_poses, DEFAULT)
         self.create_subscription(PoseForecasts, "pose_forecasts", self._on_forecasts, DEFAULT)
@@ -66,6 +69,9 @@ class Scene(Node):
             self._paths = msg
 
     def _on_poses(self, msg: HumanPoses) -> None:
+        if not any(pub.subscription_count for pub in (self._scene, self._markers) if pub is not None):
+            self.unwatched += 1
+            return
         stamp = ns_from_time(msg.header.stamp)
         hz = self.params.max_hz
         if hz > 0:  # on a schedule of 1/max_hz by the stamps, not 1/max_hz after the last update: poses at 12 Hz

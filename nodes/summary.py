@@ -111,6 +111,9 @@ class Summary(Node):
                 self.history.setdefault((f"pid {pid}", "cpu %"), []).append(proc["cpu %"])
             for name, cpu in rows["node_cpu"].items():
                 self.history.setdefault((f"node {name}", "callback cpu %"), []).append(cpu)
+            for name, counts in rows["per_frame"].items():
+                for key, v in counts.items():
+                    self.history.setdefault((f"node {name}", key), []).append(v)
             for pid, threads in rows["threads"].items():
                 for label, cpu in threads.items():
                     self.history.setdefault((f"pid {pid}", f"thread {label} cpu %"), []).append(cpu)
@@ -171,6 +174,7 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
     processes: dict[str, dict[str, Any]] = {}
     node_cpu: dict[str, float] = {}
     threads: dict[str, dict[str, float]] = {}
+    per_frame: dict[str, dict[str, float]] = {}
     problems = []
     for name, entry in sorted(latest.items()):
         values = entry["values"]
@@ -187,6 +191,9 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
             proc["nodes"].append(name)
         if (own := _float(values.get("callback cpu %", ""))) is not None:
             node_cpu[name] = own
+        for key, value in values.items():
+            if key.endswith(" per frame") and (v := _float(value)) is not None:
+                per_frame.setdefault(name, {})[key] = v  # people per frame, bodies per frame
         if pid is not None:
             for key, value in values.items():
                 if key.startswith("thread ") and key.endswith(" cpu %") and (v := _float(value)) is not None:
@@ -198,6 +205,7 @@ def summary_rows(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
         "processes": processes,
         "node_cpu": node_cpu,
         "threads": threads,
+        "per_frame": per_frame,
         "problems": problems,
         "nodes": len(latest),
     }

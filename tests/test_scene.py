@@ -74,6 +74,25 @@ def test_the_scene_draws_every_body_its_forecasts_and_the_ground() -> None:
         ctx.close()
 
 
+def test_the_scene_draws_nothing_while_nobody_watches() -> None:
+    """Drawing costs a fifth of a core at 10 Hz with three people: with no subscriber to either output the
+    poses are counted and left undrawn; the first subscriber gets the next pose drawn."""
+    ctx = Context()
+    try:
+        node = Scene(NodeOptions(context=ctx))
+        rig = NodeRig(node, {"/body_poses": "physpose_msgs/msg/HumanPoses"}, {})
+        for i in range(3):
+            rig.send(_poses(i * 33_333_333, [1]))
+        assert node.unwatched == 3 and node.updates == 0
+        got: list[Any] = []
+        rig.peer.create_subscription(msg_class("foxglove_msgs/msg/SceneUpdate"), "/scene", got.append)
+        rig.send(_poses(4 * 33_333_333, [1]))
+        rig.spin_until(lambda: bool(got))
+        assert node.updates == 1 and node.unwatched == 3 and got[0].entities[0].id == "ground"
+    finally:
+        ctx.close()
+
+
 def test_the_scene_keeps_to_max_hz_by_the_poses_stamps() -> None:
     ctx = Context()
     try:

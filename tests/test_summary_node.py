@@ -27,9 +27,9 @@ def _monitor(output: str, rate: float) -> DiagnosticArray:
     return DiagnosticArray(header=header(0), status=[status])
 
 
-def test_the_json_holds_the_medians_so_far_after_every_summary(context: Context, tmp_path: Path) -> None:
-    out = tmp_path / "summary.json"
-    rig = NodeRig.of(
+def _summary(context: Context, out: Path) -> NodeRig:
+    """A summary every 50 ms, its medians to `out`, nothing printed."""
+    return NodeRig.of(
         Summary,
         context,
         inputs={"/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"},
@@ -38,6 +38,11 @@ def test_the_json_holds_the_medians_so_far_after_every_summary(context: Context,
         json_out=str(out),
         print_summary=False,
     )
+
+
+def test_the_json_holds_the_medians_so_far_after_every_summary(context: Context, tmp_path: Path) -> None:
+    out = tmp_path / "summary.json"
+    rig = _summary(context, out)
     try:
         rig.send(_monitor("body_pose", 20.0))
         assert wait_for(lambda: "body_pose" in read_medians(out), 30.0, spin=rig.executor), read_medians(out)
@@ -50,6 +55,29 @@ def test_the_json_holds_the_medians_so_far_after_every_summary(context: Context,
     finally:
         rig.node.destroy_node()
     assert read_medians(out)["ego_pose"]["latency p50 ms"] == 12.0  # and once more at the end
+
+
+def test_people_per_frame_reach_the_json(context: Context, tmp_path: Path) -> None:
+    """A node's "... per frame" values (the keypoints node's people, body_pose's bodies) are kept as medians
+    under the node, what benchmarks/pipeline.py --video reads."""
+    out = tmp_path / "summary.json"
+    rig = _summary(context, out)
+    counts = {"people per frame": "5.5", "with keypoints per frame": "4.0", "callback cpu %": "40", "frames": "9"}
+    status = DiagnosticStatus(
+        level=0,
+        name="/keypoints",
+        message="ok",
+        hardware_id="here",
+        values=[KeyValue(key=k, value=v) for k, v in ({"pid": "4242", "process cpu %": "50"} | counts).items()],
+    )
+    try:
+        rig.send(_monitor("body_pose", 20.0))
+        rig.send(DiagnosticArray(header=header(0), status=[status]))
+        assert wait_for(lambda: "node /keypoints" in read_medians(out), 30.0, spin=rig.executor), read_medians(out)
+        kp = read_medians(out)["node /keypoints"]
+        assert kp == {"people per frame": 5.5, "with keypoints per frame": 4.0, "callback cpu %": 40.0}
+    finally:
+        rig.node.destroy_node()
 
 
 def test_a_json_out_in_a_missing_folder_is_refused_at_start(context: Context, tmp_path: Path) -> None:

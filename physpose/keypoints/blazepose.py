@@ -236,22 +236,22 @@ def _refine(xy: F32, heatmap: F32, side: int, name: str, kernel: int = 7, min_co
         raise KeypointsError(f"model output {name} has shape {list(heatmap.shape)}; expected [1, h, w, 39]")
     check_finite(name, maps)
     h, w = maps.shape[:2]
+    n = NUM_LANDMARKS
+    offset = np.arange(kernel) - kernel // 2
+    # every landmark's kernel x kernel window at once (cells outside the map weigh 0)
+    xs = (xy[:n, 0] / side * w).astype(np.int64)[:, None] + offset  # (n, kernel) cell columns
+    ys = (xy[:n, 1] / side * h).astype(np.int64)[:, None] + offset
+    inside = ((ys >= 0) & (ys < h))[:, :, None] & ((xs >= 0) & (xs < w))[:, None, :]  # (n, kernel, kernel)
+    cells = maps[np.clip(ys, 0, h - 1)[:, :, None], np.clip(xs, 0, w - 1)[:, None, :], np.arange(n)[:, None, None]]
+    window = np.where(inside, sigmoid(cells), 0.0)
+    total = window.sum(axis=(1, 2))
+    ok = inside.any(axis=(1, 2)) & (window.max(axis=(1, 2)) >= min_confidence) & (total > 0)
     out = xy.copy()
-    offset = kernel // 2
-    for i in range(NUM_LANDMARKS):
-        cx, cy = int(xy[i, 0] / side * w), int(xy[i, 1] / side * h)
-        x0, x1 = max(0, cx - offset), min(w, cx + offset + 1)
-        y0, y1 = max(0, cy - offset), min(h, cy + offset + 1)
-        if x0 >= x1 or y0 >= y1:
-            continue
-        window = sigmoid(maps[y0:y1, x0:x1, i])
-        if window.max() < min_confidence or window.sum() <= 0:
-            continue
-        ys, xs = np.mgrid[y0:y1, x0:x1]
-        total = window.sum()
+    if ok.any():
+        t = total[ok]
         # MediaPipe weights cell indices and maps them back by dividing by the heatmap size
-        out[i, 0] = float((xs * window).sum() / total) / w * side
-        out[i, 1] = float((ys * window).sum() / total) / h * side
+        out[ok, 0] = (xs[ok, None, :] * window[ok]).sum(axis=(1, 2)) / t / w * side
+        out[ok, 1] = (ys[ok, :, None] * window[ok]).sum(axis=(1, 2)) / t / h * side
     return out
 
 

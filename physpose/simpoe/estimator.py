@@ -29,8 +29,11 @@ more than `max_root_drift_m` from the fit's (without a leash: the bodies `max_dr
 the humanoid is then reset to the current fit and the person's reset count goes up.
 
 People come by track id. Each id keeps its KinematicFit and its humanoid until it has not been seen for
-`timeout_s`; at most `max_people` are followed at once (the ids already followed first, then the new
-ones in increasing id). A stamp that goes backwards forgets everyone.
+`timeout_s`; at most `max_people` are followed at once: the nearest (`nearest_people`: the tallest in the
+picture, a person already followed keeping their place unless a newcomer is `keep_nearer` times as tall;
+one outranked is dropped at once, and so is one not in the frame whose place someone in it needs), the
+rest of the frame's people left without a body. A stamp that goes
+backwards forgets everyone.
 
 With a learned SimPoE policy (`policy`: a model folder, physpose.simpoe.policy), the fit is first refined
 by the refinement unit (n iterations, `refine`), the expert drives toward the refined pose, and the control
@@ -96,7 +99,7 @@ from physpose.simpoe.policy import SimpoePolicy
 if TYPE_CHECKING:
     from physpose.policies.tracker import TrackerPolicy
 
-__all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person", "RootFilter"]
+__all__ = ["BodyEstimate", "BodyEstimator", "BodySettings", "Person", "RootFilter", "keypoint_height", "nearest_people"]
 
 Array = NDArray[np.float64]
 
@@ -118,7 +121,8 @@ class BodySettings:
     physics: bool = True  # False: KinPose only (the fit is the estimate)
     residual: bool = True  # False: the residual wrench off (bound 0), an ablation
     timeout_s: float = 1.0  # a person unseen this long is dropped
-    max_people: int = 5  # most people followed at once
+    max_people: int = 5  # most people followed at once: the nearest (the tallest in the picture)
+    keep_nearer: float = 1.25  # a newcomer takes a followed person's place when this many times as tall
     bound: ResidualBound = DEFAULT_BOUND  # the residual root wrench's bound (when residual is on)
     expert: ExpertSettings = FOLLOW_EXPERT  # the inverse-dynamics controller's gains
     feedforward: float = 0.5  # scale of the feed-forward acceleration from the fits' second differences
@@ -295,8 +299,10 @@ class BodyEstimator:
         policy: ControlPolicy | None = None,
         hook: ControlHook | None = None,
     ) -> None:
-        if settings.timeout_s <= 0 or settings.max_people < 1 or settings.max_steps < 1:
-            raise ValueError(f"timeout_s must be positive, max_people and max_steps at least 1 ({settings})")
+        if settings.timeout_s <= 0 or settings.max_people < 1 or settings.max_steps < 1 or settings.keep_nearer < 1:
+            raise ValueError(
+                f"timeout_s must be positive, max_people and max_steps at least 1, keep_nearer at least 1 ({settings})"
+            )
         gains = settings.tracker_root_gains
         if gains is not None:
             check_root_gains(gains, "tracker_root_gains")
@@ -360,6 +366,22 @@ class BodyEstimator:
         confidence left out) and their names, by track id. Returns the estimate of each person in it."""
         self._begin(stamp_ns)
         out: dict[int, BodyEstimate] = {}
+        s = self.settings
+        if len(people) > s.max_people:
+            heights = {pid: keypoint_height(kp) for pid, (kp, _) in people.items()}
+            chosen = nearest_people(heights, s.max_people, set(self.people), s.keep_nearer)
+            for pid in set(people) - set(chosen):
+                if self.people.pop(pid, None) is not None:  # outranked by someone nearer: their place now
+                    self.dropped += 1
+            people = {pid: people[pid] for pid in chosen}
+        # places held by people not in this frame (unseen for under timeout_s) go to those in it who need them,
+        # the longest unseen first
+        short = sum(p not in self.people for p in people) - (s.max_people - len(self.people))
+        if short > 0:
+            absent = sorted((p for p in self.people if p not in people), key=lambda p: self.people[p].last_seen_ns)
+            for pid in absent[:short]:
+                del self.people[pid]
+                self.dropped += 1
         for pid in sorted(people, key=lambda p: (p not in self.people, p)):
             keypoints, names = people[pid]
             person = self._person(pid, tuple(str(n) for n in names), stamp_ns)
@@ -647,3 +669,19 @@ class BodyEstimator:
         pixels = ground_to_pixel(self.ground, self.calibration, fit.points.world(d)[used])
         err = np.linalg.norm(pixels - keypoints[used, :2], axis=1)
         return float(np.nanmean(err)) if np.isfinite(err).any() else math.nan
+
+
+def keypoint_height(keypoints: NDArray[np.floating]) -> float:
+    """A person's height in the picture (px): the vertical extent of their confident, finite keypoints
+    ((K, 3): u, v, confidence); 0 with fewer than two."""
+    kp = np.asarray(keypoints, dtype=np.float64)
+    ok = np.isfinite(kp[:, :2]).all(axis=1) & (np.nan_to_num(kp[:, 2]) > 0)
+    return float(np.ptp(kp[ok, 1])) if ok.sum() >= 2 else 0.0
+
+
+def nearest_people(heights: Mapping[int, float], k: int, followed: set[int], keep: float = 1.25) -> list[int]:
+    """The `k` people nearest the camera by their height in the picture (`heights`: px by id; a person
+    twice as tall is about half as far), those already `followed` counted `keep` times as tall so that two
+    people of about one size do not take turns; ties to the followed, then the lower id."""
+    rank = sorted(heights, key=lambda p: (-heights[p] * (keep if p in followed else 1.0), p not in followed, p))
+    return rank[:k]

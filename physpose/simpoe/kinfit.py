@@ -73,6 +73,9 @@ class KinFitSettings:
     # the keypoints' bounding-box diagonal is also fitted afresh, as a first frame, keeping the better fit
     restart_headings: int = 2  # headings such a fresh fit tries (the estimated one first; val: 2 of 1, 2, 4)
     restart_iterations: int = 20  # its iterations per heading and of its final refinement (val: 20 of 10, 20, 40)
+    restart_backoff: int = 10  # after a fresh fit that did not beat the tracked one, this many frames try none
+    # (0: every frame over the fraction). Real footage's fits sit above the fraction on most frames (another
+    # body than the humanoid's, a guessed camera): a fresh try on each was three quarters of the fit's cost
 
 
 @dataclass(frozen=True)
@@ -175,6 +178,7 @@ class KinematicFit:
         self._prior_weights[:3] = self.settings.prior_position_weight
         self.previous: Array | None = None
         self._before: Array | None = None  # the frame before `previous`
+        self._quiet = 0  # frames left without a fresh try (restart_backoff)
         # the standing pose at the origin, facing +x, and its points: what _standing places and turns
         self._stand: Array = np.asarray(m.qpos0, dtype=np.float64).copy()
         self.data.qpos[:] = self._stand
@@ -186,6 +190,7 @@ class KinematicFit:
         """Forget the previous frame: the next `fit` starts from the standing pose again."""
         self.previous = None
         self._before = None
+        self._quiet = 0
 
     # ---- one frame -------------------------------------------------------------------------------
 
@@ -208,7 +213,9 @@ class KinematicFit:
         if s.ground:
             q = self._on_floor(q)
         error = self._reprojection_error(q, frame)
-        if not restarted and error > s.restart_fraction * self._extent(frame):  # lost: try from scratch
+        if self._quiet > 0:
+            self._quiet -= 1
+        elif not restarted and error > s.restart_fraction * self._extent(frame):  # lost: try from scratch
             fresh = replace(frame, prev=None, rest=s.first_rest_weight)
             q2, _, it = self._first(fresh, s.restart_headings, s.restart_iterations)
             iterations += it
@@ -217,6 +224,8 @@ class KinematicFit:
             error2 = self._reprojection_error(q2, frame)
             if error2 < error:
                 q, error, restarted = q2, error2, True
+            else:
+                self._quiet = s.restart_backoff
         cost = self._terms(q, frame, jacobian=False)[2]
         self._before, self.previous = (None if restarted else self.previous), q.copy()
         return KinFitResult(q, error, iterations, n_used, True, float(cost), restarted)
@@ -411,13 +420,13 @@ class KinematicFit:
             sw = np.sqrt(c * robust)
             rows.append((sw[:, None] * e).reshape(-1))
             if jacobian:
-                jk = np.empty((used.size, 2, nv))
-                rt = self._r.T
-                for j, k in enumerate(used):
-                    mujoco.mj_jac(m, d, self._jacp, None, x[k], int(self.points.body_ids[k]))
-                    dn = np.array([[1.0, 0.0, -n[j, 0]], [0.0, 1.0, -n[j, 1]]]) / z[j]
-                    jk[j] = sw[j] * (self._k2 @ dn @ rt @ self._jacp)
-                jacs.append(jk.reshape(-1, nv))
+                jp = self._point_jacobians(x, used)  # (U, 3, nv), ground frame
+                dn = np.zeros((used.size, 2, 3))  # d normalised / d optical point
+                dn[:, 0, 0] = dn[:, 1, 1] = 1.0
+                dn[:, :, 2] = -n
+                dn /= z[:, None, None]
+                a = (sw[:, None, None] * np.einsum("ab,ubc->uac", self._k2, dn)) @ self._r.T  # (U, 2, 3)
+                jacs.append(np.einsum("uac,ucn->uan", a, jp).reshape(-1, nv))
         if frame.landmarks is not None:
             ok = np.flatnonzero(np.all(np.isfinite(frame.landmarks), axis=1))
             if ok.size:
@@ -426,10 +435,7 @@ class KinematicFit:
                 rows.append(r.reshape(-1))
                 cost += float(np.sum(r**2))
                 if jacobian:
-                    jl = np.empty((ok.size, 3, nv))
-                    for j, k in enumerate(ok):
-                        mujoco.mj_jac(m, d, self._jacp, None, x[k], int(self.points.body_ids[k]))
-                        jl[j] = w * (self._r.T @ self._jacp)
+                    jl = w * np.einsum("ab,ubn->uan", self._r.T, self._point_jacobians(x, ok))
                     jacs.append(jl.reshape(-1, nv))
         if frame.prev is not None:
             diff = np.zeros(nv)
@@ -461,6 +467,14 @@ class KinematicFit:
         res = np.concatenate(rows) if rows else np.zeros(0)
         jac = np.vstack(jacs) if jacobian and jacs else (np.zeros((0, nv)) if jacobian else None)
         return res, jac, cost
+
+    def _point_jacobians(self, x: Array, rows: NDArray[np.intp]) -> Array:
+        """(len(rows), 3, nv) translational Jacobians of the keypoint points x[rows] (after mj_comPos)."""
+        m, d = self.model, self.data
+        out = np.empty((len(rows), 3, m.nv))
+        for j, k in enumerate(rows):
+            mujoco.mj_jac(m, d, out[j], None, x[k], int(self.points.body_ids[k]))
+        return out
 
     def _project(self, q: Array) -> Array:
         out = q.copy()

@@ -55,6 +55,10 @@ def test_keypoints_and_bodies_are_published(context: Context, model: Path, encod
     pelvis = (truth[11] + truth[12]) / 2  # between the hips
     assert np.linalg.norm(body[0, 0, :2] - pelvis) < 4.0
     assert list(bodies.track_ids) == [1] and np.allclose(bodies.boxes, msg.boxes)
+    if encoding == "rgb8":  # people per frame since the last diagnostics, then counted afresh
+        values = rig.node.diagnostic_values()
+        assert values == {"people per frame": 1.0, "with keypoints per frame": 1.0}
+        assert rig.node.diagnostic_values() == {}
 
 
 def test_nobody_is_an_empty_message(context: Context, model: Path) -> None:
@@ -63,6 +67,7 @@ def test_nobody_is_an_empty_message(context: Context, model: Path) -> None:
     (msg,) = rig.received[PEOPLE]
     assert msg.num_people == 0 and len(msg.keypoints) == 0 and len(msg.track_ids) == 0
     assert rig.received[BODIES] == []
+    assert rig.node.diagnostic_values() == {"people per frame": 0.0, "with keypoints per frame": 0.0}
 
 
 def bad_images() -> dict[str, tuple[Any, str]]:

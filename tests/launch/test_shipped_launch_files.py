@@ -25,9 +25,11 @@ def test_each_shipped_launch_file_resolves_with_its_defaults(name: str) -> None:
     assert d.processes
 
 
-def test_the_whole_graph_is_three_processes_and_its_halves_switch_off() -> None:
+def test_the_whole_graph_is_four_processes_and_its_halves_switch_off() -> None:
     d = parse_launch_file(LAUNCH / "physpose.launch.yaml")
-    assert [p.label for p in d.processes] == ["body", "people", "ego"]
+    assert [p.label for p in d.processes] == ["vision", "body", "people", "ego"]
+    by_node = {n.name: p.label for p in d.processes for n in p.nodes}
+    assert by_node["keypoints"] == "vision" and by_node["body_pose"] == "body"  # apart: not one Python lock
     names = {n.name for p in d.processes for n in p.nodes}
     assert {
         "ego_pose",

@@ -18,6 +18,7 @@ from physpose.humanoid.metrics import acceleration_error, foot_sliding, ground_p
 from physpose.humanoid.model import Humanoid
 from physpose.interfaces import HUMANOID_BODIES
 from physpose.simpoe import BodyEstimate, BodyEstimator, BodySettings, KinematicFitError
+from physpose.simpoe.estimator import keypoint_height, nearest_people
 
 NOISE_PX = 2.0
 
@@ -146,6 +147,37 @@ def test_at_most_max_people_are_followed(seq: Sequence) -> None:
     assert sorted(est.step(seq.stamps[0], frame)) == [3, 5]
     frame[1] = (seq.keypoints[1], seq.names)
     assert sorted(est.step(seq.stamps[1], frame)) == [3, 5]  # those already followed keep their places
+
+
+def test_the_nearest_get_the_bodies(seq: Sequence) -> None:
+    """More people than max_people: the tallest in the picture are followed; a followed person keeps their
+    place against a newcomer of about their size and loses it to one clearly taller (nearer)."""
+    est = BodyEstimator(seq.calibration, seq.ground, BodySettings(max_people=2, physics=False))
+
+    def scaled(t: int, factor: float, du: float) -> np.ndarray:
+        kp = seq.keypoints[t].copy()
+        foot = np.nanmax(kp[:, 1])
+        kp[:, 1] = foot + factor * (kp[:, 1] - foot)  # taller about the feet: nearer the camera
+        kp[:, 0] += du
+        return kp
+
+    frame = {i: (scaled(0, f, 40.0 * i), seq.names) for i, f in ((1, 0.8), (2, 1.0), (3, 0.9))}
+    assert sorted(est.step(seq.stamps[0], frame)) == [2, 3]  # not the lowest ids: the two tallest
+    frame = {i: (scaled(1, f, 40.0 * i), seq.names) for i, f in ((1, 1.0), (2, 1.0), (3, 0.9))}
+    assert sorted(est.step(seq.stamps[1], frame)) == [2, 3]  # 1 is a little taller than 3 now: 3 keeps its place
+    frame = {i: (scaled(2, f, 40.0 * i), seq.names) for i, f in ((1, 1.3), (2, 1.0), (3, 0.9))}
+    assert sorted(est.step(seq.stamps[2], frame)) == [1, 2] and 3 not in est.people and est.dropped == 1
+    frame = {i: (scaled(3, f, 40.0 * i), seq.names) for i, f in ((1, 1.3), (3, 0.9), (4, 0.8))}
+    assert sorted(est.step(seq.stamps[3], frame)) == [1, 3]  # 2 unseen: its place to 3, who is in the frame
+    assert est.dropped == 2 and sorted(est.people) == [1, 3]
+    frame = {i: (scaled(4, 1.0, 40.0 * i), seq.names) for i in (1,)}
+    assert sorted(est.step(seq.stamps[4], frame)) == [1] and sorted(est.people) == [1, 3]  # no one needs it
+    frame = {i: (scaled(5, 1.0, 40.0 * i), seq.names) for i in (1, 5)}
+    assert sorted(est.step(seq.stamps[5], frame)) == [1, 5] and est.dropped == 3  # 3's place, though few are here
+    heights = {1: 100.0, 2: 120.0, 3: 80.0}
+    assert nearest_people(heights, 2, set()) == [2, 1]
+    assert nearest_people(heights, 2, {3}, keep=1.3) == [2, 3]  # 80 x 1.3 = 104 > 100
+    assert keypoint_height(np.array([[0.0, 10.0, 0.9], [0.0, 50.0, 0.0], [0.0, np.nan, 1.0]])) == 0.0
 
 
 def test_nan_keypoints_are_left_out_and_a_nan_frame_keeps_the_pose(seq: Sequence) -> None:

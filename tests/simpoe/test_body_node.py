@@ -105,6 +105,20 @@ def test_two_people_go_out_in_one_message(seq: Sequence, ground_file: Path) -> N
     assert list(last.ids) == [2, 9] and len(last.poses) == 2
     a, b = (np.asarray(p.body_positions).reshape(-1, 3) for p in last.poses)
     assert np.linalg.norm(a[0, :2] - b[0, :2]) > 0.3 and r.received["/body_pose"] == []
+    assert r.node.diagnostic_values()["bodies per frame"] == 2.0
+
+
+def test_only_the_nearest_get_a_body(seq: Sequence, ground_file: Path) -> None:
+    """max_people 1 of two people: the one taller in the picture (nearer) gets the body, not the lower id."""
+    r = rig(ground_file, publish_first=False, max_people=1)
+    r.send(info_msg(seq), "/camera_info")
+    for t in range(3):
+        far = seq.keypoints[t].copy()
+        foot = np.nanmax(far[:, 1])
+        far[:, 1] = foot + 0.7 * (far[:, 1] - foot)
+        far[:, 0] -= 60.0
+        r.send(keypoints_msg(seq, seq.stamps[t], [far, seq.keypoints[t]], [2, 9]), "/keypoints")
+    assert all(list(m.ids) == [9] for m in r.received["/body_poses"]) and len(r.received["/body_poses"]) == 3
 
 
 def test_an_uncalibrated_camera_info_is_skipped_and_a_bad_ground_is_one_error(seq: Sequence, ground_file: Path) -> None:
