@@ -12,8 +12,10 @@ With `--video`, the graph on real footage instead (issue 24): the main launch wi
 (`cam0_live:=true`, looped, played at `--fps`, resized to each of `--sizes`), a guessed camera (`--hfov`,
 `--cam-height`, `--pitch`, as `physpose calibrate intrinsics --fov` and `calibrate ground --height --pitch`
 write them) and, for each of `--people`, landmarks for that many of the tallest (`max_people`) and a
-simulated body for the `--bodies` nearest of them: per run the keypoints' rate and people per frame,
-body_pose's rate, latency and bodies per frame, the trajectories' rate and the CPU in all.
+simulated body for the `--bodies` nearest of them: per run the keypoints' rate, people per frame and how
+often the person detector's people were merged (its thread runs below the frames' priority: on a busy
+machine it runs less often than every 3rd frame), body_pose's rate, latency and bodies per frame, the
+trajectories' rate and the CPU in all.
 
     .venv/bin/python benchmarks/pipeline.py --video [FILE] [--sizes 640x480 1280x720] [--people 1 3 5 10]
         [--bodies 3] [--fps 30] [--seconds 20]
@@ -124,6 +126,7 @@ def real_video(a: argparse.Namespace) -> None:
                         r.get("/cam0/detections", {}).get("rate Hz", ""),
                         kp.get("people per frame", ""),
                         kp.get("with keypoints per frame", ""),
+                        kp.get("detector runs per frame", ""),
                         bodies,
                         pose.get("rate Hz", ""),
                         body.get("bodies per frame", ""),
@@ -139,10 +142,10 @@ def real_video(a: argparse.Namespace) -> None:
         " summaries:\n"
     )
     print(
-        "| size | max_people | keypoints Hz | people per frame | with keypoints per frame | bodies |"
-        " body_pose Hz | bodies per frame | frame-to-pose p50 ms | p99 ms | /trajectories Hz | CPU % in all |"
+        "| size | max_people | keypoints Hz | people per frame | with keypoints per frame | detector runs per frame |"
+        " bodies | body_pose Hz | bodies per frame | frame-to-pose p50 ms | p99 ms | /trajectories Hz | CPU % in all |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
         print("| " + " | ".join(str(c) for c in row) + " |")
 

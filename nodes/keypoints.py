@@ -50,6 +50,13 @@ class KeypointsParams:
     detect_async: bool = param(
         True, "blazepose: detect newcomers on a worker thread while the frame is followed (added a frame later)"
     )
+    detector_nice: int = param(
+        5,
+        "blazepose with detect_async: the detector thread's nice above the node's (Linux; 0: the same); on a"
+        " loaded machine the detector then runs later and less often instead of slowing every frame",
+        low=0,
+        high=19,
+    )
     score_threshold: float = param(
         0.3, "least person score (detector score, or mean keypoint confidence)", low=0.0, high=1.0
     )
@@ -120,6 +127,7 @@ class KeypointsNode(Node):
             detect_every=p.detect_every,
             presence_threshold=p.presence_threshold,
             detect_async=p.detect_async,
+            detector_nice=p.detector_nice,
             reid_similarity=p.reid_similarity,
         )
         self.estimator = KeypointEstimator(pose, detector, config)
@@ -132,7 +140,7 @@ class KeypointsNode(Node):
         self.published = 0
         self.skipped = SkipCounter(self)
         self._window: list[tuple[float, float, float]] = []
-        self._counts = (0, 0, 0)  # frames, people, people with keypoints since the last diagnostics
+        self._counts = (0, 0, 0, 0)  # frames, people, people with keypoints, detector runs since the diagnostics
         if p.report_s > 0:
             self.create_timer(p.report_s, self._report)
         models = describe(pose.card) + (f" with detector {describe(detector.card)}" if detector else "")
@@ -157,8 +165,13 @@ class KeypointsNode(Node):
         t = result.times
         self._window.append((t.preprocess_s, t.inference_s, t.decode_s))
         with_keypoints = int((np.nan_to_num(result.keypoints[..., 2]) > 0).any(axis=-1).sum())
-        frames, people, landmarked = self._counts
-        self._counts = (frames + 1, people + len(result.scores), landmarked + with_keypoints)
+        frames, people, landmarked, detected = self._counts
+        self._counts = (
+            frames + 1,
+            people + len(result.scores),
+            landmarked + with_keypoints,
+            detected + result.detected,
+        )
         stamp = ns_from_time(msg.header.stamp)
         self._pub.publish(self._message(result, result.keypoints, self.estimator.keypoint_names, stamp, msg))
         if self.bodies is not None and self._bodies_pub is not None:
@@ -182,15 +195,19 @@ class KeypointsNode(Node):
         )
 
     def diagnostic_values(self) -> dict[str, object]:
-        """People per frame since the last diagnostics: reported (with boxes) and given keypoints."""
-        frames, people, landmarked = self._counts
-        self._counts = (0, 0, 0)
+        """Per frame since the last diagnostics: people reported (with boxes), given keypoints, and the box
+        detector's runs merged (0.33 with detect_every 3; less when its thread falls behind on a busy machine)."""
+        frames, people, landmarked, detected = self._counts
+        self._counts = (0, 0, 0, 0)
         if not frames:
             return {}
-        return {
+        out: dict[str, object] = {
             "people per frame": round(people / frames, 2),
             "with keypoints per frame": round(landmarked / frames, 2),
         }
+        if self.estimator.crowd is not None:
+            out["detector runs per frame"] = round(detected / frames, 2)
+        return out
 
     def _report(self) -> None:
         window, self._window = self._window, []

@@ -29,7 +29,10 @@ MediaPipe's normalized coordinates have 0 at the image's edge, hence the half-pi
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -65,6 +68,7 @@ __all__ = [
     "decode_detections",
     "decode_landmarks",
     "landmark_extent",
+    "lower_priority",
     "roi_from_box",
     "roi_from_points",
     "ssd_anchors",
@@ -255,6 +259,16 @@ def _refine(xy: F32, heatmap: F32, side: int, name: str, kernel: int = 7, min_co
     return out
 
 
+def lower_priority(nice: int) -> None:
+    """The calling thread's nice raised by `nice` (Linux: a thread's own priority; where the OS has no
+    per-thread nice, or refuses, nothing changes)."""
+    if nice <= 0 or not hasattr(os, "setpriority"):
+        return
+    tid = threading.get_native_id()
+    with contextlib.suppress(OSError):
+        os.setpriority(os.PRIO_PROCESS, tid, min(os.getpriority(os.PRIO_PROCESS, tid) + nice, 19))
+
+
 @dataclass(frozen=True)
 class BlazePoseConfig:
     score_threshold: float = 0.5  # detector score of a new person
@@ -265,6 +279,8 @@ class BlazePoseConfig:
     refine: bool = True  # heatmap refinement of the landmarks
     detect_async: bool = False  # newcomers' detection on a worker thread, merged on the next frame
     box_threshold: float = 0.3  # a box detector's least person score
+    detector_nice: int = 0  # with detect_async: the worker thread's nice above the caller's (Linux threads;
+    # elsewhere ignored): on a loaded machine the detector runs later and less often, the frames keep their rate
 
 
 @dataclass
@@ -477,7 +493,12 @@ class BlazePose:
 
     def _detect_later(self, image: npt.NDArray[np.uint8]) -> None:
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(1, thread_name_prefix="blazepose-detector")
+            self._pool = ThreadPoolExecutor(
+                1,
+                thread_name_prefix="blazepose-detector",
+                initializer=lower_priority,
+                initargs=(self.config.detector_nice,),
+            )
         copy = image.copy()  # the caller may reuse its buffer
 
         def run() -> tuple[list[tuple[Roi, float]], BlazePoseTimes]:

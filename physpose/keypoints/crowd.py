@@ -10,7 +10,9 @@ physpose.keypoints.boxtrack keeps their ids, and BlazePose's landmark model runs
 tallest tracked people (the nearest, for a camera over a floor), each from the region its previous
 landmarks give, or from its box when it has none. With `detect_async` the detector never holds a frame up:
 its people are merged into the first frame after it finishes (so the detections depend on timing; lockstep
-replay turns it off), and the next run starts then. A frame without detections moves each person's box
+replay turns it off), and the next run starts then; with `detector_nice` its thread runs at a lower priority,
+so that on a machine without a spare core it takes what the frames leave (later, less often) instead of
+slowing every frame. A frame without detections moves each person's box
 along its track and corrects it by the person's landmarks (their extent, widened by the offsets measured
 between that person's landmarks and detector box when both were last seen). People beyond `max_people` are
 reported with their box and no keypoints, for the ground-plane tracker.
@@ -31,6 +33,7 @@ from physpose.keypoints.blazepose import (
     BlazePoseTimes,
     Roi,
     landmark_extent,
+    lower_priority,
     roi_from_box,
 )
 from physpose.keypoints.boxtrack import BoxTracker, BoxTrackerConfig
@@ -101,7 +104,10 @@ class CrowdPose:
             times.decode_s += spent.decode_s
         elif due:
             if self._pool is None:
-                self._pool = ThreadPoolExecutor(1, thread_name_prefix="crowd-detector")
+                nice = cfg.detector_nice
+                self._pool = ThreadPoolExecutor(
+                    1, thread_name_prefix="crowd-detector", initializer=lower_priority, initargs=(nice,)
+                )
             self._pending = self._pool.submit(self._detect, image.copy())
         self.frames += 1
         detected = boxes is not None

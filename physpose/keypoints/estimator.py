@@ -11,7 +11,7 @@ say where a frame's milliseconds go.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -48,6 +48,7 @@ class EstimatorConfig:
     detect_every: int = 1  # top-down with a detector: run it every n-th frame (and when nobody is followed)
     presence_threshold: float = 0.5  # blazepose: least pose presence to keep following a person
     detect_async: bool = False  # blazepose: newcomers' detection on a worker thread, merged on the next frame
+    detector_nice: int = 0  # ... that thread's nice above the caller's (Linux): the frame's own work first
     low_score: float = 0.2  # blazepose with a box detector: weaker detections that keep a tracked person
     reid_similarity: float = 0.7  # blazepose with a box detector: least colour similarity for a lost person's
     # id to be taken back by a detection near where they were (physpose.keypoints.boxtrack; 0: never)
@@ -75,6 +76,7 @@ class PoseResult:
     times: StageTimes = field(default_factory=StageTimes)
     landmarks: F32 | None = None  # blazepose: (N, 33, 5) u, v, z (pixels), visibility, presence
     world: F32 | None = None  # blazepose: (N, 33, 3) world landmarks, metres, hip-centred
+    detected: bool = False  # a box detector's people were merged on this frame (the crowd pipeline)
 
     @classmethod
     def empty(cls, num_keypoints: int, times: StageTimes) -> PoseResult:
@@ -113,6 +115,7 @@ class KeypointEstimator:
                     c.detect_every,
                     detect_async=c.detect_async,
                     box_threshold=low,
+                    detector_nice=c.detector_nice,
                 ),
             )
             if self.blazepose.boxes_only:  # a person-box detector: everyone, followed by the box tracker
@@ -296,7 +299,7 @@ class KeypointEstimator:
         times.decode_s += t.decode_s
         n, k = len(found.people), len(self.keypoint_names)
         if not n:
-            return PoseResult.empty(k, times)
+            return replace(PoseResult.empty(k, times), detected=found.detected)
         index = list(self.pose.card.decoder.landmarks)
         keypoints = np.zeros((n, k, 3), np.float32)
         landmarks = np.zeros((n, 33, 5), np.float32)
@@ -312,7 +315,7 @@ class KeypointEstimator:
                 keypoints[i, :, :2] = (person.box[:2] + person.box[2:]) / 2
         boxes = np.stack([p.box for p in found.people]).astype(np.float32)
         ids = np.array([p.track_id for p in found.people], np.int32)
-        return PoseResult(keypoints, boxes, scores, ids, times, landmarks, world)
+        return PoseResult(keypoints, boxes, scores, ids, times, landmarks, world, found.detected)
 
 
 def describe(card: KeypointsCard) -> str:

@@ -4,6 +4,8 @@ pipeline on renders and real footage."""
 from __future__ import annotations
 
 import os
+import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -104,11 +106,14 @@ def _frames_with_landmarks(detector: OnnxModel, frames: int, people: int | None 
     est = KeypointEstimator(landmarks, detector, EstimatorConfig(**config))
     assert est.crowd is not None
     found = 0
+    every = int(config.get("detect_every", 1))
     try:
         with BagReader(ROOT / "recordings" / "demo_walk.mcap") as r:
             for k, m in enumerate(r.messages(["/cam0/image_raw/compressed"])):
                 image, _ = decompress(deserialize(m.data, "sensor_msgs/msg/CompressedImage"), "rgb8")
+                due = k % every == 0 or not est.crowd.tracker.tracks  # the detector's frames (in the frame here)
                 res = est(np.asarray(image))
+                assert res.detected == due, k
                 count_ok = len(res.keypoints) > 0 if people is None else len(res.keypoints) == people
                 found += int(count_ok and bool((res.keypoints[..., 2] > 0.3).any()))
                 if k == frames - 1:
@@ -222,3 +227,22 @@ def test_colour_reidentification_keeps_more_ids_on_a_real_crowd() -> None:
     assert reid["idf1"] > iou_only["idf1"] + 0.03, (reid["idf1"], iou_only["idf1"])
     assert reid["mota"] > iou_only["mota"], (reid["mota"], iou_only["mota"])
     assert reid["num_switches"] <= iou_only["num_switches"]
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="a thread's own nice is Linux's")
+def test_the_detector_thread_runs_below_the_frames() -> None:
+    """lower_priority raises the calling thread's nice only: the detector's worker takes what the frames
+    leave; the caller's thread keeps its priority; 0 changes nothing."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from physpose.keypoints.blazepose import lower_priority
+
+    def nice_of_thread() -> int:
+        return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    mine = nice_of_thread()
+    with ThreadPoolExecutor(1, initializer=lower_priority, initargs=(5,)) as pool:
+        assert pool.submit(nice_of_thread).result() == min(mine + 5, 19)
+    with ThreadPoolExecutor(1, initializer=lower_priority, initargs=(0,)) as pool:
+        assert pool.submit(nice_of_thread).result() == mine
+    assert nice_of_thread() == mine
