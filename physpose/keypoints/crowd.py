@@ -8,7 +8,9 @@ MultiPose's box heads in models/movenet, as the main launch runs it, or NanoDet 
 every `detect_every` frames (on a worker thread with `detect_async`, its people merged on the next frame),
 physpose.keypoints.boxtrack keeps their ids, and BlazePose's landmark model runs on the `max_people`
 tallest tracked people (the nearest, for a camera over a floor), each from the region its previous
-landmarks give, or from its box when it has none. With `detect_async` the detector never holds a frame up:
+landmarks give, or from its box when it has none; a box whose landmarks are not there (a poster, someone
+hidden) gives its turn to the next tallest (`spare_landmarks` extra tries a frame) and waits behind the
+others until its landmarks are found again. With `detect_async` the detector never holds a frame up:
 its people are merged into the first frame after it finishes (so the detections depend on timing; lockstep
 replay turns it off), and the next run starts then; with `detector_nice` its thread runs at a lower priority,
 so that on a machine without a spare core it takes what the frames leave (later, less often) instead of
@@ -68,13 +70,15 @@ class _Landmarked:
 class CrowdPose:
     """Frame after frame: `__call__(image)`; `close()` stops the detector's worker thread."""
 
-    def __init__(self, blazepose: BlazePose, tracker: BoxTrackerConfig | None = None) -> None:
+    def __init__(self, blazepose: BlazePose, tracker: BoxTrackerConfig | None = None, spare_landmarks: int = 1) -> None:
         if not blazepose.boxes_only:
             raise ValueError("CrowdPose needs BlazePose with a person-box detector (a box detector card)")
         self.blazepose = blazepose
         self.tracker = BoxTracker(tracker)
         self.frames = 0
         self._landmarked: dict[int, _Landmarked] = {}
+        self._absent: set[int] = set()  # tracks whose landmarks were not there the last time they were tried
+        self.spare_landmarks = spare_landmarks
         self._pool: ThreadPoolExecutor | None = None
         self._pending: Future[tuple[F32, F32, F32 | None, BlazePoseTimes]] | None = None
         c = self.tracker.config
@@ -112,16 +116,23 @@ class CrowdPose:
         self.frames += 1
         detected = boxes is not None
         tracks = self.tracker.step(boxes, scores, features)
-        # landmarks for the tallest (nearest) people
-        chosen = sorted(tracks, key=lambda t: -float(t.state[3]))[: cfg.max_people]
+        # landmarks for the tallest (nearest) people; a box whose landmarks were not there last frame (a poster,
+        # a person mostly hidden) goes after the others, and one that fails now leaves its turn to the next
+        # tallest, `spare_landmarks` times a frame
+        order = sorted(tracks, key=lambda t: (t.id in self._absent, -float(t.state[3])))
         frames: dict[int, BlazePoseFrame] = {}
-        for track in chosen:
+        spare = self.spare_landmarks
+        absent: set[int] = set()
+        for track in order:
+            if len(frames) >= cfg.max_people or len(frames) + len(absent) >= cfg.max_people + spare:
+                break
             box = track.box
             known = self._landmarked.get(track.id)
             roi = known.roi if known is not None and _roi_on(known.roi, box) else roi_from_box(box)
             frame = self.blazepose.landmarks_in(image, roi, times)
             if frame.presence < cfg.presence_threshold:
                 self._landmarked.pop(track.id, None)
+                absent.add(track.id)
                 continue
             extent = landmark_extent(frame.landmarks)
             entry = self._landmarked.setdefault(track.id, _Landmarked(frame.next_roi))
@@ -133,6 +144,7 @@ class CrowdPose:
             frames[track.id] = frame
         alive = {t.id for t in self.tracker.tracks}
         self._landmarked = {k: v for k, v in self._landmarked.items() if k in alive}
+        self._absent = (self._absent - set(frames) | absent) & alive
         people = [
             CrowdPerson(t.id, t.box, t.score, frames.get(t.id))
             for t in tracks  # (measured in place)
@@ -146,6 +158,7 @@ class CrowdPose:
         self._pending = None
         self.tracker.reset()
         self._landmarked = {}
+        self._absent = set()
         self.frames = 0
 
     def close(self) -> None:

@@ -246,3 +246,46 @@ def test_the_detector_thread_runs_below_the_frames() -> None:
     with ThreadPoolExecutor(1, initializer=lower_priority, initargs=(0,)) as pool:
         assert pool.submit(nice_of_thread).result() == mine
     assert nice_of_thread() == mine
+
+
+def test_a_box_without_a_person_leaves_its_landmark_turn_to_the_next_tallest() -> None:
+    """max_people 1 and a tall box on the empty wall beside the demo bag's walker (a poster, say): the box's
+    landmarks are not there, so the walker (the next tallest) gets the turn on that frame, and from then on
+    the empty box goes after everyone else; with no spare turn (spare_landmarks 0) the walker goes without on
+    the first frame only."""
+    from physpose.bag import BagReader
+    from physpose.interfaces import decompress, deserialize
+    from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE
+
+    def landmarked(spare: int) -> list[int]:
+        landmarks = OnnxModel(ROOT / "models" / "blazepose" / "pose_landmark_full.yaml")
+        est = KeypointEstimator(
+            landmarks,
+            OnnxModel(ROOT / DETECTOR_CARD),
+            EstimatorConfig(max_people=1, detect_every=1, score_threshold=DETECTOR_SCORE),
+        )
+        assert est.crowd is not None
+        est.crowd.spare_landmarks = spare
+        real = est.blazepose.detect_boxes
+
+        def with_poster(image: np.ndarray, times: Any = None) -> tuple[np.ndarray, np.ndarray]:
+            boxes, scores = real(image, times)
+            poster = np.array([[2.0, 4.0, 70.0, 236.0]], np.float32)  # taller than the walker, nobody in it
+            return np.concatenate([poster, boxes]), np.concatenate([np.array([0.9], np.float32), scores])
+
+        est.blazepose.detect_boxes = with_poster  # type: ignore[method-assign]
+        out = []
+        try:
+            with BagReader(ROOT / "recordings" / "demo_walk.mcap") as r:
+                for k, m in enumerate(r.messages(["/cam0/image_raw/compressed"])):
+                    image, _ = decompress(deserialize(m.data, "sensor_msgs/msg/CompressedImage"), "rgb8")
+                    res = est(np.asarray(image))
+                    out.append(int((res.keypoints[..., 2] > 0).any(axis=1).sum()))
+                    if k == 9:
+                        break
+        finally:
+            est.close()
+        return out
+
+    assert landmarked(1) == [1] * 10
+    assert landmarked(0) == [0] + [1] * 9
