@@ -126,6 +126,9 @@ launch:
             - {name: detect_every, value: 3}
             - {name: score_threshold, value: 0.3}
             - {name: max_people, value: $(var max_people)}
+            # BlazePose lite's landmarks for the people after the 3 tallest (3.1 against 4.8 ms a person)
+            - {name: far_model, value: $(find-pkg-share physpose)/models/blazepose/pose_landmark_lite.yaml}
+            - {name: near_people, value: 3}
             - {name: publish_bodies, value: false}
             - {name: report_s, value: 0.0}
           remap:

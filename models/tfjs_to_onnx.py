@@ -311,9 +311,17 @@ def convert(model_json: Path, out: Path, cut: dict[str, str] | None = None) -> N
         else:
             raise NotImplementedError(f"op {op} ({name}) inputs {ins}")
     if cut:
+        # a cut at one of the signature's outputs keeps its declared shape (BlazePose's (N, 195) landmarks);
+        # elsewhere in the graph, four unknown dimensions (MoveNet's heads)
+        declared = {
+            ref(o["name"]): [int(d["size"]) if int(d["size"]) > 0 else None for d in o["tensorShape"]["dim"]]
+            for o in d["signature"]["outputs"].values()
+            if "tensorShape" in o
+        }
         for out_name, node in cut.items():
             onnx_nodes.append(helper.make_node("Identity", [ref(node)], [out_name], name=out_name))
-            outputs.append(helper.make_tensor_value_info(out_name, TensorProto.FLOAT, [None, None, None, None]))
+            dims = declared.get(ref(node), [None, None, None, None])
+            outputs.append(helper.make_tensor_value_info(out_name, TensorProto.FLOAT, dims))
     else:
         for o in sig_out:
             outputs.append(helper.make_tensor_value_info(o, TensorProto.FLOAT, [None, None, None]))

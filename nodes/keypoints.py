@@ -40,6 +40,14 @@ READS = tuple(name for name, enc in ENCODINGS.items() if enc.order and not enc.d
 @dataclass
 class KeypointsParams:
     model: str = param("", "pose model: an .onnx with its card beside it, or the card; also looked up in models/")
+    far_model: str = param(
+        "",
+        "blazepose with a box detector: a lighter landmark model (a card, e.g. models/blazepose/"
+        "pose_landmark_lite.yaml) for the people after the near_people tallest ('': the main model for everyone)",
+    )
+    near_people: int = param(
+        EstimatorConfig.near_people, "with far_model: the tallest this many get the main model", low=0
+    )
     detector: str = param(
         "", "person detector for a top-down pose model (empty: the crop tracker alone; blazepose: its card's)"
     )
@@ -128,9 +136,11 @@ class KeypointsNode(Node):
             presence_threshold=p.presence_threshold,
             detect_async=p.detect_async,
             detector_nice=p.detector_nice,
+            near_people=p.near_people,
             reid_similarity=p.reid_similarity,
         )
-        self.estimator = KeypointEstimator(pose, detector, config)
+        far = OnnxModel(resolve_model(p.far_model), p.threads) if p.far_model else None
+        self.estimator = KeypointEstimator(pose, detector, config, far)
         self.bodies = BodyMap.for_keypoints(pose.card.keypoints) if p.publish_bodies else None
         self._cls = Keypoints2D
         self._pub = self.create_publisher(self._cls, "keypoints", SENSOR_DATA)

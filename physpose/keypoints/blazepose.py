@@ -412,17 +412,23 @@ class BlazePose:
         return np.ascontiguousarray(boxes[order]), np.ascontiguousarray(found.scores[order])
 
     def landmarks_in(
-        self, image: npt.NDArray[np.uint8], roi: Roi, times: BlazePoseTimes | None = None
+        self,
+        image: npt.NDArray[np.uint8],
+        roi: Roi,
+        times: BlazePoseTimes | None = None,
+        model: OnnxModel | None = None,
     ) -> BlazePoseFrame:
-        """The landmark model on one region of interest."""
+        """The landmark model (or `model`, another BlazePose landmark model of the same input size) on one
+        region of interest."""
         times = times if times is not None else BlazePoseTimes()
-        card = self.landmarks.card
+        model = self.landmarks if model is None else model
+        card = model.card
         start = time.perf_counter()
         tensor = make_input(image, [roi.warp(self.side)], card.input)
         mid = time.perf_counter()
-        outputs = self.landmarks.run(tensor)
+        outputs = model.run(tensor)
         end = time.perf_counter()
-        names = tuple(self.landmarks.output_names)
+        names = tuple(model.output_names)
         frame = decode_landmarks(
             outputs[0],
             outputs[1],

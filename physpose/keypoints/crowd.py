@@ -10,11 +10,12 @@ physpose.keypoints.boxtrack keeps their ids, and BlazePose's landmark model runs
 tallest tracked people (the nearest, for a camera over a floor), each from the region its previous
 landmarks give, or from its box when it has none; a box whose landmarks are not there (a poster, someone
 hidden) gives its turn to the next tallest (`spare_landmarks` extra tries a frame) and waits behind the
-others until its landmarks are found again. With `detect_async` the detector never holds a frame up:
-its people are merged into the first frame after it finishes (so the detections depend on timing; lockstep
-replay turns it off), and the next run starts then; with `detector_nice` its thread runs at a lower priority,
-so that on a machine without a spare core it takes what the frames leave (later, less often) instead of
-slowing every frame. A frame without detections moves each person's box
+others until its landmarks are found again. With a `far` landmark model (BlazePose lite), the people after
+the `near_people` tallest landmarked get that lighter model's landmarks. With `detect_async` the detector
+never holds a frame up: its people are merged into the first frame after it finishes (so the detections
+depend on timing; lockstep replay turns it off), and the next run starts then; with `detector_nice` its
+thread runs at a lower priority, so that on a machine without a spare core it takes what the frames leave
+(later, less often) instead of slowing every frame. A frame without detections moves each person's box
 along its track and corrects it by the person's landmarks (their extent, widened by the offsets measured
 between that person's landmarks and detector box when both were last seen). People beyond `max_people` are
 reported with their box and no keypoints, for the ground-plane tracker.
@@ -40,6 +41,7 @@ from physpose.keypoints.blazepose import (
 )
 from physpose.keypoints.boxtrack import BoxTracker, BoxTrackerConfig
 from physpose.keypoints.decoders import iou
+from physpose.keypoints.model import OnnxModel
 
 __all__ = ["CrowdPerson", "CrowdPose", "CrowdResult"]
 
@@ -70,9 +72,22 @@ class _Landmarked:
 class CrowdPose:
     """Frame after frame: `__call__(image)`; `close()` stops the detector's worker thread."""
 
-    def __init__(self, blazepose: BlazePose, tracker: BoxTrackerConfig | None = None, spare_landmarks: int = 1) -> None:
+    def __init__(
+        self,
+        blazepose: BlazePose,
+        tracker: BoxTrackerConfig | None = None,
+        spare_landmarks: int = 1,
+        far: OnnxModel | None = None,
+        near_people: int = 0,
+    ) -> None:
         if not blazepose.boxes_only:
             raise ValueError("CrowdPose needs BlazePose with a person-box detector (a box detector card)")
+        if far is not None and (
+            far.card.decoder.type != "blazepose" or far.card.input != blazepose.landmarks.card.input
+        ):
+            raise ValueError(f"{far.card.path}: the far landmark model must be a BlazePose model of the same input")
+        self.far = far  # a lighter landmark model for the people beyond the `near_people` tallest landmarked
+        self.near_people = near_people
         self.blazepose = blazepose
         self.tracker = BoxTracker(tracker)
         self.frames = 0
@@ -129,7 +144,8 @@ class CrowdPose:
             box = track.box
             known = self._landmarked.get(track.id)
             roi = known.roi if known is not None and _roi_on(known.roi, box) else roi_from_box(box)
-            frame = self.blazepose.landmarks_in(image, roi, times)
+            model = self.far if self.far is not None and len(frames) >= self.near_people else None
+            frame = self.blazepose.landmarks_in(image, roi, times, model)
             if frame.presence < cfg.presence_threshold:
                 self._landmarked.pop(track.id, None)
                 absent.add(track.id)

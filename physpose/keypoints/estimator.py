@@ -49,6 +49,8 @@ class EstimatorConfig:
     presence_threshold: float = 0.5  # blazepose: least pose presence to keep following a person
     detect_async: bool = False  # blazepose: newcomers' detection on a worker thread, merged on the next frame
     detector_nice: int = 0  # ... that thread's nice above the caller's (Linux): the frame's own work first
+    near_people: int = 3  # blazepose with a box detector and a `far` landmark model: the tallest this many get
+    # the main landmark model, the rest the far (lighter) one
     low_score: float = 0.2  # blazepose with a box detector: weaker detections that keep a tracked person
     reid_similarity: float = 0.7  # blazepose with a box detector: least colour similarity for a lost person's
     # id to be taken back by a detection near where they were (physpose.keypoints.boxtrack; 0: never)
@@ -92,7 +94,13 @@ class PoseResult:
 class KeypointEstimator:
     """Runs a pose model (and optionally a person detector) on RGB images, frame after frame."""
 
-    def __init__(self, pose: OnnxModel, detector: OnnxModel | None = None, config: EstimatorConfig | None = None):
+    def __init__(
+        self,
+        pose: OnnxModel,
+        detector: OnnxModel | None = None,
+        config: EstimatorConfig | None = None,
+        far: OnnxModel | None = None,
+    ):
         if pose.card.is_detector:
             raise KeypointsError(f"{pose.card.path} describes a {pose.card.decoder.type} detector, not a pose model")
         if detector is not None and not detector.card.is_detector:
@@ -122,7 +130,7 @@ class KeypointEstimator:
                 tracker = BoxTrackerConfig(
                     high_score=c.score_threshold, low_score=low, reid_similarity=c.reid_similarity
                 )
-                self.crowd = CrowdPose(self.blazepose, tracker)
+                self.crowd = CrowdPose(self.blazepose, tracker, far=far, near_people=c.near_people)
         elif detector is not None and detector.card.decoder.type == "blazepose_detector":
             raise KeypointsError(f"{detector.card.path}: the blazepose detector only works with a blazepose model")
         elif detector is not None and not pose.card.top_down:

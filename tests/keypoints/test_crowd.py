@@ -3,6 +3,7 @@ pipeline on renders and real footage."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import threading
@@ -289,3 +290,55 @@ def test_a_box_without_a_person_leaves_its_landmark_turn_to_the_next_tallest() -
 
     assert landmarked(1) == [1] * 10
     assert landmarked(0) == [0] + [1] * 9
+
+
+def test_the_people_after_the_nearest_get_the_far_landmark_model() -> None:
+    """With a far model (BlazePose lite), the near_people tallest landmarked get the main model and the rest
+    the far one: counted by each model's passes on the demo bag's walker (one person: near_people 1 gives the
+    main model only, 0 the lite one only); a far model of another input is refused."""
+    from physpose.bag import BagReader
+    from physpose.interfaces import decompress, deserialize
+    from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE
+
+    full = OnnxModel(ROOT / "models" / "blazepose" / "pose_landmark_full.yaml")
+    lite = OnnxModel(ROOT / "models" / "blazepose" / "pose_landmark_lite.yaml")
+    detector = OnnxModel(ROOT / DETECTOR_CARD)
+    assert lite.card.name == "blazepose-lite" and lite.card.input == full.card.input
+
+    def passes(near: int) -> tuple[int, int, int]:
+        counts = {"full": 0, "lite": 0}
+        for name, model in (("full", full), ("lite", lite)):
+            real = model.run
+
+            def counted(tensor: Any, real: Any = real, name: str = name) -> Any:
+                counts[name] += 1
+                return real(tensor)
+
+            model.run = counted  # type: ignore[method-assign]
+        config = EstimatorConfig(max_people=1, detect_every=1, score_threshold=DETECTOR_SCORE, near_people=near)
+        est = KeypointEstimator(full, detector, config, far=lite)
+        landmarked = 0
+        try:
+            with BagReader(ROOT / "recordings" / "demo_walk.mcap") as r:
+                for k, m in enumerate(r.messages(["/cam0/image_raw/compressed"])):
+                    image, _ = decompress(deserialize(m.data, "sensor_msgs/msg/CompressedImage"), "rgb8")
+                    landmarked += int((est(np.asarray(image)).keypoints[..., 2] > 0).any())
+                    if k == 9:
+                        break
+        finally:
+            est.close()
+            del full.run, lite.run  # the instances' own run again
+        return counts["full"], counts["lite"], landmarked
+
+    main_only, lite_only = passes(1), passes(0)
+    assert main_only[1] == 0 and main_only[0] >= 10 and main_only[2] >= 9
+    assert lite_only[0] == 0 and lite_only[1] >= 10 and lite_only[2] >= 9  # the walker found by lite too
+    from physpose.keypoints.crowd import CrowdPose
+
+    narrow = OnnxModel(ROOT / "models" / "blazepose" / "pose_landmark_lite.yaml")
+    narrow.card = dataclasses.replace(narrow.card, input=dataclasses.replace(narrow.card.input, width=192))
+    est = KeypointEstimator(full, detector, EstimatorConfig(max_people=1, score_threshold=DETECTOR_SCORE))
+    assert est.blazepose is not None
+    with pytest.raises(ValueError, match="same input"):
+        CrowdPose(est.blazepose, far=narrow)
+    est.close()
