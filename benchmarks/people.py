@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from physpose.keypoints import EstimatorConfig, KeypointEstimator, OnnxModel
-from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE, data_dir, share_dir
+from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE, FAR_LANDMARKS_CARD, NEAR_PEOPLE, data_dir, share_dir
 
 SIZES = ((640, 480), (1280, 720))
 
@@ -49,8 +49,11 @@ def run(frames: list[np.ndarray], people: int, sync: bool, fps: float, card: Pat
     models = share_dir() / "models"
     landmarks = OnnxModel(models / "blazepose" / "pose_landmark_full.yaml", 1)
     detector = OnnxModel(card, 1)
-    config = EstimatorConfig(detect_every=3, score_threshold=score, max_people=people, detect_async=not sync)
-    est = KeypointEstimator(landmarks, detector, config)
+    far = OnnxModel(models.parent / FAR_LANDMARKS_CARD, 1)  # the people after the NEAR_PEOPLE tallest, as launched
+    config = EstimatorConfig(
+        detect_every=3, score_threshold=score, max_people=people, detect_async=not sync, near_people=NEAR_PEOPLE
+    )
+    est = KeypointEstimator(landmarks, detector, config, far)
     spent, reported, landmarked = [], [], []
     start = time.perf_counter()
     try:

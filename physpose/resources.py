@@ -14,7 +14,16 @@ from pathlib import Path
 
 from physpose.errors import ResourceNotFound
 
-__all__ = ["DETECTOR_CARD", "DETECTOR_SCORE", "data_dir", "package_path", "sha256_file", "share_dir"]
+__all__ = [
+    "DETECTOR_CARD",
+    "DETECTOR_SCORE",
+    "FAR_LANDMARKS_CARD",
+    "NEAR_PEOPLE",
+    "data_dir",
+    "package_path",
+    "sha256_file",
+    "share_dir",
+]
 
 # The main launch's person detector (a card under the share folder) and its score threshold, chosen by
 # recall, IDF1 and MOTA on real footage (models/movenet/README.md): what launch/physpose.launch.yaml's
@@ -23,6 +32,9 @@ __all__ = ["DETECTOR_CARD", "DETECTOR_SCORE", "data_dir", "package_path", "sha25
 # benchmarks/people.py).
 DETECTOR_CARD = "models/movenet/movenet.yaml"
 DETECTOR_SCORE = 0.3
+# ... and the lighter landmark model it gives the people after the NEAR_PEOPLE tallest (models/blazepose/README.md)
+FAR_LANDMARKS_CARD = "models/blazepose/pose_landmark_lite.yaml"
+NEAR_PEOPLE = 3
 
 
 def share_dir() -> Path:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE
+from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE, FAR_LANDMARKS_CARD, NEAR_PEOPLE
 
 __all__ = [
     "HEIGHT_BINS",
@@ -125,6 +125,7 @@ class TrackingOptions:
     model: str = "models/blazepose/pose_landmark_full.yaml"
     detector: str | None = DETECTOR_CARD  # as the main launch; None: the landmark card's own
     config: dict[str, Any] = field(default_factory=dict)  # EstimatorConfig overrides
+    far_model: str = FAR_LANDMARKS_CARD  # the landmarks of the people after the NEAR_PEOPLE tallest ('': none)
     iou: float = 0.5
     max_frames: int | None = None
     mosaic: bool = False  # each frame as half_size_mosaic of itself, the ground truth moved with it
@@ -152,11 +153,15 @@ def main_launch_estimator(o: TrackingOptions) -> Any:
         "score_threshold": DETECTOR_SCORE,
         "max_people": 8,
         "detect_async": False,
+        "near_people": NEAR_PEOPLE,
     }
+    far = None
     if o.detector is None:  # BlazePose's own detector, as launched before the crowd detector
         settings = {"detect_every": 10, "max_people": 8, "detect_async": False}
+    elif o.far_model:  # the lighter landmarks for the people after the nearest
+        far = OnnxModel(o.far_model if Path(o.far_model).is_absolute() else share_dir() / o.far_model)
     settings |= dict(o.config)
-    return KeypointEstimator(pose, detector, EstimatorConfig(**settings))
+    return KeypointEstimator(pose, detector, EstimatorConfig(**settings), far)
 
 
 def evaluate_tracking(o: TrackingOptions) -> dict[str, Any]:

@@ -71,10 +71,13 @@ def test_the_whole_graph_takes_cam0_from_a_live_camera_or_an_oak() -> None:
 
 def test_the_main_launch_runs_the_person_detector_that_the_measurements_name() -> None:
     """`eval tracking`, `eval keypoints`, `calibrate ground --people` and benchmarks/people.py measure "as the
-    main launch does" through physpose.resources.DETECTOR_CARD / DETECTOR_SCORE: the launch must name them."""
-    from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE, share_dir
+    main launch does" through physpose.resources.DETECTOR_CARD / DETECTOR_SCORE (and FAR_LANDMARKS_CARD /
+    NEAR_PEOPLE): the launch must name them."""
+    from physpose.resources import DETECTOR_CARD, DETECTOR_SCORE, FAR_LANDMARKS_CARD, NEAR_PEOPLE, share_dir
 
     d = parse_launch_file(LAUNCH / "physpose.launch.yaml")
     (keypoints,) = [n for p in d.processes for n in p.nodes if n.name == "keypoints"]
     assert Path(keypoints.parameters["detector"]).resolve() == (share_dir() / DETECTOR_CARD).resolve()
     assert keypoints.parameters["score_threshold"] == DETECTOR_SCORE
+    assert Path(keypoints.parameters["far_model"]).resolve() == (share_dir() / FAR_LANDMARKS_CARD).resolve()
+    assert keypoints.parameters["near_people"] == NEAR_PEOPLE
