@@ -131,6 +131,7 @@ class Node:
         self.callback_wall_ns = 0
         self.callbacks = 0
         self._lost: dict[Subscription, tuple[int, int]] = {}  # (dropped, undecodable) last checked
+        self._startup_drops: dict[Subscription, int] = {}  # dropped before the first check (starting up)
         self._status_pub: Publisher | None = None
         self._clock = Clock(sim=self._declare(USE_SIM_TIME_PARAM))
         if self._clock.sim:
@@ -286,6 +287,7 @@ class Node:
         if sub in self.subscriptions:
             self.subscriptions.remove(sub)
         self._lost.pop(sub, None)
+        self._startup_drops.pop(sub, None)
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
         timer = Timer(self._clock, round(period_s * 1e9), callback)
@@ -384,9 +386,13 @@ class Node:
 
         A queue of depth 1 ("latest only": LATEST, SENSOR_DATA.with_depth(1), /clock) that drops its older
         message is doing what it was asked, so its drops are only counted (`dropped` in /diagnostics);
-        its undecodable payloads are still reported."""
+        its undecodable payloads are still reported. What a queue drops before the node's first check (a
+        live camera's frames, another process's outputs, while this process was still building its nodes and
+        loading their models) is counted too, not warned about: what counts is what it drops once running."""
         for sub in self.subscriptions:
-            counts = (sub.dropped, sub.decode_errors)
+            if sub not in self._startup_drops:
+                self._startup_drops[sub] = sub.dropped
+            counts = (sub.dropped - self._startup_drops.get(sub, 0), sub.decode_errors)
             before = self._lost.get(sub, (0, 0))
             if counts == before:
                 continue

@@ -37,11 +37,12 @@ def test_queue_drops_are_logged_and_reported(context: Context, caplog: pytest.Lo
     got: list[Any] = []
     slow.create_subscription("std_msgs/msg/String", "/fast", got.append, QoS(depth=2))
     pub = Node("talker", NodeOptions(context=context)).create_publisher("std_msgs/msg/String", "/fast")
-    for i in range(10):
-        pub.publish(String(data=str(i)))
     ex = SingleThreadedExecutor()
     ex.add_node(slow)
     ex.add_node(monitor)
+    ex.spin_until_idle()  # running: what the queue drops from now on is a loss
+    for i in range(10):
+        pub.publish(String(data=str(i)))
     with caplog.at_level(logging.WARNING):
         ex.spin_until_idle()
     assert [m.data for m in got] == ["8", "9"]
@@ -73,13 +74,14 @@ def test_a_latest_only_queue_drops_without_a_warning(context: Context, caplog: p
     talker = Node("talker", NodeOptions(context=context))
     pubs = [talker.create_publisher("std_msgs/msg/String", t) for t in ("/info", "/latest", "/deep")]
     clock = talker.create_publisher("rosgraph_msgs/msg/Clock", "/clock")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    ex.add_node(monitor)
+    ex.spin_until_idle()  # running (drops before the first check are a start-up's, not warned)
     for i in range(10):
         for pub in pubs:
             pub.publish(String(data=str(i)))
         clock.publish(msg_class("rosgraph_msgs/msg/Clock")(clock=time_from_ns((i + 1) * 10**9)))
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    ex.add_node(monitor)
     with caplog.at_level(logging.WARNING):
         ex.spin_until_idle()
     assert latest.dropped == 9 and reliable.dropped == 9 and deep.dropped == 8
@@ -161,3 +163,33 @@ def test_bag_play_lockstep_summary_names_undecodable_inputs(tmp_path: Path, proc
     result = processes.run("bag", "play", str(bag), "--lockstep", "--graph", str(graph), "-o", str(tmp_path / "o.mcap"))
     assert "0 callback errors, 1 undecodable messages, 0 dropped" in result.stdout, result.stdout + result.stderr
     assert result.returncode == 1
+
+
+def test_a_sensor_streams_backlog_before_the_first_spin_is_counted_not_warned(
+    context: Context, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A live camera's frames that overflow a queue while its process is still building nodes (before the
+    node's first check) are counted, not warned about; what it drops once running is warned as any loss (the
+    first, then every 100th)."""
+    node = Node("slow", NodeOptions(context=context))
+    reports: list[Any] = []
+    monitor = Node("monitor", NodeOptions(context=context))
+    monitor.create_subscription("physpose_msgs/msg/NodeStatus", "/node_status", reports.append, QoS(depth=100))
+    camera = node.create_subscription("std_msgs/msg/String", "/camera", lambda m: None, SENSOR_DATA.with_depth(3))
+    talker = Node("talker", NodeOptions(context=context))
+    pub = talker.create_publisher("std_msgs/msg/String", "/camera", SENSOR_DATA)
+    for i in range(10):
+        pub.publish(String(data=str(i)))
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    ex.add_node(monitor)
+    with caplog.at_level(logging.WARNING):
+        ex.spin_until_idle()
+        assert camera.dropped == 7 and node.messages_lost[0] == 7
+        assert "/camera lost" not in caplog.text and statuses(reports, "/camera") == []
+        for i in range(5):  # running now: a burst the callback cannot keep up with
+            pub.publish(String(data=str(i)))
+        ex.spin_until_idle()
+    assert camera.dropped == 9
+    assert "subscription /camera lost messages: 2 dropped (queue depth 3)" in caplog.text
+    assert [f["dropped"] for f in statuses(reports, "/camera")] == ["2"]
