@@ -1,6 +1,7 @@
 """ms per frame of third-person body estimation for 1, 3 and 5 people: keypoints, fit, simulation, latency.
 
-Generates a short third-person sequence (the humanoid walking a turn, one fixed 320x240 camera), then for
+Generates a short third-person sequence (the humanoid walking a turn, one fixed camera of each of --sizes,
+320x240 by default), then for
 N people per frame:
 - keypoints: BlazePose (models/blazepose/pose_landmark_full.yaml, one onnxruntime thread per model) on the
   rendered frame (the person about 100 px tall), detector every 10th frame (in that frame, or on a worker
@@ -20,7 +21,8 @@ Medians and p99 over the frames after the first 5, with ratios against 1 person.
 to 2 cores (the development machine has 2).
 
     .venv/bin/python benchmarks/body.py [--motion walker/turn_right0] [--seconds 4] [--people 1 3 5]
-                                        [--policy default|none|FOLDER] [--tracker DIR]
+                                        [--sizes 320x240 640x480 1280x720] [--policy default|none|FOLDER]
+                                        [--tracker DIR]
 """
 
 from __future__ import annotations
@@ -50,10 +52,13 @@ SKIP = 5
 SHIFT_PX = 50.0  # sideways offset between copies of the person in the fitted image
 
 
-def _sequence(motion: str, seconds: float, out: Path) -> tuple[list[np.ndarray], CameraCalibration, Any, list[int]]:
-    generate(
-        GenerateOptions(motion, cameras=("third",), seconds=seconds, seed=2000, overwrite=True), out, progress=None
+def _sequence(
+    motion: str, seconds: float, out: Path, size: tuple[int, int] = (320, 240)
+) -> tuple[list[np.ndarray], CameraCalibration, Any, list[int]]:
+    options = GenerateOptions(
+        motion, cameras=("third",), seconds=seconds, seed=2000, overwrite=True, width=size[0], height=size[1]
     )
+    generate(options, out, progress=None)
     arrays = np.load(out.with_suffix(".npz"), allow_pickle=False)
     images, stamps, cal = [], [], None
     with BagReader(out) as r:
@@ -144,6 +149,12 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--people", type=int, nargs="+", default=[1, 3, 5])
     ap.add_argument(
+        "--sizes",
+        nargs="+",
+        default=["320x240"],
+        help="camera sizes WxH rendered (e.g. 640x480 1280x720: the same camera, more pixels); a table each",
+    )
+    ap.add_argument(
         "--threads",
         type=int,
         nargs="+",
@@ -171,8 +182,19 @@ def main() -> None:
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > 2:
         os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:2])
+    try:
+        sizes = [tuple(int(v) for v in text.lower().split("x")) for text in args.sizes]
+    except ValueError:
+        ap.error(f"--sizes takes WIDTHxHEIGHT values, e.g. 640x480 (got {args.sizes})")
+    for size in sizes:
+        if len(size) != 2 or min(size) <= 0:
+            ap.error(f"--sizes: {size} is not a width and a height")
+        _size(args, (size[0], size[1]))
+
+
+def _size(args: argparse.Namespace, size: tuple[int, int]) -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        images, cal, ground, stamps = _sequence(args.motion, args.seconds, Path(tmp) / "seq.mcap")
+        images, cal, ground, stamps = _sequence(args.motion, args.seconds, Path(tmp) / "seq.mcap", size)
     print(f"{args.motion}, {len(images)} frames at {cal.width}x{cal.height}; cores: {len(os.sched_getaffinity(0))}\n")
     policy = None if args.policy == "none" else args.policy
     for threads in args.threads:
