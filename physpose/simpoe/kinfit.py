@@ -173,9 +173,15 @@ class KinematicFit:
         self._hi = humanoid.jnt_range[:, 1].copy()
         self._rest = m.qpos0[self._hq].copy()
         self._foot_bodies = np.array([m.geom_bodyid[g] for g in humanoid.foot_geom_ids])
+        self._foot_geoms = np.asarray(humanoid.foot_geom_ids, dtype=np.intp)
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+        self._corner_offsets = signs[None] * m.geom_size[self._foot_geoms][:, None, :]  # (2, 8, 3), geom frame
         self._jacp = np.zeros((3, m.nv))
         self._prior_weights = np.full(m.nv, self.settings.prior_weight)
         self._prior_weights[:3] = self.settings.prior_position_weight
+        self._prior_jacobian = np.diag(self._prior_weights)  # the prior's residual is linear in the tangent
+        self._rest_jacobian = np.zeros((len(self._hd), m.nv))  # ... and the rest pull's, per unit weight
+        self._rest_jacobian[np.arange(len(self._hd)), self._hd] = 1.0
         self.previous: Array | None = None
         self._before: Array | None = None  # the frame before `previous`
         self._quiet = 0  # frames left without a fresh try (restart_backoff)
@@ -394,7 +400,8 @@ class KinematicFit:
     # ---- the least-squares problem ---------------------------------------------------------------
 
     def _terms(self, q: Array, frame: _Frame, *, jacobian: bool) -> tuple[Array, Array | None, float]:
-        """Stacked residuals (px), their Jacobian in the tangent space (nv columns) and the cost."""
+        """Stacked residuals (px), their Jacobian in the tangent space (nv columns) and the cost; without
+        the Jacobian only the cost (the residuals come back empty: what a trial step is judged by)."""
         m, d, s = self.model, self.data, self.settings
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
@@ -412,14 +419,14 @@ class KinematicFit:
             n = cam[used, :2] / z[:, None]
             uv = n @ self._k2.T + self._c
             e = uv - frame.uv[used]
-            dist = np.linalg.norm(e, axis=1)
+            dist = np.hypot(e[:, 0], e[:, 1])
             c = frame.conf[used]
             hub = s.huber_px
             robust = np.where(dist <= hub, 1.0, hub / np.maximum(dist, 1e-12))
             cost += float(np.sum(c * np.where(dist <= hub, dist**2, 2.0 * hub * dist - hub**2)))
-            sw = np.sqrt(c * robust)
-            rows.append((sw[:, None] * e).reshape(-1))
             if jacobian:
+                sw = np.sqrt(c * robust)
+                rows.append((sw[:, None] * e).reshape(-1))
                 jp = self._point_jacobians(x, used)  # (U, 3, nv), ground frame
                 dn = np.zeros((used.size, 2, 3))  # d normalised / d optical point
                 dn[:, 0, 0] = dn[:, 1, 1] = 1.0
@@ -432,41 +439,47 @@ class KinematicFit:
             if ok.size:
                 w = s.landmark_weight
                 r = w * (cam[ok] - frame.landmarks[ok])
-                rows.append(r.reshape(-1))
                 cost += float(np.sum(r**2))
                 if jacobian:
+                    rows.append(r.reshape(-1))
                     jl = w * np.einsum("ab,ubn->uan", self._r.T, self._point_jacobians(x, ok))
                     jacs.append(jl.reshape(-1, nv))
         if frame.prev is not None:
             diff = np.zeros(nv)
             mujoco.mj_differentiatePos(m, diff, 1.0, frame.prev, q)
             r = self._prior_weights * diff
-            rows.append(r)
             cost += float(r @ r)
             if jacobian:
-                jacs.append(np.diag(self._prior_weights))
+                rows.append(r)
+                jacs.append(self._prior_jacobian)
         rest = frame.rest
         if rest > 0:
             r = rest * (q[self._hq] - self._rest)
-            rows.append(r)
             cost += float(r @ r)
             if jacobian:
-                jr = np.zeros((len(self._hd), nv))
-                jr[np.arange(len(self._hd)), self._hd] = rest
-                jacs.append(jr)
+                rows.append(r)
+                jacs.append(rest * self._rest_jacobian)
         if s.ground and s.ground_weight > 0:
-            corners = self.humanoid.foot_corners(d)  # (2, 8, 3)
+            corners = self._foot_corners(d)  # (2, 8, 3), as Humanoid.foot_corners
             f, c8 = np.unravel_index(int(np.argmin(corners[..., 2])), corners.shape[:2])
             point = corners[f, c8]
             r = np.array([s.ground_weight * point[2]])
-            rows.append(r)
             cost += float(r @ r)
             if jacobian:
+                rows.append(r)
                 mujoco.mj_jac(m, d, self._jacp, None, point, int(self._foot_bodies[f]))
                 jacs.append(s.ground_weight * self._jacp[2:3].copy())
         res = np.concatenate(rows) if rows else np.zeros(0)
         jac = np.vstack(jacs) if jacobian and jacs else (np.zeros((0, nv)) if jacobian else None)
         return res, jac, cost
+
+    def _foot_corners(self, d: mujoco.MjData) -> Array:
+        """World positions of the foot boxes' corners (2, 8, 3): Humanoid.foot_corners with the corners'
+        offsets computed once (the fit asks for them at every evaluation)."""
+        rot = d.geom_xmat[self._foot_geoms].reshape(-1, 3, 3)
+        return np.asarray(
+            d.geom_xpos[self._foot_geoms][:, None, :] + np.einsum("gcj,gij->gci", self._corner_offsets, rot)
+        )
 
     def _point_jacobians(self, x: Array, rows: NDArray[np.intp]) -> Array:
         """(len(rows), 3, nv) translational Jacobians of the keypoint points x[rows] (after mj_comPos)."""
