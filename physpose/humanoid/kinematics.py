@@ -12,11 +12,13 @@ __all__ = ["body_positions", "foot_corner_positions", "forward_kinematics", "low
 
 
 def forward_kinematics(
-    humanoid: Humanoid, qpos: NDArray[np.float64]
+    humanoid: Humanoid, qpos: NDArray[np.float64], data: mujoco.MjData | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Per frame: the 15 joint positions (T, 15, 3), body rotations (T, 15, 3, 3) and keypoint sites (T, S, 3)."""
+    """Per frame: the 15 joint positions (T, 15, 3), body rotations (T, 15, 3, 3) and keypoint sites (T, S, 3).
+    `data`: an MjData of the humanoid's model to compute them in (its state is overwritten; making one
+    costs more than the kinematics of a frame, which matters to a caller at every control step)."""
     m = humanoid.model
-    d = mujoco.MjData(m)
+    d = mujoco.MjData(m) if data is None else data
     qpos = np.atleast_2d(qpos)
     ids = humanoid.body_ids
     sites = humanoid.site_ids
@@ -32,9 +34,12 @@ def forward_kinematics(
     return pos, rot, site_pos
 
 
-def body_positions(humanoid: Humanoid, qpos: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The 15 joint (body origin) positions per frame, (T, 15, 3): the joints of MPJPE."""
-    return forward_kinematics(humanoid, qpos)[0]
+def body_positions(
+    humanoid: Humanoid, qpos: NDArray[np.float64], data: mujoco.MjData | None = None
+) -> NDArray[np.float64]:
+    """The 15 joint (body origin) positions per frame, (T, 15, 3): the joints of MPJPE (`data`: as in
+    forward_kinematics)."""
+    return forward_kinematics(humanoid, qpos, data)[0]
 
 
 def _geom_lowest(m: mujoco.MjModel, d: mujoco.MjData, skip: int) -> float:

@@ -520,7 +520,7 @@ class BodyEstimator:
         waiting = not person.started and not person.fits  # no velocity yet: the humanoid starts on the next fit
         if person.physics is None or person.env is None or person.expert is None or waiting:
             qpos, qvel = q_fit.copy(), v_fit.copy()
-            bodies = body_positions(person.fit.humanoid, q_fit[None])[0]
+            bodies = body_positions(person.fit.humanoid, q_fit[None], person.scratch)[0]
         else:
             ph = person.physics
             step_ns = round(ph.humanoid.control_dt * 1e9)
@@ -636,8 +636,8 @@ class BodyEstimator:
         too far from the fit's), or None."""
         assert person.physics is not None
         ph = person.physics
-        fit_bodies = body_positions(ph.humanoid, q_fit[None])[0]
-        goal_bodies = fit_bodies if q_goal is None else body_positions(ph.humanoid, q_goal[None])[0]
+        fit_bodies = body_positions(ph.humanoid, q_fit[None], person.scratch)[0]
+        goal_bodies = fit_bodies if q_goal is None else body_positions(ph.humanoid, q_goal[None], person.scratch)[0]
         sim_bodies = ph.body_positions()
         if not np.all(np.isfinite(sim_bodies)):
             return "diverged"
