@@ -49,7 +49,7 @@ def run(frames: list[np.ndarray], people: int, sync: bool, fps: float, card: Pat
     models = share_dir() / "models"
     landmarks = OnnxModel(models / "blazepose" / "pose_landmark_full.yaml", 1)
     detector = OnnxModel(card, 1)
-    far = OnnxModel(models.parent / FAR_LANDMARKS_CARD, 1)  # the people after the NEAR_PEOPLE tallest, as launched
+    far = OnnxModel(share_dir() / FAR_LANDMARKS_CARD, 1)  # the people after the NEAR_PEOPLE tallest, as launched
     config = EstimatorConfig(
         detect_every=3, score_threshold=score, max_people=people, detect_async=not sync, near_people=NEAR_PEOPLE
     )

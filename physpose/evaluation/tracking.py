@@ -135,15 +135,10 @@ class TrackingOptions:
 def main_launch_estimator(o: TrackingOptions) -> Any:
     """The keypoint estimator as launch/physpose.launch.yaml configures it (the detector in the frame)."""
     from physpose.keypoints import EstimatorConfig, KeypointEstimator, OnnxModel
-    from physpose.resources import share_dir
+    from physpose.resources import package_path
 
-    path = Path(o.model)
-    if not path.is_absolute() and not path.exists():
-        path = share_dir() / path
-    pose = OnnxModel(path)
-    det_path: str | Path | None = o.detector or pose.card.decoder.detector
-    if o.detector and not Path(o.detector).is_absolute() and not Path(o.detector).exists():
-        det_path = share_dir() / o.detector
+    pose = OnnxModel(package_path(o.model))
+    det_path = package_path(o.detector) if o.detector else pose.card.decoder.detector
     detector = OnnxModel(det_path) if det_path else None
     # launch/physpose.launch.yaml's keypoints node (its detector every 3rd frame), the detector in the frame:
     # the node runs it on a worker thread and merges it when it is done, which offline (frames as fast as
@@ -159,7 +154,7 @@ def main_launch_estimator(o: TrackingOptions) -> Any:
     if o.detector is None:  # BlazePose's own detector, as launched before the crowd detector
         settings = {"detect_every": 10, "max_people": 8, "detect_async": False}
     elif o.far_model:  # the lighter landmarks for the people after the nearest
-        far = OnnxModel(o.far_model if Path(o.far_model).is_absolute() else share_dir() / o.far_model)
+        far = OnnxModel(package_path(o.far_model))
     settings |= dict(o.config)
     return KeypointEstimator(pose, detector, EstimatorConfig(**settings), far)
 

@@ -118,6 +118,8 @@ class Humanoid:
         self.body_ids = np.array([m.body(n).id for n in BODY_NAMES])
         self.end_effector_ids = np.array([m.body(n).id for n in END_EFFECTORS])
         self.foot_geom_ids = np.array([m.geom(n).id for n in FOOT_GEOMS])
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+        self._corner_offsets = signs[None] * m.geom_size[self.foot_geom_ids][:, None, :]  # (2, 8, 3), geom frames
         self.floor_id = m.geom("floor").id if self.scene else -1
         self.mass = float(m.body_subtreemass[1])
         self.weight = self.mass * float(np.linalg.norm(m.opt.gravity))
@@ -152,9 +154,6 @@ class Humanoid:
     def foot_corners(self, data: mujoco.MjData | None = None) -> NDArray[np.float64]:
         """World positions of the 8 corners of each foot box, shape (2, 8, 3)."""
         d = self.data if data is None else data
-        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-        out = np.empty((len(self.foot_geom_ids), 8, 3))
-        for k, g in enumerate(self.foot_geom_ids):
-            half = self.model.geom_size[g]
-            out[k] = d.geom_xpos[g] + (signs * half) @ d.geom_xmat[g].reshape(3, 3).T
-        return out
+        g = self.foot_geom_ids
+        rot = d.geom_xmat[g].reshape(-1, 3, 3)
+        return np.asarray(d.geom_xpos[g][:, None, :] + np.einsum("gcj,gij->gci", self._corner_offsets, rot))

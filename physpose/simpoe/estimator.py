@@ -32,8 +32,7 @@ People come by track id. Each id keeps its KinematicFit and its humanoid until i
 `timeout_s`; at most `max_people` are followed at once: the nearest (`nearest_people`: the tallest in the
 picture, a person already followed keeping their place unless a newcomer is `keep_nearer` times as tall;
 one outranked is dropped at once, and so is one not in the frame whose place someone in it needs), the
-rest of the frame's people left without a body. A stamp that goes
-backwards forgets everyone.
+rest of the frame's people left without a body. A stamp that goes backwards forgets everyone.
 
 With a learned SimPoE policy (`policy`: a model folder, physpose.simpoe.policy), the fit is first refined
 by the refinement unit (n iterations, `refine`), the expert drives toward the refined pose, and the control

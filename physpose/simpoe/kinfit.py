@@ -173,9 +173,6 @@ class KinematicFit:
         self._hi = humanoid.jnt_range[:, 1].copy()
         self._rest = m.qpos0[self._hq].copy()
         self._foot_bodies = np.array([m.geom_bodyid[g] for g in humanoid.foot_geom_ids])
-        self._foot_geoms = np.asarray(humanoid.foot_geom_ids, dtype=np.intp)
-        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-        self._corner_offsets = signs[None] * m.geom_size[self._foot_geoms][:, None, :]  # (2, 8, 3), geom frame
         self._jacp = np.zeros((3, m.nv))
         self._prior_weights = np.full(m.nv, self.settings.prior_weight)
         self._prior_weights[:3] = self.settings.prior_position_weight
@@ -460,7 +457,7 @@ class KinematicFit:
                 rows.append(r)
                 jacs.append(rest * self._rest_jacobian)
         if s.ground and s.ground_weight > 0:
-            corners = self._foot_corners(d)  # (2, 8, 3), as Humanoid.foot_corners
+            corners = self.humanoid.foot_corners(d)  # (2, 8, 3)
             f, c8 = np.unravel_index(int(np.argmin(corners[..., 2])), corners.shape[:2])
             point = corners[f, c8]
             r = np.array([s.ground_weight * point[2]])
@@ -472,14 +469,6 @@ class KinematicFit:
         res = np.concatenate(rows) if rows else np.zeros(0)
         jac = np.vstack(jacs) if jacobian and jacs else (np.zeros((0, nv)) if jacobian else None)
         return res, jac, cost
-
-    def _foot_corners(self, d: mujoco.MjData) -> Array:
-        """World positions of the foot boxes' corners (2, 8, 3): Humanoid.foot_corners with the corners'
-        offsets computed once (the fit asks for them at every evaluation)."""
-        rot = d.geom_xmat[self._foot_geoms].reshape(-1, 3, 3)
-        return np.asarray(
-            d.geom_xpos[self._foot_geoms][:, None, :] + np.einsum("gcj,gij->gci", self._corner_offsets, rot)
-        )
 
     def _point_jacobians(self, x: Array, rows: NDArray[np.intp]) -> Array:
         """(len(rows), 3, nv) translational Jacobians of the keypoint points x[rows] (after mj_comPos)."""
