@@ -49,7 +49,11 @@ class EgoPoseParams:
     input: str = param(
         "flow", "flow: OpticalFlow on optical_flow; image: compute the flow here from image", choices=("flow", "image")
     )
-    mode: str = param("policy", "estimator (posereg: the kinematic baseline)", choices=ESTIMATOR_MODES)
+    mode: str = param(
+        "policy",
+        "estimator (posereg: the kinematic baseline; tracked: PoseReg followed by the body tracker)",
+        choices=ESTIMATOR_MODES,
+    )
     fail_safe: str = param("value", "fail-safe", choices=FAIL_SAFE_MODES)
     kappa: float = param(
         0.0,
@@ -181,7 +185,7 @@ class EgoPoseNode(Node):
     def _publish_pose(self, e: EgoEstimate) -> None:
         start = time.perf_counter()
         h = self.estimator.h
-        bodies = self.estimator.physics.body_positions()
+        bodies = e.bodies
         self._pose_pub.publish(
             human_pose(
                 e.stamp_ns,

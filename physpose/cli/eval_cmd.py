@@ -89,7 +89,8 @@ def add_parser(subparsers: Any) -> None:
         "ego",
         help="EgoPose on rendered egocentric sequences: thesis Table 7.1 rows and forecasting horizons",
         description="Renders each motion (seeded), runs image_decoder -> optical_flow -> ego_pose in lockstep for "
-        "each variant (value fail-safe, none, naive, PoseReg) and prints a markdown table (mean ± std over seeds).",
+        "each variant (value fail-safe, none, naive, PoseReg, PoseReg tracked physically) and prints a markdown "
+        "table (mean ± std over seeds).",
     )
     e.add_argument("--motions", nargs="+", default=[], help="motion files or clip names (default: the test sequences)")
     e.add_argument(

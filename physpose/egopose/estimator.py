@@ -13,13 +13,18 @@ regressor too.
 
 `mode="posereg"` is the PoseReg baseline of thesis Table 7.1: the regressor's state every frame, with the
 root's heading-frame velocities integrated for position and heading; no physics.
+
+`mode="tracked"`: that kinematic estimate followed physically by the body tracker of the third-person
+estimator (physpose.simpoe.estimator.BodyEstimator.follower: the same expert, filters, residual bound and
+failure checks as SimPoE's physics; issue 25's "physical estimate from the kinematic one"); a failing step
+resets the humanoid onto the kinematic estimate (a teleport, counted in `resets`).
 """
 
 from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,11 +36,19 @@ from physpose.humanoid.env import Environment, Physics, PhysicsState
 from physpose.humanoid.features import state_features, state_from_features
 from physpose.humanoid.tasks import FreeTask
 from physpose.policies.failsafe import FailSafe
+from physpose.simpoe.estimator import BodyEstimator, BodySettings
 
-__all__ = ["ESTIMATOR_MODES", "EgoEstimate", "EgoEstimator", "StageTimes"]
+__all__ = ["ESTIMATOR_MODES", "TRACKED", "EgoEstimate", "EgoEstimator", "StageTimes"]
 
 Array = NDArray[np.float64]
-ESTIMATOR_MODES = ("policy", "posereg")
+ESTIMATOR_MODES = ("policy", "posereg", "tracked")
+# the body tracker's settings in tracked mode: PoseReg's joint angles filtered at 0.5 before the body follows
+# them, and the root's heading and place followed at 4 and 2 rad/s instead of the third-person estimator's 8:
+# PoseReg's place and heading are dead reckoning (its velocities integrated), not a measurement the body
+# should be pulled to. Chosen on val (seeds 0 1 2; models/egopose/README.md): MPJPE 87.8 mm and 4.1 teleports
+# a minute, against 108.9 and 16.3 with the third-person gains (8 8 8) and 91.8 and 4.8 with the clip
+# tracker's (8 2 1)
+TRACKED = BodySettings(joint_smoothing=0.5, expert=BodySettings().expert.with_root_gains((8.0, 4.0, 2.0)))
 
 
 @dataclass(frozen=True)
@@ -50,6 +63,7 @@ class EgoEstimate:
     residual: Array  # (6,) the residual of the step into this state
     failing: bool  # the value is below the fail-safe's threshold (the state looks like a fall)
     initialized: bool  # this frame (re)started from the regressor
+    bodies: Array  # (15, 3) world positions of the estimate's bodies (HUMANOID_BODIES order)
 
 
 @dataclass
@@ -89,6 +103,9 @@ class EgoEstimator:
         self.state_history: deque[Array] = deque(maxlen=self.card.forecast_context_frames)
         self._pending: deque[tuple[int, int, NDArray[np.float32], Array]] = deque()
         self.times = StageTimes()
+        self.follower: BodyEstimator | None = None  # tracked: the body tracker (its own humanoid and world)
+        if mode == "tracked":
+            self.follower = BodyEstimator.follower(replace(TRACKED, bound=self.card.bound))
         self.reset_stream()
 
     def reset_stream(self) -> None:
@@ -98,6 +115,8 @@ class EgoEstimator:
         self.state_history.clear()
         self._initialized = False
         self.stream_frames = 0  # frames since the stream (re)started
+        if self.follower is not None:
+            self.follower.clear()
 
     def _place(self) -> tuple[Array, float]:
         q = self.physics.qpos
@@ -129,15 +148,10 @@ class EgoEstimator:
         residual = np.zeros(6)
         fired = initialized = False
         value = 0.0
+        if self.mode == "tracked":
+            return self._tracked(frame, stamp, video_then)
         if self.mode == "posereg":
-            xy, yaw = self._place()
-            if self._initialized:  # integrate the root's heading-frame velocities over the frame
-                dt = 1.0 / self.card.fps
-                xy = xy + dt * (quat.rotate_z(yaw) @ video_then[33:36])[:2]
-                yaw = yaw + dt * float(video_then[38])
-            initialized = not self._initialized
-            ph.reset(*state_from_features(self.h, video_then, xy, yaw))
-            self._initialized = True
+            initialized = self._regressed(video_then)
         elif not self._initialized:
             ph.reset(*state_from_features(self.h, video_then, *self._place()))
             self.controller.reset()
@@ -175,6 +189,39 @@ class EgoEstimator:
             residual,
             self.fail_safe.low(value),
             initialized,
+            ph.body_positions(),
+        )
+
+    def _regressed(self, video_then: Array) -> bool:
+        """PoseReg's estimate put on self.physics: the regressor's state, its root's heading-frame velocities
+        integrated over the frame for position and heading; True when this frame (re)started the stream."""
+        xy, yaw = self._place()
+        if self._initialized:
+            dt = 1.0 / self.card.fps
+            xy = xy + dt * (quat.rotate_z(yaw) @ video_then[33:36])[:2]
+            yaw = yaw + dt * float(video_then[38])
+        initialized = not self._initialized
+        self.physics.reset(*state_from_features(self.h, video_then, xy, yaw))
+        self._initialized = True
+        return initialized
+
+    def _tracked(self, frame: int, stamp: int, video_then: Array) -> EgoEstimate:
+        """PoseReg's estimate (on self.physics, as in posereg mode), followed by the body tracker."""
+        assert self.follower is not None
+        ph = self.physics
+        initialized = self._regressed(video_then)
+        t0 = time.perf_counter()
+        est = self.follower.follow(stamp, {0: ph.qpos.copy()}).get(0)
+        self.times.simulation.append(time.perf_counter() - t0)
+        if est is None:  # nothing usable (a non-finite estimate, none before it): the kinematic estimate
+            qpos, qvel, bodies = ph.qpos.copy(), ph.qvel.copy(), ph.body_positions()
+            residual, failing = np.zeros(6), False
+        else:
+            qpos, qvel, bodies, residual, failing = est.qpos, est.qvel, est.bodies, est.residual, est.failing
+            self.resets = est.resets
+        self.state_history.append(state_features(self.h, qpos, qvel))
+        return EgoEstimate(
+            frame, stamp, qpos, qvel, 0.0, failing, self.resets, residual, failing, initialized, bodies.copy()
         )
 
     def snapshot(self) -> tuple[PhysicsState, int, Array] | None:

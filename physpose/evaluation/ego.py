@@ -4,7 +4,9 @@ For each motion (a test sequence of physpose.egopose.sequences, or any motion fi
 sequence is rendered (`physpose sim generate`, the seed picks the room and its lights), its images go
 through the image_decoder and optical_flow nodes in a lockstep replay, and the flow through the ego_pose
 node once per variant (thesis Table 7.1's rows): this method (value fail-safe), without fail-safe, the
-naive fail-safe, and PoseReg (the state regressor with integrated root velocities, no physics). Each
+naive fail-safe, PoseReg (the state regressor with integrated root velocities, no physics) and PoseReg
+tracked physically (that estimate followed by the third-person estimator's body tracker; its N_reset are
+that tracker's resets, teleports onto PoseReg's pose). Each
 estimate is compared with the ground truth at the same stamp; frames of failing ground truth are left
 out. Beside them, the trivial baselines (`BASELINES`): the training set's mean pose and the standing pose,
 each held for the whole sequence; and an upper bound (`HEAD_BOUND`, physpose.egopose.head_bound): the body
@@ -50,6 +52,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "EgoPose, no fail-safe": {"fail_safe": "off"},
     "EgoPose, naive fail-safe": {"fail_safe": "naive"},
     "PoseReg": {"mode": "posereg"},
+    "PoseReg, tracked physically": {"mode": "tracked"},  # the body tracker of physpose.simpoe following PoseReg
 }
 # trivial baselines: one pose held for the whole sequence (no video read at all)
 BASELINES = ("mean pose (training set)", "standing pose")
@@ -299,6 +302,7 @@ def _metrics(est: _Run, gt: _Run, physics: bool) -> dict[str, float]:
         "E_vel": M.velocity_error(p, g, 1 / fps),
         "A_accl": M.average_acceleration(joints, 1 / fps),
         "N_reset": float(est.fail_safe.sum()),
+        "teleports_per_min": float(est.fail_safe[ei].sum()) / minutes,  # resets onto the estimate, per minute
         "falls": float(M.number_of_resets(down)),
         # falls judged apart from any fail-safe's trigger, per minute of sequence
         "falls_per_min": float(M.number_of_resets(fallen.astype(np.float64))) / minutes,
@@ -535,10 +539,10 @@ def markdown(results: dict[str, Any]) -> str:
         f"Estimation ({len(results['sequences'])} sequence runs, {n} run(s) of model and render seed; "
         "mean ± std over runs):",
         "",
-        "| method | E_pose | E_vel (/s) | A_accl (rad/s²) | N_reset | head below 0.9 m | falls/min | MPJPE (mm) "
-        "| foot sliding (mm) | ground penetration (mm) | residual force mean / p95 / max (BW) "
+        "| method | E_pose | E_vel (/s) | A_accl (rad/s²) | N_reset | teleports/min | head below 0.9 m | falls/min "
+        "| MPJPE (mm) | foot sliding (mm) | ground penetration (mm) | residual force mean / p95 / max (BW) "
         "| residual torque mean / p95 / max (N m) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in [*VARIANTS, *BASELINES, HEAD_BOUND, "ground truth"]:
         if not cell.has(name, "E_pose"):
@@ -547,7 +551,8 @@ def markdown(results: dict[str, Any]) -> str:
         torques = " / ".join(cell(name, k, ".1f") for k in ("torque_mean", "torque_p95", "torque_max"))
         lines.append(
             f"| {name} | {cell(name, 'E_pose', '.3f')} | {cell(name, 'E_vel', '.3f')} | {cell(name, 'A_accl', '.2f')} "
-            f"| {cell(name, 'N_reset', '.1f')} | {cell(name, 'falls', '.1f')} | {cell(name, 'falls_per_min', '.2f')} "
+            f"| {cell(name, 'N_reset', '.1f')} | {cell(name, 'teleports_per_min', '.1f')} "
+            f"| {cell(name, 'falls', '.1f')} | {cell(name, 'falls_per_min', '.2f')} "
             f"| {cell(name, 'MPJPE', '.1f')} "
             f"| {cell(name, 'foot_sliding', '.2f')} "
             f"| {cell(name, 'ground_penetration', '.2f')} | {forces if cell.has(name, 'force_mean') else '-'} "

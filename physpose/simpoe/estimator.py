@@ -58,7 +58,8 @@ With `contact_lock`, the fit's feet are held where they touch the floor before t
 
 `follow` takes kinematic estimates made elsewhere (qpos per track id) instead of keypoints: the same
 filters, controller and checks, for a consumer with its own estimate, or the true body to measure the
-controller alone (physpose eval body's "... on the true body" rows).
+controller alone (physpose eval body's "... on the true body" rows). `BodyEstimator.follower(settings)` is
+one without a camera, for `follow` alone (the egocentric estimator's physical estimate: physpose.egopose).
 
 One world per person, not several humanoids in one MuJoCo model: Physics, the Controller and the expert
 address one humanoid's qpos, dofs and actuators; MuJoCo's instability check resets the whole data (one
@@ -254,7 +255,8 @@ class Person:
 
     id: int
     names: tuple[str, ...]
-    fit: KinematicFit
+    humanoid: Humanoid  # of its fit and its physics
+    fit: KinematicFit | None  # None in a follower (no camera: kinematic estimates come in, no keypoints)
     physics: Physics | None
     env: Environment | None
     expert: Expert | None
@@ -297,6 +299,7 @@ class BodyEstimator:
         *,
         policy: ControlPolicy | None = None,
         hook: ControlHook | None = None,
+        follower: bool = False,
     ) -> None:
         if settings.timeout_s <= 0 or settings.max_people < 1 or settings.max_steps < 1 or settings.keep_nearer < 1:
             raise ValueError(
@@ -331,8 +334,18 @@ class BodyEstimator:
         card = getattr(policy, "card", None)
         self._kappa = float(getattr(card, "fail_safe_kappa", 0.0)) if settings.fail_safe else 0.0
         self._consecutive = int(getattr(card, "fail_safe_consecutive", 1))
-        # checks the camera now, not at the first person: one KinematicFitError naming what is missing
-        KinematicFit(Humanoid(), ["nose"], calibration, ground, settings.fit)
+        self._camera = not follower
+        if self._camera:  # checks the camera now, not at the first person: one KinematicFitError naming it
+            KinematicFit(Humanoid(), ["nose"], calibration, ground, settings.fit)
+
+    @classmethod
+    def follower(cls, settings: BodySettings = BodySettings()) -> BodyEstimator:
+        """An estimator without a camera, for `follow` alone: kinematic estimates made elsewhere in, each
+        followed by its simulated body (the same controller, filters and checks). No policy (a SimPoE
+        policy refines keypoint fits) and no value fail-safe; a tracker, if the settings name one."""
+        if settings.policy is not None:
+            raise ValueError("a follower takes no SimPoE policy (it has no keypoints to refine)")
+        return cls(None, None, settings, follower=True)
 
     # ---- people ----------------------------------------------------------------------------------
 
@@ -345,8 +358,8 @@ class BodyEstimator:
             expert = Expert(physics, None, s.expert if self._tracker_expert is None else self._tracker_expert)
         else:
             humanoid, physics, env, expert = Humanoid(), None, None, None
-        fit = KinematicFit(humanoid, names, self.calibration, self.ground, s.fit)
-        person = Person(pid, names, fit, physics, env, expert, stamp_ns, mujoco.MjData(humanoid.model))
+        fit = KinematicFit(humanoid, names, self.calibration, self.ground, s.fit) if self._camera else None
+        person = Person(pid, names, humanoid, fit, physics, env, expert, stamp_ns, mujoco.MjData(humanoid.model))
         if self._kappa > 0 and physics is not None:
             person.fail_safe = FailSafe("value", self._kappa, consecutive=self._consecutive)
         return person
@@ -363,6 +376,8 @@ class BodyEstimator:
     ) -> dict[int, BodyEstimate]:
         """One camera frame: each tracked person's keypoints ((K, 3): u, v, confidence; NaN or low
         confidence left out) and their names, by track id. Returns the estimate of each person in it."""
+        if not self._camera:
+            raise ValueError("this body estimator is a follower (no camera): it takes qpos (follow), not keypoints")
         self._begin(stamp_ns)
         out: dict[int, BodyEstimate] = {}
         s = self.settings
@@ -425,8 +440,8 @@ class BodyEstimator:
             person = self._person(pid, (), stamp_ns)
             if person is None:
                 continue
-            if q.shape != (person.fit.model.nq,):
-                raise ValueError(f"person {pid}: qpos of shape {q.shape}, not ({person.fit.model.nq},)")
+            if q.shape != (person.humanoid.model.nq,):
+                raise ValueError(f"person {pid}: qpos of shape {q.shape}, not ({person.humanoid.model.nq},)")
             fitted = bool(np.isfinite(q).all())
             q_fit = q if fitted else (person.fits[-1][1] if person.fits else q)
             if not np.isfinite(q_fit).all():
@@ -451,6 +466,7 @@ class BodyEstimator:
     def _estimate(self, person: Person, stamp_ns: int, keypoints: Array) -> BodyEstimate:
         s = self.settings
         t0 = time.perf_counter()
+        assert person.fit is not None  # step() checks the camera
         result: KinFitResult = person.fit.fit(keypoints)
         t1 = time.perf_counter()
         self.times.fit += t1 - t0
@@ -478,7 +494,7 @@ class BodyEstimator:
     ) -> BodyEstimate:
         """The simulated body of this frame, following the (refined) fit q_fit; t1: when the fit was done."""
         s = self.settings
-        m = person.fit.model
+        m = person.humanoid.model
         if not fitted and not person.fits:  # nothing usable and nothing before: no velocity either
             v_fit = np.zeros(m.nv)
             v_prev = None
@@ -486,7 +502,7 @@ class BodyEstimator:
             if s.joint_smoothing > 0 and person.fits and fitted and person.physics is not None:
                 last_ns, q_last = person.fits[-1]  # the fits' joint angles filtered (exponentially)
                 if 0 < (stamp_ns - last_ns) / 1e9 <= s.max_dt_s:
-                    hq = person.fit.humanoid.actuator_qpos
+                    hq = person.humanoid.actuator_qpos
                     q_fit = q_fit.copy()
                     q_fit[hq] = s.joint_smoothing * q_last[hq] + (1.0 - s.joint_smoothing) * q_fit[hq]
             v_new = self._velocity(person, stamp_ns, q_fit, m)
@@ -519,7 +535,7 @@ class BodyEstimator:
         waiting = not person.started and not person.fits  # no velocity yet: the humanoid starts on the next fit
         if person.physics is None or person.env is None or person.expert is None or waiting:
             qpos, qvel = q_fit.copy(), v_fit.copy()
-            bodies = body_positions(person.fit.humanoid, q_fit[None], person.scratch)[0]
+            bodies = body_positions(person.humanoid, q_fit[None], person.scratch)[0]
         else:
             ph = person.physics
             step_ns = round(ph.humanoid.control_dt * 1e9)
@@ -656,8 +672,8 @@ class BodyEstimator:
 
     def _reprojection(self, person: Person, qpos: Array, keypoints: Array) -> float:
         """Mean pixel distance of qpos's keypoint points, projected, to the keypoints the fit could use."""
-        assert self.calibration is not None and self.ground is not None
         fit = person.fit
+        assert self.calibration is not None and self.ground is not None and fit is not None
         conf = np.nan_to_num(keypoints[:, 2], nan=0.0)
         used = np.all(np.isfinite(keypoints), axis=1) & (conf > fit.settings.min_confidence)
         if not used.any():

@@ -10,8 +10,8 @@ from physpose.egopose.estimator import EgoEstimator
 from physpose.egopose.forecast import EgoForecaster
 from physpose.egopose.models import EgoModels
 from physpose.egopose.sequences import EgoSequence
-from physpose.humanoid.kinematics import forward_kinematics
-from physpose.humanoid.metrics import average_acceleration, heading_centred, mpjpe
+from physpose.humanoid.kinematics import foot_corner_positions, forward_kinematics
+from physpose.humanoid.metrics import average_acceleration, ground_penetration, heading_centred, mpjpe
 from physpose.policies import FailSafe, PolicyError
 
 
@@ -104,3 +104,29 @@ def test_forecast_holds_three_seconds_of_plausible_motion(models: EgoModels, wal
     assert f.qpos.shape == (models.card.forecast_steps, 35) and f.bodies.shape == (90, 15, 3)
     assert not f.failed and f.bodies[:, 2, 2].min() > 0.8  # the head stays up
     assert f.residual_force / EgoEstimator(models).h.weight <= models.card.bound.force_bw + 1e-6
+
+
+def test_tracked_mode_follows_posereg_physically(models: EgoModels, walk: EgoSequence) -> None:
+    """mode="tracked": PoseReg's kinematic estimate followed by the third-person estimator's body tracker
+    (BodyEstimator.follower): closer to the truth than the mean pose held, smoother joints and feet that
+    sink less than PoseReg's, within the card's residual bound."""
+    from physpose.evaluation.ego import baseline_poses
+
+    tracked, reg = run(models, walk, mode="tracked"), run(models, walk, mode="posereg")
+    h = EgoEstimator(models).h
+    frames = [k for k in range(walk.num_frames) if walk.flow_valid[k]]
+    truth = heading_centred(walk.body_positions[frames], walk.qpos[frames, 3:7])
+
+    def error(qpos: np.ndarray) -> float:
+        return mpjpe(heading_centred(forward_kinematics(h, qpos)[0], qpos[:, 3:7]), truth)
+
+    q_tracked, q_reg = (np.array([e.qpos for e, _ in r]) for r in (tracked, reg))
+    held = np.repeat(baseline_poses(models)["mean pose (training set)"][None], len(frames), axis=0)
+    assert error(q_tracked) < error(held), (error(q_tracked), error(held))
+    assert not np.allclose(q_tracked, q_reg)  # simulated, not the regressor's pose
+    joints = [q[:, h.actuator_qpos] for q in (q_tracked, q_reg)]
+    assert average_acceleration(joints[0], 1 / 30) < average_acceleration(joints[1], 1 / 30)
+    sinking = [ground_penetration(foot_corner_positions(h, q)) for q in (q_tracked, q_reg)]
+    assert sinking[0] < sinking[1], sinking
+    force = np.array([np.linalg.norm(e.residual[:3]) for e, _ in tracked]) / h.weight
+    assert force.max() <= models.card.bound.force_bw + 1e-6 and force.mean() > 0  # the tracker's residual is there

@@ -41,6 +41,9 @@ def test_eval_ego_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytes
     assert main_row["frames"] > 100 and main_row["E_pose"] > 0
     assert main_row["force_max"] <= 0.4 + 1e-6 and main_row["torque_max"] <= 100.0 + 1e-6  # the bound, every step
     assert "force_mean" not in row["PoseReg"]  # no physics, no residual
+    tracked = row["PoseReg, tracked physically"]  # PoseReg followed by the body tracker: its residual and resets
+    assert tracked["force_mean"] > 0 and tracked["force_max"] <= 0.4 + 1e-6
+    assert 0 <= tracked["teleports_per_min"] <= tracked["N_reset"] / (tracked["frames"] / 1800) + 1e-9
     assert row["ground truth"]["E_pose"] == pytest.approx(0.0)
     assert row["ground truth"]["falls_per_min"] == 0.0  # the walker never lies on the floor
     for name in BASELINES:  # one pose held: no motion at all, and worse than the truth

@@ -436,6 +436,23 @@ def test_follow_simulates_a_kinematic_estimate_made_elsewhere(seq: Sequence) -> 
         est.follow(seq.stamps[41], {5: seq.qpos[41][:10]})
 
 
+def test_a_follower_needs_no_camera_and_follows_like_the_camera_estimator(seq: Sequence) -> None:
+    """BodyEstimator.follower(): no calibration, `follow` alone (the egocentric estimator's physical estimate),
+    the same bodies as an estimator with a camera given the same qpos; keypoints and a SimPoE policy refused."""
+    with_camera = BodyEstimator(seq.calibration, seq.ground, BodySettings(policy=None))
+    follower = BodyEstimator.follower(BodySettings(policy=None))
+    for t, q in zip(seq.stamps[:30], seq.qpos[:30], strict=True):
+        a, b = with_camera.follow(t, {1: q})[1], follower.follow(t, {1: q})[1]
+        np.testing.assert_allclose(b.bodies, a.bodies, atol=1e-9)
+    assert follower.people[1].fit is None and follower.people[1].steps >= 25
+    with pytest.raises(ValueError, match="follower"):
+        follower.step(int(seq.stamps[30]), {1: (noisy(seq)[30], seq.names)})
+    with pytest.raises(ValueError, match="no SimPoE policy"):
+        BodyEstimator.follower(BodySettings(policy="default"))
+    with pytest.raises(KinematicFitError, match="no camera calibration"):
+        BodyEstimator(None, None, BodySettings(policy=None))  # the camera estimator still checks its camera
+
+
 def test_the_trackers_root_gains_set_its_expert_base_and_keep_a_turning_body_on_its_heading(
     seq: Sequence, tmp_path: Path
 ) -> None:
