@@ -6,6 +6,7 @@
 #
 #   physpose launch ego.launch.yaml                                   # the demo bag (recordings/demo_walk.mcap)
 #   physpose launch ego.launch.yaml bag:=walk.mcap fail_safe:=naive
+#   physpose launch ego.launch.yaml mode:=tracked                     # PoseReg followed by the body tracker
 #   physpose launch ego.launch.yaml camera:=true video:=0             # a V4L2 head camera instead of a bag
 launch:
   - arg: {name: bag, default: $(find-pkg-share physpose)/recordings/demo_walk.mcap, description: "bag with /ego/image_raw/compressed (and /human_pose ground truth)"}
@@ -14,6 +15,7 @@ launch:
   - arg: {name: video, default: "0", description: "the camera: a V4L2 index, a video file or a stream URL (camera:=true)"}
   - arg: {name: models, default: "", description: "EgoPose model folder (empty: models/egopose)"}
   - arg: {name: fail_safe, default: value, description: "value, naive or off"}
+  - arg: {name: mode, default: policy, description: "policy (EgoPose), posereg (kinematic) or tracked (PoseReg followed by the body tracker; no forecasts)"}
   - arg: {name: forecast, default: "true", description: publish forecasts on /ego_pose_forecast}
   - arg: {name: report_s, default: "1.0", description: seconds between the monitor's lines}
   - arg: {name: frame_topic, default: /ego/image_raw/compressed, description: "where latency is measured from (camera:=true: /ego/image)"}
@@ -55,6 +57,7 @@ launch:
           param:
             - {name: models, value: $(var models)}
             - {name: fail_safe, value: $(var fail_safe)}
+            - {name: mode, value: $(var mode)}
             - {name: forecast, value: $(var forecast)}
             - {name: report_s, value: 0.0}
           remap:
