@@ -7,7 +7,8 @@ step), the policy, the simulation (15 substeps at 450 Hz, meta-PD), the value, t
 from the compressed image's arrival to the pose's; CPU is the share of the two cores taken by the process
 and the forecast process (its start included).
 Rows: forecasting off (the baseline), forecasting on a thread of the node's process (the default), in a
-process of its own, PoseReg (no physics). Prints a table.
+process of its own, PoseReg (no physics), PoseReg tracked physically (the body tracker's time in the
+simulation column). Prints a table.
 
     python benchmarks/ego.py [--bag recordings/demo_walk.mcap] [--seconds 20]
 """
@@ -114,6 +115,7 @@ def main() -> None:
         "forecasting on a thread (default)": {"forecast": True},
         "forecasting in its own process": {"forecast": True, "forecast_process": True},
         "PoseReg (no physics)": {"mode": "posereg", "forecast": False},
+        "PoseReg tracked physically": {"mode": "tracked", "forecast": False},
     }
     results = {name: run(args.bag, args.seconds, p) for name, p in rows.items()}
     base = results["forecasting off (baseline)"]
