@@ -124,6 +124,8 @@ def test_tracked_mode_follows_posereg_physically(models: EgoModels, walk: EgoSeq
     held = np.repeat(baseline_poses(models)["mean pose (training set)"][None], len(frames), axis=0)
     assert error(q_tracked) < error(held), (error(q_tracked), error(held))
     assert not np.allclose(q_tracked, q_reg)  # simulated, not the regressor's pose
+    published = np.array([e.bodies for e, _ in tracked])  # what the node publishes: the simulated body's
+    np.testing.assert_allclose(published, forward_kinematics(h, q_tracked)[0], atol=1e-6)
     joints = [q[:, h.actuator_qpos] for q in (q_tracked, q_reg)]
     assert average_acceleration(joints[0], 1 / 30) < average_acceleration(joints[1], 1 / 30)
     sinking = [ground_penetration(foot_corner_positions(h, q)) for q in (q_tracked, q_reg)]
