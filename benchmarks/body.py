@@ -189,10 +189,11 @@ def main() -> None:
     for size in sizes:
         if len(size) != 2 or min(size) <= 0:
             ap.error(f"--sizes: {size} is not a width and a height")
-        _size(args, (size[0], size[1]))
+        _measure_size(args, (size[0], size[1]))
 
 
-def _size(args: argparse.Namespace, size: tuple[int, int]) -> None:
+def _measure_size(args: argparse.Namespace, size: tuple[int, int]) -> None:
+    """The tables of one camera size."""
     with tempfile.TemporaryDirectory() as tmp:
         images, cal, ground, stamps = _sequence(args.motion, args.seconds, Path(tmp) / "seq.mcap", size)
     print(f"{args.motion}, {len(images)} frames at {cal.width}x{cal.height}; cores: {len(os.sched_getaffinity(0))}\n")

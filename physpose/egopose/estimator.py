@@ -220,9 +220,7 @@ class EgoEstimator:
             qpos, qvel, bodies, residual, failing = est.qpos, est.qvel, est.bodies, est.residual, est.failing
             self.resets = est.resets
         self.state_history.append(state_features(self.h, qpos, qvel))
-        return EgoEstimate(
-            frame, stamp, qpos, qvel, 0.0, failing, self.resets, residual, failing, initialized, bodies.copy()
-        )
+        return EgoEstimate(frame, stamp, qpos, qvel, 0.0, failing, self.resets, residual, failing, initialized, bodies)
 
     def snapshot(self) -> tuple[PhysicsState, int, Array] | None:
         """What a forecast starts from: the current state, the matched database frame and the video's

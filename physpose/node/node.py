@@ -392,7 +392,7 @@ class Node:
         for sub in self.subscriptions:
             if sub not in self._startup_drops:
                 self._startup_drops[sub] = sub.dropped
-            counts = (sub.dropped - self._startup_drops.get(sub, 0), sub.decode_errors)
+            counts = (sub.dropped - self._startup_drops[sub], sub.decode_errors)
             before = self._lost.get(sub, (0, 0))
             if counts == before:
                 continue
