@@ -6,9 +6,10 @@ thread every 0.3 s), one thread per node. Per frame: the flow (decode excluded),
 step), the policy, the simulation (15 substeps at 450 Hz, meta-PD), the value, the publish; latency is
 from the compressed image's arrival to the pose's; CPU is the share of the two cores taken by the process
 and the forecast process (its start included).
-Rows: forecasting off (the baseline), forecasting on a thread of the node's process (the default), in a
-process of its own, PoseReg (no physics), PoseReg tracked physically (the body tracker's time in the
-simulation column). Prints a table.
+Rows: the policy mode with forecasting off (the baseline), forecasting on a thread of the node's process
+(the node's default), in a process of its own; PoseReg (no physics); PoseReg tracked physically (the body
+tracker's time in the simulation column) without forecasts, and with its learned forecast followed
+physically on the worker thread. Prints a table.
 
     python benchmarks/ego.py [--bag recordings/demo_walk.mcap] [--seconds 20]
 """
@@ -111,14 +112,15 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0, help="wall seconds per row")
     args = parser.parse_args()
     rows: dict[str, dict[str, Any]] = {
-        "forecasting off (baseline)": {"forecast": False},
-        "forecasting on a thread (default)": {"forecast": True},
-        "forecasting in its own process": {"forecast": True, "forecast_process": True},
+        "policy, forecasting off (baseline)": {"mode": "policy", "forecast": False},
+        "policy, forecasting on a thread (default)": {"mode": "policy", "forecast": True},
+        "policy, forecasting in its own process": {"mode": "policy", "forecast": True, "forecast_process": True},
         "PoseReg (no physics)": {"mode": "posereg", "forecast": False},
-        "PoseReg tracked physically": {"mode": "tracked", "forecast": False},
+        "PoseReg tracked physically, forecasting off": {"mode": "tracked", "forecast": False},
+        "tracked, learned forecast followed physically on a thread": {"mode": "tracked", "forecast": True},
     }
     results = {name: run(args.bag, args.seconds, p) for name, p in rows.items()}
-    base = results["forecasting off (baseline)"]
+    base = results["policy, forecasting off (baseline)"]
     print(f"{args.bag}, {args.seconds:.0f} s per row, {os.cpu_count()} cores; ms per frame, median / p99")
     print(
         "| row | poses/s | flow | encoder | policy | simulation | value | publish | forecast (ms each, /s) "

@@ -15,7 +15,7 @@ launch:
   - arg: {name: video, default: "0", description: "the camera: a V4L2 index, a video file or a stream URL (camera:=true)"}
   - arg: {name: models, default: "", description: "EgoPose model folder (empty: models/egopose)"}
   - arg: {name: fail_safe, default: value, description: "value, naive or off"}
-  - arg: {name: mode, default: policy, description: "policy (EgoPose), posereg (kinematic) or tracked (PoseReg followed by the body tracker; no forecasts)"}
+  - arg: {name: mode, default: policy, description: "policy (EgoPose), tracked (PoseReg followed by the body tracker; forecasts from the learned forecaster, followed physically) or posereg (kinematic)"}
   - arg: {name: forecast, default: "true", description: publish forecasts on /ego_pose_forecast}
   - arg: {name: report_s, default: "1.0", description: seconds between the monitor's lines}
   - arg: {name: frame_topic, default: /ego/image_raw/compressed, description: "where latency is measured from (camera:=true: /ego/image)"}

@@ -6,10 +6,12 @@ must be the ones the model was trained on, from its card), or with `input: image
 (physpose.egopose.estimator: encoder step, motion matching, inverse dynamics, the policy's correction)
 drives the humanoid one 30 Hz control step in MuJoCo (450 Hz) in this process, and a
 physpose_msgs/HumanPose goes out on `ego_pose`, stamped with the frame's stamp, with the value estimate,
-the fail-safe flag, the reset count and the residual the step took. Every `forecast_period_s` a copy of
-the simulation runs `forecast_horizon_s` ahead (physpose.egopose.forecast) on a worker thread (or in a
-process of its own: `forecast_process: true`) and a physpose_msgs/PoseForecast goes out on
-`ego_pose_forecast`; the estimator never waits for it.
+the fail-safe flag, the reset count and the residual the step took. Every `forecast_period_s` a forecast
+runs `forecast_horizon_s` ahead (physpose.egopose.forecast) on a worker thread (or in a process of its own:
+`forecast_process: true`) and a physpose_msgs/PoseForecast goes out on `ego_pose_forecast`; the estimator
+never waits for it. In the policy mode the forecast is a copy of the simulation continuing its motion
+match; in the tracked mode the card's learned forecaster reads the last second of estimates, and (with
+`physical_forecast`) a simulated body of its own follows that forecast; the posereg mode has none.
 
 Poses are in `frame_id` (default `odom`): where the estimate started, x forward and z up at its start.
 A gap longer than `max_gap_s`, or a stamp going backwards, starts the estimate over from the state
@@ -23,13 +25,12 @@ import time
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from physpose.egopose.estimator import ESTIMATOR_MODES, EgoEstimate, EgoEstimator
-from physpose.egopose.forecast import EgoForecast, EgoForecaster, ForecastProcess
+from physpose.egopose.forecast import EgoForecast, ForecastProcess, ForecastStart, forecaster_for
 from physpose.egopose.models import EgoModels
 from physpose.flow import FlowError, GridFlow
 from physpose.humanoid.model import BODY_NAMES
@@ -51,10 +52,11 @@ class EgoPoseParams:
     )
     mode: str = param(
         "policy",
-        "estimator (posereg: the kinematic baseline; tracked: PoseReg followed by the body tracker)",
+        "estimator (policy: EgoPose's video-conditioned policy with its value fail-safe; tracked: PoseReg "
+        "followed by the body tracker, with the learned forecaster's forecasts; posereg: the kinematic baseline)",
         choices=ESTIMATOR_MODES,
     )
-    fail_safe: str = param("value", "fail-safe", choices=FAIL_SAFE_MODES)
+    fail_safe: str = param("value", "the policy mode's fail-safe", choices=FAIL_SAFE_MODES)
     kappa: float = param(
         0.0,
         "value fail-safe: reset when the value drops below kappa times its running mean",
@@ -65,6 +67,9 @@ class EgoPoseParams:
     consecutive: int = param(0, "value fail-safe: low frames in a row that fire it", low=1, special={0: CARD})
     naive_height: float = param(0.9, "naive fail-safe: reset when the head is below this height (m)", above=0.0)
     forecast: bool = param(True, "publish forecasts on ego_pose_forecast")
+    physical_forecast: bool = param(
+        True, "tracked mode: the learned forecast followed by a simulated body of its own (false: kinematic)"
+    )
     forecast_period_s: float = param(0.3, "seconds of stream between forecasts", above=0.0)
     forecast_horizon_s: float = param(3.0, "seconds forecast (at most the model's horizon)", above=0.0)
     background: bool = param(True, "forecast in the background (false: in the callback; deterministic)")
@@ -94,7 +99,16 @@ class EgoPoseNode(Node):
         )
         self.estimator = EgoEstimator(self.models, fail_safe, mode=p.mode)
         steps = min(card.forecast_steps, max(1, round(p.forecast_horizon_s * card.fps)))
-        self.forecaster = EgoForecaster(self.models, steps) if p.forecast and p.mode == "policy" else None
+        settings = self.estimator.forecast_settings
+        physical = p.physical_forecast
+        self.forecaster = (
+            forecaster_for(self.models, p.mode, steps, physical=physical, settings=settings) if p.forecast else None
+        )
+        if p.forecast and p.mode == "tracked" and self.forecaster is None:
+            self.get_logger().warning(
+                "no forecasts: the model in %s has no learned forecaster (physpose train ego-forecaster)",
+                self.models.folder,
+            )
         self._pose_pub = self.create_publisher(HumanPose, "ego_pose", DEFAULT)
         self._forecast_pub = self.create_publisher(PoseForecast, "ego_pose_forecast", DEFAULT)
         self._forecast_cls = PoseForecast
@@ -108,7 +122,7 @@ class EgoPoseNode(Node):
         self._last_forecast: int | None = None
         self._worker = ThreadPoolExecutor(1, thread_name_prefix="ego_forecast") if p.background else None
         self._process = (
-            ForecastProcess(self.models.folder, p.threads, steps)
+            ForecastProcess(self.models.folder, p.threads, steps, p.mode, physical=physical, settings=settings)
             if self.forecaster is not None and p.background and p.forecast_process
             else None
         )
@@ -226,22 +240,22 @@ class EgoPoseNode(Node):
         if snap is None:
             return
         self._last_forecast = stamp
-        past = np.stack(self.estimator.state_history)
+        past = snap.past
         if self._worker is None:
-            forecast, seconds = self._forecast(*snap)
+            forecast, seconds = self._forecast(snap)
             self.seconds["forecast"] += seconds
             self._publish_forecast(stamp, forecast, past)
             return
         self._pending_for = (stamp, past)
         if self._process is not None:
-            self._pending = self._process.submit(*snap)
+            self._pending = self._process.submit(snap)
         else:
-            self._pending = self._worker.submit(self._forecast, *snap)
+            self._pending = self._worker.submit(self._forecast, snap)
 
-    def _forecast(self, state: Any, row: int, video: npt.NDArray[np.float64]) -> tuple[EgoForecast, float]:
+    def _forecast(self, at: ForecastStart) -> tuple[EgoForecast, float]:
         assert self.forecaster is not None
         start = time.perf_counter()
-        out = self.forecaster.forecast(state, row, video)
+        out = self.forecaster.forecast(at)
         return out, time.perf_counter() - start
 
     def _publish_forecast(self, stamp: int, f: EgoForecast, past: npt.NDArray[np.float64]) -> None:

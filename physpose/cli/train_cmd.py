@@ -2,6 +2,7 @@
 
 - `trajectories`: AgentFormer (CVAE and trajectory sampler) on one ETH/UCY fold;
 - `ego`: EgoPose (flow encoder, state regressor, policy by DAgger then PPO, value, forecasting policy);
+- `ego-forecaster`: the tracked mode's learned forecaster, alone, on an existing EgoPose model folder;
 - `simpoe`: SimPoE (refinement unit, control generation unit by DAgger then PPO, value);
 - `motion`: the body-motion forecasting CVAE with its DLow and DSF samplers;
 - `crossroad`: cVAE, MCL and DSF on the synthetic crossroad (prints the test table);
@@ -39,6 +40,17 @@ def add_parser(subparsers: Any) -> None:
 
     add_ego_arguments(e)
     e.set_defaults(func=_run_ego)
+    ef = sub.add_parser(
+        "ego-forecaster",
+        help="EgoPose's tracked mode: the learned forecaster (an ensemble of GRUs) on an existing model folder",
+        description="Stream the rendered training sequences (reused from --work) through the folder's tracked "
+        "estimator, train GRU forecasters on those pasts and on noisy ground truth, score the ensemble on val "
+        "against the constant pose and the kinematic baseline, and add its ONNX graphs to the folder's card.",
+    )
+    from physpose.training.ego_config import add_forecaster_arguments
+
+    add_forecaster_arguments(ef)
+    ef.set_defaults(func=_run_ego_forecaster)
     sp = sub.add_parser(
         "simpoe",
         help="SimPoE: refinement unit (supervised), control generation unit (DAgger, then PPO), value",
@@ -86,12 +98,12 @@ def add_parser(subparsers: Any) -> None:
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
-def _run_script(script: str, config: str, args: argparse.Namespace) -> int:
-    """Runs physpose.training.<script>.main with the args dataclass of physpose.training.<config>; torch
-    missing or a missing file is one CLI error."""
+def _run_script(script: str, config: str, args: argparse.Namespace, reader: str = "from_namespace") -> int:
+    """Runs physpose.training.<script>.main with the args dataclass of physpose.training.<config> (read by
+    its function `reader`); torch missing or a missing file is one CLI error."""
     import importlib
 
-    from_namespace = importlib.import_module(f"physpose.training.{config}").from_namespace
+    from_namespace = getattr(importlib.import_module(f"physpose.training.{config}"), reader)
     try:
         module = importlib.import_module(f"physpose.training.{script}")
     except ModuleNotFoundError as err:
@@ -105,6 +117,15 @@ def _run_script(script: str, config: str, args: argparse.Namespace) -> int:
 
 def _run_ego(args: argparse.Namespace) -> int:
     return _run_script("egopose", "ego_config", args)
+
+
+def _run_ego_forecaster(args: argparse.Namespace) -> int:
+    from physpose.errors import PhysposeError
+
+    try:
+        return _run_script("ego_forecaster", "ego_config", args, "forecaster_from_namespace")
+    except (ValueError, PhysposeError) as err:  # bad arguments, a missing or damaged model folder
+        raise CliError(str(err)) from err
 
 
 def _run_simpoe(args: argparse.Namespace) -> int:

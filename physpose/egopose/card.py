@@ -30,7 +30,7 @@ from physpose.humanoid.control import ResidualBound
 from physpose.policies.action import ActionSpace
 from physpose.policies.failsafe import THESIS_CONSECUTIVE, THESIS_KAPPA
 
-__all__ = ["CARD_NAME", "NETWORKS", "EgoCard", "default_model_dir", "read_card", "write_card"]
+__all__ = ["CARD_NAME", "NETWORKS", "OPTIONAL_NETWORKS", "EgoCard", "default_model_dir", "read_card", "write_card"]
 
 CARD_NAME = "egopose.json"
 # network -> (inputs, outputs); shapes in the card's "networks" entry
@@ -41,6 +41,12 @@ NETWORKS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "value": (("state", "phi"), ("value",)),
     "kinematic_encoder": (("states",), ("h",)),
     "kinematic_step": (("state", "h"), ("next_state", "h_out")),
+}
+# networks a card may have: the tracked mode's learned forecaster (the kinematic baseline's architecture,
+# trained on the tracked estimates of the training sequences: physpose.training.ego_forecaster)
+OPTIONAL_NETWORKS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "forecaster_encoder": (("states",), ("h",)),
+    "forecaster_step": (("state", "h"), ("next_state", "h_out")),
 }
 LICENCE = (
     "weights trained by physpose on the shared motion clips (MIT / zlib) rendered in physpose's "
@@ -73,6 +79,20 @@ class EgoCard(ModelCard, kind="egopose"):
     @property
     def bound(self) -> ResidualBound:
         return self.action.bound
+
+    @property
+    def has_forecaster(self) -> bool:
+        """The card names the tracked mode's learned forecaster (both of its networks)."""
+        return all(n in self.files for n in OPTIONAL_NETWORKS)
+
+    def networks_entry(self) -> dict[str, dict[str, list[str]]]:
+        present = {k: v for k, v in OPTIONAL_NETWORKS.items() if k in self.files}
+        return {k: {"inputs": list(v[0]), "outputs": list(v[1])} for k, v in {**self.networks, **present}.items()}
+
+    def check(self) -> None:
+        partial = [n for n in OPTIONAL_NETWORKS if n in self.files]
+        if partial and not self.has_forecaster:
+            self.fail(f"names {', '.join(partial)} but not all of {', '.join(OPTIONAL_NETWORKS)}")
 
     def named_files(self) -> dict[str, str]:
         return {**self.files, "database": self.database}

@@ -29,16 +29,17 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from physpose.egopose.forecast import ForecastStart
 from physpose.egopose.matching import MatchingController
 from physpose.egopose.models import EgoModels
 from physpose.humanoid import quat
-from physpose.humanoid.env import Environment, Physics, PhysicsState
+from physpose.humanoid.env import Environment, Physics
 from physpose.humanoid.features import state_features, state_from_features
 from physpose.humanoid.tasks import FreeTask
 from physpose.policies.failsafe import FailSafe
 from physpose.simpoe.estimator import BodyEstimator, BodySettings
 
-__all__ = ["ESTIMATOR_MODES", "TRACKED", "EgoEstimate", "EgoEstimator", "StageTimes"]
+__all__ = ["ESTIMATOR_MODES", "TRACKED", "TRACKED_FORECAST", "EgoEstimate", "EgoEstimator", "StageTimes"]
 
 Array = NDArray[np.float64]
 ESTIMATOR_MODES = ("policy", "posereg", "tracked")
@@ -49,6 +50,11 @@ ESTIMATOR_MODES = ("policy", "posereg", "tracked")
 # a minute, against 108.9 and 16.3 with the third-person gains (8 8 8) and 91.8 and 4.8 with the clip
 # tracker's (8 2 1)
 TRACKED = BodySettings(joint_smoothing=0.5, expert=BodySettings().expert.with_root_gains((8.0, 4.0, 2.0)))
+# ... and the body that follows a learned forecast (physpose.egopose.forecast.LearnedForecaster): the same
+# without the filters of the joints and velocities, since the forecast is smooth already and filtering only
+# lags it (val, 2026-12-24: E_pose +0.01 over the kinematic forecast at every horizon, against +0.04-0.05
+# filtered)
+TRACKED_FORECAST = replace(TRACKED, joint_smoothing=0.0, smoothing=0.0)
 
 
 @dataclass(frozen=True)
@@ -104,8 +110,11 @@ class EgoEstimator:
         self._pending: deque[tuple[int, int, NDArray[np.float32], Array]] = deque()
         self.times = StageTimes()
         self.follower: BodyEstimator | None = None  # tracked: the body tracker (its own humanoid and world)
+        self.tracked_settings = replace(TRACKED, bound=self.card.bound)  # its settings
+        self.forecast_settings = replace(TRACKED_FORECAST, bound=self.card.bound)  # a learned forecast's follower
+        self._present = np.zeros(self.h.nq)  # tracked: the newest estimate's qpos
         if mode == "tracked":
-            self.follower = BodyEstimator.follower(replace(TRACKED, bound=self.card.bound))
+            self.follower = BodyEstimator.follower(self.tracked_settings)
         self.reset_stream()
 
     def reset_stream(self) -> None:
@@ -220,14 +229,21 @@ class EgoEstimator:
             qpos, qvel, bodies, residual, failing = est.qpos, est.qvel, est.bodies, est.residual, est.failing
             self.resets = est.resets
         self.state_history.append(state_features(self.h, qpos, qvel))
+        self._present = qpos
         return EgoEstimate(frame, stamp, qpos, qvel, 0.0, failing, self.resets, residual, failing, initialized, bodies)
 
-    def snapshot(self) -> tuple[PhysicsState, int, Array] | None:
-        """What a forecast starts from: the current state, the matched database frame and the video's
-        estimate; None until the humanoid has run for `forecast_context_frames` frames (1 s)."""
-        row = self.controller.matcher.row
-        if not self._initialized or self.mode != "policy" or row < 0 or self.video_state is None:
+    def snapshot(self) -> ForecastStart | None:
+        """What a forecast starts from (physpose.egopose.forecast): the last `forecast_context_frames` states
+        (1 s) and the present pose; in the policy mode also the simulation's state, the matched database frame
+        and the video's estimate. None until the estimate has run for that long, and in the posereg mode."""
+        if not self._initialized or self.mode == "posereg" or not self.state_history:
             return None
         if len(self.state_history) < self.card.forecast_context_frames:
             return None
-        return self.physics.state(), row, self.video_state.copy()
+        past = np.stack(self.state_history)
+        if self.mode == "tracked":
+            return ForecastStart(past, self._present.copy())
+        row = self.controller.matcher.row
+        if row < 0 or self.video_state is None:
+            return None
+        return ForecastStart(past, self.physics.qpos.copy(), self.physics.state(), row, self.video_state.copy())

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from physpose.egopose.card import NETWORKS, EgoCard, default_model_dir, read_card
+from physpose.egopose.card import NETWORKS, OPTIONAL_NETWORKS, EgoCard, default_model_dir, read_card
 from physpose.egopose.matching import MotionDatabase
 from physpose.policies.onnx import OnnxNet
 
@@ -22,8 +22,9 @@ class EgoModels:
     def __init__(self, folder: str | Path | None = None, threads: int = 1) -> None:
         self.folder = Path(folder) if folder else default_model_dir()
         self.card: EgoCard = read_card(self.folder)
+        names = [*NETWORKS, *(OPTIONAL_NETWORKS if self.card.has_forecaster else ())]
         self.nets = {
-            name: OnnxNet(self.folder / self.card.files[name], self.card.sha256.get(name), threads) for name in NETWORKS
+            name: OnnxNet(self.folder / self.card.files[name], self.card.sha256.get(name), threads) for name in names
         }
         self.database = MotionDatabase.load(self.card.file_path("database"))  # its hash checked by read_card
         self.hidden = self.card.hidden
@@ -49,13 +50,30 @@ class EgoModels:
     def value(self, state: NDArray[np.floating], phi: F32) -> float:
         return float(self.nets["value"].run(state=np.asarray(state)[None], phi=phi[None])["value"][0, 0])
 
+    @property
+    def has_forecaster(self) -> bool:
+        return self.card.has_forecaster
+
     def kinematic_forecast(self, past_states: NDArray[np.floating], steps: int) -> F32:
         """The kinematic baseline's future state features (steps, state) after past ones (P, state)."""
-        h = self.nets["kinematic_encoder"].run(states=np.asarray(past_states)[None])["h"]
-        z = np.asarray(past_states[-1], np.float32)
-        out = np.empty((steps, z.shape[0]), np.float32)
+        return self._rollout("kinematic", past_states, steps)
+
+    def learned_forecast(self, past_states: NDArray[np.floating], steps: int) -> F32:
+        """The tracked mode's forecaster: future state features (steps, state) after the estimator's own past
+        ones (P, state); ValueError when the card has none."""
+        if not self.has_forecaster:
+            raise ValueError(f"the EgoPose model in {self.folder} has no forecaster (physpose train ego-forecaster)")
+        return self._rollout("forecaster", past_states, steps)
+
+    def _rollout(self, prefix: str, past_states: NDArray[np.floating], steps: int) -> F32:
+        """The mean over the graph's members (M rows of h: 1 for the kinematic baseline, an ensemble's size for
+        the forecaster) of their rollouts from the last past state."""
+        h = self.nets[f"{prefix}_encoder"].run(states=np.asarray(past_states, np.float32)[None])["h"]
+        z = np.repeat(np.asarray(past_states[-1:], np.float32), h.shape[1], axis=0)
+        out = np.empty((steps, z.shape[1]), np.float32)
+        step = self.nets[f"{prefix}_step"]
         for t in range(steps):
-            o = self.nets["kinematic_step"].run(state=z[None], h=h)
-            z, h = o["next_state"][0], o["h_out"]
-            out[t] = z
+            o = step.run(state=z, h=h)
+            z, h = o["next_state"], o["h_out"]
+            out[t] = z.mean(axis=0)
         return out

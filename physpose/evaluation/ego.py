@@ -48,19 +48,22 @@ Array = NDArray[np.float64]
 
 # row -> ego_pose node parameters
 VARIANTS: dict[str, dict[str, Any]] = {
-    "EgoPose (value fail-safe)": {"fail_safe": "value"},
-    "EgoPose, no fail-safe": {"fail_safe": "off"},
-    "EgoPose, naive fail-safe": {"fail_safe": "naive"},
+    "EgoPose (value fail-safe)": {"mode": "policy", "fail_safe": "value"},
+    "EgoPose, no fail-safe": {"mode": "policy", "fail_safe": "off"},
+    "EgoPose, naive fail-safe": {"mode": "policy", "fail_safe": "naive"},
     "PoseReg": {"mode": "posereg"},
     "PoseReg, tracked physically": {"mode": "tracked"},  # the body tracker of physpose.simpoe following PoseReg
 }
+# variant -> the key of its forecasts' scores (the policy's physical continuation; the tracked mode's learned
+# forecaster, followed physically as the node publishes it)
+FORECAST_ROWS = {"EgoPose (value fail-safe)": "forecast", "PoseReg, tracked physically": "forecast tracked"}
 # trivial baselines: one pose held for the whole sequence (no video read at all)
 BASELINES = ("mean pose (training set)", "standing pose")
 # the upper bound: the body regressed from the true head trajectory (physpose.egopose.head_bound)
 HEAD_BOUND = "true head -> body (upper bound)"
-HORIZONS_S = (1 / 3, 2 / 3, 1.0, 2.0, 3.0)
 FALL_PELVIS_M = 0.5  # a fall: the pelvis below this, or a body other than the feet and hands on the floor
 FALL_CONTACT_M = 0.05  # ... a body origin this close to the floor
+HORIZONS_S = (1 / 3, 2 / 3, 1.0, 2.0, 3.0)  # the thesis's forecasting horizons: E_pose within each
 EGO_TOPICS = ("/ego/image_raw/compressed", "/human_pose", "/clock")
 
 
@@ -417,17 +420,26 @@ def baseline_poses(models: Any) -> dict[str, Array]:
     return {BASELINES[0]: mean, BASELINES[1]: standing}
 
 
-def _forecast_metrics(est: _Run, gt: _Run, models: Any, every: int) -> dict[str, dict[str, float]]:
-    """E_pose within each horizon for the node's forecasts, constant pose and the kinematic baseline."""
+def _forecast_metrics(
+    est: _Run, gt: _Run, models: Any, every: int, learned: bool = False
+) -> dict[str, dict[str, float]]:
+    """E_pose within each horizon for the node's forecasts, constant pose and the kinematic baseline on the same
+    past; with `learned`, the card's learned forecaster's own (kinematic) forecast from that past too."""
     from physpose.humanoid.features import POSE_DIMS
 
     index = {int(s): i for i, s in enumerate(gt.stamps)}
     g_all = _pose_vectors(gt.qpos, gt.qvel)
-    sums: dict[str, Array] = {
-        k: np.zeros(len(HORIZONS_S)) for k in ("EgoPose forecast", "constant pose", "kinematic recurrent")
-    }
+    names = [
+        "EgoPose forecast",
+        *(["learned forecast, kinematic"] if learned else []),
+        "constant pose",
+        "kinematic recurrent",
+    ]
+    sums: dict[str, Array] = {k: np.zeros(len(HORIZONS_S)) for k in names}
     count = np.zeros(len(HORIZONS_S))
     steps = [round(hz * 30) for hz in HORIZONS_S]
+    resets, force, torque = 0, 0.0, 0.0
+    weight = nominal_humanoid().weight
     for n, (stamp, forecast, past) in enumerate(est.forecasts):
         if n % every or int(stamp) not in index:
             continue
@@ -441,15 +453,24 @@ def _forecast_metrics(est: _Run, gt: _Run, models: Any, every: int) -> dict[str,
             "constant pose": np.repeat(past[-1:, :POSE_DIMS], t, axis=0),
             "kinematic recurrent": models.kinematic_forecast(past, t)[:, :POSE_DIMS],
         }
+        if learned:
+            preds["learned forecast, kinematic"] = models.learned_forecast(past, t)[:, :POSE_DIMS]
         for name, pred in preds.items():
             err = np.linalg.norm(pred - truth, axis=1)
             sums[name] += [err[: min(s, t)].mean() for s in steps]
         count += 1
-    return {
+        resets += forecast.resets
+        force += forecast.residual_force / weight
+        torque += forecast.residual_torque
+    out = {
         name: {f"{hz:.2f}s": float(v / max(c, 1)) for hz, v, c in zip(HORIZONS_S, s, count, strict=True)}
         | {"forecasts": float(count[0])}
         for name, s in sums.items()
     }
+    if learned:  # the learned forecast followed physically: what its body took (its teleports, its residual)
+        scored = max(float(count[0]), 1.0)
+        out["EgoPose forecast"].update(resets=float(resets), force_mean=force / scored, torque_mean=torque / scored)
+    return out
 
 
 def evaluate(o: EvalOptions) -> dict[str, Any]:
@@ -479,11 +500,13 @@ def evaluate(o: EvalOptions) -> dict[str, Any]:
                 _say(o, f"evaluating {run}")
                 row: dict[str, Any] = {}
                 for name, params in VARIANTS.items():
-                    main = name == next(iter(VARIANTS))
-                    est = _estimate(flow, folder, params, forecasts=main)
+                    key = FORECAST_ROWS.get(name)  # the variants whose forecasts are scored
+                    tracked = params.get("mode") == "tracked"
+                    forecasts = key is not None and (not tracked or models.has_forecaster)
+                    est = _estimate(flow, folder, params, forecasts=forecasts)
                     row[name] = _metrics(est, gt, physics=params.get("mode") != "posereg")
-                    if main:
-                        row["forecast"] = _forecast_metrics(est, gt, models, o.forecast_every)
+                    if forecasts and key is not None:
+                        row[key] = _forecast_metrics(est, gt, models, o.forecast_every, learned=tracked)
                 for name, pose in baseline_poses(models).items():
                     row[name] = _metrics(_constant(gt, pose), gt, physics=False)
                 if bound is not None:
@@ -521,12 +544,22 @@ def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
             w = np.array([r["head motion"]["frames"] for r in rows])
             keys = [k for k in rows[0]["head motion"] if k not in ("frames", "no_motion_frames", "floor_frames")]
             agg["head motion"] = {k: float(np.average([r["head motion"][k] for r in rows], weights=w)) for k in keys}
-        for name in rows[0]["forecast"]:
-            w = np.array([r["forecast"][name]["forecasts"] for r in rows])
-            keys = [k for k in rows[0]["forecast"][name] if k != "forecasts"]
-            agg[f"forecast: {name}"] = {
-                k: float(np.average([r["forecast"][name][k] for r in rows], weights=np.maximum(w, 1e-9))) for k in keys
-            }
+        for key in FORECAST_ROWS.values():
+            if not all(key in r for r in rows):
+                continue
+            for name in rows[0][key]:
+                w = np.array([r[key][name]["forecasts"] for r in rows])
+                keys = [k for k in rows[0][key][name] if k not in ("forecasts", "resets", "force_mean", "torque_mean")]
+                agg[f"{key}: {name}"] = {
+                    k: float(np.average([r[key][name][k] for r in rows], weights=np.maximum(w, 1e-9))) for k in keys
+                }
+                if "resets" in rows[0][key][name]:  # per forecast, over every forecast of the run
+                    for k in ("resets", "force_mean", "torque_mean"):
+                        agg[f"{key}: {name}"][f"{k}_per_forecast"] = float(
+                            sum(r[key][name][k] * r[key][name]["forecasts"] for r in rows) / max(w.sum(), 1)
+                            if k != "resets"
+                            else sum(r[key][name][k] for r in rows) / max(w.sum(), 1)
+                        )
         per_seed[seed] = agg
     return spread_over_seeds(per_seed)
 
@@ -572,14 +605,34 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {cell(hm, 'speed_error_m_s', '.3f')} | {cell(hm, 'speed_m_s', '.2f')} "
             f"| {cell(hm, 'direction_error_deg', '.1f')} |",
         ]
-    lines += [
-        "",
-        "Forecasting, E_pose within each horizon:",
-        "",
-        "| method | " + " | ".join(f"{h:.2f} s" for h in HORIZONS_S) + " |",
-        "|---|" + "---|" * len(HORIZONS_S),
-    ]
-    for name in ("EgoPose forecast", "constant pose", "kinematic recurrent"):
-        key = f"forecast: {name}"
-        lines.append(f"| {name} | " + " | ".join(cell(key, f"{h:.2f}s", ".3f") for h in HORIZONS_S) + " |")
+    titles = {
+        "forecast": "Forecasting from the policy's estimate (the physical continuation of its motion match)",
+        "forecast tracked": "Forecasting from the tracked estimate (the learned forecaster, followed physically as "
+        "the node publishes it; its kinematic forecast beside it)",
+    }
+    for key, title in titles.items():
+        rows = [
+            n
+            for n in ("EgoPose forecast", "learned forecast, kinematic", "constant pose", "kinematic recurrent")
+            if cell.has(f"{key}: {n}", "0.33s")
+        ]
+        if not rows:
+            continue
+        lines += [
+            "",
+            f"{title}, E_pose within each horizon:",
+            "",
+            "| method | " + " | ".join(f"{h:.2f} s" for h in HORIZONS_S) + " |",
+            "|---|" + "---|" * len(HORIZONS_S),
+        ]
+        for name in rows:
+            k = f"{key}: {name}"
+            lines.append(f"| {name} | " + " | ".join(cell(k, f"{h:.2f}s", ".3f") for h in HORIZONS_S) + " |")
+        k = f"{key}: EgoPose forecast"
+        if cell.has(k, "resets_per_forecast"):
+            lines.append(
+                f"\nWhat the forecast's simulated body took, per forecast: {cell(k, 'resets_per_forecast', '.2f')} "
+                f"teleports, residual force {cell(k, 'force_mean_per_forecast', '.3f')} BW and torque "
+                f"{cell(k, 'torque_mean_per_forecast', '.1f')} N m (means over its steps)."
+            )
     return "\n".join(lines)

@@ -7,7 +7,14 @@ from dataclasses import dataclass
 
 from physpose.training.arguments import add_dataclass_arguments, arg, dataclass_from_namespace
 
-__all__ = ["EgoArgs", "add_arguments", "from_namespace"]
+__all__ = [
+    "EgoArgs",
+    "ForecasterArgs",
+    "add_arguments",
+    "add_forecaster_arguments",
+    "forecaster_from_namespace",
+    "from_namespace",
+]
 
 
 _arg = arg
@@ -38,6 +45,7 @@ class EgoArgs:
     value_minutes: float = _arg(4.0, "budget of the final value fit (pushed rollouts of the kept policy)")
     forecast_minutes: float = _arg(12.0, "budget of the forecasting policy's DAgger")
     kinematic_minutes: float = _arg(3.0, "budget of the kinematic baseline")
+    forecaster_minutes: float = _arg(20.0, "budget of the tracked mode's learned forecaster (all its members)")
     val_episodes: int = _arg(12, "val episodes of 300 frames for model selection")
     quick: bool = _arg(False, "a few-iteration run on a couple of sequences (tests): tiny budgets, not a model")
 
@@ -48,3 +56,53 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def from_namespace(ns: argparse.Namespace) -> EgoArgs:
     return dataclass_from_namespace(EgoArgs, ns)
+
+
+@dataclass
+class ForecasterArgs:
+    """The tracked mode's learned forecaster (physpose.training.ego_forecaster), on an existing model folder."""
+
+    models: str = _arg(
+        "models/egopose", "the EgoPose model folder: its estimator makes the pasts; the forecaster goes in"
+    )
+    data: str | None = _arg(None, "data folder with motions/ (default $PHYSPOSE_DATA, else ../shared/data)")
+    work: str = _arg("/tmp/physpose-ego", "scratch folder: rendered sequences (reused when present)")
+    seed: int = _arg(1, "seed of the first member (the others: seed + 1, ...)")
+    threads: int = _arg(1, "torch threads")
+    jobs: int = _arg(2, "rendering processes")
+    minutes: float = _arg(20.0, "budget of all the members together")
+    members: int = _arg(4, "GRUs in the ensemble")
+    kinds: str = _arg(
+        "tracked,truth", "pasts of the members, in turn (comma-separated): tracked estimates or noisy truth"
+    )
+    truth_noise: float = _arg(0.3, "Gaussian noise on a truth member's past, in state standard deviations")
+    hidden: int = _arg(128, "GRU size")
+    lr: float = _arg(1e-3, "Adam learning rate (a tenth for the last fifth of each member's budget)")
+    batch: int = _arg(32, "windows per step")
+    val_every: int = _arg(10, "val: a forecast every this many frames")
+    context_frames: int = _arg(30, "past frames read (set from the card)")
+    steps: int = _arg(90, "frames forecast (set from the card)")
+
+
+def add_forecaster_arguments(p: argparse.ArgumentParser) -> None:
+    add_dataclass_arguments(p, ForecasterArgs)
+
+
+def forecaster_from_namespace(ns: argparse.Namespace) -> ForecasterArgs:
+    a = dataclass_from_namespace(ForecasterArgs, ns)
+    check_forecaster_args(a)
+    return a
+
+
+FORECASTER_KINDS = ("tracked", "truth")
+
+
+def check_forecaster_args(a: ForecasterArgs) -> None:
+    """ValueError for arguments a run cannot use (before any work)."""
+    bad = [k for k in a.kinds.split(",") if k not in FORECASTER_KINDS]
+    if bad or not a.kinds:
+        raise ValueError(f"--kinds: {a.kinds!r} is not a comma-separated list of {', '.join(FORECASTER_KINDS)}")
+    if a.members < 1 or a.minutes <= 0 or a.hidden < 1 or a.batch < 1 or a.val_every < 1:
+        raise ValueError("--members, --minutes, --hidden, --batch and --val-every must be positive")
+    if a.truth_noise < 0 or a.lr <= 0:
+        raise ValueError("--truth-noise must be >= 0 and --lr > 0")

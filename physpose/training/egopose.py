@@ -17,7 +17,8 @@ One readable script in CleanRL's shape. Stages, each on a wall-clock budget:
 4. the value function refitted on the kept controller's rollouts, with random pushes so it sees falls
    (the fail-safe of §7.3.3 reads it);
 5. the kinematic recurrent baseline (ERD-like) for the forecasting table;
-6. ONNX export, each network checked against PyTorch within 1e-4, and the model card.
+6. ONNX export, each network checked against PyTorch within 1e-4, and the model card;
+7. the tracked mode's learned forecaster on the exported folder (physpose.training.ego_forecaster).
 Why the policy is a correction of a motion-matching controller and not the thesis's policy from scratch,
 and what was cut to fit 90 minutes on two cores, is in models/egopose/README.md.
 """
@@ -46,9 +47,10 @@ from physpose.humanoid.control import DEFAULT_BOUND
 from physpose.humanoid.features import mirror_features
 from physpose.humanoid.model import Humanoid
 from physpose.policies.action import ActionSpace
-from physpose.training.ego_config import EgoArgs, add_arguments, from_namespace
+from physpose.training.ego_config import EgoArgs, ForecasterArgs, add_arguments, from_namespace
 from physpose.training.ego_data import Data, build_database, episode_specs, load_data, precompute, windows
 from physpose.training.ego_eval import choose_matching, score, validate
+from physpose.training.ego_forecaster import train_forecaster
 from physpose.training.ego_nets import (
     FlowEncoder,
     KinematicBaseline,
@@ -387,6 +389,7 @@ def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str
             ppo_steps=600,
             value_minutes=min(a.value_minutes, 0.05),
             kinematic_minutes=0.03,
+            forecaster_minutes=0.04,
             val_episodes=2,
             window=40,
         )
@@ -476,6 +479,17 @@ def main(argv: list[str] | None = None, args: EgoArgs | None = None) -> dict[str
         ylabel="loss / reward / error",
         log=False,
     )
+    forecaster = ForecasterArgs(
+        models=str(out),
+        data=a.data,
+        work=a.work,
+        seed=a.seed,
+        threads=a.threads,
+        minutes=a.forecaster_minutes,
+        members=2 if a.quick else ForecasterArgs.members,
+        val_every=30 if a.quick else ForecasterArgs.val_every,
+    )
+    train_forecaster(forecaster, data.train, data.val)
     torch.save({k: n.state_dict() for k, n in nets.items()}, work / f"egopose-{a.seed}.pt")
     print(f"egopose: wrote {out} in {time.monotonic() - stages.started:.0f} s; val {json.dumps(final_val)}", flush=True)
     return {"card": str(out / "egopose.json"), "val": final_val, "seconds": card.training["seconds"]}

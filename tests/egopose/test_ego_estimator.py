@@ -100,7 +100,7 @@ def test_forecast_holds_three_seconds_of_plausible_motion(models: EgoModels, wal
         est.step(flow, stamp)
     snap = est.snapshot()
     assert snap is not None
-    f = EgoForecaster(models).forecast(*snap)
+    f = EgoForecaster(models).forecast(snap)
     assert f.qpos.shape == (models.card.forecast_steps, 35) and f.bodies.shape == (90, 15, 3)
     assert not f.failed and f.bodies[:, 2, 2].min() > 0.8  # the head stays up
     assert f.residual_force / EgoEstimator(models).h.weight <= models.card.bound.force_bw + 1e-6

@@ -52,6 +52,13 @@ def test_eval_ego_prints_the_table_and_writes_json(tmp_path: Path, capsys: pytes
     # the estimate is compared with the trivial baselines on the same frames, not with a fixed number
     assert min(row[name]["MPJPE"] for name in BASELINES) > 0.5 * main_row["MPJPE"]
     assert row["forecast"]["EgoPose forecast"]["forecasts"] >= 1
+    # the tracked mode's forecasts: the node's (the learned forecast followed physically) and the learned
+    # forecaster's own kinematic one, from the same pasts, beside the baselines
+    ours = row["forecast tracked"]
+    assert ours["EgoPose forecast"]["forecasts"] >= 1 and ours["EgoPose forecast"]["resets"] >= 0
+    assert ours["learned forecast, kinematic"]["forecasts"] == ours["constant pose"]["forecasts"]
+    assert ours["EgoPose forecast"]["0.33s"] != ours["learned forecast, kinematic"]["0.33s"]
+    assert "Forecasting from the tracked estimate" in text and "| learned forecast, kinematic |" in text
     # the head camera's motion read from the flow: a fraction of its true speeds wrong
     head = row["head motion"]
     assert head["frames"] > 100 and head["rotation_error_deg_s"] < 0.5 * head["angular_speed_deg_s"]
