@@ -9,9 +9,10 @@ physpose_msgs/HumanPose goes out on `ego_pose`, stamped with the frame's stamp, 
 the fail-safe flag, the reset count and the residual the step took. Every `forecast_period_s` a forecast
 runs `forecast_horizon_s` ahead (physpose.egopose.forecast) on a worker thread (or in a process of its own:
 `forecast_process: true`) and a physpose_msgs/PoseForecast goes out on `ego_pose_forecast`; the estimator
-never waits for it. In the policy mode the forecast is a copy of the simulation continuing its motion
-match; in the tracked mode the card's learned forecaster reads the last second of estimates, and (with
-`physical_forecast`) a simulated body of its own follows that forecast; the posereg mode has none.
+never waits for it. By default (`forecaster: learned`, in the policy and tracked modes) the card's learned
+forecaster reads the last second of estimates, and (with `physical_forecast`) a simulated body of its own
+follows that forecast; `forecaster: match` (the policy mode) continues the policy's motion match in a copy
+of the simulation instead; the posereg mode has none.
 
 Poses are in `frame_id` (default `odom`): where the estimate started, x forward and z up at its start.
 A gap longer than `max_gap_s`, or a stamp going backwards, starts the estimate over from the state
@@ -30,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from physpose.egopose.estimator import ESTIMATOR_MODES, EgoEstimate, EgoEstimator
-from physpose.egopose.forecast import EgoForecast, ForecastProcess, ForecastStart, forecaster_for
+from physpose.egopose.forecast import FORECASTERS, EgoForecast, ForecastProcess, ForecastStart, forecaster_for
 from physpose.egopose.models import EgoModels
 from physpose.flow import FlowError, GridFlow
 from physpose.humanoid.model import BODY_NAMES
@@ -67,8 +68,14 @@ class EgoPoseParams:
     consecutive: int = param(0, "value fail-safe: low frames in a row that fire it", low=1, special={0: CARD})
     naive_height: float = param(0.9, "naive fail-safe: reset when the head is below this height (m)", above=0.0)
     forecast: bool = param(True, "publish forecasts on ego_pose_forecast")
+    forecaster: str = param(
+        "learned",
+        "learned: the card's learned forecaster (policy and tracked modes); match: the policy's motion match "
+        "continued in a copy of the simulation (also where the card has no learned one)",
+        choices=FORECASTERS,
+    )
     physical_forecast: bool = param(
-        True, "tracked mode: the learned forecast followed by a simulated body of its own (false: kinematic)"
+        True, "the learned forecast followed by a simulated body of its own (false: kinematic)"
     )
     forecast_period_s: float = param(0.3, "seconds of stream between forecasts", above=0.0)
     forecast_horizon_s: float = param(3.0, "seconds forecast (at most the model's horizon)", above=0.0)
@@ -102,7 +109,9 @@ class EgoPoseNode(Node):
         settings = self.estimator.forecast_settings
         physical = p.physical_forecast
         self.forecaster = (
-            forecaster_for(self.models, p.mode, steps, physical=physical, settings=settings) if p.forecast else None
+            forecaster_for(self.models, p.mode, steps, kind=p.forecaster, physical=physical, settings=settings)
+            if p.forecast
+            else None
         )
         if p.forecast and p.mode == "tracked" and self.forecaster is None:
             self.get_logger().warning(
@@ -122,7 +131,9 @@ class EgoPoseNode(Node):
         self._last_forecast: int | None = None
         self._worker = ThreadPoolExecutor(1, thread_name_prefix="ego_forecast") if p.background else None
         self._process = (
-            ForecastProcess(self.models.folder, p.threads, steps, p.mode, physical=physical, settings=settings)
+            ForecastProcess(
+                self.models.folder, p.threads, steps, p.mode, kind=p.forecaster, physical=physical, settings=settings
+            )
             if self.forecaster is not None and p.background and p.forecast_process
             else None
         )

@@ -1,18 +1,18 @@
-"""Ego-pose forecasting (thesis §7.3.2), one forecaster per estimator mode; deterministic, so one forecast is
-one sample.
+"""Ego-pose forecasting (thesis §7.3.2), two forecasters (`forecaster_for` picks); deterministic, so one forecast
+is one sample.
 
-- `EgoForecaster` (the policy mode): from the current simulated state, the controller drives a copy of the
-  humanoid for `steps` control steps: the motion the estimator follows goes on (the matched database motion
-  continues, searched again only where its segment ends, with what the video said at the start held fixed),
-  and the inverse-dynamics controller tracks it within the residual bound, so the forecast obeys contacts.
-  Continuing beat searching every 0.2 s (by the forecast's states, with or without the video estimate) on
-  val at every horizon.
-- `LearnedForecaster` (the tracked mode): the card's learned forecaster (a GRU trained on the tracked
-  estimates of the training sequences toward their ground truth: physpose.training.ego_forecaster) reads the
-  estimator's last second of states and rolls the future out; the root is placed by integrating the
-  forecast's heading-frame velocities from the present. With `physical`, a body tracker of its own
-  (physpose.simpoe.estimator.BodyEstimator.follower, the tracked mode's settings) follows that forecast from
-  the present, so the forecast obeys contacts and the residual bound (its force and teleports reported)."""
+- `LearnedForecaster` (the default in the policy and tracked modes): the card's learned forecaster (GRUs
+  trained on the tracked estimates of the training sequences and on noisy ground truth, toward the ground
+  truth: physpose.training.ego_forecaster) reads the estimator's last second of states and rolls the future
+  out; the root is placed by integrating the forecast's heading-frame velocities from the present. With
+  `physical`, a body tracker of its own (physpose.simpoe.estimator.BodyEstimator.follower, the tracked
+  mode's settings without its filters) follows that forecast from the present, so the forecast obeys
+  contacts and the residual bound (its force and teleports reported).
+- `EgoForecaster` (the policy mode's `match`): from the current simulated state, the controller drives a copy
+  of the humanoid for `steps` control steps: the motion the estimator follows goes on (the matched database
+  motion continues, searched again only where its segment ends, with what the video said at the start held
+  fixed), and the inverse-dynamics controller tracks it within the residual bound. Continuing beat searching
+  every 0.2 s on val at every horizon; the learned forecaster beats both (models/egopose/README.md)."""
 
 from __future__ import annotations
 
@@ -35,6 +35,7 @@ from physpose.humanoid.tasks import FreeTask
 from physpose.simpoe.estimator import BodyEstimator, BodySettings
 
 __all__ = [
+    "FORECASTERS",
     "EgoForecast",
     "EgoForecaster",
     "ForecastProcess",
@@ -167,19 +168,25 @@ class LearnedForecaster:
         return EgoForecast(qpos, bodies, states, force / n, torque / n, False, max(resets - first, 0))
 
 
+FORECASTERS = ("learned", "match")  # the card's learned forecaster; the policy mode's motion-match continuation
+
+
 def forecaster_for(
-    models: EgoModels, mode: str, steps: int, *, physical: bool, settings: BodySettings | None
+    models: EgoModels, mode: str, steps: int, *, kind: str = "learned", physical: bool, settings: BodySettings | None
 ) -> EgoForecaster | LearnedForecaster | None:
-    """The forecaster of an estimator mode: the policy's physical continuation, the tracked mode's learned
-    one (None when the card has none; `settings`: its follower's, EgoEstimator.forecast_settings), none for
-    posereg."""
-    if mode == "policy":
-        return EgoForecaster(models, steps)
-    if mode == "tracked" and models.has_forecaster:
+    """The forecaster of an estimator mode: the card's learned forecaster (`kind` "learned"; `settings`: its
+    follower's, EgoEstimator.forecast_settings) in the tracked and policy modes when the card has one; the
+    policy's motion-match continuation ("match", or a card without a learned one); none for posereg (and for
+    the tracked mode of a card without one)."""
+    if kind not in FORECASTERS:
+        raise ValueError(f"forecaster {kind!r} is not one of {', '.join(FORECASTERS)}")
+    if mode not in ("policy", "tracked"):
+        return None
+    if models.has_forecaster and (kind == "learned" or mode == "tracked"):
         if settings is None:
-            raise ValueError("the tracked mode's forecaster needs its follower's settings")
+            raise ValueError("the learned forecaster needs its follower's settings")
         return LearnedForecaster(models, steps, physical=physical, settings=settings)
-    return None
+    return EgoForecaster(models, steps) if mode == "policy" else None
 
 
 # -- a forecaster in its own process ------------------------------------------------------------------
@@ -190,10 +197,11 @@ _WORKER: EgoForecaster | LearnedForecaster | None = None
 
 
 def _start_worker(
-    folder: str, threads: int, steps: int, mode: str, physical: bool, settings: BodySettings | None
+    folder: str, threads: int, steps: int, mode: str, kind: str, physical: bool, settings: BodySettings | None
 ) -> None:
     global _WORKER
-    _WORKER = forecaster_for(EgoModels(folder, threads), mode, steps, physical=physical, settings=settings)
+    models = EgoModels(folder, threads)
+    _WORKER = forecaster_for(models, mode, steps, kind=kind, physical=physical, settings=settings)
 
 
 def _run_worker(at: ForecastStart) -> tuple[EgoForecast, float]:
@@ -215,6 +223,7 @@ class ForecastProcess:
         steps: int,
         mode: str = "policy",
         *,
+        kind: str = "learned",
         physical: bool = True,
         settings: BodySettings | None = None,
     ) -> None:
@@ -222,7 +231,7 @@ class ForecastProcess:
             1,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_start_worker,
-            initargs=(str(folder), threads, steps, mode, physical, settings),
+            initargs=(str(folder), threads, steps, mode, kind, physical, settings),
         )
         self._pool.submit(int)  # start the process (and load the models) now, not at the first forecast
 

@@ -12,9 +12,9 @@ out. Beside them, the trivial baselines (`BASELINES`): the training set's mean p
 each held for the whole sequence; and an upper bound (`HEAD_BOUND`, physpose.egopose.head_bound): the body
 regressed from the ground truth's own head trajectory, what a head camera could tell at best; and the head
 camera's own motion read from the flow by geometry (physpose.egopose.head_motion) against the rendered truth.
-Forecasts (thesis Table 7.2) are those the node published in the main variant, against holding the current
-pose and against the kinematic recurrent baseline from the same
-estimated past.
+Forecasts (thesis Table 7.2) are those the node published in the main variant and in the tracked one (the
+card's learned forecaster followed physically, its kinematic forecast beside it), against holding the
+current pose and against the kinematic recurrent baseline from the same estimated past.
 
 Metrics (units in the table): E_pose, E_vel and A_accl as in thesis §7.4.3 on the pose vector p = (root
 height, root orientation without heading, 28 joint angles) (physpose.humanoid.features.POSE_DIMS), with
@@ -54,8 +54,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "PoseReg": {"mode": "posereg"},
     "PoseReg, tracked physically": {"mode": "tracked"},  # the body tracker of physpose.simpoe following PoseReg
 }
-# variant -> the key of its forecasts' scores (the policy's physical continuation; the tracked mode's learned
-# forecaster, followed physically as the node publishes it)
+# variant -> the key of its forecasts' scores (what the node publishes: the learned forecaster followed
+# physically, from the policy's estimate and from the tracked one)
 FORECAST_ROWS = {"EgoPose (value fail-safe)": "forecast", "PoseReg, tracked physically": "forecast tracked"}
 # trivial baselines: one pose held for the whole sequence (no video read at all)
 BASELINES = ("mean pose (training set)", "standing pose")
@@ -506,7 +506,8 @@ def evaluate(o: EvalOptions) -> dict[str, Any]:
                     est = _estimate(flow, folder, params, forecasts=forecasts)
                     row[name] = _metrics(est, gt, physics=params.get("mode") != "posereg")
                     if forecasts and key is not None:
-                        row[key] = _forecast_metrics(est, gt, models, o.forecast_every, learned=tracked)
+                        learned = models.has_forecaster  # the node's forecasts are the learned forecaster's
+                        row[key] = _forecast_metrics(est, gt, models, o.forecast_every, learned=learned)
                 for name, pose in baseline_poses(models).items():
                     row[name] = _metrics(_constant(gt, pose), gt, physics=False)
                 if bound is not None:
@@ -606,7 +607,8 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {cell(hm, 'direction_error_deg', '.1f')} |",
         ]
     titles = {
-        "forecast": "Forecasting from the policy's estimate (the physical continuation of its motion match)",
+        "forecast": "Forecasting from the policy's estimate (the node's forecast: the learned forecaster followed "
+        "physically, or with a card without one the policy's motion match continued)",
         "forecast tracked": "Forecasting from the tracked estimate (the learned forecaster, followed physically as "
         "the node publishes it; its kinematic forecast beside it)",
     }

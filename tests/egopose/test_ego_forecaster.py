@@ -12,7 +12,7 @@ from egohelpers import flows
 from physpose.nodes.ego_pose import EgoPoseNode
 
 from physpose.egopose.estimator import EgoEstimator
-from physpose.egopose.forecast import ForecastStart, LearnedForecaster
+from physpose.egopose.forecast import EgoForecaster, ForecastStart, LearnedForecaster
 from physpose.egopose.models import EgoModels
 from physpose.egopose.sequences import EgoSequence
 from physpose.humanoid.features import POSE_DIMS
@@ -93,7 +93,7 @@ def _copy(models: EgoModels, to: Path) -> dict:  # type: ignore[type-arg]
     return card
 
 
-def test_a_card_without_its_forecaster_loads_and_the_tracked_node_says_so(tmp_path: Path, models: EgoModels) -> None:
+def test_a_card_without_its_forecaster_loads_and_the_node_falls_back(tmp_path: Path, models: EgoModels) -> None:
     card = _copy(models, tmp_path)
     for name in ("forecaster_encoder", "forecaster_step"):
         card["files"].pop(name)
@@ -103,11 +103,28 @@ def test_a_card_without_its_forecaster_loads_and_the_tracked_node_says_so(tmp_pa
     assert not older.has_forecaster
     with pytest.raises(ValueError, match="no forecaster"):
         older.learned_forecast(np.zeros((30, 67)), 5)
-    node = EgoPoseNode(NodeOptions(context=Context(), parameter_overrides={"models": str(tmp_path), "mode": "tracked"}))
-    try:
-        assert node.forecaster is None
-    finally:
-        node.destroy_node()
+    for mode, kind in (("tracked", type(None)), ("policy", EgoForecaster)):  # the policy's match instead
+        node = EgoPoseNode(NodeOptions(context=Context(), parameter_overrides={"models": str(tmp_path), "mode": mode}))
+        try:
+            assert isinstance(node.forecaster, kind), (mode, node.forecaster)
+        finally:
+            node.destroy_node()
+
+
+def test_both_modes_forecast_with_the_learned_forecaster_unless_asked_for_the_match() -> None:
+    chosen = {}
+    for mode, kind in (("policy", "learned"), ("tracked", "learned"), ("policy", "match"), ("posereg", "learned")):
+        node = EgoPoseNode(NodeOptions(context=Context(), parameter_overrides={"mode": mode, "forecaster": kind}))
+        try:
+            chosen[mode, kind] = type(node.forecaster)
+        finally:
+            node.destroy_node()
+    assert chosen == {
+        ("policy", "learned"): LearnedForecaster,
+        ("tracked", "learned"): LearnedForecaster,
+        ("policy", "match"): EgoForecaster,
+        ("posereg", "learned"): type(None),
+    }
 
 
 def test_a_card_with_half_a_forecaster_is_one_clear_error(tmp_path: Path, models: EgoModels) -> None:
