@@ -116,7 +116,8 @@ class EgoForecaster:
 
 
 class LearnedForecaster:
-    """The tracked mode's forecast: the card's learned forecaster, followed physically when `physical`."""
+    """The card's learned forecaster's forecast (the tracked and policy modes), followed physically when
+    `physical`."""
 
     def __init__(self, models: EgoModels, steps: int | None = None, *, physical: bool, settings: BodySettings) -> None:
         if not models.has_forecaster:
@@ -148,24 +149,24 @@ class LearnedForecaster:
         step_ns = round(self.dt * 1e9)
         xy, yaw = at.qpos[:2], float(quat.yaw(at.qpos[3:7]))
         prime = [state_from_features(h, z, xy, yaw)[0] for z in at.past[-3:]]  # their poses, at the present place
-        stamp = 0
+        stamp, primed = 0, 0
         for q in prime:
-            follower.follow(stamp, {0: q})
+            e = follower.follow(stamp, {0: q}).get(0)
+            primed = e.resets if e is not None else primed
             stamp += step_ns
         qpos, states = np.empty_like(targets), np.empty((len(targets), self.models.card.state_size))
         force = torque = 0.0
-        resets = first = -1
+        resets = primed
         for t, q in enumerate(targets):
             e = follower.follow(stamp, {0: q})[0]
             stamp += step_ns
-            first = e.resets if first < 0 else first
             resets = e.resets
             qpos[t], states[t] = e.qpos, state_features(h, e.qpos, e.qvel)
             force += float(np.linalg.norm(e.residual[:3]))
             torque += float(np.linalg.norm(e.residual[3:]))
         n = len(targets)
         bodies = forward_kinematics(h, qpos)[0]
-        return EgoForecast(qpos, bodies, states, force / n, torque / n, False, max(resets - first, 0))
+        return EgoForecast(qpos, bodies, states, force / n, torque / n, False, resets - primed)  # its teleports
 
 
 FORECASTERS = ("learned", "match")  # the card's learned forecaster; the policy mode's motion-match continuation

@@ -78,12 +78,14 @@ def tracked_pasts(folder: str | Path, seqs: Sequence[EgoSequence]) -> list[Array
 
 
 def _windows(pasts: Sequence[Array], past: int, future: int) -> list[tuple[int, int]]:
-    """(sequence, present frame + 1) of every window whose `past` estimated frames all exist."""
+    """(sequence, present frame + 1) of every window of `past` + `future` frames inside one reset-free segment
+    (where the estimate exists: the estimator streams each segment on its own)."""
     out = []
+    n = past + future
     for i, p in enumerate(pasts):
         ok = ~np.isnan(p).any(axis=1)
-        run = np.convolve(ok.astype(float), np.ones(past), mode="valid") >= past - 0.5  # run[j]: ok[j : j + past]
-        out += [(i, int(j) + past) for j in np.flatnonzero(run) if j + past + future <= len(p)]
+        run = np.convolve(ok.astype(float), np.ones(n), mode="valid") >= n - 0.5  # run[j]: ok[j : j + n]
+        out += [(i, int(j) + past) for j in np.flatnonzero(run)]
     return out
 
 
