@@ -147,8 +147,12 @@ class LearnedForecaster:
         h = self.humanoid
         follower = BodyEstimator.follower(self.settings)
         step_ns = round(self.dt * 1e9)
-        xy, yaw = at.qpos[:2], float(quat.yaw(at.qpos[3:7]))
-        prime = [state_from_features(h, z, xy, yaw)[0] for z in at.past[-3:]]  # their poses, at the present place
+        xy, yaw = at.qpos[:2].copy(), float(quat.yaw(at.qpos[3:7]))
+        prime = []  # their poses, placed back from the present by their own velocities (newest first)
+        for z in at.past[-3:][::-1]:
+            prime.insert(0, state_from_features(h, z, xy, yaw)[0])
+            yaw = yaw - self.dt * float(z[38])
+            xy = xy - self.dt * (quat.rotate_z(yaw) @ z[33:36])[:2]
         stamp, primed = 0, 0
         for q in prime:
             e = follower.follow(stamp, {0: q}).get(0)
