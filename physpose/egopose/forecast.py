@@ -148,7 +148,7 @@ class LearnedForecaster:
         follower = BodyEstimator.follower(self.settings)
         step_ns = round(self.dt * 1e9)
         xy, yaw = at.qpos[:2].copy(), float(quat.yaw(at.qpos[3:7]))
-        prime = []  # their poses, placed back from the present by their own velocities (newest first)
+        prime: list[Array] = []  # their poses, placed back from the present by their own velocities (newest first)
         for z in at.past[-3:][::-1]:
             prime.insert(0, state_from_features(h, z, xy, yaw)[0])
             yaw = yaw - self.dt * float(z[38])
