@@ -31,6 +31,7 @@ from physpose.humanoid import quat
 from physpose.humanoid.env import Environment, Physics, PhysicsState
 from physpose.humanoid.features import state_features, state_from_features
 from physpose.humanoid.kinematics import forward_kinematics
+from physpose.humanoid.model import Humanoid
 from physpose.humanoid.tasks import FreeTask
 from physpose.simpoe.estimator import BodyEstimator, BodySettings
 
@@ -126,7 +127,7 @@ class LearnedForecaster:
         self.steps = steps or models.card.forecast_steps
         self.physical = physical
         self.settings = settings
-        self.humanoid = Physics(bound=models.card.bound).humanoid
+        self.humanoid = Humanoid()  # for kinematics and features; each forecast's follower simulates its own
         self.dt = 1.0 / models.card.fps
 
     def forecast(self, at: ForecastStart) -> EgoForecast:

@@ -42,7 +42,17 @@ from numpy.typing import NDArray
 
 from physpose.evaluation.tables import MeanStd, nominal_humanoid, spread_over_seeds
 
-__all__ = ["BASELINES", "HEAD_BOUND", "HORIZONS_S", "VARIANTS", "EvalOptions", "baseline_poses", "evaluate", "markdown"]
+__all__ = [
+    "BASELINES",
+    "HEAD_BOUND",
+    "HORIZONS_S",
+    "VARIANTS",
+    "EvalOptions",
+    "baseline_poses",
+    "evaluate",
+    "markdown",
+    "within_horizons",
+]
 
 Array = NDArray[np.float64]
 
@@ -420,6 +430,12 @@ def baseline_poses(models: Any) -> dict[str, Array]:
     return {BASELINES[0]: mean, BASELINES[1]: standing}
 
 
+def within_horizons(err: Array, fps: float = 30.0) -> list[float]:
+    """A forecast's per-frame errors (from its first frame) averaged within each of HORIZONS_S (a forecast
+    shorter than a horizon: over all of it)."""
+    return [float(err[: min(round(hz * fps), len(err))].mean()) for hz in HORIZONS_S]
+
+
 def _forecast_metrics(
     est: _Run, gt: _Run, models: Any, every: int, learned: bool = False
 ) -> dict[str, dict[str, float]]:
@@ -437,7 +453,6 @@ def _forecast_metrics(
     ]
     sums: dict[str, Array] = {k: np.zeros(len(HORIZONS_S)) for k in names}
     count = np.zeros(len(HORIZONS_S))
-    steps = [round(hz * 30) for hz in HORIZONS_S]
     resets, force, torque = 0, 0.0, 0.0
     weight = nominal_humanoid().weight
     for n, (stamp, forecast, past) in enumerate(est.forecasts):
@@ -457,7 +472,7 @@ def _forecast_metrics(
             preds["learned forecast, kinematic"] = models.learned_forecast(past, t)[:, :POSE_DIMS]
         for name, pred in preds.items():
             err = np.linalg.norm(pred - truth, axis=1)
-            sums[name] += [err[: min(s, t)].mean() for s in steps]
+            sums[name] += within_horizons(err)
         count += 1
         resets += forecast.resets
         force += forecast.residual_force / weight
@@ -555,12 +570,11 @@ def _summary(seqs: dict[str, Any]) -> dict[str, Any]:
                     k: float(np.average([r[key][name][k] for r in rows], weights=np.maximum(w, 1e-9))) for k in keys
                 }
                 if "resets" in rows[0][key][name]:  # per forecast, over every forecast of the run
-                    for k in ("resets", "force_mean", "torque_mean"):
-                        agg[f"{key}: {name}"][f"{k}_per_forecast"] = float(
-                            sum(r[key][name][k] * r[key][name]["forecasts"] for r in rows) / max(w.sum(), 1)
-                            if k != "resets"
-                            else sum(r[key][name][k] for r in rows) / max(w.sum(), 1)
-                        )
+                    total, cells = max(w.sum(), 1), [r[key][name] for r in rows]
+                    out = agg[f"{key}: {name}"]
+                    out["resets_per_forecast"] = float(sum(c["resets"] for c in cells) / total)  # a count each
+                    for k in ("force_mean", "torque_mean"):  # a mean over each sequence's forecasts
+                        out[f"{k}_per_forecast"] = float(sum(c[k] * c["forecasts"] for c in cells) / total)
         per_seed[seed] = agg
     return spread_over_seeds(per_seed)
 

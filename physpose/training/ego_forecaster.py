@@ -34,7 +34,7 @@ from torch import Tensor, nn
 
 from physpose.egopose.card import OPTIONAL_NETWORKS, read_card, write_card
 from physpose.egopose.sequences import EGO_SEQUENCES, EgoSequence, generate_sequences, load_sequence
-from physpose.evaluation.ego import HORIZONS_S
+from physpose.evaluation.ego import HORIZONS_S, within_horizons
 from physpose.humanoid.features import POSE_DIMS
 from physpose.training.ego_config import (
     ForecasterArgs,
@@ -195,14 +195,13 @@ def horizon_errors(
     `predict(past (P, S)) -> (steps, S)` over windows every `every` frames whose past exists and whose
     future is ground truth."""
     sums, n = np.zeros(len(HORIZONS_S)), 0
-    marks = [round(h * 30) for h in HORIZONS_S]
     for g, p, bad in zip(gt, pasts, failing, strict=True):
         for j in range(context, len(g) - steps, every):
             past = p[j - context : j]
             if np.isnan(past).any() or bad[j - 1 : j + steps].any():
                 continue
             err = np.linalg.norm(predict(past)[:, :POSE_DIMS] - g[j : j + steps, :POSE_DIMS], axis=1)
-            sums += [err[: min(s, steps)].mean() for s in marks]
+            sums += within_horizons(err)
             n += 1
     return {f"{h:.2f}s": float(v / max(n, 1)) for h, v in zip(HORIZONS_S, sums, strict=True)} | {"windows": float(n)}
 
