@@ -50,9 +50,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Commands that open a bus session (Zenoh, through PyO3) and run its native threads until they end.
+BUS_COMMANDS = frozenset({"run", "container", "launch", "topic", "node", "bag", "router"})
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    return _dispatch(parser, parser.parse_args(argv))
+
+
+def entry() -> None:
+    """The `physpose` executable (and `python -m physpose`): main(), then out of the process.
+
+    A command that had a bus session leaves without the interpreter's finalization once its work is done and
+    its session closed: a native thread (Zenoh's) that calls back into Python while daemon threads are being
+    torn down is killed by a forced unwind, which aborts the process ("FATAL: exception not rethrown",
+    SIGABRT), seen in CI at a serial bridge's stop and at `bag record`'s SIGINT.
+    """
+    parser = build_parser()
+    args = parser.parse_args()
+    code = _dispatch(parser, args)
+    if getattr(args, "command", None) in BUS_COMMANDS:
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    raise SystemExit(code)
+
+
+def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     logging.basicConfig(
         level=getattr(logging, str(args.log_level).upper(), logging.INFO),
         format="[%(levelname)s] [%(name)s] %(message)s",
