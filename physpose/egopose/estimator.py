@@ -48,7 +48,8 @@ ESTIMATOR_MODES = ("policy", "posereg", "tracked")
 # PoseReg's place and heading are dead reckoning (its velocities integrated), not a measurement the body
 # should be pulled to. Chosen on val (seeds 0 1 2; models/egopose/README.md): MPJPE 87.8 mm and 4.1 teleports
 # a minute, against 108.9 and 16.3 with the third-person gains (8 8 8) and 91.8 and 4.8 with the clip
-# tracker's (8 2 1)
+# tracker's (8 2 1). The body follows PoseReg's own regressed velocities, not the finite differences of its
+# poses (val, 2026-12-25: teleports 4.1 -> 2.2 a minute, A_accl 6.94 -> 4.60, E_pose 0.945 -> 0.927)
 TRACKED = BodySettings(joint_smoothing=0.5, expert=BodySettings().expert.with_root_gains((8.0, 4.0, 2.0)))
 # ... and the body that follows a learned forecast (physpose.egopose.forecast.LearnedForecaster): the same
 # without the filters of the joints and velocities, since the forecast is smooth already and filtering only
@@ -220,7 +221,7 @@ class EgoEstimator:
         ph = self.physics
         initialized = self._regressed(video_then)
         t0 = time.perf_counter()
-        est = self.follower.follow(stamp, {0: ph.qpos.copy()}).get(0)
+        est = self.follower.follow(stamp, {0: ph.qpos.copy()}, {0: ph.qvel.copy()}).get(0)
         self.times.simulation.append(time.perf_counter() - t0)
         if est is None:  # nothing usable (a non-finite estimate, none before it): the kinematic estimate
             qpos, qvel, bodies = ph.qpos.copy(), ph.qvel.copy(), ph.body_positions()

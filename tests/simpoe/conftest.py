@@ -27,6 +27,7 @@ class Sequence:
     stamps: list[int]
     keypoints: np.ndarray  # (T, K, 3) ground truth u, v, visible
     qpos: np.ndarray  # (T, nq) ground truth
+    qvel: np.ndarray  # (T, nv) ground truth
     joints: np.ndarray  # (T, 15, 3) ground truth body positions
 
 
@@ -57,5 +58,6 @@ def seq(turn_bag: Any) -> Sequence:
         [ns_from_time(k.header.stamp) for k in kps],
         keypoints,
         np.array([p.qpos for p in by_topic["/human_pose"]]),
+        np.array([p.qvel for p in by_topic["/human_pose"]]),
         np.asarray(arrays["body_positions"]),
     )

@@ -436,6 +436,41 @@ def test_follow_simulates_a_kinematic_estimate_made_elsewhere(seq: Sequence) -> 
         est.follow(seq.stamps[41], {5: seq.qpos[41][:10]})
 
 
+def test_follow_takes_the_estimates_own_velocities_instead_of_differencing_its_noise(seq: Sequence) -> None:
+    """An estimate that has its own velocities (a regressor's) is followed with them: the body's reference
+    velocity is the given one, not the finite difference of two noisy qpos, and the body jitters less; a
+    non-finite velocity falls back to the differences, a wrong shape is an error."""
+    rng = np.random.default_rng(0)
+    hq = Humanoid().actuator_qpos
+    noisy_q = seq.qpos.copy()
+    noisy_q[:, :3] += rng.normal(0.0, 0.01, (len(noisy_q), 3))
+    noisy_q[:, hq] += rng.normal(0.0, 0.03, (len(noisy_q), len(hq)))
+    settings = BodySettings(policy=None, smoothing=0.0)
+
+    def followed(velocities: bool) -> tuple[BodyEstimator, np.ndarray]:
+        est = BodyEstimator.follower(settings)
+        out = []
+        for t, q, v in zip(seq.stamps, noisy_q, seq.qvel, strict=True):
+            out.append(est.follow(t, {2: q}, {2: v} if velocities else None)[2].qpos[hq])
+        return est, np.array(out)
+
+    given, with_v = followed(True)
+    differenced, without = followed(False)
+    # what it followed on the last frame (the root's linear velocity is the root filter's, either way)
+    np.testing.assert_allclose(given.people[2].velocity[3:], seq.qvel[-1][3:])
+    assert not np.allclose(differenced.people[2].velocity[3:], seq.qvel[-1][3:], atol=0.5)
+    assert np.abs(np.diff(with_v, 2, axis=0)).mean() < 0.8 * np.abs(np.diff(without, 2, axis=0)).mean()
+    est = BodyEstimator.follower(settings)
+    for t, q in zip(seq.stamps[:3], seq.qpos[:3], strict=True):
+        est.follow(t, {2: q}, {2: np.full(len(seq.qvel[0]), np.nan)})
+    expected = np.empty(len(seq.qvel[0]))
+    dt = (seq.stamps[2] - seq.stamps[1]) / 1e9
+    mujoco.mj_differentiatePos(Humanoid().model, expected, dt, seq.qpos[1], seq.qpos[2])
+    np.testing.assert_allclose(est.people[2].velocity[3:], expected[3:], atol=1e-9)
+    with pytest.raises(ValueError, match="person 2: qvel of shape"):
+        est.follow(seq.stamps[3], {2: seq.qpos[3]}, {2: seq.qvel[3][:5]})
+
+
 def test_a_follower_needs_no_camera_and_follows_like_the_camera_estimator(seq: Sequence) -> None:
     """BodyEstimator.follower(): no calibration, `follow` alone (the egocentric estimator's physical estimate),
     the same bodies as an estimator with a camera given the same qpos; keypoints and a SimPoE policy refused."""
