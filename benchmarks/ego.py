@@ -6,10 +6,10 @@ thread every 0.3 s), one thread per node. Per frame: the flow (decode excluded),
 step), the policy, the simulation (15 substeps at 450 Hz, meta-PD), the value, the publish; latency is
 from the compressed image's arrival to the pose's; CPU is the share of the two cores taken by the process
 and the forecast process (its start included).
-Rows: the policy mode with forecasting off (the baseline), forecasting on a thread of the node's process
-(the node's default), in a process of its own; PoseReg (no physics); PoseReg tracked physically (the body
-tracker's time in the simulation column) without forecasts, and with its learned forecast followed
-physically on the worker thread. Prints a table.
+Rows: the policy mode with forecasting off (the baseline), forecasting on a thread of the node's process,
+in a process of its own; PoseReg (no physics); PoseReg tracked physically (the body tracker's time in the
+simulation column) without forecasts, and with its learned forecast followed physically on the worker
+thread (the node's default since 2026-12-25). Prints a table.
 
     python benchmarks/ego.py [--bag recordings/demo_walk.mcap] [--seconds 20]
 """
@@ -113,11 +113,11 @@ def main() -> None:
     args = parser.parse_args()
     rows: dict[str, dict[str, Any]] = {
         "policy, forecasting off (baseline)": {"mode": "policy", "forecast": False},
-        "policy, forecasting on a thread (default)": {"mode": "policy", "forecast": True},
+        "policy, forecasting on a thread": {"mode": "policy", "forecast": True},
         "policy, forecasting in its own process": {"mode": "policy", "forecast": True, "forecast_process": True},
         "PoseReg (no physics)": {"mode": "posereg", "forecast": False},
         "PoseReg tracked physically, forecasting off": {"mode": "tracked", "forecast": False},
-        "tracked, learned forecast followed physically on a thread": {"mode": "tracked", "forecast": True},
+        "tracked, learned forecast followed physically on a thread (default)": {"mode": "tracked", "forecast": True},
     }
     results = {name: run(args.bag, args.seconds, p) for name, p in rows.items()}
     base = results["policy, forecasting off (baseline)"]

@@ -1,12 +1,13 @@
 # Ego-pose estimation and forecasting: head camera (a bag, or a live camera) → optical flow → ego_pose,
-# composed in one process (zero-copy between the nodes). ego_pose drives the simulated humanoid with the
-# video-conditioned policy in MuJoCo inside the same process and publishes /ego_pose (HumanPose, 30 Hz)
+# composed in one process (zero-copy between the nodes). ego_pose reads the pose off the video (PoseReg) and
+# has the simulated humanoid follow it in MuJoCo inside the same process (mode:=policy: EgoPose's
+# video-conditioned policy drives it instead) and publishes /ego_pose (HumanPose, 30 Hz)
 # and /ego_pose_forecast (PoseForecast, 3 s, every 0.3 s). A monitor prints rate, latency, fail-safe
 # resets and, when the bag carries ground truth (/human_pose), the pose error, once a second.
 #
 #   physpose launch ego.launch.yaml                                   # the demo bag (recordings/demo_walk.mcap)
 #   physpose launch ego.launch.yaml bag:=walk.mcap fail_safe:=naive
-#   physpose launch ego.launch.yaml mode:=tracked                     # PoseReg followed by the body tracker
+#   physpose launch ego.launch.yaml mode:=policy                      # EgoPose's policy and value fail-safe
 #   physpose launch ego.launch.yaml camera:=true video:=0             # a V4L2 head camera instead of a bag
 launch:
   - arg: {name: bag, default: $(find-pkg-share physpose)/recordings/demo_walk.mcap, description: "bag with /ego/image_raw/compressed (and /human_pose ground truth)"}
@@ -15,7 +16,7 @@ launch:
   - arg: {name: video, default: "0", description: "the camera: a V4L2 index, a video file or a stream URL (camera:=true)"}
   - arg: {name: models, default: "", description: "EgoPose model folder (empty: models/egopose)"}
   - arg: {name: fail_safe, default: value, description: "value, naive or off"}
-  - arg: {name: mode, default: policy, description: "policy (EgoPose), tracked (PoseReg followed by the body tracker; forecasts from the learned forecaster, followed physically) or posereg (kinematic)"}
+  - arg: {name: mode, default: tracked, description: "tracked (PoseReg followed by the body tracker; forecasts from the learned forecaster, followed physically), policy (EgoPose's video-conditioned policy) or posereg (kinematic)"}
   - arg: {name: forecast, default: "true", description: publish forecasts on /ego_pose_forecast}
   - arg: {name: report_s, default: "1.0", description: seconds between the monitor's lines}
   - arg: {name: frame_topic, default: /ego/image_raw/compressed, description: "where latency is measured from (camera:=true: /ego/image)"}

@@ -52,9 +52,9 @@ class EgoPoseParams:
         "flow", "flow: OpticalFlow on optical_flow; image: compute the flow here from image", choices=("flow", "image")
     )
     mode: str = param(
-        "policy",
-        "estimator (policy: EgoPose's video-conditioned policy with its value fail-safe; tracked: PoseReg "
-        "followed by the body tracker, with the learned forecaster's forecasts; posereg: the kinematic baseline)",
+        "tracked",
+        "estimator (tracked: PoseReg followed by the body tracker, with the learned forecaster's forecasts; "
+        "policy: EgoPose's video-conditioned policy with its value fail-safe; posereg: the kinematic baseline)",
         choices=ESTIMATOR_MODES,
     )
     fail_safe: str = param("value", "the policy mode's fail-safe", choices=FAIL_SAFE_MODES)

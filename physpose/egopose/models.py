@@ -11,9 +11,26 @@ from physpose.egopose.card import NETWORKS, OPTIONAL_NETWORKS, EgoCard, default_
 from physpose.egopose.matching import MotionDatabase
 from physpose.policies.onnx import OnnxNet
 
-__all__ = ["EgoModels"]
+__all__ = ["KINEMATIC_SHARE", "EgoModels", "with_kinematic"]
 
 F32 = NDArray[np.float32]
+
+# The kinematic baseline's weight in the learned forecast at the card's last forecast step (3 s), ramped
+# linearly from 0 at the first: the learned ensemble is better early, the two together late. Chosen on val
+# (2026-12-25, the tracked pasts of the 9 val runs, kinematic E_pose at 3 s): the ensemble alone 1.074, the
+# baseline alone 1.091, 0.25 throughout 1.056, 0.5 throughout 1.053, the ramp to 0.5 1.051 (and below the
+# baseline on every seed at every horizon, where the ensemble alone was above it at 3 s on one seed).
+KINEMATIC_SHARE = 0.5
+
+
+def with_kinematic(learned: NDArray[np.floating], kinematic: NDArray[np.floating], horizon_steps: int) -> F32:
+    """The learned forecast (steps, state) joined by the kinematic baseline's (same shape): its weight ramps
+    from 0 at the first step to KINEMATIC_SHARE at `horizon_steps` and stays there after."""
+    if np.shape(learned) != np.shape(kinematic):
+        raise ValueError(f"forecasts of the same shape to join: {np.shape(learned)} and {np.shape(kinematic)}")
+    steps = len(learned)
+    w = KINEMATIC_SHARE * np.minimum(1.0, np.arange(steps) / max(horizon_steps - 1, 1))[:, None]
+    return np.asarray((1.0 - w) * learned + w * kinematic, np.float32)
 
 
 class EgoModels:
@@ -59,11 +76,13 @@ class EgoModels:
         return self._rollout("kinematic", past_states, steps)
 
     def learned_forecast(self, past_states: NDArray[np.floating], steps: int) -> F32:
-        """The tracked mode's forecaster: future state features (steps, state) after the estimator's own past
-        ones (P, state); ValueError when the card has none."""
+        """The learned forecaster: future state features (steps, state) after the estimator's own past ones
+        (P, state), its ensemble joined by the kinematic baseline as the horizon grows (`with_kinematic`);
+        ValueError when the card has none."""
         if not self.has_forecaster:
             raise ValueError(f"the EgoPose model in {self.folder} has no forecaster (physpose train ego-forecaster)")
-        return self._rollout("forecaster", past_states, steps)
+        learned = self._rollout("forecaster", past_states, steps)
+        return with_kinematic(learned, self.kinematic_forecast(past_states, steps), self.card.forecast_steps)
 
     def _rollout(self, prefix: str, past_states: NDArray[np.floating], steps: int) -> F32:
         """The mean over the graph's members (M rows of h: 1 for the kinematic baseline, an ensemble's size for

@@ -271,14 +271,15 @@ def train_forecaster(a: ForecasterArgs, train: Sequence[EgoSequence], val: Seque
         members.append(train_member(a, kind, a.seed + i, a.minutes / a.members, gt, tracked, pool, mean, std, curves))
     ensemble = ForecastEnsemble(members).eval()
 
-    from physpose.egopose.models import EgoModels
+    from physpose.egopose.models import EgoModels, with_kinematic
 
     models = EgoModels(folder)
     val_gt = [s.features for s in val]
     failing = [s.failing | s.resets for s in val]
 
-    def ours(past: Array) -> Array:
-        return ensemble.forecast(torch.tensor(past[None], dtype=torch.float32), T)[0].numpy()
+    def ours(past: Array) -> Array:  # what the node publishes: the ensemble joined by the kinematic baseline
+        learned = ensemble.forecast(torch.tensor(past[None], dtype=torch.float32), T)[0].numpy()
+        return with_kinematic(learned, models.kinematic_forecast(past, T), card.forecast_steps).astype(np.float64)
 
     rows = {
         "learned forecaster": ours,

@@ -13,7 +13,7 @@ from physpose.nodes.ego_pose import EgoPoseNode
 
 from physpose.egopose.estimator import EgoEstimator
 from physpose.egopose.forecast import EgoForecaster, ForecastStart, LearnedForecaster
-from physpose.egopose.models import EgoModels
+from physpose.egopose.models import KINEMATIC_SHARE, EgoModels, with_kinematic
 from physpose.egopose.sequences import EgoSequence
 from physpose.humanoid.features import POSE_DIMS
 from physpose.humanoid.metrics import heading_centred
@@ -39,6 +39,28 @@ def test_the_shipped_card_has_a_forecaster_of_several_members(models: EgoModels)
     assert max(record["onnx_max_abs_error"].values()) <= 1e-4
     val = record["val_tracked_pasts"]
     assert set(val) == {"learned forecaster", "kinematic recurrent", "constant pose"}
+
+
+def test_the_learned_forecast_is_joined_by_the_kinematic_baseline_as_the_horizon_grows(
+    models: EgoModels, walk: EgoSequence
+) -> None:
+    """The ensemble's own forecast at the first step, the kinematic baseline's share ramping to KINEMATIC_SHARE
+    at the card's horizon (and held after it)."""
+    _, snap = tracked_snapshot(models, walk)
+    steps = models.card.forecast_steps
+    ours = models.learned_forecast(snap.past, steps + 10)
+    learned = models._rollout("forecaster", snap.past, steps + 10)
+    kinematic = models.kinematic_forecast(snap.past, steps + 10)
+    np.testing.assert_allclose(ours[0], learned[0], atol=1e-6)
+    for t, w in (
+        (steps // 2, KINEMATIC_SHARE * (steps // 2) / (steps - 1)),
+        (steps - 1, KINEMATIC_SHARE),
+        (steps + 9, KINEMATIC_SHARE),
+    ):
+        np.testing.assert_allclose(ours[t], (1 - w) * learned[t] + w * kinematic[t], atol=1e-5)
+    assert not np.allclose(learned[-1], kinematic[-1], atol=1e-3)  # the two differ, so the blend is seen
+    with pytest.raises(ValueError, match="same shape"):
+        with_kinematic(learned, kinematic[:5], steps)
 
 
 def test_the_learned_forecast_continues_the_present(models: EgoModels, walk: EgoSequence) -> None:

@@ -152,7 +152,7 @@ def test_lockstep_replay_of_the_demo_bag_is_identical_twice_and_follows_the_walk
     quats = np.stack([np.array(est[t].qpos)[3:7] for t in stamps])
     true_quats = np.stack([np.array(truth[t].qpos)[3:7] for t in stamps])
     # the pose in its own heading frame is closer to the truth than the training set's mean pose held still
-    # on the same frames (73 mm against 86 measured; issue 25 asks for 0.8x, not reached)
+    # on the same frames (tracked, the default: 74.9 mm against 85.7 measured; issue 25 asks for 0.8x, not reached)
     error = mpjpe(heading_centred(mine, quats), heading_centred(theirs, true_quats))
     assert error < _mean_pose_error(theirs, true_quats), error
     assert mine[:, 2, 2].min() > 0.9  # the head never came down: every fall was caught before
@@ -160,8 +160,14 @@ def test_lockstep_replay_of_the_demo_bag_is_identical_twice_and_follows_the_walk
     for t in stamps:
         f = est[t].residual.force
         assert np.linalg.norm([f.x, f.y, f.z]) <= bound  # the residual bound, every step
-    walked = np.linalg.norm(np.array(est[stamps[-1]].qpos)[:2] - np.array(est[stamps[30]].qpos)[:2])
-    assert walked > 0.5 * np.linalg.norm(np.array(truth[stamps[-1]].qpos)[:2] - np.array(truth[stamps[30]].qpos)[:2])
+
+    # the body walks as far as the wearer (the path, not the net displacement: the demo walk comes back on
+    # itself, 12.7 m walked for 3.4 m net; measured 11.4 m tracked, 12.7 with the policy)
+    def path(poses: dict[int, object]) -> float:
+        xy = np.stack([np.array(poses[t].qpos)[:2] for t in stamps[30:]])  # type: ignore[attr-defined]
+        return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+
+    assert 0.7 * path(truth) < path(est) < 1.3 * path(truth), (path(est), path(truth))
 
 
 def test_input_image_computes_the_flow_itself_like_the_flow_node(walk_bag: Path) -> None:
