@@ -441,7 +441,7 @@ class BodyEstimator:
 
         `velocities` (qvel, MuJoCo's layout, by track id) are the estimate's own velocities, where it has them
         (a regressor's): the body follows them instead of the finite differences of successive qpos, which
-        jitter with each estimate's noise (ego tracked mode on val: 4.1 -> 1.7 teleports a minute). The root's
+        jitter with each estimate's noise (ego tracked mode, val: 4.1 -> 2.2 teleports a minute). The root's
         linear velocity stays the root filter's where that runs (`root_gate_mps`), as for a fit."""
         self._begin(stamp_ns)
         out: dict[int, BodyEstimate] = {}
