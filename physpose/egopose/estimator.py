@@ -49,8 +49,12 @@ ESTIMATOR_MODES = ("policy", "posereg", "tracked")
 # should be pulled to. Chosen on val (seeds 0 1 2; models/egopose/README.md): MPJPE 87.8 mm and 4.1 teleports
 # a minute, against 108.9 and 16.3 with the third-person gains (8 8 8) and 91.8 and 4.8 with the clip
 # tracker's (8 2 1). The body follows PoseReg's own regressed velocities, not the finite differences of its
-# poses (val, 2026-12-25: teleports 4.1 -> 2.2 a minute, A_accl 6.94 -> 4.60, E_pose 0.945 -> 0.927)
-TRACKED = BodySettings(joint_smoothing=0.5, expert=BodySettings().expert.with_root_gains((8.0, 4.0, 2.0)))
+# poses (val, 2026-12-25: teleports 4.1 -> 2.2 a minute, A_accl 6.94 -> 4.60, E_pose 0.945 -> 0.927); and
+# its contact points are held still harder (the expert's `stance` 0.5 instead of 0.3; val: teleports 2.2 -> 0.4
+# a minute, MPJPE 86.7 -> 81.7 mm, residual torque 7.1 -> 5.6 N m, force 0.202 -> 0.217 BW)
+TRACKED = BodySettings(
+    joint_smoothing=0.5, expert=replace(BodySettings().expert.with_root_gains((8.0, 4.0, 2.0)), stance=0.5)
+)
 # ... and the body that follows a learned forecast (physpose.egopose.forecast.LearnedForecaster): the same
 # without the filters of the joints and velocities, since the forecast is smooth already and filtering only
 # lags it (val, 2026-12-24: E_pose +0.01 over the kinematic forecast at every horizon, against +0.04-0.05

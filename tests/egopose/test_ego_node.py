@@ -152,7 +152,7 @@ def test_lockstep_replay_of_the_demo_bag_is_identical_twice_and_follows_the_walk
     quats = np.stack([np.array(est[t].qpos)[3:7] for t in stamps])
     true_quats = np.stack([np.array(truth[t].qpos)[3:7] for t in stamps])
     # the pose in its own heading frame is closer to the truth than the training set's mean pose held still
-    # on the same frames (tracked, the default: 74.9 mm against 85.7 measured; issue 25 asks for 0.8x, not reached)
+    # on the same frames (tracked, the default: 72.6 mm against 85.7 measured; issue 25 asks for 0.8x, not reached here)
     error = mpjpe(heading_centred(mine, quats), heading_centred(theirs, true_quats))
     assert error < _mean_pose_error(theirs, true_quats), error
     assert mine[:, 2, 2].min() > 0.9  # the head never came down: every fall was caught before
