@@ -84,7 +84,7 @@ class _MarkingLoader(_Parser, Composer, SafeConstructor, Resolver):  # type: ign
         self.filename = filename
         self.depth = 0
 
-    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
         """PyYAML composes recursively: the depth is bounded here, before Python's stack is."""
         if self.check_event(yaml.SequenceStartEvent, yaml.MappingStartEvent):  # libyaml: exact classes
             if self.depth >= MAX_DEPTH:
