@@ -85,6 +85,14 @@ class KeypointsParams:
         high=1.0,
         special={0.0: OFF},
     )
+    measure_overlap: float = param(
+        EstimatorConfig.measure_overlap,
+        "with a box detector: landmarks move a person's box between detections only while no other box overlaps"
+        " it by this IoU",
+        above=0.0,
+        high=1.0,
+        special={1.0: "always"},
+    )
     threads: int = param(1, "onnxruntime intra-op threads per model", low=1, special={0: "onnxruntime's default"})
     publish_bodies: bool = param(True, "also publish the humanoid's 15 body points on keypoints/bodies")
     report_s: float = param(10.0, "seconds between log lines with rate and per-stage ms", above=0.0, special={0.0: OFF})
@@ -138,6 +146,7 @@ class KeypointsNode(Node):
             detector_nice=p.detector_nice,
             near_people=p.near_people,
             reid_similarity=p.reid_similarity,
+            measure_overlap=p.measure_overlap,
         )
         far = OnnxModel(resolve_model(p.far_model), p.threads) if p.far_model else None
         self.estimator = KeypointEstimator(pose, detector, config, far)

@@ -222,6 +222,13 @@ def add_parser(subparsers: Any) -> None:
         help="the box tracker's reid_similarity (0: the IoU tracker alone; default: the main launch's)",
     )
     tr.add_argument(
+        "--measure-overlap",
+        type=_unit,
+        default=None,
+        help="landmarks move a person's box between detections only while no other box overlaps it by this IoU "
+        "(1: always, as before 2026-12-25; default: the main launch's)",
+    )
+    tr.add_argument(
         "--mosaic",
         action="store_true",
         help="each frame as a 2x2 mosaic of itself shrunk back to its size (everyone half as tall, four times as "
@@ -362,10 +369,14 @@ def _unit(text: str) -> float:
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, float]:
-    """EstimatorConfig overrides from --score and --reid (none: the main launch's settings)."""
+    """EstimatorConfig overrides from --score, --reid and --measure-overlap (none: the main launch's settings)."""
     out = {} if args.score is None else {"score_threshold": args.score}
     if getattr(args, "reid", None) is not None:
         out["reid_similarity"] = args.reid
+    if getattr(args, "measure_overlap", None) is not None:
+        if args.measure_overlap <= 0:
+            raise CliError("--measure-overlap must be above 0 (1: always)")
+        out["measure_overlap"] = args.measure_overlap
     return out
 
 

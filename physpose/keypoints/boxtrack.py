@@ -227,6 +227,18 @@ class BoxTracker:
                 free.remove(lost[b])
         return [i for a, i in enumerate(rows) if a not in taken]
 
+    def drop_outside(self, width: int, height: int, inside: float = 0.5) -> None:
+        """Drops the tracks not matched on this frame whose box has less than `inside` of its area in the
+        image (width x height): a person who walked out of the picture, whose id a newcomer must not take."""
+
+        def share(t: BoxTrack) -> float:
+            u0, v0, u1, v1 = (float(x) for x in t.box)
+            w = max(0.0, min(u1, width) - max(u0, 0.0))
+            h = max(0.0, min(v1, height) - max(v0, 0.0))
+            return w * h / max((u1 - u0) * (v1 - v0), 1.0)
+
+        self.tracks = [t for t in self.tracks if t.age == 0 or share(t) >= inside]
+
     def measure(self, track_id: int, box: npt.NDArray[np.floating]) -> None:
         """A box measured for a track on this frame by other means (its landmarks): corrects it like a
         detection, without counting as one."""

@@ -17,8 +17,10 @@ depend on timing; lockstep replay turns it off), and the next run starts then; w
 thread runs at a lower priority, so that on a machine without a spare core it takes what the frames leave
 (later, less often) instead of slowing every frame. A frame without detections moves each person's box
 along its track and corrects it by the person's landmarks (their extent, widened by the offsets measured
-between that person's landmarks and detector box when both were last seen). People beyond `max_people` are
-reported with their box and no keypoints, for the ground-plane tracker.
+between that person's landmarks and detector box when both were last seen), but only while no other person's
+box overlaps theirs (`measure_overlap`): where people overlap, a landmark region slides onto the nearer one,
+and the box and id with it. People beyond `max_people` are reported with their box and no keypoints, for the
+ground-plane tracker.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from physpose.keypoints.blazepose import (
     lower_priority,
     roi_from_box,
 )
-from physpose.keypoints.boxtrack import BoxTracker, BoxTrackerConfig
+from physpose.keypoints.boxtrack import BoxTrack, BoxTracker, BoxTrackerConfig
 from physpose.keypoints.decoders import iou
 from physpose.keypoints.model import OnnxModel
 
@@ -79,6 +81,7 @@ class CrowdPose:
         spare_landmarks: int = 1,
         far: OnnxModel | None = None,
         near_people: int = 0,
+        measure_overlap: float = 0.05,
     ) -> None:
         if not blazepose.boxes_only:
             raise ValueError("CrowdPose needs BlazePose with a person-box detector (a box detector card)")
@@ -86,6 +89,10 @@ class CrowdPose:
             far.card.decoder.type != "blazepose" or far.card.input != blazepose.landmarks.card.input
         ):
             raise ValueError(f"{far.card.path}: the far landmark model must be a BlazePose model of the same input")
+        if not 0.0 < measure_overlap <= 1.0:
+            raise ValueError(f"measure_overlap must be in (0, 1], got {measure_overlap}")
+        # landmarks correct a person's box between detections while no other box overlaps it by this IoU
+        self.measure_overlap = measure_overlap
         self.far = far  # a lighter landmark model for the people beyond the `near_people` tallest landmarked
         self.near_people = near_people
         self.blazepose = blazepose
@@ -130,7 +137,9 @@ class CrowdPose:
             self._pending = self._pool.submit(self._detect, image.copy())
         self.frames += 1
         detected = boxes is not None
-        tracks = self.tracker.step(boxes, scores, features)
+        self.tracker.step(boxes, scores, features)
+        self.tracker.drop_outside(image.shape[1], image.shape[0])
+        tracks = self.tracker.active()
         # landmarks for the tallest (nearest) people; a box whose landmarks were not there last frame (a poster,
         # a person mostly hidden) goes after the others, and one that fails now leaves its turn to the next
         # tallest, `spare_landmarks` times a frame
@@ -155,7 +164,7 @@ class CrowdPose:
             entry.roi = frame.next_roi
             if detected and track.age == 0:
                 entry.offsets = (box - extent).astype(np.float32)  # matched to a detection on this frame
-            elif entry.offsets is not None:
+            elif entry.offsets is not None and self._apart(track, tracks):
                 self.tracker.measure(track.id, extent + entry.offsets)
             frames[track.id] = frame
         alive = {t.id for t in self.tracker.tracks}
@@ -167,6 +176,11 @@ class CrowdPose:
             if t.age <= cfg.detect_every or t.id in frames
         ]
         return CrowdResult(people, times, detected)
+
+    def _apart(self, track: BoxTrack, tracks: list[BoxTrack]) -> bool:
+        """Whether no other tracked person's box overlaps `track`'s by `measure_overlap` (IoU) or more."""
+        others = [t.box for t in tracks if t.id != track.id]
+        return not others or float(iou(track.box, np.stack(others)).max()) < self.measure_overlap
 
     def reset(self) -> None:
         if self._pending is not None:

@@ -54,6 +54,8 @@ class EstimatorConfig:
     low_score: float = 0.2  # blazepose with a box detector: weaker detections that keep a tracked person
     reid_similarity: float = 0.7  # blazepose with a box detector: least colour similarity for a lost person's
     # id to be taken back by a detection near where they were (physpose.keypoints.boxtrack; 0: never)
+    measure_overlap: float = 0.05  # blazepose with a box detector: landmarks move a person's box between
+    # detections only while no other person's box overlaps it by this IoU (1: always; physpose.keypoints.crowd)
 
 
 @dataclass
@@ -130,7 +132,9 @@ class KeypointEstimator:
                 tracker = BoxTrackerConfig(
                     high_score=c.score_threshold, low_score=low, reid_similarity=c.reid_similarity
                 )
-                self.crowd = CrowdPose(self.blazepose, tracker, far=far, near_people=c.near_people)
+                self.crowd = CrowdPose(
+                    self.blazepose, tracker, far=far, near_people=c.near_people, measure_overlap=c.measure_overlap
+                )
         elif detector is not None and detector.card.decoder.type == "blazepose_detector":
             raise KeypointsError(f"{detector.card.path}: the blazepose detector only works with a blazepose model")
         elif detector is not None and not pose.card.top_down:

@@ -215,6 +215,54 @@ def test_box_tracker_gives_a_lost_person_their_id_back_by_colour() -> None:
         BoxTrackerConfig(reid_similarity=1.5)
 
 
+def test_a_person_who_walked_out_of_the_picture_is_dropped_and_their_id_not_given_away() -> None:
+    """A track coasting out of a 640 px wide image is dropped once less than half its box is inside; one
+    matched on this frame at the edge is kept; a newcomer then gets a new id, not the one who left."""
+    red = np.array([[1.0, 0.0]], np.float32)
+    tracker = BoxTracker(BoxTrackerConfig(high_score=0.5, low_score=0.2, reid_similarity=0.7, coast_decay=1.0))
+    leaving = np.array([[500, 50, 560, 290]], np.float32)
+    for k in range(4):  # walks right 20 px a frame
+        tracker.step(_moved(leaving, 20 * k), np.array([0.9], np.float32), red)
+        tracker.drop_outside(640, 480)
+    (gone,) = tracker.active()
+    shares = []
+    for _ in range(10):  # unseen from here: its box coasts out of the picture
+        tracker.step(np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros((0, 2), np.float32))
+        coasted = next((t for t in tracker.tracks if t.id == gone.id), None)
+        tracker.drop_outside(640, 480)
+        if coasted is None:
+            break
+        u0, _, u1, _ = (float(x) for x in coasted.box)
+        shares.append((640 - u0) / (u1 - u0))
+        assert (gone.id in {t.id for t in tracker.tracks}) == (shares[-1] >= 0.5), shares
+    assert gone.id not in {t.id for t in tracker.tracks} and shares[0] >= 0.5, shares
+    newcomer = np.array([[430, 50, 490, 290]], np.float32)  # alike in colour, within reid_distance of where it left
+    out = tracker.step(newcomer, np.array([0.9], np.float32), red)
+    assert gone.id not in {t.id for t in out}
+    edge = BoxTracker()
+    edge.step(np.array([[600, 50, 700, 290]], np.float32), np.array([0.9], np.float32))  # matched, 40 % inside
+    edge.drop_outside(640, 480)
+    assert len(edge.tracks) == 1
+
+
+@pytest.mark.skipif(not (REAL / "tud").is_dir(), reason="no real/ footage in PHYSPOSE_DATA (CI has it)")
+def test_landmarks_kept_off_overlapping_boxes_keep_a_real_crowd_apart() -> None:
+    """TUD-Campus: landmarks that move a person's box between detections only while no other box overlaps it
+    (the default `measure_overlap` 0.05) against always (1.0, before 2026-12-25): measured IDF1 0.673 against
+    0.628, MOTA 0.571 against 0.448, 6 against 8 ID switches, recall 0.858 against 0.836 (both with people who
+    left the picture dropped)."""
+    from physpose.evaluation.tracking import TrackingOptions, evaluate_tracking
+
+    seq = REAL / "tud" / "TUD-Campus"
+    opts = {"video": str(seq / "TUD-Campus.mp4"), "gt": str(seq / "gt" / "gt.txt")}
+    apart = evaluate_tracking(TrackingOptions(**opts))
+    always = evaluate_tracking(TrackingOptions(**opts, config={"measure_overlap": 1.0}))
+    assert apart["mota"] > always["mota"] + 0.08, (apart["mota"], always["mota"])
+    assert apart["idf1"] > always["idf1"], (apart["idf1"], always["idf1"])
+    assert apart["num_switches"] <= always["num_switches"]
+    assert apart["recall"] > always["recall"], (apart["recall"], always["recall"])
+
+
 @pytest.mark.skipif(not (REAL / "tud").is_dir(), reason="no real/ footage in PHYSPOSE_DATA (CI has it)")
 def test_colour_reidentification_keeps_more_ids_on_a_real_crowd() -> None:
     """TUD-Campus (people crossing behind each other): the main launch's re-identification (reid_similarity
