@@ -51,9 +51,15 @@ ESTIMATOR_MODES = ("policy", "posereg", "tracked")
 # tracker's (8 2 1). The body follows PoseReg's own regressed velocities, not the finite differences of its
 # poses (val, 2026-12-25: teleports 4.1 -> 2.2 a minute, A_accl 6.94 -> 4.60, E_pose 0.945 -> 0.927); and
 # its contact points are held still harder (the expert's `stance` 0.5 instead of 0.3; val: teleports 2.2 -> 0.4
-# a minute, MPJPE 86.7 -> 81.7 mm, residual torque 7.1 -> 5.6 N m, force 0.202 -> 0.217 BW)
+# a minute, MPJPE 86.7 -> 81.7 mm, residual torque 7.1 -> 5.6 N m, force 0.202 -> 0.217 BW); and the joint filter
+# carries its last angles forward by PoseReg's joint velocities before the blend (`joint_prediction`, a
+# complementary filter without the exponential filter's lag), the velocities filtered at 0.5 instead of 0.7
+# (val, 2026-12-25: MPJPE 81.7 -> 78.2 mm, E_pose 0.928 -> 0.916, teleports 0.4 a minute either way)
 TRACKED = BodySettings(
-    joint_smoothing=0.5, expert=replace(BodySettings().expert.with_root_gains((8.0, 4.0, 2.0)), stance=0.5)
+    joint_smoothing=0.5,
+    joint_prediction=True,
+    smoothing=0.5,
+    expert=replace(BodySettings().expert.with_root_gains((8.0, 4.0, 2.0)), stance=0.5),
 )
 # ... and the body that follows a learned forecast (physpose.egopose.forecast.LearnedForecaster): the same
 # without the filters of the joints and velocities, since the forecast is smooth already and filtering only

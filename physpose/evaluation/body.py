@@ -74,6 +74,8 @@ ROWS: dict[str, dict[str, Any]] = {
     "SimPoE w/o ResAngle": {"policy": "default", "residual_angles": False},
     "SimPoE w/o ResForce": {"policy": "default", "residual": False},
     "SimPoE w/o fail-safe": {"policy": "default", "fail_safe": False},  # the value fail-safe off
+    # the refinement unit's pose followed by the expert alone: no learned control, no value fail-safe
+    "refinement + expert": {"policy": "default", "policy_control": False},
     # issue 22's learned tracker (physpose train tracker; "default": models/tracker, or --tracker) following
     # the fit, and following the SimPoE refinement unit's pose instead of SimPoE's own control
     "tracker": {"tracker": "default"},

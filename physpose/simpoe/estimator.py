@@ -138,6 +138,9 @@ class BodySettings:
     max_root_drift_m: float = 2.0  # with a leash: the root this far from the fit's is a failure
     joint_smoothing: float = 0.0  # with physics: weight of the previous fit's joint angles in the new one
     # (exponential; 0: none): the simulated body follows filtered joint angles, not a noisy fit's jitter
+    joint_prediction: bool = False  # with joint_smoothing and an estimate's own velocities (`follow`): the
+    # previous joint angles carried forward by those velocities before the blend (a complementary filter,
+    # which smooths without the exponential filter's lag)
     contact_lock: bool = False  # with physics: the fit's feet held where they touch the floor before the body
     # follows it (physpose.humanoid.contacts: the root shifted so that a stance foot does not slide or sink)
     contacts: ContactSettings = _CONTACTS  # ContactSettings(): ... and how
@@ -156,6 +159,8 @@ class BodySettings:
     meta_pd: bool = True  # with a policy: its meta-PD gains (False: unit gains, "w/o Meta-PD")
     residual_angles: bool = True  # with a policy: its PD target corrections (False: "w/o ResAngle")
     fail_safe: bool = True  # with a policy: the value fail-safe (when its card has a threshold)
+    policy_control: bool = True  # with a policy: its control generation corrects the expert's action (False:
+    # the policy only refines the fit, which the expert alone follows: "refinement + expert")
     tracker: str | None = None  # a learned tracker's folder (physpose train tracker; "default": models/tracker)
     # with a tracker: its expert base's root gains (tilt, heading, horizontal; rad/s), None: those it was trained
     # with (its card's: 8, 2, 1 before stage 8). That heading gain lets a turning body fall 25-45 deg behind its fit
@@ -523,6 +528,9 @@ class BodyEstimator:
                 if 0 < (stamp_ns - last_ns) / 1e9 <= s.max_dt_s:
                     hq = person.humanoid.actuator_qpos
                     q_fit = q_fit.copy()
+                    if s.joint_prediction and v_given is not None and np.all(np.isfinite(v_given)):
+                        q_last = q_last.copy()  # carried forward by the estimate's own joint velocities
+                        q_last[hq] += (stamp_ns - last_ns) / 1e9 * v_given[person.humanoid.actuator_dof]
                     q_fit[hq] = s.joint_smoothing * q_last[hq] + (1.0 - s.joint_smoothing) * q_fit[hq]
             v_new = self._velocity(person, stamp_ns, q_fit, m)
             if v_new is not None and v_given is not None:
@@ -583,7 +591,7 @@ class BodyEstimator:
                             action = person.expert.act_to(q_goal, v_fit, a_ff).action
                         else:
                             action = person.expert.act_to(q_prev, v_ref, a_ff).action
-                    if self.policy is not None and self.tracker is None:
+                    if self.policy is not None and self.tracker is None and s.policy_control:
                         tp = time.perf_counter()
                         action, value = self._control(person, action, q_goal, v_fit)
                         self.times.policy += time.perf_counter() - tp

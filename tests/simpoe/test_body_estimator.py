@@ -471,6 +471,34 @@ def test_follow_takes_the_estimates_own_velocities_instead_of_differencing_its_n
         est.follow(seq.stamps[3], {2: seq.qpos[3]}, {2: seq.qvel[3][:5]})
 
 
+def test_joint_prediction_smooths_the_joints_without_the_filters_lag(seq: Sequence) -> None:
+    """With the estimate's own velocities, joint_prediction carries the last filtered joint angles forward by
+    them before the blend: the filtered angles the body follows are as smooth as the plain exponential filter's
+    but nearer the truth (no lag); without finite velocities it is the plain filter."""
+    rng = np.random.default_rng(1)
+    hq = Humanoid().actuator_qpos
+    noisy_q = seq.qpos.copy()
+    noisy_q[:, hq] += rng.normal(0.0, 0.03, (len(noisy_q), len(hq)))
+
+    def filtered(prediction: bool, velocities: np.ndarray) -> np.ndarray:
+        settings = BodySettings(policy=None, joint_smoothing=0.5, joint_prediction=prediction)
+        est = BodyEstimator.follower(settings)
+        out = []
+        for t, q, v in zip(seq.stamps[:60], noisy_q[:60], velocities[:60], strict=True):
+            est.follow(t, {4: q}, {4: v})
+            out.append(est.people[4].fits[-1][1][hq])
+        return np.array(out)
+
+    truth = seq.qpos[:60, hq]
+    plain, predicted = filtered(False, seq.qvel), filtered(True, seq.qvel)
+    lag = float(np.abs(plain - truth)[5:].mean())
+    assert float(np.abs(predicted - truth)[5:].mean()) < 0.8 * lag, lag
+    raw = float(np.abs(np.diff(noisy_q[:60, hq], axis=0)).mean())
+    assert float(np.abs(np.diff(predicted, axis=0)).mean()) < 0.8 * raw
+    no_velocity = filtered(True, np.full_like(seq.qvel, np.nan))
+    np.testing.assert_allclose(no_velocity, plain, atol=1e-12)
+
+
 def test_a_follower_needs_no_camera_and_follows_like_the_camera_estimator(seq: Sequence) -> None:
     """BodyEstimator.follower(): no calibration, `follow` alone (the egocentric estimator's physical estimate),
     the same bodies as an estimator with a camera given the same qpos; keypoints and a SimPoE policy refused."""

@@ -154,6 +154,12 @@ def test_estimator_applies_the_policy_and_its_ablations(seq: Sequence) -> None:
     pol2 = _Recorder(space, np.zeros(space.size))
     _run(seq, BodySettings(refine=False), pol2)
     assert pol2.refined == 0
+    # "refinement + expert": the policy refines the fit and the expert alone follows it (no push, no value)
+    pol3 = _Recorder(space, x)
+    expert_only = _run(seq, BodySettings(policy_control=False), pol3)
+    assert pol3.refined == len(seq.stamps)
+    np.testing.assert_allclose([e.residual for e in expert_only], [e.residual for e in plain], atol=1e-9)
+    assert all(np.isnan(e.value) for e in expert_only)
 
 
 class _Falling(_Recorder):
