@@ -90,7 +90,7 @@ class KeypointsParams:
         "with a box detector: landmarks move a person's box between detections only while no other box overlaps"
         " it by this IoU",
         above=0.0,
-        high=1.0,
+        below=1.0,
         special={1.0: "always"},
     )
     threads: int = param(1, "onnxruntime intra-op threads per model", low=1, special={0: "onnxruntime's default"})
