@@ -19,8 +19,9 @@ thread runs at a lower priority, so that on a machine without a spare core it ta
 along its track and corrects it by the person's landmarks (their extent, widened by the offsets measured
 between that person's landmarks and detector box when both were last seen), but only while no other person's
 box overlaps theirs (`measure_overlap`): where people overlap, a landmark region slides onto the nearer one,
-and the box and id with it. People beyond `max_people` are reported with their box and no keypoints, for the
-ground-plane tracker.
+and the box and id with it. A person whose box coasts out of the picture is dropped (`BoxTracker.drop_outside`),
+so that no newcomer takes their id. People beyond `max_people` are reported with their box and no keypoints,
+for the ground-plane tracker.
 """
 
 from __future__ import annotations
