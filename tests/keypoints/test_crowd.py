@@ -245,34 +245,40 @@ def test_a_person_who_walked_out_of_the_picture_is_dropped_and_their_id_not_give
     assert len(edge.tracks) == 1
 
 
-@pytest.mark.skipif(not (REAL / "tud").is_dir(), reason="no real/ footage in PHYSPOSE_DATA (CI has it)")
-def test_landmarks_kept_off_overlapping_boxes_keep_a_real_crowd_apart() -> None:
+def _campus(**config: Any) -> dict[str, Any]:
+    """The main launch's people on real TUD-Campus against its ground truth (`config`: EstimatorConfig overrides)."""
+    from physpose.evaluation.tracking import TrackingOptions, evaluate_tracking
+
+    seq = REAL / "tud" / "TUD-Campus"
+    return evaluate_tracking(
+        TrackingOptions(video=str(seq / "TUD-Campus.mp4"), gt=str(seq / "gt" / "gt.txt"), config=config)
+    )
+
+
+@pytest.fixture(scope="module")
+def campus() -> dict[str, Any]:
+    """TUD-Campus as the main launch tracks it, evaluated once for the tests that compare against it."""
+    if not (REAL / "tud").is_dir():
+        pytest.skip("no real/ footage in PHYSPOSE_DATA (CI has it)")
+    return _campus()
+
+
+def test_landmarks_kept_off_overlapping_boxes_keep_a_real_crowd_apart(campus: dict[str, Any]) -> None:
     """TUD-Campus: landmarks that move a person's box between detections only while no other box overlaps it
     (the default `measure_overlap` 0.05) against always (1.0, before 2026-12-25): measured IDF1 0.673 against
     0.628, MOTA 0.571 against 0.448, 6 against 8 ID switches, recall 0.858 against 0.836 (both with people who
     left the picture dropped)."""
-    from physpose.evaluation.tracking import TrackingOptions, evaluate_tracking
-
-    seq = REAL / "tud" / "TUD-Campus"
-    opts = {"video": str(seq / "TUD-Campus.mp4"), "gt": str(seq / "gt" / "gt.txt")}
-    apart = evaluate_tracking(TrackingOptions(**opts))
-    always = evaluate_tracking(TrackingOptions(**opts, config={"measure_overlap": 1.0}))
+    apart, always = campus, _campus(measure_overlap=1.0)
     assert apart["mota"] > always["mota"] + 0.08, (apart["mota"], always["mota"])
     assert apart["idf1"] > always["idf1"], (apart["idf1"], always["idf1"])
     assert apart["num_switches"] <= always["num_switches"]
     assert apart["recall"] > always["recall"], (apart["recall"], always["recall"])
 
 
-@pytest.mark.skipif(not (REAL / "tud").is_dir(), reason="no real/ footage in PHYSPOSE_DATA (CI has it)")
-def test_colour_reidentification_keeps_more_ids_on_a_real_crowd() -> None:
+def test_colour_reidentification_keeps_more_ids_on_a_real_crowd(campus: dict[str, Any]) -> None:
     """TUD-Campus (people crossing behind each other): the main launch's re-identification (reid_similarity
     0.7) against the IoU tracker alone; measured 0.648 against 0.578 IDF1, 0.468 against 0.351 MOTA."""
-    from physpose.evaluation.tracking import TrackingOptions, evaluate_tracking
-
-    seq = REAL / "tud" / "TUD-Campus"
-    opts = {"video": str(seq / "TUD-Campus.mp4"), "gt": str(seq / "gt" / "gt.txt")}
-    reid = evaluate_tracking(TrackingOptions(**opts))
-    iou_only = evaluate_tracking(TrackingOptions(**opts, config={"reid_similarity": 0.0}))
+    reid, iou_only = campus, _campus(reid_similarity=0.0)
     assert reid["idf1"] > iou_only["idf1"] + 0.03, (reid["idf1"], iou_only["idf1"])
     assert reid["mota"] > iou_only["mota"], (reid["mota"], iou_only["mota"])
     assert reid["num_switches"] <= iou_only["num_switches"]
