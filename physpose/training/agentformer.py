@@ -177,6 +177,19 @@ def flat(x: Tensor) -> Tensor:
     return x.transpose(1, 2).reshape(x.shape[0], x.shape[1] * x.shape[2], x.shape[3])
 
 
+def sampler_hidden(a: Args) -> tuple[int, ...]:
+    """The DLow sampler MLP's hidden sizes (--sampler-hidden "512,256"; default one layer of --mlp)."""
+    try:
+        sizes = tuple(int(x) for x in a.sampler_hidden.split(",")) if a.sampler_hidden else (a.mlp,)
+    except ValueError as err:
+        raise ForecastError(
+            f"--sampler-hidden {a.sampler_hidden!r}: comma-separated layer sizes, e.g. 512,256"
+        ) from err
+    if not sizes or min(sizes) < 1:
+        raise ForecastError(f"--sampler-hidden {a.sampler_hidden!r}: every layer needs at least one unit")
+    return sizes
+
+
 class AgentFormer(nn.Module):
     """Past encoder, learned prior, future encoder (posterior), autoregressive decoder, DLow sampler."""
 
@@ -197,7 +210,7 @@ class AgentFormer(nn.Module):
         assert isinstance(head, nn.Linear)
         nn.init.zeros_(head.weight)  # start as constant velocity (see decode)
         nn.init.zeros_(head.bias)
-        self.sampler = mlp(d, 2 * a.k * a.dz, (a.mlp,))
+        self.sampler = mlp(d, 2 * a.k * a.dz, sampler_hidden(a))
 
     @staticmethod
     def pool(x: Tensor, n: int) -> Tensor:
@@ -284,19 +297,24 @@ class AgentFormer(nn.Module):
         b = mu_p[None] + sigma * p[:, 1].transpose(0, 1)
         return torch.exp(log_a) * eps[None] + b, log_a, b
 
-    latent = "sampler"  # or "prior": K independent prior draws, when that is better on val
+    # which codes inference decodes, chosen on val (choose_latent): "sampler" (z_k = A_k ε + b_k), "mean" (the
+    # sampler's means z_k = b_k, as AgentFormer's code infers: K deterministic codes per agent) or "prior"
+    # (K independent prior draws)
+    latent = "sampler"
 
     def forward(self, past: Tensor, eps: Tensor) -> Tensor:
         """Inference: K joint samples (K, N, 12, 2) of one scene from centred `past` (N, 8, 2), noise (K, N, dz).
 
-        The sampler uses eps[0] (one ε per agent, Eq. 10.8); prior sampling uses all K.
+        The sampler uses eps[0] (one ε per agent, Eq. 10.8); prior sampling uses all K; "mean" none (the
+        graph keeps the input, multiplied by 0, so that every exported model has one interface).
         """
         scene = torch.zeros_like(past[:, 0, 0]).to(torch.int64)
         ctx, mu_p, logvar_p = self.encode(past, scene)
         if self.latent == "prior":
             z = mu_p[None] + torch.exp(0.5 * logvar_p)[None] * eps
         else:
-            z, _, _ = self.sample_codes(ctx, eps[0], past.shape[0], mu_p, logvar_p)
+            e = eps[0] * 0.0 if self.latent == "mean" else eps[0]
+            z, _, _ = self.sample_codes(ctx, e, past.shape[0], mu_p, logvar_p)
         return self.decode(ctx, past, z, scene)
 
 
@@ -322,16 +340,19 @@ def export_onnx(model: AgentFormer, path: Path, agents: int = 4) -> None:
     )
 
 
+LATENTS = ("sampler", "mean", "prior")
+
+
 @torch.no_grad()
 def evaluate(
-    model: AgentFormer, samples: list[Sample], seed: int = 0, prior: bool | None = None
+    model: AgentFormer, samples: list[Sample], seed: int = 0, latent: str | None = None
 ) -> tuple[float, float]:
-    """Best-of-K ADE/FDE of the sampler's K joint samples (or of K independent draws from the prior)."""
+    """Best-of-K ADE/FDE of the K joint samples that `latent` (default: the model's own) decodes."""
     model.eval()
     gen = torch.Generator().manual_seed(seed)
     rows = []
     saved = model.latent
-    model.latent = saved if prior is None else ("prior" if prior else "sampler")
+    model.latent = saved if latent is None else latent
     for s in samples:
         past = torch.tensor(s.past, dtype=torch.float32)
         eps = torch.randn(model.a.k, s.num_agents, model.a.dz, generator=gen)
@@ -342,15 +363,15 @@ def evaluate(
 
 
 def choose_latent(model: AgentFormer, val: list[Sample]) -> dict[str, Any]:
-    """Sampler or independent prior draws, whichever has the lower val ADE (model selection on val)."""
-    s_ade, s_fde = evaluate(model, val, prior=False)
-    p_ade, p_fde = evaluate(model, val, prior=True)
-    model.latent = "sampler" if s_ade <= p_ade else "prior"
-    print(f"val ADE/FDE: sampler {s_ade:.3f}/{s_fde:.3f}, prior draws {p_ade:.3f}/{p_fde:.3f} → {model.latent}")
+    """The sampler's codes, its means or independent prior draws, whichever has the lowest val ADE (model
+    selection on val; ties go to the earlier of LATENTS)."""
+    errors = {latent: evaluate(model, val, latent=latent) for latent in LATENTS}
+    model.latent = min(LATENTS, key=lambda k: errors[k][0])
+    print("val ADE/FDE: " + ", ".join(f"{k} {e[0]:.3f}/{e[1]:.3f}" for k, e in errors.items()) + f" → {model.latent}")
+    names = {"sampler": "val_sampler", "mean": "val_sampler_mean", "prior": "val_prior_draws"}
     return {
         "latent": model.latent,
-        "val_sampler": [round(s_ade, 4), round(s_fde, 4)],
-        "val_prior_draws": [round(p_ade, 4), round(p_fde, 4)],
+        **{names[k]: [round(e[0], 4), round(e[1], 4)] for k, e in errors.items()},
         "choice_samples": len(val),
     }
 
@@ -431,12 +452,24 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     defaults = {k: v for k, v in dataclasses.asdict(Args()).items() if k not in SITTING_ARGS}
     st: dict[str, Any] = {"stage": "cvae", "epoch": 0, "batch": 0, "spent": 0.0, "train_s": 0.0}
     resuming = a.resume or bool(a.sampler_from)
+    # a new sampler on another run's CVAE (--sampler-seed, --sampler-hidden): its own initial weights, batch
+    # order and optimiser, the CVAE's weights loaded (resumed later, it is that run's own checkpoint)
+    fresh = bool(a.sampler_from) and not a.resume and (a.sampler_seed != 0 or a.sampler_hidden != "")
     if resuming:
         # a checkpoint from before an argument existed reads it at its default
         st = ck.load(run, defaults) if a.resume else cvae_end(Path(a.sampler_from), a)
-        model.load_state_dict(st["model"])
+        weights = {k: v for k, v in st["model"].items() if not (fresh and k.startswith("sampler."))}
+        model.load_state_dict(weights, strict=not fresh)
         curves.series = st["curves"]
         torch.set_rng_state(st["torch_rng"])
+        if fresh:
+            torch.manual_seed(a.sampler_seed)
+            for layer in model.sampler.modules():
+                if isinstance(layer, nn.Linear):
+                    layer.reset_parameters()
+            rng = np.random.default_rng(a.sampler_seed)
+            st["epoch_rng"] = rng_state(rng)
+            st["best"] = copy.deepcopy(model.sampler.state_dict())
         print(
             f"resumed {ck.path if a.resume else a.sampler_from}: {st['stage']} epoch {st['epoch'] + 1}, "
             f"batch {st['batch']}",
@@ -527,7 +560,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
                 print(f"cvae: time budget reached after {epoch + 1} epochs", flush=True)
                 break
         curves.flush("cvae")
-        ade, fde = evaluate(model, val, prior=True)
+        ade, fde = evaluate(model, val, latent="prior")
         curves.point("cvae", "val_ade", ade)
         print(f"cvae: val ADE/FDE with {a.k} prior samples {ade:.3f}/{fde:.3f}", flush=True)
 
@@ -541,7 +574,8 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
     best = (math.inf, copy.deepcopy(model.sampler.state_dict()))
     first_epoch = 0
     if in_sampler:
-        opt.load_state_dict(st["opt"])
+        if not fresh:  # (a new sampler starts its own optimiser)
+            opt.load_state_dict(st["opt"])
         best = (st["best_ade"], st["best"])
         first_epoch = st["epoch"]
     else:
@@ -557,7 +591,8 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             stage.schedule(opt, a.lr)
             with torch.no_grad():
                 ctx, mu_p, lv_p = model.encode(past, scene)
-            z, log_a, b = model.sample_codes(ctx, torch.randn(n, a.dz), n, mu_p, lv_p)
+            eps = torch.zeros(n, a.dz) if a.sampler_mean else torch.randn(n, a.dz)  # AgentFormer's train_w_mean
+            z, log_a, b = model.sample_codes(ctx, eps, n, mu_p, lv_p)
             pred = model.decode(ctx, past, z, scene)  # (K, N, 12, 2)
             cover = ((pred - fut[None]) ** 2).sum(dim=(2, 3)).min(dim=0).values.sum() / n
             kl = gauss_kl(b, 2 * log_a, mu_p[None], lv_p[None]).sum() / (n * a.k)
@@ -576,7 +611,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             if pause("sampler", epoch, i + 1, stage.spent(), epoch_rng, best_ade=best[0], best=best[1]):
                 return stopped()
         curves.flush("sampler")
-        ade, fde = evaluate(model, val, prior=False)
+        ade, fde = evaluate(model, val, latent="mean" if a.sampler_mean else "sampler")
         curves.point("sampler", "val_ade", ade)
         print(f"sampler epoch {epoch + 1}: val ADE/FDE {ade:.3f}/{fde:.3f}", flush=True)
         if ade < best[0]:

@@ -42,6 +42,14 @@ class Args:
     # the diversity term's pairwise distance: "scene" (the thesis' Eq. 10.9: the whole scene's sample against
     # another's) or "agent" (AgentFormer's code: each agent's samples apart, as best-of-K is scored)
     sampler_diversity: str = "scene"
+    # AgentFormer's `train_w_mean`: the sampler trained on its means z_k = b_k (no ε), as it is then run
+    # (K deterministic codes per agent; the card's latent "mean" when val chooses it)
+    sampler_mean: bool = False
+    # the sampler MLP's hidden sizes, comma-separated ("512,256": AgentFormer's qnet_mlp; "": one layer of `mlp`)
+    sampler_hidden: str = ""
+    # with --sampler-from: a new sampler's initial weights and batch order from this seed (0: the run's own
+    # sampler and order, as an unbroken run continues; another hidden size always starts a new one)
+    sampler_seed: int = 0
     # train only a sampler, on the CVAE of this checkpoint (written at the CVAE's end: <fold>.cvae.ckpt):
     # the sampler's arguments may differ from that run's, nothing else
     sampler_from: str = ""
@@ -72,6 +80,9 @@ SAMPLER_ARGS = (
     "sampler_kl_min",
     "sampler_div",
     "sampler_diversity",
+    "sampler_mean",
+    "sampler_hidden",
+    "sampler_seed",
     "sampler_from",
 )
 

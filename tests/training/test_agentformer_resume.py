@@ -99,3 +99,47 @@ def test_a_new_sampler_on_a_runs_cvae(tmp_path: Path, unbroken: tuple[Path, Any]
         main(args=Args(out=str(tmp_path / "no"), sampler_from=str(cvae), **(TINY | {"variety_samples": 3})))
     with pytest.raises(ForecastError, match="scene or agent, not 'both'"):
         main(args=Args(out=str(tmp_path / "no"), sampler_diversity="both", **TINY))
+
+
+def test_a_sampler_trained_on_its_means(tmp_path: Path, unbroken: tuple[Path, Any]) -> None:
+    """--sampler-mean (AgentFormer's train_w_mean): a new sampler on the run's CVAE, trained on z_k = b_k; its
+    K means decode K distinct futures, the same whatever ε; the card keeps each latent's val numbers."""
+    import json
+
+    from physpose.training.agentformer import AgentFormer
+
+    folder, _ = unbroken
+    out = tmp_path / "mean"
+    main(args=Args(out=str(out), sampler_from=str(folder / "hotel.cvae.ckpt"), sampler_mean=True, **TINY))
+    a, b = weights(folder), weights(out)
+    moved = [k for k in a if not np.allclose(a[k], b[k], atol=1e-6)]
+    assert moved and all(k.startswith("sampler") for k in moved)
+    card = json.loads((out / "hotel.json").read_text())
+    assert card["latent"] in ("sampler", "mean", "prior")
+    assert all(len(card[k]) == 2 for k in ("val_sampler", "val_sampler_mean", "val_prior_draws"))
+    model = AgentFormer(Args(**TINY))
+    model.load_state_dict(torch.load(out / "hotel.pt", weights_only=True))
+    model.eval()
+    model.latent = "mean"
+    past = torch.tensor(np.random.default_rng(0).normal(size=(3, 8, 2)).cumsum(axis=1), dtype=torch.float32)
+    with torch.no_grad():
+        one, two = model(past, torch.randn(5, 3, 4)), model(past, torch.randn(5, 3, 4))
+    assert torch.equal(one, two)
+    assert float((one[0] - one[1:]).abs().amax(dim=(1, 2, 3)).min()) > 1e-4
+
+
+def test_a_new_sampler_of_another_seed_or_size(tmp_path: Path, unbroken: tuple[Path, Any]) -> None:
+    """--sampler-seed / --sampler-hidden on a run's CVAE: the CVAE's weights kept, a sampler of its own."""
+    folder, _ = unbroken
+    cvae = str(folder / "hotel.cvae.ckpt")
+    a = weights(folder)
+    seeded = main(args=Args(out=str(tmp_path / "s2"), sampler_from=cvae, sampler_seed=2, **TINY))
+    b = weights(tmp_path / "s2")
+    assert all(np.array_equal(a[k], b[k]) for k in a if not k.startswith("sampler"))
+    assert any(not np.allclose(a[k], b[k], atol=1e-6) for k in a if k.startswith("sampler"))
+    assert np.isfinite(seeded["val_ade"])
+    main(args=Args(out=str(tmp_path / "wide"), sampler_from=cvae, sampler_hidden="24,12", **TINY))
+    c = weights(tmp_path / "wide")
+    assert c["sampler.0.weight"].shape == (24, TINY["d_model"]) and c["sampler.2.weight"].shape == (12, 24)
+    with pytest.raises(ForecastError, match="comma-separated"):
+        main(args=Args(out=str(tmp_path / "no"), sampler_from=cvae, sampler_hidden="wide", **TINY))

@@ -33,8 +33,10 @@ def test_tiny_random_model_exports_within_1e_4(tmp_path: Path) -> None:
     args = Args(d_model=16, heads=2, ff=32, dz=4, mlp=16, k=5)
     model = AgentFormer(args)
     check_export(torch, model, args, tmp_path / "tiny.onnx")
-    model.latent = "prior"  # the other latent mode the training may choose on val
+    model.latent = "prior"  # the other latent modes the training may choose on val
     check_export(torch, model, args, tmp_path / "tiny_prior.onnx")
+    model.latent = "mean"
+    check_export(torch, model, args, tmp_path / "tiny_mean.onnx")
 
 
 def check_export(torch: Any, model: Any, args: Any, path: Path) -> None:

@@ -13,7 +13,7 @@ import pytest
 from physpose.trajectories.baselines import constant_velocity, constant_velocity_heading_noise
 from physpose.trajectories.card import read_card
 from physpose.trajectories.eth_ucy import load_fold, load_scene, random_rotation
-from physpose.trajectories.evaluation import evaluate
+from physpose.trajectories.evaluation import CV_NOISE, evaluate
 from physpose.trajectories.forecaster import AgentFormerForecaster, ConstantVelocity, model_path
 from physpose.trajectories.metrics import agent_errors, summarize
 
@@ -93,18 +93,25 @@ def test_eval_cli_prints_the_table_beside_the_published_rows(processes: Any) -> 
 
 
 def test_eval_cli_writes_json_with_the_spread_over_sampling_seed_offsets(processes: Any, tmp_path: Path) -> None:
+    """(On the val split: the suite never reads a model's test numbers.)"""
     out = tmp_path / "eth.json"
-    result = processes.run("eval", "trajectories", "--fold", "eth", "--seed-offsets", "0", "1", "--json", str(out))
+    argv = ("eval", "trajectories", "--fold", "eth", "--split", "val", "--seed-offsets", "0", "1", "--json", str(out))
+    result = processes.run(*argv, timeout=300)
     assert result.returncode == 0, result.stderr
     rows = {line.split("|")[1].strip(): line for line in result.stdout.splitlines() if line.startswith("| ")}
     assert re.search(r"\| \d\.\d{3}/\d\.\d{3} ± \d\.\d{3}/\d\.\d{3} \|", rows["AgentFormer, this model"])
     got = json.loads(out.read_text())
-    assert got["seed_offsets"] == [0, 1] and got["folds"]["eth"]["samples"] == 253
+    assert got["seed_offsets"] == [0, 1] and got["folds"]["eth"]["samples"] == 733
+    noisy = got["folds"]["eth"]["methods"][CV_NOISE]
+    assert len(noisy["ade"]) == 2 and noisy["ade"][0] != noisy["ade"][1]  # two different draws of the samples
+    assert noisy["ade_mean"] == pytest.approx(sum(noisy["ade"]) / 2, abs=1e-5) and noisy["ade_std"] > 0
     model = got["folds"]["eth"]["methods"]["AgentFormer, this model"]
-    assert len(model["ade"]) == 2 and model["ade"][0] != model["ade"][1]  # two different draws of the samples
-    assert model["ade_mean"] == pytest.approx(sum(model["ade"]) / 2, abs=1e-5) and model["ade_std"] > 0
+    if read_card(model_path("eth")).facts.get("latent") == "mean":  # the sampler's means: no draw at all
+        assert model["ade"][0] == model["ade"][1] and model["ade_std"] == 0
+    else:
+        assert model["ade"][0] != model["ade"][1]
     # offset 0 is the draw of a plain run (the committed table)
-    single = evaluate(AgentFormerForecaster(model_path("eth"), threads=2), load_fold("eth", "test"))
+    single = evaluate(AgentFormerForecaster(model_path("eth"), threads=2), load_fold("eth", "val"))
     assert model["ade"][0] == pytest.approx(single.ade, abs=1e-5)
     assert got["models"]["eth"]["sha256"] == read_card(model_path("eth")).sha256["model"]
     bad = processes.run("eval", "trajectories", "--fold", "eth", "--json", str(tmp_path / "nowhere" / "x.json"))
