@@ -28,7 +28,7 @@ MODEL = "AgentFormer CVAE with DLow trajectory sampler (reimplemented from the t
 LICENCE = "weights trained by physpose on ETH/UCY (research use); code written from the thesis text"
 INPUTS = {
     "past": "agents x 8 x 2 float32, metres, centred on the mean of all past positions",
-    "eps": "K x agents x dz float32, standard normal noise (the DLow sampler reads eps[0])",
+    "eps": "K x agents x dz float32, standard normal noise (the DLow sampler reads eps[0]; latent mean: times 0)",
 }
 OUTPUTS = {"samples": "K x agents x 12 x 2 float32, same frame as past"}
 
