@@ -93,7 +93,7 @@ def test_eval_cli_prints_the_table_beside_the_published_rows(processes: Any) -> 
 
 
 def test_eval_cli_writes_json_with_the_spread_over_sampling_seed_offsets(processes: Any, tmp_path: Path) -> None:
-    """(On the val split: the suite never reads a model's test numbers.)"""
+    """(On the val split: a failure message here shows the model's numbers, which must not be test numbers.)"""
     out = tmp_path / "eth.json"
     argv = ("eval", "trajectories", "--fold", "eth", "--split", "val", "--seed-offsets", "0", "1", "--json", str(out))
     result = processes.run(*argv, timeout=300)
