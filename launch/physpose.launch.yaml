@@ -59,6 +59,23 @@ launch:
   - arg: {name: summary_json, default: "", description: "write the run's medians (the summary's) to this JSON file"}
   # what a live cam0 replaces: the bag, so also its head camera (the ego half's input) and its /clock
   - let: {name: ego_half, value: $(var ego)}
+  # what the player waits for besides its own topics' subscribers: the last input made by each process it does
+  # not reach directly (the body container's body_monitor, the vision container's keypoints, the people
+  # container's planner), so that a process slow to start on a loaded machine does not miss the 20 s bag
+  - let: {name: wait_body, value: ""}
+  - let: {name: wait_vision, value: ""}
+  - let: {name: wait_people, value: ""}
+  - group:
+      if: $(var body)
+      scoped: false
+      children:
+        - let: {name: wait_body, value: /body_pose}
+        - let: {name: wait_vision, value: /cam0/image}
+  - group:
+      if: $(var people)
+      scoped: false
+      children:
+        - let: {name: wait_people, value: /pose_forecast}
   - group:
       if: $(var cam0_live)
       scoped: false
@@ -321,7 +338,8 @@ launch:
             - {name: rate, value: $(var rate)}
             - {name: clock, value: 30.0}
             - {name: topics, value: [/ego/image_raw/compressed, /cam0/image_raw/compressed, /cam0/camera_info, /human_pose]}
-            - {name: wait_matching, value: 10.0}
+            - {name: wait_matching, value: 120.0}  # a bound: it plays as soon as everything has subscribed
+            - {name: wait_subscribed, value: ["$(var wait_body)", "$(var wait_vision)", "$(var wait_people)"]}
 
   - container:
       name: view

@@ -30,6 +30,7 @@ from physpose.bag import (
 from physpose.bus import Publisher, SerializedMessage, Subscription
 from physpose.interfaces import time_from_ns, typestore
 from physpose.interfaces.messages import Clock
+from physpose.names import InvalidNameError
 from physpose.node import GraphWatcher, Node, NodeOptions, ParameterError, param
 from physpose.node.parameters import OFF
 from physpose.qos import DEFAULT, Durability, QoS, Reliability
@@ -243,7 +244,15 @@ class PlayerParams:
         0.0, "publish /clock at this rate in Hz, following the bag's time", above=0.0, special={0.0: OFF}
     )
     delay: float = param(0.0, "seconds to wait before the first message", low=0.0)
-    wait_matching: float = param(0.0, "wait up to this many seconds for every topic to have a subscriber", low=0.0)
+    wait_matching: float = param(
+        0.0, "wait up to this many seconds for every topic (and each of wait_subscribed) to have a subscriber", low=0.0
+    )
+    wait_subscribed: list[str] = param(
+        [],
+        "with wait_matching: topics it does not play that must also have a subscription in the graph first "
+        "(the inputs of nodes in other processes, so that a slow-starting process does not miss the bag); "
+        "empty entries are skipped (a launch file's conditional ones)",
+    )
 
 
 class Player(Node):
@@ -257,6 +266,12 @@ class Player(Node):
         p = self.params
         if not p.bag:
             raise ParameterError("parameter bag: give the bag to play")
+        self._wait_subscribed = [t for t in p.wait_subscribed if t]
+        for topic in self._wait_subscribed:  # a bad name is an error at start-up, not a silent wait
+            try:
+                self.resolve_topic(topic)
+            except InvalidNameError as err:
+                raise ParameterError(f"parameter wait_subscribed: {err}") from err
         self.reader = BagReader(p.bag)
         log = self.get_logger()
         for warning in self.reader.warnings:
@@ -321,11 +336,7 @@ class Player(Node):
         p = self.params
         try:
             if p.wait_matching > 0:
-                deadline = time.monotonic() + p.wait_matching
-                while time.monotonic() < deadline and not self._stop.is_set():
-                    if all(pub.subscription_count for pub in self._publishers.values()):
-                        break
-                    self._stop.wait(0.02)
+                self._wait_for_subscribers(time.monotonic() + p.wait_matching)
             if p.delay > 0 and self._stop.wait(p.delay):
                 return
             while not self._stop.is_set():
@@ -337,6 +348,24 @@ class Player(Node):
             self.get_logger().error("%s", err)
         finally:
             self.done.set()
+
+    def _wait_for_subscribers(self, deadline: float) -> None:
+        """Until every played topic has a subscriber and each of wait_subscribed has one in the graph, or the
+        deadline (then it plays anyway, and says which were missing)."""
+        missing: list[str] = []
+        while not self._stop.is_set():
+            missing = [pub.topic for pub in self._publishers.values() if not pub.subscription_count]
+            if not missing:  # the graph query only once the cheap local count holds
+                missing = [t for t in self._wait_subscribed if not self.count_subscribers(t)]
+            if not missing or time.monotonic() >= deadline:
+                break
+            self._stop.wait(0.05)
+        if missing and not self._stop.is_set():
+            self.get_logger().warning(
+                "playing after %.1f s (wait_matching) with no subscriber yet on %s",
+                self.params.wait_matching,
+                ", ".join(missing),
+            )
 
     def _play_once(self) -> bool:
         """Plays the bag once; returns whether anything was played."""

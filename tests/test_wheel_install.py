@@ -90,6 +90,16 @@ def _unpublished(summary: Path) -> list[str]:
     return [name for name in OUTPUTS if "rate Hz" not in medians.get(name, {})]
 
 
+def _why(summary: Path, log: Path, logs: Path) -> str:
+    """What a failure shows: the outputs not published, the launch's start (which processes came up when) and
+    its end, and the end of each process's own log."""
+    text = log.read_text()
+    parts = [f"unpublished: {_unpublished(summary)}", text[:2500], "...", text[-2500:]]
+    for process in sorted(logs.glob("*.log")):
+        parts += [f"--- {process.name}", process.read_text()[-1500:]]
+    return "\n".join(parts)
+
+
 def fresh_env(venv: Path) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
     paths = sysconfig.get_paths()
@@ -151,7 +161,7 @@ def test_the_main_launch_runs_from_the_wheel_in_any_folder(fresh: Path, tmp_path
         )
     try:  # until every output has published (the summary replaces its JSON after every screen), then Ctrl-C
         published = wait_for(lambda: not _unpublished(summary) or proc.poll() is not None, 300.0, interval=0.5)
-        assert published and proc.poll() is None, (_unpublished(summary), log.read_text()[-5000:])
+        assert published and proc.poll() is None, _why(summary, log, tmp_path / "logs")
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=120)
     finally:

@@ -201,6 +201,12 @@ class Node:
         expanded = expand_topic_name(topic, self.name, self.namespace)
         return remap_topic(expanded, self._remappings, self.name, self.namespace)
 
+    def count_subscribers(self, topic: str, timeout_s: float = 0.25) -> int:
+        """Subscriptions to `topic` (expanded and remapped) in the whole graph: this process's and, with Zenoh,
+        every other's (rclpy's `count_subscribers`); `timeout_s` bounds the wait for the network's answer."""
+        name = self.resolve_topic(topic)
+        return sum(1 for e in self.context.bus.endpoints(timeout_s) if e.kind == "subscription" and e.topic == name)
+
     def get_clock(self) -> Clock:
         return self._clock
 
