@@ -45,7 +45,7 @@ class BoxTrackerConfig:
     max_age: int = 30  # frames a track coasts without being matched before it is dropped
     alpha: float = 0.7  # the filter's position gain per matched frame
     beta: float = 0.2  # ... and its velocity gain
-    coast_decay: float = 0.8  # a coasting track's velocity is multiplied by this each frame
+    coast_decay: float = 1.0  # a coasting track's velocity is multiplied by this each frame (1: constant velocity)
     appearance_gate: float = 0.0  # least feature similarity of a detection with a track it matches (0: any)
     reid_similarity: float = 0.0  # least similarity to take back a lost track's id (0: never)
     reid_distance: float = 1.5  # ... within this many of its box heights from its coasted centre

@@ -52,8 +52,9 @@ class EstimatorConfig:
     near_people: int = 3  # blazepose with a box detector and a `far` landmark model: the tallest this many get
     # the main landmark model, the rest the far (lighter) one
     low_score: float = 0.2  # blazepose with a box detector: weaker detections that keep a tracked person
-    reid_similarity: float = 0.7  # blazepose with a box detector: least colour similarity for a lost person's
-    # id to be taken back by a detection near where they were (physpose.keypoints.boxtrack; 0: never)
+    reid_similarity: float = 0.0  # blazepose with a box detector: least colour similarity for a lost person's
+    # id to be taken back by a detection near where they were (physpose.keypoints.boxtrack; 0: never, the
+    # default since the tracks coast at constant velocity: models/movenet/README.md, 2026-12-25)
     measure_overlap: float = 0.05  # blazepose with a box detector: landmarks move a person's box between
     # detections only while no other person's box overlaps it by this IoU (1: always; physpose.keypoints.crowd)
 

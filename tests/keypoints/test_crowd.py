@@ -215,6 +215,23 @@ def test_box_tracker_gives_a_lost_person_their_id_back_by_colour() -> None:
         BoxTrackerConfig(reid_similarity=1.5)
 
 
+def test_a_hidden_walker_keeps_their_id_by_coasting_at_constant_velocity() -> None:
+    """A person walking 6 px a frame hidden for 12 frames reappears where constant velocity put their track:
+    the IoU round matches them under their id, without colours; with the velocity decaying by 0.8 a frame
+    (before 2026-12-25) the track stopped about 47 px short (6 px at constant velocity) and the person came
+    back as a newcomer."""
+    box = np.array([[100, 50, 140, 170]], np.float32)
+    for decay, kept in ((1.0, True), (0.8, False)):
+        tracker = BoxTracker(BoxTrackerConfig(high_score=0.5, low_score=0.2, coast_decay=decay))
+        for k in range(8):  # seen walking right
+            (first,) = tracker.step(_moved(box, 6 * k), np.array([0.9], np.float32))
+        for _ in range(12):  # hidden behind someone: no detection of them
+            tracker.step(np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
+        out = tracker.step(_moved(box, 6 * 20), np.array([0.9], np.float32))
+        ids = {t.id for t in out if t.age == 0}
+        assert (first.id in ids) == kept, (decay, ids, first.id)
+
+
 def test_a_person_who_walked_out_of_the_picture_is_dropped_and_their_id_not_given_away() -> None:
     """A track coasting out of a 640 px wide image is dropped once less than half its box is inside; one
     matched on this frame at the edge is kept; a newcomer then gets a new id, not the one who left."""
@@ -265,9 +282,10 @@ def campus() -> dict[str, Any]:
 
 def test_landmarks_kept_off_overlapping_boxes_keep_a_real_crowd_apart(campus: dict[str, Any]) -> None:
     """TUD-Campus: landmarks that move a person's box between detections only while no other box overlaps it
-    (the default `measure_overlap` 0.05) against always (1.0, before 2026-12-25): measured IDF1 0.673 against
-    0.628, MOTA 0.571 against 0.448, 6 against 8 ID switches, recall 0.858 against 0.836 (both with people who
-    left the picture dropped)."""
+    (the default `measure_overlap` 0.05) against always (1.0, before 2026-12-25): measured IDF1 0.771 against
+    0.641, MOTA 0.577 against 0.357, 6 against 11 ID switches, recall 0.877 against 0.819 (both with people who
+    left the picture dropped; constant-velocity coasting, no colours; with colours and the velocity decaying:
+    0.673 against 0.628, 0.571 against 0.448, 6 against 8, 0.858 against 0.836)."""
     apart, always = campus, _campus(measure_overlap=1.0)
     assert apart["mota"] > always["mota"] + 0.08, (apart["mota"], always["mota"])
     assert apart["idf1"] > always["idf1"], (apart["idf1"], always["idf1"])
@@ -275,13 +293,24 @@ def test_landmarks_kept_off_overlapping_boxes_keep_a_real_crowd_apart(campus: di
     assert apart["recall"] > always["recall"], (apart["recall"], always["recall"])
 
 
-def test_colour_reidentification_keeps_more_ids_on_a_real_crowd(campus: dict[str, Any]) -> None:
-    """TUD-Campus (people crossing behind each other): the main launch's re-identification (reid_similarity
-    0.7) against the IoU tracker alone; measured 0.648 against 0.578 IDF1, 0.468 against 0.351 MOTA."""
-    reid, iou_only = campus, _campus(reid_similarity=0.0)
-    assert reid["idf1"] > iou_only["idf1"] + 0.03, (reid["idf1"], iou_only["idf1"])
-    assert reid["mota"] > iou_only["mota"], (reid["mota"], iou_only["mota"])
-    assert reid["num_switches"] <= iou_only["num_switches"]
+def test_constant_velocity_coasting_keeps_more_ids_on_a_real_crowd_than_colours(
+    campus: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """TUD-Campus (people crossing behind each other): the main launch's tracker (tracks coasting at constant
+    velocity, no colour re-identification) against colour re-identification (reid_similarity 0.7) and against
+    the velocity decaying by 0.8 a frame while hidden (with colours: the main launch before 2026-12-25);
+    measured IDF1 0.771 against 0.672 and 0.673, recall 0.877 against 0.866 and 0.858."""
+    import functools
+
+    import physpose.keypoints.estimator as estimator
+
+    colours = _campus(reid_similarity=0.7)
+    monkeypatch.setattr(estimator, "BoxTrackerConfig", functools.partial(BoxTrackerConfig, coast_decay=0.8))
+    before = _campus(reid_similarity=0.7)
+    for other in (colours, before):
+        assert campus["idf1"] > other["idf1"] + 0.05, (campus["idf1"], other["idf1"])
+        assert campus["recall"] > other["recall"], (campus["recall"], other["recall"])
+    assert campus["idf1"] >= 0.7  # issue 24's line, on the sequence where it was missed
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="a thread's own nice is Linux's")
