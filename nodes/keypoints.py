@@ -93,6 +93,12 @@ class KeypointsParams:
         below=1.0,
         special={1.0: "always"},
     )
+    hidden_frames: int = param(
+        EstimatorConfig.hidden_frames,
+        "with a box detector: frames a person hidden behind a nearer one is still reported where their track"
+        " coasts (0: as long as anyone between detections)",
+        low=0,
+    )
     threads: int = param(1, "onnxruntime intra-op threads per model", low=1, special={0: "onnxruntime's default"})
     publish_bodies: bool = param(True, "also publish the humanoid's 15 body points on keypoints/bodies")
     report_s: float = param(10.0, "seconds between log lines with rate and per-stage ms", above=0.0, special={0.0: OFF})
@@ -147,6 +153,7 @@ class KeypointsNode(Node):
             near_people=p.near_people,
             reid_similarity=p.reid_similarity,
             measure_overlap=p.measure_overlap,
+            hidden_frames=p.hidden_frames,
         )
         far = OnnxModel(resolve_model(p.far_model), p.threads) if p.far_model else None
         self.estimator = KeypointEstimator(pose, detector, config, far)

@@ -229,6 +229,13 @@ def add_parser(subparsers: Any) -> None:
         "(1: always, as before 2026-12-25; default: the main launch's)",
     )
     tr.add_argument(
+        "--hidden-frames",
+        type=_frames,
+        default=None,
+        help="frames a person hidden behind a nearer one is still reported where their track coasts (0: as long as "
+        "anyone between detections, as before 2026-12-25; default: the main launch's)",
+    )
+    tr.add_argument(
         "--mosaic",
         action="store_true",
         help="each frame as a 2x2 mosaic of itself shrunk back to its size (everyone half as tall, four times as "
@@ -368,9 +375,23 @@ def _unit(text: str) -> float:
     return value
 
 
+def _frames(text: str) -> int:
+    """A count of frames, 0 or more (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of frames") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is below 0")
+    return value
+
+
 def _overrides(args: argparse.Namespace) -> dict[str, float]:
-    """EstimatorConfig overrides from --score, --reid and --measure-overlap (none: the main launch's settings)."""
-    out = {} if args.score is None else {"score_threshold": args.score}
+    """EstimatorConfig overrides from --score, --reid, --measure-overlap and --hidden-frames (none: the main
+    launch's settings)."""
+    out: dict[str, float] = {} if args.score is None else {"score_threshold": args.score}
+    if getattr(args, "hidden_frames", None) is not None:
+        out["hidden_frames"] = args.hidden_frames
     if getattr(args, "reid", None) is not None:
         out["reid_similarity"] = args.reid
     if getattr(args, "measure_overlap", None) is not None:

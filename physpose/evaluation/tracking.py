@@ -227,17 +227,17 @@ def _recall_by_height(acc: Any, gt: dict[int, F64]) -> dict[str, dict[str, float
 
 
 def markdown(results: dict[str, dict[str, Any]]) -> str:
-    """One row per sequence."""
+    """One row per sequence (recall to 4 places: 0.8997 is not the 0.9 that 3 places would print)."""
     lines = [
         "| sequence | frames | IDF1 | MOTA | ID switches | recall | precision | recall < 60 / 60-120 / > 120 px "
         "| ms/frame p50 / p90 |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
-        bins = " / ".join("-" if not v["boxes"] else f"{v['recall']:.2f}" for v in r["recall_by_height"].values())
+        bins = " / ".join("-" if not v["boxes"] else f"{v['recall']:.4f}" for v in r["recall_by_height"].values())
         lines.append(
             f"| {name} | {r['frames']} | {r['idf1']:.3f} | {r['mota']:.3f} | {int(r['num_switches'])} "
-            f"| {r['recall']:.3f} | {r['precision']:.3f} | {bins} "
+            f"| {r['recall']:.4f} | {r['precision']:.3f} | {bins} "
             f"| {r['ms_per_frame_median']:.1f} / {r['ms_per_frame_p90']:.1f} |"
         )
     return "\n".join(lines)

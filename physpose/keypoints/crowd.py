@@ -21,7 +21,10 @@ between that person's landmarks and detector box when both were last seen), but 
 box overlaps theirs (`measure_overlap`): where people overlap, a landmark region slides onto the nearer one,
 and the box and id with it. A person whose box coasts out of the picture is dropped (`BoxTracker.drop_outside`),
 so that no newcomer takes their id. People beyond `max_people` are reported with their box and no keypoints,
-for the ground-plane tracker.
+for the ground-plane tracker. A person neither detected nor landmarked is reported for `detect_every` frames
+(until the next detection can confirm them), or for `hidden_frames` while at least `HIDDEN_COVER` of their
+box is behind a nearer person's box (lower in the picture): someone who walks behind another is still there,
+at the place their track coasts to, rather than gone for the second they are hidden.
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ from physpose.keypoints.model import OnnxModel
 __all__ = ["CrowdPerson", "CrowdPose", "CrowdResult"]
 
 F32 = npt.NDArray[np.float32]
+
+HIDDEN_COVER = 0.3  # the share of a person's box behind a nearer person's box that counts as hidden
 
 
 @dataclass
@@ -83,6 +88,7 @@ class CrowdPose:
         far: OnnxModel | None = None,
         near_people: int = 0,
         measure_overlap: float = 0.05,
+        hidden_frames: int = 0,
     ) -> None:
         if not blazepose.boxes_only:
             raise ValueError("CrowdPose needs BlazePose with a person-box detector (a box detector card)")
@@ -92,8 +98,11 @@ class CrowdPose:
             raise ValueError(f"{far.card.path}: the far landmark model must be a BlazePose model of the same input")
         if not 0.0 < measure_overlap <= 1.0:
             raise ValueError(f"measure_overlap must be in (0, 1], got {measure_overlap}")
+        if hidden_frames < 0:
+            raise ValueError(f"hidden_frames must be >= 0, got {hidden_frames}")
         # landmarks correct a person's box between detections while no other box overlaps it by this IoU
         self.measure_overlap = measure_overlap
+        self.hidden_frames = hidden_frames  # frames a person hidden behind a nearer one is still reported
         self.far = far  # a lighter landmark model for the people beyond the `near_people` tallest landmarked
         self.near_people = near_people
         self.blazepose = blazepose
@@ -174,7 +183,7 @@ class CrowdPose:
         people = [
             CrowdPerson(t.id, t.box, t.score, frames.get(t.id))
             for t in tracks  # (measured in place)
-            if t.age <= cfg.detect_every or t.id in frames
+            if t.age <= cfg.detect_every or t.id in frames or (t.age <= self.hidden_frames and _hidden(t, tracks))
         ]
         return CrowdResult(people, times, detected)
 
@@ -197,6 +206,21 @@ class CrowdPose:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+
+
+def _hidden(track: BoxTrack, tracks: list[BoxTrack]) -> bool:
+    """Whether at least HIDDEN_COVER of `track`'s box lies behind a nearer person's box (one whose bottom edge
+    is lower in the picture: nearer, for a camera over a floor)."""
+    u0, v0, u1, v1 = (float(x) for x in track.box)
+    area = max((u1 - u0) * (v1 - v0), 1.0)
+    for other in tracks:
+        a0, b0, a1, b1 = (float(x) for x in other.box)
+        if other.id == track.id or b1 <= v1:
+            continue
+        w, h = min(u1, a1) - max(u0, a0), min(v1, b1) - max(v0, b0)
+        if w > 0 and h > 0 and w * h >= HIDDEN_COVER * area:
+            return True
+    return False
 
 
 def _roi_on(roi: Roi, box: F32) -> bool:

@@ -57,6 +57,8 @@ class EstimatorConfig:
     # default since the tracks coast at constant velocity: models/movenet/README.md, 2026-12-25)
     measure_overlap: float = 0.05  # blazepose with a box detector: landmarks move a person's box between
     # detections only while no other person's box overlaps it by this IoU (1: always; physpose.keypoints.crowd)
+    hidden_frames: int = 30  # blazepose with a box detector: frames a person hidden behind a nearer one (neither
+    # detected nor landmarked) is still reported where their track coasts (0: detect_every frames, as anyone)
 
 
 @dataclass
@@ -134,7 +136,12 @@ class KeypointEstimator:
                     high_score=c.score_threshold, low_score=low, reid_similarity=c.reid_similarity
                 )
                 self.crowd = CrowdPose(
-                    self.blazepose, tracker, far=far, near_people=c.near_people, measure_overlap=c.measure_overlap
+                    self.blazepose,
+                    tracker,
+                    far=far,
+                    near_people=c.near_people,
+                    measure_overlap=c.measure_overlap,
+                    hidden_frames=c.hidden_frames,
                 )
         elif detector is not None and detector.card.decoder.type == "blazepose_detector":
             raise KeypointsError(f"{detector.card.path}: the blazepose detector only works with a blazepose model")

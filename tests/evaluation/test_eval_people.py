@@ -68,7 +68,10 @@ def test_bad_input_is_one_error_line(args: list[str], expected: str, capsys: pyt
     assert expected in err and "Traceback" not in err
 
 
-@pytest.mark.parametrize(("flag", "value"), [("--score", "1.5"), ("--reid", "-0.1"), ("--reid", "x")])
+@pytest.mark.parametrize(
+    ("flag", "value"),
+    [("--score", "1.5"), ("--reid", "-0.1"), ("--reid", "x"), ("--hidden-frames", "-1"), ("--hidden-frames", "2.5")],
+)
 def test_thresholds_outside_zero_one_are_refused(flag: str, value: str, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as refused:
         main(["eval", "tracking", "--mot", "a", "--video", "b", flag, value])

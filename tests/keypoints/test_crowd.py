@@ -215,6 +215,34 @@ def test_box_tracker_gives_a_lost_person_their_id_back_by_colour() -> None:
         BoxTrackerConfig(reid_similarity=1.5)
 
 
+def test_a_person_counts_as_hidden_only_behind_a_nearer_one() -> None:
+    """`_hidden`: at least 30 % of the box behind a box whose bottom edge is lower in the picture (nearer); the
+    nearer person is not hidden by the one behind, and a touch of overlap is not hiding."""
+    from physpose.keypoints.boxtrack import BoxTrack
+    from physpose.keypoints.crowd import _hidden
+
+    def track(i: int, box: list[float]) -> BoxTrack:
+        u0, v0, u1, v1 = box
+        return BoxTrack(i, np.array([(u0 + u1) / 2, (v0 + v1) / 2, u1 - u0, v1 - v0]))
+
+    behind, front = track(1, [100, 40, 140, 160]), track(2, [110, 50, 160, 200])
+    assert np.allclose(behind.box, [100, 40, 140, 160])  # the state is centre and size
+    assert _hidden(behind, [behind, front]) and not _hidden(front, [behind, front])
+    grazed = track(3, [135, 40, 175, 160])  # a tenth of it behind `front`'s
+    assert not _hidden(grazed, [grazed, track(4, [170, 50, 220, 200])])
+    assert not _hidden(behind, [behind])
+
+
+def test_reporting_hidden_people_finds_more_of_a_real_crowd(campus: dict[str, Any]) -> None:
+    """TUD-Campus: people hidden behind a nearer one reported for up to 30 frames where their tracks coast
+    (`hidden_frames`, the main launch's) against only as long as anyone between detections (0, before
+    2026-12-25): measured recall 0.8997 against 0.8774 (IDF1 0.763 against 0.771, precision 0.708 against
+    0.755, 4 against 6 ID switches): recall for a little precision, and the ids hold."""
+    hidden, visible = campus, _campus(hidden_frames=0)
+    assert hidden["recall"] > visible["recall"] + 0.015, (hidden["recall"], visible["recall"])
+    assert hidden["idf1"] >= 0.7 and hidden["num_switches"] <= visible["num_switches"] + 1
+
+
 def test_a_hidden_walker_keeps_their_id_by_coasting_at_constant_velocity() -> None:
     """A person walking 6 px a frame hidden for 12 frames reappears where constant velocity put their track:
     the IoU round matches them under their id, without colours; with the velocity decaying by 0.8 a frame
@@ -299,7 +327,8 @@ def test_constant_velocity_coasting_keeps_more_ids_on_a_real_crowd_than_colours(
     """TUD-Campus (people crossing behind each other): the main launch's tracker (tracks coasting at constant
     velocity, no colour re-identification) against colour re-identification (reid_similarity 0.7) and against
     the velocity decaying by 0.8 a frame while hidden (with colours: the main launch before 2026-12-25);
-    measured IDF1 0.771 against 0.672 and 0.673, recall 0.877 against 0.866 and 0.858."""
+    measured IDF1 0.763 against 0.652 and 0.662, recall 0.8997 against 0.877 and 0.866 (with hidden people
+    reported, `hidden_frames` 30; without: 0.771 against 0.672 and 0.673, 0.877 against 0.866 and 0.858)."""
     import functools
 
     import physpose.keypoints.estimator as estimator
