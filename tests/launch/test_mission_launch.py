@@ -34,9 +34,40 @@ def _every_output_published(summary: Path) -> bool:
     return published and all("teleports/min" in cols for cols in simulated)
 
 
-def test_the_whole_mission_prints_every_output_rate(start_launch: Any, tmp_path: Path) -> None:
-    """Runs until every output has published (on a loaded machine that takes longer than on an idle one:
-    the wait is on that condition, not on a fixed duration), then one more screen, then Ctrl-C."""
+class _RerunReceipts:
+    """The rerun_view node's /diagnostics, watched from a session of the test's own on the launch's bus: which
+    topics it has received a message on (its per-subscription rates), so that the test stops the run only once
+    the view has had everything it is asked to show (the ego forecasts come last: a rollout per 0.3 s of
+    stream, the first after several seconds)."""
+
+    def __init__(self, endpoint: str) -> None:  # after the launch is up: a client of its rendezvous
+        from physpose.bus import ZenohSettings
+        from physpose.node import Context, Node, NodeOptions, Spinner
+        from physpose.qos import QoS
+
+        self.received: set[str] = set()
+        self.context = Context(ZenohSettings(endpoint=endpoint))
+        node = Node("mission_test_observer", NodeOptions(context=self.context))
+        node.create_subscription("diagnostic_msgs/msg/DiagnosticArray", "/diagnostics", self._on, QoS(depth=100))
+        self.spinner = Spinner(node)
+
+    def _on(self, msg: Any) -> None:
+        for status in msg.status:
+            if status.name.endswith("rerun_view"):
+                for kv in status.values:
+                    topic, _, kind = kv.key.rpartition(" ")
+                    if kind == "received/s" and kv.value not in ("n/a", "0.0"):
+                        self.received.add(topic)
+
+    def close(self) -> None:
+        self.spinner.stop()
+        self.context.close()
+
+
+def test_the_whole_mission_prints_every_output_rate(start_launch: Any, tmp_path: Path, zenoh_endpoint: str) -> None:
+    """Runs until every output has published and the Rerun view has received the ego forecasts (on a loaded
+    machine that takes longer than on an idle one: the wait is on those conditions, not on a fixed duration),
+    then one more screen, then Ctrl-C."""
     summary, rrd = tmp_path / "summary.json", tmp_path / "mission.rrd"
     run = start_launch(
         str(ROOT / "launch" / "physpose.launch.yaml"),
@@ -48,9 +79,26 @@ def test_the_whole_mission_prints_every_output_rate(start_launch: Any, tmp_path:
         "ego_forecast_period_s:=0.3",  # ego forecasts within 6 s
         "rate:=0.5",  # the 20 s bag over 40 s: a loaded machine's slow start leaves every output time to publish
     )
-    published = wait_for(lambda: _every_output_published(summary) or run.proc.poll() is not None, 240.0, interval=0.5)
+    run.wait_for("nodes up after", timeout=240)  # the launch hosts the rendezvous; the observer joins it
+    receipts = _RerunReceipts(zenoh_endpoint)
+    try:
+        published = wait_for(
+            lambda: (
+                (_every_output_published(summary) and "/ego_pose_forecast" in receipts.received)
+                or run.proc.poll() is not None
+            ),
+            240.0,
+            interval=0.5,
+        )
+    finally:
+        receipts.close()
     missing = [name for name in OUTPUTS if "rate Hz" not in read_medians(summary).get(name, {})]
-    assert published and run.proc.poll() is None, (missing, read_medians(summary), run.output[-4000:])
+    assert published and run.proc.poll() is None, (
+        missing,
+        receipts.received,
+        read_medians(summary),
+        run.output[-4000:],
+    )
     run.wait_for("== physpose: ", timeout=60, after=len(run.lines))  # one more screen, as a user sees it
     run.send(signal.SIGINT)
     assert run.wait(timeout=120) == 0, run.output[-4000:]
