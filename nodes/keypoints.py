@@ -96,8 +96,9 @@ class KeypointsParams:
     hidden_frames: int = param(
         EstimatorConfig.hidden_frames,
         "with a box detector: frames a person hidden behind a nearer one is still reported where their track"
-        " coasts (0: as long as anyone between detections)",
-        low=0,
+        " coasts",
+        low=1,
+        special={0: "as long as anyone between detections"},
     )
     threads: int = param(1, "onnxruntime intra-op threads per model", low=1, special={0: "onnxruntime's default"})
     publish_bodies: bool = param(True, "also publish the humanoid's 15 body points on keypoints/bodies")
