@@ -95,8 +95,7 @@ class KeypointsParams:
     )
     hidden_frames: int = param(
         EstimatorConfig.hidden_frames,
-        "with a box detector: frames a person hidden behind a nearer one is still reported where their track"
-        " coasts",
+        "with a box detector: frames a person hidden behind a nearer one is still reported where their track coasts",
         low=1,
         special={0: "as long as anyone between detections"},
     )
