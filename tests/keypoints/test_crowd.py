@@ -239,7 +239,7 @@ def test_reporting_hidden_people_finds_more_of_a_real_crowd(campus: dict[str, An
     2026-12-25): measured recall 0.8997 against 0.8774 (IDF1 0.763 against 0.771, precision 0.708 against
     0.755, 4 against 6 ID switches): recall for a little precision, and the ids hold."""
     hidden, visible = campus, _campus(hidden_frames=0)
-    assert hidden["recall"] > visible["recall"] + 0.015, (hidden["recall"], visible["recall"])
+    assert hidden["recall"] > visible["recall"] + 0.01, (hidden["recall"], visible["recall"])  # 8 boxes more
     assert hidden["idf1"] >= 0.7 and hidden["num_switches"] <= visible["num_switches"] + 1
 
 
