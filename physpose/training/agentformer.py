@@ -421,6 +421,23 @@ def cvae_end(path: Path, a: Args) -> dict[str, Any]:
     return st
 
 
+def training_epochs(series: dict[str, dict[str, list[float]]], every: int, per_epoch: int) -> dict[str, Any]:
+    """How much training the card's model got, from its curves: the CVAE's steps (one loss point per `every`
+    steps, the last of each stage partial) and epochs of `per_epoch` batches, the sampler's epochs (one val
+    point each) and which of them was kept (the best val ADE). With --sampler-from, the CVAE's figures are
+    those of the run the CVAE came from (its curves travel in the checkpoint)."""
+    cvae_steps = len(series.get("cvae", {}).get("total", [])) * every
+    sampler_val = series.get("sampler", {}).get("val_ade", [])
+    return {
+        "cvae": round(cvae_steps / max(per_epoch, 1), 1),
+        "cvae_steps": cvae_steps,
+        "cvae_batches_per_epoch": per_epoch,
+        "sampler": len(sampler_val),
+        "sampler_kept": int(np.argmin(sampler_val)) + 1 if sampler_val else 0,
+        "note": f"from the curves: cvae_steps within {every} of the true count per sitting",
+    }
+
+
 def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, Any]:
     a = args or parse(argv)
     if a.sampler_diversity not in ("scene", "agent"):
@@ -653,6 +670,7 @@ def main(argv: list[str] | None = None, args: Args | None = None) -> dict[str, A
             **choice,
             "arguments": dataclasses.asdict(a),
             "curves": {"every_steps": curves.every, **curves.series},
+            "epochs": training_epochs(curves.series, curves.every, math.ceil(len(train) / a.batch_scenes)),
         },
     )
     print(f"val ADE/FDE {ade:.3f}/{fde:.3f}; wrote {onnx_path} and {card} in {train_s:.0f} s", flush=True)

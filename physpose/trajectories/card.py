@@ -111,12 +111,13 @@ def write_card(onnx_path: str | Path, extra: dict[str, Any]) -> Path:
     """`<model>.json` beside `onnx_path`, with its hash and interface; `extra` adds training facts (and
     overrides the interface's keys it has).
 
-    Unless `extra` has them: `output`, where the model was written (absolute), and `data_sha256`,
-    the hashes of the fold's scene files (`data_hashes`) when the data is there.
+    Unless `extra` has them: `output`, where the model was written (`trained_into`, absolute; a card copied
+    into models/ unchanged keeps it), and `data_sha256`, the hashes of the fold's scene files
+    (`data_hashes`) when the data is there.
     """
     onnx_path = Path(onnx_path)
     args = extra.get("arguments", {})
-    extra = {"output": str(onnx_path.resolve()), **extra}
+    extra = {"output": {"trained_into": str(onnx_path.resolve())}, **extra}
     if "data_sha256" not in extra and extra.get("fold"):
         with contextlib.suppress(FileNotFoundError, ValueError):  # no data here: the card says nothing of it
             extra["data_sha256"] = data_hashes(str(extra["fold"]), args.get("data"))

@@ -115,6 +115,10 @@ def test_a_sampler_trained_on_its_means(tmp_path: Path, unbroken: tuple[Path, An
     moved = [k for k in a if not np.allclose(a[k], b[k], atol=1e-6)]
     assert moved and all(k.startswith("sampler") for k in moved)
     card = json.loads((out / "hotel.json").read_text())
+    assert card["output"]["trained_into"] == str((out / "hotel.onnx").resolve())
+    epochs = card["epochs"]  # written by the training: nothing to fill in by hand when the model is copied
+    assert epochs["cvae_steps"] > 0 and epochs["cvae_batches_per_epoch"] >= 1 and epochs["cvae"] > 0
+    assert 1 <= epochs["sampler_kept"] <= epochs["sampler"] == len(card["curves"]["sampler"]["val_ade"])
     assert card["latent"] in ("sampler", "mean", "prior")
     assert all(len(card[k]) == 2 for k in ("val_sampler", "val_sampler_mean", "val_prior_draws"))
     model = AgentFormer(Args(**TINY))

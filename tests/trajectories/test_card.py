@@ -17,7 +17,7 @@ def test_write_card_records_the_output_path_and_the_folds_data_hashes(tmp_path: 
     model.write_bytes(b"not really a model")
     write_card(model, {"fold": "hotel", "arguments": {"k": 20, "dz": 16, "data": None}})
     card = read_card(model)
-    assert card.facts["output"] == str(model.resolve()) and card.sha256["model"] == sha256(model)
+    assert card.facts["output"] == {"trained_into": str(model.resolve())} and card.sha256["model"] == sha256(model)
     hotel = fold_dir("hotel")
     assert card.facts["data_sha256"]["test/biwi_hotel.txt"] == sha256(hotel / "test" / "biwi_hotel.txt")
     assert set(card.facts["data_sha256"]) == {f"{p.parent.name}/{p.name}" for p in hotel.glob("*/*.txt")}
@@ -27,8 +27,7 @@ def test_write_card_records_the_output_path_and_the_folds_data_hashes(tmp_path: 
 def test_committed_cards_name_their_data_epochs_and_output(fold: str) -> None:
     card = read_card(model_path(fold))
     assert card.facts["data_sha256"] == data_hashes(fold)  # the data here is what the model was trained on
-    assert card.facts["output"]["committed_as"] == f"models/agentformer/{fold}.onnx"
-    assert card.facts["output"]["trained_into"].endswith(f"/{fold}.onnx")
+    assert card.facts["output"]["trained_into"].endswith(f"/{fold}.onnx")  # where the training wrote it
     epochs = card.facts["epochs"]
     assert 10 < epochs["cvae"] < 60 and epochs["cvae_steps"] > 8000  # 90 CVAE minutes: 22-26 epochs, univ 50
     assert 1 <= epochs["sampler_kept"] <= epochs["sampler"] == len(card.facts["curves"]["sampler"]["val_ade"])
