@@ -266,12 +266,10 @@ class Player(Node):
         p = self.params
         if not p.bag:
             raise ParameterError("parameter bag: give the bag to play")
-        self._wait_subscribed = [t for t in p.wait_subscribed if t]
-        for topic in self._wait_subscribed:  # a bad name is an error at start-up, not a silent wait
-            try:
-                self.resolve_topic(topic)
-            except InvalidNameError as err:
-                raise ParameterError(f"parameter wait_subscribed: {err}") from err
+        try:  # resolved once; a bad name is an error at start-up, not a silent wait
+            self._wait_subscribed = [self.resolve_topic(t) for t in p.wait_subscribed if t]
+        except InvalidNameError as err:
+            raise ParameterError(f"parameter wait_subscribed: {err}") from err
         self.reader = BagReader(p.bag)
         log = self.get_logger()
         for warning in self.reader.warnings:
@@ -355,8 +353,9 @@ class Player(Node):
         missing: list[str] = []
         while not self._stop.is_set():
             missing = [pub.topic for pub in self._publishers.values() if not pub.subscription_count]
-            if not missing:  # the graph query only once the cheap local count holds
-                missing = [t for t in self._wait_subscribed if not self.count_subscribers(t)]
+            if not missing and self._wait_subscribed:  # the graph query only once the cheap local count holds
+                subscribed = self.subscriptions_by_topic()
+                missing = [t for t in self._wait_subscribed if not subscribed[t]]
             if not missing or time.monotonic() >= deadline:
                 break
             self._stop.wait(0.05)

@@ -1,14 +1,30 @@
-"""Options shared by the commands: how to join the Zenoh network."""
+"""Options shared by the commands: how to join the Zenoh network; argument types."""
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
 from physpose.bus import ZenohSettings
 
-__all__ = ["add_zenoh_arguments", "zenoh_settings"]
+__all__ = ["add_zenoh_arguments", "int_at_least", "zenoh_settings"]
+
+
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse type: a whole number >= `low` (argparse turns the refusal into exit code 2)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}")
+        return value
+
+    return parse
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:

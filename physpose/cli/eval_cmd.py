@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from physpose.cli import CliError
+from physpose.cli.common import int_at_least
 from physpose.resources import DETECTOR_CARD
 
 
@@ -230,7 +231,7 @@ def add_parser(subparsers: Any) -> None:
     )
     tr.add_argument(
         "--hidden-frames",
-        type=_frames,
+        type=int_at_least(0),
         default=None,
         help="frames a person hidden behind a nearer one is still reported where their track coasts (0: as long as "
         "anyone between detections, as before 2026-12-25; default: the main launch's)",
@@ -372,17 +373,6 @@ def _unit(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not 0.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError(f"{text} is outside [0, 1]")
-    return value
-
-
-def _frames(text: str) -> int:
-    """A count of frames, 0 or more (argparse type)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of frames") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} is below 0")
     return value
 
 

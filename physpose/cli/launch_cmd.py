@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from physpose.cli import CliError
-from physpose.cli.common import add_zenoh_arguments, zenoh_settings
+from physpose.cli.common import add_zenoh_arguments, int_at_least, zenoh_settings
 from physpose.launch import (
     DEFAULT_MAX_PROCESSES,
     LaunchError,
@@ -78,7 +78,7 @@ def _add_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-processes",
-        type=_positive_int,
+        type=int_at_least(1),
         default=DEFAULT_MAX_PROCESSES,
         metavar="N",
         help=f"refuse a launch that would start more than N processes (default {DEFAULT_MAX_PROCESSES})",
@@ -96,16 +96,6 @@ def _add_options(p: argparse.ArgumentParser) -> None:
         "(default $PHYSPOSE_LOG_DIR or ~/.physpose/log, in a folder per launch)",
     )
     add_zenoh_arguments(p)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
 
 
 def _parse_rest(args: argparse.Namespace) -> list[str]:

@@ -11,6 +11,7 @@ import logging
 import os
 import socket
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal, TypeVar, overload
@@ -204,8 +205,12 @@ class Node:
     def count_subscribers(self, topic: str, timeout_s: float = 0.25) -> int:
         """Subscriptions to `topic` (expanded and remapped) in the whole graph: this process's and, with Zenoh,
         every other's (rclpy's `count_subscribers`); `timeout_s` bounds the wait for the network's answer."""
-        name = self.resolve_topic(topic)
-        return sum(1 for e in self.context.bus.endpoints(timeout_s) if e.kind == "subscription" and e.topic == name)
+        return self.subscriptions_by_topic(timeout_s)[self.resolve_topic(topic)]
+
+    def subscriptions_by_topic(self, timeout_s: float = 0.25) -> Counter[str]:
+        """Every topic of the graph's subscriptions (absolute names) -> how many: one query of the network for
+        what would be a count_subscribers per topic."""
+        return Counter(e.topic for e in self.context.bus.endpoints(timeout_s) if e.kind == "subscription")
 
     def get_clock(self) -> Clock:
         return self._clock
